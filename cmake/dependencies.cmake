@@ -1,0 +1,21 @@
+# Third-party packages, all from Debian 12 (see scripts/setup).
+find_package(Threads REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(GTest REQUIRED)
+find_package(CLI11 CONFIG QUIET)
+
+find_package(mujoco REQUIRED)
+# Debian bug: mujoco's exported INTERFACE_INCLUDE_DIRECTORIES names
+# /usr/include/libqhull_r/, which only exists with libqhull-dev; drop
+# entries that do not exist so the generate step never fails.
+get_target_property(_mj_includes mujoco::mujoco INTERFACE_INCLUDE_DIRECTORIES)
+set(_mj_kept "")
+foreach(_dir IN LISTS _mj_includes)
+  if(EXISTS "${_dir}")
+    list(APPEND _mj_kept "${_dir}")
+  endif()
+endforeach()
+set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_mj_kept}")

@@ -1,0 +1,5 @@
+# Core library: one module per folder, one-way dependencies top to bottom.
+add_subdirectory(common)
+add_subdirectory(robot)
+add_subdirectory(motion)
+add_subdirectory(sim)

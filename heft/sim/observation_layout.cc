@@ -1,0 +1,106 @@
+#include "heft/sim/observation_layout.h"
+
+#include <algorithm>
+
+#include <fmt/format.h>
+
+#include "heft/common/error.h"
+
+namespace heft {
+
+int ObsLayout::Add(const std::string& name, int dim) {
+  HEFT_CHECK(dim >= 0, "block {} has negative dim", name);
+  HEFT_CHECK(!Has(name), "duplicate block {}", name);
+  blocks_.push_back({name, dim, dim_});
+  dim_ += dim;
+  return blocks_.back().offset;
+}
+
+void ObsLayout::Append(const std::string& prefix, const ObsLayout& other) {
+  for (const auto& b : other.blocks_) Add(prefix + b.name, b.dim);
+}
+
+const ObsBlock& ObsLayout::Get(const std::string& name) const {
+  for (const auto& b : blocks_) {
+    if (b.name == name) return b;
+  }
+  HEFT_CHECK(false, "no observation block named {}", name);
+  return blocks_.front();
+}
+
+bool ObsLayout::Has(const std::string& name) const {
+  return std::any_of(blocks_.begin(), blocks_.end(), [&](const ObsBlock& b) { return b.name == name; });
+}
+
+std::string ObsLayout::Describe() const {
+  std::string out;
+  for (const auto& b : blocks_) {
+    if (!out.empty()) out += ", ";
+    out += fmt::format("{}[{}]@{}", b.name, b.dim, b.offset);
+  }
+  return out;
+}
+
+bool ObsLayout::operator==(const ObsLayout& other) const {
+  if (dim_ != other.dim_ || blocks_.size() != other.blocks_.size()) return false;
+  for (size_t i = 0; i < blocks_.size(); ++i) {
+    if (blocks_[i].name != other.blocks_[i].name || blocks_[i].dim != other.blocks_[i].dim) return false;
+  }
+  return true;
+}
+
+void AddReferenceBlocks(const std::string& prefix, int h, int nq, ObsLayout* layout) {
+  // Root position command: offsets in the reference root frame; the current
+  // frame (step 0) is excluded.
+  layout->Add(prefix + "root_pos_command", (h - 1) * 3);
+  // Root orientation difference, 6D rotation.
+  layout->Add(prefix + "root_rot_command", h * 6);
+  layout->Add(prefix + "target_joint_pos", h * nq);
+  layout->Add(prefix + "target_joint_diff", h * nq);
+  layout->Add(prefix + "target_root_height", h);
+  layout->Add(prefix + "target_gravity", h * 3);
+}
+
+namespace {
+
+ObsLayout ActorLayout(const config::ObservationConfig& obs, int h, int nq) {
+  ObsLayout layout;
+  if (obs.boot_indicator()) layout.Add("boot_indicator", 1);
+  AddReferenceBlocks("", h, nq, &layout);
+  const int hp = obs.proprio_history_steps_size();
+  layout.Add("gyro_history", hp * 3);
+  layout.Add("gravity_history", hp * 3);
+  layout.Add("joint_pos_history", hp * nq);
+  layout.Add("joint_vel_history", hp * nq);
+  layout.Add("previous_actions", obs.previous_actions() * nq);
+  return layout;
+}
+
+}  // namespace
+
+EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int nq, int nk) {
+  const auto& obs = config.observation();
+  EnvObsLayouts out;
+  out.student = ActorLayout(obs, obs.student_reference_steps_size(), nq);
+  out.teacher = ActorLayout(obs, obs.teacher_reference_steps_size(), nq);
+
+  // S_clean window on the teacher horizon, then S_priv.
+  AddReferenceBlocks("clean_", obs.teacher_reference_steps_size(), nq, &out.privileged);
+  out.privileged.Add("root_pos_error", 3);          // robot frame, clean ref - robot
+  out.privileged.Add("root_rot_error", 6);          // rot6d(q_robot^-1 q_clean)
+  out.privileged.Add("keypoint_pos_error", nk * 3); // body-frame keypoints
+  out.privileged.Add("root_lin_vel", 3);            // body frame (not measured on hardware)
+  out.privileged.Add("foot_contact", 2);
+  out.privileged.Add("payload_force", 6);           // left, right, body frame, per 100 N
+  out.privileged.Add("payload_load", 2);            // total load, window cap (per 30 kg)
+  out.privileged.Add("randomization", 7 + 2 * nq);  // friction, mass, com(3), armature, delay, kp(nq), kd(nq)
+
+  out.critic.Append("actor/", out.teacher);
+  out.critic.Append("priv/", out.privileged);
+  out.critic.Add("critic/root_height", 1);
+  out.critic.Add("critic/keypoint_height", nk);
+  out.critic.Add("critic/keypoint_lin_vel_error", nk * 3);
+  return out;
+}
+
+}  // namespace heft

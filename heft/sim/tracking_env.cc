@@ -1,0 +1,527 @@
+#include "heft/sim/tracking_env.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "heft/common/error.h"
+#include "heft/common/math.h"
+#include "heft/robot/pd_controller.h"
+#include "heft/sim/env_config.h"
+
+namespace heft {
+namespace {
+
+int MaxStep(const google::protobuf::RepeatedField<int32_t>& steps) {
+  int m = 0;
+  for (int s : steps) m = std::max(m, s);
+  return m;
+}
+
+}  // namespace
+
+std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
+                                             std::shared_ptr<const RobotModel> robot,
+                                             std::shared_ptr<const MotionSet> motions,
+                                             std::shared_ptr<const WindowCaps> caps) {
+  HEFT_CHECK(robot != nullptr && motions != nullptr);
+  if (motions->empty()) ThrowError("env: the motion set is empty; give at least one clip");
+  auto shared = std::make_shared<EnvShared>();
+  shared->config = config;
+  shared->robot = robot;
+  shared->motions = motions;
+  shared->caps = caps ? caps : std::make_shared<WindowCaps>(config.payload().global_cap_kg());
+  shared->layouts = BuildObsLayouts(config, robot->num_joints(), robot->num_keypoints());
+  shared->reward_params = RewardParams::FromConfig(config.reward());
+  shared->substeps = SubstepsPerControlStep(config);
+  shared->max_episode_steps =
+      std::max(1, static_cast<int>(std::lround(config.termination().max_episode_s() / config.control_dt())));
+  shared->progress = config.initial_progress();
+  const double control_hz = 1.0 / config.control_dt();
+  for (const auto& m : motions->motions()) {
+    for (const Clip* clip : {m.clean.get(), m.raw.get()}) {
+      if (std::abs(clip->fps - control_hz) > 1e-6) {
+        ThrowError("motion '{}': fps {} differs from the control rate {} Hz (resample the clip)", clip->name,
+                   clip->fps, control_hz);
+      }
+      if (clip->joint_names != robot->joint_names()) {
+        ThrowError("motion '{}': joint names do not match robot '{}' (first: '{}' vs '{}')", clip->name,
+                   robot->name(), clip->joint_names.empty() ? "" : clip->joint_names[0],
+                   robot->joint_names()[0]);
+      }
+      if (clip->body_names != robot->keypoint_names()) {
+        ThrowError("motion '{}': body names do not match robot '{}' keypoint_bodies", clip->name, robot->name());
+      }
+    }
+  }
+  return shared;
+}
+
+TrackingEnv::TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t stream)
+    : shared_(std::move(shared)),
+      robot_(*shared_->robot),
+      config_(shared_->config),
+      nq_(robot_.num_joints()),
+      nk_(robot_.num_keypoints()),
+      rng_(shared_->config.seed(), stream),
+      payload_(shared_->config.payload()),
+      randomizer_(shared_->config.randomization(), robot_) {
+  model_ = mj_copyModel(nullptr, robot_.model());
+  model_->opt.timestep = config_.physics_dt();
+  data_ = mj_makeData(model_);
+  state_.Allocate(nq_, nk_);
+  dr_.Allocate(nq_);
+
+  geom_foot_.assign(model_->ngeom, -1);
+  for (int g = 0; g < model_->ngeom; ++g) {
+    for (int side = 0; side < 2; ++side) {
+      if (model_->geom_bodyid[g] == robot_.foot_body_ids()[side]) geom_foot_[g] = static_cast<int8_t>(side);
+    }
+  }
+  action_.assign(nq_, 0.0);
+  previous_action_.assign(nq_, 0.0);
+  action_ring_.assign(static_cast<size_t>(config_.observation().previous_actions()) * nq_, 0.0);
+  target_.assign(nq_, 0.0);
+  previous_target_.assign(nq_, 0.0);
+  kp_.assign(nq_, 0.0);
+  kd_.assign(nq_, 0.0);
+  torque_.assign(nq_, 0.0);
+
+  history_len_ = MaxStep(config_.observation().proprio_history_steps()) + 1;
+  frame_width_ = 6 + 2 * nq_;
+  history_.assign(static_cast<size_t>(history_len_) * frame_width_, 0.0);
+  boot_steps_ = history_len_ - 1;
+}
+
+TrackingEnv::~TrackingEnv() {
+  mj_deleteData(data_);
+  mj_deleteModel(model_);
+}
+
+const double* TrackingEnv::applied_force(int side) const {
+  return data_->xfrc_applied + 6 * robot_.payload_body_ids()[side];
+}
+
+void TrackingEnv::ApplyModelRandomization() {
+  randomizer_.Sample(rng_, &dr_);
+  std::vector<double>& extra = torque_;  // scratch before the episode starts
+  const bool standby = config_.pd().gain_set() == config::PdConfig::STANDBY;
+  const double kp_gain = standby ? robot_.spec().standby_kp_scale() : 1.0;
+  const double kd_gain = standby ? robot_.spec().standby_kd_scale() : 1.0;
+  for (int j = 0; j < nq_; ++j) {
+    kp_[j] = robot_.kp()[j] * kp_gain * dr_.kp_scale[j];
+    kd_[j] = robot_.kd()[j] * kd_gain * dr_.kd_scale[j];
+    extra[j] = config_.pd().implicit_damping() ? kd_[j] : 0.0;
+  }
+  randomizer_.Apply(dr_, extra, model_);
+  std::fill(torque_.begin(), torque_.end(), 0.0);
+}
+
+void TrackingEnv::ResetSampled(const ClipSampler& sampler, const EnvOutputs& out) {
+  const int motion = sampler.Sample(rng_);
+  const Clip& clip = *(*shared_->motions)[motion].clean;
+  const int min_remaining =
+      static_cast<int>(std::lround(config_.reset().min_remaining_s() / config_.control_dt()));
+  const int last_start = std::max(0, clip.num_frames - 1 - min_remaining);
+  Reset(motion, static_cast<int>(rng_.UniformInt(last_start + 1)), out);
+}
+
+void TrackingEnv::Reset(int motion, int start_frame, const EnvOutputs& out) {
+  HEFT_CHECK(motion >= 0 && motion < static_cast<int>(shared_->motions->size()));
+  const ReferenceMotion& ref = (*shared_->motions)[motion];
+  motion_ = motion;
+  start_frame_ = std::clamp(start_frame, 0, ref.clean->num_frames - 1);
+  episode_step_ = 0;
+  terminated_ = truncated_ = false;
+  episode_return_ = 0;
+
+  ApplyModelRandomization();
+  mj_resetData(model_, data_);
+  physics_warnings_seen_ = 0;
+
+  // Reference-state initialization from the clean stream.
+  const FrameView f = ClipFrame(*ref.clean, start_frame_);
+  double root[3] = {f.root_pos[0], f.root_pos[1], f.root_pos[2] + config_.reset().root_height_offset_m()};
+  WriteRobotQpos(robot_, root, f.root_quat, f.joint_pos, data_);
+  WriteRobotQvel(robot_, f.root_quat, f.root_lin_vel, f.root_ang_vel, f.joint_vel, data_);
+  mj_forward(model_, data_);
+  for (int j = 0; j < nq_; ++j) {
+    // Hold the reference joints until the first action.
+    target_[j] = previous_target_[j] = f.joint_pos[j];
+    action_[j] = previous_action_[j] = 0.0;
+  }
+  std::fill(action_ring_.begin(), action_ring_.end(), 0.0);
+  action_ring_head_ = 0;
+
+  const auto& dr = config_.randomization();
+  next_push_s_ = dr.enabled() ? rng_.Uniform(dr.push_interval_s().min(), dr.push_interval_s().max()) : 1e30;
+
+  payload_.Reset(*shared_->caps, ref.name, start_frame_ / ref.clean->fps, shared_->progress, rng_);
+  for (int side = 0; side < 2; ++side) {
+    double* xf = data_->xfrc_applied + 6 * robot_.payload_body_ids()[side];
+    const Vec3& force = side == 0 ? payload_.left_force() : payload_.right_force();
+    for (int i = 0; i < 3; ++i) xf[i] = force[i];
+  }
+
+  ReadRobotState(robot_, model_, data_, &state_);
+  ComputeFootContacts();
+  for (int side = 0; side < 2; ++side) {
+    touchdown_[side] = false;
+    air_time_[side] = touchdown_air_time_[side] = 0.0;
+  }
+  // Fill the whole history with the first frame (the boot indicator marks
+  // these padded steps).
+  for (int i = 0; i < history_len_; ++i) PushHistory();
+
+  WriteObservations(out);
+  if (out.reward) *out.reward = 0.0f;
+  if (out.reward_terms) std::fill(out.reward_terms, out.reward_terms + kNumRewardTerms, 0.0f);
+  if (out.terminated) *out.terminated = 0;
+  if (out.truncated) *out.truncated = 0;
+}
+
+void TrackingEnv::ComputeFootContacts() {
+  foot_contact_[0] = foot_contact_[1] = 0;
+  const int floor = robot_.floor_geom_id();
+  for (int c = 0; c < data_->ncon; ++c) {
+    const mjContact& con = data_->contact[c];
+    if (con.dist > 0) continue;
+    int other = -1;
+    if (con.geom1 == floor) other = con.geom2;
+    if (con.geom2 == floor) other = con.geom1;
+    if (other >= 0 && geom_foot_[other] >= 0) foot_contact_[geom_foot_[other]] = 1;
+  }
+}
+
+void TrackingEnv::PushHistory() {
+  history_head_ = (history_head_ + 1) % history_len_;
+  double* f = &history_[static_cast<size_t>(history_head_) * frame_width_];
+  const Quat q = QuatFromWxyz(state_.root_quat.data());
+  const Vec3 g = ProjectedGravity(q);
+  const auto& noise = config_.observation_noise();
+  const bool noisy = noise.enabled();
+  auto n = [&](double scale) { return noisy ? rng_.Uniform(-scale, scale) : 0.0; };
+  for (int i = 0; i < 3; ++i) f[i] = state_.root_ang_vel_local[i] + n(noise.gyro());
+  for (int i = 0; i < 3; ++i) f[3 + i] = g[i] + n(noise.gravity());
+  for (int j = 0; j < nq_; ++j) f[6 + j] = state_.joint_pos[j] + n(noise.joint_pos());
+  for (int j = 0; j < nq_; ++j) f[6 + nq_ + j] = state_.joint_vel[j] + n(noise.joint_vel());
+}
+
+void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
+  const ReferenceMotion& ref = (*shared_->motions)[motion_];
+  const double clip_clip = robot_.spec().action_clip();
+
+  // Actions: a_{t-1} into the ring, then q_target = default + scale * clip(a).
+  if (!action_ring_.empty()) {
+    action_ring_head_ = (action_ring_head_ + 1) % config_.observation().previous_actions();
+    std::copy(action_.begin(), action_.end(), action_ring_.begin() + static_cast<size_t>(action_ring_head_) * nq_);
+  }
+  std::copy(action_.begin(), action_.end(), previous_action_.begin());
+  std::copy(target_.begin(), target_.end(), previous_target_.begin());
+  for (int j = 0; j < nq_; ++j) {
+    const double a = std::isfinite(action[j]) ? static_cast<double>(action[j]) : 0.0;
+    action_[j] = a;
+    target_[j] = ActionToTarget(a, robot_.default_pos()[j], robot_.action_scale()[j], clip_clip);
+  }
+
+  // Payload for this control step (world-frame forces on the wrist-roll links).
+  const double since_reset = episode_step_ * config_.control_dt();
+  payload_.Update(*shared_->caps, ref.name, (start_frame_ + episode_step_) / ref.clean->fps, since_reset,
+                  shared_->progress, rng_);
+  for (int side = 0; side < 2; ++side) {
+    double* xf = data_->xfrc_applied + 6 * robot_.payload_body_ids()[side];
+    const Vec3& force = side == 0 ? payload_.left_force() : payload_.right_force();
+    for (int i = 0; i < 3; ++i) xf[i] = force[i];
+  }
+
+  // Pushes: a random root velocity change.
+  if (since_reset >= next_push_s_) {
+    const auto& dr = config_.randomization();
+    double* qvel = data_->qvel + robot_.root_dof_adr();
+    qvel[0] += rng_.Uniform(-dr.push_max_linear_mps(), dr.push_max_linear_mps());
+    qvel[1] += rng_.Uniform(-dr.push_max_linear_mps(), dr.push_max_linear_mps());
+    for (int i = 3; i < 6; ++i) qvel[i] += rng_.Uniform(-dr.push_max_angular_rps(), dr.push_max_angular_rps());
+    next_push_s_ = since_reset + rng_.Uniform(dr.push_interval_s().min(), dr.push_interval_s().max());
+    mj_step1(model_, data_);
+  }
+
+  // Physics substeps; mj_step1 is current on entry and on exit.
+  const bool implicit = config_.pd().implicit_damping();
+  const auto& qadr = robot_.joint_qpos_adr();
+  const auto& dadr = robot_.joint_dof_adr();
+  const auto& act = robot_.actuator_ids();
+  for (int s = 0; s < shared_->substeps; ++s) {
+    const std::vector<double>& tgt = s < dr_.action_delay_substeps ? previous_target_ : target_;
+    for (int j = 0; j < nq_; ++j) {
+      const double q = data_->qpos[qadr[j]];
+      const double qd = data_->qvel[dadr[j]];
+      // tau = clip(kp (q* - q) - kd qd, +-limit)
+      const double tau = PdTorque(tgt[j], q, qd, kp_[j], kd_[j], robot_.torque_limit()[j]);
+      torque_[j] = tau;
+      data_->ctrl[act[j]] = tau;
+      // Implicit mode: MuJoCo applies -kd qd(t+h) through dof damping; add
+      // back the explicit kd qd so the net torque is the clipped PD torque.
+      if (implicit) data_->qfrc_applied[dadr[j]] = kd_[j] * qd;
+    }
+    mj_step2(model_, data_);
+    // mj_step saves the warm start for the next constraint solve; the split
+    // pipeline must do it itself (PGS needs it to converge in few sweeps).
+    mju_copy(data_->qacc_warmstart, data_->qacc, model_->nv);
+    mj_step1(model_, data_);
+  }
+  ++episode_step_;
+
+  ReadRobotState(robot_, model_, data_, &state_);
+  ComputeFootContacts();
+  for (int side = 0; side < 2; ++side) {
+    touchdown_[side] = false;
+    if (foot_contact_[side]) {
+      if (air_time_[side] > 0) {
+        touchdown_[side] = true;
+        touchdown_air_time_[side] = air_time_[side];
+      }
+      air_time_[side] = 0;
+    } else {
+      air_time_[side] += config_.control_dt();
+    }
+  }
+
+  terminated_ = CheckTermination();
+  const int frame = start_frame_ + episode_step_;
+  truncated_ = !terminated_ && (frame >= ref.clean->num_frames - 1 || episode_step_ >= shared_->max_episode_steps);
+
+  double terms[kNumRewardTerms];
+  RewardInputs in;
+  FillRewardInputs(frame, &in);
+  const double reward = ComputeRewards(shared_->reward_params, in, terms);
+  episode_return_ += reward;
+
+  PushHistory();
+  WriteObservations(out);
+  *out.reward = static_cast<float>(reward);
+  for (int k = 0; k < kNumRewardTerms; ++k) out.reward_terms[k] = static_cast<float>(terms[k]);
+  *out.terminated = terminated_ ? 1 : 0;
+  *out.truncated = truncated_ ? 1 : 0;
+}
+
+void TrackingEnv::FillRewardInputs(int frame, RewardInputs* in) const {
+  in->robot.root_pos = state_.root_pos.data();
+  in->robot.root_quat = state_.root_quat.data();
+  in->robot.root_lin_vel = state_.root_lin_vel.data();
+  in->robot.root_ang_vel = state_.root_ang_vel.data();
+  in->robot.joint_pos = state_.joint_pos.data();
+  in->robot.joint_vel = state_.joint_vel.data();
+  in->robot.body_pos = state_.body_pos.data();
+  in->robot.body_quat = state_.body_quat.data();
+  in->robot.body_lin_vel = state_.body_lin_vel.data();
+  in->robot.body_ang_vel = state_.body_ang_vel.data();
+  in->robot.foot_contact = foot_contact_;
+  in->reference = ClipFrame(*(*shared_->motions)[motion_].clean, frame);
+  in->num_joints = nq_;
+  in->num_keypoints = nk_;
+  in->action = action_.data();
+  in->previous_action = previous_action_.data();
+  in->torque = torque_.data();
+  in->torque_limit = robot_.torque_limit().data();
+  in->joint_lower = robot_.joint_lower().data();
+  in->joint_upper = robot_.joint_upper().data();
+  for (int side = 0; side < 2; ++side) {
+    in->foot_keypoint[side] = robot_.foot_keypoints()[side];
+    in->touchdown[side] = touchdown_[side];
+    in->air_time_s[side] = touchdown_air_time_[side];
+  }
+  in->terminated = terminated_;
+}
+
+double TrackingEnv::EvaluateRewards(int frame, double* terms) {
+  ReadRobotState(robot_, model_, data_, &state_);
+  ComputeFootContacts();
+  RewardInputs in;
+  FillRewardInputs(frame, &in);
+  return ComputeRewards(shared_->reward_params, in, terms);
+}
+
+bool TrackingEnv::CheckTermination() {
+  // Physics failure: MuJoCo resets the state and counts a warning.
+  int warnings = 0;
+  for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC}) warnings += data_->warning[w].number;
+  const bool physics_failed = warnings != physics_warnings_seen_ || !std::isfinite(state_.root_pos[2]);
+  physics_warnings_seen_ = warnings;
+  if (physics_failed) return true;
+  if (episode_step_ * config_.control_dt() <= config_.termination().grace_period_s()) return false;
+
+  const auto& t = config_.termination();
+  const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
+  // |z - z_ref| > threshold
+  if (std::abs(state_.root_pos[2] - r.root_pos[2]) > t.root_height_error_m()) return true;
+  // ||g_body - g_body_ref|| > threshold
+  const Vec3 g = ProjectedGravity(QuatFromWxyz(state_.root_quat.data()));
+  const Vec3 gr = ProjectedGravity(QuatFromWxyz(r.root_quat));
+  if ((g - gr).norm() > t.gravity_error()) return true;
+  for (int k : robot_.termination_keypoints()) {
+    if (std::abs(state_.body_pos[3 * k + 2] - r.body_pos[3 * k + 2]) > t.keypoint_height_error_m()) return true;
+  }
+  return false;
+}
+
+void TrackingEnv::WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
+                                 const ObsLayout& layout, const std::string& prefix, float* out) const {
+  const int frame = start_frame_ + episode_step_;
+  const FrameView now = ClipFrame(stream, frame);
+  const Quat r0_inv = QuatFromWxyz(now.root_quat).conjugate();
+  const Vec3 p0 = Vec3From(now.root_pos);
+  const Quat robot_inv = QuatFromWxyz(state_.root_quat.data()).conjugate();
+  // Measured (noisy) joint positions of the newest history frame.
+  const double* q_meas = &history_[static_cast<size_t>(history_head_) * frame_width_ + 6];
+
+  float* pos = out + layout.Get(prefix + "root_pos_command").offset;
+  float* rot = out + layout.Get(prefix + "root_rot_command").offset;
+  float* jpos = out + layout.Get(prefix + "target_joint_pos").offset;
+  float* jdiff = out + layout.Get(prefix + "target_joint_diff").offset;
+  float* height = out + layout.Get(prefix + "target_root_height").offset;
+  float* grav = out + layout.Get(prefix + "target_gravity").offset;
+  int m = 0;
+  for (int i = 0; i < steps.size(); ++i) {
+    const FrameView f = ClipFrame(stream, frame + steps[i]);
+    const Quat qf = QuatFromWxyz(f.root_quat);
+    if (steps[i] != 0) {
+      // R_ref(t)^T (p_ref(t+k) - p_ref(t))
+      const Vec3 d = r0_inv * (Vec3From(f.root_pos) - p0);
+      for (int c = 0; c < 3; ++c) pos[3 * m + c] = static_cast<float>(d[c]);
+      ++m;
+    }
+    // rot6d(q_robot^-1 q_ref(t+k))
+    Rot6d(robot_inv * qf, rot + 6 * i);
+    for (int j = 0; j < nq_; ++j) {
+      jpos[i * nq_ + j] = static_cast<float>(f.joint_pos[j]);
+      jdiff[i * nq_ + j] = static_cast<float>(f.joint_pos[j] - q_meas[j]);
+    }
+    height[i] = static_cast<float>(f.root_pos[2]);
+    const Vec3 g = ProjectedGravity(qf);
+    for (int c = 0; c < 3; ++c) grav[3 * i + c] = static_cast<float>(g[c]);
+  }
+}
+
+void TrackingEnv::WriteActor(const ObsLayout& layout, const google::protobuf::RepeatedField<int32_t>& steps,
+                             float* out) const {
+  const auto& obs = config_.observation();
+  if (obs.boot_indicator()) out[layout.Get("boot_indicator").offset] = episode_step_ < boot_steps_ ? 1.0f : 0.0f;
+  WriteReference(*(*shared_->motions)[motion_].raw, steps, layout, "", out);
+
+  const auto& hist = obs.proprio_history_steps();
+  float* gyro = out + layout.Get("gyro_history").offset;
+  float* grav = out + layout.Get("gravity_history").offset;
+  float* jpos = out + layout.Get("joint_pos_history").offset;
+  float* jvel = out + layout.Get("joint_vel_history").offset;
+  for (int i = 0; i < hist.size(); ++i) {
+    const int slot = (history_head_ - hist[i] + history_len_ * 64) % history_len_;
+    const double* f = &history_[static_cast<size_t>(slot) * frame_width_];
+    for (int c = 0; c < 3; ++c) {
+      gyro[3 * i + c] = static_cast<float>(f[c]);
+      grav[3 * i + c] = static_cast<float>(f[3 + c]);
+    }
+    for (int j = 0; j < nq_; ++j) {
+      jpos[i * nq_ + j] = static_cast<float>(f[6 + j]);
+      jvel[i * nq_ + j] = static_cast<float>(f[6 + nq_ + j]);
+    }
+  }
+  // Previous actions, newest (a_{t-1}) first.
+  float* prev = out + layout.Get("previous_actions").offset;
+  const int na = obs.previous_actions();
+  // action_ is a_t (newest); the ring holds a_{t-1}, a_{t-2}, ... from its head back.
+  for (int i = 0; i < na; ++i) {
+    const double* a;
+    if (i == 0) {
+      a = action_.data();
+    } else {
+      const int slot = (action_ring_head_ - (i - 1) + na * 64) % na;
+      a = &action_ring_[static_cast<size_t>(slot) * nq_];
+    }
+    for (int j = 0; j < nq_; ++j) prev[i * nq_ + j] = static_cast<float>(a[j]);
+  }
+}
+
+void TrackingEnv::WritePrivileged(float* out) const {
+  const ObsLayout& layout = shared_->layouts.privileged;
+  const ReferenceMotion& ref = (*shared_->motions)[motion_];
+  WriteReference(*ref.clean, config_.observation().teacher_reference_steps(), layout, "clean_", out);
+
+  const FrameView r = ClipFrame(*ref.clean, start_frame_ + episode_step_);
+  const Quat q = QuatFromWxyz(state_.root_quat.data());
+  const Quat q_inv = q.conjugate();
+  const Quat qr = QuatFromWxyz(r.root_quat);
+  const Vec3 p = Vec3From(state_.root_pos.data());
+  const Vec3 pr = Vec3From(r.root_pos);
+
+  const Vec3 dp = q_inv * (pr - p);
+  float* o = out + layout.Get("root_pos_error").offset;
+  for (int c = 0; c < 3; ++c) o[c] = static_cast<float>(dp[c]);
+  Rot6d(q_inv * qr, out + layout.Get("root_rot_error").offset);
+  o = out + layout.Get("keypoint_pos_error").offset;
+  for (int k = 0; k < nk_; ++k) {
+    const Vec3 x = q_inv * (Vec3From(&state_.body_pos[3 * k]) - p);
+    const Vec3 xr = qr.conjugate() * (Vec3From(r.body_pos + 3 * k) - pr);
+    for (int c = 0; c < 3; ++c) o[3 * k + c] = static_cast<float>(xr[c] - x[c]);
+  }
+  o = out + layout.Get("root_lin_vel").offset;
+  for (int c = 0; c < 3; ++c) o[c] = static_cast<float>(state_.root_lin_vel_local[c]);
+  o = out + layout.Get("foot_contact").offset;
+  o[0] = foot_contact_[0];
+  o[1] = foot_contact_[1];
+  // Payload state, body frame, scaled to O(1).
+  o = out + layout.Get("payload_force").offset;
+  const Vec3 fl = q_inv * payload_.left_force() / 100.0;
+  const Vec3 fr = q_inv * payload_.right_force() / 100.0;
+  for (int c = 0; c < 3; ++c) {
+    o[c] = static_cast<float>(fl[c]);
+    o[3 + c] = static_cast<float>(fr[c]);
+  }
+  o = out + layout.Get("payload_load").offset;
+  o[0] = static_cast<float>(payload_.applied_load_kg() / 30.0);
+  o[1] = static_cast<float>(payload_.cap_kg() / 30.0);
+  o = out + layout.Get("randomization").offset;
+  o[0] = static_cast<float>(dr_.friction_scale);
+  o[1] = static_cast<float>(dr_.mass_ratio);
+  for (int c = 0; c < 3; ++c) o[2 + c] = static_cast<float>(dr_.com_offset[c] * 10.0);
+  o[5] = static_cast<float>(dr_.armature_scale);
+  o[6] = static_cast<float>(dr_.action_delay_substeps) / static_cast<float>(std::max(1, shared_->substeps));
+  for (int j = 0; j < nq_; ++j) {
+    o[7 + j] = static_cast<float>(dr_.kp_scale[j]);
+    o[7 + nq_ + j] = static_cast<float>(dr_.kd_scale[j]);
+  }
+}
+
+void TrackingEnv::WriteObservations(const EnvOutputs& out) {
+  const auto& layouts = shared_->layouts;
+  const auto& obs = config_.observation();
+  if (out.student_obs) WriteActor(layouts.student, obs.student_reference_steps(), out.student_obs);
+  float* teacher = out.teacher_obs;
+  float* privileged = out.privileged_obs;
+  if (teacher) WriteActor(layouts.teacher, obs.teacher_reference_steps(), teacher);
+  if (privileged) WritePrivileged(privileged);
+  if (out.critic_obs) {
+    float* c = out.critic_obs;
+    const int td = layouts.teacher.dim(), pd = layouts.privileged.dim();
+    if (teacher) {
+      std::memcpy(c, teacher, sizeof(float) * td);
+    } else {
+      WriteActor(layouts.teacher, obs.teacher_reference_steps(), c);
+    }
+    if (privileged) {
+      std::memcpy(c + td, privileged, sizeof(float) * pd);
+    } else {
+      WritePrivileged(c + td);
+    }
+    const ObsLayout& cl = layouts.critic;
+    const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
+    c[cl.Get("critic/root_height").offset] = static_cast<float>(state_.root_pos[2]);
+    float* kh = c + cl.Get("critic/keypoint_height").offset;
+    float* kv = c + cl.Get("critic/keypoint_lin_vel_error").offset;
+    for (int k = 0; k < nk_; ++k) {
+      kh[k] = static_cast<float>(state_.body_pos[3 * k + 2]);
+      for (int i = 0; i < 3; ++i) kv[3 * k + i] = static_cast<float>(r.body_lin_vel[3 * k + i] - state_.body_lin_vel[3 * k + i]);
+    }
+  }
+}
+
+}  // namespace heft

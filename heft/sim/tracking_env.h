@@ -1,0 +1,163 @@
+// One tracking environment: a MuJoCo robot following a reference motion
+// under WPC payloads and domain randomization, at 200 Hz physics and 50 Hz
+// control (Table "Training hyperparameters").
+//
+// Step pipeline (MuJoCo's mj_step split in two, so the kinematics that
+// observations and rewards read cost nothing extra): the env keeps mj_step1
+// (positions, velocities, collisions) current for the present state. Each
+// substep computes PD torques from qpos/qvel, runs mj_step2 (actuation,
+// acceleration, constraints, integration), then mj_step1 for the new state.
+//
+// PMG: actor observations read the raw stream (S_raw); rewards, the
+// privileged observation, the critic and terminations read S_clean. The
+// payload appears only in privileged observations.
+//
+// Not thread-safe; the vector env steps each env from one thread at a time.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <mujoco/mujoco.h>
+
+#include "heft/common/rng.h"
+#include "heft/env.pb.h"
+#include "heft/motion/motion_set.h"
+#include "heft/robot/robot_model.h"
+#include "heft/robot/robot_state.h"
+#include "heft/sim/clip_sampler.h"
+#include "heft/sim/observation_layout.h"
+#include "heft/sim/payload.h"
+#include "heft/sim/randomization.h"
+#include "heft/sim/rewards.h"
+
+namespace heft {
+
+// Immutable data shared by all envs of a vector env.
+struct EnvShared {
+  std::shared_ptr<const RobotModel> robot;
+  config::EnvConfig config;  // defaults applied, validated
+  EnvObsLayouts layouts;
+  std::shared_ptr<const MotionSet> motions;
+  std::shared_ptr<const WindowCaps> caps;
+  RewardParams reward_params;
+  int substeps = 4;
+  int max_episode_steps = 0;
+  // Training progress p in [0, 1] for WPC; written only between steps.
+  double progress = 0.0;
+
+  // Builds from a config (defaults applied) and motions. Throws heft::Error
+  // if a motion's fps is not the control rate or its joints do not match
+  // the robot.
+  static std::shared_ptr<EnvShared> Create(const config::EnvConfig& config,
+                                           std::shared_ptr<const RobotModel> robot,
+                                           std::shared_ptr<const MotionSet> motions,
+                                           std::shared_ptr<const WindowCaps> caps = nullptr);
+};
+
+// Where one env writes its results (slices of the vector env's buffers).
+struct EnvOutputs {
+  float* student_obs = nullptr;
+  float* teacher_obs = nullptr;
+  float* privileged_obs = nullptr;
+  float* critic_obs = nullptr;
+  float* reward = nullptr;
+  float* reward_terms = nullptr;  // kNumRewardTerms weighted values
+  uint8_t* terminated = nullptr;
+  uint8_t* truncated = nullptr;
+};
+
+class TrackingEnv {
+ public:
+  // `stream` selects this env's random stream of the config's seed.
+  TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t stream);
+  ~TrackingEnv();
+  TrackingEnv(const TrackingEnv&) = delete;
+  TrackingEnv& operator=(const TrackingEnv&) = delete;
+
+  // Reference-state initialization at `start_frame` of `motion`: samples
+  // randomization and payload, sets the robot to the clean reference frame
+  // and writes the first observations.
+  void Reset(int motion, int start_frame, const EnvOutputs& out);
+  // Same, with the motion from `sampler` and a uniform start frame.
+  void ResetSampled(const ClipSampler& sampler, const EnvOutputs& out);
+
+  // Applies `action` (num_joints, residual joint-position command) for one
+  // control step and writes reward, terms, termination/time-out flags and
+  // the next observations. After a termination or time-out the caller
+  // resets the env.
+  void Step(const float* action, const EnvOutputs& out);
+
+  int motion() const { return motion_; }
+  int start_frame() const { return start_frame_; }
+  int frame() const { return start_frame_ + episode_step_; }
+  int episode_step() const { return episode_step_; }
+  bool terminated() const { return terminated_; }
+  bool truncated() const { return truncated_; }
+  double episode_return() const { return episode_return_; }
+
+  // For tests and tools.
+  const mjModel* model() const { return model_; }
+  mjData* data() { return data_; }
+  const PayloadModel& payload() const { return payload_; }
+  const RandomizationState& randomization() const { return dr_; }
+  const RobotStateBuffer& robot_state() const { return state_; }
+  const std::vector<double>& last_torque() const { return torque_; }
+  const double* applied_force(int side) const;
+  // Recomputes rewards for the current state against clean frame `frame`
+  // (used by tests; Step() does this itself).
+  double EvaluateRewards(int frame, double* terms);
+
+ private:
+  void ApplyModelRandomization();
+  void ComputeFootContacts();
+  void PushHistory();
+  bool CheckTermination();
+  void WriteObservations(const EnvOutputs& out);
+  void WriteActor(const ObsLayout& layout, const google::protobuf::RepeatedField<int32_t>& steps,
+                  float* out) const;
+  void WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
+                      const ObsLayout& layout, const std::string& prefix, float* out) const;
+  void WritePrivileged(float* out) const;
+  void FillRewardInputs(int frame, RewardInputs* in) const;
+
+  std::shared_ptr<const EnvShared> shared_;
+  const RobotModel& robot_;
+  const config::EnvConfig& config_;
+  const int nq_;
+  const int nk_;
+  mjModel* model_ = nullptr;
+  mjData* data_ = nullptr;
+  Rng rng_;
+  PayloadModel payload_;
+  DomainRandomizer randomizer_;
+  RandomizationState dr_;
+
+  int motion_ = 0, start_frame_ = 0, episode_step_ = 0;
+  bool terminated_ = false, truncated_ = false;
+  double episode_return_ = 0;
+  double next_push_s_ = 0;
+  int physics_warnings_seen_ = 0;
+
+  RobotStateBuffer state_;
+  uint8_t foot_contact_[2] = {0, 0};
+  bool touchdown_[2] = {false, false};
+  double air_time_[2] = {0, 0}, touchdown_air_time_[2] = {0, 0};
+  std::vector<int8_t> geom_foot_;  // per geom: -1, or foot side
+
+  // Actions: newest first ring of previous actions; targets for the delay.
+  std::vector<double> action_, previous_action_;
+  std::vector<double> action_ring_;  // previous_actions x nq
+  int action_ring_head_ = 0;
+  std::vector<double> target_, previous_target_;
+  std::vector<double> kp_, kd_, torque_;
+
+  // Proprioceptive history ring: gyro(3), gravity(3), q(nq), qd(nq) per
+  // frame, with observation noise baked in when the frame is recorded.
+  int history_len_ = 1, history_head_ = 0, frame_width_ = 0;
+  std::vector<double> history_;
+  int boot_steps_ = 0;
+};
+
+}  // namespace heft

@@ -1,0 +1,78 @@
+// A batched tracking environment in the EnvPool manner: N envs stepped by a
+// fixed thread pool into preallocated buffers, with automatic reset. No
+// allocation per step. Results are bit-identical for a given seed whatever
+// the thread count: each env owns its MuJoCo model/data and random stream,
+// and shared state (the failure-weighted clip sampler) is only updated
+// serially, in env order, between the parallel phases.
+//
+// Buffers are row-major [num_envs][dim] float32. After Step(), rows of envs
+// that terminated or timed out hold the first observation of their new
+// episode; reward, flags and episode statistics describe the step that
+// ended the old one.
+//
+// Not thread-safe: call from one thread.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "heft/common/thread_pool.h"
+#include "heft/sim/tracking_env.h"
+
+namespace heft {
+
+class VectorEnv {
+ public:
+  // `config` must have defaults applied (see LoadEnvConfig). Throws
+  // heft::Error on a config/motion mismatch.
+  VectorEnv(const config::EnvConfig& config, std::shared_ptr<const RobotModel> robot,
+            std::shared_ptr<const MotionSet> motions, std::shared_ptr<const WindowCaps> caps = nullptr);
+  ~VectorEnv();
+
+  int num_envs() const { return static_cast<int>(envs_.size()); }
+  int num_joints() const { return nq_; }
+  int num_threads() const { return pool_.num_threads(); }
+  const EnvObsLayouts& layouts() const { return shared_->layouts; }
+  const EnvShared& shared() const { return *shared_; }
+
+  // Resets every env (reference-state initialization).
+  void Reset();
+
+  // Steps all envs with actions [num_envs][num_joints].
+  void Step(const float* actions);
+
+  // WPC training progress p in [0, 1].
+  void SetProgress(double progress);
+
+  const float* student_obs() const { return student_.data(); }
+  const float* teacher_obs() const { return teacher_.data(); }
+  const float* privileged_obs() const { return privileged_.data(); }
+  const float* critic_obs() const { return critic_.data(); }
+  const float* rewards() const { return reward_.data(); }
+  // [num_envs][kNumRewardTerms], weighted.
+  const float* reward_terms() const { return reward_terms_.data(); }
+  const uint8_t* terminated() const { return terminated_.data(); }
+  const uint8_t* truncated() const { return truncated_.data(); }
+  // For envs whose episode ended in the last Step(): its return and length.
+  const std::vector<double>& finished_return() const { return finished_return_; }
+  const std::vector<int>& finished_length() const { return finished_length_; }
+
+  TrackingEnv& env(int i) { return *envs_[i]; }
+  const ClipSampler& clip_sampler() const { return sampler_; }
+
+ private:
+  EnvOutputs Outputs(int i);
+
+  std::shared_ptr<EnvShared> shared_;
+  int nq_ = 0;
+  std::vector<std::unique_ptr<TrackingEnv>> envs_;
+  ThreadPool pool_;
+  ClipSampler sampler_;
+  std::vector<float> student_, teacher_, privileged_, critic_, reward_, reward_terms_;
+  std::vector<uint8_t> terminated_, truncated_;
+  std::vector<double> finished_return_;
+  std::vector<int> finished_length_;
+};
+
+}  // namespace heft

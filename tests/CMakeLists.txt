@@ -1,0 +1,6 @@
+# Unit and integration tests, mirroring heft/.
+heft_test(NAME common_tests SOURCES common/text_proto_test.cc common/thread_pool_test.cc common/rng_test.cc
+  DEPS heft::common heft::proto)
+heft_test(NAME robot_tests SOURCES robot/robot_model_test.cc robot/standing_test.cc DEPS heft::motion heft::robot)
+heft_test(NAME sim_tests SOURCES sim/observation_test.cc sim/rewards_test.cc sim/payload_test.cc
+  sim/vector_env_test.cc sim/env_config_test.cc DEPS heft::sim)
