@@ -1,4 +1,4 @@
-// heft: train, evaluate and benchmark HEFT whole-body tracking controllers.
+// heft: the command-line tool (simulation demo and benchmarks so far).
 #include <cstdio>
 
 #include <CLI/CLI.hpp>
@@ -32,6 +32,9 @@ int main(int argc, char** argv) {
   } catch (const heft::Error& e) {
     heft::GetLogger("heft")->error("{}", e.what());
     return 2;
+  } catch (const std::exception& e) {
+    heft::GetLogger("heft")->critical("unexpected error: {}", e.what());
+    return 3;
   }
   return 1;
 }

@@ -30,21 +30,6 @@ std::shared_ptr<MotionSet> BuiltinMotions(const RobotModel& robot) {
   return motions;
 }
 
-// Actions that make the PD target the next reference frame's joints (a
-// scripted reference follower, standing in for a policy).
-void ReferenceFollowingActions(VectorEnv& env, const RobotModel& robot, std::vector<float>* actions) {
-  const int nq = robot.num_joints();
-  for (int i = 0; i < env.num_envs(); ++i) {
-    TrackingEnv& e = env.env(i);
-    const Clip& clip = *env.shared().motions->motions()[e.motion()].raw;
-    const FrameView f = ClipFrame(clip, e.frame() + 1);
-    for (int j = 0; j < nq; ++j) {
-      (*actions)[i * nq + j] =
-          static_cast<float>((f.joint_pos[j] - robot.default_pos()[j]) / robot.action_scale()[j]);
-    }
-  }
-}
-
 // Bare physics: mj_step x substeps on the same model with the same PD hold of
 // the init pose
 // (standby gains, implicit damping as the env uses it), one mjData per env,
@@ -130,6 +115,18 @@ double EnvStepsPerSecond(const RobotModel& robot, std::shared_ptr<const RobotMod
   return static_cast<double>(total) / elapsed;
 }
 
+// configs/env/<robot>_tracking.textproto when it exists, else the defaults
+// for the robot spec.
+config::EnvConfig EnvConfigFor(const std::string& robot_name, const RobotModel& robot) {
+  const std::string path = SourcePath("configs/env/" + robot_name + "_tracking.textproto");
+  if (robot_name.find('/') == std::string::npos && std::filesystem::exists(path)) {
+    config::EnvConfig c = LoadEnvConfig(path);
+    c.set_robot(robot.spec_path());
+    return c;
+  }
+  return DefaultEnvConfig(robot.spec_path());
+}
+
 }  // namespace
 
 std::string RobotSpecPath(const std::string& name) {
@@ -145,7 +142,7 @@ int BenchSim(const BenchSimOptions& options) {
   if (options.envs_per_thread < 1) ThrowError("--envs-per-thread {}: expected >= 1", options.envs_per_thread);
   if (!(options.seconds > 0)) ThrowError("--seconds {}: expected > 0", options.seconds);
   auto robot = RobotModel::Load(RobotSpecPath(options.robot));
-  config::EnvConfig config = DefaultEnvConfig(robot->spec_path());
+  config::EnvConfig config = EnvConfigFor(options.robot, *robot);
   // A policy-free robot holds its pose with the standby gains, so the env
   // and the bare loop simulate the same standing contact state.
   config.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);
@@ -182,35 +179,48 @@ int SimDemo(const SimDemoOptions& options) {
   const auto& names = RewardTermNames();
   while (std::getline(list, name, ',')) {
     auto robot = RobotModel::Load(RobotSpecPath(name));
-    config::EnvConfig config = DefaultEnvConfig(robot->spec_path());
+    config::EnvConfig config = EnvConfigFor(name, *robot);
     config.set_num_envs(1);
     config.mutable_randomization()->set_enabled(false);
     config.mutable_observation_noise()->set_enabled(false);
     config.mutable_payload()->set_enabled(false);
+    // No policy yet: stand-mode gains and a scripted reference follower.
     config.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);
     auto motions = BuiltinMotions(*robot);
-    const auto layouts = BuildObsLayouts(config, robot->num_joints(), robot->num_keypoints());
+    auto shared = EnvShared::Create(config, robot, motions);
+    const auto& layouts = shared->layouts;
     std::printf("== %s: %d joints, %.2f kg, student obs %d, teacher obs %d, privileged %d, critic %d\n",
                 robot->name().c_str(), robot->num_joints(), robot->total_mass(), layouts.student.dim(),
                 layouts.teacher.dim(), layouts.privileged.dim(), layouts.critic.dim());
+    std::vector<float> student(layouts.student.dim()), teacher(layouts.teacher.dim()),
+        privileged(layouts.privileged.dim()), critic(layouts.critic.dim()), terms(kNumRewardTerms);
+    float reward = 0;
+    uint8_t terminated = 0, truncated = 0;
+    EnvOutputs out{student.data(), teacher.data(), privileged.data(), critic.data(),
+                   &reward,        terms.data(),   &terminated,       &truncated};
+    TrackingEnv env(shared, 0);
+    const int nq = robot->num_joints();
     for (size_t m = 0; m < motions->size(); ++m) {
-      VectorEnv env(config, robot, motions);
-      env.Reset();
-      env.env(0).Reset(static_cast<int>(m), 0, {});
-      std::vector<float> actions(robot->num_joints(), 0.0f);
+      env.Reset(static_cast<int>(m), 0, out);
+      const Clip& clip = *(*motions)[m].raw;
+      std::vector<float> actions(nq, 0.0f);
       const int steps = static_cast<int>(options.seconds / config.control_dt());
       std::vector<double> sums(kNumRewardTerms, 0.0);
-      int counted = 0, ended = 0;
+      int falls = 0;
       for (int t = 0; t < steps; ++t) {
-        ReferenceFollowingActions(env, *robot, &actions);
-        env.Step(actions.data());
-        for (int k = 0; k < kNumRewardTerms; ++k) sums[k] += env.reward_terms()[k];
-        ++counted;
-        if (env.terminated()[0]) ++ended;
+        // Target the next reference frame's joints: a = (q_ref - default) / scale.
+        const FrameView f = ClipFrame(clip, env.frame() + 1);
+        for (int j = 0; j < nq; ++j) {
+          actions[j] = static_cast<float>((f.joint_pos[j] - robot->default_pos()[j]) / robot->action_scale()[j]);
+        }
+        env.Step(actions.data(), out);
+        for (int k = 0; k < kNumRewardTerms; ++k) sums[k] += terms[k];
+        if (terminated) ++falls;
+        if (terminated || truncated) env.Reset(static_cast<int>(m), 0, out);
       }
-      std::printf("-- clip %-10s %d steps, %d early terminations; mean weighted reward per term:\n",
-                  (*motions)[m].name.c_str(), counted, ended);
-      for (int k = 0; k < kNumRewardTerms; ++k) std::printf("   %-28s %9.4f\n", names[k].c_str(), sums[k] / counted);
+      std::printf("-- clip %-10s %d steps (%.1f s), %d early terminations; mean weighted reward per term:\n",
+                  (*motions)[m].name.c_str(), steps, steps * config.control_dt(), falls);
+      for (int k = 0; k < kNumRewardTerms; ++k) std::printf("   %-28s %9.4f\n", names[k].c_str(), sums[k] / steps);
     }
   }
   return 0;

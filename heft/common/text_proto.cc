@@ -92,12 +92,30 @@ void ApplyTextProtoOverride(const std::string& assignment, google::protobuf::Mes
     start = dot + 1;
   }
   text += closing;
+  // A repeated leaf is replaced, not appended to: clear it first. Unknown
+  // path parts are left for the parser to report.
+  {
+    google::protobuf::Message* node = message;
+    size_t begin = 0;
+    while (node != nullptr) {
+      const auto dot = path.find('.', begin);
+      const std::string part = path.substr(begin, dot == std::string::npos ? std::string::npos : dot - begin);
+      const auto* field = node->GetDescriptor()->FindFieldByName(part);
+      if (field == nullptr) break;
+      if (dot == std::string::npos) {
+        if (field->is_repeated()) node->GetReflection()->ClearField(node, field);
+        break;
+      }
+      if (field->type() != google::protobuf::FieldDescriptor::TYPE_MESSAGE || field->is_repeated()) break;
+      node = node->GetReflection()->MutableMessage(node, field);
+      begin = dot + 1;
+    }
+  }
   google::protobuf::TextFormat::Parser parser;
   FirstErrorCollector errors;
   parser.RecordErrorsTo(&errors);
   parser.AllowUnknownField(false);
-  // Scalars replace, repeated fields are replaced as a whole by the caller's
-  // value list; merging keeps everything else.
+  // Merging keeps every other field.
   if (!parser.MergeFromString(text, message) || errors.has_error()) {
     ThrowError("override '{}': {}", assignment,
                errors.has_error() ? errors.Format("override") : "parse failed");

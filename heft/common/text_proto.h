@@ -27,7 +27,9 @@ M LoadTextProto(const std::string& path) {
 }
 
 // Applies "field.path=value" overrides (text-format values) on top of a
-// message, e.g. "num_envs=8" or "reward.survival.weight=2". Throws
+// message, e.g. "num_envs=8", "reward.survival.weight=2" or
+// "observation.student_reference_steps=[0,1,2]" (a repeated field is
+// replaced as a whole). Throws
 // heft::Error naming the override on an unknown field or bad value.
 void ApplyTextProtoOverride(const std::string& assignment, google::protobuf::Message* message);
 

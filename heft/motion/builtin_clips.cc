@@ -52,11 +52,9 @@ Clip MakeSquatSwayClip(const RobotModel& robot, double seconds, double squat_rad
   Clip clip = NewClip(robot, "squat_sway", seconds, fps);
   const int nj = robot.num_joints();
   const auto& names = robot.joint_names();
-  // Knee sign: flexion is the direction the init pose bends the knee.
-  double knee_sign = 1.0;
-  for (int j = 0; j < nj; ++j) {
-    if (Contains(names[j], "knee") && robot.init_pos()[j] < 0) knee_sign = -1.0;
-  }
+  // Positive knee angles flex the knee on both G1 and L7 (L7's negative init
+  // knee is relative to its built-in 60 degree bend), so one sign fits both.
+  const double knee_sign = 1.0;
   mjData* d = mj_makeData(robot.model());
   const double stand_foot = LowestFootHeight(robot, robot.init_pos().data(), d);
   std::vector<double> q(nj);
@@ -76,7 +74,9 @@ Clip MakeSquatSwayClip(const RobotModel& robot, double seconds, double squat_rad
       if (Contains(n, "ankle_pitch")) v -= knee_sign * squat_rad * s;
       if (Contains(n, "shoulder_pitch")) v += 0.4 * side * swing;
       if (Contains(n, "waist_yaw")) v += 0.3 * swing;
-      q[j] = Clamp(v, robot.joint_lower()[j], robot.joint_upper()[j]);
+      // Stay inside the 90% soft limits the reward table penalizes.
+      const double lo = robot.joint_lower()[j], hi = robot.joint_upper()[j], margin = 0.05 * (hi - lo);
+      q[j] = Clamp(v, lo + margin, hi - margin);
     }
     const double foot = LowestFootHeight(robot, q.data(), d);
     clip.root_pos[3 * f + 2] = robot.spec().standing_root_height_m() + (stand_foot - foot);

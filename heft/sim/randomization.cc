@@ -64,8 +64,8 @@ void DomainRandomizer::Apply(const RandomizationState& s, const std::vector<doub
     }
   }
   for (int i = 0; i < 3; ++i) m->body_ipos[3 * com_body_ + i] += s.com_offset[i];
-  // Subtree masses depend on body masses (mj_setConst would also redo other
-  // constants; only this one changes).
+  // Subtree masses depend on body masses. The caller runs mj_setConst for
+  // the remaining derived constants (inverse weights).
   for (int b = 0; b < m->nbody; ++b) m->body_subtreemass[b] = m->body_mass[b];
   for (int b = m->nbody - 1; b > 0; --b) m->body_subtreemass[m->body_parentid[b]] += m->body_subtreemass[b];
   for (int v = 0; v < m->nv; ++v) {

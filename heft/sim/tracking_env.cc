@@ -114,6 +114,9 @@ void TrackingEnv::ApplyModelRandomization() {
     extra[j] = config_.pd().implicit_damping() ? kd_[j] : 0.0;
   }
   randomizer_.Apply(dr_, extra, model_);
+  // Recompute the model constants that depend on mass, inertia and armature
+  // (subtree masses, body/dof inverse weights used by the constraint solver).
+  if (config_.randomization().enabled()) mj_setConst(model_, data_);
   std::fill(torque_.begin(), torque_.end(), 0.0);
 }
 
@@ -428,7 +431,9 @@ void TrackingEnv::WriteActor(const ObsLayout& layout, const google::protobuf::Re
   // Previous actions, newest (a_{t-1}) first.
   float* prev = out + layout.Get("previous_actions").offset;
   const int na = obs.previous_actions();
-  // action_ is a_t (newest); the ring holds a_{t-1}, a_{t-2}, ... from its head back.
+  // The policy's previous commands, newest first: action_ is the command just
+  // applied (the "previous action" of the next decision), then the ring from
+  // its head back.
   for (int i = 0; i < na; ++i) {
     const double* a;
     if (i == 0) {

@@ -1,0 +1,34 @@
+#include "heft/common/rng.h"
+
+#include <gtest/gtest.h>
+
+namespace heft {
+namespace {
+
+TEST(Rng, SameSeedAndStreamGiveTheSameSequence) {
+  Rng a(42, 3), b(42, 3);
+  for (int i = 0; i < 100; ++i) EXPECT_EQ(a.NextU64(), b.NextU64());
+}
+
+TEST(Rng, DifferentStreamsDiffer) {
+  Rng a(42, 0), b(42, 1);
+  int same = 0;
+  for (int i = 0; i < 100; ++i) same += a.NextU64() == b.NextU64();
+  EXPECT_EQ(same, 0);
+}
+
+TEST(Rng, UniformStaysInRangeWithTheRightMean) {
+  Rng r(7, 0);
+  double sum = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const double u = r.Uniform(-2.0, 3.0);
+    ASSERT_GE(u, -2.0);
+    ASSERT_LT(u, 3.0);
+    sum += u;
+  }
+  EXPECT_NEAR(sum / 20000, 0.5, 0.05);
+  for (int i = 0; i < 1000; ++i) EXPECT_LT(r.UniformInt(3), 3u);
+}
+
+}  // namespace
+}  // namespace heft

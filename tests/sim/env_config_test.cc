@@ -1,0 +1,116 @@
+#include "heft/sim/env_config.h"
+
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+std::string ErrorOf(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(EnvConfig, DefaultsAreThePapersTableValues) {
+  const auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  // Table "Training hyperparameters".
+  EXPECT_DOUBLE_EQ(c.physics_dt(), 0.005);
+  EXPECT_DOUBLE_EQ(c.control_dt(), 0.020);
+  EXPECT_EQ(SubstepsPerControlStep(c), 4);
+  // Table "Reward terms for training": (w, sigma).
+  const auto& r = c.reward();
+  EXPECT_DOUBLE_EQ(r.root_position().weight(), 0.5);
+  EXPECT_DOUBLE_EQ(r.root_position().sigma(), 0.3);
+  EXPECT_DOUBLE_EQ(r.root_rotation().weight(), 0.5);
+  EXPECT_DOUBLE_EQ(r.root_rotation().sigma(), 0.4);
+  EXPECT_DOUBLE_EQ(r.root_linear_velocity().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.root_linear_velocity().sigma(), 1.0);
+  EXPECT_DOUBLE_EQ(r.root_angular_velocity().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.root_angular_velocity().sigma(), 3.0);
+  EXPECT_DOUBLE_EQ(r.keypoint_position().weight(), 2.0);
+  EXPECT_DOUBLE_EQ(r.keypoint_position().sigma(), 0.3);
+  EXPECT_DOUBLE_EQ(r.keypoint_linear_velocity().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.keypoint_linear_velocity().sigma(), 1.0);
+  EXPECT_DOUBLE_EQ(r.keypoint_rotation().weight(), 2.0);
+  EXPECT_DOUBLE_EQ(r.keypoint_rotation().sigma(), 0.4);
+  EXPECT_DOUBLE_EQ(r.keypoint_angular_velocity().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.keypoint_angular_velocity().sigma(), 3.0);
+  EXPECT_DOUBLE_EQ(r.joint_position().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.joint_position().sigma(), 0.5);
+  EXPECT_DOUBLE_EQ(r.joint_velocity().weight(), 0.5);
+  EXPECT_DOUBLE_EQ(r.joint_velocity().sigma(), 3.0);
+  EXPECT_DOUBLE_EQ(r.survival().weight(), 3.0);
+  EXPECT_DOUBLE_EQ(r.joint_velocity_regularizer().weight(), 5e-4);
+  EXPECT_DOUBLE_EQ(r.action_rate_regularizer().weight(), 0.02);
+  EXPECT_DOUBLE_EQ(r.reference_foot_air_time().weight(), 5.0);
+  EXPECT_DOUBLE_EQ(r.dense_foot_contact().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.joint_position_limit().weight(), 1.0);
+  EXPECT_DOUBLE_EQ(r.joint_torque_limit().weight(), 0.01);
+  EXPECT_DOUBLE_EQ(r.soft_joint_limit_fraction(), 0.9);
+  EXPECT_DOUBLE_EQ(r.soft_torque_limit_fraction(), 0.75);
+  // Sec. WPC: 5 s windows, 30 kg grid top, ramp to full at p = 0.8, 12 deg cone.
+  EXPECT_DOUBLE_EQ(c.payload().window_s(), 5.0);
+  EXPECT_DOUBLE_EQ(c.payload().global_cap_kg(), 30.0);
+  EXPECT_DOUBLE_EQ(c.payload().full_scale_progress(), 0.8);
+  EXPECT_DOUBLE_EQ(c.payload().cone_deg(), 12.0);
+  EXPECT_DOUBLE_EQ(c.payload().start_ramp_s(), 1.0);
+  // Actor observation table: 8 previous actions.
+  EXPECT_EQ(c.observation().previous_actions(), 8);
+}
+
+TEST(EnvConfig, ShippedConfigsLoad) {
+  for (const char* name : {"g1_tracking", "l7_tracking"}) {
+    const auto c = LoadEnvConfig(SourcePath(std::string("configs/env/") + name + ".textproto"));
+    EXPECT_GT(c.num_envs(), 0);
+    EXPECT_NE(c.robot().find("configs/robots/"), std::string::npos) << c.robot();
+  }
+}
+
+TEST(EnvConfig, ControlStepThatIsNotAMultipleOfPhysicsIsRejected) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.set_control_dt(0.021);
+  const std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "my.textproto"); });
+  EXPECT_NE(msg.find("my.textproto"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("control_dt"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("0.021"), std::string::npos) << msg;
+}
+
+TEST(EnvConfig, ReferenceStepsWithoutTheCurrentFrameAreRejected) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_observation()->clear_student_reference_steps();
+  c.mutable_observation()->add_student_reference_steps(1);
+  c.mutable_observation()->add_student_reference_steps(2);
+  const std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("observation.student_reference_steps"), std::string::npos) << msg;
+}
+
+TEST(EnvConfig, BadPayloadSplitAndConeAreRejected) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_payload()->set_split_min(0.8);
+  c.mutable_payload()->set_split_max(0.2);
+  EXPECT_NE(ErrorOf([&] { ValidateEnvConfig(c, "cfg"); }).find("payload.split_min"), std::string::npos);
+  c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_payload()->set_cone_deg(95);
+  EXPECT_NE(ErrorOf([&] { ValidateEnvConfig(c, "cfg"); }).find("payload.cone_deg"), std::string::npos);
+}
+
+TEST(EnvConfig, UnknownFieldInAFileNamesFileAndField) {
+  testing::TempDir dir;
+  const std::string path = dir.File("env.textproto");
+  std::ofstream(path) << "robot: \"" << testing::RobotSpec("g1") << "\"\nreward { survivel { weight: 1 } }\n";
+  const std::string msg = ErrorOf([&] { LoadEnvConfig(path); });
+  EXPECT_NE(msg.find(path + ":2:"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("survivel"), std::string::npos) << msg;
+}
+
+}  // namespace
+}  // namespace heft

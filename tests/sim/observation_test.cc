@@ -1,0 +1,133 @@
+#include "heft/sim/observation_layout.h"
+
+#include <gtest/gtest.h>
+
+#include "tests/sim/sim_test_util.h"
+
+namespace heft {
+namespace {
+
+using testing::LoadRobot;
+using testing::QuietConfig;
+
+TEST(ObservationLayout, StudentMatchesTheDeployedL7LayoutOf1800) {
+  const auto c = DefaultEnvConfig(testing::RobotSpec("l7"));
+  const auto l = BuildObsLayouts(c, 29, 13);
+  // n = 14 reference steps, H_p = 9, 8 previous actions, n_q = 29 (L7.md §6).
+  EXPECT_EQ(l.student.Get("boot_indicator").dim, 1);
+  EXPECT_EQ(l.student.Get("root_pos_command").dim, 13 * 3);    // (H_s - 1) x 3
+  EXPECT_EQ(l.student.Get("root_rot_command").dim, 14 * 6);    // H_s x 6
+  EXPECT_EQ(l.student.Get("target_joint_pos").dim, 14 * 29);   // H_s x n_q
+  EXPECT_EQ(l.student.Get("target_joint_diff").dim, 14 * 29);  // H_s x n_q
+  EXPECT_EQ(l.student.Get("target_root_height").dim, 14);      // H_s x 1
+  EXPECT_EQ(l.student.Get("target_gravity").dim, 14 * 3);      // H_s x 3
+  EXPECT_EQ(l.student.Get("gyro_history").dim, 9 * 3);         // H_p x 3
+  EXPECT_EQ(l.student.Get("gravity_history").dim, 9 * 3);      // H_p x 3
+  EXPECT_EQ(l.student.Get("joint_pos_history").dim, 9 * 29);   // H_p x n_q
+  EXPECT_EQ(l.student.Get("joint_vel_history").dim, 9 * 29);   // H_p x n_q
+  EXPECT_EQ(l.student.Get("previous_actions").dim, 8 * 29);    // 8 x n_q
+  EXPECT_EQ(l.student.dim(), 1800);
+  // Order = table order, boot first.
+  EXPECT_EQ(l.student.blocks().front().name, "boot_indicator");
+  EXPECT_EQ(l.student.Get("root_pos_command").offset, 1);
+  EXPECT_EQ(l.student.Get("previous_actions").offset, 1800 - 232);
+}
+
+TEST(ObservationLayout, G1HeftTrackingStepsGive1729) {
+  const auto c = LoadEnvConfig(SourcePath("configs/env/g1_tracking.textproto"));
+  // G1.md §7: 13 steps -> 1 + 12*3 + 13*6 + 2*13*29 + 13 + 13*3 + 2*9*3 + 2*9*29 + 8*29 = 1729.
+  EXPECT_EQ(BuildObsLayouts(c, 29, 13).student.dim(), 1729);
+}
+
+TEST(ObservationLayout, TeacherPrivilegedAndCriticDimensionsFollowTheConfig) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  auto* obs = c.mutable_observation();
+  obs->clear_teacher_reference_steps();
+  for (int s : {0, 2, 5, -3}) obs->add_teacher_reference_steps(s);  // H_t = 4
+  obs->clear_proprio_history_steps();
+  for (int s : {0, 4}) obs->add_proprio_history_steps(s);  // H_p = 2
+  obs->set_previous_actions(3);
+  obs->set_boot_indicator(false);
+  const int nq = 29, nk = 13;
+  const auto l = BuildObsLayouts(c, nq, nk);
+  const int ref = 3 * 3 + 4 * 6 + 4 * nq * 2 + 4 + 4 * 3;  // 281
+  const int prop = 2 * 3 * 2 + 2 * nq * 2 + 3 * nq;          // 12 + 116 + 87 = 215
+  EXPECT_EQ(l.teacher.dim(), ref + prop);
+  // Privileged: clean window + root pos/rot error + keypoint error + root
+  // lin vel + contacts + payload force/load + randomization.
+  const int priv = ref + 3 + 6 + nk * 3 + 3 + 2 + 6 + 2 + (7 + 2 * nq);
+  EXPECT_EQ(l.privileged.dim(), priv);
+  EXPECT_EQ(l.critic.dim(), l.teacher.dim() + priv + 1 + nk + nk * 3);
+  EXPECT_FALSE(l.student.Has("boot_indicator"));
+  EXPECT_TRUE(l.critic.Has("priv/payload_force"));
+}
+
+TEST(Observations, StandingAtTheReferenceGivesIdentityCommandsAndZeroDifferences) {
+  auto robot = LoadRobot("g1");
+  VectorEnv env(QuietConfig(*robot), robot, testing::StandAndSway(*robot));
+  const auto& l = env.layouts().student;
+  TrackingEnv& e = env.env(0);
+  std::vector<float> obs(l.dim());
+  EnvOutputs out;
+  out.student_obs = obs.data();
+  e.Reset(0, 10, out);
+  const float* rot = obs.data() + l.Get("root_rot_command").offset;
+  for (int i = 0; i < 14; ++i) {
+    EXPECT_NEAR(rot[6 * i + 0], 1.0f, 1e-6);
+    EXPECT_NEAR(rot[6 * i + 1], 0.0f, 1e-6);
+    EXPECT_NEAR(rot[6 * i + 4], 1.0f, 1e-6);
+  }
+  const float* pos = obs.data() + l.Get("root_pos_command").offset;
+  for (int i = 0; i < 13 * 3; ++i) EXPECT_NEAR(pos[i], 0.0f, 1e-9);
+  const float* diff = obs.data() + l.Get("target_joint_diff").offset;
+  for (int i = 0; i < 14 * 29; ++i) EXPECT_NEAR(diff[i], 0.0f, 1e-9);
+  const float* height = obs.data() + l.Get("target_root_height").offset;
+  EXPECT_NEAR(height[0], 0.77202f, 1e-6);
+  const float* grav = obs.data() + l.Get("gravity_history").offset;
+  EXPECT_NEAR(grav[2], -1.0f, 1e-6);
+  EXPECT_EQ(obs[l.Get("boot_indicator").offset], 1.0f);
+}
+
+TEST(Observations, BootIndicatorClearsOnceTheHistoryHoldsRealFramesAndActionsAreRecorded) {
+  auto robot = LoadRobot("g1");
+  VectorEnv env(QuietConfig(*robot), robot, testing::StandAndSway(*robot));
+  env.Reset();
+  env.env(0).Reset(0, 0, {});
+  const auto& l = env.layouts().student;
+  std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
+  a[3] += 0.25f;
+  for (int t = 1; t <= 20; ++t) {
+    env.Step(a.data());
+    const float boot = env.student_obs()[l.Get("boot_indicator").offset];
+    EXPECT_EQ(boot, t < 20 ? 1.0f : 0.0f) << "step " << t;
+  }
+  const float* prev = env.student_obs() + l.Get("previous_actions").offset;
+  for (int k = 0; k < 8; ++k) EXPECT_FLOAT_EQ(prev[k * 29 + 3], a[3]) << "slot " << k;
+}
+
+TEST(Observations, ActorSeesTheRawStreamWhileRewardsAndPrivilegedSeeClean) {
+  auto robot = LoadRobot("g1");
+  auto clean = std::make_shared<Clip>(MakeStandingClip(*robot, 4.0));
+  auto raw = std::make_shared<Clip>(*clean);
+  raw->name = "standing_raw";
+  // A VR-like artifact: the raw root floats 0.1 m higher.
+  for (int f = 0; f < raw->num_frames; ++f) raw->root_pos[3 * f + 2] += 0.1;
+  auto motions = std::make_shared<MotionSet>();
+  motions->AddPair(clean, raw);
+  VectorEnv env(QuietConfig(*robot), robot, motions);
+  env.Reset();
+  env.env(0).Reset(0, 0, {});
+  std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
+  env.Step(a.data());
+  const auto& ls = env.layouts().student;
+  const auto& lp = env.layouts().privileged;
+  EXPECT_NEAR(env.student_obs()[ls.Get("target_root_height").offset], 0.77202 + 0.1, 1e-6);
+  EXPECT_NEAR(env.privileged_obs()[lp.Get("clean_target_root_height").offset], 0.77202, 1e-6);
+  EXPECT_NEAR(env.teacher_obs()[env.layouts().teacher.Get("target_root_height").offset], 0.77202 + 0.1, 1e-6);
+  // Tracking the clean stream while standing: root position reward close to
+  // its weight, not degraded by the 0.1 m raw offset (0.5 * exp(-0.1/0.3) = 0.358).
+  EXPECT_GT(env.reward_terms()[kRootPosition], 0.45f);
+}
+
+}  // namespace
+}  // namespace heft

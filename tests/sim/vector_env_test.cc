@@ -1,0 +1,219 @@
+#include "heft/sim/vector_env.h"
+
+#include <cmath>
+#include <cstring>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/common/math.h"
+#include "tests/sim/sim_test_util.h"
+
+namespace heft {
+namespace {
+
+using testing::ActionsFor;
+using testing::LoadRobot;
+using testing::QuietConfig;
+
+// Everything on: randomization, pushes, noise, payload at full progress,
+// policy gains (robots fall, so resets happen), failure-weighted sampling.
+config::EnvConfig BusyConfig(const RobotModel& robot, int threads) {
+  auto c = DefaultEnvConfig(robot.spec_path());
+  c.set_num_envs(6);
+  c.set_num_threads(threads);
+  c.set_seed(1234);
+  c.set_initial_progress(1.0);
+  c.mutable_randomization()->mutable_push_interval_s()->set_min(0.1);
+  c.mutable_randomization()->mutable_push_interval_s()->set_max(0.3);
+  c.mutable_payload()->set_window_s(0.5);
+  return c;
+}
+
+struct Snapshot {
+  std::vector<float> student, teacher, privileged, critic, reward, terms;
+  std::vector<uint8_t> terminated, truncated;
+  int episodes_ended = 0;
+};
+
+Snapshot RunBusyEnv(int threads) {
+  auto robot = LoadRobot("g1");
+  VectorEnv env(BusyConfig(*robot, threads), robot, testing::StandAndSway(*robot, 3.0));
+  env.Reset();
+  Rng rng(99, 0);
+  std::vector<float> actions(static_cast<size_t>(env.num_envs()) * 29);
+  Snapshot s;
+  auto append = [](std::vector<float>& v, const float* p, size_t n) { v.insert(v.end(), p, p + n); };
+  for (int t = 0; t < 120; ++t) {
+    for (auto& a : actions) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
+    env.Step(actions.data());
+    const size_t n = env.num_envs();
+    append(s.student, env.student_obs(), n * env.layouts().student.dim());
+    append(s.teacher, env.teacher_obs(), n * env.layouts().teacher.dim());
+    append(s.privileged, env.privileged_obs(), n * env.layouts().privileged.dim());
+    append(s.critic, env.critic_obs(), n * env.layouts().critic.dim());
+    append(s.reward, env.rewards(), n);
+    append(s.terms, env.reward_terms(), n * kNumRewardTerms);
+    s.terminated.insert(s.terminated.end(), env.terminated(), env.terminated() + n);
+    s.truncated.insert(s.truncated.end(), env.truncated(), env.truncated() + n);
+    for (size_t i = 0; i < n; ++i) s.episodes_ended += env.terminated()[i] + env.truncated()[i];
+  }
+  return s;
+}
+
+bool BitEqual(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+TEST(VectorEnv, ResultsAreBitIdenticalWhateverTheThreadCount) {
+  const Snapshot one = RunBusyEnv(1);
+  // The run must exercise resets, or the comparison proves little.
+  ASSERT_GT(one.episodes_ended, 6);
+  for (int threads : {2, 3}) {
+    const Snapshot other = RunBusyEnv(threads);
+    EXPECT_TRUE(BitEqual(one.student, other.student)) << threads;
+    EXPECT_TRUE(BitEqual(one.teacher, other.teacher)) << threads;
+    EXPECT_TRUE(BitEqual(one.privileged, other.privileged)) << threads;
+    EXPECT_TRUE(BitEqual(one.critic, other.critic)) << threads;
+    EXPECT_TRUE(BitEqual(one.reward, other.reward)) << threads;
+    EXPECT_TRUE(BitEqual(one.terms, other.terms)) << threads;
+    EXPECT_EQ(one.terminated, other.terminated) << threads;
+    EXPECT_EQ(one.truncated, other.truncated) << threads;
+  }
+}
+
+TEST(VectorEnv, DifferentSeedsGiveDifferentRollouts) {
+  auto robot = LoadRobot("g1");
+  auto c1 = BusyConfig(*robot, 1), c2 = BusyConfig(*robot, 1);
+  c2.set_seed(4321);
+  VectorEnv a(c1, robot, testing::StandAndSway(*robot, 3.0)), b(c2, robot, testing::StandAndSway(*robot, 3.0));
+  a.Reset();
+  b.Reset();
+  const size_t n = a.num_envs() * a.layouts().privileged.dim();
+  EXPECT_NE(std::memcmp(a.privileged_obs(), b.privileged_obs(), n * sizeof(float)), 0);
+}
+
+TEST(VectorEnv, PdTorqueIsClampedAtTheTorqueLimit) {
+  auto robot = LoadRobot("g1");
+  auto c = QuietConfig(*robot);
+  c.mutable_pd()->set_gain_set(config::PdConfig::POLICY);
+  // One physics substep per control step, so the reported torque is the
+  // first one after the reset (zero joint velocity, no damping term).
+  c.set_physics_dt(c.control_dt());
+  VectorEnv env(c, robot, testing::StandAndSway(*robot));
+  env.Reset();
+  env.env(0).Reset(0, 0, {});
+  // Action +10 (the clip) on every joint: q* = default + scale * 10, far away.
+  std::vector<float> a(29, 10.0f);
+  env.Step(a.data());
+  const auto& tau = env.env(0).last_torque();
+  const mjData* d = env.env(0).data();
+  for (int j = 0; j < 29; ++j) {
+    const double limit = robot->torque_limit()[j];
+    EXPECT_LE(std::abs(tau[j]), limit) << robot->joint_names()[j];
+    // The command is 5-10 rad away; kp * error exceeds every limit.
+    EXPECT_DOUBLE_EQ(tau[j], limit) << robot->joint_names()[j];
+    EXPECT_DOUBLE_EQ(d->ctrl[robot->actuator_ids()[j]], limit);
+  }
+}
+
+TEST(VectorEnv, ResetPutsTheRobotOnTheCleanReferenceFrame) {
+  auto robot = LoadRobot("l7");
+  auto motions = testing::StandAndSway(*robot);
+  VectorEnv env(QuietConfig(*robot), robot, motions);
+  env.env(0).Reset(1, 57, {});
+  const FrameView f = ClipFrame(*(*motions)[1].clean, 57);
+  const mjData* d = env.env(0).data();
+  for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(d->qpos[robot->root_qpos_adr() + i], f.root_pos[i]);
+  for (int j = 0; j < 29; ++j) {
+    EXPECT_DOUBLE_EQ(d->qpos[robot->joint_qpos_adr()[j]], f.joint_pos[j]);
+    EXPECT_DOUBLE_EQ(d->qvel[robot->joint_dof_adr()[j]], f.joint_vel[j]);
+  }
+  EXPECT_EQ(env.env(0).frame(), 57);
+}
+
+TEST(VectorEnv, EachRobotHoldsItsInitPoseUnderStandbyPdForFiveSeconds) {
+  for (const char* name : {"g1", "l7"}) {
+    auto robot = LoadRobot(name);
+    VectorEnv env(QuietConfig(*robot), robot, testing::StandAndSway(*robot, 8.0));
+    env.Reset();
+    env.env(0).Reset(0, 0, {});
+    const std::vector<float> a = ActionsFor(*robot, robot->init_pos().data());
+    for (int t = 0; t < 250; ++t) {  // 5 s at 50 Hz
+      env.Step(a.data());
+      ASSERT_FALSE(env.terminated()[0]) << name << " fell at step " << t;
+    }
+    const auto& s = env.env(0).robot_state();
+    EXPECT_NEAR(s.root_pos[2], robot->spec().standing_root_height_m(), 0.03) << name;
+    const Vec3 g = ProjectedGravity(QuatFromWxyz(s.root_quat.data()));
+    EXPECT_LT((g - Vec3(0, 0, -1)).norm(), 0.05) << name;
+  }
+}
+
+TEST(VectorEnv, TimeOutsAndTerminationsAreKeptApart) {
+  auto robot = LoadRobot("g1");
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 1.0)));  // 51 frames
+  VectorEnv env(QuietConfig(*robot), robot, motions);
+  env.Reset();
+  env.env(0).Reset(0, 0, {});
+  const std::vector<float> a = ActionsFor(*robot, robot->init_pos().data());
+  int steps = 0;
+  while (!env.truncated()[0] && !env.terminated()[0] && steps < 100) {
+    env.Step(a.data());
+    ++steps;
+  }
+  // The clip ends at frame 50: a time-out (bootstrap), not a termination.
+  EXPECT_EQ(steps, 50);
+  EXPECT_EQ(env.truncated()[0], 1);
+  EXPECT_EQ(env.terminated()[0], 0);
+  EXPECT_GT(env.rewards()[0], 0.0f);
+  // Now lift the robot 0.5 m above the reference: a termination.
+  env.env(0).Reset(0, 0, {});
+  mjData* d = env.env(0).data();
+  d->qpos[robot->root_qpos_adr() + 2] += 0.5;
+  mj_forward(env.env(0).model(), d);
+  env.Step(a.data());
+  EXPECT_EQ(env.terminated()[0], 1);
+  EXPECT_EQ(env.truncated()[0], 0);
+  EXPECT_EQ(env.reward_terms()[kSurvival], 0.0f);
+  // The env was reset in place: the next observation is a new episode's.
+  EXPECT_EQ(env.env(0).episode_step(), 0);
+}
+
+TEST(ClipSampler, FailureWeightingFavorsClipsThatFail) {
+  config::ResetConfig c;
+  ClipSampler sampler(c, 3);
+  EXPECT_NEAR(sampler.probability(0), 1.0 / 3, 1e-12);
+  for (int i = 0; i < 20; ++i) {
+    sampler.Record(2, true);
+    sampler.Record(0, false);
+  }
+  sampler.Rebuild();
+  EXPECT_GT(sampler.probability(2), 0.8);
+  Rng rng(1, 0);
+  int hits = 0;
+  for (int i = 0; i < 1000; ++i) hits += sampler.Sample(rng) == 2;
+  EXPECT_GT(hits, 800);
+  c.set_clip_sampling(config::ResetConfig::UNIFORM);
+  ClipSampler uniform(c, 3);
+  uniform.Record(2, true);
+  uniform.Rebuild();
+  EXPECT_NEAR(uniform.probability(2), 1.0 / 3, 1e-12);
+}
+
+TEST(VectorEnv, MotionAtTheWrongFrameRateIsRejected) {
+  auto robot = LoadRobot("g1");
+  auto clip = std::make_shared<Clip>(MakeStandingClip(*robot, 1.0, 30.0));
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(clip);
+  try {
+    VectorEnv env(QuietConfig(*robot), robot, motions);
+    FAIL() << "expected heft::Error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("fps 30"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace heft
