@@ -4,3 +4,7 @@ heft_test(NAME common_tests SOURCES common/text_proto_test.cc common/thread_pool
 heft_test(NAME robot_tests SOURCES robot/robot_model_test.cc robot/standing_test.cc DEPS heft::motion heft::robot)
 heft_test(NAME sim_tests SOURCES sim/observation_test.cc sim/rewards_test.cc sim/payload_test.cc
   sim/vector_env_test.cc sim/env_config_test.cc DEPS heft::sim)
+# Own binary: it replaces the global operator new to count allocations.
+heft_test(NAME sim_allocation_tests SOURCES sim/no_allocation_test.cc DEPS heft::sim)
+# GCC flags free() inside a replaced operator delete as a mismatch; it is not.
+target_compile_options(sim_allocation_tests PRIVATE -Wno-mismatched-new-delete)

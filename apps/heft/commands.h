@@ -23,6 +23,22 @@ struct SimDemoOptions {
 int SimDemo(const SimDemoOptions& options);
 
 // configs/robots/<name>.textproto, or `name` itself if it is a path.
+// Throws heft::Error if there is no such spec.
 std::string RobotSpecPath(const std::string& name);
+
+}  // namespace heft::cli
+
+#include "heft/env.pb.h"
+#include "heft/motion/motion_set.h"
+#include "heft/robot/robot_model.h"
+
+namespace heft::cli {
+
+// configs/env/<robot>_tracking.textproto when `robot_name` is a plain name
+// and that file exists, else the paper defaults for the robot's spec.
+config::EnvConfig EnvConfigFor(const std::string& robot_name, const RobotModel& robot);
+
+// The built-in clips (standing, squat_sway), 10 s each.
+std::shared_ptr<MotionSet> BuiltinMotions(const RobotModel& robot);
 
 }  // namespace heft::cli

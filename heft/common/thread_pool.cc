@@ -24,7 +24,7 @@ void ThreadPool::RunShare(int thread_index) {
   const size_t end = count_ * (thread_index + 1) / num_threads_;
   if (begin >= end) return;
   try {
-    (*job_)(begin, end, thread_index);
+    call_(context_, begin, end, thread_index);
   } catch (...) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!error_) error_ = std::current_exception();
@@ -48,15 +48,16 @@ void ThreadPool::WorkerLoop(int thread_index) {
   }
 }
 
-void ThreadPool::ParallelFor(size_t count, const std::function<void(size_t, size_t, int)>& fn) {
+void ThreadPool::Run(size_t count, Call call, void* context) {
   if (count == 0) return;
   if (num_threads_ == 1) {
-    fn(0, count, 0);
+    call(context, 0, count, 0);
     return;
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    job_ = &fn;
+    call_ = call;
+    context_ = context;
     count_ = count;
     pending_ = num_threads_ - 1;
     error_ = nullptr;
@@ -70,7 +71,8 @@ void ThreadPool::ParallelFor(size_t count, const std::function<void(size_t, size
     std::unique_lock<std::mutex> lock(mutex_);
     done_cv_.wait(lock, [&] { return pending_ == 0; });
     error = error_;
-    job_ = nullptr;
+    call_ = nullptr;
+    context_ = nullptr;
   }
   if (error) std::rethrow_exception(error);
 }

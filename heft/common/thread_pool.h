@@ -6,7 +6,8 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstddef>
-#include <functional>
+#include <exception>
+#include <type_traits>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -27,10 +28,19 @@ class ThreadPool {
   // Calls fn(begin, end, thread_index) on disjoint contiguous ranges covering
   // [0, count) and returns when all are done. thread_index is in
   // [0, num_threads). Not reentrant: one ParallelFor at a time.
-  // An exception thrown by fn is rethrown here (the first one).
-  void ParallelFor(size_t count, const std::function<void(size_t, size_t, int)>& fn);
+  // An exception thrown by fn is rethrown here (the first one). Allocation
+  // free: fn is called through a pointer, never copied.
+  template <typename Fn>
+  void ParallelFor(size_t count, Fn&& fn) {
+    using F = std::remove_reference_t<Fn>;
+    Run(count, [](void* context, size_t begin, size_t end, int thread) {
+      (*static_cast<F*>(context))(begin, end, thread);
+    }, const_cast<void*>(static_cast<const void*>(&fn)));
+  }
 
  private:
+  using Call = void (*)(void* context, size_t begin, size_t end, int thread);
+  void Run(size_t count, Call call, void* context);
   void WorkerLoop(int thread_index);
   void RunShare(int thread_index);
 
@@ -46,7 +56,8 @@ class ThreadPool {
   bool stopping_ = false;
   std::exception_ptr error_;
   // Set before generation_ is bumped; read by workers after they see it.
-  const std::function<void(size_t, size_t, int)>* job_ = nullptr;
+  Call call_ = nullptr;
+  void* context_ = nullptr;
   size_t count_ = 0;
 };
 

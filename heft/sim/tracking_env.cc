@@ -20,6 +20,51 @@ int MaxStep(const google::protobuf::RepeatedField<int32_t>& steps) {
 
 }  // namespace
 
+ReferenceOffsets ReferenceOffsets::From(const ObsLayout& l, const std::string& prefix) {
+  ReferenceOffsets o;
+  o.root_pos = l.Get(prefix + "root_pos_command").offset;
+  o.root_rot = l.Get(prefix + "root_rot_command").offset;
+  o.joint_pos = l.Get(prefix + "target_joint_pos").offset;
+  o.joint_diff = l.Get(prefix + "target_joint_diff").offset;
+  o.height = l.Get(prefix + "target_root_height").offset;
+  o.gravity = l.Get(prefix + "target_gravity").offset;
+  return o;
+}
+
+ActorOffsets ActorOffsets::From(const ObsLayout& l) {
+  ActorOffsets o;
+  o.boot = l.Has("boot_indicator") ? l.Get("boot_indicator").offset : -1;
+  o.ref = ReferenceOffsets::From(l, "");
+  o.gyro = l.Get("gyro_history").offset;
+  o.gravity = l.Get("gravity_history").offset;
+  o.joint_pos = l.Get("joint_pos_history").offset;
+  o.joint_vel = l.Get("joint_vel_history").offset;
+  o.previous_actions = l.Get("previous_actions").offset;
+  return o;
+}
+
+PrivilegedOffsets PrivilegedOffsets::From(const ObsLayout& l) {
+  PrivilegedOffsets o;
+  o.ref = ReferenceOffsets::From(l, "clean_");
+  o.root_pos_error = l.Get("root_pos_error").offset;
+  o.root_rot_error = l.Get("root_rot_error").offset;
+  o.keypoint_pos_error = l.Get("keypoint_pos_error").offset;
+  o.root_lin_vel = l.Get("root_lin_vel").offset;
+  o.foot_contact = l.Get("foot_contact").offset;
+  o.payload_force = l.Get("payload_force").offset;
+  o.payload_load = l.Get("payload_load").offset;
+  o.randomization = l.Get("randomization").offset;
+  return o;
+}
+
+CriticOffsets CriticOffsets::From(const ObsLayout& l) {
+  CriticOffsets o;
+  o.root_height = l.Get("critic/root_height").offset;
+  o.keypoint_height = l.Get("critic/keypoint_height").offset;
+  o.keypoint_lin_vel_error = l.Get("critic/keypoint_lin_vel_error").offset;
+  return o;
+}
+
 std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
                                              std::shared_ptr<const RobotModel> robot,
                                              std::shared_ptr<const MotionSet> motions,
@@ -33,6 +78,10 @@ std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
   shared->caps = caps ? caps : std::make_shared<WindowCaps>(config.payload().global_cap_kg());
   shared->layouts = BuildObsLayouts(config, robot->num_joints(), robot->num_keypoints());
   shared->reward_params = RewardParams::FromConfig(config.reward());
+  shared->student_offsets = ActorOffsets::From(shared->layouts.student);
+  shared->teacher_offsets = ActorOffsets::From(shared->layouts.teacher);
+  shared->privileged_offsets = PrivilegedOffsets::From(shared->layouts.privileged);
+  shared->critic_offsets = CriticOffsets::From(shared->layouts.critic);
   shared->substeps = SubstepsPerControlStep(config);
   shared->max_episode_steps =
       std::max(1, static_cast<int>(std::lround(config.termination().max_episode_s() / config.control_dt())));
@@ -368,7 +417,7 @@ bool TrackingEnv::CheckTermination() {
 }
 
 void TrackingEnv::WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
-                                 const ObsLayout& layout, const std::string& prefix, float* out) const {
+                                 const ReferenceOffsets& offsets, float* out) const {
   const int frame = start_frame_ + episode_step_;
   const FrameView now = ClipFrame(stream, frame);
   const Quat r0_inv = QuatFromWxyz(now.root_quat).conjugate();
@@ -377,12 +426,12 @@ void TrackingEnv::WriteReference(const Clip& stream, const google::protobuf::Rep
   // Measured (noisy) joint positions of the newest history frame.
   const double* q_meas = &history_[static_cast<size_t>(history_head_) * frame_width_ + 6];
 
-  float* pos = out + layout.Get(prefix + "root_pos_command").offset;
-  float* rot = out + layout.Get(prefix + "root_rot_command").offset;
-  float* jpos = out + layout.Get(prefix + "target_joint_pos").offset;
-  float* jdiff = out + layout.Get(prefix + "target_joint_diff").offset;
-  float* height = out + layout.Get(prefix + "target_root_height").offset;
-  float* grav = out + layout.Get(prefix + "target_gravity").offset;
+  float* pos = out + offsets.root_pos;
+  float* rot = out + offsets.root_rot;
+  float* jpos = out + offsets.joint_pos;
+  float* jdiff = out + offsets.joint_diff;
+  float* height = out + offsets.height;
+  float* grav = out + offsets.gravity;
   int m = 0;
   for (int i = 0; i < steps.size(); ++i) {
     const FrameView f = ClipFrame(stream, frame + steps[i]);
@@ -405,17 +454,17 @@ void TrackingEnv::WriteReference(const Clip& stream, const google::protobuf::Rep
   }
 }
 
-void TrackingEnv::WriteActor(const ObsLayout& layout, const google::protobuf::RepeatedField<int32_t>& steps,
+void TrackingEnv::WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
                              float* out) const {
   const auto& obs = config_.observation();
-  if (obs.boot_indicator()) out[layout.Get("boot_indicator").offset] = episode_step_ < boot_steps_ ? 1.0f : 0.0f;
-  WriteReference(*(*shared_->motions)[motion_].raw, steps, layout, "", out);
+  if (offsets.boot >= 0) out[offsets.boot] = episode_step_ < boot_steps_ ? 1.0f : 0.0f;
+  WriteReference(*(*shared_->motions)[motion_].raw, steps, offsets.ref, out);
 
   const auto& hist = obs.proprio_history_steps();
-  float* gyro = out + layout.Get("gyro_history").offset;
-  float* grav = out + layout.Get("gravity_history").offset;
-  float* jpos = out + layout.Get("joint_pos_history").offset;
-  float* jvel = out + layout.Get("joint_vel_history").offset;
+  float* gyro = out + offsets.gyro;
+  float* grav = out + offsets.gravity;
+  float* jpos = out + offsets.joint_pos;
+  float* jvel = out + offsets.joint_vel;
   for (int i = 0; i < hist.size(); ++i) {
     const int slot = (history_head_ - hist[i] + history_len_ * 64) % history_len_;
     const double* f = &history_[static_cast<size_t>(slot) * frame_width_];
@@ -429,7 +478,7 @@ void TrackingEnv::WriteActor(const ObsLayout& layout, const google::protobuf::Re
     }
   }
   // Previous actions, newest (a_{t-1}) first.
-  float* prev = out + layout.Get("previous_actions").offset;
+  float* prev = out + offsets.previous_actions;
   const int na = obs.previous_actions();
   // The policy's previous commands, newest first: action_ is the command just
   // applied (the "previous action" of the next decision), then the ring from
@@ -447,9 +496,9 @@ void TrackingEnv::WriteActor(const ObsLayout& layout, const google::protobuf::Re
 }
 
 void TrackingEnv::WritePrivileged(float* out) const {
-  const ObsLayout& layout = shared_->layouts.privileged;
+  const PrivilegedOffsets& po = shared_->privileged_offsets;
   const ReferenceMotion& ref = (*shared_->motions)[motion_];
-  WriteReference(*ref.clean, config_.observation().teacher_reference_steps(), layout, "clean_", out);
+  WriteReference(*ref.clean, config_.observation().teacher_reference_steps(), po.ref, out);
 
   const FrameView r = ClipFrame(*ref.clean, start_frame_ + episode_step_);
   const Quat q = QuatFromWxyz(state_.root_quat.data());
@@ -459,32 +508,32 @@ void TrackingEnv::WritePrivileged(float* out) const {
   const Vec3 pr = Vec3From(r.root_pos);
 
   const Vec3 dp = q_inv * (pr - p);
-  float* o = out + layout.Get("root_pos_error").offset;
+  float* o = out + po.root_pos_error;
   for (int c = 0; c < 3; ++c) o[c] = static_cast<float>(dp[c]);
-  Rot6d(q_inv * qr, out + layout.Get("root_rot_error").offset);
-  o = out + layout.Get("keypoint_pos_error").offset;
+  Rot6d(q_inv * qr, out + po.root_rot_error);
+  o = out + po.keypoint_pos_error;
   for (int k = 0; k < nk_; ++k) {
     const Vec3 x = q_inv * (Vec3From(&state_.body_pos[3 * k]) - p);
     const Vec3 xr = qr.conjugate() * (Vec3From(r.body_pos + 3 * k) - pr);
     for (int c = 0; c < 3; ++c) o[3 * k + c] = static_cast<float>(xr[c] - x[c]);
   }
-  o = out + layout.Get("root_lin_vel").offset;
+  o = out + po.root_lin_vel;
   for (int c = 0; c < 3; ++c) o[c] = static_cast<float>(state_.root_lin_vel_local[c]);
-  o = out + layout.Get("foot_contact").offset;
+  o = out + po.foot_contact;
   o[0] = foot_contact_[0];
   o[1] = foot_contact_[1];
   // Payload state, body frame, scaled to O(1).
-  o = out + layout.Get("payload_force").offset;
+  o = out + po.payload_force;
   const Vec3 fl = q_inv * payload_.left_force() / 100.0;
   const Vec3 fr = q_inv * payload_.right_force() / 100.0;
   for (int c = 0; c < 3; ++c) {
     o[c] = static_cast<float>(fl[c]);
     o[3 + c] = static_cast<float>(fr[c]);
   }
-  o = out + layout.Get("payload_load").offset;
+  o = out + po.payload_load;
   o[0] = static_cast<float>(payload_.applied_load_kg() / 30.0);
   o[1] = static_cast<float>(payload_.cap_kg() / 30.0);
-  o = out + layout.Get("randomization").offset;
+  o = out + po.randomization;
   o[0] = static_cast<float>(dr_.friction_scale);
   o[1] = static_cast<float>(dr_.mass_ratio);
   for (int c = 0; c < 3; ++c) o[2 + c] = static_cast<float>(dr_.com_offset[c] * 10.0);
@@ -499,10 +548,10 @@ void TrackingEnv::WritePrivileged(float* out) const {
 void TrackingEnv::WriteObservations(const EnvOutputs& out) {
   const auto& layouts = shared_->layouts;
   const auto& obs = config_.observation();
-  if (out.student_obs) WriteActor(layouts.student, obs.student_reference_steps(), out.student_obs);
+  if (out.student_obs) WriteActor(shared_->student_offsets, obs.student_reference_steps(), out.student_obs);
   float* teacher = out.teacher_obs;
   float* privileged = out.privileged_obs;
-  if (teacher) WriteActor(layouts.teacher, obs.teacher_reference_steps(), teacher);
+  if (teacher) WriteActor(shared_->teacher_offsets, obs.teacher_reference_steps(), teacher);
   if (privileged) WritePrivileged(privileged);
   if (out.critic_obs) {
     float* c = out.critic_obs;
@@ -510,18 +559,18 @@ void TrackingEnv::WriteObservations(const EnvOutputs& out) {
     if (teacher) {
       std::memcpy(c, teacher, sizeof(float) * td);
     } else {
-      WriteActor(layouts.teacher, obs.teacher_reference_steps(), c);
+      WriteActor(shared_->teacher_offsets, obs.teacher_reference_steps(), c);
     }
     if (privileged) {
       std::memcpy(c + td, privileged, sizeof(float) * pd);
     } else {
       WritePrivileged(c + td);
     }
-    const ObsLayout& cl = layouts.critic;
+    const CriticOffsets& co = shared_->critic_offsets;
     const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
-    c[cl.Get("critic/root_height").offset] = static_cast<float>(state_.root_pos[2]);
-    float* kh = c + cl.Get("critic/keypoint_height").offset;
-    float* kv = c + cl.Get("critic/keypoint_lin_vel_error").offset;
+    c[co.root_height] = static_cast<float>(state_.root_pos[2]);
+    float* kh = c + co.keypoint_height;
+    float* kv = c + co.keypoint_lin_vel_error;
     for (int k = 0; k < nk_; ++k) {
       kh[k] = static_cast<float>(state_.body_pos[3 * k + 2]);
       for (int i = 0; i < 3; ++i) kv[3 * k + i] = static_cast<float>(r.body_lin_vel[3 * k + i] - state_.body_lin_vel[3 * k + i]);

@@ -34,6 +34,32 @@
 
 namespace heft {
 
+// Offsets of the reference blocks of one stream within an observation.
+struct ReferenceOffsets {
+  int root_pos = 0, root_rot = 0, joint_pos = 0, joint_diff = 0, height = 0, gravity = 0;
+  static ReferenceOffsets From(const ObsLayout& layout, const std::string& prefix);
+};
+
+// Block offsets resolved once, so the step path does no name lookups.
+struct ActorOffsets {
+  int boot = -1;  // -1 when the boot indicator is off
+  ReferenceOffsets ref;
+  int gyro = 0, gravity = 0, joint_pos = 0, joint_vel = 0, previous_actions = 0;
+  static ActorOffsets From(const ObsLayout& layout);
+};
+
+struct PrivilegedOffsets {
+  ReferenceOffsets ref;
+  int root_pos_error = 0, root_rot_error = 0, keypoint_pos_error = 0, root_lin_vel = 0;
+  int foot_contact = 0, payload_force = 0, payload_load = 0, randomization = 0;
+  static PrivilegedOffsets From(const ObsLayout& layout);
+};
+
+struct CriticOffsets {
+  int root_height = 0, keypoint_height = 0, keypoint_lin_vel_error = 0;
+  static CriticOffsets From(const ObsLayout& layout);
+};
+
 // Immutable data shared by all envs of a vector env.
 struct EnvShared {
   std::shared_ptr<const RobotModel> robot;
@@ -42,6 +68,9 @@ struct EnvShared {
   std::shared_ptr<const MotionSet> motions;
   std::shared_ptr<const WindowCaps> caps;
   RewardParams reward_params;
+  ActorOffsets student_offsets, teacher_offsets;
+  PrivilegedOffsets privileged_offsets;
+  CriticOffsets critic_offsets;
   int substeps = 4;
   int max_episode_steps = 0;
   // Training progress p in [0, 1] for WPC; written only between steps.
@@ -115,10 +144,10 @@ class TrackingEnv {
   void PushHistory();
   bool CheckTermination();
   void WriteObservations(const EnvOutputs& out);
-  void WriteActor(const ObsLayout& layout, const google::protobuf::RepeatedField<int32_t>& steps,
+  void WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
                   float* out) const;
   void WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
-                      const ObsLayout& layout, const std::string& prefix, float* out) const;
+                      const ReferenceOffsets& offsets, float* out) const;
   void WritePrivileged(float* out) const;
   void FillRewardInputs(int frame, RewardInputs* in) const;
 

@@ -1,0 +1,174 @@
+// `heft bench sim`: control steps/s of the batched env against bare
+// mj_step x substeps on the same model, same run, 1 and 2 threads.
+//
+// Both hold the robot's init pose with the standby PD gains, so they
+// simulate the same standing contact state; the ratio is the cost of
+// observations, rewards, payload, randomization and bookkeeping. The two
+// loops alternate in rounds and each keeps its best round, so a slow patch of
+// machine time hits neither systematically.
+#include <chrono>
+#include <cstdio>
+#include <sstream>
+
+#include "apps/heft/commands.h"
+#include "heft/common/error.h"
+#include "heft/common/text_proto.h"
+#include "heft/common/thread_pool.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/robot/pd_controller.h"
+#include "heft/robot/robot_state.h"
+#include "heft/sim/env_config.h"
+#include "heft/sim/vector_env.h"
+
+namespace heft::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Runs `block` (which advances `steps_per_block` control steps) for about
+// `seconds` and returns control steps per second.
+template <typename Block>
+double Rate(double seconds, long long steps_per_block, Block&& block) {
+  long long total = 0;
+  const auto start = Clock::now();
+  double elapsed = 0;
+  while (elapsed < seconds) {
+    block();
+    total += steps_per_block;
+    elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  }
+  return static_cast<double>(total) / elapsed;
+}
+
+// Bare physics: one mjData per env, PD to the init pose (standby gains,
+// implicit damping as the env applies it), mj_step x substeps. Nothing else.
+class BareLoop {
+ public:
+  BareLoop(const RobotModel& robot, const config::EnvConfig& config, int threads, int envs_per_thread)
+      : robot_(robot), n_(threads * envs_per_thread), substeps_(SubstepsPerControlStep(config)), pool_(threads) {
+    const int nq = robot.num_joints();
+    const bool standby = config.pd().gain_set() == config::PdConfig::STANDBY;
+    implicit_ = config.pd().implicit_damping();
+    model_ = mj_copyModel(nullptr, robot.model());
+    model_->opt.timestep = config.physics_dt();
+    for (int j = 0; j < nq; ++j) {
+      kp_.push_back(robot.kp()[j] * (standby ? robot.spec().standby_kp_scale() : 1.0));
+      kd_.push_back(robot.kd()[j] * (standby ? robot.spec().standby_kd_scale() : 1.0));
+      if (implicit_) model_->dof_damping[robot.joint_dof_adr()[j]] += kd_[j];
+    }
+    const Clip stand = MakeStandingClip(robot, 1.0);
+    const FrameView f = ClipFrame(stand, 0);
+    for (int i = 0; i < n_; ++i) {
+      mjData* d = mj_makeData(model_);
+      WriteRobotQpos(robot, f.root_pos, f.root_quat, f.joint_pos, d);
+      mj_forward(model_, d);
+      datas_.push_back(d);
+    }
+  }
+  ~BareLoop() {
+    for (mjData* d : datas_) mj_deleteData(d);
+    mj_deleteModel(model_);
+  }
+
+  double Measure(double seconds) {
+    return Rate(seconds, 25LL * n_, [&] { Run(25); });
+  }
+  void Run(int control_steps) {
+    const int nq = robot_.num_joints();
+    pool_.ParallelFor(n_, [&](size_t begin, size_t end, int) {
+      for (size_t i = begin; i < end; ++i) {
+        mjData* d = datas_[i];
+        for (int t = 0; t < control_steps * substeps_; ++t) {
+          for (int j = 0; j < nq; ++j) {
+            const double qd = d->qvel[robot_.joint_dof_adr()[j]];
+            d->ctrl[robot_.actuator_ids()[j]] = PdTorque(robot_.init_pos()[j], d->qpos[robot_.joint_qpos_adr()[j]],
+                                                         qd, kp_[j], kd_[j], robot_.torque_limit()[j]);
+            if (implicit_) d->qfrc_applied[robot_.joint_dof_adr()[j]] = kd_[j] * qd;
+          }
+          mj_step(model_, d);
+        }
+      }
+    });
+  }
+
+ private:
+  const RobotModel& robot_;
+  const int n_, substeps_;
+  bool implicit_ = true;
+  ThreadPool pool_;
+  mjModel* model_ = nullptr;
+  std::vector<mjData*> datas_;
+  std::vector<double> kp_, kd_;
+};
+
+// The batched env with the same hold: a = (q_init - default) / scale.
+class EnvLoop {
+ public:
+  EnvLoop(std::shared_ptr<const RobotModel> robot, config::EnvConfig config, int threads, int envs_per_thread)
+      : env_((config.set_num_threads(threads), config.set_num_envs(threads * envs_per_thread), config), robot,
+             BuiltinMotions(*robot)) {
+    env_.Reset();
+    const int nq = robot->num_joints();
+    actions_.resize(static_cast<size_t>(env_.num_envs()) * nq);
+    for (int i = 0; i < env_.num_envs(); ++i) {
+      for (int j = 0; j < nq; ++j) {
+        actions_[i * nq + j] =
+            static_cast<float>((robot->init_pos()[j] - robot->default_pos()[j]) / robot->action_scale()[j]);
+      }
+    }
+  }
+  double Measure(double seconds) {
+    return Rate(seconds, 25LL * env_.num_envs(), [&] { Run(25); });
+  }
+  void Run(int steps) {
+    for (int t = 0; t < steps; ++t) env_.Step(actions_.data());
+  }
+
+ private:
+  VectorEnv env_;
+  std::vector<float> actions_;
+};
+
+}  // namespace
+
+int BenchSim(const BenchSimOptions& options) {
+  if (options.envs_per_thread < 1) ThrowError("--envs-per-thread {}: expected >= 1", options.envs_per_thread);
+  if (!(options.seconds > 0)) ThrowError("--seconds {}: expected > 0", options.seconds);
+  auto robot = RobotModel::Load(RobotSpecPath(options.robot));
+  config::EnvConfig config = EnvConfigFor(options.robot, *robot);
+  config.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);
+  for (const auto& o : options.overrides) ApplyTextProtoOverride(o, &config);
+  ValidateEnvConfig(config, "--set");
+  const auto layouts = BuildObsLayouts(config, robot->num_joints(), robot->num_keypoints());
+  const int rounds = 3;
+  std::printf("bench sim: robot %s, %d substeps of %.3f s, %d envs/thread, obs student %d teacher %d privileged %d "
+              "critic %d; %d alternating rounds of %.2f s, best kept\n",
+              robot->name().c_str(), SubstepsPerControlStep(config), config.physics_dt(), options.envs_per_thread,
+              layouts.student.dim(), layouts.teacher.dim(), layouts.privileged.dim(), layouts.critic.dim(), rounds,
+              options.seconds / rounds);
+  std::ostringstream kv;
+  kv << "robot=" << robot->name();
+  double ratio_min = 1e9;
+  for (int threads : {1, 2}) {
+    BareLoop bare(*robot, config, threads, options.envs_per_thread);
+    EnvLoop env(robot, config, threads, options.envs_per_thread);
+    bare.Run(20);
+    env.Run(20);
+    double best_bare = 0, best_env = 0;
+    for (int r = 0; r < rounds; ++r) {
+      best_bare = std::max(best_bare, bare.Measure(options.seconds / rounds));
+      best_env = std::max(best_env, env.Measure(options.seconds / rounds));
+    }
+    const double ratio = best_env / best_bare;
+    ratio_min = std::min(ratio_min, ratio);
+    std::printf("threads=%d  bare mj_step x%d: %8.0f control steps/s   vector env: %8.0f control steps/s   ratio %.3f\n",
+                threads, SubstepsPerControlStep(config), best_bare, best_env, ratio);
+    kv << " bare_" << threads << "t=" << static_cast<long long>(best_bare) << " env_" << threads
+       << "t=" << static_cast<long long>(best_env) << " ratio_" << threads << "t=" << ratio;
+  }
+  kv << " ratio=" << ratio_min;
+  std::printf("%s\n", kv.str().c_str());
+  return 0;
+}
+
+}  // namespace heft::cli
