@@ -19,3 +19,14 @@ foreach(_dir IN LISTS _mj_includes)
   endif()
 endforeach()
 set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_mj_kept}")
+
+find_package(zstd REQUIRED)
+# Debian's libzip CMake package also imports the zipcmp/zipmerge tools,
+# which live in another package, and fails without them: find the library
+# directly instead.
+find_path(LIBZIP_INCLUDE_DIR zip.h REQUIRED)
+find_library(LIBZIP_LIBRARY zip REQUIRED)
+add_library(heft_libzip INTERFACE)
+target_include_directories(heft_libzip INTERFACE ${LIBZIP_INCLUDE_DIR})
+target_link_libraries(heft_libzip INTERFACE ${LIBZIP_LIBRARY})
+add_library(libzip::zip ALIAS heft_libzip)

@@ -2,6 +2,8 @@
 add_library(heft_proto STATIC
   heft/robot.proto
   heft/env.proto
+  heft/motion.proto
+  heft/motion_library.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

@@ -2,6 +2,9 @@
 heft_test(NAME common_tests SOURCES common/text_proto_test.cc common/thread_pool_test.cc common/rng_test.cc
   DEPS heft::common heft::proto)
 heft_test(NAME robot_tests SOURCES robot/robot_model_test.cc robot/standing_test.cc DEPS heft::motion heft::robot)
+heft_test(NAME motion_tests SOURCES motion/bvh_test.cc motion/retarget_test.cc motion/npz_test.cc
+  motion/csv_import_test.cc motion/vr_reconstruction_test.cc motion/procedural_test.cc motion/splits_test.cc
+  motion/motion_library_test.cc DEPS heft::motion)
 heft_test(NAME sim_tests SOURCES sim/observation_test.cc sim/rewards_test.cc sim/payload_test.cc
   sim/vector_env_test.cc sim/env_config_test.cc DEPS heft::sim)
 # Own binary: it replaces the global operator new to count allocations.

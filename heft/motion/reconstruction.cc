@@ -1,0 +1,2 @@
+// Placeholder; implemented on its feature branch.
+#include "heft/motion/reconstruction.h"
