@@ -32,3 +32,20 @@ TEST(Rng, UniformStaysInRangeWithTheRightMean) {
 
 }  // namespace
 }  // namespace heft
+
+#include "heft/common/checksum.h"
+
+namespace heft {
+namespace {
+
+TEST(Crc32, MatchesTheStandardCheckValue) {
+  // The CRC-32 check value of "123456789" is 0xCBF43926.
+  EXPECT_EQ(Crc32(std::string("123456789")), 0xCBF43926u);
+  // Feeding in pieces gives the same result.
+  const uint32_t first = Crc32("1234", 4);
+  EXPECT_EQ(Crc32("56789", 5, first), 0xCBF43926u);
+  EXPECT_EQ(Crc32(std::string()), 0u);
+}
+
+}  // namespace
+}  // namespace heft
