@@ -1,11 +1,15 @@
 // `heft bench sim`: control steps/s of the batched env against bare
 // mj_step x substeps on the same model, same run, 1 and 2 threads.
 //
-// Both hold the robot's init pose with the standby PD gains, so they
-// simulate the same standing contact state; the ratio is the cost of
-// observations, rewards, payload, randomization and bookkeeping. The two
-// loops alternate in rounds and each keeps its best round, so a slow patch of
-// machine time hits neither systematically.
+// Both hold the robot's init pose with the standby PD gains on the standing
+// clip, so they simulate the same standing contact state: randomization and
+// pushes (which change the physics) are off in the env; observation noise,
+// payload sampling, rewards, terminations and resets stay on. Both dispatch
+// once per control step (a batched env must: the policy runs between
+// steps). The ratio is the cost of observations, rewards and bookkeeping.
+// The loops alternate in rounds and report their median round, so a slow
+// patch of machine time hits neither systematically.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <sstream>
@@ -74,11 +78,16 @@ class BareLoop {
     return Rate(seconds, 25LL * n_, [&] { Run(25); });
   }
   void Run(int control_steps) {
+    for (int t = 0; t < control_steps; ++t) ControlStep();
+  }
+
+ private:
+  void ControlStep() {
     const int nq = robot_.num_joints();
     pool_.ParallelFor(n_, [&](size_t begin, size_t end, int) {
       for (size_t i = begin; i < end; ++i) {
         mjData* d = datas_[i];
-        for (int t = 0; t < control_steps * substeps_; ++t) {
+        for (int t = 0; t < substeps_; ++t) {
           for (int j = 0; j < nq; ++j) {
             const double qd = d->qvel[robot_.joint_dof_adr()[j]];
             d->ctrl[robot_.actuator_ids()[j]] = PdTorque(robot_.init_pos()[j], d->qpos[robot_.joint_qpos_adr()[j]],
@@ -91,7 +100,6 @@ class BareLoop {
     });
   }
 
- private:
   const RobotModel& robot_;
   const int n_, substeps_;
   bool implicit_ = true;
@@ -101,12 +109,18 @@ class BareLoop {
   std::vector<double> kp_, kd_;
 };
 
+std::shared_ptr<MotionSet> StandingOnly(const RobotModel& robot) {
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(robot, 10.0)));
+  return motions;
+}
+
 // The batched env with the same hold: a = (q_init - default) / scale.
 class EnvLoop {
  public:
   EnvLoop(std::shared_ptr<const RobotModel> robot, config::EnvConfig config, int threads, int envs_per_thread)
       : env_((config.set_num_threads(threads), config.set_num_envs(threads * envs_per_thread), config), robot,
-             BuiltinMotions(*robot)) {
+             StandingOnly(*robot)) {
     env_.Reset();
     const int nq = robot->num_joints();
     actions_.resize(static_cast<size_t>(env_.num_envs()) * nq);
@@ -137,12 +151,13 @@ int BenchSim(const BenchSimOptions& options) {
   auto robot = RobotModel::Load(RobotSpecPath(options.robot));
   config::EnvConfig config = EnvConfigFor(options.robot, *robot);
   config.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);
+  config.mutable_randomization()->set_enabled(false);
   for (const auto& o : options.overrides) ApplyTextProtoOverride(o, &config);
   ValidateEnvConfig(config, "--set");
   const auto layouts = BuildObsLayouts(config, robot->num_joints(), robot->num_keypoints());
-  const int rounds = 3;
+  const int rounds = 5;
   std::printf("bench sim: robot %s, %d substeps of %.3f s, %d envs/thread, obs student %d teacher %d privileged %d "
-              "critic %d; %d alternating rounds of %.2f s, best kept\n",
+              "critic %d; %d alternating rounds of %.2f s, median kept\n",
               robot->name().c_str(), SubstepsPerControlStep(config), config.physics_dt(), options.envs_per_thread,
               layouts.student.dim(), layouts.teacher.dim(), layouts.privileged.dim(), layouts.critic.dim(), rounds,
               options.seconds / rounds);
@@ -154,11 +169,14 @@ int BenchSim(const BenchSimOptions& options) {
     EnvLoop env(robot, config, threads, options.envs_per_thread);
     bare.Run(20);
     env.Run(20);
-    double best_bare = 0, best_env = 0;
+    std::vector<double> bare_rates, env_rates;
     for (int r = 0; r < rounds; ++r) {
-      best_bare = std::max(best_bare, bare.Measure(options.seconds / rounds));
-      best_env = std::max(best_env, env.Measure(options.seconds / rounds));
+      bare_rates.push_back(bare.Measure(options.seconds / rounds));
+      env_rates.push_back(env.Measure(options.seconds / rounds));
     }
+    std::sort(bare_rates.begin(), bare_rates.end());
+    std::sort(env_rates.begin(), env_rates.end());
+    const double best_bare = bare_rates[rounds / 2], best_env = env_rates[rounds / 2];
     const double ratio = best_env / best_bare;
     ratio_min = std::min(ratio_min, ratio);
     std::printf("threads=%d  bare mj_step x%d: %8.0f control steps/s   vector env: %8.0f control steps/s   ratio %.3f\n",

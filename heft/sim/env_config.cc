@@ -138,6 +138,7 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   fail_if(!(r.soft_torque_limit_fraction() > 0 && r.soft_torque_limit_fraction() <= 1),
           "reward.soft_torque_limit_fraction", r.soft_torque_limit_fraction(), "in (0, 1]");
   fail_if(!(r.foot_height_scale_m() > 0), "reward.foot_height_scale_m", r.foot_height_scale_m(), "> 0");
+  fail_if(!(r.max_air_time_s() > 0), "reward.max_air_time_s", r.max_air_time_s(), "> 0");
 
   const auto& t = c.termination();
   fail_if(!(t.max_episode_s() > 0), "termination.max_episode_s", t.max_episode_s(), "> 0");
@@ -153,6 +154,7 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   fail_if(!(p.cone_deg() >= 0 && p.cone_deg() < 90), "payload.cone_deg", p.cone_deg(), "in [0, 90)");
   fail_if(p.transition_s() < 0, "payload.transition_s", p.transition_s(), ">= 0");
   fail_if(p.start_ramp_s() < 0, "payload.start_ramp_s", p.start_ramp_s(), ">= 0");
+  fail_if(!(p.gravity() > 0), "payload.gravity", p.gravity(), "> 0 (m/s^2)");
 
   const auto& dr = c.randomization();
   auto check_range = [&](const char* field, const config::Range& range, double lo_bound) {
@@ -168,8 +170,9 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   check_range("kd_scale", dr.kd_scale(), 0.0);
   check_range("armature_scale", dr.armature_scale(), 0.0);
   check_range("push_interval_s", dr.push_interval_s(), 1e-3);
-  fail_if(dr.max_action_delay_substeps() < 0, "randomization.max_action_delay_substeps",
-          dr.max_action_delay_substeps(), ">= 0");
+  fail_if(dr.max_action_delay_substeps() < 0 || dr.max_action_delay_substeps() >= ratio,
+          "randomization.max_action_delay_substeps", dr.max_action_delay_substeps(),
+          "in [0, substeps per control step)");
 
   const auto& rs = c.reset();
   fail_if(rs.failure_weight_floor() < 0, "reset.failure_weight_floor", rs.failure_weight_floor(), ">= 0");

@@ -1,5 +1,7 @@
 #include "heft/sim/randomization.h"
 
+#include <algorithm>
+
 #include "heft/common/error.h"
 
 namespace heft {
@@ -27,9 +29,13 @@ void DomainRandomizer::Sample(Rng& rng, RandomizationState* s) {
   if (static_cast<int>(s->kp_scale.size()) != nq) s->Allocate(nq);
   const mjModel* base = robot_.model();
   if (!config_.enabled()) {
-    *s = RandomizationState();
-    s->Allocate(nq);
-    for (auto& v : mass_scale_) v = 1.0;
+    // Nominal values, in place (no allocation).
+    s->friction_scale = s->mass_ratio = s->armature_scale = 1.0;
+    s->com_offset[0] = s->com_offset[1] = s->com_offset[2] = 0.0;
+    s->action_delay_substeps = 0;
+    std::fill(s->kp_scale.begin(), s->kp_scale.end(), 1.0);
+    std::fill(s->kd_scale.begin(), s->kd_scale.end(), 1.0);
+    std::fill(mass_scale_.begin(), mass_scale_.end(), 1.0);
     return;
   }
   auto uniform = [&](const config::Range& r) { return rng.Uniform(r.min(), r.max()); };

@@ -417,14 +417,12 @@ bool TrackingEnv::CheckTermination() {
 }
 
 void TrackingEnv::WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
-                                 const ReferenceOffsets& offsets, float* out) const {
+                                 const ReferenceOffsets& offsets, const double* q_meas, float* out) const {
   const int frame = start_frame_ + episode_step_;
   const FrameView now = ClipFrame(stream, frame);
   const Quat r0_inv = QuatFromWxyz(now.root_quat).conjugate();
   const Vec3 p0 = Vec3From(now.root_pos);
   const Quat robot_inv = QuatFromWxyz(state_.root_quat.data()).conjugate();
-  // Measured (noisy) joint positions of the newest history frame.
-  const double* q_meas = &history_[static_cast<size_t>(history_head_) * frame_width_ + 6];
 
   float* pos = out + offsets.root_pos;
   float* rot = out + offsets.root_rot;
@@ -458,7 +456,9 @@ void TrackingEnv::WriteActor(const ActorOffsets& offsets, const google::protobuf
                              float* out) const {
   const auto& obs = config_.observation();
   if (offsets.boot >= 0) out[offsets.boot] = episode_step_ < boot_steps_ ? 1.0f : 0.0f;
-  WriteReference(*(*shared_->motions)[motion_].raw, steps, offsets.ref, out);
+  // Measured (noisy) joint positions: the newest history frame.
+  const double* q_meas = &history_[static_cast<size_t>(history_head_) * frame_width_ + 6];
+  WriteReference(*(*shared_->motions)[motion_].raw, steps, offsets.ref, q_meas, out);
 
   const auto& hist = obs.proprio_history_steps();
   float* gyro = out + offsets.gyro;
@@ -498,7 +498,7 @@ void TrackingEnv::WriteActor(const ActorOffsets& offsets, const google::protobuf
 void TrackingEnv::WritePrivileged(float* out) const {
   const PrivilegedOffsets& po = shared_->privileged_offsets;
   const ReferenceMotion& ref = (*shared_->motions)[motion_];
-  WriteReference(*ref.clean, config_.observation().teacher_reference_steps(), po.ref, out);
+  WriteReference(*ref.clean, config_.observation().teacher_reference_steps(), po.ref, state_.joint_pos.data(), out);
 
   const FrameView r = ClipFrame(*ref.clean, start_frame_ + episode_step_);
   const Quat q = QuatFromWxyz(state_.root_quat.data());

@@ -9,8 +9,11 @@
 // acceleration, constraints, integration), then mj_step1 for the new state.
 //
 // PMG: actor observations read the raw stream (S_raw); rewards, the
-// privileged observation, the critic and terminations read S_clean. The
-// payload appears only in privileged observations.
+// privileged observation and terminations read S_clean; the critic sees
+// both (the teacher's deployable observation, then the privileged one). The
+// payload appears only in privileged observations. Observation noise
+// applies to the measured signals the actors see (gyro, gravity, joints);
+// privileged inputs use the true state.
 //
 // Not thread-safe; the vector env steps each env from one thread at a time.
 #pragma once
@@ -146,8 +149,10 @@ class TrackingEnv {
   void WriteObservations(const EnvOutputs& out);
   void WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
                   float* out) const;
+  // `measured_q`: the joint positions the target differences use (noisy
+  // measurement for actors, true state for privileged inputs).
   void WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
-                      const ReferenceOffsets& offsets, float* out) const;
+                      const ReferenceOffsets& offsets, const double* measured_q, float* out) const;
   void WritePrivileged(float* out) const;
   void FillRewardInputs(int frame, RewardInputs* in) const;
 

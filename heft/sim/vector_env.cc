@@ -1,5 +1,7 @@
 #include "heft/sim/vector_env.h"
 
+#include <algorithm>
+
 namespace heft {
 
 VectorEnv::VectorEnv(const config::EnvConfig& config, std::shared_ptr<const RobotModel> robot,
@@ -16,6 +18,7 @@ VectorEnv::VectorEnv(const config::EnvConfig& config, std::shared_ptr<const Robo
   teacher_.assign(static_cast<size_t>(n) * l.teacher.dim(), 0.0f);
   privileged_.assign(static_cast<size_t>(n) * l.privileged.dim(), 0.0f);
   critic_.assign(static_cast<size_t>(n) * l.critic.dim(), 0.0f);
+  final_critic_.assign(static_cast<size_t>(n) * l.critic.dim(), 0.0f);
   reward_.assign(n, 0.0f);
   reward_terms_.assign(static_cast<size_t>(n) * kNumRewardTerms, 0.0f);
   terminated_.assign(n, 0);
@@ -75,6 +78,8 @@ void VectorEnv::Step(const float* actions) {
     for (size_t i = begin; i < end; ++i) {
       if (!terminated_[i] && !truncated_[i]) continue;
       EnvOutputs o = Outputs(static_cast<int>(i));
+      const size_t dim = shared_->layouts.critic.dim();
+      std::copy(o.critic_obs, o.critic_obs + dim, final_critic_.begin() + i * dim);
       o.reward = nullptr;
       o.reward_terms = nullptr;
       o.terminated = nullptr;

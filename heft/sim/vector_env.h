@@ -54,6 +54,10 @@ class VectorEnv {
   const float* reward_terms() const { return reward_terms_.data(); }
   const uint8_t* terminated() const { return terminated_.data(); }
   const uint8_t* truncated() const { return truncated_.data(); }
+  // For envs whose episode ended in the last Step(): the critic observation
+  // of the state the episode ended in (before the reset), so a learner can
+  // bootstrap V(s_T) on time-outs. Rows of other envs are stale.
+  const float* final_critic_obs() const { return final_critic_.data(); }
   // For envs whose episode ended in the last Step(): its return and length.
   const std::vector<double>& finished_return() const { return finished_return_; }
   const std::vector<int>& finished_length() const { return finished_length_; }
@@ -69,7 +73,7 @@ class VectorEnv {
   std::vector<std::unique_ptr<TrackingEnv>> envs_;
   ThreadPool pool_;
   ClipSampler sampler_;
-  std::vector<float> student_, teacher_, privileged_, critic_, reward_, reward_terms_;
+  std::vector<float> student_, teacher_, privileged_, critic_, final_critic_, reward_, reward_terms_;
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<double> finished_return_;
   std::vector<int> finished_length_;

@@ -24,11 +24,8 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 namespace heft {
 namespace {
 
-TEST(VectorEnv, StepDoesNotAllocate) {
-  const long at_start = g_allocations.load();
+void ExpectStepsDoNotAllocate(bool randomization) {
   auto robot = testing::LoadRobot("g1");
-  // The counting hook is live: loading a robot allocates.
-  ASSERT_GT(g_allocations.load(), at_start);
   auto c = DefaultEnvConfig(robot->spec_path());
   c.set_num_envs(4);
   c.set_num_threads(2);
@@ -36,7 +33,11 @@ TEST(VectorEnv, StepDoesNotAllocate) {
   c.mutable_payload()->set_window_s(0.3);
   c.mutable_randomization()->mutable_push_interval_s()->set_min(0.1);
   c.mutable_randomization()->mutable_push_interval_s()->set_max(0.2);
+  c.mutable_randomization()->set_enabled(randomization);
+  const long at_start = g_allocations.load();
   VectorEnv env(c, robot, testing::StandAndSway(*robot, 2.0));
+  // The counting hook is live: building an env allocates.
+  ASSERT_GT(g_allocations.load(), at_start);
   env.Reset();
   std::vector<float> actions(4 * 29, 0.3f);
   for (int t = 0; t < 10; ++t) env.Step(actions.data());  // warm-up
@@ -48,8 +49,11 @@ TEST(VectorEnv, StepDoesNotAllocate) {
   }
   const long after = g_allocations.load();
   EXPECT_GT(ended, 0) << "the stretch should include resets";
-  EXPECT_EQ(after - before, 0) << "allocations during 150 vector steps";
+  EXPECT_EQ(after - before, 0) << "allocations during 150 vector steps, randomization " << randomization;
 }
+
+TEST(VectorEnv, StepDoesNotAllocateWithRandomization) { ExpectStepsDoNotAllocate(true); }
+TEST(VectorEnv, StepDoesNotAllocateWithoutRandomization) { ExpectStepsDoNotAllocate(false); }
 
 }  // namespace
 }  // namespace heft

@@ -88,21 +88,45 @@ TEST(Observations, StandingAtTheReferenceGivesIdentityCommandsAndZeroDifferences
   EXPECT_EQ(obs[l.Get("boot_indicator").offset], 1.0f);
 }
 
-TEST(Observations, BootIndicatorClearsOnceTheHistoryHoldsRealFramesAndActionsAreRecorded) {
+TEST(Observations, BootIndicatorClearsOnceTheHistoryHoldsRealFrames) {
   auto robot = LoadRobot("g1");
   VectorEnv env(QuietConfig(*robot), robot, testing::StandAndSway(*robot));
   env.Reset();
   env.env(0).Reset(0, 0, {});
   const auto& l = env.layouts().student;
-  std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
-  a[3] += 0.25f;
-  for (int t = 1; t <= 20; ++t) {
+  const std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
+  for (int t = 1; t <= 21; ++t) {
     env.Step(a.data());
     const float boot = env.student_obs()[l.Get("boot_indicator").offset];
     EXPECT_EQ(boot, t < 20 ? 1.0f : 0.0f) << "step " << t;
   }
+}
+
+TEST(Observations, PreviousActionsAndHistoriesAreNewestFirstAtTheConfiguredOffsets) {
+  auto robot = LoadRobot("g1");
+  VectorEnv env(QuietConfig(*robot), robot, testing::StandAndSway(*robot));
+  env.Reset();
+  env.env(0).Reset(1, 0, {});
+  const auto& l = env.layouts().student;
+  const std::vector<int> hist = {0, 1, 2, 3, 4, 8, 12, 16, 20};
+  std::vector<std::vector<float>> actions;
+  std::vector<std::vector<double>> joint_pos;  // measured q after each step
+  std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
+  for (int t = 0; t < 30; ++t) {
+    a[5] = 0.01f * static_cast<float>(t);  // a distinct action per step
+    env.Step(a.data());
+    actions.push_back(a);
+    joint_pos.push_back(env.env(0).robot_state().joint_pos);
+  }
+  const int t = 29;
   const float* prev = env.student_obs() + l.Get("previous_actions").offset;
-  for (int k = 0; k < 8; ++k) EXPECT_FLOAT_EQ(prev[k * 29 + 3], a[3]) << "slot " << k;
+  for (int k = 0; k < 8; ++k) EXPECT_FLOAT_EQ(prev[k * 29 + 5], actions[t - k][5]) << "slot " << k;
+  const float* jp = env.student_obs() + l.Get("joint_pos_history").offset;
+  for (size_t i = 0; i < hist.size(); ++i) {
+    for (int j = 0; j < 29; ++j) {
+      EXPECT_FLOAT_EQ(jp[i * 29 + j], static_cast<float>(joint_pos[t - hist[i]][j])) << "history " << hist[i];
+    }
+  }
 }
 
 TEST(Observations, ActorSeesTheRawStreamWhileRewardsAndPrivilegedSeeClean) {
@@ -110,22 +134,27 @@ TEST(Observations, ActorSeesTheRawStreamWhileRewardsAndPrivilegedSeeClean) {
   auto clean = std::make_shared<Clip>(MakeStandingClip(*robot, 4.0));
   auto raw = std::make_shared<Clip>(*clean);
   raw->name = "standing_raw";
-  // A VR-like artifact: the raw root floats 0.1 m higher.
-  for (int f = 0; f < raw->num_frames; ++f) raw->root_pos[3 * f + 2] += 0.1;
+  // A VR-like artifact: the raw root floats 0.3 m higher, more than the
+  // 0.25 m root-height termination threshold.
+  for (int f = 0; f < raw->num_frames; ++f) raw->root_pos[3 * f + 2] += 0.3;
   auto motions = std::make_shared<MotionSet>();
   motions->AddPair(clean, raw);
   VectorEnv env(QuietConfig(*robot), robot, motions);
   env.Reset();
   env.env(0).Reset(0, 0, {});
   std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
-  env.Step(a.data());
+  for (int t = 0; t < 10; ++t) {
+    env.Step(a.data());
+    // Terminations read the clean stream: the robot standing on it is fine.
+    ASSERT_EQ(env.terminated()[0], 0) << "step " << t;
+  }
   const auto& ls = env.layouts().student;
   const auto& lp = env.layouts().privileged;
-  EXPECT_NEAR(env.student_obs()[ls.Get("target_root_height").offset], 0.77202 + 0.1, 1e-6);
+  EXPECT_NEAR(env.student_obs()[ls.Get("target_root_height").offset], 0.77202 + 0.3, 1e-6);
   EXPECT_NEAR(env.privileged_obs()[lp.Get("clean_target_root_height").offset], 0.77202, 1e-6);
-  EXPECT_NEAR(env.teacher_obs()[env.layouts().teacher.Get("target_root_height").offset], 0.77202 + 0.1, 1e-6);
-  // Tracking the clean stream while standing: root position reward close to
-  // its weight, not degraded by the 0.1 m raw offset (0.5 * exp(-0.1/0.3) = 0.358).
+  EXPECT_NEAR(env.teacher_obs()[env.layouts().teacher.Get("target_root_height").offset], 0.77202 + 0.3, 1e-6);
+  // Rewards track the clean stream: the root position term stays near its
+  // weight instead of 0.5 * exp(-0.3 / 0.3) = 0.18 against the raw stream.
   EXPECT_GT(env.reward_terms()[kRootPosition], 0.45f);
 }
 

@@ -151,10 +151,32 @@ TEST(PayloadInEnv, WristForcesAreAppliedOnlyToTheWristRollBodies) {
     for (int i = 0; i < 6; ++i) other += std::abs(e.data()->xfrc_applied[6 * b + i]);
   }
   EXPECT_EQ(other, 0.0);
-  // The load is visible in the privileged observation only.
   const auto& lp = env.layouts().privileged;
   EXPECT_NEAR(env.privileged_obs()[lp.Get("payload_load").offset], p.applied_load_kg() / 30.0, 1e-6);
-  EXPECT_FALSE(env.layouts().student.Has("payload_load"));
+}
+
+TEST(PayloadInEnv, TheLoadAppearsOnlyInPrivilegedObservations) {
+  // Same seed and state, no load (progress 0) vs full load (progress 1):
+  // at the reset the actors' observations are identical, the privileged
+  // ones differ.
+  auto robot = testing::LoadRobot("g1");
+  auto c = testing::QuietConfig(*robot);
+  c.mutable_payload()->set_enabled(true);
+  c.mutable_payload()->set_start_ramp_s(0.0);
+  auto observe = [&](double progress) {
+    c.set_initial_progress(progress);
+    VectorEnv env(c, robot, testing::StandAndSway(*robot));
+    env.Reset();
+    const auto& l = env.layouts();
+    return std::vector<std::vector<float>>{
+        {env.student_obs(), env.student_obs() + l.student.dim()},
+        {env.teacher_obs(), env.teacher_obs() + l.teacher.dim()},
+        {env.privileged_obs(), env.privileged_obs() + l.privileged.dim()}};
+  };
+  const auto none = observe(0.0), full = observe(1.0);
+  EXPECT_EQ(none[0], full[0]) << "student";
+  EXPECT_EQ(none[1], full[1]) << "teacher";
+  EXPECT_NE(none[2], full[2]) << "privileged";
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "heft/common/math.h"
 #include "heft/robot/robot_state.h"
 #include "tests/sim/sim_test_util.h"
 
@@ -121,6 +122,37 @@ TEST(Rewards, TermsMatchHandComputedValues) {
   EXPECT_NEAR(terms[kActionRateRegularizer], -0.02 * 2.0, 1e-15);
   // -w (0.9 - 0.75) = -0.01 * 0.15
   EXPECT_NEAR(terms[kJointTorqueLimit], -0.01 * 0.15, 1e-12);
+}
+
+TEST(Rewards, AYawedRootCostsRootRotationOnlyBecauseKeypointTermsAreBodyFrame) {
+  const RewardParams p = PaperParams();
+  auto robot = testing::LoadRobot("g1");
+  const Clip clip = MakeStandingClip(*robot, 1.0);
+  const FrameView ref = ClipFrame(clip, 0);
+  TrackedState s;
+  SetToFrame(*robot, ref, &s);
+  // Rotate the whole standing robot by 0.3 rad about the vertical through
+  // its root: root rotation error 0.3; body-frame keypoints unchanged.
+  const Quat yaw = YawQuat(0.3);
+  const Vec3 p0 = Vec3From(s.buffer.root_pos.data());
+  QuatToWxyz(yaw * QuatFromWxyz(s.buffer.root_quat.data()), s.buffer.root_quat.data());
+  for (int k = 0; k < robot->num_keypoints(); ++k) {
+    const Vec3 x = p0 + yaw * (Vec3From(&s.buffer.body_pos[3 * k]) - p0);
+    for (int i = 0; i < 3; ++i) s.buffer.body_pos[3 * k + i] = x[i];
+    QuatToWxyz(yaw * QuatFromWxyz(&s.buffer.body_quat[4 * k]), &s.buffer.body_quat[4 * k]);
+  }
+  double terms[kNumRewardTerms];
+  ComputeRewards(p, Inputs(*robot, s, ref), terms);
+  EXPECT_NEAR(terms[kRootRotation], 0.5 * std::exp(-0.3 / 0.4), 1e-12);
+  EXPECT_NEAR(terms[kRootPosition], 0.5, 1e-12);
+  EXPECT_NEAR(terms[kKeypointPosition], 2.0, 1e-12);
+  EXPECT_NEAR(terms[kKeypointRotation], 2.0, 1e-12);
+  // A body-frame root velocity error: the robot moves 0.5 m/s forward in its
+  // own frame while the reference stands: e = 0.5.
+  const Vec3 v = QuatFromWxyz(s.buffer.root_quat.data()) * Vec3(0.5, 0, 0);
+  for (int i = 0; i < 3; ++i) s.buffer.root_lin_vel[i] = v[i];
+  ComputeRewards(p, Inputs(*robot, s, ref), terms);
+  EXPECT_NEAR(terms[kRootLinearVelocity], 1.0 * std::exp(-0.5 / 1.0), 1e-12);
 }
 
 TEST(Rewards, JointBeyondTheSoftLimitIsPenalizedByItsNormalizedViolation) {

@@ -132,6 +132,10 @@ TEST(VectorEnv, ResetPutsTheRobotOnTheCleanReferenceFrame) {
   EXPECT_EQ(env.env(0).frame(), 57);
 }
 
+// HEFT's policy gains cannot hold a free-standing robot with no policy
+// (configs/robots/*.textproto), so the hold uses the RobotSpec's standby
+// gains (kp x 10, kd x sqrt(10)). L7 holds its init pose (HEFT's init_qpos);
+// its default_pos (all zero, the action offset) is a deep crouch.
 TEST(VectorEnv, EachRobotHoldsItsInitPoseUnderStandbyPdForFiveSeconds) {
   for (const char* name : {"g1", "l7"}) {
     auto robot = LoadRobot(name);
@@ -177,6 +181,10 @@ TEST(VectorEnv, TimeOutsAndTerminationsAreKeptApart) {
   EXPECT_EQ(env.terminated()[0], 1);
   EXPECT_EQ(env.truncated()[0], 0);
   EXPECT_EQ(env.reward_terms()[kSurvival], 0.0f);
+  // The final critic observation shows the lifted state (root height), not
+  // the new episode's.
+  const int h = env.layouts().critic.Get("critic/root_height").offset;
+  EXPECT_GT(env.final_critic_obs()[h], env.critic_obs()[h] + 0.3f);
   // The env was reset in place: the next observation is a new episode's.
   EXPECT_EQ(env.env(0).episode_step(), 0);
 }
