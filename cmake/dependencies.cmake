@@ -30,3 +30,6 @@ add_library(heft_libzip INTERFACE)
 target_include_directories(heft_libzip INTERFACE ${LIBZIP_INCLUDE_DIR})
 target_link_libraries(heft_libzip INTERFACE ${LIBZIP_LIBRARY})
 add_library(libzip::zip ALIAS heft_libzip)
+
+# libtorch (CPU). Only heft_rl's torch translation units include it.
+find_package(Torch REQUIRED)

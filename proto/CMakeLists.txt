@@ -4,6 +4,8 @@ add_library(heft_proto STATIC
   heft/env.proto
   heft/motion.proto
   heft/motion_library.proto
+  heft/train.proto
+  heft/tensorboard.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

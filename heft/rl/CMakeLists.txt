@@ -1,0 +1,5 @@
+# Torch stays private to heft_rl: its public headers are torch-free.
+heft_module(NAME rl
+  SOURCES gae.cc tensorboard_writer.cc checkpoint.cc rma_learner.cc
+  PUBLIC_DEPS heft::sim heft::common heft::proto
+  PRIVATE_DEPS ${TORCH_LIBRARIES})

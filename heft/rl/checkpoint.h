@@ -1,0 +1,54 @@
+// Checkpoints: a manifest (config, git revision, phase, iteration, frames,
+// observation layouts) and named float32 tensors, in one file:
+//   "HEFTCKPT" | uint32 LE version (1) | uint64 LE body size |
+//   body = CheckpointFile protobuf | uint32 LE CRC-32 of all bytes before it.
+// Written atomically (temp file, fsync, rename), so a crash never leaves a
+// half-written checkpoint under a final name. Torch-free: the deployable
+// runtime reads it with Eigen only.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "heft/train.pb.h"
+
+namespace heft {
+
+struct HostTensor {
+  std::vector<int64_t> shape;
+  std::vector<float> data;
+  int64_t numel() const;
+};
+
+struct Checkpoint {
+  config::CheckpointManifest manifest;
+  std::map<std::string, HostTensor> tensors;
+
+  // Tensor by name. Throws heft::Error naming `source` if absent or if its
+  // shape differs from `shape` (when given).
+  const HostTensor& Get(const std::string& name, const std::string& source,
+                        const std::vector<int64_t>& shape = {}) const;
+};
+
+// Writes atomically. Throws heft::Error naming the path on failure.
+void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint);
+
+// Reads and verifies (magic, version, size, CRC-32). Throws heft::Error
+// "PATH: checksum mismatch (corrupt checkpoint)" and the like.
+Checkpoint ReadCheckpoint(const std::string& path);
+
+// "<dir>/<phase>_<iteration 8 digits>.ckpt".
+std::string CheckpointPath(const std::string& dir, config::TrainConfig::Phase phase, int64_t iteration);
+
+// The highest-iteration checkpoint of `phase` in `dir`, or "" if none.
+std::string LatestCheckpoint(const std::string& dir, config::TrainConfig::Phase phase);
+
+// Removes all but the newest `keep` checkpoints of `phase` in `dir`.
+void PruneCheckpoints(const std::string& dir, config::TrainConfig::Phase phase, int keep);
+
+// The git revision of the source tree, or "unknown".
+std::string GitRevision();
+
+}  // namespace heft

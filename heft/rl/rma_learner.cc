@@ -1,0 +1,600 @@
+#include "heft/rl/rma_learner.h"
+
+#include <torch/torch.h>
+
+#include <cmath>
+
+#include "heft/common/error.h"
+#include "heft/rl/gae.h"
+
+namespace heft {
+namespace {
+
+using config::TrainConfig;
+
+std::vector<int> OrDefault(const google::protobuf::RepeatedField<int32_t>& v, std::vector<int> fallback) {
+  if (v.empty()) return fallback;
+  return std::vector<int>(v.begin(), v.end());
+}
+
+// MLP with ELU between layers and a linear output.
+torch::nn::Sequential Mlp(int in, const std::vector<int>& hidden, int out) {
+  torch::nn::Sequential seq;
+  int prev = in;
+  for (int h : hidden) {
+    if (h <= 0) ThrowError("network: hidden layer size {} must be > 0", h);
+    seq->push_back(torch::nn::Linear(prev, h));
+    seq->push_back(torch::nn::ELU());
+    prev = h;
+  }
+  seq->push_back(torch::nn::Linear(prev, out));
+  return seq;
+}
+
+// Empirical observation normalization: running mean and variance
+// (Chan et al. parallel update), x_n = clip((x - mu) / sqrt(var + eps), +-c).
+struct NormalizerImpl : torch::nn::Module {
+  explicit NormalizerImpl(int dim, double clip) : clip_(clip) {
+    mean = register_buffer("mean", torch::zeros({dim}));
+    var = register_buffer("var", torch::ones({dim}));
+    count = register_buffer("count", torch::full({1}, 1e-4));
+  }
+  void Update(const torch::Tensor& x) {
+    torch::NoGradGuard guard;
+    const double n = static_cast<double>(x.size(0));
+    const auto batch_mean = x.mean(0);
+    const auto batch_var = x.var(0, /*unbiased=*/false);
+    const auto total = count + n;
+    const auto delta = batch_mean - mean;
+    // mu' = mu + delta n / N';  M2' = var c + var_b n + delta^2 c n / N'
+    const auto new_mean = mean + delta * n / total;
+    const auto m2 = var * count + batch_var * n + delta.pow(2) * count * n / total;
+    mean.copy_(new_mean);
+    var.copy_(m2 / total);
+    count.copy_(total);
+  }
+  torch::Tensor Normalize(const torch::Tensor& x) const {
+    return ((x - mean) / torch::sqrt(var + 1e-8)).clamp(-clip_, clip_);
+  }
+  double clip_;
+  torch::Tensor mean, var, count;
+};
+TORCH_MODULE(Normalizer);
+
+// Diagonal Gaussian log-density of `a` under N(mu, std^2), summed over joints.
+torch::Tensor LogProb(const torch::Tensor& a, const torch::Tensor& mu, const torch::Tensor& log_std) {
+  // log N = -((a - mu)^2 / (2 std^2)) - log std - 0.5 log(2 pi)
+  const auto var = torch::exp(2 * log_std);
+  return (-(a - mu).pow(2) / (2 * var) - log_std - 0.5 * std::log(2 * M_PI)).sum(-1);
+}
+
+// Entropy of the diagonal Gaussian: sum(log std + 0.5 log(2 pi e)).
+torch::Tensor Entropy(const torch::Tensor& log_std, int64_t rows) {
+  return (log_std + 0.5 * std::log(2 * M_PI * M_E)).sum().expand({rows});
+}
+
+// PPO's clipped surrogate: -mean(min(r A, clip(r, 1 - eps, 1 + eps) A)).
+torch::Tensor ClippedSurrogateLoss(const torch::Tensor& ratio, const torch::Tensor& advantages, double eps) {
+  return -torch::min(ratio * advantages, torch::clamp(ratio, 1 - eps, 1 + eps) * advantages).mean();
+}
+
+// Mean over rows of ||z_hat - z||^2 (Eq. adapt_loss).
+torch::Tensor AdapterLossOf(const torch::Tensor& z_hat, const torch::Tensor& z) {
+  return (z_hat - z).pow(2).sum(-1).mean();
+}
+
+torch::Tensor FromHost(const float* data, int64_t rows, int64_t cols) {
+  return torch::from_blob(const_cast<float*>(data), {rows, cols}, torch::kFloat32).clone();
+}
+
+}  // namespace
+
+struct RmaLearner::Impl {
+  config::NetworkConfig net;
+  config::PpoConfig ppo;
+  LearnerDims dims;
+  int num_envs = 0;
+  int latent = 0;
+  TrainConfig::Phase phase = TrainConfig::TEACHER;
+  double learning_rate = 1e-3;
+
+  // Networks.
+  torch::nn::Sequential teacher_actor{nullptr}, student_actor{nullptr}, critic{nullptr};
+  torch::nn::Sequential encoder{nullptr}, adapter{nullptr};
+  torch::Tensor teacher_log_std, student_log_std;
+  Normalizer teacher_norm{nullptr}, student_norm{nullptr}, privileged_norm{nullptr}, critic_norm{nullptr};
+  std::unique_ptr<torch::optim::Adam> optimizer;
+
+  // Rollout storage [T][N][...], normalized inputs.
+  int step = 0;
+  torch::Tensor s_teacher, s_student, s_privileged, s_critic, s_actions, s_log_prob, s_values, s_mu;
+  std::vector<float> rewards, values;
+  std::vector<uint8_t> dones;
+
+  bool has_student() const { return dims.student_obs > 0; }
+  bool has_latent() const { return dims.privileged_obs > 0 && latent > 0; }
+
+  void Build(uint64_t seed) {
+    torch::manual_seed(seed);
+    const int a = dims.actions;
+    latent = dims.privileged_obs > 0 ? net.latent_dim() : 0;
+    const auto actor_hidden = OrDefault(net.actor_hidden(), {256, 256, 128});
+    const auto critic_hidden = OrDefault(net.critic_hidden(), {256, 256, 128});
+    const auto encoder_hidden = OrDefault(net.encoder_hidden(), {128});
+    const auto adapter_hidden = OrDefault(net.adapter_hidden(), {256, 128});
+    teacher_actor = Mlp(dims.teacher_obs + latent, actor_hidden, a);
+    critic = Mlp(dims.critic_obs, critic_hidden, 1);
+    if (has_latent()) encoder = Mlp(dims.privileged_obs, encoder_hidden, latent);
+    if (has_student()) {
+      student_actor = Mlp(dims.student_obs + latent, actor_hidden, a);
+      if (has_latent()) adapter = Mlp(dims.student_obs, adapter_hidden, latent);
+    }
+    // Joint-specific initial noise.
+    std::vector<float> std0(a, 1.0f);
+    if (net.init_noise_std_size() == 1) {
+      std::fill(std0.begin(), std0.end(), static_cast<float>(net.init_noise_std(0)));
+    } else if (net.init_noise_std_size() == a) {
+      for (int j = 0; j < a; ++j) std0[j] = static_cast<float>(net.init_noise_std(j));
+    } else if (net.init_noise_std_size() != 0) {
+      ThrowError("network.init_noise_std: {} values; expected 1 or {} (one per joint)", net.init_noise_std_size(), a);
+    }
+    for (float s : std0) {
+      if (!(s > 0)) ThrowError("network.init_noise_std: {} must be > 0", s);
+    }
+    teacher_log_std = torch::log(torch::tensor(std0)).requires_grad_(true);
+    student_log_std = teacher_log_std.detach().clone().requires_grad_(true);
+    const double clip = net.observation_clip();
+    teacher_norm = Normalizer(dims.teacher_obs, clip);
+    critic_norm = Normalizer(dims.critic_obs, clip);
+    if (dims.privileged_obs > 0) privileged_norm = Normalizer(dims.privileged_obs, clip);
+    if (has_student()) student_norm = Normalizer(dims.student_obs, clip);
+    learning_rate = ppo.learning_rate();
+    AllocateStorage();
+    MakeOptimizer();
+  }
+
+  void AllocateStorage() {
+    const int64_t t = ppo.rollout_length(), n = num_envs;
+    s_teacher = torch::zeros({t, n, dims.teacher_obs});
+    s_critic = torch::zeros({t, n, dims.critic_obs});
+    if (dims.privileged_obs > 0) s_privileged = torch::zeros({t, n, dims.privileged_obs});
+    if (has_student()) s_student = torch::zeros({t, n, dims.student_obs});
+    s_actions = torch::zeros({t, n, dims.actions});
+    s_mu = torch::zeros({t, n, dims.actions});
+    s_log_prob = torch::zeros({t, n});
+    s_values = torch::zeros({t, n});
+    rewards.assign(static_cast<size_t>(t * n), 0.0f);
+    values.assign(static_cast<size_t>(t * n), 0.0f);
+    dones.assign(static_cast<size_t>(t * n), 0);
+    step = 0;
+  }
+
+  std::vector<torch::Tensor> TrainableParameters() const {
+    std::vector<torch::Tensor> p;
+    auto add = [&](const torch::nn::Sequential& m) {
+      if (m) {
+        for (auto& t : m->parameters()) p.push_back(t);
+      }
+    };
+    switch (phase) {
+      case TrainConfig::TEACHER:
+        add(teacher_actor);
+        add(encoder);
+        add(critic);
+        p.push_back(teacher_log_std);
+        break;
+      case TrainConfig::ADAPTER:
+        add(adapter);
+        add(student_actor);
+        break;
+      case TrainConfig::STUDENT:
+        add(student_actor);
+        add(adapter);
+        add(critic);
+        p.push_back(student_log_std);
+        break;
+      default:
+        break;
+    }
+    return p;
+  }
+
+  void MakeOptimizer() {
+    optimizer = std::make_unique<torch::optim::Adam>(TrainableParameters(), torch::optim::AdamOptions(learning_rate));
+  }
+
+  void SetLearningRate(double lr) {
+    learning_rate = lr;
+    for (auto& group : optimizer->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+  }
+
+  // z = E_p(priv) (or an empty tensor without a latent).
+  torch::Tensor Latent(const torch::Tensor& privileged) {
+    return has_latent() ? encoder->forward(privileged) : torch::Tensor();
+  }
+  torch::Tensor AdapterLatent(const torch::Tensor& student) {
+    return has_latent() ? adapter->forward(student) : torch::Tensor();
+  }
+  static torch::Tensor Cat(const torch::Tensor& obs, const torch::Tensor& z) {
+    return z.defined() ? torch::cat({obs, z}, -1) : obs;
+  }
+  torch::Tensor TeacherMean(const torch::Tensor& teacher, const torch::Tensor& privileged) {
+    return teacher_actor->forward(Cat(teacher, Latent(privileged)));
+  }
+  torch::Tensor StudentMean(const torch::Tensor& student, const torch::Tensor& z_hat) {
+    return student_actor->forward(Cat(student, z_hat));
+  }
+  bool acting_student() const { return phase == TrainConfig::STUDENT; }
+};
+
+RmaLearner::RmaLearner(const config::NetworkConfig& network, const config::PpoConfig& ppo, const LearnerDims& dims,
+                       int num_envs, uint64_t seed, int torch_threads)
+    : impl_(std::make_unique<Impl>()) {
+  if (dims.teacher_obs <= 0 || dims.critic_obs <= 0 || dims.actions <= 0) {
+    ThrowError("learner: observation and action sizes must be > 0 (teacher {}, critic {}, actions {})",
+               dims.teacher_obs, dims.critic_obs, dims.actions);
+  }
+  if (ppo.rollout_length() < 1 || ppo.epochs() < 1 || ppo.minibatches() < 1) {
+    ThrowError("ppo: rollout_length {}, epochs {}, minibatches {} must all be >= 1", ppo.rollout_length(), ppo.epochs(),
+               ppo.minibatches());
+  }
+  at::set_num_threads(std::max(1, torch_threads));
+  impl_->net = network;
+  impl_->ppo = ppo;
+  impl_->dims = dims;
+  impl_->num_envs = num_envs;
+  impl_->Build(seed);
+}
+
+RmaLearner::~RmaLearner() = default;
+
+const LearnerDims& RmaLearner::dims() const { return impl_->dims; }
+config::TrainConfig::Phase RmaLearner::phase() const { return impl_->phase; }
+
+void RmaLearner::SetPhase(config::TrainConfig::Phase phase) {
+  auto& im = *impl_;
+  if (phase != TrainConfig::TEACHER && !im.has_student()) {
+    ThrowError("learner: phase {} needs a student observation", TrainConfig::Phase_Name(phase));
+  }
+  if (phase == TrainConfig::ADAPTER && im.phase == TrainConfig::TEACHER) {
+    // The student starts from the teacher's exploration noise.
+    torch::NoGradGuard guard;
+    im.student_log_std.copy_(im.teacher_log_std);
+  }
+  im.phase = phase;
+  im.step = 0;
+  im.MakeOptimizer();
+}
+
+void RmaLearner::Act(const ObsBatch& obs, float* actions) {
+  auto& im = *impl_;
+  HEFT_CHECK(im.step < im.ppo.rollout_length(), "Act past a full rollout; call Update");
+  torch::NoGradGuard guard;
+  const int64_t n = im.num_envs;
+  auto teacher = FromHost(obs.teacher, n, im.dims.teacher_obs);
+  auto critic = FromHost(obs.critic, n, im.dims.critic_obs);
+  im.teacher_norm->Update(teacher);
+  im.critic_norm->Update(critic);
+  teacher = im.teacher_norm->Normalize(teacher);
+  critic = im.critic_norm->Normalize(critic);
+  torch::Tensor privileged, student;
+  if (im.dims.privileged_obs > 0) {
+    privileged = FromHost(obs.privileged, n, im.dims.privileged_obs);
+    im.privileged_norm->Update(privileged);
+    privileged = im.privileged_norm->Normalize(privileged);
+  }
+  if (im.has_student()) {
+    student = FromHost(obs.student, n, im.dims.student_obs);
+    im.student_norm->Update(student);
+    student = im.student_norm->Normalize(student);
+  }
+  torch::Tensor mu, log_std;
+  if (im.acting_student()) {
+    mu = im.StudentMean(student, im.AdapterLatent(student));
+    log_std = im.student_log_std;
+  } else {
+    mu = im.TeacherMean(teacher, privileged);
+    log_std = im.teacher_log_std;
+  }
+  // a ~ N(mu, std^2)
+  const auto a = mu + torch::exp(log_std) * torch::randn_like(mu);
+  const auto value = im.critic->forward(critic).squeeze(-1);
+  const int t = im.step;
+  im.s_teacher[t].copy_(teacher);
+  im.s_critic[t].copy_(critic);
+  if (privileged.defined()) im.s_privileged[t].copy_(privileged);
+  if (student.defined()) im.s_student[t].copy_(student);
+  im.s_actions[t].copy_(a);
+  im.s_mu[t].copy_(mu);
+  im.s_log_prob[t].copy_(LogProb(a, mu, log_std));
+  im.s_values[t].copy_(value);
+  std::memcpy(actions, a.contiguous().data_ptr<float>(), sizeof(float) * n * im.dims.actions);
+  std::memcpy(&im.values[static_cast<size_t>(t) * n], value.contiguous().data_ptr<float>(), sizeof(float) * n);
+}
+
+void RmaLearner::Record(const float* rewards, const uint8_t* terminated, const uint8_t* truncated,
+                        const float* final_critic_obs) {
+  auto& im = *impl_;
+  const int64_t n = im.num_envs;
+  const size_t base = static_cast<size_t>(im.step) * n;
+  bool any_timeout = false;
+  for (int64_t i = 0; i < n; ++i) {
+    im.rewards[base + i] = rewards[i];
+    im.dones[base + i] = (terminated[i] || truncated[i]) ? 1 : 0;
+    any_timeout |= truncated[i] && !terminated[i];
+  }
+  if (any_timeout && final_critic_obs != nullptr) {
+    // Time-outs bootstrap: r_t += gamma V(s_final).
+    torch::NoGradGuard guard;
+    const auto v = im.critic->forward(im.critic_norm->Normalize(FromHost(final_critic_obs, n, im.dims.critic_obs)))
+                       .squeeze(-1).contiguous();
+    const float* vp = v.data_ptr<float>();
+    for (int64_t i = 0; i < n; ++i) {
+      if (truncated[i] && !terminated[i]) im.rewards[base + i] += static_cast<float>(im.ppo.gamma() * vp[i]);
+    }
+  }
+  ++im.step;
+}
+
+bool RmaLearner::RolloutFull() const { return impl_->step >= impl_->ppo.rollout_length(); }
+
+UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
+  auto& im = *impl_;
+  HEFT_CHECK(RolloutFull(), "Update before the rollout is full");
+  const int64_t t_len = im.ppo.rollout_length(), n = im.num_envs, total = t_len * n;
+  // GAE with V(s_T) from the observation after the rollout.
+  std::vector<float> last_values(n), advantages(total), returns(total);
+  {
+    torch::NoGradGuard guard;
+    const auto v = im.critic->forward(im.critic_norm->Normalize(FromHost(last_obs.critic, n, im.dims.critic_obs)))
+                       .squeeze(-1).contiguous();
+    std::memcpy(last_values.data(), v.data_ptr<float>(), sizeof(float) * n);
+  }
+  ComputeGae(static_cast<int>(t_len), static_cast<int>(n), im.rewards.data(), im.values.data(), im.dones.data(),
+             last_values.data(), im.ppo.gamma(), im.ppo.lambda(), advantages.data(), returns.data());
+  auto adv = torch::from_blob(advantages.data(), {total}, torch::kFloat32).clone();
+  auto ret = torch::from_blob(returns.data(), {total}, torch::kFloat32).clone();
+  // Advantage normalization over the batch.
+  adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+
+  auto flat = [&](const torch::Tensor& x) { return x.defined() ? x.reshape({total, -1}) : x; };
+  const auto teacher = flat(im.s_teacher), critic = flat(im.s_critic), privileged = flat(im.s_privileged),
+             student = flat(im.s_student), actions = flat(im.s_actions), old_mu = flat(im.s_mu);
+  const auto old_log_prob = im.s_log_prob.reshape({total});
+  const auto old_values = im.s_values.reshape({total});
+
+  // The policy's std at rollout time (shared by all samples).
+  const auto rollout_teacher_log_std = im.teacher_log_std.detach().clone();
+  const auto rollout_student_log_std = im.student_log_std.detach().clone();
+  UpdateStats stats;
+  int batches = 0;
+  const int64_t mb = std::max<int64_t>(1, total / im.ppo.minibatches());
+  const double eps = im.ppo.clip();
+  for (int epoch = 0; epoch < im.ppo.epochs(); ++epoch) {
+    const auto perm = torch::randperm(total, torch::kLong);
+    for (int64_t start = 0; start + mb <= total; start += mb) {
+      const auto idx = perm.slice(0, start, start + mb);
+      auto take = [&](const torch::Tensor& x) { return x.defined() ? x.index_select(0, idx) : x; };
+      const auto b_teacher = take(teacher), b_critic = take(critic), b_priv = take(privileged),
+                 b_student = take(student), b_actions = take(actions), b_old_mu = take(old_mu);
+      const auto b_old_lp = old_log_prob.index_select(0, idx), b_old_v = old_values.index_select(0, idx);
+      const auto b_adv = adv.index_select(0, idx), b_ret = ret.index_select(0, idx);
+
+      torch::Tensor loss;
+      if (im.phase == TrainConfig::ADAPTER) {
+        // L = w * ||z_hat - z||^2 + ||mu_S(o_S, z_hat) - mu_T||^2 (clone).
+        torch::Tensor z, mu_teacher;
+        {
+          torch::NoGradGuard guard;
+          z = im.Latent(b_priv);
+          mu_teacher = im.teacher_actor->forward(Impl::Cat(b_teacher, z));
+        }
+        const auto z_hat = im.AdapterLatent(b_student);
+        const auto adapter_loss = z.defined() ? AdapterLossOf(z_hat, z) : torch::zeros({});
+        const auto mu_student = im.StudentMean(b_student, z_hat.defined() ? z_hat.detach() : z_hat);
+        const auto imitation = (mu_student - mu_teacher).pow(2).sum(-1).mean();
+        loss = im.ppo.adapter_loss_weight() * adapter_loss + imitation;
+        stats.adapter_loss += adapter_loss.item<double>();
+        stats.imitation_loss += imitation.item<double>();
+      } else {
+        torch::Tensor mu, log_std, adapter_loss;
+        if (im.phase == TrainConfig::TEACHER) {
+          mu = im.TeacherMean(b_teacher, b_priv);
+          log_std = im.teacher_log_std;
+        } else {
+          const auto z_hat = im.AdapterLatent(b_student);
+          mu = im.StudentMean(b_student, z_hat.defined() ? z_hat.detach() : z_hat);
+          log_std = im.student_log_std;
+          if (z_hat.defined()) adapter_loss = AdapterLossOf(z_hat, im.Latent(b_priv).detach());
+        }
+        const auto log_prob = LogProb(b_actions, mu, log_std);
+        // r = exp(log pi - log pi_old)
+        const auto ratio = torch::exp(log_prob - b_old_lp);
+        // L_clip = -mean(min(r A, clip(r, 1 - eps, 1 + eps) A))
+        const auto surrogate = ClippedSurrogateLoss(ratio, b_adv, eps);
+        const auto value = im.critic->forward(b_critic).squeeze(-1);
+        torch::Tensor value_loss;
+        if (im.ppo.clip_value_loss()) {
+          // V_clip = V_old + clip(V - V_old, -eps, eps); L_V = mean(max((V - R)^2, (V_clip - R)^2))
+          const auto v_clipped = b_old_v + torch::clamp(value - b_old_v, -eps, eps);
+          value_loss = torch::max((value - b_ret).pow(2), (v_clipped - b_ret).pow(2)).mean();
+        } else {
+          value_loss = (value - b_ret).pow(2).mean();
+        }
+        const auto entropy = Entropy(log_std, mb).mean();
+        // L = L_clip + c_v L_V - c_e H (+ w L_adapt in the student phase)
+        loss = surrogate + im.ppo.value_loss_coef() * value_loss - im.ppo.entropy_coef() * entropy;
+        if (adapter_loss.defined()) {
+          loss = loss + im.ppo.adapter_loss_weight() * adapter_loss;
+          stats.adapter_loss += adapter_loss.item<double>();
+        }
+        // KL(old || new) of the diagonal Gaussians, for the adaptive schedule:
+        // sum(log(s_new / s_old) + (s_old^2 + (mu_old - mu_new)^2) / (2 s_new^2) - 1/2)
+        {
+          torch::NoGradGuard guard;
+          const auto& old_log_std = im.acting_student() ? rollout_student_log_std : rollout_teacher_log_std;
+          const auto kl = (log_std.detach() - old_log_std +
+                           (torch::exp(2 * old_log_std) + (b_old_mu - mu.detach()).pow(2)) /
+                               (2 * torch::exp(2 * log_std.detach())) - 0.5)
+                              .sum(-1)
+                              .mean()
+                              .item<double>();
+          stats.kl += kl;
+          if (im.ppo.schedule() == config::PpoConfig::ADAPTIVE_KL) {
+            double lr = im.learning_rate;
+            if (kl > 2.0 * im.ppo.desired_kl()) lr = std::max(im.ppo.min_learning_rate(), lr / 1.5);
+            if (kl < 0.5 * im.ppo.desired_kl() && kl > 0.0) lr = std::min(im.ppo.max_learning_rate(), lr * 1.5);
+            im.SetLearningRate(lr);
+          }
+          stats.clip_fraction += ((ratio - 1.0).abs() > eps).to(torch::kFloat32).mean().item<double>();
+        }
+        stats.surrogate_loss += surrogate.item<double>();
+        stats.value_loss += value_loss.item<double>();
+        stats.entropy += entropy.item<double>();
+      }
+      im.optimizer->zero_grad();
+      loss.backward();
+      torch::nn::utils::clip_grad_norm_(im.TrainableParameters(), im.ppo.max_grad_norm());
+      im.optimizer->step();
+      ++batches;
+    }
+  }
+  const double inv = batches > 0 ? 1.0 / batches : 0.0;
+  stats.surrogate_loss *= inv;
+  stats.value_loss *= inv;
+  stats.entropy *= inv;
+  stats.adapter_loss *= inv;
+  stats.imitation_loss *= inv;
+  stats.kl *= inv;
+  stats.clip_fraction *= inv;
+  stats.learning_rate = im.learning_rate;
+  stats.action_std = torch::exp(im.acting_student() ? im.student_log_std : im.teacher_log_std).mean().item<double>();
+  stats.samples = total;
+  im.step = 0;
+  return stats;
+}
+
+void RmaLearner::ActDeterministic(const ObsBatch& obs, bool student, float* actions) {
+  auto& im = *impl_;
+  torch::NoGradGuard guard;
+  const int64_t n = im.num_envs;
+  torch::Tensor mu;
+  if (student) {
+    HEFT_CHECK(im.has_student());
+    const auto s = im.student_norm->Normalize(FromHost(obs.student, n, im.dims.student_obs));
+    mu = im.StudentMean(s, im.AdapterLatent(s));
+  } else {
+    const auto t = im.teacher_norm->Normalize(FromHost(obs.teacher, n, im.dims.teacher_obs));
+    torch::Tensor p;
+    if (im.dims.privileged_obs > 0) p = im.privileged_norm->Normalize(FromHost(obs.privileged, n, im.dims.privileged_obs));
+    mu = im.TeacherMean(t, p);
+  }
+  std::memcpy(actions, mu.contiguous().data_ptr<float>(), sizeof(float) * n * im.dims.actions);
+}
+
+namespace {
+
+HostTensor ToHost(const torch::Tensor& t) {
+  HostTensor h;
+  const auto c = t.detach().to(torch::kFloat32).contiguous();
+  h.shape.assign(c.sizes().begin(), c.sizes().end());
+  h.data.assign(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+  return h;
+}
+
+void FromHostInto(const HostTensor& h, torch::Tensor& t, const std::string& name, const std::string& source) {
+  const std::vector<int64_t> want(t.sizes().begin(), t.sizes().end());
+  if (h.shape != want) {
+    ThrowError("{}: tensor '{}' has {} values in shape of rank {}, the network expects {} (different network sizes or "
+               "observation layout?)",
+               source, name, h.data.size(), h.shape.size(), t.numel());
+  }
+  torch::NoGradGuard guard;
+  t.copy_(torch::from_blob(const_cast<float*>(h.data.data()), want, torch::kFloat32));
+}
+
+template <typename Module>
+void Export(const std::string& prefix, const Module& m, std::map<std::string, HostTensor>* out) {
+  if (!m) return;
+  for (const auto& p : m->named_parameters()) (*out)[prefix + p.key()] = ToHost(p.value());
+  for (const auto& b : m->named_buffers()) (*out)[prefix + b.key()] = ToHost(b.value());
+}
+
+template <typename Module>
+void Import(const std::string& prefix, Module& m, const std::map<std::string, HostTensor>& in, const std::string& source) {
+  if (!m) return;
+  auto load = [&](const std::string& key, torch::Tensor t) {
+    const auto it = in.find(prefix + key);
+    if (it == in.end()) ThrowError("{}: checkpoint has no tensor '{}'", source, prefix + key);
+    FromHostInto(it->second, t, prefix + key, source);
+  };
+  for (auto& p : m->named_parameters()) load(p.key(), p.value());
+  for (auto& b : m->named_buffers()) load(b.key(), b.value());
+}
+
+}  // namespace
+
+std::map<std::string, HostTensor> RmaLearner::ExportTensors() const {
+  const auto& im = *impl_;
+  std::map<std::string, HostTensor> out;
+  Export("teacher_actor.", im.teacher_actor, &out);
+  Export("student_actor.", im.student_actor, &out);
+  Export("critic.", im.critic, &out);
+  Export("encoder.", im.encoder, &out);
+  Export("adapter.", im.adapter, &out);
+  Export("teacher_norm.", im.teacher_norm, &out);
+  Export("student_norm.", im.student_norm, &out);
+  Export("privileged_norm.", im.privileged_norm, &out);
+  Export("critic_norm.", im.critic_norm, &out);
+  out["teacher_log_std"] = ToHost(im.teacher_log_std);
+  out["student_log_std"] = ToHost(im.student_log_std);
+  out["learning_rate"] = HostTensor{{1}, {static_cast<float>(im.learning_rate)}};
+  return out;
+}
+
+void RmaLearner::ImportTensors(const std::map<std::string, HostTensor>& in, const std::string& source) {
+  auto& im = *impl_;
+  Import("teacher_actor.", im.teacher_actor, in, source);
+  Import("student_actor.", im.student_actor, in, source);
+  Import("critic.", im.critic, in, source);
+  Import("encoder.", im.encoder, in, source);
+  Import("adapter.", im.adapter, in, source);
+  Import("teacher_norm.", im.teacher_norm, in, source);
+  Import("student_norm.", im.student_norm, in, source);
+  Import("privileged_norm.", im.privileged_norm, in, source);
+  Import("critic_norm.", im.critic_norm, in, source);
+  for (auto* pair : {&im.teacher_log_std, &im.student_log_std}) {
+    const std::string name = pair == &im.teacher_log_std ? "teacher_log_std" : "student_log_std";
+    const auto it = in.find(name);
+    if (it == in.end()) ThrowError("{}: checkpoint has no tensor '{}'", source, name);
+    FromHostInto(it->second, *pair, name, source);
+  }
+  if (const auto it = in.find("learning_rate"); it != in.end() && !it->second.data.empty()) {
+    im.learning_rate = it->second.data[0];
+  }
+  im.MakeOptimizer();
+}
+
+std::map<std::string, HostTensor> RmaLearner::ExportDeployable() const {
+  const auto& im = *impl_;
+  HEFT_CHECK(im.has_student(), "no student to export");
+  std::map<std::string, HostTensor> out;
+  Export("student_actor.", im.student_actor, &out);
+  Export("adapter.", im.adapter, &out);
+  Export("student_norm.", im.student_norm, &out);
+  return out;
+}
+
+double RmaLearner::ClippedSurrogate(const std::vector<float>& log_prob, const std::vector<float>& old_log_prob,
+                                    const std::vector<float>& advantages, double clip) {
+  const auto lp = torch::tensor(log_prob), old = torch::tensor(old_log_prob), a = torch::tensor(advantages);
+  return ClippedSurrogateLoss(torch::exp(lp - old), a, clip).item<double>();
+}
+
+double RmaLearner::AdapterLoss(const std::vector<float>& z_hat, const std::vector<float>& z, int latent_dim) {
+  const int64_t rows = static_cast<int64_t>(z.size()) / latent_dim;
+  return AdapterLossOf(torch::tensor(z_hat).reshape({rows, latent_dim}), torch::tensor(z).reshape({rows, latent_dim}))
+      .item<double>();
+}
+
+}  // namespace heft

@@ -1,0 +1,102 @@
+// PPO with the RMA teacher-adapter-student structure (Sec. "Deployable
+// Controller Training"; Table "Network architecture"), in the rsl_rl
+// manner: Act -> Record (per env step) -> Update (per rollout).
+//
+//   teacher actor  pi_T([o_teacher, z]),   z     = E_p(o_privileged)
+//   student actor  pi_S([o_student, z_hat]), z_hat = E_a(o_student)
+//   critic         V(o_critic)
+//
+// Phases: TEACHER trains pi_T, E_p and V with PPO; ADAPTER rolls out the
+// teacher and trains E_a with L_adapt = ||z_hat - z||^2 (weight 0.2) while
+// cloning pi_T's mean actions into pi_S; STUDENT fine-tunes pi_S and V with
+// PPO while rolling out z_hat (E_a keeps its L_adapt term). With no
+// privileged observation (dims.privileged_obs = 0) there is no latent and
+// the learner is plain PPO (used by the learning test).
+//
+// Torch stays behind this header (pimpl). Not thread-safe.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "heft/rl/checkpoint.h"
+#include "heft/train.pb.h"
+
+namespace heft {
+
+struct LearnerDims {
+  int teacher_obs = 0;
+  int student_obs = 0;     // 0: no student / adapter
+  int privileged_obs = 0;  // 0: no encoder, no latent
+  int critic_obs = 0;
+  int actions = 0;
+};
+
+// Row-major [num_envs][dim] inputs of one step; unused groups may be null.
+struct ObsBatch {
+  const float* teacher = nullptr;
+  const float* student = nullptr;
+  const float* privileged = nullptr;
+  const float* critic = nullptr;
+};
+
+// Means over the update's minibatches.
+struct UpdateStats {
+  double surrogate_loss = 0, value_loss = 0, entropy = 0, adapter_loss = 0, imitation_loss = 0;
+  double kl = 0, clip_fraction = 0, learning_rate = 0, action_std = 0;
+  long long samples = 0;
+};
+
+class RmaLearner {
+ public:
+  // Builds the networks (sizes from `network`; empty lists get the CPU
+  // defaults of train.proto) and seeds torch. Throws heft::Error on bad
+  // sizes or an init_noise_std list whose length is neither 1 nor actions.
+  RmaLearner(const config::NetworkConfig& network, const config::PpoConfig& ppo, const LearnerDims& dims,
+             int num_envs, uint64_t seed, int torch_threads);
+  ~RmaLearner();
+
+  void SetPhase(config::TrainConfig::Phase phase);
+  config::TrainConfig::Phase phase() const;
+  const LearnerDims& dims() const;
+
+  // Samples actions [num_envs][actions] from the phase's acting policy
+  // (teacher in TEACHER/ADAPTER, student in STUDENT) and records the step's
+  // inputs, log-probabilities and values. Updates the observation
+  // normalizers.
+  void Act(const ObsBatch& obs, float* actions);
+  // The rewards and flags of the step Act() chose. Time-outs bootstrap:
+  // r += gamma * V(final_critic_obs) on truncated rows.
+  void Record(const float* rewards, const uint8_t* terminated, const uint8_t* truncated, const float* final_critic_obs);
+  // True once rollout_length steps are recorded.
+  bool RolloutFull() const;
+  // GAE from V(last_obs.critic), then epochs x minibatches of the phase's
+  // loss; clears the rollout.
+  UpdateStats Update(const ObsBatch& last_obs);
+
+  // Mean actions, no sampling, no recording (evaluation).
+  void ActDeterministic(const ObsBatch& obs, bool student, float* actions);
+
+  // Parameters, normalizer statistics, log-std and learning rate as named
+  // host tensors (checkpoints) and back. ImportTensors throws heft::Error
+  // naming `source` and the tensor on a missing tensor or shape mismatch.
+  std::map<std::string, HostTensor> ExportTensors() const;
+  void ImportTensors(const std::map<std::string, HostTensor>& tensors, const std::string& source);
+
+  // The deployable subset: student normalizer, adapter, student actor.
+  std::map<std::string, HostTensor> ExportDeployable() const;
+
+  // Testing hook: PPO's clipped surrogate loss for given log-probs and
+  // advantages, -mean(min(r A, clip(r, 1-e, 1+e) A)) with r = exp(lp - old).
+  static double ClippedSurrogate(const std::vector<float>& log_prob, const std::vector<float>& old_log_prob,
+                                 const std::vector<float>& advantages, double clip);
+  // Testing hook: L_adapt = mean over rows of ||z_hat - z||^2.
+  static double AdapterLoss(const std::vector<float>& z_hat, const std::vector<float>& z, int latent_dim);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace heft

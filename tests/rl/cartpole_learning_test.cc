@@ -1,0 +1,176 @@
+// PPO must learn: a MuJoCo cart-pole (inline MJCF) balanced from small
+// random starts. Reward 1 per step while |theta| < 0.5 rad and |x| < 2.4 m;
+// episodes time out after 250 control steps (5 s at 50 Hz). A random policy
+// survives ~20 steps. The test passes when the mean return of the episodes
+// of the last 32 finished episodes reaches 200 within the iteration budget
+// (seconds on one core). Breaking the advantage sign or the ratio clipping
+// makes it fail (checked by hand; see the closing note of the learner issue).
+#include <cmath>
+#include <deque>
+#include <cstdio>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <mujoco/mujoco.h>
+
+#include "heft/common/rng.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/robot/robot_model.h"
+
+namespace heft {
+namespace {
+
+constexpr char kCartPole[] = R"(
+<mujoco model="cartpole">
+  <option timestep="0.01"/>
+  <worldbody>
+    <body name="cart">
+      <joint name="slider" type="slide" axis="1 0 0" limited="true" range="-3 3" damping="0.1"/>
+      <geom type="box" size="0.2 0.1 0.05" mass="1"/>
+      <body name="pole">
+        <joint name="hinge" type="hinge" axis="0 1 0" damping="0.01"/>
+        <geom type="capsule" fromto="0 0 0 0 0 0.6" size="0.03" mass="0.1"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="slider" gear="10" ctrllimited="true" ctrlrange="-1 1"/></actuator>
+</mujoco>)";
+
+class CartPoleEnvs {
+ public:
+  CartPoleEnvs(int n, uint64_t seed) : n_(n), rng_(seed, 0) {
+    model_ = CompileMjcfStringOrThrow(kCartPole, "cartpole");
+    for (int i = 0; i < n; ++i) {
+      datas_.push_back(mj_makeData(model_));
+      Reset(i);
+    }
+    obs_.assign(static_cast<size_t>(n) * 5, 0.0f);
+    rewards_.assign(n, 0.0f);
+    terminated_.assign(n, 0);
+    truncated_.assign(n, 0);
+    final_obs_.assign(static_cast<size_t>(n) * 5, 0.0f);
+    for (int i = 0; i < n; ++i) WriteObs(i, obs_.data());
+  }
+  ~CartPoleEnvs() {
+    for (auto* d : datas_) mj_deleteData(d);
+    mj_deleteModel(model_);
+  }
+
+  void Step(const float* actions) {
+    finished_returns_.clear();
+    for (int i = 0; i < n_; ++i) {
+      mjData* d = datas_[i];
+      d->ctrl[0] = std::max(-1.0f, std::min(1.0f, actions[i]));
+      for (int s = 0; s < 2; ++s) mj_step(model_, d);
+      ++steps_[i];
+      const bool fell = std::abs(d->qpos[1]) > 0.5 || std::abs(d->qpos[0]) > 2.4;
+      rewards_[i] = fell ? 0.0f : 1.0f;
+      returns_[i] += rewards_[i];
+      terminated_[i] = fell;
+      truncated_[i] = !fell && steps_[i] >= 250;
+      if (terminated_[i] || truncated_[i]) {
+        WriteObs(i, final_obs_.data());
+        finished_returns_.push_back(returns_[i]);
+        Reset(i);
+      }
+      WriteObs(i, obs_.data());
+    }
+  }
+
+  const float* obs() const { return obs_.data(); }
+  const float* rewards() const { return rewards_.data(); }
+  const uint8_t* terminated() const { return terminated_.data(); }
+  const uint8_t* truncated() const { return truncated_.data(); }
+  const float* final_obs() const { return final_obs_.data(); }
+  const std::vector<double>& finished_returns() const { return finished_returns_; }
+
+ private:
+  void Reset(int i) {
+    mjData* d = datas_[i];
+    mj_resetData(model_, d);
+    d->qpos[0] = rng_.Uniform(-0.2, 0.2);
+    d->qpos[1] = rng_.Uniform(-0.1, 0.1);
+    d->qvel[0] = rng_.Uniform(-0.1, 0.1);
+    d->qvel[1] = rng_.Uniform(-0.1, 0.1);
+    mj_forward(model_, d);
+    if (steps_.size() < static_cast<size_t>(n_)) {
+      steps_.assign(n_, 0);
+      returns_.assign(n_, 0.0);
+    }
+    steps_[i] = 0;
+    returns_[i] = 0.0;
+  }
+  void WriteObs(int i, float* out) const {
+    const mjData* d = datas_[i];
+    float* o = out + 5 * i;
+    o[0] = static_cast<float>(d->qpos[0]);
+    o[1] = static_cast<float>(std::cos(d->qpos[1]));
+    o[2] = static_cast<float>(std::sin(d->qpos[1]));
+    o[3] = static_cast<float>(d->qvel[0]);
+    o[4] = static_cast<float>(d->qvel[1]);
+  }
+
+  int n_;
+  Rng rng_;
+  mjModel* model_ = nullptr;
+  std::vector<mjData*> datas_;
+  std::vector<int> steps_;
+  std::vector<double> returns_, finished_returns_;
+  std::vector<float> obs_, rewards_, final_obs_;
+  std::vector<uint8_t> terminated_, truncated_;
+};
+
+TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
+  constexpr int kEnvs = 32, kMaxIterations = 150;
+  constexpr double kThreshold = 200.0;
+  config::NetworkConfig net;
+  for (int h : {64, 64}) {
+    net.add_actor_hidden(h);
+    net.add_critic_hidden(h);
+  }
+  net.add_init_noise_std(0.5);
+  config::PpoConfig ppo;
+  ppo.set_rollout_length(32);
+  ppo.set_epochs(5);
+  ppo.set_minibatches(4);
+  ppo.set_learning_rate(1e-3);
+  ppo.set_entropy_coef(0.0);
+  LearnerDims dims;
+  dims.teacher_obs = 5;
+  dims.critic_obs = 5;
+  dims.actions = 1;
+  RmaLearner learner(net, ppo, dims, kEnvs, /*seed=*/3, /*torch_threads=*/1);
+  CartPoleEnvs envs(kEnvs, 11);
+  std::vector<float> actions(kEnvs);
+  // The mean return of the last 32 finished episodes.
+  std::deque<double> recent;
+  double best = 0, last_mean = 0;
+  int crossed_at = -1;
+  for (int it = 0; it < kMaxIterations && crossed_at < 0; ++it) {
+    int count = 0;
+    while (!learner.RolloutFull()) {
+      learner.Act(ObsBatch{envs.obs(), nullptr, nullptr, envs.obs()}, actions.data());
+      envs.Step(actions.data());
+      learner.Record(envs.rewards(), envs.terminated(), envs.truncated(), envs.final_obs());
+      for (double r : envs.finished_returns()) {
+        recent.push_back(r);
+        if (recent.size() > 32) recent.pop_front();
+        ++count;
+      }
+    }
+    learner.Update(ObsBatch{envs.obs(), nullptr, nullptr, envs.obs()});
+    if (recent.size() == 32) {
+      last_mean = 0;
+      for (double r : recent) last_mean += r / 32.0;
+      best = std::max(best, last_mean);
+      if (last_mean >= kThreshold) crossed_at = it;
+    }
+    if (it % 10 == 0) std::printf("iteration %3d: mean return of the last 32 episodes %.1f (%d finished now)\n", it, last_mean, count);
+  }
+  std::printf("crossed %.0f at iteration %d (best mean return %.1f)\n", kThreshold, crossed_at, best);
+  EXPECT_GE(crossed_at, 0) << "PPO did not reach a mean return of " << kThreshold << " in " << kMaxIterations
+                           << " iterations (best " << best << ")";
+}
+
+}  // namespace
+}  // namespace heft

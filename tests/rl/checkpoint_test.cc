@@ -1,0 +1,115 @@
+#include "heft/rl/checkpoint.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/rl/rma_learner.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+std::string ErrorOf(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+LearnerDims SmallDims() {
+  LearnerDims d;
+  d.teacher_obs = 6;
+  d.student_obs = 5;
+  d.privileged_obs = 4;
+  d.critic_obs = 9;
+  d.actions = 3;
+  return d;
+}
+
+config::NetworkConfig SmallNet() {
+  config::NetworkConfig n;
+  for (int h : {16, 16}) n.add_actor_hidden(h);
+  n.add_critic_hidden(16);
+  n.add_encoder_hidden(8);
+  n.set_latent_dim(4);
+  n.add_adapter_hidden(8);
+  return n;
+}
+
+TEST(Checkpoint, RoundTripsManifestAndTensors) {
+  testing::TempDir dir;
+  RmaLearner learner(SmallNet(), config::PpoConfig(), SmallDims(), 2, 1, 1);
+  Checkpoint c;
+  c.manifest.set_robot("g1");
+  c.manifest.set_iteration(12);
+  c.manifest.set_student_layout("a[1]@0");
+  c.tensors = learner.ExportTensors();
+  const std::string path = CheckpointPath(dir.File("ckpt"), config::TrainConfig::TEACHER, 12);
+  WriteCheckpoint(path, c);
+  EXPECT_EQ(LatestCheckpoint(dir.File("ckpt"), config::TrainConfig::TEACHER), path);
+  const Checkpoint back = ReadCheckpoint(path);
+  EXPECT_EQ(back.manifest.iteration(), 12);
+  EXPECT_EQ(back.manifest.student_layout(), "a[1]@0");
+  ASSERT_EQ(back.tensors.size(), c.tensors.size());
+  for (const auto& [name, t] : c.tensors) EXPECT_EQ(back.tensors.at(name).data, t.data) << name;
+  // A second learner takes the weights and acts identically.
+  RmaLearner other(SmallNet(), config::PpoConfig(), SmallDims(), 2, 99, 1);
+  other.ImportTensors(back.tensors, path);
+  std::vector<float> teacher(12, 0.3f), student(10, -0.2f), priv(8, 0.1f), critic(18, 0.0f), a1(6), a2(6);
+  ObsBatch obs{teacher.data(), student.data(), priv.data(), critic.data()};
+  learner.ActDeterministic(obs, false, a1.data());
+  other.ActDeterministic(obs, false, a2.data());
+  EXPECT_EQ(a1, a2);
+}
+
+TEST(Checkpoint, ACorruptedCheckpointFailsItsChecksum) {
+  testing::TempDir dir;
+  Checkpoint c;
+  c.manifest.set_robot("g1");
+  c.tensors["w"] = HostTensor{{2, 2}, {1, 2, 3, 4}};
+  const std::string path = dir.File("x.ckpt");
+  WriteCheckpoint(path, c);
+  {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(30);
+    f.put('\x7f');
+  }
+  const std::string msg = ErrorOf([&] { ReadCheckpoint(path); });
+  EXPECT_NE(msg.find(path), std::string::npos) << msg;
+  EXPECT_NE(msg.find("checksum mismatch"), std::string::npos) << msg;
+  // Truncated and foreign files too.
+  std::filesystem::resize_file(path, 40);
+  EXPECT_NE(ErrorOf([&] { ReadCheckpoint(path); }).find("truncated"), std::string::npos);
+  std::ofstream(dir.File("junk.ckpt")) << "not a checkpoint at all, really";
+  EXPECT_NE(ErrorOf([&] { ReadCheckpoint(dir.File("junk.ckpt")); }).find("not a heft checkpoint"), std::string::npos);
+}
+
+TEST(Checkpoint, TensorsOfOtherNetworkSizesAreRejectedByName) {
+  RmaLearner small(SmallNet(), config::PpoConfig(), SmallDims(), 2, 1, 1);
+  LearnerDims wider = SmallDims();
+  wider.teacher_obs = 7;  // a different observation layout
+  RmaLearner other(SmallNet(), config::PpoConfig(), wider, 2, 1, 1);
+  const std::string msg = ErrorOf([&] { other.ImportTensors(small.ExportTensors(), "old.ckpt"); });
+  EXPECT_NE(msg.find("old.ckpt"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("teacher_actor.0.weight"), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, PruneKeepsTheNewest) {
+  testing::TempDir dir;
+  Checkpoint c;
+  for (int it : {1, 5, 9, 13}) WriteCheckpoint(CheckpointPath(dir.File("d"), config::TrainConfig::TEACHER, it), c);
+  PruneCheckpoints(dir.File("d"), config::TrainConfig::TEACHER, 2);
+  EXPECT_FALSE(std::filesystem::exists(CheckpointPath(dir.File("d"), config::TrainConfig::TEACHER, 5)));
+  EXPECT_TRUE(std::filesystem::exists(CheckpointPath(dir.File("d"), config::TrainConfig::TEACHER, 9)));
+  EXPECT_EQ(LatestCheckpoint(dir.File("d"), config::TrainConfig::TEACHER),
+            CheckpointPath(dir.File("d"), config::TrainConfig::TEACHER, 13));
+  EXPECT_EQ(LatestCheckpoint(dir.File("d"), config::TrainConfig::STUDENT), "");
+}
+
+}  // namespace
+}  // namespace heft
