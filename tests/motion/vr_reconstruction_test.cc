@@ -1,2 +1,352 @@
-// Placeholder; implemented on its feature branch.
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <memory>
+
+#include <Eigen/Dense>
+
+#include "heft/common/error.h"
+#include "heft/common/math.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/clip_kinematics.h"
+#include "heft/motion/reconstruction.h"
+#include "heft/motion/vr_artifacts.h"
+#include "heft/robot/robot_state.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::shared_ptr<const RobotModel> G1() {
+  static std::shared_ptr<const RobotModel> robot = RobotModel::Load(testing::RobotSpec("g1"));
+  return robot;
+}
+
+bool Contains(const std::string& s, const char* part) { return s.find(part) != std::string::npos; }
+
+// A walking-like clip: the feet step forward alternately (stance foot
+// planted, swing foot on a raised arc), the root stays between the feet, the
+// arms swing. Leg joints come from damped least-squares IK on the foot
+// bodies' poses. `max_ik_error` receives the largest foot position error.
+Clip MakeIkWalkClip(const RobotModel& robot, int steps, double* max_ik_error) {
+  const double fps = 50.0, stand_s = 1.0, step_s = 0.6, swing_s = 0.4, half_step = 0.125, lift = 0.08;
+  const mjModel* m = robot.model();
+  const int nj = robot.num_joints();
+  mjData* d = mj_makeData(m);
+
+  Clip clip;
+  clip.name = "ik_walk";
+  clip.fps = fps;
+  clip.joint_names = robot.joint_names();
+  clip.body_names = robot.keypoint_names();
+  const double duration = 2 * stand_s + steps * step_s;
+  clip.Allocate(static_cast<int>(std::lround(duration * fps)) + 1);
+
+  // Foot poses at the init pose, root upright at the origin.
+  const double root_z = robot.spec().standing_root_height_m() - 0.03;
+  const double origin[3] = {0, 0, root_z}, identity[4] = {1, 0, 0, 0};
+  std::vector<double> q = robot.init_pos();
+  WriteRobotQpos(robot, origin, identity, q.data(), d);
+  mj_kinematics(m, d);
+  Vec3 foot0[2];
+  Quat foot_quat[2];
+  std::vector<int> leg[2];
+  for (int s = 0; s < 2; ++s) {
+    const int b = robot.foot_body_ids()[s];
+    foot0[s] = Vec3From(&d->xpos[3 * b]);
+    foot0[s].z() += 0.03;  // the root is lowered, the feet stay on the floor
+    foot_quat[s] = QuatFromWxyz(&d->xquat[4 * b]);
+    for (int j = 0; j < nj; ++j) {
+      const std::string& n = robot.joint_names()[j];
+      if (n.rfind(s == 0 ? "left_" : "right_", 0) == 0 &&
+          (Contains(n, "hip") || Contains(n, "knee") || Contains(n, "ankle"))) {
+        leg[s].push_back(j);
+      }
+    }
+  }
+
+  std::vector<double> jacp(3 * m->nv), jacr(3 * m->nv);
+  *max_ik_error = 0.0;
+  for (int f = 0; f < clip.num_frames; ++f) {
+    const double t = f / fps;
+    // Forward position of each foot and its height.
+    double x[2] = {0, 0}, z[2] = {0, 0};
+    const double walk_t = t - stand_s;
+    for (int k = 0; k < steps; ++k) {
+      const int s = k % 2;
+      const double u = Clamp((walk_t - k * step_s) / swing_s, 0.0, 1.0);
+      const double from = k == 0 ? 0.0 : (k - 1) * half_step, to = (k + 1) * half_step;
+      if (walk_t < k * step_s) break;
+      x[s] = from + (to - from) * 0.5 * (1.0 - std::cos(kPi * u));
+      z[s] = u < 1.0 ? lift * std::sin(kPi * u) : 0.0;
+    }
+    const double root_x = 0.5 * (x[0] + x[1]);
+    const double root_pos[3] = {root_x, 0.0, root_z};
+    // Arms swing against the legs.
+    const double swing = std::sin(kPi * std::max(0.0, walk_t) / step_s);
+    for (int j = 0; j < nj; ++j) {
+      const std::string& n = robot.joint_names()[j];
+      if (Contains(n, "shoulder_pitch")) q[j] = robot.init_pos()[j] + 0.3 * (Contains(n, "left") ? 1 : -1) * swing;
+    }
+    for (int iter = 0; iter < 100; ++iter) {
+      WriteRobotQpos(robot, root_pos, identity, q.data(), d);
+      mj_kinematics(m, d);
+      mj_comPos(m, d);
+      double err = 0.0;
+      for (int s = 0; s < 2; ++s) {
+        const int b = robot.foot_body_ids()[s];
+        const Vec3 target(foot0[s].x() + x[s], foot0[s].y(), foot0[s].z() + z[s]);
+        const Vec3 ep = target - Vec3From(&d->xpos[3 * b]);
+        Quat qe = foot_quat[s] * QuatFromWxyz(&d->xquat[4 * b]).conjugate();
+        if (qe.w() < 0) qe.coeffs() *= -1.0;
+        const Vec3 er = 2.0 * Vec3(qe.x(), qe.y(), qe.z());
+        err = std::max(err, ep.norm());
+        mj_jacBody(m, d, jacp.data(), jacr.data(), b);
+        Eigen::Matrix<double, 6, 6> jac;
+        for (int c = 0; c < 6; ++c) {
+          const int dof = robot.joint_dof_adr()[leg[s][c]];
+          for (int r = 0; r < 3; ++r) {
+            jac(r, c) = jacp[r * m->nv + dof];
+            jac(r + 3, c) = jacr[r * m->nv + dof];
+          }
+        }
+        Eigen::Matrix<double, 6, 1> e;
+        e << ep, er;
+        const Eigen::Matrix<double, 6, 1> dq =
+            jac.transpose() * (jac * jac.transpose() + 1e-6 * Eigen::Matrix<double, 6, 6>::Identity()).ldlt().solve(e);
+        for (int c = 0; c < 6; ++c) {
+          const int j = leg[s][c];
+          q[j] = Clamp(q[j] + dq[c], robot.joint_lower()[j], robot.joint_upper()[j]);
+        }
+      }
+      if (err < 1e-7 || iter == 99) {
+        *max_ik_error = std::max(*max_ik_error, err);
+        break;
+      }
+    }
+    std::copy_n(root_pos, 3, &clip.root_pos[3 * f]);
+    std::copy(q.begin(), q.end(), clip.joint_pos.begin() + f * nj);
+  }
+  mj_deleteData(d);
+  ComputeClipKinematics(robot, &clip);
+  return clip;
+}
+
+const Clip& Walk() {
+  static const Clip clip = [] {
+    double err = 0.0;
+    Clip c = MakeIkWalkClip(*G1(), 14, &err);
+    EXPECT_LT(err, 1e-4) << "IK did not converge";
+    return c;
+  }();
+  return clip;
+}
+
+config::VrArtifactConfig NoArtifacts() {
+  config::VrArtifactConfig c;
+  c.set_drift_xy_m_per_sqrt_s(0);
+  c.set_drift_yaw_rad_per_sqrt_s(0);
+  c.set_drift_bias_mps(0);
+  c.set_latency_frames(0);
+  c.set_body_bias_rad(0);
+  c.set_end_effector_offset_rad(0);
+  c.set_jitter_root_m(0);
+  c.set_jitter_joint_rad(0);
+  c.set_dropout_probability(0);
+  return c;
+}
+
+TEST(VrArtifacts, AreSeededAndChangeTheClip) {
+  const auto robot = G1();
+  const Clip clean = MakeSquatSwayClip(*robot, 4.0);
+  const config::VrArtifactConfig cfg;
+  const Clip a = SimulateVrArtifacts(*robot, clean, cfg, 7);
+  const Clip b = SimulateVrArtifacts(*robot, clean, cfg, 7);
+  const Clip c = SimulateVrArtifacts(*robot, clean, cfg, 8);
+  EXPECT_EQ(a.root_pos, b.root_pos);
+  EXPECT_EQ(a.root_quat, b.root_quat);
+  EXPECT_EQ(a.joint_pos, b.joint_pos);
+  EXPECT_EQ(a.body_pos, b.body_pos);
+  EXPECT_NE(a.root_pos, c.root_pos);
+  EXPECT_NE(a.root_pos, clean.root_pos);
+  EXPECT_NE(a.joint_pos, clean.joint_pos);
+  EXPECT_NE(a.root_quat, clean.root_quat);
+
+  EXPECT_EQ(a.name, "squat_sway_raw");
+  EXPECT_EQ(a.fps, clean.fps);
+  EXPECT_EQ(a.num_frames, clean.num_frames);
+  EXPECT_EQ(a.joint_names, clean.joint_names);
+  EXPECT_EQ(a.body_names, clean.body_names);
+  EXPECT_NO_THROW(a.Validate());
+  // Joints stay inside their ranges.
+  for (int f = 0; f < a.num_frames; ++f) {
+    for (int j = 0; j < a.num_joints(); ++j) {
+      EXPECT_GE(a.joint_pos[f * 29 + j], robot->joint_lower()[j]);
+      EXPECT_LE(a.joint_pos[f * 29 + j], robot->joint_upper()[j]);
+    }
+  }
+}
+
+TEST(VrArtifacts, LatencyAloneShiftsFramesByLatencyFrames) {
+  const auto robot = G1();
+  const Clip clean = MakeSquatSwayClip(*robot, 2.0);
+  config::VrArtifactConfig cfg = NoArtifacts();
+  cfg.set_latency_frames(3);
+  const Clip raw = SimulateVrArtifacts(*robot, clean, cfg, 1);
+  const int nj = 29, nb = clean.num_bodies();
+  for (int f = 0; f < raw.num_frames; ++f) {
+    const int src = std::max(0, f - 3);
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(raw.root_pos[3 * f + i], clean.root_pos[3 * src + i]);
+    for (int i = 0; i < 4; ++i) EXPECT_NEAR(raw.root_quat[4 * f + i], clean.root_quat[4 * src + i], 1e-15);
+    for (int j = 0; j < nj; ++j) EXPECT_EQ(raw.joint_pos[f * nj + j], clean.joint_pos[src * nj + j]);
+    for (int i = 0; i < nb * 3; ++i) EXPECT_NEAR(raw.body_pos[f * nb * 3 + i], clean.body_pos[src * nb * 3 + i], 1e-12);
+  }
+}
+
+TEST(VrArtifacts, EachArtifactChangesOnlyWhatItModels) {
+  const auto robot = G1();
+  const Clip clean = MakeSquatSwayClip(*robot, 2.0);
+  const int nj = 29;
+
+  // End-effector offsets: a constant offset on shoulder/elbow joints only.
+  config::VrArtifactConfig ee = NoArtifacts();
+  ee.set_end_effector_offset_rad(0.1);
+  const Clip a = SimulateVrArtifacts(*robot, clean, ee, 3);
+  EXPECT_EQ(a.root_pos, clean.root_pos);
+  for (int j = 0; j < nj; ++j) {
+    const std::string& n = robot->joint_names()[j];
+    const bool arm = Contains(n, "shoulder") || Contains(n, "elbow");
+    const double offset = a.joint_pos[j] - clean.joint_pos[j];
+    if (arm) {
+      EXPECT_LE(std::abs(offset), 0.1) << n;
+      EXPECT_NEAR(a.joint_pos[nj * 50 + j] - clean.joint_pos[nj * 50 + j], offset, 1e-12) << n;
+    } else {
+      EXPECT_EQ(offset, 0.0) << n;
+    }
+  }
+
+  // Body bias: a constant roll/pitch of the root, yaw and position unchanged.
+  config::VrArtifactConfig bias = NoArtifacts();
+  bias.set_body_bias_rad(0.05);
+  const Clip b = SimulateVrArtifacts(*robot, clean, bias, 3);
+  EXPECT_EQ(b.root_pos, clean.root_pos);
+  EXPECT_EQ(b.joint_pos, clean.joint_pos);
+  const Quat d0 = QuatFromWxyz(&clean.root_quat[0]).conjugate() * QuatFromWxyz(&b.root_quat[0]);
+  const Quat d1 = QuatFromWxyz(&clean.root_quat[4 * 70]).conjugate() * QuatFromWxyz(&b.root_quat[4 * 70]);
+  EXPECT_GT(QuatAngle(d0), 1e-4);
+  EXPECT_LT(QuatAngle(d0), 0.05 * std::sqrt(2.0) + 1e-9);
+  EXPECT_NEAR(QuatAngle(d0.conjugate() * d1), 0.0, 1e-9);
+
+  // Dropouts: every raw frame is its clean frame or a copy of the previous raw frame.
+  config::VrArtifactConfig drop = NoArtifacts();
+  drop.set_dropout_probability(0.2);
+  drop.set_dropout_max_frames(3);
+  const Clip c = SimulateVrArtifacts(*robot, clean, drop, 3);
+  int held = 0;
+  for (int f = 1; f < c.num_frames; ++f) {
+    const std::vector<double> row(c.joint_pos.begin() + f * nj, c.joint_pos.begin() + (f + 1) * nj);
+    const std::vector<double> prev(c.joint_pos.begin() + (f - 1) * nj, c.joint_pos.begin() + f * nj);
+    const std::vector<double> own(clean.joint_pos.begin() + f * nj, clean.joint_pos.begin() + (f + 1) * nj);
+    if (row != own) {
+      EXPECT_EQ(row, prev) << f;
+      ++held;
+    }
+  }
+  EXPECT_GT(held, 5);
+
+  // Drift: frame 0 untouched, the root moves away over time.
+  config::VrArtifactConfig drift = NoArtifacts();
+  drift.set_drift_bias_mps(0.1);
+  const Clip e = SimulateVrArtifacts(*robot, clean, drift, 3);
+  EXPECT_EQ(e.root_pos[0], clean.root_pos[0]);
+  const int last = 3 * (clean.num_frames - 1);
+  EXPECT_NEAR(std::hypot(e.root_pos[last] - clean.root_pos[last], e.root_pos[last + 1] - clean.root_pos[last + 1]),
+              0.1 * clean.duration_s(), 1e-9);
+
+  config::VrArtifactConfig bad;
+  bad.set_dropout_probability(1.5);
+  EXPECT_THROW(SimulateVrArtifacts(*robot, clean, bad, 3), Error);
+}
+
+TEST(Reconstruction, CutsFinalRootDriftAndMpjpeOnSimulatedPairs) {
+  const auto robot = G1();
+  const auto l7 = RobotModel::Load(testing::RobotSpec("l7"));
+  const Clip squat = MakeSquatSwayClip(*robot, 10.0);
+  Clip l7_squat = MakeSquatSwayClip(*l7, 10.0);
+  l7_squat.name = "l7_squat";
+  struct Pair {
+    const RobotModel* robot;
+    const Clip* clean;
+    uint64_t seed;
+  };
+  const std::vector<Pair> pairs = {{robot.get(), &Walk(), 1}, {robot.get(), &Walk(), 2}, {robot.get(), &Walk(), 3},
+                                   {robot.get(), &squat, 4},  {robot.get(), &squat, 5},  {l7.get(), &l7_squat, 6}};
+  const config::VrArtifactConfig artifacts;
+  const config::ReconstructionConfig recon;
+  double raw_drift_sum = 0, rec_drift_sum = 0, raw_mpjpe_sum = 0, rec_mpjpe_sum = 0;
+  for (const Pair& p : pairs) {
+    const Clip raw = SimulateVrArtifacts(*p.robot, *p.clean, artifacts, p.seed);
+    const Clip rec = ReconstructClip(*p.robot, raw, recon);
+    EXPECT_EQ(rec.num_frames, raw.num_frames);
+    EXPECT_EQ(rec.name, p.clean->name);
+    EXPECT_NO_THROW(rec.Validate());
+    const double raw_drift = FinalRootDrift(raw, *p.clean), rec_drift = FinalRootDrift(rec, *p.clean);
+    const double raw_mpjpe = Mpjpe(raw, *p.clean), rec_mpjpe = Mpjpe(rec, *p.clean);
+    std::printf("[ reconstruction ] %-10s seed %d: final root drift raw %.3f m -> %.3f m, MPJPE raw %.3f m -> %.3f m\n",
+                p.clean->name.c_str(), static_cast<int>(p.seed), raw_drift, rec_drift, raw_mpjpe, rec_mpjpe);
+    EXPECT_LE(rec_drift, 0.5 * raw_drift) << p.clean->name << " seed " << p.seed;
+    EXPECT_LT(rec_mpjpe, raw_mpjpe) << p.clean->name << " seed " << p.seed;
+    raw_drift_sum += raw_drift;
+    rec_drift_sum += rec_drift;
+    raw_mpjpe_sum += raw_mpjpe;
+    rec_mpjpe_sum += rec_mpjpe;
+  }
+  const double n = static_cast<double>(pairs.size());
+  std::printf("[ reconstruction ] mean: final root drift %.3f m -> %.3f m, MPJPE %.3f m -> %.3f m\n",
+              raw_drift_sum / n, rec_drift_sum / n, raw_mpjpe_sum / n, rec_mpjpe_sum / n);
+  EXPECT_LE(rec_drift_sum, 0.5 * raw_drift_sum);
+}
+
+TEST(Reconstruction, KeepsACleanClipNearlyUnchanged) {
+  const auto robot = G1();
+  const Clip rec = ReconstructClip(*robot, Walk(), {});
+  std::printf("[ reconstruction ] clean walk: final root drift %.4f m, MPJPE %.4f m\n", FinalRootDrift(rec, Walk()),
+              Mpjpe(rec, Walk()));
+  EXPECT_LT(FinalRootDrift(rec, Walk()), 0.01);
+  EXPECT_LT(Mpjpe(rec, Walk()), 0.01);
+}
+
+TEST(Reconstruction, RejectsAnEvenSmoothingWindow) {
+  const auto robot = G1();
+  config::ReconstructionConfig cfg;
+  cfg.set_smoothing_window(4);
+  try {
+    ReconstructClip(*robot, MakeStandingClip(*robot, 0.5), cfg);
+    FAIL() << "expected heft::Error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("smoothing_window: 4 (must be odd and >= 1)"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Reconstruction, MetricsMatchHandComputedValues) {
+  const auto robot = G1();
+  const Clip a = MakeStandingClip(*robot, 1.0);
+  Clip b = a;
+  // Shift every body of b by (0.3, 0.4, 0) and move b's last root by the same.
+  for (size_t i = 0; i < b.body_pos.size(); i += 3) {
+    b.body_pos[i] += 0.3;
+    b.body_pos[i + 1] += 0.4;
+  }
+  EXPECT_NEAR(Mpjpe(b, a), 0.5, 1e-12);
+  const int last = 3 * (b.num_frames - 1);
+  b.root_pos[last] += 0.3;
+  b.root_pos[last + 1] += 0.4;
+  EXPECT_NEAR(FinalRootDrift(b, a), 0.5, 1e-12);
+  EXPECT_NEAR(FinalRootDrift(a, a), 0.0, 1e-15);
+}
+
+}  // namespace
+}  // namespace heft
