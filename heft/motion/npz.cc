@@ -555,7 +555,11 @@ void WriteNpzArrays(const std::string& path, const NpzArrays& arrays) {
 }
 
 void WriteNpz(const std::string& path, const Clip& clip, const std::string& root_body_name) {
-  clip.Validate();
+  try {
+    clip.Validate();
+  } catch (const Error& e) {
+    ThrowError("{}: cannot write an invalid clip: {}", path, e.what());
+  }
   const int64_t t = clip.num_frames, nj = clip.num_joints(), nb = clip.num_bodies(), nb1 = nb + 1;
   NpzArrays arrays;
   arrays["fps"] = Doubles({1}, {clip.fps});
