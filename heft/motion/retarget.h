@@ -14,29 +14,85 @@
 
 namespace heft {
 
+// How well a retargeted clip follows its source; all measured on the output
+// clip (after the ground shift), every frame.
 struct RetargetQuality {
   int frames = 0;
-  // Mean distance between scaled source keypoints and robot bodies (m).
+  // Mean over frames and pairs of |robot body origin - scaled source
+  // target| (m); unweighted.
   double mean_keypoint_error_m = 0;
-  // Deepest foot penetration below the floor over the clip (m, >= 0).
+  // Deepest foot penetration below the floor over the clip (m, >= 0): the
+  // lowest point of the foot bodies' collision geoms.
   double max_penetration_m = 0;
-  // Mean horizontal speed of feet labeled in contact (m/s).
+  // Highest lowest-foot-point of a foot labeled in contact (m, >= 0): a
+  // floating contact foot shows here.
+  double max_contact_float_m = 0;
+  // Mean horizontal speed of feet labeled in contact (m/s): central
+  // differences of the foot body origin.
   double foot_skate_mps = 0;
   // Frames x joints outside the joint range (must be 0).
   int joint_limit_violations = 0;
-  // Frames x joints clamped at a limit by the IK (informative).
+  // Frames x joints left at a limit by the IK (informative).
   int joint_limit_hits = 0;
+  // Source-to-robot length scale used for the root and the legs.
   double scale = 1.0;
+  // One line: every field with its unit.
   std::string Summary() const;
 };
 
-// Loads configs/retarget/*.textproto; validates that every pair names a
-// source joint/robot body that exists when checked by Retarget().
+// Loads configs/retarget/*.textproto and checks each field on its own.
+// Throws heft::Error "PATH: field pairs[i].source: ..." if the file does not
+// parse, a pair lacks source or robot_body, a weight is negative, offset_m
+// has neither 0 nor 3 values, or ik_iterations, ik_damping, posture_weight,
+// scale or the contact thresholds are out of range. Whether the joints and
+// bodies exist is checked by Retarget().
 config::RetargetConfig LoadRetargetConfig(const std::string& path);
 
-// Retargets `human` onto `robot`. Throws heft::Error naming the config field
-// if a pair's source joint or robot body does not exist. `progress` (may be
-// empty) is called with (frames done, total).
+// Retargets `human` onto `robot`; the clip has the human motion's fps and
+// frame count, keypoints and velocities from ComputeClipKinematics and the
+// retargeter's own foot-contact labels.
+//
+// Targets. s = config.scale, or (0) the ratio of the robot's to the
+// source's leg length (sum of the distances between the mapped leg bodies
+// from hip to ankle, both sides averaged; robot at its init pose, source
+// averaged over frames). Leg pairs (robot bodies on the path from the root
+// to a foot body, or below a foot) follow s times the source relative to
+// the source hip of their side, from where the robot's pelvis puts its own
+// hip; the root target is placed so that the robot's hip centre lands on s
+// times the source hip centre, oriented like the source root joint. Every
+// other pair is chained from its nearest mapped source ancestor (else the
+// root) with its own scale (robot distance / mean source distance), so
+// arms, neck and head follow the source's bone directions at the robot's
+// own lengths. A pair's offset_m (source root heading frame) is part of its
+// target, so pairs chained from it move with it.
+//
+// IK. Per frame, damped least squares over the whole qpos (free root and
+// hinges) with mj_jacBody for the mapped bodies: weighted position errors,
+// the root orientation, a posture pull to the init pose and ik_damping.
+// Warm-started from the previous frame; stops when the step is below 1e-5
+// or after ik_iterations (5x for the first frame). Joints that would leave
+// their range are held at the limit for that step (the rest re-solved), so
+// no output value is ever outside the range. When a pair stays more than
+// 6 cm off, the joints above it are reset to the init pose and solved again
+// (escapes an arm folded over a limit); the lower-cost solution is kept.
+//
+// Ground and contacts. Pass 1 (above) labels a foot in contact when its
+// lowest collision point is within contact_height_m of the ground reference
+// (the lowest foot point within +-0.5 s) and its body moves slower than
+// contact_speed_mps horizontally, and shifts each frame's root height so
+// the lowest contact foot touches z = 0 (no contact: shift interpolated).
+// Pass 2 re-solves every frame with those targets moved onto the floor and,
+// for contact feet, the foot held flat, its lowest point on z = 0 and its
+// xy at the mean of its contact segment (re-anchored after 5 cm of drift).
+// A last per-frame shift puts the lowest contact foot exactly on z = 0 and
+// never lets any foot point go below it.
+//
+// Throws heft::Error naming the config field if a pair's source joint or
+// robot body does not exist, config.robot names another robot, a field is
+// out of range (as LoadRetargetConfig), a foot body has no collision geoms
+// or the motion has no frames. `progress` (may be empty) is called after
+// each frame of each pass with (steps done, 2 x frames). `quality` may be
+// null. Thread-safe: the robot is only read.
 Clip Retarget(const RobotModel& robot, const HumanMotion& human, const config::RetargetConfig& config,
               RetargetQuality* quality, const std::function<void(int, int)>& progress = {});
 
