@@ -1,2 +1,266 @@
-// Placeholder; implemented on its feature branch.
+// Retargeting: config loading and its errors; a robot's own motion
+// retargeted onto itself (identity expectations); the ground shift against
+// a floating or sunken source; the CMU file 131_01.bvh onto G1 and L7.
+#include "heft/motion/retarget.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
 #include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/common/math.h"
+#include "heft/common/paths.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/bvh.h"
+#include "heft/robot/robot_state.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+std::shared_ptr<const RobotModel> Robot(const std::string& name) {
+  static std::shared_ptr<const RobotModel> g1, l7;
+  auto& slot = name == "g1" ? g1 : l7;
+  if (!slot) slot = RobotModel::Load(testing::RobotSpec(name));
+  return slot;
+}
+
+template <typename F>
+std::string ErrorOf(F body) {
+  try {
+    body();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// A source motion made of a robot clip's own bodies: every body but the
+// world is a joint (same name and parent), at its FK pose, raised by dz.
+HumanMotion MotionFromClip(const RobotModel& robot, const Clip& clip, double dz) {
+  const mjModel* m = robot.model();
+  HumanMotion h;
+  h.name = clip.name;
+  h.fps = clip.fps;
+  h.num_frames = clip.num_frames;
+  for (int b = 1; b < m->nbody; ++b) {
+    h.joint_names.push_back(mj_id2name(m, mjOBJ_BODY, b));
+    h.parents.push_back(m->body_parentid[b] - 1);
+  }
+  mjData* d = mj_makeData(m);
+  for (int f = 0; f < clip.num_frames; ++f) {
+    WriteRobotQpos(robot, &clip.root_pos[3 * f], &clip.root_quat[4 * f], &clip.joint_pos[f * clip.num_joints()], d);
+    mj_kinematics(m, d);
+    for (int b = 1; b < m->nbody; ++b) {
+      for (int i = 0; i < 3; ++i) h.positions.push_back(d->xpos[3 * b + i] + (i == 2 ? dz : 0.0));
+      for (int i = 0; i < 4; ++i) h.rotations.push_back(d->xquat[4 * b + i]);
+    }
+  }
+  mj_deleteData(d);
+  return h;
+}
+
+// The cmu_to_g1 pairs with the G1 bodies as their own sources.
+config::RetargetConfig G1SelfConfig() {
+  config::RetargetConfig c;
+  c.set_source_skeleton("g1_self");
+  c.set_robot("g1");
+  c.set_source_root("pelvis");
+  c.set_ik_iterations(5);
+  for (const char* body :
+       {"pelvis", "left_hip_roll_link", "left_knee_link", "left_ankle_roll_link", "left_ankle_roll_link_toe",
+        "right_hip_roll_link", "right_knee_link", "right_ankle_roll_link", "right_ankle_roll_link_toe", "torso_link",
+        "head_mimic", "left_shoulder_roll_link", "left_elbow_link", "left_wrist_yaw_link", "left_hand_mimic",
+        "right_shoulder_roll_link", "right_elbow_link", "right_wrist_yaw_link", "right_hand_mimic"}) {
+    auto* p = c.add_pairs();
+    p->set_source(body);
+    p->set_robot_body(body);
+  }
+  return c;
+}
+
+// Every joint of every frame inside its range, checked on the clip itself.
+int CountOutOfRange(const RobotModel& robot, const Clip& clip) {
+  int n = 0;
+  for (int f = 0; f < clip.num_frames; ++f) {
+    for (int j = 0; j < clip.num_joints(); ++j) {
+      const double q = clip.joint_pos[f * clip.num_joints() + j];
+      if (q < robot.joint_lower()[j] || q > robot.joint_upper()[j]) ++n;
+    }
+  }
+  return n;
+}
+
+std::string WriteFile(const testing::TempDir& dir, const std::string& name, const std::string& text) {
+  const std::string path = dir.File(name);
+  std::ofstream(path) << text;
+  return path;
+}
+
+TEST(RetargetConfig, LoadsTheShippedCmuConfigs) {
+  for (const char* robot : {"g1", "l7"}) {
+    const auto c = LoadRetargetConfig(SourcePath(std::string("configs/retarget/cmu_to_") + robot + ".textproto"));
+    EXPECT_EQ(c.robot(), robot);
+    EXPECT_EQ(c.source_root(), "Hips");
+    EXPECT_GE(c.pairs_size(), 15);
+  }
+}
+
+TEST(RetargetConfig, PairWithoutSourceOrRobotBodyNamesFileAndField) {
+  testing::TempDir dir;
+  std::string path = WriteFile(dir, "a.textproto",
+                               "pairs { source: \"Hips\" robot_body: \"pelvis\" }\n"
+                               "pairs { robot_body: \"left_knee_link\" }\n");
+  std::string message = ErrorOf([&] { LoadRetargetConfig(path); });
+  EXPECT_NE(message.find(path + ": field pairs[1].source: missing"), std::string::npos) << message;
+  path = WriteFile(dir, "b.textproto", "pairs { source: \"Hips\" }\n");
+  message = ErrorOf([&] { LoadRetargetConfig(path); });
+  EXPECT_NE(message.find(path + ": field pairs[0].robot_body: missing"), std::string::npos) << message;
+  path = WriteFile(dir, "c.textproto", "pairs { source: \"Hips\" robot_body: \"pelvis\" offset_m: [1, 2] }\n");
+  message = ErrorOf([&] { LoadRetargetConfig(path); });
+  EXPECT_NE(message.find("field pairs[0].offset_m: 2 values (expected 0 or 3)"), std::string::npos) << message;
+  message = ErrorOf([&] { LoadRetargetConfig(dir.File("missing.textproto")); });
+  EXPECT_NE(message.find("missing.textproto"), std::string::npos) << message;
+}
+
+TEST(Retarget, UnknownJointBodyOrRobotIsNamedWithItsField) {
+  const auto robot = Robot("g1");
+  const HumanMotion h = MotionFromClip(*robot, MakeStandingClip(*robot, 0.2), 0.0);
+  config::RetargetConfig c = G1SelfConfig();
+  c.mutable_pairs(2)->set_source("LeftKnee");
+  std::string message = ErrorOf([&] { Retarget(*robot, h, c, nullptr); });
+  EXPECT_NE(message.find("field pairs[2].source: 'LeftKnee' is not a joint of motion"), std::string::npos)
+      << message;
+  c = G1SelfConfig();
+  c.mutable_pairs(3)->set_robot_body("left_foot");
+  message = ErrorOf([&] { Retarget(*robot, h, c, nullptr); });
+  EXPECT_NE(message.find("field pairs[3].robot_body: 'left_foot' is not a body of robot 'g1'"), std::string::npos)
+      << message;
+  c = G1SelfConfig();
+  message = ErrorOf([&] { Retarget(*Robot("l7"), h, c, nullptr); });
+  EXPECT_NE(message.find("field robot: 'g1', but retargeting onto robot 'l7'"), std::string::npos) << message;
+}
+
+TEST(Retarget, RobotMotionRetargetedOntoItselfIsReproduced) {
+  // Source = G1's own squat-and-sway clip (feet flat on the floor, arms and
+  // waist swinging): the leg scale is 1, every target is the body's own
+  // position, so the output must match the input.
+  const auto robot = Robot("g1");
+  const Clip source = MakeSquatSwayClip(*robot, 4.0);
+  const HumanMotion h = MotionFromClip(*robot, source, 0.0);
+  std::vector<std::pair<int, int>> calls;
+  RetargetQuality q;
+  const Clip clip = Retarget(*robot, h, G1SelfConfig(), &q, [&](int done, int total) { calls.emplace_back(done, total); });
+  ASSERT_EQ(clip.num_frames, source.num_frames);
+  EXPECT_DOUBLE_EQ(clip.fps, 50.0);
+  clip.Validate();
+  // Leg length ratio 1, up to the ankle-pitch offset (knee to ankle-roll
+  // distance changes 0.1% with the ankle pitch the squat uses).
+  EXPECT_NEAR(q.scale, 1.0, 2e-3);
+  EXPECT_LT(q.mean_keypoint_error_m, 0.005) << q.Summary();
+  EXPECT_LT(q.max_penetration_m, 1e-9);
+  EXPECT_LT(q.max_contact_float_m, 0.002);
+  EXPECT_LT(q.foot_skate_mps, 0.005);
+  EXPECT_EQ(q.joint_limit_violations, 0);
+  EXPECT_EQ(CountOutOfRange(*robot, clip), 0);
+  int contact = 0;
+  double keypoint_error = 0;
+  for (int f = 0; f < clip.num_frames; ++f) {
+    EXPECT_NEAR(clip.root_pos[3 * f + 2], source.root_pos[3 * f + 2], 0.005) << "frame " << f;
+    contact += clip.foot_contact[2 * f] + clip.foot_contact[2 * f + 1];
+    for (int k = 0; k < clip.num_bodies(); ++k) {
+      keypoint_error += (Vec3From(&clip.body_pos[(f * clip.num_bodies() + k) * 3]) -
+                         Vec3From(&source.body_pos[(f * clip.num_bodies() + k) * 3]))
+                            .norm();
+    }
+  }
+  EXPECT_GE(contact, 2 * clip.num_frames * 95 / 100);  // feet never move
+  EXPECT_LT(keypoint_error / (clip.num_frames * clip.num_bodies()), 0.005);
+  // Progress: one call per frame per pass, ending at (2T, 2T).
+  ASSERT_EQ(calls.size(), 2u * clip.num_frames);
+  EXPECT_EQ(calls.back(), std::make_pair(2 * clip.num_frames, 2 * clip.num_frames));
+}
+
+TEST(Retarget, FloatingOrSunkenSourceStillPutsTheFeetOnTheFloor) {
+  // The same source 10 cm in the air or 5 cm under the floor: no fixed
+  // ground offset, so the root heights come out as for the grounded source.
+  const auto robot = Robot("g1");
+  const Clip source = MakeSquatSwayClip(*robot, 2.0);
+  RetargetQuality q0;
+  const Clip grounded = Retarget(*robot, MotionFromClip(*robot, source, 0.0), G1SelfConfig(), &q0);
+  for (double dz : {0.10, -0.05}) {
+    RetargetQuality q;
+    const Clip clip = Retarget(*robot, MotionFromClip(*robot, source, dz), G1SelfConfig(), &q);
+    EXPECT_LT(q.max_penetration_m, 1e-9) << "dz " << dz;
+    EXPECT_LT(q.max_contact_float_m, 0.002) << "dz " << dz;
+    for (int f = 0; f < clip.num_frames; ++f) {
+      EXPECT_NEAR(clip.root_pos[3 * f + 2], grounded.root_pos[3 * f + 2], 0.001) << "dz " << dz << " frame " << f;
+    }
+  }
+}
+
+std::string CmuPath() { return SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh"; }
+
+// 131_01 ("Start Walk Stop", Michael-Jackson style: wide stance, kicks, a
+// deep squat, leaning back) onto a robot. Thresholds, against measured
+// values (G1 / L7) when written:
+// - mean keypoint error < 3 cm (1.7 / 1.8 cm): what remains is proportion
+//   mismatch no joint motion removes (hip width, thigh/shank ratio) and
+//   joint limits this dance reaches (G1 ankle roll +-15 deg in the wide
+//   stance, L7 waist pitch >= -5 deg when leaning back); an arm stuck in a
+//   wrong IK branch gave 4.6 cm.
+// - foot skate < 3 cm/s (1.3 / 0.7 cm/s): contact feet are held in xy over
+//   each contact segment; following the source foot alone gave 8.5 cm/s.
+// - penetration <= 1 mm (0) and contact float <= 1 cm (2 / 5 mm, in the deep
+//   squat with the ankles at their limits).
+void RetargetCmu(const std::string& name) {
+  if (!std::filesystem::exists(CmuPath())) GTEST_SKIP() << "CMU sample not found at " << CmuPath();
+  const auto robot = Robot(name);
+  const HumanMotion human = BvhToHumanMotion(LoadBvhFile(CmuPath()), BvhImportOptions{});
+  const auto config = LoadRetargetConfig(SourcePath("configs/retarget/cmu_to_" + name + ".textproto"));
+  RetargetQuality q;
+  const auto start = std::chrono::steady_clock::now();
+  const Clip clip = Retarget(*robot, human, config, &q);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("[ %s ] %s; %.0f frames/s\n", name.c_str(), q.Summary().c_str(), clip.num_frames / seconds);
+  ::testing::Test::RecordProperty("quality", q.Summary());
+
+  ASSERT_EQ(clip.num_frames, 414);
+  EXPECT_DOUBLE_EQ(clip.fps, 50.0);
+  clip.Validate();
+  EXPECT_EQ(q.frames, 414);
+  EXPECT_LT(q.mean_keypoint_error_m, 0.03);
+  EXPECT_LE(q.max_penetration_m, 0.001);
+  EXPECT_LE(q.max_contact_float_m, 0.01);
+  EXPECT_LT(q.foot_skate_mps, 0.03);
+  EXPECT_EQ(q.joint_limit_violations, 0);
+  EXPECT_EQ(CountOutOfRange(*robot, clip), 0);
+  EXPECT_GT(q.joint_limit_hits, 0);  // this dance reaches limits; they hold
+  // A robot smaller than the subject: scale from the leg lengths.
+  EXPECT_GT(q.scale, 0.5);
+  EXPECT_LT(q.scale, 0.9);
+  // Walking: each foot is in contact for a good part of the clip, and the
+  // robot walks forward (+x) like the subject, about 3.2 m * scale.
+  int contact[2] = {0, 0};
+  for (int f = 0; f < clip.num_frames; ++f) {
+    for (int s = 0; s < 2; ++s) contact[s] += clip.foot_contact[2 * f + s];
+  }
+  EXPECT_GT(contact[0], clip.num_frames / 4);
+  EXPECT_GT(contact[1], clip.num_frames / 4);
+  const double walked = clip.root_pos[3 * (clip.num_frames - 1)] - clip.root_pos[0];
+  EXPECT_NEAR(walked, 3.21 * q.scale, 0.3);
+}
+
+TEST(RetargetCmu, Walk131_01OntoG1) { RetargetCmu("g1"); }
+TEST(RetargetCmu, Walk131_01OntoL7) { RetargetCmu("l7"); }
+
+}  // namespace
+}  // namespace heft
