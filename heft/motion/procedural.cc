@@ -15,7 +15,10 @@
 // Walks and turns come from a footstep plan: a unicycle pelvis path at the
 // requested body-frame velocity and turn rate (ramped in and out), feet
 // placed under the hips at mid-stance, minimum-jerk swings with a lift, 20%
-// double support, an inverted-pendulum bob and a lateral sway.
+// double support, an inverted-pendulum bob and a lateral sway. (Foot
+// targets plus IK rather than hand-shaped joint curves: the swing foot then
+// lands exactly level with the stance foot, which keeps double support
+// skate-free, and the stride needs no calibration against the speed.)
 #include "heft/motion/procedural.h"
 
 #include <algorithm>
@@ -42,6 +45,8 @@ constexpr double kSoftMargin = 0.055;
 // Fraction of the gait cycle each foot is in stance (0.5 = no double support).
 constexpr double kStanceFraction = 0.6;
 constexpr int kLeft = 0, kRight = 1;
+// Motions in place hold the init pose this long at both ends (s).
+constexpr double kRest = 0.25;
 
 bool Has(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
@@ -125,7 +130,7 @@ class Rig {
   bool is_leg_joint(int j) const { return is_leg_[j] != 0; }
 
   // Solves the legs of `q` for the design's anchors and foot yaws with the
-  // pelvis tilted by `pitch`, then levels the soles. Returns the largest
+  // pelvis tilted by design.pitch, then levels the soles. Returns the largest
   // anchor error (m). Leaves d() at the final pose. Warm-starts from q and
   // from the previous call's hip-yaw correction (ResetWarmStart clears it).
   double SolveLegs(const FrameDesign& design, std::vector<double>* q);
@@ -148,7 +153,6 @@ class Rig {
     const double* r = d_->xmat + 9 * leg_[side].foot_body;
     return std::atan2(r[3], r[0]);
   }
-  const mjData* data() const { return d_; }
 
  private:
   int Find(const std::string& side, const std::string& part, bool required) const;
@@ -246,13 +250,10 @@ Rig::Rig(const RobotModel& robot) : robot_(robot), m_(robot.model()), d_(mj_make
     q[leg_[s].ankle_roll] = 0.0;
   }
   Forward(0.0, q, false);
-  std::array<double, 2> flat_pitch{}, flat_roll{};
   for (int s = 0; s < 2; ++s) {
     const double* r = d_->xmat + 9 * leg_[s].foot_body;
-    flat_pitch[s] = std::atan2(r[6], r[8]);
-    flat_roll[s] = std::atan2(-r[7], std::hypot(r[6], r[8]));
-    leg_[s].ankle_pitch_offset = init()[leg_[s].ankle_pitch] - flat_pitch[s];
-    leg_[s].ankle_roll_offset = init()[leg_[s].ankle_roll] - flat_roll[s];
+    leg_[s].ankle_pitch_offset = init()[leg_[s].ankle_pitch] - std::atan2(r[6], r[8]);
+    leg_[s].ankle_roll_offset = init()[leg_[s].ankle_roll] - std::atan2(-r[7], std::hypot(r[6], r[8]));
   }
   q = init();
   Forward(0.0, q, false);
@@ -482,7 +483,9 @@ double Envelope(double t, double ramp, double end) { return SmoothStep(t / ramp)
 class GaitPlan {
  public:
   GaitPlan(const Rig& rig, const ProceduralSpec& spec);
-  void Design(double t, FrameDesign* design) const;
+  // The design at clip time t: the gait runs between kRest holds of the
+  // standing pose at both ends.
+  void Design(double t, FrameDesign* design) const { DesignAt(t - kRest, design); }
 
  private:
   struct Step {
@@ -490,11 +493,13 @@ class GaitPlan {
     Eigen::Vector2d xy;  // world anchor position
     double yaw;
   };
+  // The design at gait time t (0 = first step).
+  void DesignAt(double t, FrameDesign* design) const;
   double Env(double t) const { return t <= 0.0 || t >= t_stop_ ? 0.0 : Envelope(t, ramp_, t_stop_); }
   // Pelvis ground pose on the design path (linear interpolation of the grid).
   void Pelvis(double t, Eigen::Vector2d* xy, double* yaw) const;
   void Foot(int side, double t, Eigen::Vector2d* xy, double* yaw, double* lift, bool* stance) const;
-  // Common pelvis offsets: height (bob), lateral sway.
+  // Gait phase in [0, 1): left stance covers [0, rho), right [1/2, 1/2 + rho).
   double Phase(double t) const { return t / period_ - std::floor(t / period_); }
   // Bob: z = -drop p(t), p = e (1 - (1 - c)^2), c = (1 + cos(4 pi s)) / 2 with
   // s the phase from the double-support centre (rho - 1/2) / 2: lowest (and
@@ -517,7 +522,8 @@ class GaitPlan {
   std::array<std::vector<Step>, 2> steps_;
 };
 
-GaitPlan::GaitPlan(const Rig& rig, const ProceduralSpec& spec) : rig_(rig), duration_(spec.duration_s) {
+GaitPlan::GaitPlan(const Rig& rig, const ProceduralSpec& spec)
+    : rig_(rig), duration_(spec.duration_s - 2.0 * kRest) {
   const double leg = rig.leg_length();
   const double speed = spec.speed_mps;
   v_body_ = Eigen::Vector2d(speed * std::cos(spec.direction_rad), speed * std::sin(spec.direction_rad));
@@ -527,9 +533,9 @@ GaitPlan::GaitPlan(const Rig& rig, const ProceduralSpec& spec) : rig_(rig), dura
   const double steps_per_s = (1.6 + 1.1 * std::abs(speed)) * std::sqrt(0.6 / leg);
   period_ = 2.0 / steps_per_s;
   if (std::abs(turn_rate_) > 1e-9) period_ = std::min(period_, 2.0 * 0.3 / (kStanceFraction * std::abs(turn_rate_)));
-  // Ramp in over ~one cycle, stop moving one cycle before the end so the
+  // Ramp in and out over 0.6 s; stop moving one cycle before the end so the
   // last steps bring the feet together.
-  ramp_ = Clamp(period_, 0.5, 1.0);
+  ramp_ = 0.6;
   double settle = period_;
   if (duration_ < 2.0 * ramp_ + settle + 0.5) {
     const double scale = duration_ / (2.0 * ramp_ + settle + 0.5);
@@ -582,17 +588,17 @@ GaitPlan::GaitPlan(const Rig& rig, const ProceduralSpec& spec) : rig_(rig), dura
 
   // Bob depth: the pelvis lowers in double support far enough that every
   // foot within 1 cm of the floor lies within reach_length of its hip (a
-  // higher swing foot that cannot reach just passes a little higher). With the bob off, a
-  // target at horizontal distance r and depth h below the hip needs the
-  // pelvis lower by h - sqrt(L_reach^2 - r^2); the bob profile p(t) scales
-  // the depth, so drop = max_t need(t) / p(t).
+  // higher swing foot that cannot reach just passes a little higher). With
+  // the bob off, a target at horizontal distance r and depth h below the hip
+  // needs the pelvis lower by h - sqrt(L_reach^2 - r^2); the bob profile
+  // p(t) scales the depth, so drop = max_t need(t) / p(t).
   drop_ = 0.0;
   double needed = 0.0;
   FrameDesign probe;
   probe.upper.assign(rig.nj(), 0.0);
   const double reach = rig.reach_length();
   for (double t = 0.0; t <= duration_; t += 0.01) {
-    Design(t, &probe);
+    DesignAt(t, &probe);
     const double profile = std::max(BobProfile(t), 0.3);
     for (int s = 0; s < 2; ++s) {
       Eigen::Vector2d xy;
@@ -652,15 +658,15 @@ void GaitPlan::Foot(int side, double t, Eigen::Vector2d* xy, double* yaw, double
   *stance = true;
 }
 
-void GaitPlan::Design(double t, FrameDesign* design) const {
+void GaitPlan::DesignAt(double t, FrameDesign* design) const {
   Eigen::Vector2d p;
   double yaw;
   Pelvis(t, &p, &yaw);
   const double e = Env(t);
   // Double support is centred at phase (rho - 1/2) / 2 and that + 1/2.
   const double s = Phase(t) - 0.5 * (kStanceFraction - 0.5);
-  // Sway: y = sway e sin(2 pi s) (over the stance foot in single support).
   const double height = -drop_ * BobProfile(t);
+  // Sway: y = sway e sin(2 pi s), over the stance foot in single support.
   const double sway = sway_ * e * std::sin(2.0 * kPi * s);
   design->pitch = lean_ * e;
   std::array<bool, 2> in_stance{};
@@ -802,7 +808,7 @@ Clip GenerateMotion(const RobotModel& robot, const ProceduralSpec& spec) {
     case MotionKind::kArmSwing: {
       const double period = spec.period_s;
       return Synthesize(rig, name, dur, [&](double t, FrameDesign* d) {
-        const double e = Envelope(t, 0.5, dur);
+        const double e = Envelope(t - kRest, 0.5, dur - 2.0 * kRest);
         const double w = std::sin(2.0 * kPi * t / period);
         PlantedFeet(rig, 0.0, 0.0, d);
         d->upper[la.shoulder_pitch] = 0.8 * amp * e * w;
@@ -834,7 +840,7 @@ Clip GenerateMotion(const RobotModel& robot, const ProceduralSpec& spec) {
     case MotionKind::kStand: {
       const double period = spec.period_s;
       return Synthesize(rig, name, dur, [&](double t, FrameDesign* d) {
-        const double e = Envelope(t, 0.5, dur);
+        const double e = Envelope(t - kRest, 0.5, dur - 2.0 * kRest);
         const double w = std::sin(2.0 * kPi * t / period);
         PlantedFeet(rig, -0.01 * amp * e * (0.5 - 0.5 * std::cos(2.0 * kPi * t / period)), 0.0, d);
         if (rig.waist_yaw() >= 0) d->upper[rig.waist_yaw()] = 0.08 * amp * e * w;

@@ -30,12 +30,28 @@ struct ProceduralSpec {
   double period_s = 2.0;
 };
 
+// A 50 fps clip of spec.duration_s on `robot`, starting and ending at the
+// robot's init pose, completed by ComputeClipKinematics. kWalk and kTurn
+// are the same stepping gait (kTurn with speed_mps 0 turns in place);
+// cyclic kinds use period_s (shortened to fit whole cycles). Joints are
+// found by name (hip_pitch, hip_roll, hip_yaw, knee, ankle_pitch,
+// ankle_roll, shoulder_pitch, shoulder_roll, elbow_pitch or elbow; waist_yaw
+// and waist_pitch if present). Throws heft::Error naming the spec and field
+// for out-of-range parameters (duration 1..600 s, |speed| <= 1.5 m/s with a
+// sideways part <= 0.5 m/s, |turn rate| <= 1.5 rad/s, amplitude 0..1,
+// period 0.5..60 s), or naming the robot if it lacks a needed joint or has
+// an ankle layout other than pitch (y) then roll (x) on the foot body.
+// Thread-safe for distinct calls (each owns its scratch mjData).
 Clip GenerateMotion(const RobotModel& robot, const ProceduralSpec& spec);
 
-// A varied set of `count` specs drawn from all kinds with seeded parameters.
+// A varied set of `count` specs drawn from all kinds with seeded parameters
+// (spec i depends only on seed and i). Names are unique:
+// "<kind>_<variant>_<main parameter>_<index>", e.g. "walk_fwd_0.50_012".
+// Throws heft::Error if count < 0.
 std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed);
 
-// Slow forward walks (0.2-0.4 m/s), for the learning benchmark.
+// Slow forward walks (0.2-0.4 m/s, 6-12 s), for the learning benchmark.
+// Throws heft::Error if count < 0.
 std::vector<ProceduralSpec> SlowWalkSpecs(int count, uint64_t seed);
 
 }  // namespace heft
