@@ -4,6 +4,8 @@
 #include <CLI/CLI.hpp>
 
 #include "apps/heft/commands.h"
+#include "apps/heft/motion_commands.h"
+#include "apps/heft/train_commands.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 
@@ -11,10 +13,31 @@ int main(int argc, char** argv) {
   CLI::App app{"heft: heavy-payload humanoid motion tracking (HEFT)"};
   app.require_subcommand(1);
 
+  // heft demo: the embedded job (library, teacher, adapter, student, eval).
+  heft::cli::DemoOptions train_demo;
+  auto* demo_cmd = app.add_subcommand(
+      "demo", "The local training job: motion library, G1 teacher, adapter, student, evaluation");
+  demo_cmd->add_option("--robot", train_demo.robot, "g1 or l7")->capture_default_str();
+  demo_cmd->add_option("--minutes", train_demo.teacher_minutes, "Teacher training minutes")->capture_default_str();
+  demo_cmd->add_option("--adapter-minutes", train_demo.adapter_minutes, "Adapter minutes")->capture_default_str();
+  demo_cmd->add_option("--student-minutes", train_demo.student_minutes, "Student minutes")->capture_default_str();
+  demo_cmd->add_option("--clips", train_demo.clips, "Procedural clips in the demo library")->capture_default_str();
+  demo_cmd->add_option("--run-dir", train_demo.run_dir, "Output directory (default runs/demo_<robot>)");
   heft::cli::SimDemoOptions demo;
-  auto* demo_cmd = app.add_subcommand("demo", "Short simulation demo: G1 and L7 track built-in clips");
-  demo_cmd->add_option("--robots", demo.robots, "Comma-separated robots")->capture_default_str();
-  demo_cmd->add_option("--seconds", demo.seconds, "Seconds per clip")->capture_default_str();
+  auto* sim_demo_cmd = demo_cmd->add_subcommand("sim", "Simulation only: G1 and L7 track built-in clips");
+  sim_demo_cmd->add_option("--robots", demo.robots, "Comma-separated robots")->capture_default_str();
+  sim_demo_cmd->add_option("--seconds", demo.seconds, "Seconds per clip")->capture_default_str();
+
+  heft::cli::TrainOptions train;
+  auto* train_cmd = app.add_subcommand("train", "Train one RMA phase (teacher, adapter, student) locally");
+  train_cmd->add_option("--config", train.config, "TrainConfig text proto")->required()->check(CLI::ExistingFile);
+  train_cmd->add_option("--phase", train.phase, "Override the phase: teacher, adapter or student");
+  train_cmd->add_option("--minutes", train.minutes, "Override max_minutes");
+  train_cmd->add_option("--set", train.overrides, "TrainConfig override field.path=value (repeatable)");
+  heft::cli::ExportOptions export_opts;
+  auto* export_policy_cmd = app.add_subcommand("export", "Export the deployable student + adapter");
+  export_policy_cmd->add_option("--checkpoint", export_opts.checkpoint, "ADAPTER or STUDENT checkpoint")->required();
+  export_policy_cmd->add_option("--out", export_opts.out, "Output .policy file")->required();
 
   auto* bench = app.add_subcommand("bench", "Benchmarks (each prints key=value as its last line)");
   bench->require_subcommand(1);
@@ -25,10 +48,94 @@ int main(int argc, char** argv) {
   bench_sim_cmd->add_option("--seconds", bench_sim.seconds, "Seconds per measurement")->capture_default_str();
   bench_sim_cmd->add_option("--set", bench_sim.overrides, "EnvConfig override field.path=value (repeatable)");
 
+  heft::cli::BenchMotionOptions bench_motion;
+  auto* bench_motion_cmd = bench->add_subcommand("motion", "Retargeting frames/s and library load time");
+  bench_motion_cmd->add_option("--robot", bench_motion.robot, "g1 or l7")->capture_default_str();
+  bench_motion_cmd->add_option("--clips", bench_motion.clips, "Clips in the generated library (>= 10000)")
+      ->capture_default_str();
+  bench_motion_cmd->add_option("--dir", bench_motion.dir, "Where to write the library (default: a temp dir)");
+
+  // heft motion ...
+  auto* motion = app.add_subcommand("motion", "Motion data: import, retarget, pair, reconstruct, generate, split");
+  motion->require_subcommand(1);
+  heft::cli::MotionImportOptions imp;
+  auto* import_cmd = motion->add_subcommand("import", "Import .bvh (retargeted), .csv or .npz files into a library");
+  import_cmd->add_option("files", imp.files, "Motion files")->required()->check(CLI::ExistingFile);
+  import_cmd->add_option("--robot", imp.robot, "g1 or l7")->capture_default_str();
+  import_cmd->add_option("--out", imp.out, "Library directory to write")->required();
+  import_cmd->add_flag("--overwrite", imp.overwrite, "Replace an existing library");
+  import_cmd->add_option("--retarget-config", imp.retarget_config, "RetargetConfig for BVH files");
+  import_cmd->add_option("--unit-scale", imp.unit_scale, "BVH metres per unit (0 = from the skeleton)");
+  import_cmd->add_option("--csv-config", imp.csv_config, "CsvImportConfig text proto");
+  import_cmd->add_option("--csv-fps", imp.csv_fps, "CSV frame rate (overrides the config)");
+  heft::cli::MotionImportOptions ret;
+  auto* retarget_cmd = motion->add_subcommand("retarget", "Retarget BVH files to a robot and print the quality");
+  retarget_cmd->add_option("files", ret.files, "BVH files")->required()->check(CLI::ExistingFile);
+  retarget_cmd->add_option("--robot", ret.robot, "g1 or l7")->capture_default_str();
+  retarget_cmd->add_option("--out", ret.out, "Library directory to write")->required();
+  retarget_cmd->add_flag("--overwrite", ret.overwrite, "Replace an existing library");
+  retarget_cmd->add_option("--config", ret.retarget_config, "RetargetConfig (default configs/retarget/cmu_to_<robot>)");
+  retarget_cmd->add_option("--unit-scale", ret.unit_scale, "BVH metres per unit (0 = from the skeleton)");
+  heft::cli::MotionPairOptions pair;
+  auto* pair_cmd = motion->add_subcommand("pair", "Make raw VR-like streams for a clean library (paired library)");
+  pair_cmd->add_option("--in", pair.in, "Clean library")->required();
+  pair_cmd->add_option("--out", pair.out, "Paired library to write")->required();
+  pair_cmd->add_option("--vr-config", pair.vr_config, "VrArtifactConfig text proto");
+  pair_cmd->add_option("--seed", pair.seed, "Seed")->capture_default_str();
+  pair_cmd->add_flag("--overwrite", pair.overwrite, "Replace an existing library");
+  heft::cli::MotionReconstructOptions rec;
+  auto* rec_cmd = motion->add_subcommand("reconstruct", "Offline cleanup of raw streams into clean ones");
+  rec_cmd->add_option("--in", rec.in, "Library with raw streams")->required();
+  rec_cmd->add_option("--out", rec.out, "Library to write (reconstructed clean + raw)")->required();
+  rec_cmd->add_option("--config", rec.config, "ReconstructionConfig text proto");
+  rec_cmd->add_flag("--overwrite", rec.overwrite, "Replace an existing library");
+  heft::cli::MotionGenerateOptions gen;
+  auto* gen_cmd = motion->add_subcommand("generate", "Procedural walks, turns, squats, arm swings, reaches, lifts");
+  gen_cmd->add_option("--robot", gen.robot, "g1 or l7")->capture_default_str();
+  gen_cmd->add_option("--out", gen.out, "Library directory to write")->required();
+  gen_cmd->add_option("--count", gen.count, "Number of clips")->capture_default_str();
+  gen_cmd->add_option("--seed", gen.seed, "Seed")->capture_default_str();
+  gen_cmd->add_flag("--slow-walks", gen.slow_walks, "Only slow forward walks (0.2-0.4 m/s)");
+  gen_cmd->add_flag("--overwrite", gen.overwrite, "Replace an existing library");
+  heft::cli::MotionSplitOptions split;
+  auto* split_cmd = motion->add_subcommand("split", "D_dynamic (Appendix A score), D_random, and the train rest");
+  split_cmd->add_option("--in", split.in, "Library")->required();
+  split_cmd->add_option("--out", split.out, "Directory for train/, d_dynamic/, d_random/")->required();
+  split_cmd->add_option("--dynamic-k", split.dynamic_k, "Top-K clips by dynamic score")->capture_default_str();
+  split_cmd->add_option("--random-n", split.random_n, "Uniformly sampled held-out clips")->capture_default_str();
+  split_cmd->add_option("--seed", split.seed, "Seed for D_random")->capture_default_str();
+  split_cmd->add_flag("--overwrite", split.overwrite, "Replace existing libraries");
+  std::string stats_lib;
+  auto* stats_cmd = motion->add_subcommand("stats", "Clip counts, hours, splits of a library");
+  stats_cmd->add_option("library", stats_lib, "Library directory")->required();
+  std::string inspect_path, inspect_clip, inspect_robot = "g1";
+  auto* inspect_cmd = motion->add_subcommand("inspect", "Describe a library, one of its clips, or a .bvh/.npz file");
+  inspect_cmd->add_option("path", inspect_path, "Library directory or file")->required();
+  inspect_cmd->add_option("--clip", inspect_clip, "Clip name (library)");
+  inspect_cmd->add_option("--robot", inspect_robot, "Robot for .npz files")->capture_default_str();
+  std::string export_lib, export_clip, export_out;
+  auto* export_cmd = motion->add_subcommand("export", "Write one clip as BeyondMimic-style .npz");
+  export_cmd->add_option("library", export_lib, "Library directory")->required();
+  export_cmd->add_option("--clip", export_clip, "Clip name")->required();
+  export_cmd->add_option("--out", export_out, "Output .npz")->required();
+
   CLI11_PARSE(app, argc, argv);
   try {
-    if (demo_cmd->parsed()) return heft::cli::SimDemo(demo);
+    if (sim_demo_cmd->parsed()) return heft::cli::SimDemo(demo);
+    if (demo_cmd->parsed()) return heft::cli::TrainDemo(train_demo);
+    if (train_cmd->parsed()) return heft::cli::TrainCommand(train);
+    if (export_policy_cmd->parsed()) return heft::cli::ExportCommand(export_opts);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
+    if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
+    if (import_cmd->parsed()) return heft::cli::MotionImport(imp);
+    if (retarget_cmd->parsed()) return heft::cli::MotionRetarget(ret);
+    if (pair_cmd->parsed()) return heft::cli::MotionPair(pair);
+    if (rec_cmd->parsed()) return heft::cli::MotionReconstruct(rec);
+    if (gen_cmd->parsed()) return heft::cli::MotionGenerate(gen);
+    if (split_cmd->parsed()) return heft::cli::MotionSplit(split);
+    if (stats_cmd->parsed()) return heft::cli::MotionStats(stats_lib);
+    if (inspect_cmd->parsed()) return heft::cli::MotionInspect(inspect_path, inspect_clip, inspect_robot);
+    if (export_cmd->parsed()) return heft::cli::MotionExport(export_lib, export_clip, export_out);
   } catch (const heft::Error& e) {
     heft::GetLogger("heft")->error("{}", e.what());
     return 2;

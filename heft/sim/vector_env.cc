@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "heft/common/error.h"
+
 namespace heft {
 
 VectorEnv::VectorEnv(const config::EnvConfig& config, std::shared_ptr<const RobotModel> robot,
@@ -48,6 +50,11 @@ void VectorEnv::Reset() {
   pool_.ParallelFor(envs_.size(), [&](size_t begin, size_t end, int) {
     for (size_t i = begin; i < end; ++i) envs_[i]->ResetSampled(sampler_, Outputs(static_cast<int>(i)));
   });
+}
+
+void VectorEnv::ResetEnv(int i, int motion, int start_frame) {
+  HEFT_CHECK(i >= 0 && i < num_envs());
+  envs_[i]->Reset(motion, start_frame, Outputs(i));
 }
 
 void VectorEnv::SetProgress(double progress) { shared_->progress = progress < 0 ? 0 : (progress > 1 ? 1 : progress); }

@@ -38,6 +38,9 @@ class VectorEnv {
 
   // Resets every env (reference-state initialization).
   void Reset();
+  // Resets env i to `motion` at `start_frame` and writes its observation row
+  // (evaluation, labeling). Flags and reward of the row are cleared.
+  void ResetEnv(int i, int motion, int start_frame);
 
   // Steps all envs with actions [num_envs][num_joints].
   void Step(const float* actions);

@@ -1,0 +1,66 @@
+// `heft motion` subcommands.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace heft::cli {
+
+struct MotionImportOptions {
+  std::vector<std::string> files;
+  std::string robot = "g1";
+  std::string out;
+  bool overwrite = false;
+  std::string retarget_config;  // default configs/retarget/cmu_to_<robot>.textproto
+  double unit_scale = 0.0;      // BVH metres per unit; 0 = from the skeleton
+  std::string csv_config;
+  double csv_fps = 0.0;
+};
+int MotionImport(const MotionImportOptions& options);
+int MotionRetarget(const MotionImportOptions& options);
+
+struct MotionPairOptions {
+  std::string in, out, vr_config;
+  uint64_t seed = 1;
+  bool overwrite = false;
+};
+int MotionPair(const MotionPairOptions& options);
+
+struct MotionReconstructOptions {
+  std::string in, out, config;
+  bool overwrite = false;
+};
+int MotionReconstruct(const MotionReconstructOptions& options);
+
+struct MotionGenerateOptions {
+  std::string robot = "g1";
+  std::string out;
+  int count = 100;
+  uint64_t seed = 1;
+  bool slow_walks = false;
+  bool overwrite = false;
+};
+int MotionGenerate(const MotionGenerateOptions& options);
+
+struct MotionSplitOptions {
+  std::string in, out;
+  int dynamic_k = 100;
+  int random_n = 100;
+  uint64_t seed = 1;
+  bool overwrite = false;
+};
+int MotionSplit(const MotionSplitOptions& options);
+
+int MotionStats(const std::string& library);
+int MotionInspect(const std::string& path, const std::string& clip, const std::string& robot);
+int MotionExport(const std::string& library, const std::string& clip, const std::string& out);
+
+struct BenchMotionOptions {
+  std::string robot = "g1";
+  int clips = 10000;
+  std::string dir;
+};
+int BenchMotion(const BenchMotionOptions& options);
+
+}  // namespace heft::cli

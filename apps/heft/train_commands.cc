@@ -1,0 +1,159 @@
+// `heft train`, `heft export`, and `heft demo`: the embedded training job.
+#include "apps/heft/train_commands.h"
+
+#include <cstdio>
+#include <filesystem>
+
+#include "apps/heft/commands.h"
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/common/paths.h"
+#include "heft/common/text_proto.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/motion_library.h"
+#include "heft/motion/procedural.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/rl/deployable_policy.h"
+#include "heft/rl/evaluate.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/rl/trainer.h"
+
+namespace heft::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using config::TrainConfig;
+
+TrainConfig::Phase ParsePhase(const std::string& name) {
+  std::string upper = name;
+  for (auto& c : upper) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  TrainConfig::Phase phase;
+  if (!TrainConfig::Phase_Parse(upper, &phase)) {
+    ThrowError("--phase '{}': expected teacher, adapter or student", name);
+  }
+  return phase;
+}
+
+// The deployable subset of a checkpoint.
+Checkpoint DeployableSubset(const Checkpoint& c, const std::string& source) {
+  if (c.manifest.phase() == TrainConfig::TEACHER) {
+    ThrowError("{}: a TEACHER checkpoint's student is untrained; export an ADAPTER or STUDENT checkpoint", source);
+  }
+  Checkpoint out;
+  out.manifest = c.manifest;
+  for (const auto& [name, t] : c.tensors) {
+    if (name.rfind("student_actor.", 0) == 0 || name.rfind("adapter.", 0) == 0 || name.rfind("student_norm.", 0) == 0) {
+      out.tensors[name] = t;
+    }
+  }
+  return out;
+}
+
+// A learner holding a checkpoint's weights, sized for `num_envs`.
+std::unique_ptr<RmaLearner> LearnerFor(const Checkpoint& c, const EnvObsLayouts& layouts, int num_joints, int num_envs,
+                                       const std::string& source) {
+  LearnerDims dims;
+  dims.teacher_obs = layouts.teacher.dim();
+  dims.student_obs = layouts.student.dim();
+  dims.privileged_obs = layouts.privileged.dim();
+  dims.critic_obs = layouts.critic.dim();
+  dims.actions = num_joints;
+  const auto& tc = c.manifest.config();
+  auto learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims, num_envs, 1, tc.torch_threads());
+  learner->ImportTensors(c.tensors, source);
+  return learner;
+}
+
+EvalResult EvaluateCheckpoint(const std::string& path, const TrainConfig& tc, std::shared_ptr<const RobotModel> robot,
+                              std::shared_ptr<const MotionSet> motions, bool student) {
+  const Checkpoint c = ReadCheckpoint(path);
+  const int batch = std::min<int>(static_cast<int>(motions->size()), 32);
+  auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
+  auto learner = LearnerFor(c, layouts, robot->num_joints(), batch, path);
+  return EvaluatePolicy(tc.env_config(), robot, motions, [&](const VectorEnv& env, float* actions) {
+    learner->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
+                              student, actions);
+  });
+}
+
+}  // namespace
+
+int TrainCommand(const TrainOptions& o) {
+  TrainConfig c = LoadTrainConfig(o.config);
+  for (const auto& s : o.overrides) ApplyTextProtoOverride(s, &c);
+  if (!o.phase.empty()) c.set_phase(ParsePhase(o.phase));
+  if (o.minutes > 0) c.set_max_minutes(o.minutes);
+  FinishTrainConfig(&c, o.config);
+  const TrainResult r = Train(c);
+  std::printf("trained %s: %lld iterations, %.2fM frames at %.0f frames/s; last checkpoint %s\n",
+              TrainConfig::Phase_Name(c.phase()).c_str(), static_cast<long long>(r.iterations), r.frames / 1e6,
+              r.frames_per_second, r.checkpoint.c_str());
+  return 0;
+}
+
+int ExportCommand(const ExportOptions& o) {
+  const Checkpoint c = ReadCheckpoint(o.checkpoint);
+  const Checkpoint d = DeployableSubset(c, o.checkpoint);
+  ExportDeployablePolicy(o.out, d.manifest, d.tensors);
+  const DeployablePolicy p = DeployablePolicy::Load(o.out);
+  std::printf("exported %s: student %d inputs -> %d actions, adapter latent %d\n", o.out.c_str(), p.observation_dim(),
+              p.action_dim(), p.latent_dim());
+  return 0;
+}
+
+int TrainDemo(const DemoOptions& o) {
+  auto log = GetLogger("demo");
+  auto robot = RobotModel::Load(RobotSpecPath(o.robot));
+  const std::string run = o.run_dir.empty() ? SourcePath("runs/demo_" + robot->name()) : o.run_dir;
+  fs::create_directories(run);
+
+  // 1. A small motion library: standing, slow walks and the procedural mix.
+  const std::string lib_dir = run + "/motions";
+  {
+    MotionLibraryWriter writer(lib_dir, robot->name(), robot->joint_names(), robot->keypoint_names(), 50.0, true);
+    writer.Add(MakeStandingClip(*robot, 8.0), nullptr, "builtin:standing");
+    writer.Add(MakeSquatSwayClip(*robot, 8.0), nullptr, "builtin:squat_sway");
+    auto specs = SlowWalkSpecs(o.clips / 2, 1);
+    const auto mix = ProceduralSpecs(o.clips - o.clips / 2, 2);
+    specs.insert(specs.end(), mix.begin(), mix.end());
+    for (const auto& s : specs) writer.Add(GenerateMotion(*robot, s), nullptr, "procedural:" + s.name);
+    writer.Finish();
+  }
+  log->info("step 1/4: wrote {} clips to {}", o.clips + 2, lib_dir);
+
+  // 2-3. Teacher, then adapter and student.
+  auto phase_config = [&](const std::string& name, double minutes) {
+    TrainConfig c = LoadTrainConfig(SourcePath("configs/train/" + robot->name() + "_" + name + ".textproto"));
+    c.set_run_dir(run);
+    c.set_motions(lib_dir);
+    c.set_max_minutes(minutes);
+    c.set_resume(true);
+    FinishTrainConfig(&c, "demo");
+    return c;
+  };
+  const TrainConfig teacher = phase_config("teacher", o.teacher_minutes);
+  log->info("step 2/4: training the teacher for {} min (TensorBoard: {}/tensorboard)", o.teacher_minutes, run);
+  const TrainResult tr = Train(teacher);
+  log->info("step 3/4: distilling the adapter ({} min) and fine-tuning the student ({} min)", o.adapter_minutes,
+            o.student_minutes);
+  Train(phase_config("adapter", o.adapter_minutes));
+  const TrainConfig student = phase_config("student", o.student_minutes);
+  const TrainResult sr = Train(student);
+
+  // 4. Evaluate both, export the deployable student.
+  auto motions = LoadTrainingMotions(teacher, *robot);
+  const EvalResult te = EvaluateCheckpoint(tr.checkpoint, teacher, robot, motions, false);
+  const EvalResult se = EvaluateCheckpoint(sr.checkpoint, student, robot, motions, true);
+  const Checkpoint d = DeployableSubset(ReadCheckpoint(sr.checkpoint), sr.checkpoint);
+  ExportDeployablePolicy(run + "/student.policy", d.manifest, d.tensors);
+  std::printf("\nHEFT demo (%s, %zu clips, no payload):\n", robot->name().c_str(), motions->size());
+  std::printf("  teacher: %.2fM frames, success %.1f%% (%d/%d), MPJPE %.3f m\n", tr.frames / 1e6,
+              100.0 * te.success_rate, te.successes, te.rollouts, te.mpjpe_m);
+  std::printf("  student: success %.1f%% (%d/%d), MPJPE %.3f m\n", 100.0 * se.success_rate, se.successes, se.rollouts,
+              se.mpjpe_m);
+  std::printf("  deployable student + adapter: %s/student.policy\n  TensorBoard logs: %s/tensorboard\n", run.c_str(),
+              run.c_str());
+  return 0;
+}
+
+}  // namespace heft::cli

@@ -1,0 +1,33 @@
+// `heft train`, `heft export` and the embedded demo.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace heft::cli {
+
+struct TrainOptions {
+  std::string config;
+  std::string phase;  // overrides the config's phase when set
+  double minutes = 0; // overrides max_minutes when > 0
+  std::vector<std::string> overrides;  // TrainConfig "field=value"
+};
+int TrainCommand(const TrainOptions& options);
+
+struct ExportOptions {
+  std::string checkpoint;
+  std::string out;
+};
+int ExportCommand(const ExportOptions& options);
+
+struct DemoOptions {
+  std::string robot = "g1";
+  double teacher_minutes = 12;
+  double adapter_minutes = 2;
+  double student_minutes = 3;
+  std::string run_dir;  // default runs/demo_<robot>
+  int clips = 24;
+};
+int TrainDemo(const DemoOptions& options);
+
+}  // namespace heft::cli

@@ -1,0 +1,318 @@
+#include "heft/rl/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/common/paths.h"
+#include "heft/common/text_proto.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/motion_library.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/rl/tensorboard_writer.h"
+#include "heft/sim/env_config.h"
+#include "heft/sim/rewards.h"
+#include "heft/sim/vector_env.h"
+
+namespace heft {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using config::TrainConfig;
+
+std::string Lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+// Throws naming the first observation group whose layout differs.
+void CheckLayouts(const config::CheckpointManifest& m, const EnvObsLayouts& l, int num_joints, const std::string& path) {
+  const std::pair<const char*, std::pair<std::string, std::string>> groups[] = {
+      {"student", {m.student_layout(), l.student.Describe()}},
+      {"teacher", {m.teacher_layout(), l.teacher.Describe()}},
+      {"privileged", {m.privileged_layout(), l.privileged.Describe()}},
+      {"critic", {m.critic_layout(), l.critic.Describe()}}};
+  for (const auto& [name, pair] : groups) {
+    if (pair.first != pair.second) {
+      // First differing block.
+      size_t i = 0;
+      while (i < pair.first.size() && i < pair.second.size() && pair.first[i] == pair.second[i]) ++i;
+      const size_t b = pair.first.rfind(", ", i) == std::string::npos ? 0 : pair.first.rfind(", ", i) + 2;
+      ThrowError("{}: {} observation layout differs from the config: checkpoint has '{}...', config gives '{}...'",
+                 path, name, pair.first.substr(b, 60), pair.second.substr(b, 60));
+    }
+  }
+  if (m.num_joints() != num_joints) {
+    ThrowError("{}: checkpoint is for {} joints, the config's robot has {}", path, m.num_joints(), num_joints);
+  }
+}
+
+TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
+  return p == TrainConfig::STUDENT ? TrainConfig::ADAPTER : TrainConfig::TEACHER;
+}
+
+}  // namespace
+
+void FinishTrainConfig(TrainConfig* c, const std::string& source) {
+  if (!c->has_env_config()) ThrowError("{}: field env: must name an EnvConfig file (or give env_config inline)", source);
+  ApplyEnvDefaults(c->mutable_env_config());
+  ValidateEnvConfig(c->env_config(), source);
+  auto fail_if = [&](bool bad, const char* field, double value, const char* expected) {
+    if (bad) ThrowError("{}: field {}: value {}: expected {}", source, field, value, expected);
+  };
+  const auto& p = c->ppo();
+  fail_if(p.rollout_length() < 1, "ppo.rollout_length", p.rollout_length(), ">= 1");
+  fail_if(p.epochs() < 1, "ppo.epochs", p.epochs(), ">= 1");
+  fail_if(p.minibatches() < 1, "ppo.minibatches", p.minibatches(), ">= 1");
+  fail_if(!(p.gamma() > 0 && p.gamma() <= 1), "ppo.gamma", p.gamma(), "in (0, 1]");
+  fail_if(!(p.lambda() >= 0 && p.lambda() <= 1), "ppo.lambda", p.lambda(), "in [0, 1]");
+  fail_if(!(p.clip() > 0), "ppo.clip", p.clip(), "> 0");
+  fail_if(!(p.learning_rate() > 0), "ppo.learning_rate", p.learning_rate(), "> 0");
+  fail_if(c->network().latent_dim() < 1, "network.latent_dim", c->network().latent_dim(), ">= 1");
+  fail_if(c->torch_threads() < 1, "torch_threads", c->torch_threads(), ">= 1");
+  fail_if(c->max_frames() < 0, "max_frames", static_cast<double>(c->max_frames()), ">= 0");
+  fail_if(c->max_minutes() < 0, "max_minutes", c->max_minutes(), ">= 0");
+  if (c->max_frames() == 0 && c->max_iterations() == 0 && c->max_minutes() == 0) {
+    ThrowError("{}: no budget: set max_frames, max_iterations or max_minutes", source);
+  }
+  if (!c->has_run_dir() || c->run_dir().empty()) ThrowError("{}: field run_dir: must name an output directory", source);
+}
+
+TrainConfig LoadTrainConfig(const std::string& path) {
+  auto c = LoadTextProto<TrainConfig>(path);
+  if (!c.has_env_config()) {
+    if (!c.has_env() || c.env().empty()) ThrowError("{}: field env: must name an EnvConfig file", path);
+    *c.mutable_env_config() = LoadEnvConfig(ResolveRelativeTo(path, c.env()));
+    for (const auto& o : c.env_overrides()) ApplyTextProtoOverride(o, c.mutable_env_config());
+  } else if (c.env_config().has_robot()) {
+    c.mutable_env_config()->set_robot(ResolveRelativeTo(path, c.env_config().robot()));
+  }
+  if (c.has_motions() && !c.motions().empty()) c.set_motions(ResolveRelativeTo(path, c.motions()));
+  if (c.has_run_dir() && !c.run_dir().empty()) c.set_run_dir(ResolveRelativeTo(path, c.run_dir()));
+  FinishTrainConfig(&c, path);
+  return c;
+}
+
+std::shared_ptr<const MotionSet> LoadTrainingMotions(const TrainConfig& c, const RobotModel& robot) {
+  if (c.has_motions() && !c.motions().empty()) {
+    auto lib = MotionLibrary::Open(c.motions());
+    if (lib->robot() != robot.name()) {
+      ThrowError("{}: library is for robot '{}', the config trains '{}'", c.motions(), lib->robot(), robot.name());
+    }
+    std::vector<int> train;
+    for (size_t i = 0; i < lib->size(); ++i) {
+      if (lib->entry(i).split.empty() || lib->entry(i).split == "train") train.push_back(static_cast<int>(i));
+    }
+    if (train.empty()) ThrowError("{}: no clips in the train split", c.motions());
+    return lib->LoadSet(train);
+  }
+  auto set = std::make_shared<MotionSet>();
+  set->Add(std::make_shared<Clip>(MakeStandingClip(robot, 10.0)));
+  set->Add(std::make_shared<Clip>(MakeSquatSwayClip(robot, 10.0)));
+  return set;
+}
+
+TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> motions,
+                  const std::function<void(const IterationReport&)>& observer) {
+  auto log = GetLogger("train");
+  const auto& ec = config.env_config();
+  auto robot = RobotModel::Load(ec.robot());
+  if (!motions) motions = LoadTrainingMotions(config, *robot);
+  VectorEnv env(ec, robot, motions);
+  const auto& layouts = env.layouts();
+  const int n = env.num_envs();
+  const TrainConfig::Phase phase = config.phase();
+  const bool student_acts = phase == TrainConfig::STUDENT;
+
+  LearnerDims dims;
+  dims.teacher_obs = layouts.teacher.dim();
+  dims.student_obs = layouts.student.dim();
+  dims.privileged_obs = layouts.privileged.dim();
+  dims.critic_obs = layouts.critic.dim();
+  dims.actions = robot->num_joints();
+  RmaLearner learner(config.network(), config.ppo(), dims, n, config.seed(), config.torch_threads());
+
+  // Resume this phase, or start from the previous phase's weights.
+  const std::string ckpt_dir = (fs::path(config.run_dir()) / "checkpoints").string();
+  int64_t iteration = 0, frames = 0;
+  std::string resume_from = config.resume() ? LatestCheckpoint(ckpt_dir, phase) : "";
+  bool same_phase = !resume_from.empty();
+  if (resume_from.empty() && phase != TrainConfig::TEACHER) {
+    resume_from = LatestCheckpoint(ckpt_dir, PreviousPhase(phase));
+    if (resume_from.empty()) {
+      ThrowError("{}: phase {} starts from a {} checkpoint, and there is none", ckpt_dir,
+                 TrainConfig::Phase_Name(phase), TrainConfig::Phase_Name(PreviousPhase(phase)));
+    }
+  }
+  if (!resume_from.empty()) {
+    const Checkpoint ckpt = ReadCheckpoint(resume_from);
+    if (ckpt.manifest.robot() != robot->name()) {
+      ThrowError("{}: checkpoint is for robot '{}', the config trains '{}'", resume_from, ckpt.manifest.robot(),
+                 robot->name());
+    }
+    CheckLayouts(ckpt.manifest, layouts, robot->num_joints(), resume_from);
+    learner.SetPhase(ckpt.manifest.phase());
+    learner.ImportTensors(ckpt.tensors, resume_from);
+    if (same_phase) {
+      iteration = ckpt.manifest.iteration();
+      frames = ckpt.manifest.frames();
+    }
+    log->info("{} from {} (iteration {}, {} frames)", same_phase ? "resuming" : "starting", resume_from,
+              ckpt.manifest.iteration(), ckpt.manifest.frames());
+  }
+  learner.SetPhase(phase);
+
+  TensorBoardWriter tb((fs::path(config.run_dir()) / "tensorboard" / Lower(TrainConfig::Phase_Name(phase))).string());
+  const int64_t start_frames = frames, start_iteration = iteration;
+  const auto start = Clock::now();
+  auto elapsed_s = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  const int64_t progress_frames = config.progress_frames() > 0 ? config.progress_frames() : config.max_frames();
+
+  auto save = [&](TrainResult* result) {
+    Checkpoint c;
+    c.manifest.set_robot(robot->name());
+    *c.manifest.mutable_config() = config;
+    c.manifest.set_git_revision(GitRevision());
+    c.manifest.set_phase(phase);
+    c.manifest.set_iteration(iteration);
+    c.manifest.set_frames(frames);
+    c.manifest.set_wall_time(std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
+    c.manifest.set_student_layout(layouts.student.Describe());
+    c.manifest.set_teacher_layout(layouts.teacher.Describe());
+    c.manifest.set_privileged_layout(layouts.privileged.Describe());
+    c.manifest.set_critic_layout(layouts.critic.Describe());
+    c.manifest.set_num_joints(robot->num_joints());
+    c.tensors = learner.ExportTensors();
+    const std::string path = CheckpointPath(ckpt_dir, phase, iteration);
+    WriteCheckpoint(path, c);
+    PruneCheckpoints(ckpt_dir, phase, config.keep_checkpoints());
+    result->checkpoint = path;
+  };
+
+  env.Reset();
+  std::vector<float> actions(static_cast<size_t>(n) * dims.actions);
+  const auto& names = RewardTermNames();
+  TrainResult result;
+  double next_timed_checkpoint_s = 60.0 * config.checkpoint_every_minutes();
+  while (true) {
+    // Budget.
+    const bool frames_done = config.max_frames() > 0 && frames >= config.max_frames();
+    const bool iterations_done = config.max_iterations() > 0 && iteration - start_iteration >= config.max_iterations();
+    const bool time_done = config.max_minutes() > 0 && elapsed_s() >= 60.0 * config.max_minutes();
+    if (frames_done || iterations_done || time_done) break;
+
+    // WPC progress p.
+    double progress = 0.0;
+    if (progress_frames > 0) {
+      progress = static_cast<double>(frames) / static_cast<double>(progress_frames);
+    } else if (config.max_iterations() > 0) {
+      progress = static_cast<double>(iteration - start_iteration) / config.max_iterations();
+    } else if (config.max_minutes() > 0) {
+      progress = elapsed_s() / (60.0 * config.max_minutes());
+    }
+    env.SetProgress(std::min(1.0, progress));
+
+    // Rollout.
+    std::vector<double> term_sums(kNumRewardTerms, 0.0);
+    double reward_sum = 0, ep_return = 0, ep_length = 0;
+    int finished = 0, terminated = 0;
+    while (!learner.RolloutFull()) {
+      const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+      learner.Act(obs, actions.data());
+      env.Step(actions.data());
+      learner.Record(env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
+      for (int i = 0; i < n; ++i) {
+        reward_sum += env.rewards()[i];
+        for (int k = 0; k < kNumRewardTerms; ++k) term_sums[k] += env.reward_terms()[i * kNumRewardTerms + k];
+        if (env.terminated()[i] || env.truncated()[i]) {
+          ++finished;
+          terminated += env.terminated()[i];
+          ep_return += env.finished_return()[i];
+          ep_length += env.finished_length()[i];
+        }
+      }
+    }
+    const ObsBatch last{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+    const UpdateStats stats = learner.Update(last);
+    ++iteration;
+    const int64_t steps = static_cast<int64_t>(config.ppo().rollout_length()) * n;
+    frames += steps;
+
+    // Logs.
+    const double fps = (frames - start_frames) / std::max(1e-9, elapsed_s());
+    const double samples = static_cast<double>(steps);
+    if (finished > 0) {
+      result.mean_episode_return = ep_return / finished;
+      result.mean_episode_length = ep_length / finished;
+      result.termination_rate = static_cast<double>(terminated) / finished;
+    }
+    for (int k = 0; k < kNumRewardTerms; ++k) tb.Scalar("reward/" + names[k], term_sums[k] / samples, frames);
+    tb.Scalar("reward/total", reward_sum / samples, frames);
+    tb.Scalar("episode/return", result.mean_episode_return, frames);
+    tb.Scalar("episode/length", result.mean_episode_length, frames);
+    tb.Scalar("episode/termination_rate", result.termination_rate, frames);
+    tb.Scalar("loss/surrogate", stats.surrogate_loss, frames);
+    tb.Scalar("loss/value", stats.value_loss, frames);
+    tb.Scalar("loss/entropy", stats.entropy, frames);
+    tb.Scalar("loss/adapter", stats.adapter_loss, frames);
+    tb.Scalar("loss/imitation", stats.imitation_loss, frames);
+    tb.Scalar("policy/kl", stats.kl, frames);
+    tb.Scalar("policy/learning_rate", stats.learning_rate, frames);
+    tb.Scalar("policy/action_std", stats.action_std, frames);
+    tb.Scalar("policy/clip_fraction", stats.clip_fraction, frames);
+    tb.Scalar("perf/frames_per_second", fps, frames);
+    tb.Scalar("curriculum/progress", std::min(1.0, progress), frames);
+    tb.Flush();
+
+    if (config.log_every() > 0 && iteration % config.log_every() == 0) {
+      // ETA from whichever budget ends first.
+      double eta = 1e30;
+      if (config.max_frames() > 0) eta = std::min(eta, (config.max_frames() - frames) / std::max(fps, 1e-9));
+      if (config.max_iterations() > 0) {
+        const double per_it = elapsed_s() / std::max<int64_t>(1, iteration - start_iteration);
+        eta = std::min(eta, (config.max_iterations() - (iteration - start_iteration)) * per_it);
+      }
+      if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
+      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
+                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f}{}",
+                Lower(TrainConfig::Phase_Name(phase)), iteration, frames / 1e6, fps, std::max(0.0, eta),
+                reward_sum / samples, result.mean_episode_length, result.termination_rate, stats.value_loss, stats.kl,
+                stats.learning_rate, stats.action_std,
+                phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
+    }
+    bool saved = false;
+    if (config.checkpoint_every() > 0 && iteration % config.checkpoint_every() == 0) {
+      save(&result);
+      saved = true;
+    }
+    if (config.checkpoint_every_minutes() > 0 && elapsed_s() >= next_timed_checkpoint_s) {
+      if (!saved) save(&result);
+      saved = true;
+      next_timed_checkpoint_s += 60.0 * config.checkpoint_every_minutes();
+    }
+    if (observer) {
+      IterationReport r;
+      if (saved) r.checkpoint = result.checkpoint;
+      r.iteration = iteration;
+      r.frames = frames;
+      r.seconds = elapsed_s();
+      r.mean_reward = reward_sum / samples;
+      r.mean_episode_length = result.mean_episode_length;
+      r.termination_rate = result.termination_rate;
+      observer(r);
+    }
+    (void)student_acts;
+  }
+  save(&result);
+  result.iterations = iteration;
+  result.frames = frames;
+  result.frames_per_second = (frames - start_frames) / std::max(1e-9, elapsed_s());
+  return result;
+}
+
+}  // namespace heft
