@@ -1,4 +1,4 @@
 # The `heft` command-line tool: thin wiring of the core modules.
-add_executable(heft main.cc sim_commands.cc bench_sim.cc motion_commands.cc bench_motion.cc train_commands.cc)
+add_executable(heft main.cc sim_commands.cc bench_sim.cc motion_commands.cc bench_motion.cc train_commands.cc bench_learn.cc)
 target_compile_options(heft PRIVATE ${HEFT_WARNINGS})
 target_link_libraries(heft PRIVATE heft::rl heft::sim heft::motion)

@@ -55,6 +55,20 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_motion_cmd->add_option("--dir", bench_motion.dir, "Where to write the library (default: a temp dir)");
 
+  heft::cli::BenchLearnerOptions bench_learner;
+  auto* bench_learner_cmd = bench->add_subcommand("learner", "PPO update samples/s vs a raw libtorch loop");
+  bench_learner_cmd->add_option("--robot", bench_learner.robot, "g1 or l7")->capture_default_str();
+  bench_learner_cmd->add_option("--seconds", bench_learner.seconds, "Seconds per side")->capture_default_str();
+  bench_learner_cmd->add_flag("--paper-networks", bench_learner.paper_networks, "Use the paper's network sizes");
+  heft::cli::BenchLearnOptions bench_learn;
+  auto* bench_learn_cmd = bench->add_subcommand("learn", "Train the teacher and report survival and MPJPE");
+  bench_learn_cmd->add_option("--robot", bench_learn.robot, "g1 or l7")->capture_default_str();
+  bench_learn_cmd->add_option("--minutes", bench_learn.minutes, "Training minutes")->capture_default_str();
+  bench_learn_cmd->add_option("--report-minutes", bench_learn.report_minutes, "Evaluate every N minutes")
+      ->capture_default_str();
+  bench_learn_cmd->add_option("--payload-kg", bench_learn.payload_kg, "Payload for the survival check")
+      ->capture_default_str();
+
   // heft motion ...
   auto* motion = app.add_subcommand("motion", "Motion data: import, retarget, pair, reconstruct, generate, split");
   motion->require_subcommand(1);
@@ -126,6 +140,8 @@ int main(int argc, char** argv) {
     if (train_cmd->parsed()) return heft::cli::TrainCommand(train);
     if (export_policy_cmd->parsed()) return heft::cli::ExportCommand(export_opts);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
+    if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);
+    if (bench_learn_cmd->parsed()) return heft::cli::BenchLearn(bench_learn);
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
     if (import_cmd->parsed()) return heft::cli::MotionImport(imp);
     if (retarget_cmd->parsed()) return heft::cli::MotionRetarget(ret);

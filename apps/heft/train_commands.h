@@ -30,4 +30,20 @@ struct DemoOptions {
 };
 int TrainDemo(const DemoOptions& options);
 
+struct BenchLearnerOptions {
+  std::string robot = "g1";
+  double seconds = 10;
+  bool paper_networks = false;
+};
+int BenchLearner(const BenchLearnerOptions& options);
+
+struct BenchLearnOptions {
+  std::string robot = "g1";
+  double minutes = 30;
+  double report_minutes = 5;
+  double payload_kg = 10;
+  int walks = 8;
+};
+int BenchLearn(const BenchLearnOptions& options);
+
 }  // namespace heft::cli

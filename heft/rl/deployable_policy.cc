@@ -56,7 +56,8 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
   const auto& var = c.Get("student_norm.var", source, {p.obs_dim_}).data;
   p.mean_ = mean;
   p.inv_std_.resize(p.obs_dim_);
-  for (int i = 0; i < p.obs_dim_; ++i) p.inv_std_[i] = 1.0f / std::sqrt(var[i] + 1e-8f);
+  // The training normalizer: (x - mu) / (sqrt(var) + 0.01).
+  for (int i = 0; i < p.obs_dim_; ++i) p.inv_std_[i] = 1.0f / (std::sqrt(var[i]) + 0.01f);
   p.clip_ = c.manifest.config().network().observation_clip();
   size_t widest = 0;
   for (const auto* mlp : {&p.adapter_, &p.actor_}) {

@@ -24,7 +24,7 @@ class DeployablePolicy {
   int latent_dim() const { return latent_dim_; }
   const config::CheckpointManifest& manifest() const { return manifest_; }
 
-  // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / sqrt(var + 1e-8)).
+  // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / (sqrt(var) + 0.01)).
   // Allocation-free; not thread-safe (scratch buffers).
   void Act(const float* observation, float* action);
 

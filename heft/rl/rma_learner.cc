@@ -32,7 +32,9 @@ torch::nn::Sequential Mlp(int in, const std::vector<int>& hidden, int out) {
 }
 
 // Empirical observation normalization: running mean and variance
-// (Chan et al. parallel update), x_n = clip((x - mu) / sqrt(var + eps), +-c).
+// (Chan et al. parallel update), x_n = clip((x - mu) / (sqrt(var) + 0.01), +-c).
+// The 0.01 floor (rsl_rl's) keeps near-constant inputs (reference windows of
+// a standing clip, the boot flag) from being blown up into +-c noise.
 struct NormalizerImpl : torch::nn::Module {
   explicit NormalizerImpl(int dim, double clip) : clip_(clip) {
     mean = register_buffer("mean", torch::zeros({dim}));
@@ -54,7 +56,7 @@ struct NormalizerImpl : torch::nn::Module {
     count.copy_(total);
   }
   torch::Tensor Normalize(const torch::Tensor& x) const {
-    return ((x - mean) / torch::sqrt(var + 1e-8)).clamp(-clip_, clip_);
+    return ((x - mean) / (torch::sqrt(var) + 0.01)).clamp(-clip_, clip_);
   }
   double clip_;
   torch::Tensor mean, var, count;
@@ -319,7 +321,7 @@ void RmaLearner::Record(const float* rewards, const uint8_t* terminated, const u
   const size_t base = static_cast<size_t>(im.step) * n;
   bool any_timeout = false;
   for (int64_t i = 0; i < n; ++i) {
-    im.rewards[base + i] = rewards[i];
+    im.rewards[base + i] = static_cast<float>(rewards[i] * im.ppo.reward_scale());
     im.dones[base + i] = (terminated[i] || truncated[i]) ? 1 : 0;
     any_timeout |= truncated[i] && !terminated[i];
   }
@@ -440,6 +442,7 @@ UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
                               .mean()
                               .item<double>();
           stats.kl += kl;
+
           if (im.ppo.schedule() == config::PpoConfig::ADAPTIVE_KL) {
             double lr = im.learning_rate;
             if (kl > 2.0 * im.ppo.desired_kl()) lr = std::max(im.ppo.min_learning_rate(), lr / 1.5);

@@ -221,10 +221,15 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     std::vector<double> term_sums(kNumRewardTerms, 0.0);
     double reward_sum = 0, ep_return = 0, ep_length = 0;
     int finished = 0, terminated = 0;
+    double act_s = 0, env_s = 0;
     while (!learner.RolloutFull()) {
       const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+      const auto t0 = Clock::now();
       learner.Act(obs, actions.data());
+      const auto t1 = Clock::now();
       env.Step(actions.data());
+      env_s += std::chrono::duration<double>(Clock::now() - t1).count();
+      act_s += std::chrono::duration<double>(t1 - t0).count();
       learner.Record(env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
       for (int i = 0; i < n; ++i) {
         reward_sum += env.rewards()[i];
@@ -238,7 +243,9 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       }
     }
     const ObsBatch last{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+    const auto update_start = Clock::now();
     const UpdateStats stats = learner.Update(last);
+    const double update_s = std::chrono::duration<double>(Clock::now() - update_start).count();
     ++iteration;
     const int64_t steps = static_cast<int64_t>(config.ppo().rollout_length()) * n;
     frames += steps;
@@ -266,6 +273,9 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     tb.Scalar("policy/action_std", stats.action_std, frames);
     tb.Scalar("policy/clip_fraction", stats.clip_fraction, frames);
     tb.Scalar("perf/frames_per_second", fps, frames);
+    tb.Scalar("perf/env_seconds", env_s, frames);
+    tb.Scalar("perf/act_seconds", act_s, frames);
+    tb.Scalar("perf/update_seconds", update_s, frames);
     tb.Scalar("curriculum/progress", std::min(1.0, progress), frames);
     tb.Flush();
 
@@ -279,10 +289,10 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       }
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
       log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
-                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f}{}",
+                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s{}",
                 Lower(TrainConfig::Phase_Name(phase)), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 reward_sum / samples, result.mean_episode_length, result.termination_rate, stats.value_loss, stats.kl,
-                stats.learning_rate, stats.action_std,
+                stats.learning_rate, stats.action_std, env_s, act_s, update_s,
                 phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }
     bool saved = false;

@@ -1,0 +1,113 @@
+// `heft train` configs and resume: bad input gets errors naming the file,
+// field and value; checkpoints load only into a matching layout.
+#include "heft/rl/trainer.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/sim/env_config.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+std::string ErrorOf(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// A tiny, fast teacher run: 2 envs, 4-step rollouts, 2 iterations.
+config::TrainConfig Tiny(const std::string& run_dir) {
+  config::TrainConfig c;
+  *c.mutable_env_config() = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_env_config()->set_num_envs(2);
+  c.set_run_dir(run_dir);
+  c.set_max_iterations(2);
+  c.set_torch_threads(1);
+  c.set_log_every(0);
+  c.mutable_ppo()->set_rollout_length(4);
+  c.mutable_ppo()->set_minibatches(2);
+  for (int h : {16}) {
+    c.mutable_network()->add_actor_hidden(h);
+    c.mutable_network()->add_critic_hidden(h);
+    c.mutable_network()->add_encoder_hidden(h);
+    c.mutable_network()->add_adapter_hidden(h);
+  }
+  c.mutable_network()->set_latent_dim(4);
+  FinishTrainConfig(&c, "test");
+  return c;
+}
+
+TEST(TrainConfig, UnknownFieldErrorNamesFileLineAndField) {
+  testing::TempDir dir;
+  const std::string path = dir.File("train.textproto");
+  std::ofstream(path) << "env: \"" << SourcePath("configs/env/g1_tracking.textproto") << "\"\nrun_dir: \"r\"\n"
+                      << "max_minutes: 1\nppo { clip_ratio: 0.2 }\n";
+  const std::string msg = ErrorOf([&] { LoadTrainConfig(path); });
+  EXPECT_NE(msg.find(path + ":4:"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("clip_ratio"), std::string::npos) << msg;
+}
+
+TEST(TrainConfig, BadValuesAndMissingBudgetAreRejected) {
+  testing::TempDir dir;
+  auto c = Tiny(dir.File("run"));
+  c.mutable_ppo()->set_gamma(1.5);
+  EXPECT_NE(ErrorOf([&] { FinishTrainConfig(&c, "cfg"); }).find("ppo.gamma"), std::string::npos);
+  c = Tiny(dir.File("run"));
+  c.clear_max_iterations();
+  EXPECT_NE(ErrorOf([&] { FinishTrainConfig(&c, "cfg"); }).find("no budget"), std::string::npos);
+}
+
+TEST(Train, ResumesFromItsLatestCheckpointAndRejectsAChangedLayout) {
+  testing::TempDir dir;
+  auto c = Tiny(dir.File("run"));
+  const TrainResult first = Train(c);
+  EXPECT_EQ(first.iterations, 2);
+  EXPECT_EQ(first.frames, 2 * 4 * 2);
+  ASSERT_FALSE(first.checkpoint.empty());
+  const Checkpoint ckpt = ReadCheckpoint(first.checkpoint);
+  EXPECT_EQ(ckpt.manifest.iteration(), 2);
+  EXPECT_EQ(ckpt.manifest.robot(), "g1");
+  EXPECT_FALSE(ckpt.manifest.git_revision().empty());
+  EXPECT_NE(ckpt.manifest.student_layout().find("boot_indicator[1]@0"), std::string::npos);
+  // TensorBoard events were written.
+  bool events = false;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir.File("run/tensorboard"))) {
+    events |= e.path().filename().string().rfind("events.out.tfevents.", 0) == 0;
+  }
+  EXPECT_TRUE(events);
+
+  // Same config: resumes and continues the count.
+  const TrainResult second = Train(c);
+  EXPECT_EQ(second.iterations, 4);
+  EXPECT_EQ(second.frames, 2 * 2 * 4 * 2);
+
+  // A different observation layout: rejected, naming the checkpoint.
+  auto changed = c;
+  changed.mutable_env_config()->mutable_observation()->set_previous_actions(4);
+  const std::string msg = ErrorOf([&] { Train(changed); });
+  EXPECT_NE(msg.find(".ckpt"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("observation layout differs"), std::string::npos) << msg;
+
+  // The adapter phase starts from the teacher's checkpoint.
+  auto adapter = c;
+  adapter.set_phase(config::TrainConfig::ADAPTER);
+  const TrainResult a = Train(adapter);
+  EXPECT_EQ(ReadCheckpoint(a.checkpoint).manifest.phase(), config::TrainConfig::ADAPTER);
+  // The student phase needs an adapter checkpoint; in a fresh dir there is none.
+  auto student = Tiny(dir.File("other"));
+  student.set_phase(config::TrainConfig::STUDENT);
+  EXPECT_NE(ErrorOf([&] { Train(student); }).find("there is none"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace heft
