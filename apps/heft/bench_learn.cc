@@ -32,12 +32,7 @@ int BenchLearner(const BenchLearnerOptions& o) {
   const config::TrainConfig tc = TeacherConfig(o.robot);
   auto robot = RobotModel::Load(tc.env_config().robot());
   const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
-  LearnerDims dims;
-  dims.teacher_obs = layouts.teacher.dim();
-  dims.student_obs = layouts.student.dim();
-  dims.privileged_obs = layouts.privileged.dim();
-  dims.critic_obs = layouts.critic.dim();
-  dims.actions = robot->num_joints();
+  const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
   config::NetworkConfig net = tc.network();
   if (o.paper_networks) {
     const config::TrainConfig paper = LoadTrainConfig(SourcePath("configs/train/" + o.robot + "_teacher_paper.textproto"));
@@ -94,18 +89,14 @@ int BenchLearn(const BenchLearnOptions& o) {
     const Checkpoint c = ReadCheckpoint(r.checkpoint);
     const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
     auto make_learner = [&](int envs) {
-      LearnerDims dims;
-      dims.teacher_obs = layouts.teacher.dim();
-      dims.student_obs = layouts.student.dim();
-      dims.privileged_obs = layouts.privileged.dim();
-      dims.critic_obs = layouts.critic.dim();
-      dims.actions = robot->num_joints();
+      const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
       auto l = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims, envs, 1, tc.torch_threads());
       l->ImportTensors(c.tensors, r.checkpoint);
       return l;
     };
-    // Survival: the standing clip under the payload, 8 rollouts from
-    // different start frames (success = the clip's end is reached).
+    // Survival: the standing clip under a fixed 10 kg load, 8 rollouts that
+    // differ by their domain-randomization draw (friction, masses, COM,
+    // gains, delay); success = the clip's end is reached.
     auto starts = std::make_shared<MotionSet>();
     for (int k = 0; k < 8; ++k) {
       auto clip = std::make_shared<Clip>(*standing);
@@ -115,7 +106,7 @@ int BenchLearn(const BenchLearnOptions& o) {
     auto l8 = make_learner(8);
     const EvalResult s = EvaluatePolicy(tc.env_config(), robot, starts, [&](const VectorEnv& env, float* a) {
       l8->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
-    }, o.payload_kg);
+    }, EvalOptions{o.payload_kg, /*randomize=*/true, /*seed=*/17});
     auto lw = make_learner(std::min<int>(32, static_cast<int>(walks->size())));
     const EvalResult w = EvaluatePolicy(tc.env_config(), robot, walks, [&](const VectorEnv& env, float* a) {
       lw->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);

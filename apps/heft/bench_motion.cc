@@ -24,7 +24,7 @@ double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 }  // namespace
 
 int BenchMotion(const BenchMotionOptions& o) {
-  if (o.clips < 1) ThrowError("--clips {}: expected >= 1", o.clips);
+  if (o.clips < 10000) ThrowError("--clips {}: expected >= 10000 (the issue's library size floor)", o.clips);
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
 
   // Retargeting, single core.
@@ -51,7 +51,8 @@ int BenchMotion(const BenchMotionOptions& o) {
   const int unique = std::min(100, o.clips);
   std::vector<Clip> clips;
   auto specs = ProceduralSpecs(unique, 7);
-  for (auto& s : specs) s.duration_s = 2.0;
+  // 8 s clips: the paper's SEED library averages 7.85 s (134.35 h / 61,612).
+  for (auto& s : specs) s.duration_s = 8.0;
   auto t = Clock::now();
   for (const auto& s : specs) clips.push_back(GenerateMotion(*robot, s));
   const double generate_s = Since(t);
@@ -71,6 +72,7 @@ int BenchMotion(const BenchMotionOptions& o) {
   double bytes = 0;
   for (const auto& e : fs::directory_iterator(dir)) bytes += static_cast<double>(fs::file_size(e.path()));
 
+  // Note: the shards were just written, so the page cache is warm.
   t = Clock::now();
   auto lib = MotionLibrary::Open(dir);
   const double open_s = Since(t);

@@ -52,7 +52,8 @@ Clip RetargetBvh(const std::string& file, const RobotModel& robot, const config:
   options.unit_scale_m = unit_scale;
   HumanMotion human = BvhToHumanMotion(LoadBvhFile(file), options);
   human.name = Stem(file);
-  Progress progress("retarget " + human.name, human.num_frames);
+  // The retargeter reports (done, total) over its two IK passes.
+  Progress progress("retarget " + human.name, 2LL * human.num_frames);
   Clip clip = Retarget(robot, human, rc, quality, [&](int done, int) { progress.Update(done); });
   clip.name = human.name;
   return clip;
@@ -95,11 +96,12 @@ int MotionImport(const MotionImportOptions& o) {
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   int added = 0;
+  Progress progress("import", static_cast<long long>(o.files.size()));
   for (const auto& file : o.files) {
     std::string source;
     const Clip clip = ImportFile(file, *robot, o, &source);
     writer.Add(clip, nullptr, source);
-    ++added;
+    progress.Update(++added);
   }
   writer.Finish();
   std::printf("wrote %d clips to %s\n", added, o.out.c_str());
@@ -189,6 +191,9 @@ int MotionGenerate(const MotionGenerateOptions& o) {
 }
 
 int MotionSplit(const MotionSplitOptions& o) {
+  if (o.dynamic_k < 0 || o.random_n < 0) {
+    ThrowError("motion split: --dynamic-k {} and --random-n {} must be >= 0", o.dynamic_k, o.random_n);
+  }
   auto lib = MotionLibrary::Open(o.in);
   auto robot = RobotModel::Load(RobotSpecPath(lib->robot()));
   const int n = static_cast<int>(lib->size());
@@ -212,12 +217,15 @@ int MotionSplit(const MotionSplitOptions& o) {
   for (int i : dynamic) split[i] = "d_dynamic";
   for (int i : random) split[i] = "d_random";
   // One library per split; held-out clips never enter train/.
+  Progress write_progress("write splits", n);
+  int written = 0;
   for (const char* name : {"train", "d_dynamic", "d_random"}) {
     auto writer = NewWriter((fs::path(o.out) / name).string(), *robot, o.overwrite);
     for (int i = 0; i < n; ++i) {
       if (split[i] != name) continue;
       const ReferenceMotion m = lib->Load(i);
       writer.Add(*m.clean, m.paired() ? m.raw.get() : nullptr, lib->entry(i).source, name);
+      write_progress.Update(++written);
     }
     writer.Finish();
   }

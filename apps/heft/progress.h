@@ -12,9 +12,12 @@ class Progress {
  public:
   Progress(std::string label, long long total) : label_(std::move(label)), total_(total) {}
   void Update(long long done) {
+    if (finished_) return;
+    if (done > total_) done = total_;
     const auto now = Clock::now();
     const double since = std::chrono::duration<double>(now - last_).count();
     if (done < total_ && since < 0.5) return;
+    finished_ = done >= total_;
     last_ = now;
     const double elapsed = std::chrono::duration<double>(now - start_).count();
     const double rate = elapsed > 0 ? done / elapsed : 0.0;
@@ -28,6 +31,7 @@ class Progress {
   using Clock = std::chrono::steady_clock;
   std::string label_;
   long long total_;
+  bool finished_ = false;
   Clock::time_point start_ = Clock::now();
   Clock::time_point last_ = Clock::now() - std::chrono::seconds(1);
 };

@@ -52,12 +52,7 @@ Checkpoint DeployableSubset(const Checkpoint& c, const std::string& source) {
 // A learner holding a checkpoint's weights, sized for `num_envs`.
 std::unique_ptr<RmaLearner> LearnerFor(const Checkpoint& c, const EnvObsLayouts& layouts, int num_joints, int num_envs,
                                        const std::string& source) {
-  LearnerDims dims;
-  dims.teacher_obs = layouts.teacher.dim();
-  dims.student_obs = layouts.student.dim();
-  dims.privileged_obs = layouts.privileged.dim();
-  dims.critic_obs = layouts.critic.dim();
-  dims.actions = num_joints;
+  const LearnerDims dims = LearnerDimsFor(layouts, num_joints);
   const auto& tc = c.manifest.config();
   auto learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims, num_envs, 1, tc.torch_threads());
   learner->ImportTensors(c.tensors, source);

@@ -115,7 +115,7 @@ MotionLibraryWriter::MotionLibraryWriter(const std::string& dir, const std::stri
     : impl_(std::make_unique<Impl>()) {
   impl_->dir = dir;
   if (fs::exists(fs::path(dir) / kIndexFile)) {
-    if (!overwrite) ThrowError("{}: a motion library exists already (pass overwrite to replace it)", dir);
+    if (!overwrite) ThrowError("{}: a motion library exists already (use --overwrite to replace it)", dir);
     for (const auto& e : fs::directory_iterator(dir)) {
       const std::string n = e.path().filename().string();
       if (n == kIndexFile || n.rfind("shard-", 0) == 0) fs::remove(e.path());
@@ -307,6 +307,9 @@ ReferenceMotion MotionLibrary::Load(size_t i) const {
   library::ClipRecord record;
   if (!record.ParseFromString(bytes)) ThrowError("{}: record does not parse", where);
   if (record.name() != e.name()) ThrowError("{}: record names clip '{}'", where, record.name());
+  if (record.clean().num_frames() != e.num_frames()) {
+    ThrowError("{}: record has {} frames, the index says {}", where, record.clean().num_frames(), e.num_frames());
+  }
 
   ReferenceMotion motion;
   motion.name = e.name();
@@ -371,7 +374,12 @@ std::shared_ptr<MotionSet> LoadPairedSet(const MotionLibrary& teacher, const Mot
     ThrowError("paired libraries {} / {}: motion count differs: {} teacher clips vs {} student clips", teacher.dir(),
                student.dir(), teacher.size(), student.size());
   }
-  auto set = std::make_shared<MotionSet>();
+  if (teacher.robot() != student.robot()) {
+    ThrowError("paired libraries {} / {}: robot differs: '{}' vs '{}'", teacher.dir(), student.dir(), teacher.robot(),
+               student.robot());
+  }
+  // The whole mapping is checked from the indexes before any clip loads.
+  std::vector<int> mapping(teacher.size());
   for (size_t i = 0; i < teacher.size(); ++i) {
     const auto& te = teacher.entry(i);
     const int j = student.Find(te.name);
@@ -380,7 +388,11 @@ std::shared_ptr<MotionSet> LoadPairedSet(const MotionLibrary& teacher, const Mot
       ThrowError("paired clip '{}': sequence length differs: teacher {} frames, student {} frames", te.name,
                  te.num_frames, student.entry(j).num_frames);
     }
-    set->AddPair(teacher.Load(i).clean, student.Load(static_cast<size_t>(j)).clean);
+    mapping[i] = j;
+  }
+  auto set = std::make_shared<MotionSet>();
+  for (size_t i = 0; i < teacher.size(); ++i) {
+    set->AddPair(teacher.Load(i).clean, student.Load(static_cast<size_t>(mapping[i])).clean);
   }
   return set;
 }

@@ -8,17 +8,23 @@ namespace heft {
 
 EvalResult EvaluatePolicy(const config::EnvConfig& env_config, std::shared_ptr<const RobotModel> robot,
                           std::shared_ptr<const MotionSet> motions,
-                          const std::function<void(const VectorEnv&, float*)>& policy, double payload_kg) {
+                          const std::function<void(const VectorEnv&, float*)>& policy, const EvalOptions& options) {
   config::EnvConfig c = env_config;
-  c.mutable_randomization()->set_enabled(false);
+  c.mutable_randomization()->set_enabled(options.randomize);
+  // Pushes stay off: they are training perturbations, not evaluation.
+  c.mutable_randomization()->set_push_max_linear_mps(0.0);
+  c.mutable_randomization()->set_push_max_angular_rps(0.0);
   c.mutable_observation_noise()->set_enabled(false);
   c.mutable_termination()->set_max_episode_s(1e6);
+  c.set_seed(options.seed);
   auto* p = c.mutable_payload();
-  p->set_enabled(payload_kg > 0);
-  p->set_global_cap_kg(payload_kg);
+  p->set_enabled(options.payload_kg > 0);
+  p->set_fixed_load_kg(options.payload_kg);
+  p->set_global_cap_kg(std::max(options.payload_kg, 1.0));
   p->set_split_min(0.5);
   p->set_split_max(0.5);
   p->set_cone_deg(0.0);
+  p->clear_caps_file();
   c.set_initial_progress(1.0);
   const int total = static_cast<int>(motions->size());
   const int batch = std::min(total, 32);

@@ -23,11 +23,20 @@ struct EvalResult {
   long long frames = 0;
 };
 
+struct EvalOptions {
+  // > 0: this fixed total load (kg), split evenly, straight down.
+  double payload_kg = 0.0;
+  // Keep domain randomization on (each rollout its own seeded draw), e.g.
+  // to get distinct rollouts of a deterministic policy on one clip.
+  bool randomize = false;
+  uint64_t seed = 1;
+};
+
 // `policy(env, actions)` fills actions [num_envs][num_joints] from the env's
-// current observations. `payload_kg` > 0 applies that total load, split
-// evenly, straight down (progress 1, cap = load).
+// current observations.
 EvalResult EvaluatePolicy(const config::EnvConfig& env_config, std::shared_ptr<const RobotModel> robot,
                           std::shared_ptr<const MotionSet> motions,
-                          const std::function<void(const VectorEnv&, float*)>& policy, double payload_kg = 0.0);
+                          const std::function<void(const VectorEnv&, float*)>& policy,
+                          const EvalOptions& options = {});
 
 }  // namespace heft

@@ -17,8 +17,11 @@ std::vector<int> OrDefault(const google::protobuf::RepeatedField<int32_t>& v, st
   return std::vector<int>(v.begin(), v.end());
 }
 
-// MLP with ELU between layers and a linear output.
-torch::nn::Sequential Mlp(int in, const std::vector<int>& hidden, int out) {
+// MLP with ELU between layers and a linear output. `output_gain` scales the
+// output layer's initial weights (0.01 for policy heads, so the initial
+// mean action is ~0 and the first updates do not jump: the usual PPO
+// initialization).
+torch::nn::Sequential Mlp(int in, const std::vector<int>& hidden, int out, double output_gain = 1.0) {
   torch::nn::Sequential seq;
   int prev = in;
   for (int h : hidden) {
@@ -27,7 +30,13 @@ torch::nn::Sequential Mlp(int in, const std::vector<int>& hidden, int out) {
     seq->push_back(torch::nn::ELU());
     prev = h;
   }
-  seq->push_back(torch::nn::Linear(prev, out));
+  torch::nn::Linear last(prev, out);
+  if (output_gain != 1.0) {
+    torch::NoGradGuard guard;
+    last->weight.mul_(output_gain);
+    last->bias.zero_();
+  }
+  seq->push_back(last);
   return seq;
 }
 
@@ -124,11 +133,11 @@ struct RmaLearner::Impl {
     const auto critic_hidden = OrDefault(net.critic_hidden(), {256, 256, 128});
     const auto encoder_hidden = OrDefault(net.encoder_hidden(), {128});
     const auto adapter_hidden = OrDefault(net.adapter_hidden(), {256, 128});
-    teacher_actor = Mlp(dims.teacher_obs + latent, actor_hidden, a);
+    teacher_actor = Mlp(dims.teacher_obs + latent, actor_hidden, a, 0.01);
     critic = Mlp(dims.critic_obs, critic_hidden, 1);
     if (has_latent()) encoder = Mlp(dims.privileged_obs, encoder_hidden, latent);
     if (has_student()) {
-      student_actor = Mlp(dims.student_obs + latent, actor_hidden, a);
+      student_actor = Mlp(dims.student_obs + latent, actor_hidden, a, 0.01);
       if (has_latent()) adapter = Mlp(dims.student_obs, adapter_hidden, latent);
     }
     // Joint-specific initial noise.
@@ -268,6 +277,14 @@ void RmaLearner::SetPhase(config::TrainConfig::Phase phase) {
   im.MakeOptimizer();
 }
 
+void RmaLearner::ResetLearningRate() {
+  impl_->SetLearningRate(impl_->ppo.learning_rate());
+}
+
+double RmaLearner::learning_rate() const { return impl_->learning_rate; }
+
+std::vector<float> RmaLearner::RecordedRewardsForTesting() const { return impl_->rewards; }
+
 void RmaLearner::Act(const ObsBatch& obs, float* actions) {
   auto& im = *impl_;
   HEFT_CHECK(im.step < im.ppo.rollout_length(), "Act past a full rollout; call Update");
@@ -373,6 +390,8 @@ UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
   const int64_t mb = std::max<int64_t>(1, total / im.ppo.minibatches());
   const double eps = im.ppo.clip();
   for (int epoch = 0; epoch < im.ppo.epochs(); ++epoch) {
+    double epoch_kl = 0;
+    int epoch_batches = 0;
     const auto perm = torch::randperm(total, torch::kLong);
     for (int64_t start = 0; start + mb <= total; start += mb) {
       const auto idx = perm.slice(0, start, start + mb);
@@ -460,6 +479,16 @@ UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
       torch::nn::utils::clip_grad_norm_(im.TrainableParameters(), im.ppo.max_grad_norm());
       im.optimizer->step();
       ++batches;
+    }
+    // Adaptive schedule, once per epoch on its mean KL (per-minibatch
+    // adaptation oscillates by 1.5^minibatches within one update):
+    // lr / 1.5 when KL > 2 KL*, lr * 1.5 when KL < KL* / 2.
+    if (im.ppo.schedule() == config::PpoConfig::ADAPTIVE_KL && epoch_batches > 0) {
+      const double kl = epoch_kl / epoch_batches;
+      double lr = im.learning_rate;
+      if (kl > 2.0 * im.ppo.desired_kl()) lr = std::max(im.ppo.min_learning_rate(), lr / 1.5);
+      if (kl < 0.5 * im.ppo.desired_kl()) lr = std::min(im.ppo.max_learning_rate(), lr * 1.5);
+      im.SetLearningRate(lr);
     }
   }
   const double inv = batches > 0 ? 1.0 / batches : 0.0;

@@ -19,6 +19,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "heft/rl/checkpoint.h"
 #include "heft/train.pb.h"
@@ -58,6 +59,12 @@ class RmaLearner {
   ~RmaLearner();
 
   void SetPhase(config::TrainConfig::Phase phase);
+  // Back to ppo.learning_rate (a phase starts from its own rate, not the
+  // previous phase's adapted one).
+  void ResetLearningRate();
+  double learning_rate() const;
+  // The rollout's rewards as recorded (scaled, time-outs bootstrapped).
+  std::vector<float> RecordedRewardsForTesting() const;
   config::TrainConfig::Phase phase() const;
   const LearnerDims& dims() const;
 

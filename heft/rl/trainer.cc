@@ -98,6 +98,16 @@ TrainConfig LoadTrainConfig(const std::string& path) {
   return c;
 }
 
+LearnerDims LearnerDimsFor(const EnvObsLayouts& layouts, int num_joints) {
+  LearnerDims dims;
+  dims.teacher_obs = layouts.teacher.dim();
+  dims.student_obs = layouts.student.dim();
+  dims.privileged_obs = layouts.privileged.dim();
+  dims.critic_obs = layouts.critic.dim();
+  dims.actions = num_joints;
+  return dims;
+}
+
 std::shared_ptr<const MotionSet> LoadTrainingMotions(const TrainConfig& c, const RobotModel& robot) {
   if (c.has_motions() && !c.motions().empty()) {
     auto lib = MotionLibrary::Open(c.motions());
@@ -129,17 +139,13 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   const TrainConfig::Phase phase = config.phase();
   const bool student_acts = phase == TrainConfig::STUDENT;
 
-  LearnerDims dims;
-  dims.teacher_obs = layouts.teacher.dim();
-  dims.student_obs = layouts.student.dim();
-  dims.privileged_obs = layouts.privileged.dim();
-  dims.critic_obs = layouts.critic.dim();
-  dims.actions = robot->num_joints();
+  const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
   RmaLearner learner(config.network(), config.ppo(), dims, n, config.seed(), config.torch_threads());
 
   // Resume this phase, or start from the previous phase's weights.
   const std::string ckpt_dir = (fs::path(config.run_dir()) / "checkpoints").string();
   int64_t iteration = 0, frames = 0;
+  double start_progress = 0.0;
   std::string resume_from = config.resume() ? LatestCheckpoint(ckpt_dir, phase) : "";
   bool same_phase = !resume_from.empty();
   if (resume_from.empty() && phase != TrainConfig::TEACHER) {
@@ -161,16 +167,21 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     if (same_phase) {
       iteration = ckpt.manifest.iteration();
       frames = ckpt.manifest.frames();
+      start_progress = ckpt.manifest.progress();
     }
     log->info("{} from {} (iteration {}, {} frames)", same_phase ? "resuming" : "starting", resume_from,
               ckpt.manifest.iteration(), ckpt.manifest.frames());
   }
   learner.SetPhase(phase);
+  if (!same_phase) learner.ResetLearningRate();
 
   TensorBoardWriter tb((fs::path(config.run_dir()) / "tensorboard" / Lower(TrainConfig::Phase_Name(phase))).string());
   const int64_t start_frames = frames, start_iteration = iteration;
   const auto start = Clock::now();
-  auto elapsed_s = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  // Training time, without the time the observer takes (evaluations).
+  double observer_s = 0;
+  auto elapsed_s = [&] { return std::chrono::duration<double>(Clock::now() - start).count() - observer_s; };
+  double progress = start_progress;
   const int64_t progress_frames = config.progress_frames() > 0 ? config.progress_frames() : config.max_frames();
 
   auto save = [&](TrainResult* result) {
@@ -187,6 +198,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     c.manifest.set_privileged_layout(layouts.privileged.Describe());
     c.manifest.set_critic_layout(layouts.critic.Describe());
     c.manifest.set_num_joints(robot->num_joints());
+    c.manifest.set_progress(progress);
     c.tensors = learner.ExportTensors();
     const std::string path = CheckpointPath(ckpt_dir, phase, iteration);
     WriteCheckpoint(path, c);
@@ -206,16 +218,22 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     const bool time_done = config.max_minutes() > 0 && elapsed_s() >= 60.0 * config.max_minutes();
     if (frames_done || iterations_done || time_done) break;
 
-    // WPC progress p.
-    double progress = 0.0;
-    if (progress_frames > 0) {
+    // WPC progress p: by frames when progress_frames (or max_frames) is
+    // set, else by this session's budget, continuing from where a resumed
+    // run stopped. ADAPTER and STUDENT run after the teacher's curriculum:
+    // p = 1 (the full load distribution).
+    if (phase != TrainConfig::TEACHER) {
+      progress = 1.0;
+    } else if (progress_frames > 0) {
       progress = static_cast<double>(frames) / static_cast<double>(progress_frames);
-    } else if (config.max_iterations() > 0) {
-      progress = static_cast<double>(iteration - start_iteration) / config.max_iterations();
-    } else if (config.max_minutes() > 0) {
-      progress = elapsed_s() / (60.0 * config.max_minutes());
+    } else {
+      double fraction = 0.0;
+      if (config.max_iterations() > 0) fraction = static_cast<double>(iteration - start_iteration) / config.max_iterations();
+      if (config.max_minutes() > 0) fraction = std::max(fraction, elapsed_s() / (60.0 * config.max_minutes()));
+      progress = start_progress + (1.0 - start_progress) * std::min(1.0, fraction);
     }
-    env.SetProgress(std::min(1.0, progress));
+    progress = std::min(1.0, progress);
+    env.SetProgress(progress);
 
     // Rollout.
     std::vector<double> term_sums(kNumRewardTerms, 0.0);
@@ -276,7 +294,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     tb.Scalar("perf/env_seconds", env_s, frames);
     tb.Scalar("perf/act_seconds", act_s, frames);
     tb.Scalar("perf/update_seconds", update_s, frames);
-    tb.Scalar("curriculum/progress", std::min(1.0, progress), frames);
+    tb.Scalar("curriculum/progress", progress, frames);
     tb.Flush();
 
     if (config.log_every() > 0 && iteration % config.log_every() == 0) {
@@ -306,6 +324,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       next_timed_checkpoint_s += 60.0 * config.checkpoint_every_minutes();
     }
     if (observer) {
+      const auto observer_start = Clock::now();
       IterationReport r;
       if (saved) r.checkpoint = result.checkpoint;
       r.iteration = iteration;
@@ -315,6 +334,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       r.mean_episode_length = result.mean_episode_length;
       r.termination_rate = result.termination_rate;
       observer(r);
+      observer_s += std::chrono::duration<double>(Clock::now() - observer_start).count();
     }
     (void)student_acts;
   }

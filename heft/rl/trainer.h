@@ -8,6 +8,8 @@
 #include <string>
 
 #include "heft/motion/motion_set.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/sim/observation_layout.h"
 #include "heft/robot/robot_model.h"
 #include "heft/train.pb.h"
 
@@ -50,6 +52,9 @@ struct IterationReport {
 // robot or network sizes differ from the config.
 TrainResult Train(const config::TrainConfig& config, std::shared_ptr<const MotionSet> motions = nullptr,
                   const std::function<void(const IterationReport&)>& observer = {});
+
+// The learner's input and output sizes for an env's observation layouts.
+LearnerDims LearnerDimsFor(const EnvObsLayouts& layouts, int num_joints);
 
 // Loads motions for a config: the library at config.motions (its robot
 // must be the env's), or the built-in standing and squat-sway clips.

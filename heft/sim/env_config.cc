@@ -155,6 +155,7 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   fail_if(p.transition_s() < 0, "payload.transition_s", p.transition_s(), ">= 0");
   fail_if(p.start_ramp_s() < 0, "payload.start_ramp_s", p.start_ramp_s(), ">= 0");
   fail_if(!(p.gravity() > 0), "payload.gravity", p.gravity(), "> 0 (m/s^2)");
+  fail_if(p.fixed_load_kg() < 0 || p.fixed_load_kg() > 200, "payload.fixed_load_kg", p.fixed_load_kg(), "in [0, 200] kg");
 
   const auto& dr = c.randomization();
   auto check_range = [&](const char* field, const config::Range& range, double lo_bound) {
@@ -186,6 +187,9 @@ config::EnvConfig LoadEnvConfig(const std::string& path) {
   auto c = LoadTextProto<config::EnvConfig>(path);
   if (!c.has_robot() || c.robot().empty()) ThrowError("{}: field robot: must name a RobotSpec file", path);
   c.set_robot(ResolveRelativeTo(path, c.robot()));
+  if (c.payload().has_caps_file() && !c.payload().caps_file().empty()) {
+    c.mutable_payload()->set_caps_file(ResolveRelativeTo(path, c.payload().caps_file()));
+  }
   ApplyEnvDefaults(&c);
   ValidateEnvConfig(c, path);
   return c;

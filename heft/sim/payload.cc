@@ -1,6 +1,7 @@
 #include "heft/sim/payload.h"
 
 #include <cmath>
+#include <fstream>
 
 #include "heft/common/error.h"
 
@@ -24,6 +25,33 @@ double WindowCaps::CapKg(const std::string& motion, int window) const {
   return it->second[window];
 }
 
+std::shared_ptr<WindowCaps> LoadWindowCaps(const std::string& path, double global_cap_kg, double window_s,
+                                           const std::string& robot) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) ThrowError("{}: cannot open the payload caps file", path);
+  config::PayloadCapsFile file;
+  if (!file.ParseFromIstream(&in)) ThrowError("{}: not a PayloadCapsFile (protobuf parse failed)", path);
+  if (file.format_version() != 1) ThrowError("{}: field format_version: {} (expected 1)", path, file.format_version());
+  if (std::abs(file.window_s() - window_s) > 1e-9) {
+    ThrowError("{}: field window_s: {} differs from the env's payload.window_s {}", path, file.window_s(), window_s);
+  }
+  if (!robot.empty() && !file.robot().empty() && file.robot() != robot) {
+    ThrowError("{}: field robot: '{}' but the env trains '{}'", path, file.robot(), robot);
+  }
+  auto caps = std::make_shared<WindowCaps>(global_cap_kg);
+  for (int m = 0; m < file.motions_size(); ++m) {
+    const auto& mc = file.motions(m);
+    for (int w = 0; w < mc.cap_kg_size(); ++w) {
+      if (!(mc.cap_kg(w) >= 0.0 && mc.cap_kg(w) <= 200.0)) {
+        ThrowError("{}: field motions[{}].cap_kg[{}]: {} kg (motion '{}'): expected [0, 200]", path, m, w, mc.cap_kg(w),
+                   mc.motion());
+      }
+    }
+    caps->SetMotionCaps(mc.motion(), std::vector<double>(mc.cap_kg().begin(), mc.cap_kg().end()));
+  }
+  return caps;
+}
+
 PayloadModel::PayloadModel(const config::PayloadConfig& config) : config_(config) {}
 
 double PayloadModel::LoadUpperBound(double cap_kg, double progress, double full_scale_progress) {
@@ -43,8 +71,11 @@ void PayloadModel::SampleWindow(const WindowCaps& caps, const std::string& motio
                                 double progress, Rng& rng) {
   window_ = window;
   cap_kg_ = caps.CapKg(motion, window);
-  // Eq. window_load_sample: F ~ U(0, cap * clip(p / 0.8, 0, 1)).
-  target_load_kg_ = rng.Uniform(0.0, LoadUpperBound(cap_kg_, progress, config_.full_scale_progress()));
+  // Eq. window_load_sample: F ~ U(0, cap * clip(p / 0.8, 0, 1)); evaluation
+  // can fix the load instead.
+  target_load_kg_ = config_.fixed_load_kg() > 0
+      ? config_.fixed_load_kg()
+      : rng.Uniform(0.0, LoadUpperBound(cap_kg_, progress, config_.full_scale_progress()));
   left_fraction_ = rng.Uniform(config_.split_min(), config_.split_max());
   const double cone = config_.cone_deg() * 3.14159265358979323846 / 180.0;
   const double weight_n = target_load_kg_ * config_.gravity();

@@ -75,7 +75,14 @@ std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
   shared->config = config;
   shared->robot = robot;
   shared->motions = motions;
-  shared->caps = caps ? caps : std::make_shared<WindowCaps>(config.payload().global_cap_kg());
+  if (caps) {
+    shared->caps = caps;
+  } else if (config.payload().has_caps_file() && !config.payload().caps_file().empty()) {
+    shared->caps = LoadWindowCaps(config.payload().caps_file(), config.payload().global_cap_kg(),
+                                  config.payload().window_s(), robot->name());
+  } else {
+    shared->caps = std::make_shared<WindowCaps>(config.payload().global_cap_kg());
+  }
   shared->layouts = BuildObsLayouts(config, robot->num_joints(), robot->num_keypoints());
   shared->reward_params = RewardParams::FromConfig(config.reward());
   shared->student_offsets = ActorOffsets::From(shared->layouts.student);

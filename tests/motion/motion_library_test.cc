@@ -18,14 +18,7 @@ std::shared_ptr<const RobotModel> G1() {
   return robot;
 }
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 void WriteLibrary(const std::string& dir, const std::vector<Clip>& clips, const std::vector<const Clip*>& raws = {}) {
   const auto& robot = *G1();

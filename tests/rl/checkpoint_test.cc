@@ -12,14 +12,7 @@
 namespace heft {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 LearnerDims SmallDims() {
   LearnerDims d;

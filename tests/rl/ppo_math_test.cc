@@ -83,3 +83,101 @@ TEST(Rma, AdapterLossIsTheMeanSquaredLatentDistance) {
 
 }  // namespace
 }  // namespace heft
+
+namespace heft {
+namespace {
+
+LearnerDims TinyDims() {
+  LearnerDims d;
+  d.teacher_obs = 6;
+  d.student_obs = 5;
+  d.privileged_obs = 4;
+  d.critic_obs = 8;
+  d.actions = 2;
+  return d;
+}
+
+config::NetworkConfig TinyNet() {
+  config::NetworkConfig n;
+  n.add_actor_hidden(16);
+  n.add_critic_hidden(16);
+  n.add_encoder_hidden(8);
+  n.set_latent_dim(3);
+  n.add_adapter_hidden(8);
+  return n;
+}
+
+// Fills a rollout with fixed pseudo-random observations.
+void FillRollout(RmaLearner& learner, int envs, const LearnerDims& d, std::vector<std::vector<float>>* obs) {
+  obs->assign(4, {});
+  const int dims[4] = {d.teacher_obs, d.student_obs, d.privileged_obs, d.critic_obs};
+  for (int g = 0; g < 4; ++g) {
+    (*obs)[g].resize(static_cast<size_t>(envs) * dims[g]);
+    for (size_t i = 0; i < (*obs)[g].size(); ++i) (*obs)[g][i] = static_cast<float>(std::sin(0.37 * i + g));
+  }
+  std::vector<float> actions(static_cast<size_t>(envs) * d.actions), rewards(envs, 1.0f);
+  std::vector<uint8_t> flags(envs, 0);
+  while (!learner.RolloutFull()) {
+    learner.Act(ObsBatch{(*obs)[0].data(), (*obs)[1].data(), (*obs)[2].data(), (*obs)[3].data()}, actions.data());
+    learner.Record(rewards.data(), flags.data(), flags.data(), nullptr);
+  }
+}
+
+TEST(RmaPhases, AdapterPhaseTrainsOnlyTheAdapterAndStudentAndReducesLAdapt) {
+  const LearnerDims d = TinyDims();
+  config::PpoConfig ppo;
+  ppo.set_rollout_length(8);
+  ppo.set_minibatches(2);
+  ppo.set_epochs(4);
+  ppo.set_schedule(config::PpoConfig::FIXED);
+  RmaLearner learner(TinyNet(), ppo, d, 4, 1, 1);
+  learner.SetPhase(config::TrainConfig::ADAPTER);
+  const auto before = learner.ExportTensors();
+  std::vector<std::vector<float>> obs;
+  double first = 0, last = 0;
+  for (int u = 0; u < 15; ++u) {
+    FillRollout(learner, 4, d, &obs);
+    const UpdateStats s = learner.Update(ObsBatch{obs[0].data(), obs[1].data(), obs[2].data(), obs[3].data()});
+    if (u == 0) first = s.adapter_loss;
+    last = s.adapter_loss;
+  }
+  EXPECT_LT(last, 0.5 * first) << "L_adapt should fall (first " << first << ", last " << last << ")";
+  const auto after = learner.ExportTensors();
+  for (const auto& [name, t] : before) {
+    const bool trainable = name.rfind("adapter.", 0) == 0 || name.rfind("student_actor.", 0) == 0;
+    const bool normalizer = name.find("_norm.") != std::string::npos;  // running statistics move during rollouts
+    if (trainable) {
+      if (name.find("weight") != std::string::npos) {
+        EXPECT_NE(after.at(name).data, t.data) << name << " did not train";
+      }
+    } else if (!normalizer && name != "learning_rate") {
+      EXPECT_EQ(after.at(name).data, t.data) << name << " changed in the ADAPTER phase";
+    }
+  }
+}
+
+TEST(RmaPhases, TimeOutsBootstrapThroughTheRewardAndTerminationsDoNot) {
+  const LearnerDims d = TinyDims();
+  config::PpoConfig ppo;
+  ppo.set_rollout_length(2);
+  ppo.set_reward_scale(1.0);
+  RmaLearner learner(TinyNet(), ppo, d, 3, 1, 1);
+  std::vector<std::vector<float>> obs(4);
+  const int dims[4] = {d.teacher_obs, d.student_obs, d.privileged_obs, d.critic_obs};
+  for (int g = 0; g < 4; ++g) obs[g].assign(static_cast<size_t>(3) * dims[g], 0.5f);
+  std::vector<float> actions(6), rewards = {1.0f, 1.0f, 1.0f};
+  // Env 0 continues, env 1 times out, env 2 terminates (and is also
+  // flagged truncated: a termination wins).
+  const std::vector<uint8_t> terminated = {0, 0, 1}, truncated = {0, 1, 1};
+  learner.Act(ObsBatch{obs[0].data(), obs[1].data(), obs[2].data(), obs[3].data()}, actions.data());
+  learner.Record(rewards.data(), terminated.data(), truncated.data(), obs[3].data());
+  const auto r = learner.RecordedRewardsForTesting();
+  EXPECT_EQ(r[0], 1.0f);
+  EXPECT_NE(r[1], 1.0f);  // 1 + gamma * V(s_final)
+  EXPECT_EQ(r[2], 1.0f);
+  learner.ResetLearningRate();
+  EXPECT_DOUBLE_EQ(learner.learning_rate(), ppo.learning_rate());
+}
+
+}  // namespace
+}  // namespace heft

@@ -16,14 +16,7 @@
 namespace heft {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 // A tiny, fast teacher run: 2 envs, 4-step rollouts, 2 iterations.
 config::TrainConfig Tiny(const std::string& run_dir) {

@@ -11,14 +11,7 @@
 namespace heft {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 TEST(EnvConfig, DefaultsAreThePapersTableValues) {
   const auto c = DefaultEnvConfig(testing::RobotSpec("g1"));

@@ -2,13 +2,25 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include <unistd.h>
 
+#include "heft/common/error.h"
 #include "heft/common/paths.h"
 
 namespace heft::testing {
+
+// The message of the heft::Error that `fn` throws, or "" if it throws none.
+inline std::string ErrorOf(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
 
 inline std::string RobotSpec(const std::string& name) {
   return SourcePath("configs/robots/" + name + ".textproto");
