@@ -3,8 +3,11 @@
 // episodes time out after 250 control steps (5 s at 50 Hz). A random policy
 // survives ~20 steps. The test passes when the mean return of the episodes
 // of the last 32 finished episodes reaches 200 within the iteration budget
-// (seconds on one core). Breaking the advantage sign or the ratio clipping
-// makes it fail (checked by hand; see the closing note of the learner issue).
+// (seconds on one core). Checked by hand: flipping the advantage sign fails
+// it (best mean return 28.8), and so does inverting the clip's pessimism
+// (max instead of min: best 69.5). Removing the clip entirely still learns
+// this easy task; the hand-computed surrogate test (ppo_math_test.cc)
+// catches that.
 #include <cmath>
 #include <deque>
 #include <cstdio>
@@ -131,7 +134,11 @@ TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
   net.add_init_noise_std(0.5);
   config::PpoConfig ppo;
   ppo.set_rollout_length(32);
-  ppo.set_epochs(5);
+  // A fixed learning rate and many epochs per rollout: the trust region
+  // comes from the ratio clip alone (an adaptive KL schedule would mask a
+  // broken clip).
+  ppo.set_schedule(config::PpoConfig::FIXED);
+  ppo.set_epochs(10);
   ppo.set_minibatches(4);
   ppo.set_learning_rate(1e-3);
   ppo.set_entropy_coef(0.0);
