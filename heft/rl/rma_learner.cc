@@ -461,13 +461,8 @@ UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
                               .mean()
                               .item<double>();
           stats.kl += kl;
-
-          if (im.ppo.schedule() == config::PpoConfig::ADAPTIVE_KL) {
-            double lr = im.learning_rate;
-            if (kl > 2.0 * im.ppo.desired_kl()) lr = std::max(im.ppo.min_learning_rate(), lr / 1.5);
-            if (kl < 0.5 * im.ppo.desired_kl() && kl > 0.0) lr = std::min(im.ppo.max_learning_rate(), lr * 1.5);
-            im.SetLearningRate(lr);
-          }
+          epoch_kl += kl;
+          ++epoch_batches;
           stats.clip_fraction += ((ratio - 1.0).abs() > eps).to(torch::kFloat32).mean().item<double>();
         }
         stats.surrogate_loss += surrogate.item<double>();
