@@ -300,7 +300,9 @@ int MotionExport(const std::string& dir, const std::string& clip_name, const std
   auto lib = MotionLibrary::Open(dir);
   const int i = lib->Find(clip_name);
   if (i < 0) ThrowError("{}: no clip named '{}'", dir, clip_name);
-  WriteNpz(out, *lib->Load(i).clean);
+  // Body 0 of the npz is the root, named after the robot's root body.
+  auto robot = RobotModel::Load(RobotSpecPath(lib->robot()));
+  WriteNpz(out, *lib->Load(i).clean, robot->spec().root_body());
   std::printf("wrote %s\n", out.c_str());
   return 0;
 }

@@ -21,6 +21,8 @@
 // skate-free, and the stride needs no calibration against the speed.)
 #include "heft/motion/procedural.h"
 
+#include "heft/robot/geometry.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -394,27 +396,7 @@ double Rig::SolveLegs(const FrameDesign& design, std::vector<double>* q) {
 double Rig::LowestPointOf(int side) const {
   double lowest = 1e9;
   for (int g : leg_[side].foot_geoms) {
-    const double* x = d_->geom_xpos + 3 * g;
-    const double* r = d_->geom_xmat + 9 * g;
-    const double* size = m_->geom_size + 3 * g;
-    switch (m_->geom_type[g]) {
-      case mjGEOM_SPHERE:
-        lowest = std::min(lowest, x[2] - size[0]);
-        break;
-      case mjGEOM_CAPSULE:
-        // Segment ends +- half * local z, then the radius.
-        lowest = std::min(lowest, x[2] - size[1] * std::abs(r[8]) - size[0]);
-        break;
-      case mjGEOM_CYLINDER:
-        lowest = std::min(lowest, x[2] - size[1] * std::abs(r[8]) - size[0] * std::sqrt(std::max(0.0, 1.0 - r[8] * r[8])));
-        break;
-      case mjGEOM_BOX:
-        lowest = std::min(lowest, x[2] - size[0] * std::abs(r[6]) - size[1] * std::abs(r[7]) - size[2] * std::abs(r[8]));
-        break;
-      default:
-        lowest = std::min(lowest, x[2] - m_->geom_rbound[g]);
-        break;
-    }
+    lowest = std::min(lowest, GeomLowestPoint(m_, g, d_->geom_xpos + 3 * g, d_->geom_xmat + 9 * g).z());
   }
   return lowest;
 }

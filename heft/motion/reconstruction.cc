@@ -1,5 +1,7 @@
 #include "heft/motion/reconstruction.h"
 
+#include "heft/robot/geometry.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -166,33 +168,7 @@ PlanarCorrection EstimateDrift(const RobotModel& robot, const Clip& est, const s
 }
 
 // Lowest point of a foot body's collision geoms at the current kinematics.
-double LowestFootPoint(const mjModel* m, const mjData* d, int body) {
-  double lowest = std::numeric_limits<double>::infinity();
-  for (int g = 0; g < m->ngeom; ++g) {
-    if (m->geom_bodyid[g] != body || (m->geom_contype[g] == 0 && m->geom_conaffinity[g] == 0)) continue;
-    const double* size = &m->geom_size[3 * g];
-    const double* pos = &d->geom_xpos[3 * g];
-    const double* mat = &d->geom_xmat[9 * g];  // row-major; row 2 is world z
-    double z;
-    switch (m->geom_type[g]) {
-      case mjGEOM_SPHERE:
-        z = pos[2] - size[0];
-        break;
-      case mjGEOM_CAPSULE:
-        z = pos[2] - std::abs(mat[8]) * size[1] - size[0];
-        break;
-      case mjGEOM_BOX:
-        z = pos[2] - std::abs(mat[6]) * size[0] - std::abs(mat[7]) * size[1] - std::abs(mat[8]) * size[2];
-        break;
-      default:
-        z = pos[2] - m->geom_rbound[g];
-        break;
-    }
-    lowest = std::min(lowest, z);
-  }
-  if (!std::isfinite(lowest)) lowest = d->xpos[3 * body + 2];  // a foot without collision geoms
-  return lowest;
-}
+double LowestFootPoint(const mjModel* m, const mjData* d, int body) { return LowestCollisionZ(m, d, body); }
 
 // Step (c): shifts the root height so that the lowest point of the feet in
 // contact touches the floor (z = 0). Frames without contact interpolate the

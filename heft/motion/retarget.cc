@@ -3,6 +3,8 @@
 // foot-contact labels. See retarget.h for the method.
 #include "heft/motion/retarget.h"
 
+#include "heft/robot/geometry.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -128,29 +130,6 @@ std::vector<int> CollisionGeoms(const mjModel* m, int body) {
     if (IsAncestorOrSelf(m, body, m->geom_bodyid[g])) geoms.push_back(g);
   }
   return geoms;
-}
-
-// Lowest point of geom g placed at `pos` with row-major rotation `r`
-// (column i of r = local axis i; row 2 = their z components).
-Vec3 GeomLowestPoint(const mjModel* m, int g, const double* pos, const double* r) {
-  const Vec3 c = Vec3From(pos);
-  const double* size = m->geom_size + 3 * g;
-  const Vec3 ax(r[0], r[3], r[6]), ay(r[1], r[4], r[7]), az(r[2], r[5], r[8]);
-  auto sign = [](double v) { return v > 0 ? 1.0 : -1.0; };
-  switch (m->geom_type[g]) {
-    case mjGEOM_SPHERE: return c - Vec3(0, 0, size[0]);
-    // Capsule: the lower segment end minus the radius.
-    case mjGEOM_CAPSULE: return c - sign(az.z()) * size[1] * az - Vec3(0, 0, size[0]);
-    case mjGEOM_CYLINDER: {
-      // The rim point below the lower cap centre.
-      Vec3 down = Vec3(0, 0, -1) - az * (-az.z());
-      if (down.norm() > 1e-9) down.normalize();
-      return c - sign(az.z()) * size[1] * az + size[0] * down;
-    }
-    case mjGEOM_BOX:
-      return c - sign(ax.z()) * size[0] * ax - sign(ay.z()) * size[1] * ay - sign(az.z()) * size[2] * az;
-    default: return c - Vec3(0, 0, m->geom_rbound[g]);
-  }
 }
 
 // Lowest point of a set of geoms (after mj_kinematics).

@@ -97,12 +97,17 @@ void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint) {
     const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
     if (n <= 0) {
       ::close(fd);
+      fs::remove(tmp);
       ThrowError("{}: write failed", tmp);
     }
     written += static_cast<size_t>(n);
   }
-  ::fsync(fd);
-  ::close(fd);
+  const bool synced = ::fsync(fd) == 0;
+  const bool closed = ::close(fd) == 0;
+  if (!synced || !closed) {
+    fs::remove(tmp);
+    ThrowError("{}: fsync/close failed; the checkpoint was not written", tmp);
+  }
   fs::rename(tmp, path);
 }
 

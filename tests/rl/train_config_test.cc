@@ -70,7 +70,9 @@ TEST(Train, ResumesFromItsLatestCheckpointAndRejectsAChangedLayout) {
   const Checkpoint ckpt = ReadCheckpoint(first.checkpoint);
   EXPECT_EQ(ckpt.manifest.iteration(), 2);
   EXPECT_EQ(ckpt.manifest.robot(), "g1");
-  EXPECT_FALSE(ckpt.manifest.git_revision().empty());
+  EXPECT_EQ(ckpt.manifest.phase(), config::TrainConfig::TEACHER);
+  EXPECT_EQ(ckpt.manifest.frames(), 16);
+  EXPECT_EQ(ckpt.manifest.config().run_dir(), c.run_dir());
   EXPECT_NE(ckpt.manifest.student_layout().find("boot_indicator[1]@0"), std::string::npos);
   // TensorBoard events were written.
   bool events = false;
