@@ -22,7 +22,7 @@ int ExportCommand(const ExportOptions& options);
 
 struct DemoOptions {
   std::string robot = "g1";
-  double teacher_minutes = 12;
+  double teacher_minutes = 18;
   double adapter_minutes = 2;
   double student_minutes = 3;
   std::string run_dir;  // default runs/demo_<robot>
