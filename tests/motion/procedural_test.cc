@@ -16,6 +16,7 @@
 #include "heft/common/math.h"
 #include "heft/robot/robot_model.h"
 #include "heft/robot/robot_state.h"
+#include "tests/testing/foot_oracle.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -28,28 +29,14 @@ std::shared_ptr<const RobotModel> LoadRobot(const std::string& name) {
   return slot;
 }
 
-// Lowest point of one foot's collision geoms (capsules and spheres), as in
-// tests/robot/standing_test.cc, with the robot at clip frame f.
+// Lowest point of one foot's collision geoms with the robot at clip frame f
+// (the shared test oracle, tests/testing/foot_oracle.h).
 double FootLowest(const RobotModel& robot, const Clip& clip, int f, int side, mjData* d) {
   const mjModel* m = robot.model();
   const int nj = robot.num_joints();
   WriteRobotQpos(robot, &clip.root_pos[3 * f], &clip.root_quat[4 * f], &clip.joint_pos[f * nj], d);
   mj_kinematics(m, d);
-  double lowest = 1e9;
-  for (int g = 0; g < m->ngeom; ++g) {
-    if (m->geom_bodyid[g] != robot.foot_body_ids()[side]) continue;
-    if (m->geom_contype[g] == 0 && m->geom_conaffinity[g] == 0) continue;
-    const double* x = d->geom_xpos + 3 * g;
-    const double* r = d->geom_xmat + 9 * g;
-    const double radius = m->geom_size[3 * g];
-    if (m->geom_type[g] == mjGEOM_CAPSULE) {
-      const double half = m->geom_size[3 * g + 1];
-      for (double s : {-1.0, 1.0}) lowest = std::min(lowest, x[2] + s * half * r[8] - radius);
-    } else if (m->geom_type[g] == mjGEOM_SPHERE) {
-      lowest = std::min(lowest, x[2] - radius);
-    }
-  }
-  return lowest;
+  return testing::FootLowestZ(m, d, robot.foot_body_ids()[side]);
 }
 
 struct Metrics {

@@ -7,6 +7,7 @@
 #include "heft/common/math.h"
 #include "heft/robot/robot_model.h"
 #include "heft/robot/robot_state.h"
+#include "tests/testing/foot_oracle.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -20,22 +21,8 @@ double StandingRootHeight(const RobotModel& robot, const std::vector<double>& q)
   const double origin[3] = {0, 0, 0}, identity[4] = {1, 0, 0, 0};
   WriteRobotQpos(robot, origin, identity, q.data(), d);
   mj_kinematics(m, d);
-  double lowest = 1e9;
-  for (int g = 0; g < m->ngeom; ++g) {
-    const int b = m->geom_bodyid[g];
-    if (b != robot.foot_body_ids()[0] && b != robot.foot_body_ids()[1]) continue;
-    if (m->geom_contype[g] == 0 && m->geom_conaffinity[g] == 0) continue;
-    const double* x = d->geom_xpos + 3 * g;
-    const double* r = d->geom_xmat + 9 * g;
-    const double radius = m->geom_size[3 * g];
-    if (m->geom_type[g] == mjGEOM_CAPSULE) {
-      const double half = m->geom_size[3 * g + 1];
-      // Local z axis = third column of the rotation matrix.
-      for (double s : {-1.0, 1.0}) lowest = std::min(lowest, x[2] + s * half * r[8] - radius);
-    } else if (m->geom_type[g] == mjGEOM_SPHERE) {
-      lowest = std::min(lowest, x[2] - radius);
-    }
-  }
+  const double lowest = std::min(testing::FootLowestZ(m, d, robot.foot_body_ids()[0]),
+                                 testing::FootLowestZ(m, d, robot.foot_body_ids()[1]));
   mj_deleteData(d);
   return -lowest;
 }
