@@ -83,7 +83,6 @@ int BenchLearn(const BenchLearnOptions& o) {
               robot->name().c_str(), o.walks, o.minutes, o.report_minutes, o.payload_kg);
   std::printf("%8s %12s %10s %14s %12s\n", "minutes", "frames", "frames/s", "survival", "mpjpe_m");
   double last_survival = 0, last_mpjpe = 0;
-  long long last_frames = 0;
   auto evaluate = [&](const IterationReport& r) {
     if (r.checkpoint.empty()) return;
     const Checkpoint c = ReadCheckpoint(r.checkpoint);
@@ -113,7 +112,6 @@ int BenchLearn(const BenchLearnOptions& o) {
     });
     last_survival = s.success_rate;
     last_mpjpe = w.mpjpe_m;
-    last_frames = r.frames;
     std::printf("%8.1f %12lld %10.0f %13.1f%% %12.4f\n", r.seconds / 60.0, static_cast<long long>(r.frames),
                 r.frames / std::max(1.0, r.seconds), 100.0 * s.success_rate, w.mpjpe_m);
     std::fflush(stdout);
@@ -123,7 +121,6 @@ int BenchLearn(const BenchLearnOptions& o) {
               "target_survival=0.95 target_mpjpe_m=0.05\n",
               robot->name().c_str(), o.minutes, static_cast<long long>(result.frames), result.frames_per_second,
               o.payload_kg, last_survival, last_mpjpe);
-  (void)last_frames;
   return 0;
 }
 

@@ -137,7 +137,6 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   const auto& layouts = env.layouts();
   const int n = env.num_envs();
   const TrainConfig::Phase phase = config.phase();
-  const bool student_acts = phase == TrainConfig::STUDENT;
 
   const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
   RmaLearner learner(config.network(), config.ppo(), dims, n, config.seed(), config.torch_threads());
@@ -336,7 +335,6 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       observer(r);
       observer_s += std::chrono::duration<double>(Clock::now() - observer_start).count();
     }
-    (void)student_acts;
   }
   save(&result);
   result.iterations = iteration;
