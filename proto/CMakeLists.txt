@@ -6,6 +6,7 @@ add_library(heft_proto STATIC
   heft/motion_library.proto
   heft/train.proto
   heft/tensorboard.proto
+  heft/cluster.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

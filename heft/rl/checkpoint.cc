@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -72,7 +73,7 @@ const HostTensor& Checkpoint::Get(const std::string& name, const std::string& so
   return it->second;
 }
 
-void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint) {
+std::string SerializeCheckpoint(const Checkpoint& checkpoint) {
   config::CheckpointFile file;
   *file.mutable_manifest() = checkpoint.manifest;
   for (const auto& [name, t] : checkpoint.tensors) {
@@ -87,11 +88,46 @@ void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint) {
   Put(body.size(), 8, &bytes);
   bytes += body;
   Put(Crc32(bytes), 4, &bytes);
+  return bytes;
+}
 
-  fs::create_directories(fs::path(path).parent_path());
+void VerifyCheckpointBytes(std::string_view bytes, const std::string& source) {
+  if (bytes.size() < 24 || std::memcmp(bytes.data(), kMagic, 8) != 0) ThrowError("{}: not a heft checkpoint", source);
+  const uint32_t version = static_cast<uint32_t>(Get(bytes.data() + 8, 4));
+  if (version != kVersion) ThrowError("{}: checkpoint version {} (this heft reads {})", source, version, kVersion);
+  const uint64_t body_size = Get(bytes.data() + 12, 8);
+  if (bytes.size() != 20 + body_size + 4) {
+    ThrowError("{}: truncated checkpoint ({} bytes, header says {})", source, bytes.size(), 24 + body_size);
+  }
+  const uint32_t stored = static_cast<uint32_t>(Get(bytes.data() + 20 + body_size, 4));
+  if (Crc32(bytes.data(), 20 + body_size) != stored) ThrowError("{}: checksum mismatch (corrupt checkpoint)", source);
+}
+
+Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source) {
+  VerifyCheckpointBytes(bytes, source);
+  const uint64_t body_size = Get(bytes.data() + 12, 8);
+  config::CheckpointFile file;
+  if (!file.ParseFromArray(bytes.data() + 20, static_cast<int>(body_size))) ThrowError("{}: checkpoint body does not parse", source);
+  Checkpoint c;
+  c.manifest = file.manifest();
+  for (const auto& nt : file.tensors().tensors()) {
+    HostTensor t;
+    t.shape.assign(nt.shape().begin(), nt.shape().end());
+    if (nt.data().size() != static_cast<size_t>(t.numel()) * sizeof(float)) {
+      ThrowError("{}: tensor '{}' holds {} bytes for {} values", source, nt.name(), nt.data().size(), t.numel());
+    }
+    t.data.resize(t.numel());
+    std::memcpy(t.data.data(), nt.data().data(), nt.data().size());
+    c.tensors[nt.name()] = std::move(t);
+  }
+  return c;
+}
+
+void WriteFileAtomically(const std::string& path, std::string_view bytes) {
+  if (fs::path(path).has_parent_path()) fs::create_directories(fs::path(path).parent_path());
   const std::string tmp = path + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) ThrowError("{}: cannot write checkpoint", tmp);
+  if (fd < 0) ThrowError("{}: cannot write ({})", tmp, std::strerror(errno));
   size_t written = 0;
   while (written < bytes.size()) {
     const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
@@ -106,39 +142,33 @@ void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint) {
   const bool closed = ::close(fd) == 0;
   if (!synced || !closed) {
     fs::remove(tmp);
-    ThrowError("{}: fsync/close failed; the checkpoint was not written", tmp);
+    ThrowError("{}: fsync/close failed; {} was not written", tmp, path);
   }
   fs::rename(tmp, path);
+  // Make the rename itself durable.
+  const std::string dir = fs::path(path).has_parent_path() ? fs::path(path).parent_path().string() : ".";
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+}
+
+std::string ReadFileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) ThrowError("{}: cannot open", path);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint) {
+  WriteFileAtomically(path, SerializeCheckpoint(checkpoint));
 }
 
 Checkpoint ReadCheckpoint(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) ThrowError("{}: cannot open checkpoint", path);
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (bytes.size() < 24 || std::memcmp(bytes.data(), kMagic, 8) != 0) ThrowError("{}: not a heft checkpoint", path);
-  const uint32_t version = static_cast<uint32_t>(Get(bytes.data() + 8, 4));
-  if (version != kVersion) ThrowError("{}: checkpoint version {} (this heft reads {})", path, version, kVersion);
-  const uint64_t body_size = Get(bytes.data() + 12, 8);
-  if (bytes.size() != 20 + body_size + 4) {
-    ThrowError("{}: truncated checkpoint ({} bytes, header says {})", path, bytes.size(), 24 + body_size);
-  }
-  const uint32_t stored = static_cast<uint32_t>(Get(bytes.data() + 20 + body_size, 4));
-  if (Crc32(bytes.data(), 20 + body_size) != stored) ThrowError("{}: checksum mismatch (corrupt checkpoint)", path);
-  config::CheckpointFile file;
-  if (!file.ParseFromArray(bytes.data() + 20, static_cast<int>(body_size))) ThrowError("{}: checkpoint body does not parse", path);
-  Checkpoint c;
-  c.manifest = file.manifest();
-  for (const auto& nt : file.tensors().tensors()) {
-    HostTensor t;
-    t.shape.assign(nt.shape().begin(), nt.shape().end());
-    if (nt.data().size() != static_cast<size_t>(t.numel()) * sizeof(float)) {
-      ThrowError("{}: tensor '{}' holds {} bytes for {} values", path, nt.name(), nt.data().size(), t.numel());
-    }
-    t.data.resize(t.numel());
-    std::memcpy(t.data.data(), nt.data().data(), nt.data().size());
-    c.tensors[nt.name()] = std::move(t);
-  }
-  return c;
+  return ParseCheckpoint(bytes, path);
 }
 
 std::string CheckpointPath(const std::string& dir, config::TrainConfig::Phase phase, int64_t iteration) {

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <map>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "heft/train.pb.h"
@@ -31,6 +32,19 @@ struct Checkpoint {
   const HostTensor& Get(const std::string& name, const std::string& source,
                         const std::vector<int64_t>& shape = {}) const;
 };
+
+// The file format's bytes, and back. ParseCheckpoint verifies like
+// ReadCheckpoint; `source` names the bytes in errors.
+std::string SerializeCheckpoint(const Checkpoint& checkpoint);
+Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source);
+// Magic, version, size and CRC-32 only (no protobuf parse): cheap enough to
+// run on every read of a stored blob. Throws heft::Error naming `source`.
+void VerifyCheckpointBytes(std::string_view bytes, const std::string& source);
+
+// Temp file, write, fsync, rename, fsync of the directory: readers see the
+// old file or the new one, never a part. Throws heft::Error naming the path.
+void WriteFileAtomically(const std::string& path, std::string_view bytes);
+std::string ReadFileBytes(const std::string& path);
 
 // Writes atomically. Throws heft::Error naming the path on failure.
 void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint);

@@ -1,0 +1,1 @@
+# Thin service mains: parse the config, build the module objects, run.
