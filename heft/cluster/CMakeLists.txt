@@ -1,4 +1,4 @@
 # The distributed actor-learner's logic (services/* are thin mains over it).
 heft_module(NAME cluster
-  SOURCES service_identity.cc
+  SOURCES service_identity.cc cluster_config.cc trajectory_chunk.cc
   PUBLIC_DEPS heft::rl heft::transport heft::common heft::proto)

@@ -64,6 +64,17 @@ struct NormalizerImpl : torch::nn::Module {
     var.copy_(m2 / total);
     count.copy_(total);
   }
+  // Merges a batch's (mean, population variance, count) into the statistics.
+  void Merge(const torch::Tensor& batch_mean, const torch::Tensor& batch_var, double n) {
+    torch::NoGradGuard guard;
+    const auto total = count + n;
+    const auto delta = batch_mean - mean;
+    const auto new_mean = mean + delta * n / total;
+    const auto m2 = var * count + batch_var * n + delta.pow(2) * count * n / total;
+    mean.copy_(new_mean);
+    var.copy_(m2 / total);
+    count.copy_(total);
+  }
   torch::Tensor Normalize(const torch::Tensor& x) const {
     return ((x - mean) / (torch::sqrt(var) + 0.01)).clamp(-clip_, clip_);
   }
@@ -122,6 +133,33 @@ struct RmaLearner::Impl {
   std::vector<float> rewards, values;
   std::vector<uint8_t> dones;
 
+  // Distributed mode: V(s_T) per column and the batch's pending normalizer
+  // statistics (sum of x and x^2 and count per group).
+  std::vector<float> segment_last_values;
+  int segment_columns = 0;
+  struct PendingStats {
+    torch::Tensor sum, sum_sq;
+    double count = 0;
+    void Add(const torch::Tensor& x) {
+      const auto s1 = x.sum(0), s2 = x.pow(2).sum(0);
+      if (!sum.defined()) {
+        sum = s1;
+        sum_sq = s2;
+      } else {
+        sum += s1;
+        sum_sq += s2;
+      }
+      count += static_cast<double>(x.size(0));
+    }
+    void MergeInto(Normalizer& norm) {
+      if (count <= 0 || !norm) return;
+      const auto m = sum / count;
+      norm->Merge(m, (sum_sq / count - m.pow(2)).clamp_min(0.0), count);
+      *this = PendingStats();
+    }
+  };
+  PendingStats pending_teacher, pending_student, pending_privileged, pending_critic;
+
   bool has_student() const { return dims.student_obs > 0; }
   bool has_latent() const { return dims.privileged_obs > 0 && latent > 0; }
 
@@ -177,6 +215,8 @@ struct RmaLearner::Impl {
     rewards.assign(static_cast<size_t>(t * n), 0.0f);
     values.assign(static_cast<size_t>(t * n), 0.0f);
     dones.assign(static_cast<size_t>(t * n), 0);
+    segment_last_values.assign(static_cast<size_t>(n), 0.0f);
+    segment_columns = 0;
     step = 0;
   }
 
@@ -360,15 +400,22 @@ bool RmaLearner::RolloutFull() const { return impl_->step >= impl_->ppo.rollout_
 UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
   auto& im = *impl_;
   HEFT_CHECK(RolloutFull(), "Update before the rollout is full");
-  const int64_t t_len = im.ppo.rollout_length(), n = im.num_envs, total = t_len * n;
+  const int64_t n = im.num_envs;
   // GAE with V(s_T) from the observation after the rollout.
-  std::vector<float> last_values(n), advantages(total), returns(total);
+  std::vector<float> last_values(n);
   {
     torch::NoGradGuard guard;
     const auto v = im.critic->forward(im.critic_norm->Normalize(FromHost(last_obs.critic, n, im.dims.critic_obs)))
                        .squeeze(-1).contiguous();
     std::memcpy(last_values.data(), v.data_ptr<float>(), sizeof(float) * n);
   }
+  return UpdateWithLastValues(last_values);
+}
+
+UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_values) {
+  auto& im = *impl_;
+  const int64_t t_len = im.ppo.rollout_length(), n = im.num_envs, total = t_len * n;
+  std::vector<float> advantages(total), returns(total);
   ComputeGae(static_cast<int>(t_len), static_cast<int>(n), im.rewards.data(), im.values.data(), im.dones.data(),
              last_values.data(), im.ppo.gamma(), im.ppo.lambda(), advantages.data(), returns.data());
   auto adv = torch::from_blob(advantages.data(), {total}, torch::kFloat32).clone();
@@ -498,6 +545,114 @@ UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
   stats.action_std = torch::exp(im.acting_student() ? im.student_log_std : im.teacher_log_std).mean().item<double>();
   stats.samples = total;
   im.step = 0;
+  return stats;
+}
+
+void RmaLearner::Sample(const ObsBatch& obs, int rows, float* actions, float* action_mean, float* log_prob,
+                        float* values) {
+  auto& im = *impl_;
+  torch::NoGradGuard guard;
+  const int64_t n = rows;
+  torch::Tensor mu, log_std;
+  if (im.acting_student()) {
+    const auto s = im.student_norm->Normalize(FromHost(obs.student, n, im.dims.student_obs));
+    mu = im.StudentMean(s, im.AdapterLatent(s));
+    log_std = im.student_log_std;
+  } else {
+    const auto t = im.teacher_norm->Normalize(FromHost(obs.teacher, n, im.dims.teacher_obs));
+    torch::Tensor p;
+    if (im.dims.privileged_obs > 0) p = im.privileged_norm->Normalize(FromHost(obs.privileged, n, im.dims.privileged_obs));
+    mu = im.TeacherMean(t, p);
+    log_std = im.teacher_log_std;
+  }
+  // a ~ N(mu, std^2)
+  const auto a = (mu + torch::exp(log_std) * torch::randn_like(mu)).contiguous();
+  const size_t act_bytes = sizeof(float) * n * im.dims.actions;
+  if (actions != nullptr) std::memcpy(actions, a.data_ptr<float>(), act_bytes);
+  if (action_mean != nullptr) std::memcpy(action_mean, mu.contiguous().data_ptr<float>(), act_bytes);
+  if (log_prob != nullptr) std::memcpy(log_prob, LogProb(a, mu, log_std).contiguous().data_ptr<float>(), sizeof(float) * n);
+  if (values != nullptr) {
+    const auto c = im.critic_norm->Normalize(FromHost(obs.critic, n, im.dims.critic_obs));
+    std::memcpy(values, im.critic->forward(c).squeeze(-1).contiguous().data_ptr<float>(), sizeof(float) * n);
+  }
+}
+
+void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
+  auto& im = *impl_;
+  const int64_t t_len = im.ppo.rollout_length(), n_all = im.num_envs;
+  if (seg.steps != t_len) ThrowError("learner: segment has {} steps, the rollout length is {}", seg.steps, t_len);
+  if (seg.envs < 1 || column < 0 || column + seg.envs > n_all) {
+    ThrowError("learner: segment of {} envs at column {} does not fit {} columns", seg.envs, column, n_all);
+  }
+  if (seg.teacher == nullptr || seg.critic == nullptr || seg.actions == nullptr || seg.action_mean == nullptr ||
+      seg.log_prob == nullptr || seg.rewards == nullptr || seg.terminated == nullptr || seg.truncated == nullptr ||
+      seg.last_critic == nullptr || (im.dims.privileged_obs > 0 && seg.privileged == nullptr) ||
+      (im.has_student() && seg.student == nullptr) || (seg.num_final > 0 && (seg.final_index == nullptr || seg.final_critic == nullptr))) {
+    ThrowError("learner: segment is missing an array");
+  }
+  torch::NoGradGuard guard;
+  const int64_t t = t_len, n = seg.envs, rows = t * n;
+  const auto cols = torch::indexing::Slice(column, column + n);
+  // [T*n, d] raw -> normalized [T, n, d] into the storage columns.
+  auto store = [&](const float* raw, int dim, Normalizer& norm, Impl::PendingStats& pending, torch::Tensor& storage) {
+    const auto x = FromHost(raw, rows, dim);
+    pending.Add(x);
+    const auto xn = norm->Normalize(x);
+    storage.index_put_({torch::indexing::Slice(), cols}, xn.reshape({t, n, dim}));
+    return xn;
+  };
+  store(seg.teacher, im.dims.teacher_obs, im.teacher_norm, im.pending_teacher, im.s_teacher);
+  const auto critic_n = store(seg.critic, im.dims.critic_obs, im.critic_norm, im.pending_critic, im.s_critic);
+  if (im.dims.privileged_obs > 0) store(seg.privileged, im.dims.privileged_obs, im.privileged_norm, im.pending_privileged, im.s_privileged);
+  if (im.has_student()) store(seg.student, im.dims.student_obs, im.student_norm, im.pending_student, im.s_student);
+  const int a = im.dims.actions;
+  im.s_actions.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.actions, rows, a).reshape({t, n, a}));
+  im.s_mu.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.action_mean, rows, a).reshape({t, n, a}));
+  im.s_log_prob.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.log_prob, rows, 1).reshape({t, n}));
+  // Values under the current critic.
+  const auto v = im.critic->forward(critic_n).squeeze(-1).reshape({t, n}).contiguous();
+  im.s_values.index_put_({torch::indexing::Slice(), cols}, v);
+  const float* vp = v.data_ptr<float>();
+  for (int64_t s = 0; s < t; ++s) {
+    for (int64_t i = 0; i < n; ++i) {
+      const size_t dst = static_cast<size_t>(s * n_all + column + i), src = static_cast<size_t>(s * n + i);
+      im.values[dst] = vp[src];
+      im.rewards[dst] = static_cast<float>(seg.rewards[src] * im.ppo.reward_scale());
+      im.dones[dst] = (seg.terminated[src] || seg.truncated[src]) ? 1 : 0;
+    }
+  }
+  if (seg.num_final > 0) {
+    // Time-outs bootstrap: r_t += gamma V(s_final).
+    const auto vf = im.critic->forward(im.critic_norm->Normalize(FromHost(seg.final_critic, seg.num_final, im.dims.critic_obs)))
+                        .squeeze(-1).contiguous();
+    const float* fp = vf.data_ptr<float>();
+    for (int k = 0; k < seg.num_final; ++k) {
+      const int idx = seg.final_index[k];
+      if (idx < 0 || idx >= rows) ThrowError("learner: segment final_index {} outside [0, {})", idx, rows);
+      if (!seg.truncated[idx] || seg.terminated[idx]) continue;
+      const size_t dst = static_cast<size_t>((idx / n) * n_all + column + idx % n);
+      im.rewards[dst] += static_cast<float>(im.ppo.gamma() * fp[k]);
+    }
+  }
+  const auto vl = im.critic->forward(im.critic_norm->Normalize(FromHost(seg.last_critic, n, im.dims.critic_obs)))
+                      .squeeze(-1).contiguous();
+  std::memcpy(&im.segment_last_values[column], vl.data_ptr<float>(), sizeof(float) * n);
+  im.segment_columns += static_cast<int>(n);
+}
+
+int RmaLearner::segment_columns() const { return impl_->segment_columns; }
+
+UpdateStats RmaLearner::UpdateFromSegments() {
+  auto& im = *impl_;
+  if (im.segment_columns != im.num_envs) {
+    ThrowError("learner: update with {} of {} columns filled", im.segment_columns, im.num_envs);
+  }
+  const UpdateStats stats = UpdateWithLastValues(im.segment_last_values);
+  im.pending_teacher.MergeInto(im.teacher_norm);
+  im.pending_critic.MergeInto(im.critic_norm);
+  im.pending_privileged.MergeInto(im.privileged_norm);
+  im.pending_student.MergeInto(im.student_norm);
+  im.segment_columns = 0;
   return stats;
 }
 

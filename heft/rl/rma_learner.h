@@ -42,6 +42,27 @@ struct ObsBatch {
   const float* critic = nullptr;
 };
 
+// One rollout worker's block of `steps` x `envs` transitions (distributed
+// mode), raw observations [steps][envs][dim]. Unused groups may be null.
+struct RolloutSegment {
+  int steps = 0, envs = 0;
+  const float* teacher = nullptr;
+  const float* student = nullptr;
+  const float* privileged = nullptr;
+  const float* critic = nullptr;
+  const float* actions = nullptr;      // [steps][envs][actions]
+  const float* action_mean = nullptr;  // [steps][envs][actions]
+  const float* log_prob = nullptr;     // [steps][envs]
+  const float* rewards = nullptr;      // [steps][envs], unscaled
+  const uint8_t* terminated = nullptr;
+  const uint8_t* truncated = nullptr;
+  // Time-outs: flat index t * envs + i and the final critic observation of each.
+  const int32_t* final_index = nullptr;
+  int num_final = 0;
+  const float* final_critic = nullptr;  // [num_final][critic]
+  const float* last_critic = nullptr;   // [envs][critic], after the last step
+};
+
 // Means over the update's minibatches.
 struct UpdateStats {
   double surrogate_loss = 0, value_loss = 0, entropy = 0, adapter_loss = 0, imitation_loss = 0;
@@ -82,6 +103,28 @@ class RmaLearner {
   // loss; clears the rollout.
   UpdateStats Update(const ObsBatch& last_obs);
 
+  // ---- Distributed mode (heft/cluster) ----
+  // Rollout worker: samples `rows` actions from the phase's acting policy
+  // with the current normalizers, which stay frozen (no recording, no
+  // statistics update: a worker acts exactly as the parameter version it
+  // holds). Outputs [rows][actions] and [rows]; any output may be null.
+  void Sample(const ObsBatch& obs, int rows, float* actions, float* action_mean, float* log_prob, float* values);
+
+  // Learner: writes a worker's segment into env columns [column, column +
+  // envs) of the rollout storage (steps must equal rollout_length). Inputs
+  // are normalized with the current statistics (those the worker acted
+  // with when its version is current); the segment's statistics are merged
+  // into the normalizers after the next update, so every chunk of one
+  // batch sees the same normalization. Values are recomputed with the
+  // current critic (correcting chunks of older versions), time-outs are
+  // bootstrapped with it. Throws heft::Error on a shape mismatch.
+  void AddSegment(int column, const RolloutSegment& segment);
+  // Columns filled by AddSegment since the last update.
+  int segment_columns() const;
+  // PPO / adapter update over the stored segments (all num_envs columns
+  // must be filled), then merges the batch's observation statistics.
+  UpdateStats UpdateFromSegments();
+
   // Mean actions, no sampling, no recording (evaluation).
   void ActDeterministic(const ObsBatch& obs, bool student, float* actions);
 
@@ -102,6 +145,8 @@ class RmaLearner {
   static double AdapterLoss(const std::vector<float>& z_hat, const std::vector<float>& z, int latent_dim);
 
  private:
+  UpdateStats UpdateWithLastValues(const std::vector<float>& last_values);
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

@@ -30,8 +30,15 @@ std::string Lower(std::string s) {
   return s;
 }
 
+}  // namespace
+
 // Throws naming the first observation group whose layout differs.
-void CheckLayouts(const config::CheckpointManifest& m, const EnvObsLayouts& l, int num_joints, const std::string& path) {
+void CheckCheckpointMatches(const config::CheckpointManifest& m, const RobotModel& robot, const EnvObsLayouts& l,
+                            const std::string& path) {
+  if (m.robot() != robot.name()) {
+    ThrowError("{}: checkpoint is for robot '{}', the config trains '{}'", path, m.robot(), robot.name());
+  }
+  const int num_joints = robot.num_joints();
   const std::pair<const char*, std::pair<std::string, std::string>> groups[] = {
       {"student", {m.student_layout(), l.student.Describe()}},
       {"teacher", {m.teacher_layout(), l.teacher.Describe()}},
@@ -56,7 +63,77 @@ TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
   return p == TrainConfig::STUDENT ? TrainConfig::ADAPTER : TrainConfig::TEACHER;
 }
 
-}  // namespace
+RolloutStats::RolloutStats() : term_sums(kNumRewardTerms, 0.0) {}
+
+void EpisodeMeans::Update(const RolloutStats& r) {
+  if (r.finished <= 0) return;
+  mean_return = r.return_sum / r.finished;
+  mean_length = r.length_sum / r.finished;
+  termination_rate = static_cast<double>(r.terminated) / r.finished;
+}
+
+void LogIterationScalars(TensorBoardWriter& tb, int64_t frames, const RolloutStats& r, const EpisodeMeans& e,
+                         const UpdateStats& stats, double fps, double update_s, double progress) {
+  const auto& names = RewardTermNames();
+  const double samples = static_cast<double>(std::max<int64_t>(1, r.samples));
+  for (int k = 0; k < kNumRewardTerms; ++k) tb.Scalar("reward/" + names[k], r.term_sums[k] / samples, frames);
+  tb.Scalar("reward/total", r.reward_sum / samples, frames);
+  tb.Scalar("episode/return", e.mean_return, frames);
+  tb.Scalar("episode/length", e.mean_length, frames);
+  tb.Scalar("episode/termination_rate", e.termination_rate, frames);
+  tb.Scalar("loss/surrogate", stats.surrogate_loss, frames);
+  tb.Scalar("loss/value", stats.value_loss, frames);
+  tb.Scalar("loss/entropy", stats.entropy, frames);
+  tb.Scalar("loss/adapter", stats.adapter_loss, frames);
+  tb.Scalar("loss/imitation", stats.imitation_loss, frames);
+  tb.Scalar("policy/kl", stats.kl, frames);
+  tb.Scalar("policy/learning_rate", stats.learning_rate, frames);
+  tb.Scalar("policy/action_std", stats.action_std, frames);
+  tb.Scalar("policy/clip_fraction", stats.clip_fraction, frames);
+  tb.Scalar("perf/frames_per_second", fps, frames);
+  tb.Scalar("perf/env_seconds", r.env_seconds, frames);
+  tb.Scalar("perf/act_seconds", r.act_seconds, frames);
+  tb.Scalar("perf/update_seconds", update_s, frames);
+  tb.Scalar("curriculum/progress", progress, frames);
+  tb.Flush();
+}
+
+Checkpoint MakeTrainingCheckpoint(const RobotModel& robot, const TrainConfig& config, const EnvObsLayouts& layouts,
+                                  const RmaLearner& learner, TrainConfig::Phase phase, int64_t iteration, int64_t frames,
+                                  double progress) {
+  Checkpoint c;
+  c.manifest.set_robot(robot.name());
+  *c.manifest.mutable_config() = config;
+  c.manifest.set_git_revision(GitRevision());
+  c.manifest.set_phase(phase);
+  c.manifest.set_iteration(iteration);
+  c.manifest.set_frames(frames);
+  c.manifest.set_wall_time(std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
+  c.manifest.set_student_layout(layouts.student.Describe());
+  c.manifest.set_teacher_layout(layouts.teacher.Describe());
+  c.manifest.set_privileged_layout(layouts.privileged.Describe());
+  c.manifest.set_critic_layout(layouts.critic.Describe());
+  c.manifest.set_num_joints(robot.num_joints());
+  c.manifest.set_progress(progress);
+  c.tensors = learner.ExportTensors();
+  return c;
+}
+
+double TrainingProgress(const TrainConfig& config, int64_t frames, int64_t iterations_done, double elapsed_s,
+                        double start_progress) {
+  if (config.phase() != TrainConfig::TEACHER) return 1.0;
+  const int64_t progress_frames = config.progress_frames() > 0 ? config.progress_frames() : config.max_frames();
+  double progress;
+  if (progress_frames > 0) {
+    progress = static_cast<double>(frames) / static_cast<double>(progress_frames);
+  } else {
+    double fraction = 0.0;
+    if (config.max_iterations() > 0) fraction = static_cast<double>(iterations_done) / config.max_iterations();
+    if (config.max_minutes() > 0) fraction = std::max(fraction, elapsed_s / (60.0 * config.max_minutes()));
+    progress = start_progress + (1.0 - start_progress) * std::min(1.0, fraction);
+  }
+  return std::min(1.0, progress);
+}
 
 void FinishTrainConfig(TrainConfig* c, const std::string& source) {
   if (!c->has_env_config()) ThrowError("{}: field env: must name an EnvConfig file (or give env_config inline)", source);
@@ -156,11 +233,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   }
   if (!resume_from.empty()) {
     const Checkpoint ckpt = ReadCheckpoint(resume_from);
-    if (ckpt.manifest.robot() != robot->name()) {
-      ThrowError("{}: checkpoint is for robot '{}', the config trains '{}'", resume_from, ckpt.manifest.robot(),
-                 robot->name());
-    }
-    CheckLayouts(ckpt.manifest, layouts, robot->num_joints(), resume_from);
+    CheckCheckpointMatches(ckpt.manifest, *robot, layouts, resume_from);
     learner.SetPhase(ckpt.manifest.phase());
     learner.ImportTensors(ckpt.tensors, resume_from);
     if (same_phase) {
@@ -181,34 +254,18 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   double observer_s = 0;
   auto elapsed_s = [&] { return std::chrono::duration<double>(Clock::now() - start).count() - observer_s; };
   double progress = start_progress;
-  const int64_t progress_frames = config.progress_frames() > 0 ? config.progress_frames() : config.max_frames();
 
   auto save = [&](TrainResult* result) {
-    Checkpoint c;
-    c.manifest.set_robot(robot->name());
-    *c.manifest.mutable_config() = config;
-    c.manifest.set_git_revision(GitRevision());
-    c.manifest.set_phase(phase);
-    c.manifest.set_iteration(iteration);
-    c.manifest.set_frames(frames);
-    c.manifest.set_wall_time(std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
-    c.manifest.set_student_layout(layouts.student.Describe());
-    c.manifest.set_teacher_layout(layouts.teacher.Describe());
-    c.manifest.set_privileged_layout(layouts.privileged.Describe());
-    c.manifest.set_critic_layout(layouts.critic.Describe());
-    c.manifest.set_num_joints(robot->num_joints());
-    c.manifest.set_progress(progress);
-    c.tensors = learner.ExportTensors();
     const std::string path = CheckpointPath(ckpt_dir, phase, iteration);
-    WriteCheckpoint(path, c);
+    WriteCheckpoint(path, MakeTrainingCheckpoint(*robot, config, layouts, learner, phase, iteration, frames, progress));
     PruneCheckpoints(ckpt_dir, phase, config.keep_checkpoints());
     result->checkpoint = path;
   };
 
   env.Reset();
   std::vector<float> actions(static_cast<size_t>(n) * dims.actions);
-  const auto& names = RewardTermNames();
   TrainResult result;
+  EpisodeMeans episodes;
   double next_timed_checkpoint_s = 60.0 * config.checkpoint_every_minutes();
   while (true) {
     // Budget.
@@ -217,45 +274,29 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     const bool time_done = config.max_minutes() > 0 && elapsed_s() >= 60.0 * config.max_minutes();
     if (frames_done || iterations_done || time_done) break;
 
-    // WPC progress p: by frames when progress_frames (or max_frames) is
-    // set, else by this session's budget, continuing from where a resumed
-    // run stopped. ADAPTER and STUDENT run after the teacher's curriculum:
-    // p = 1 (the full load distribution).
-    if (phase != TrainConfig::TEACHER) {
-      progress = 1.0;
-    } else if (progress_frames > 0) {
-      progress = static_cast<double>(frames) / static_cast<double>(progress_frames);
-    } else {
-      double fraction = 0.0;
-      if (config.max_iterations() > 0) fraction = static_cast<double>(iteration - start_iteration) / config.max_iterations();
-      if (config.max_minutes() > 0) fraction = std::max(fraction, elapsed_s() / (60.0 * config.max_minutes()));
-      progress = start_progress + (1.0 - start_progress) * std::min(1.0, fraction);
-    }
-    progress = std::min(1.0, progress);
+    // WPC progress p (a resumed run continues from where it stopped).
+    progress = TrainingProgress(config, frames, iteration - start_iteration, elapsed_s(), start_progress);
     env.SetProgress(progress);
 
     // Rollout.
-    std::vector<double> term_sums(kNumRewardTerms, 0.0);
-    double reward_sum = 0, ep_return = 0, ep_length = 0;
-    int finished = 0, terminated = 0;
-    double act_s = 0, env_s = 0;
+    RolloutStats rollout;
     while (!learner.RolloutFull()) {
       const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
       const auto t0 = Clock::now();
       learner.Act(obs, actions.data());
       const auto t1 = Clock::now();
       env.Step(actions.data());
-      env_s += std::chrono::duration<double>(Clock::now() - t1).count();
-      act_s += std::chrono::duration<double>(t1 - t0).count();
+      rollout.env_seconds += std::chrono::duration<double>(Clock::now() - t1).count();
+      rollout.act_seconds += std::chrono::duration<double>(t1 - t0).count();
       learner.Record(env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
       for (int i = 0; i < n; ++i) {
-        reward_sum += env.rewards()[i];
-        for (int k = 0; k < kNumRewardTerms; ++k) term_sums[k] += env.reward_terms()[i * kNumRewardTerms + k];
+        rollout.reward_sum += env.rewards()[i];
+        for (int k = 0; k < kNumRewardTerms; ++k) rollout.term_sums[k] += env.reward_terms()[i * kNumRewardTerms + k];
         if (env.terminated()[i] || env.truncated()[i]) {
-          ++finished;
-          terminated += env.terminated()[i];
-          ep_return += env.finished_return()[i];
-          ep_length += env.finished_length()[i];
+          ++rollout.finished;
+          rollout.terminated += env.terminated()[i];
+          rollout.return_sum += env.finished_return()[i];
+          rollout.length_sum += env.finished_length()[i];
         }
       }
     }
@@ -266,35 +307,15 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     ++iteration;
     const int64_t steps = static_cast<int64_t>(config.ppo().rollout_length()) * n;
     frames += steps;
+    rollout.samples = steps;
 
     // Logs.
     const double fps = (frames - start_frames) / std::max(1e-9, elapsed_s());
-    const double samples = static_cast<double>(steps);
-    if (finished > 0) {
-      result.mean_episode_return = ep_return / finished;
-      result.mean_episode_length = ep_length / finished;
-      result.termination_rate = static_cast<double>(terminated) / finished;
-    }
-    for (int k = 0; k < kNumRewardTerms; ++k) tb.Scalar("reward/" + names[k], term_sums[k] / samples, frames);
-    tb.Scalar("reward/total", reward_sum / samples, frames);
-    tb.Scalar("episode/return", result.mean_episode_return, frames);
-    tb.Scalar("episode/length", result.mean_episode_length, frames);
-    tb.Scalar("episode/termination_rate", result.termination_rate, frames);
-    tb.Scalar("loss/surrogate", stats.surrogate_loss, frames);
-    tb.Scalar("loss/value", stats.value_loss, frames);
-    tb.Scalar("loss/entropy", stats.entropy, frames);
-    tb.Scalar("loss/adapter", stats.adapter_loss, frames);
-    tb.Scalar("loss/imitation", stats.imitation_loss, frames);
-    tb.Scalar("policy/kl", stats.kl, frames);
-    tb.Scalar("policy/learning_rate", stats.learning_rate, frames);
-    tb.Scalar("policy/action_std", stats.action_std, frames);
-    tb.Scalar("policy/clip_fraction", stats.clip_fraction, frames);
-    tb.Scalar("perf/frames_per_second", fps, frames);
-    tb.Scalar("perf/env_seconds", env_s, frames);
-    tb.Scalar("perf/act_seconds", act_s, frames);
-    tb.Scalar("perf/update_seconds", update_s, frames);
-    tb.Scalar("curriculum/progress", progress, frames);
-    tb.Flush();
+    episodes.Update(rollout);
+    result.mean_episode_return = episodes.mean_return;
+    result.mean_episode_length = episodes.mean_length;
+    result.termination_rate = episodes.termination_rate;
+    LogIterationScalars(tb, frames, rollout, episodes, stats, fps, update_s, progress);
 
     if (config.log_every() > 0 && iteration % config.log_every() == 0) {
       // ETA from whichever budget ends first.
@@ -308,8 +329,8 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
                 "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s{}",
                 Lower(TrainConfig::Phase_Name(phase)), iteration, frames / 1e6, fps, std::max(0.0, eta),
-                reward_sum / samples, result.mean_episode_length, result.termination_rate, stats.value_loss, stats.kl,
-                stats.learning_rate, stats.action_std, env_s, act_s, update_s,
+                rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate, stats.value_loss,
+                stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
                 phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }
     bool saved = false;
@@ -329,7 +350,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       r.iteration = iteration;
       r.frames = frames;
       r.seconds = elapsed_s();
-      r.mean_reward = reward_sum / samples;
+      r.mean_reward = rollout.reward_sum / steps;
       r.mean_episode_length = result.mean_episode_length;
       r.termination_rate = result.termination_rate;
       observer(r);

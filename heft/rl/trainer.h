@@ -8,7 +8,9 @@
 #include <string>
 
 #include "heft/motion/motion_set.h"
+#include "heft/rl/checkpoint.h"
 #include "heft/rl/rma_learner.h"
+#include "heft/rl/tensorboard_writer.h"
 #include "heft/sim/observation_layout.h"
 #include "heft/robot/robot_model.h"
 #include "heft/train.pb.h"
@@ -59,5 +61,48 @@ LearnerDims LearnerDimsFor(const EnvObsLayouts& layouts, int num_joints);
 // Loads motions for a config: the library at config.motions (its robot
 // must be the env's), or the built-in standing and squat-sway clips.
 std::shared_ptr<const MotionSet> LoadTrainingMotions(const config::TrainConfig& config, const RobotModel& robot);
+
+// ---- Shared with the distributed learner (heft/cluster) ----
+
+// One iteration's rollout statistics (summed over the batch's steps).
+struct RolloutStats {
+  std::vector<double> term_sums;  // kNumRewardTerms
+  double reward_sum = 0;
+  int64_t samples = 0;
+  int finished = 0, terminated = 0;
+  double return_sum = 0, length_sum = 0;
+  double env_seconds = 0, act_seconds = 0;
+  RolloutStats();
+};
+
+// Episode means of an iteration (kept from the last iteration that ended
+// an episode).
+struct EpisodeMeans {
+  double mean_return = 0, mean_length = 0, termination_rate = 0;
+  void Update(const RolloutStats& r);
+};
+
+// The TensorBoard scalars of one iteration (same tags in both modes).
+void LogIterationScalars(TensorBoardWriter& tb, int64_t frames, const RolloutStats& rollout, const EpisodeMeans& episodes,
+                         const UpdateStats& stats, double frames_per_second, double update_seconds, double progress);
+
+// A checkpoint of the learner's state with the full manifest.
+Checkpoint MakeTrainingCheckpoint(const RobotModel& robot, const config::TrainConfig& config, const EnvObsLayouts& layouts,
+                                  const RmaLearner& learner, config::TrainConfig::Phase phase, int64_t iteration,
+                                  int64_t frames, double progress);
+
+// Throws naming `source` if the manifest's robot, layouts or joint count
+// differ from the env's.
+void CheckCheckpointMatches(const config::CheckpointManifest& manifest, const RobotModel& robot,
+                            const EnvObsLayouts& layouts, const std::string& source);
+
+// TEACHER <- ADAPTER <- STUDENT.
+config::TrainConfig::Phase PreviousPhase(config::TrainConfig::Phase phase);
+
+// WPC progress p of a teacher run: by frames when progress_frames (or
+// max_frames) is set, else by the session's budget fraction, continuing
+// from start_progress. Other phases: 1 (the full load distribution).
+double TrainingProgress(const config::TrainConfig& config, int64_t frames, int64_t iterations_done, double elapsed_s,
+                        double start_progress);
 
 }  // namespace heft

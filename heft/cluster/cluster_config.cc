@@ -1,0 +1,62 @@
+#include "heft/cluster/cluster_config.h"
+
+#include <filesystem>
+
+#include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "heft/common/text_proto.h"
+#include "heft/rl/trainer.h"
+
+namespace heft::cluster {
+
+LoadedClusterConfig FinishClusterConfig(const ClusterConfig& cluster, const config::TrainConfig& train,
+                                        const std::string& source) {
+  LoadedClusterConfig c;
+  c.path = source;
+  c.cluster = cluster;
+  c.train = train;
+  auto fail_if = [&](bool bad, const char* field, double value, const char* expected) {
+    if (bad) ThrowError("{}: field {}: value {}: expected {}", source, field, value, expected);
+  };
+  const auto& cl = c.cluster;
+  fail_if(cl.num_workers() < 1, "num_workers", cl.num_workers(), ">= 1");
+  fail_if(cl.learner().max_policy_lag() < 0, "learner.max_policy_lag", cl.learner().max_policy_lag(), ">= 0");
+  fail_if(cl.learner().chunks_per_update() < 0, "learner.chunks_per_update", cl.learner().chunks_per_update(), ">= 0");
+  fail_if(cl.learner().lag_histogram_bins() < 2, "learner.lag_histogram_bins", cl.learner().lag_histogram_bins(), ">= 2");
+  fail_if(!(cl.learner().resume_wait_s() >= 0), "learner.resume_wait_s", cl.learner().resume_wait_s(), ">= 0");
+  fail_if(!(cl.learner().upload_retry_s() > 0), "learner.upload_retry_s", cl.learner().upload_retry_s(), "> 0");
+  fail_if(cl.worker().num_envs() < 0, "worker.num_envs", cl.worker().num_envs(), ">= 0");
+  fail_if(cl.worker().num_threads() < 0, "worker.num_threads", cl.worker().num_threads(), ">= 0");
+  fail_if(cl.worker().torch_threads() < 1, "worker.torch_threads", cl.worker().torch_threads(), ">= 1");
+  fail_if(cl.param_server().keep_versions() < 1, "param_server.keep_versions", cl.param_server().keep_versions(), ">= 1");
+  fail_if(cl.param_server().chunk_bytes() < 1024, "param_server.chunk_bytes", cl.param_server().chunk_bytes(), ">= 1024");
+  for (const double period : {cl.worker().heartbeat_period_s(), cl.learner().heartbeat_period_s(),
+                              cl.param_server().heartbeat_period_s(), cl.worker().param_request_period_s()}) {
+    fail_if(!(period > 0), "*.heartbeat_period_s / worker.param_request_period_s", period, "> 0");
+  }
+  c.worker_envs = cl.worker().num_envs() > 0 ? cl.worker().num_envs() : c.train.env_config().num_envs();
+  c.chunks_per_update = cl.learner().chunks_per_update() > 0 ? cl.learner().chunks_per_update() : cl.num_workers();
+  c.run_dir = cl.has_run_dir() && !cl.run_dir().empty() ? cl.run_dir() : c.train.run_dir();
+  return c;
+}
+
+LoadedClusterConfig LoadClusterConfig(const std::string& path) {
+  auto cluster = LoadTextProto<ClusterConfig>(path);
+  if (!cluster.has_train() || cluster.train().empty()) {
+    ThrowError("{}: field train: must name a TrainConfig file", path);
+  }
+  const std::string train_path = ResolveRelativeTo(path, cluster.train());
+  if (!std::filesystem::exists(train_path)) ThrowError("{}: field train: '{}' does not exist", path, train_path);
+  const config::TrainConfig train = LoadTrainConfig(train_path);
+  if (cluster.has_run_dir() && !cluster.run_dir().empty()) cluster.set_run_dir(ResolveRelativeTo(path, cluster.run_dir()));
+  if (cluster.dds().has_config_file() && !cluster.dds().config_file().empty()) {
+    cluster.mutable_dds()->set_config_file(ResolveRelativeTo(path, cluster.dds().config_file()));
+  }
+  return FinishClusterConfig(cluster, train, path);
+}
+
+uint64_t WorkerSeed(const LoadedClusterConfig& config, int worker_index) {
+  return config.train.seed() + 1000ull * static_cast<uint64_t>(worker_index + 1);
+}
+
+}  // namespace heft::cluster

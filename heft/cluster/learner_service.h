@@ -1,0 +1,77 @@
+// The central learner of the distributed mode (services/learner): consumes
+// TrajectoryChunks from any number of rollout workers, runs the same PPO /
+// RMA phase as `heft train` (RmaLearner, unchanged), publishes parameters to
+// the param_server after each update, and writes the same TensorBoard logs.
+//
+// Policy lag: a chunk acted with version v arriving at learner version V has
+// lag V - v. Chunks with lag > max_policy_lag are dropped (and counted);
+// the others are corrected: their values are recomputed with the current
+// critic, and PPO's clipped ratio uses the behaviour log-probabilities they
+// carry. Bad chunks (unparseable, truncated, another robot config or
+// layout, from the future) are rejected, logged and counted; the learner
+// keeps running.
+//
+// On start it waits for the param_server and resumes from its latest
+// version (never publishing a lower one); with none stored it starts fresh.
+#pragma once
+
+#include <atomic>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "heft/cluster/cluster_config.h"
+#include "heft/cluster/service_identity.h"
+#include "heft/transport/bus.h"
+
+namespace heft::cluster {
+
+struct LearnerCounters {
+  int64_t chunks_received = 0;
+  int64_t chunks_accepted = 0;
+  int64_t chunks_dropped_lag = 0;
+  int64_t chunks_rejected = 0;
+  std::map<std::string, int64_t> rejected_by_reason;  // first words of the reason
+  int64_t frames_received = 0;  // in received chunks that parsed
+  int64_t frames_trained = 0;   // in accepted chunks used by updates (this run)
+  int64_t iterations = 0;       // updates this run
+  std::vector<int64_t> lag_histogram;
+  // Per worker incarnation ("id/incarnation"): chunks and frames received.
+  std::map<std::string, std::pair<int64_t, int64_t>> per_worker;
+};
+
+struct LearnerResult {
+  int64_t iterations = 0;  // total, including resumed ones
+  int64_t frames = 0;      // total trained frames, including resumed ones
+  int64_t version = 0;     // last version published
+  double frames_per_second = 0;
+  std::string checkpoint;  // the local checkpoint written at the end
+};
+
+class LearnerService {
+ public:
+  LearnerService(transport::Bus& bus, const LoadedClusterConfig& config, std::string id);
+  ~LearnerService();
+
+  // Waits for the param_server (heartbeat or announcement), resumes from its
+  // latest version or starts fresh, and publishes the first version.
+  // Returns false if `stop` was raised first.
+  bool Start(const std::atomic<bool>& stop);
+  // Trains until the train config's budget is spent or `stop`.
+  LearnerResult Run(const std::atomic<bool>& stop);
+  // One step (tests): handles at most one chunk, waiting up to timeout_s,
+  // and updates when a batch is full. True if a chunk was handled.
+  bool Poll(double timeout_s);
+  bool BudgetDone() const;
+
+  int64_t version() const;
+  const LearnerCounters& counters() const;
+  const ServiceIdentity& identity() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace heft::cluster

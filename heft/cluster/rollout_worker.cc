@@ -1,0 +1,232 @@
+#include "heft/cluster/rollout_worker.h"
+
+#include <chrono>
+#include <thread>
+
+#include "heft/cluster/param_client.h"
+#include "heft/cluster/trajectory_chunk.h"
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/rl/trainer.h"
+#include "heft/sim/rewards.h"
+#include "heft/sim/vector_env.h"
+#include "heft/transport/topics.h"
+
+namespace heft::cluster {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+
+}  // namespace
+
+struct RolloutWorker::Impl {
+  Impl(transport::Bus& b, const LoadedClusterConfig& c, std::string worker_id, int index,
+       std::shared_ptr<const MotionSet> motions)
+      : bus(b), config(c), identity(std::move(worker_id), Heartbeat::ROLLOUT_WORKER), params(b, identity.id()) {
+    log = GetLogger("worker");
+    config::EnvConfig ec = config.train.env_config();
+    ec.set_num_envs(config.worker_envs);
+    if (config.cluster.worker().num_threads() > 0) ec.set_num_threads(config.cluster.worker().num_threads());
+    ec.set_seed(WorkerSeed(config, index));
+    robot = RobotModel::Load(ec.robot());
+    if (!motions) motions = LoadTrainingMotions(config.train, *robot);
+    env = std::make_unique<VectorEnv>(ec, robot, motions);
+    n = env->num_envs();
+    steps = config.train.ppo().rollout_length();
+    schema = MakeChunkSchema(ec, *robot, env->layouts(), steps, n);
+    builder = std::make_unique<ChunkBuilder>(schema);
+    // The worker only samples: a one-step rollout buffer is enough.
+    config::PpoConfig ppo = config.train.ppo();
+    ppo.set_rollout_length(1);
+    policy = std::make_unique<RmaLearner>(config.train.network(), ppo, schema.dims, n, WorkerSeed(config, index),
+                                          config.cluster.worker().torch_threads());
+    actions.resize(static_cast<size_t>(n) * schema.dims.actions);
+    mean.resize(actions.size());
+    log_prob.resize(n);
+    values.resize(n);
+    chunk_writer = bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
+    status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
+    env->Reset();
+  }
+
+  // Takes the announced version if it is newer than ours. Returns true when
+  // the worker has parameters afterwards.
+  bool RefreshParameters(double wait_s) {
+    const auto ann = params.Latest(wait_s);
+    if (!ann || ann->version() <= counters.version) return counters.version > 0;
+    if (ann->version() == rejected_version) return counters.version > 0;
+    state = counters.version > 0 ? "training" : "fetching parameters";
+    const auto blob = params.Fetch(ann->version(), 10.0);
+    if (!blob) {
+      log->warn("{}: version {} announced but not fetched (param_server away?); keeping version {}", identity.id(),
+                ann->version(), counters.version);
+      return counters.version > 0;
+    }
+    const std::string source = fmt::format("parameter version {}", ann->version());
+    try {
+      const Checkpoint ckpt = ParseCheckpoint(*blob, source);
+      CheckCheckpointMatches(ckpt.manifest, *robot, env->layouts(), source);
+      policy->SetPhase(ckpt.manifest.phase());
+      policy->ImportTensors(ckpt.tensors, source);
+      progress = ckpt.manifest.progress();
+      env->SetProgress(progress);
+    } catch (const Error& e) {
+      // Another config's parameters: never act with them.
+      log->error("{}: {}", identity.id(), e.what());
+      rejected_version = ann->version();
+      state = "incompatible parameters";
+      return counters.version > 0;
+    }
+    if (counters.version > 0) ++counters.parameter_swaps;
+    counters.version = ann->version();
+    state = "training";
+    log->info("{}: using parameter version {} (progress {:.3f})", identity.id(), counters.version, progress);
+    return true;
+  }
+
+  void Collect() {
+    builder->Begin();
+    auto& c = builder->chunk();
+    RolloutStats stats;
+    for (int t = 0; t < steps; ++t) {
+      const ObsBatch obs{env->teacher_obs(), env->student_obs(), env->privileged_obs(), env->critic_obs()};
+      const auto t0 = Clock::now();
+      policy->Sample(obs, n, actions.data(), mean.data(), log_prob.data(), values.data());
+      builder->RecordInputs(t, obs, actions.data(), mean.data(), log_prob.data(), values.data());
+      const auto t1 = Clock::now();
+      env->Step(actions.data());
+      stats.env_seconds += Seconds(t1, Clock::now());
+      stats.act_seconds += Seconds(t0, t1);
+      builder->RecordResults(t, env->rewards(), env->terminated(), env->truncated(), env->final_critic_obs());
+      for (int i = 0; i < n; ++i) {
+        stats.reward_sum += env->rewards()[i];
+        for (int k = 0; k < kNumRewardTerms; ++k) stats.term_sums[k] += env->reward_terms()[i * kNumRewardTerms + k];
+        if (env->terminated()[i] || env->truncated()[i]) {
+          ++stats.finished;
+          stats.terminated += env->terminated()[i];
+          stats.return_sum += env->finished_return()[i];
+          stats.length_sum += env->finished_length()[i];
+        }
+      }
+    }
+    builder->RecordLast(env->critic_obs());
+    c.set_worker_id(identity.id());
+    c.set_incarnation(identity.incarnation());
+    c.set_sequence(static_cast<uint64_t>(counters.chunks_sent));
+    c.set_policy_version(counters.version);
+    c.set_finished_episodes(stats.finished);
+    c.set_terminated_episodes(stats.terminated);
+    c.set_finished_return_sum(stats.return_sum);
+    c.set_finished_length_sum(stats.length_sum);
+    c.set_reward_sum(stats.reward_sum);
+    for (int k = 0; k < kNumRewardTerms; ++k) c.set_reward_term_sums(k, stats.term_sums[k]);
+    c.set_env_seconds(stats.env_seconds);
+    c.set_act_seconds(stats.act_seconds);
+    c.set_progress(progress);
+  }
+
+  // Sends the built chunk; waits for a learner and through back-pressure.
+  bool Send(double timeout_s, const std::atomic<bool>* stop) {
+    const std::string bytes = builder->chunk().SerializeAsString();
+    const auto deadline = Clock::now() + std::chrono::duration<double>(timeout_s);
+    while (stop == nullptr || !stop->load()) {
+      if (chunk_writer->matched_readers() == 0) {
+        // No learner: a reliable write would go nowhere. Hold the chunk.
+        state = "waiting for learner";
+        MaybeHeartbeat();
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      } else if (chunk_writer->Write(identity.id(), bytes)) {
+        ++counters.chunks_sent;
+        counters.frames_sent += static_cast<int64_t>(steps) * n;
+        state = "training";
+        return true;
+      } else {
+        ++counters.send_retries;
+        state = "back-pressure";
+        MaybeHeartbeat();
+      }
+      if (Clock::now() > deadline) return false;
+    }
+    return false;
+  }
+
+  void MaybeHeartbeat(bool force = false) {
+    const auto now = Clock::now();
+    if (!force && Seconds(last_beat, now) < config.cluster.worker().heartbeat_period_s()) return;
+    const double dt = Seconds(last_beat, now);
+    Heartbeat h = identity.NewHeartbeat(state);
+    h.set_version(counters.version);
+    h.set_frames(counters.frames_sent);
+    h.set_frames_received(counters.frames_sent);
+    h.set_chunks(counters.chunks_sent);
+    h.set_send_retries(counters.send_retries);
+    h.set_frames_per_second(dt > 0 ? (counters.frames_sent - beat_frames) / dt : 0.0);
+    beat_frames = counters.frames_sent;
+    last_beat = now;
+    status_writer->Write(identity.id(), h.SerializeAsString());
+  }
+
+  transport::Bus& bus;
+  LoadedClusterConfig config;
+  ServiceIdentity identity;
+  ParamClient params;
+  std::shared_ptr<spdlog::logger> log;
+  std::shared_ptr<const RobotModel> robot;
+  std::unique_ptr<VectorEnv> env;
+  int n = 0, steps = 0;
+  ChunkSchema schema;
+  std::unique_ptr<ChunkBuilder> builder;
+  std::unique_ptr<RmaLearner> policy;
+  std::vector<float> actions, mean, log_prob, values;
+  std::unique_ptr<transport::Writer> chunk_writer, status_writer;
+  RolloutWorkerCounters counters;
+  int64_t rejected_version = -1;
+  double progress = 0.0;
+  std::string state = "starting";
+  Clock::time_point last_beat = Clock::now();
+  int64_t beat_frames = 0;
+};
+
+RolloutWorker::RolloutWorker(transport::Bus& bus, const LoadedClusterConfig& config, std::string id, int worker_index,
+                             std::shared_ptr<const MotionSet> motions)
+    : impl_(std::make_unique<Impl>(bus, config, std::move(id), worker_index, std::move(motions))) {}
+
+RolloutWorker::~RolloutWorker() = default;
+
+const RolloutWorkerCounters& RolloutWorker::counters() const { return impl_->counters; }
+const ServiceIdentity& RolloutWorker::identity() const { return impl_->identity; }
+
+bool RolloutWorker::Cycle(double send_timeout_s) {
+  auto& im = *impl_;
+  if (!im.RefreshParameters(0.0)) return false;
+  im.Collect();
+  const bool sent = im.Send(send_timeout_s, nullptr);
+  im.MaybeHeartbeat();
+  return sent;
+}
+
+void RolloutWorker::Run(const std::atomic<bool>& stop) {
+  auto& im = *impl_;
+  im.log->info("{}: {} envs x {} steps per chunk, robot {}, bus {}", im.identity.id(), im.n, im.steps, im.robot->name(),
+               im.bus.Describe());
+  im.MaybeHeartbeat(true);
+  while (!stop.load()) {
+    if (!im.RefreshParameters(im.counters.version > 0 ? 0.0 : im.config.cluster.worker().param_request_period_s())) {
+      if (im.state != "incompatible parameters") im.state = "waiting for parameters";
+      im.MaybeHeartbeat();
+      continue;
+    }
+    im.Collect();
+    im.Send(1e9, &stop);
+    im.MaybeHeartbeat();
+  }
+  im.state = "stopped";
+  im.MaybeHeartbeat(true);
+  im.log->info("{}: stopped after {} chunks ({} frames)", im.identity.id(), im.counters.chunks_sent,
+               im.counters.frames_sent);
+}
+
+}  // namespace heft::cluster

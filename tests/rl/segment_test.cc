@@ -1,0 +1,221 @@
+// The distributed-mode learner API: a worker's Sample() and the learner's
+// AddSegment() / UpdateFromSegments() agree on normalization and
+// log-probabilities, merge observation statistics after the update, and
+// bootstrap time-outs like Record().
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/rl/rma_learner.h"
+
+namespace heft {
+namespace {
+
+constexpr int kT = 4, kEnvs = 3, kTeacher = 7, kPriv = 5, kStudent = 6, kCritic = 9, kActions = 2;
+
+struct Data {
+  std::vector<float> teacher, privileged, student, critic, actions, mean, log_prob, values, rewards, last_critic;
+  std::vector<uint8_t> terminated, truncated;
+  std::vector<int32_t> final_index;
+  std::vector<float> final_critic;
+};
+
+LearnerDims Dims() {
+  LearnerDims d;
+  d.teacher_obs = kTeacher;
+  d.privileged_obs = kPriv;
+  d.student_obs = kStudent;
+  d.critic_obs = kCritic;
+  d.actions = kActions;
+  return d;
+}
+
+config::PpoConfig Ppo(int epochs, int minibatches) {
+  config::PpoConfig p;
+  p.set_rollout_length(kT);
+  p.set_epochs(epochs);
+  p.set_minibatches(minibatches);
+  return p;
+}
+
+std::vector<float> Random(std::mt19937& rng, size_t n, float offset, float scale) {
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> v(n);
+  for (auto& x : v) x = offset + scale * g(rng);
+  return v;
+}
+
+// A worker's T x envs rollout with `worker` acting (observations random).
+Data Rollout(RmaLearner& worker, std::mt19937& rng, int envs) {
+  Data d;
+  const size_t rows = static_cast<size_t>(kT) * envs;
+  d.teacher = Random(rng, rows * kTeacher, 3.0f, 2.0f);
+  d.privileged = Random(rng, rows * kPriv, -1.0f, 0.5f);
+  d.student = Random(rng, rows * kStudent, 0.5f, 4.0f);
+  d.critic = Random(rng, rows * kCritic, 2.0f, 3.0f);
+  d.actions.resize(rows * kActions);
+  d.mean.resize(rows * kActions);
+  d.log_prob.resize(rows);
+  d.values.resize(rows);
+  for (int t = 0; t < kT; ++t) {
+    const size_t r0 = static_cast<size_t>(t) * envs;
+    const ObsBatch obs{&d.teacher[r0 * kTeacher], &d.student[r0 * kStudent], &d.privileged[r0 * kPriv],
+                       &d.critic[r0 * kCritic]};
+    worker.Sample(obs, envs, &d.actions[r0 * kActions], &d.mean[r0 * kActions], &d.log_prob[r0], &d.values[r0]);
+  }
+  d.rewards = Random(rng, rows, 1.0f, 0.3f);
+  d.terminated.assign(rows, 0);
+  d.truncated.assign(rows, 0);
+  d.last_critic = Random(rng, static_cast<size_t>(envs) * kCritic, 2.0f, 3.0f);
+  return d;
+}
+
+RolloutSegment SegmentOf(const Data& d, int envs) {
+  RolloutSegment s;
+  s.steps = kT;
+  s.envs = envs;
+  s.teacher = d.teacher.data();
+  s.student = d.student.data();
+  s.privileged = d.privileged.data();
+  s.critic = d.critic.data();
+  s.actions = d.actions.data();
+  s.action_mean = d.mean.data();
+  s.log_prob = d.log_prob.data();
+  s.rewards = d.rewards.data();
+  s.terminated = d.terminated.data();
+  s.truncated = d.truncated.data();
+  s.final_index = d.final_index.data();
+  s.num_final = static_cast<int>(d.final_index.size());
+  s.final_critic = d.final_critic.data();
+  s.last_critic = d.last_critic.data();
+  return s;
+}
+
+// The policy heads start at 0.01 gain (mean ~ 0 whatever the input); scale
+// the teacher's output layer up so the mean depends on the normalized input.
+void SharpenTeacher(RmaLearner& learner) {
+  auto tensors = learner.ExportTensors();
+  std::string last;
+  int last_index = -1;
+  for (const auto& [name, t] : tensors) {
+    if (name.rfind("teacher_actor.", 0) != 0) continue;
+    const int index = std::stoi(name.substr(14));
+    if (index > last_index) last_index = index, last = name.substr(0, name.find('.', 14));
+  }
+  for (float& w : tensors.at(last + ".weight").data) w *= 100.0f;
+  learner.ImportTensors(tensors, "sharpened");
+}
+
+TEST(Segments, WorkerAndLearnerAgreeSoTheFirstMinibatchIsOnPolicy) {
+  const config::NetworkConfig net;
+  // Learner: 2 chunks of 3 envs; worker holds the learner's exported state.
+  RmaLearner learner(net, Ppo(1, 1), Dims(), 2 * kEnvs, 7, 1);
+  SharpenTeacher(learner);
+  RmaLearner worker(net, Ppo(1, 1), Dims(), kEnvs, 99, 1);
+  worker.ImportTensors(learner.ExportTensors(), "learner");
+  std::mt19937 rng(3);
+  const Data a = Rollout(worker, rng, kEnvs), b = Rollout(worker, rng, kEnvs);
+  learner.AddSegment(0, SegmentOf(a, kEnvs));
+  EXPECT_EQ(learner.segment_columns(), kEnvs);
+  learner.AddSegment(kEnvs, SegmentOf(b, kEnvs));
+  const UpdateStats stats = learner.UpdateFromSegments();
+  // One epoch, one minibatch: the KL and clip fraction are measured before
+  // the optimizer step, so identical normalization and log-probs give 0.
+  EXPECT_NEAR(stats.kl, 0.0, 1e-6);
+  EXPECT_EQ(stats.clip_fraction, 0.0);
+  EXPECT_EQ(stats.samples, 2 * kT * kEnvs);
+  EXPECT_EQ(learner.segment_columns(), 0);
+}
+
+TEST(Segments, ANormalizerMismatchShowsAsOffPolicy) {
+  // Control for the test above: a worker acting with other statistics
+  // (a stale version) makes the first minibatch's ratio differ from 1.
+  const config::NetworkConfig net;
+  RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  SharpenTeacher(learner);
+  RmaLearner stale(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  stale.ImportTensors(learner.ExportTensors(), "learner");
+  std::mt19937 rng(4);
+  // Shift the stale worker's normalizers with an embedded-mode step.
+  {
+    const Data warm = Rollout(stale, rng, kEnvs);
+    std::vector<float> actions(kEnvs * kActions);
+    const ObsBatch obs{warm.teacher.data(), warm.student.data(), warm.privileged.data(), warm.critic.data()};
+    stale.Act(obs, actions.data());
+  }
+  const Data a = Rollout(stale, rng, kEnvs);
+  learner.AddSegment(0, SegmentOf(a, kEnvs));
+  const UpdateStats stats = learner.UpdateFromSegments();
+  EXPECT_GT(stats.kl, 1e-3);
+  EXPECT_GT(stats.clip_fraction, 0.0);
+}
+
+TEST(Segments, StatisticsMergeAfterTheUpdate) {
+  const config::NetworkConfig net;
+  RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  std::mt19937 rng(5);
+  const auto before = learner.ExportTensors().at("teacher_norm.mean").data;
+  const Data a = Rollout(learner, rng, kEnvs);
+  learner.AddSegment(0, SegmentOf(a, kEnvs));
+  // Not merged yet: every chunk of the batch is normalized alike.
+  EXPECT_EQ(learner.ExportTensors().at("teacher_norm.mean").data, before);
+  learner.UpdateFromSegments();
+  const auto after = learner.ExportTensors().at("teacher_norm.mean").data;
+  const int rows = kT * kEnvs;
+  for (int j = 0; j < kTeacher; ++j) {
+    double mean = 0;
+    for (int r = 0; r < rows; ++r) mean += a.teacher[r * kTeacher + j];
+    mean /= rows;
+    // Prior count 1e-4 at mean 0: the merged mean is the batch mean.
+    EXPECT_NEAR(after[j], mean, 1e-4 * std::abs(mean) + 1e-5) << j;
+  }
+}
+
+TEST(Segments, TimeOutsBootstrapWithTheCriticAndTerminationsDoNot) {
+  const config::NetworkConfig net;
+  RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  RmaLearner worker(net, Ppo(1, 1), Dims(), kEnvs, 8, 1);
+  worker.ImportTensors(learner.ExportTensors(), "learner");
+  std::mt19937 rng(6);
+  Data a = Rollout(worker, rng, kEnvs);
+  // Row (t=1, env 2) times out; row (t=2, env 0) terminates.
+  const int timeout_row = 1 * kEnvs + 2, terminal_row = 2 * kEnvs + 0;
+  a.truncated[timeout_row] = 1;
+  a.terminated[terminal_row] = 1;
+  a.final_index = {timeout_row};
+  a.final_critic = Random(rng, kCritic, 2.0f, 3.0f);
+  // V(s_final) as the worker (same parameters) computes it.
+  std::vector<float> v_final(1);
+  {
+    std::vector<float> dummy_t(kTeacher), dummy_s(kStudent), dummy_p(kPriv);
+    const ObsBatch obs{dummy_t.data(), dummy_s.data(), dummy_p.data(), a.final_critic.data()};
+    worker.Sample(obs, 1, nullptr, nullptr, nullptr, v_final.data());
+  }
+  learner.AddSegment(0, SegmentOf(a, kEnvs));
+  const auto recorded = learner.RecordedRewardsForTesting();
+  const double scale = config::PpoConfig().reward_scale(), gamma = config::PpoConfig().gamma();
+  EXPECT_NEAR(recorded[timeout_row], a.rewards[timeout_row] * scale + gamma * v_final[0], 1e-5);
+  EXPECT_NEAR(recorded[terminal_row], a.rewards[terminal_row] * scale, 1e-6);
+  EXPECT_NEAR(recorded[0], a.rewards[0] * scale, 1e-6);
+}
+
+TEST(Segments, BadShapesThrow) {
+  const config::NetworkConfig net;
+  RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  std::mt19937 rng(7);
+  const Data a = Rollout(learner, rng, kEnvs);
+  RolloutSegment s = SegmentOf(a, kEnvs);
+  s.steps = kT + 1;
+  EXPECT_THROW(learner.AddSegment(0, s), Error);
+  s = SegmentOf(a, kEnvs);
+  EXPECT_THROW(learner.AddSegment(1, s), Error);  // 3 envs from column 1 overflow 3 columns
+  s.critic = nullptr;
+  EXPECT_THROW(learner.AddSegment(0, s), Error);
+  EXPECT_THROW(learner.UpdateFromSegments(), Error);  // no columns filled
+}
+
+}  // namespace
+}  // namespace heft
