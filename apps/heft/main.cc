@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "apps/heft/cluster_commands.h"
 #include "apps/heft/commands.h"
 #include "apps/heft/motion_commands.h"
 #include "apps/heft/train_commands.h"
@@ -68,6 +69,33 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_learn_cmd->add_option("--payload-kg", bench_learn.payload_kg, "Payload for the survival check")
       ->capture_default_str();
+
+  heft::cli::BenchClusterOptions bench_cluster;
+  auto* bench_cluster_cmd = bench->add_subcommand(
+      "cluster", "Distributed frames/s (1 and 2 workers) vs heft train; DDS transport vs a raw blob loop");
+  bench_cluster_cmd->add_option("--config", bench_cluster.config, "ClusterConfig")->capture_default_str();
+  bench_cluster_cmd->add_option("--iterations", bench_cluster.iterations, "PPO iterations per run")
+      ->capture_default_str();
+  bench_cluster_cmd->add_option("--transport-seconds", bench_cluster.transport_seconds, "Seconds per transport loop")
+      ->capture_default_str();
+  bench_cluster_cmd->add_option("--domain", bench_cluster.domain_id, "DDS domain (uses it and the next two)")
+      ->capture_default_str();
+
+  // heft cluster ...
+  auto* cluster = app.add_subcommand("cluster", "The distributed actor-learner on this machine");
+  cluster->require_subcommand(1);
+  heft::cli::ClusterUpOptions cluster_up;
+  auto* cluster_up_cmd = cluster->add_subcommand("up", "Launch param_server, learner and N rollout workers");
+  cluster_up_cmd->add_option("--config", cluster_up.config, "ClusterConfig")->capture_default_str();
+  cluster_up_cmd->add_option("--workers", cluster_up.workers, "Rollout workers (default: the config's)");
+  cluster_up_cmd->add_option("--status-every", cluster_up.status_every_s, "Print the status table every N s (0: never)")
+      ->capture_default_str();
+  cluster_up_cmd->add_flag("!--no-restart", cluster_up.restart_workers, "Do not restart workers that die");
+  heft::cli::ClusterStatusOptions cluster_status;
+  auto* cluster_status_cmd = cluster->add_subcommand("status", "Each service's state, version, lag, frames/s, last beat");
+  cluster_status_cmd->add_option("--config", cluster_status.config, "ClusterConfig (for the DDS domain)")
+      ->capture_default_str();
+  cluster_status_cmd->add_option("--wait", cluster_status.wait_s, "Seconds to listen")->capture_default_str();
 
   // heft motion ...
   auto* motion = app.add_subcommand("motion", "Motion data: import, retarget, pair, reconstruct, generate, split");
@@ -143,6 +171,9 @@ int main(int argc, char** argv) {
     if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);
     if (bench_learn_cmd->parsed()) return heft::cli::BenchLearn(bench_learn);
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
+    if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
+    if (cluster_up_cmd->parsed()) return heft::cli::ClusterUp(cluster_up);
+    if (cluster_status_cmd->parsed()) return heft::cli::ClusterStatus(cluster_status);
     if (import_cmd->parsed()) return heft::cli::MotionImport(imp);
     if (retarget_cmd->parsed()) return heft::cli::MotionRetarget(ret);
     if (pair_cmd->parsed()) return heft::cli::MotionPair(pair);

@@ -47,7 +47,18 @@ LoadedClusterConfig LoadClusterConfig(const std::string& path) {
   }
   const std::string train_path = ResolveRelativeTo(path, cluster.train());
   if (!std::filesystem::exists(train_path)) ThrowError("{}: field train: '{}' does not exist", path, train_path);
-  const config::TrainConfig train = LoadTrainConfig(train_path);
+  config::TrainConfig train = LoadTrainConfig(train_path);
+  if (cluster.train_overrides_size() > 0) {
+    for (const auto& o : cluster.train_overrides()) {
+      try {
+        ApplyTextProtoOverride(o, &train);
+      } catch (const Error& e) {
+        ThrowError("{}: field train_overrides: {}", path, e.what());
+      }
+      if (o.rfind("run_dir=", 0) == 0) train.set_run_dir(ResolveRelativeTo(path, train.run_dir()));
+    }
+    FinishTrainConfig(&train, path);
+  }
   if (cluster.has_run_dir() && !cluster.run_dir().empty()) cluster.set_run_dir(ResolveRelativeTo(path, cluster.run_dir()));
   if (cluster.dds().has_config_file() && !cluster.dds().config_file().empty()) {
     cluster.mutable_dds()->set_config_file(ResolveRelativeTo(path, cluster.dds().config_file()));

@@ -252,6 +252,11 @@ struct LearnerService::Impl {
     ++iteration;
     ++counters.iterations;
     frames += batch.samples;
+    last_update_time = Clock::now();
+    if (counters.iterations == 1) {
+      first_update_time = Clock::now();
+      first_update_frames = frames;
+    }
     counters.frames_trained += batch.samples;
     const double elapsed = Seconds(start_time, Clock::now());
     const double fps = (frames - start_frames) / std::max(1e-9, elapsed);
@@ -375,6 +380,8 @@ struct LearnerService::Impl {
   std::string state = "starting";
   Clock::time_point start_time = Clock::now(), last_upload = Clock::now(), last_beat = Clock::now();
   int64_t beat_frames = 0;
+  Clock::time_point first_update_time, last_update_time;
+  int64_t first_update_frames = 0;
 };
 
 LearnerService::LearnerService(transport::Bus& bus, const LoadedClusterConfig& config, std::string id)
@@ -409,6 +416,20 @@ LearnerResult LearnerService::Run(const std::atomic<bool>& stop) {
   r.frames = im.frames;
   r.version = im.version;
   r.frames_per_second = (im.frames - im.start_frames) / std::max(1e-9, Seconds(im.start_time, Clock::now()));
+  if (im.counters.iterations >= 2) {
+    r.steady_frames_per_second =
+        (im.frames - im.first_update_frames) / std::max(1e-9, Seconds(im.first_update_time, im.last_update_time));
+  }
+  {
+    const std::string path = (fs::path(im.config.run_dir) / "learner_result.txt").string();
+    const std::string text = fmt::format(
+        "iterations={}\nframes={}\nversion={}\nframes_per_second={}\nsteady_frames_per_second={}\n"
+        "chunks_received={}\nchunks_accepted={}\nchunks_dropped_lag={}\nchunks_rejected={}\nframes_received={}\n",
+        r.iterations, r.frames, r.version, r.frames_per_second, r.steady_frames_per_second, im.counters.chunks_received,
+        im.counters.chunks_accepted, im.counters.chunks_dropped_lag, im.counters.chunks_rejected,
+        im.counters.frames_received);
+    WriteFileAtomically(path, text);
+  }
   im.log->info("{}: {} at version {} ({} iterations, {} frames, {:.0f} f/s)", im.identity.id(), im.state, im.version,
                r.iterations, r.frames, r.frames_per_second);
   return r;

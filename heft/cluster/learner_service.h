@@ -46,6 +46,9 @@ struct LearnerResult {
   int64_t frames = 0;      // total trained frames, including resumed ones
   int64_t version = 0;     // last version published
   double frames_per_second = 0;
+  // Steady state: frames trained after the first update of this run over
+  // the time since it (no start-up, no worker warm-up).
+  double steady_frames_per_second = 0;
   std::string checkpoint;  // the local checkpoint written at the end
 };
 
@@ -58,7 +61,8 @@ class LearnerService {
   // latest version or starts fresh, and publishes the first version.
   // Returns false if `stop` was raised first.
   bool Start(const std::atomic<bool>& stop);
-  // Trains until the train config's budget is spent or `stop`.
+  // Trains until the train config's budget is spent or `stop`; writes the
+  // result as key=value lines to <run_dir>/learner_result.txt.
   LearnerResult Run(const std::atomic<bool>& stop);
   // One step (tests): handles at most one chunk, waiting up to timeout_s,
   // and updates when a batch is full. True if a chunk was handled.

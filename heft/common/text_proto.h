@@ -33,6 +33,9 @@ M LoadTextProto(const std::string& path) {
 // heft::Error naming the override on an unknown field or bad value.
 void ApplyTextProtoOverride(const std::string& assignment, google::protobuf::Message* message);
 
+// The message in text format (for writing generated configs).
+std::string TextProtoString(const google::protobuf::Message& message);
+
 // Reads a whole file. Throws heft::Error naming the path if it cannot.
 std::string ReadFileOrThrow(const std::string& path);
 

@@ -24,7 +24,9 @@ inline TopicQos TrajectoryQos() {
   q.reliability = Reliability::kReliable;
   q.durability = Durability::kVolatile;
   q.history_depth = 0;
-  q.max_queued_samples = 16;
+  // A G1 chunk of 64 envs x 32 steps is ~40 MB: a few queued chunks bound
+  // memory, and more would be too old to train on anyway (policy lag).
+  q.max_queued_samples = 4;
   q.max_blocking_s = 2.0;
   return q;
 }

@@ -1,0 +1,31 @@
+// learner: the distributed PPO / RMA learner (heft/cluster/learner_service.h).
+//   learner --config CLUSTER.textproto [--id ID]
+#include <cstdio>
+
+#include <CLI/CLI.hpp>
+
+#include "heft/cluster/cluster_config.h"
+#include "heft/cluster/learner_service.h"
+#include "heft/cluster/service_bus.h"
+#include "heft/cluster/stop_signal.h"
+#include "heft/common/error.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"heft learner: consumes trajectory chunks, trains, publishes parameters"};
+  std::string config_path, id = "learner";
+  app.add_option("--config", config_path, "ClusterConfig text proto")->required();
+  app.add_option("--id", id, "Service id")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  const auto& stop = heft::cluster::InstallStopSignals();
+  try {
+    const auto config = heft::cluster::LoadClusterConfig(config_path);
+    auto bus = heft::cluster::MakeServiceBus(config.cluster, config_path);
+    heft::cluster::LearnerService learner(*bus, config, id);
+    if (!learner.Start(stop)) return 0;
+    learner.Run(stop);
+    return 0;
+  } catch (const heft::Error& e) {
+    std::fprintf(stderr, "learner: %s\n", e.what());
+    return 2;
+  }
+}
