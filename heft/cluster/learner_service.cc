@@ -428,7 +428,11 @@ LearnerResult LearnerService::Run(const std::atomic<bool>& stop) {
         r.iterations, r.frames, r.version, r.frames_per_second, r.steady_frames_per_second, im.counters.chunks_received,
         im.counters.chunks_accepted, im.counters.chunks_dropped_lag, im.counters.chunks_rejected,
         im.counters.frames_received);
-    WriteFileAtomically(path, text);
+    std::string workers;
+    for (const auto& [key, count] : im.counters.per_worker) {
+      workers += (workers.empty() ? "" : ",") + key.substr(0, key.rfind('/'));
+    }
+    WriteFileAtomically(path, text + "workers=" + workers + "\n");
   }
   im.log->info("{}: {} at version {} ({} iterations, {} frames, {:.0f} f/s)", im.identity.id(), im.state, im.version,
                r.iterations, r.frames, r.frames_per_second);

@@ -27,30 +27,31 @@ LocalCluster::LocalCluster(const LocalClusterOptions& options)
 
 LocalCluster::~LocalCluster() { StopAll(5.0); }
 
-std::vector<std::string> LocalCluster::Env() const {
+std::vector<std::string> LocalCluster::Env(const std::vector<std::string>& extra) const {
   std::vector<std::string> env = options_.extra_env;
+  env.insert(env.end(), extra.begin(), extra.end());
   const std::string uri = DdsUriFor(config_);
   if (!uri.empty()) env.push_back("CYCLONEDDS_URI=" + uri);
   return env;
 }
 
-void LocalCluster::StartParamServer() {
+void LocalCluster::StartParamServer(const std::vector<std::string>& extra_env) {
   param_server_ = std::make_unique<ChildProcess>(ChildProcess::Spawn(
       {ServiceBinary("param_server"), "--config", options_.config_path, "--id", "param_server"},
-      (fs::path(log_dir_) / "param_server.log").string(), Env()));
+      (fs::path(log_dir_) / "param_server.log").string(), Env(extra_env)));
 }
 
-void LocalCluster::StartLearner() {
+void LocalCluster::StartLearner(const std::vector<std::string>& extra_env) {
   learner_ = std::make_unique<ChildProcess>(
       ChildProcess::Spawn({ServiceBinary("learner"), "--config", options_.config_path, "--id", "learner"},
-                          (fs::path(log_dir_) / "learner.log").string(), Env()));
+                          (fs::path(log_dir_) / "learner.log").string(), Env(extra_env)));
 }
 
-void LocalCluster::StartWorker(int index) {
+void LocalCluster::StartWorker(int index, const std::vector<std::string>& extra_env) {
   const std::string id = "worker-" + std::to_string(index);
   workers_.at(index) = std::make_unique<ChildProcess>(ChildProcess::Spawn(
       {ServiceBinary("rollout_worker"), "--config", options_.config_path, "--index", std::to_string(index), "--id", id},
-      (fs::path(log_dir_) / (id + ".log")).string(), Env()));
+      (fs::path(log_dir_) / (id + ".log")).string(), Env(extra_env)));
 }
 
 void LocalCluster::StartAll() {

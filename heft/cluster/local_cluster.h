@@ -33,9 +33,10 @@ class LocalCluster {
   const LoadedClusterConfig& config() const { return config_; }
   int num_workers() const { return static_cast<int>(workers_.size()); }
 
-  void StartParamServer();
-  void StartLearner();
-  void StartWorker(int index);
+  // `extra_env`: "NAME=VALUE" entries for this process only (fault injection in tests).
+  void StartParamServer(const std::vector<std::string>& extra_env = {});
+  void StartLearner(const std::vector<std::string>& extra_env = {});
+  void StartWorker(int index, const std::vector<std::string>& extra_env = {});
   // All of the above, param_server first.
   void StartAll();
 
@@ -48,7 +49,7 @@ class LocalCluster {
   std::string log_dir() const { return log_dir_; }
 
  private:
-  std::vector<std::string> Env() const;
+  std::vector<std::string> Env(const std::vector<std::string>& extra) const;
 
   LocalClusterOptions options_;
   LoadedClusterConfig config_;

@@ -1,0 +1,260 @@
+// The distributed actor-learner's logic in one process over the in-memory
+// bus (the DDS integration tests run the real services): chunk validation,
+// policy-lag accounting, bad-chunk rejection, and the full param_server ->
+// worker -> learner -> param_server loop.
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "heft/cluster/learner_service.h"
+#include "heft/cluster/param_client.h"
+#include "heft/cluster/param_server.h"
+#include "heft/cluster/rollout_worker.h"
+#include "heft/cluster/trajectory_chunk.h"
+#include "heft/robot/robot_model.h"
+#include "heft/sim/observation_layout.h"
+#include "heft/transport/memory_bus.h"
+#include "heft/transport/topics.h"
+#include "tests/cluster/cluster_test_util.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft::cluster {
+namespace {
+
+using testing::TempDir;
+
+ChunkSchema SchemaOf(const LoadedClusterConfig& c) {
+  const auto& ec = c.train.env_config();
+  auto robot = RobotModel::Load(ec.robot());
+  return MakeChunkSchema(ec, *robot, BuildObsLayouts(ec, robot->num_joints(), robot->num_keypoints()),
+                         c.train.ppo().rollout_length(), c.worker_envs);
+}
+
+// A well-formed chunk of zeros (plus one time-out) acted with `version`.
+TrajectoryChunk ZeroChunk(const ChunkSchema& s, int64_t version, uint64_t sequence = 0) {
+  ChunkBuilder b(s);
+  const auto& d = s.dims;
+  std::vector<float> teacher(s.envs * d.teacher_obs), student(s.envs * d.student_obs),
+      privileged(s.envs * d.privileged_obs), critic(s.envs * d.critic_obs, 0.5f), actions(s.envs * d.actions),
+      lp(s.envs, -1.0f), v(s.envs), r(s.envs, 1.0f);
+  std::vector<uint8_t> term(s.envs), trunc(s.envs);
+  for (int t = 0; t < s.steps; ++t) {
+    b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, actions.data(),
+                   actions.data(), lp.data(), v.data());
+    trunc[0] = t == 3;
+    b.RecordResults(t, r.data(), term.data(), trunc.data(), critic.data());
+  }
+  b.RecordLast(critic.data());
+  auto c = b.chunk();
+  c.set_worker_id("hand");
+  c.set_incarnation(7);
+  c.set_sequence(sequence);
+  c.set_policy_version(version);
+  return c;
+}
+
+TEST(TrajectoryChunk, AWellFormedChunkValidates) {
+  TempDir dir;
+  const auto config = testing::TinyCluster(dir.path(), 1);
+  const auto schema = SchemaOf(config);
+  const auto chunk = ZeroChunk(schema, 1);
+  RolloutSegment seg;
+  EXPECT_EQ(ValidateChunk(chunk, schema, &seg), "");
+  EXPECT_EQ(seg.steps, 8);
+  EXPECT_EQ(seg.envs, 4);
+  EXPECT_EQ(seg.num_final, 1);
+  EXPECT_EQ(seg.final_index[0], 3 * 4 + 0);
+  // The wire form round-trips.
+  TrajectoryChunk back;
+  ASSERT_TRUE(back.ParseFromString(chunk.SerializeAsString()));
+  EXPECT_EQ(ValidateChunk(back, schema, &seg), "");
+}
+
+TEST(TrajectoryChunk, EachDefectIsNamed) {
+  TempDir dir;
+  const auto config = testing::TinyCluster(dir.path(), 1);
+  const auto schema = SchemaOf(config);
+  RolloutSegment seg;
+  auto with = [&](auto edit) {
+    auto c = ZeroChunk(schema, 1);
+    edit(c);
+    return ValidateChunk(c, schema, &seg);
+  };
+  EXPECT_NE(with([](TrajectoryChunk& c) { c.mutable_teacher_obs()->resize(100); }).find("field teacher_obs"),
+            std::string::npos);
+  EXPECT_NE(with([](TrajectoryChunk& c) { c.set_layout_fingerprint("00000000"); }).find("field layout_fingerprint"),
+            std::string::npos);
+  EXPECT_NE(with([](TrajectoryChunk& c) { c.set_config_fingerprint("deadbeef"); }).find("unknown robot config"),
+            std::string::npos);
+  EXPECT_NE(with([](TrajectoryChunk& c) { c.set_robot("l7"); }).find("field robot"), std::string::npos);
+  EXPECT_NE(with([](TrajectoryChunk& c) { c.set_critic_dim(c.critic_dim() + 1); }).find("field critic_dim"),
+            std::string::npos);
+  EXPECT_NE(with([](TrajectoryChunk& c) { c.set_final_index(0, 10000); }).find("field final_index[0]"),
+            std::string::npos);
+  EXPECT_NE(with([](TrajectoryChunk& c) {
+              reinterpret_cast<float*>(c.mutable_rewards()->data())[5] = std::nanf("");
+            }).find("field rewards: non-finite"),
+            std::string::npos);
+}
+
+TEST(TrajectoryChunk, ConfigFingerprintIgnoresPerWorkerFieldsOnly) {
+  TempDir dir;
+  const auto config = testing::TinyCluster(dir.path(), 1);
+  auto ec = config.train.env_config();
+  auto robot = RobotModel::Load(ec.robot());
+  const std::string base = ConfigFingerprint(ec, *robot);
+  ec.set_num_envs(99);
+  ec.set_seed(1234);
+  ec.set_num_threads(3);
+  EXPECT_EQ(ConfigFingerprint(ec, *robot), base);
+  ec.mutable_payload()->set_max_load_kg(ec.payload().max_load_kg() + 1);
+  EXPECT_NE(ConfigFingerprint(ec, *robot), base);
+}
+
+// param_server and learner on threads, chunks sent by hand.
+class LearnerOverMemoryBus : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    config_ = testing::TinyCluster(dir_.path(), 1000);
+    config_.cluster.mutable_learner()->set_max_policy_lag(1);
+    server_ = std::make_unique<ParamServer>(*bus_, config_.cluster.param_server(), dir_.File("params"), "ps");
+    server_thread_ = std::thread([this] { server_->Run(stop_); });
+    learner_ = std::make_unique<LearnerService>(*bus_, config_, "learner");
+    ASSERT_TRUE(learner_->Start(stop_));
+    writer_ = bus_->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
+    schema_ = SchemaOf(config_);
+  }
+  void TearDown() override {
+    stop_ = true;
+    server_thread_.join();
+  }
+  // Sends and lets the learner handle it.
+  void Send(const std::string& payload) {
+    ASSERT_TRUE(writer_->Write("hand", payload));
+    ASSERT_TRUE(learner_->Poll(2.0));
+  }
+
+  TempDir dir_;
+  std::shared_ptr<transport::Bus> bus_ = transport::MakeMemoryBus();
+  std::atomic<bool> stop_{false};
+  LoadedClusterConfig config_;
+  std::unique_ptr<ParamServer> server_;
+  std::thread server_thread_;
+  std::unique_ptr<LearnerService> learner_;
+  std::unique_ptr<transport::Writer> writer_;
+  ChunkSchema schema_;
+};
+
+TEST_F(LearnerOverMemoryBus, VersionsAdvanceAndOldChunksAreDropped) {
+  EXPECT_EQ(learner_->version(), 1);  // fresh start: version 1 published
+  Send(ZeroChunk(schema_, 1, 0).SerializeAsString());
+  EXPECT_EQ(learner_->version(), 1);  // half a batch
+  Send(ZeroChunk(schema_, 1, 1).SerializeAsString());
+  EXPECT_EQ(learner_->version(), 2);  // update -> version 2
+  Send(ZeroChunk(schema_, 1, 2).SerializeAsString());  // lag 1: accepted
+  Send(ZeroChunk(schema_, 2, 3).SerializeAsString());
+  EXPECT_EQ(learner_->version(), 3);
+  Send(ZeroChunk(schema_, 1, 4).SerializeAsString());  // lag 2 > 1: dropped
+  const auto& c = learner_->counters();
+  EXPECT_EQ(c.chunks_received, 5);
+  EXPECT_EQ(c.chunks_accepted, 4);
+  EXPECT_EQ(c.chunks_dropped_lag, 1);
+  EXPECT_EQ(c.chunks_rejected, 0);
+  EXPECT_EQ(c.lag_histogram[0], 3);
+  EXPECT_EQ(c.lag_histogram[1], 1);
+  EXPECT_EQ(c.lag_histogram[2], 1);
+  EXPECT_EQ(c.iterations, 2);
+  EXPECT_EQ(c.frames_trained, 2 * 2 * 8 * 4);
+  // The param_server stores what the learner published.
+  ParamClient client(*bus_, "test");
+  for (int i = 0; i < 50 && (!client.Latest(0.1) || client.Latest(0.0)->version() < 3); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_TRUE(client.Latest(0.0));
+  EXPECT_EQ(client.Latest(0.0)->version(), 3);
+}
+
+TEST_F(LearnerOverMemoryBus, BadChunksAreRejectedCountedAndTheLearnerKeepsServing) {
+  const std::string good = ZeroChunk(schema_, 1).SerializeAsString();
+  Send(good.substr(0, good.size() / 2));  // truncated
+  auto wrong_layout = ZeroChunk(schema_, 1);
+  wrong_layout.set_layout_fingerprint("0badf00d");
+  Send(wrong_layout.SerializeAsString());
+  // A chunk from a worker running the L7 config.
+  {
+    TempDir l7dir;
+    auto l7 = testing::TinyClusterProto(l7dir.path(), 1, 0);
+    l7.set_train(SourcePath("configs/train/l7_teacher.textproto"));
+    config::TrainConfig train = LoadTrainConfig(l7.train());
+    for (const auto& o : l7.train_overrides()) ApplyTextProtoOverride(o, &train);
+    FinishTrainConfig(&train, "l7");
+    const auto l7c = FinishClusterConfig(l7, train, "l7");
+    auto chunk = ZeroChunk(SchemaOf(l7c), 1);
+    Send(chunk.SerializeAsString());
+  }
+  auto future = ZeroChunk(schema_, 5);
+  Send(future.SerializeAsString());
+  Send("not a chunk at all");
+  const auto& c = learner_->counters();
+  EXPECT_EQ(c.chunks_rejected, 5);
+  EXPECT_EQ(c.chunks_accepted, 0);
+  EXPECT_GE(c.rejected_by_reason.size(), 3u);
+  // Still serving: two good chunks make an update.
+  Send(good);
+  Send(good);
+  EXPECT_EQ(learner_->version(), 2);
+  EXPECT_EQ(c.chunks_accepted, 2);
+}
+
+TEST(ClusterOverMemoryBus, WorkersAndLearnerTrainAndEveryChunkIsAccountedFor) {
+  TempDir dir;
+  auto config = testing::TinyCluster(dir.path(), 3);
+  auto bus = transport::MakeMemoryBus();
+  std::atomic<bool> stop{false}, stop_workers{false};
+  ParamServer server(*bus, config.cluster.param_server(), dir.File("params"), "ps");
+  std::thread server_thread([&] { server.Run(stop); });
+  LearnerService learner(*bus, config, "learner");
+  std::vector<std::unique_ptr<RolloutWorker>> workers;
+  for (int k = 0; k < 2; ++k) workers.push_back(std::make_unique<RolloutWorker>(*bus, config, "w" + std::to_string(k), k));
+  std::vector<std::thread> worker_threads;
+  for (auto& w : workers) worker_threads.emplace_back([&, wp = w.get()] { wp->Run(stop_workers); });
+  ASSERT_TRUE(learner.Start(stop));
+  while (!learner.BudgetDone()) learner.Poll(0.5);
+  stop_workers = true;
+  // Drain: a worker blocked on a full queue finishes its write first.
+  while (learner.Poll(0.5)) {
+  }
+  for (auto& t : worker_threads) t.join();
+  while (learner.Poll(0.3)) {
+  }
+  const auto& c = learner.counters();
+  EXPECT_GE(c.iterations, 3);
+  EXPECT_GE(learner.version(), 4);
+  int64_t sent = 0, sent_frames = 0;
+  for (auto& w : workers) {
+    EXPECT_GT(w->counters().chunks_sent, 0);
+    EXPECT_GE(w->counters().version, 1);
+    sent += w->counters().chunks_sent;
+    sent_frames += w->counters().frames_sent;
+    const std::string key = w->identity().id() + "/" + std::to_string(w->identity().incarnation());
+    ASSERT_TRUE(c.per_worker.count(key)) << key;
+    EXPECT_EQ(c.per_worker.at(key).first, w->counters().chunks_sent) << key;
+  }
+  EXPECT_EQ(c.chunks_received, sent);
+  EXPECT_EQ(c.frames_received, sent_frames);
+  EXPECT_EQ(c.chunks_received, c.chunks_accepted + c.chunks_dropped_lag + c.chunks_rejected);
+  EXPECT_EQ(c.chunks_rejected, 0);
+  for (int i = 0; i < 100 && server.latest_version() < learner.version(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  stop = true;
+  server_thread.join();
+  EXPECT_EQ(server.latest_version(), learner.version());
+}
+
+}  // namespace
+}  // namespace heft::cluster
