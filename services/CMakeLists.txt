@@ -1,1 +1,3 @@
 # Thin service mains: parse the config, build the module objects, run.
+add_subdirectory(learner)
+add_subdirectory(rollout_worker)

@@ -15,3 +15,10 @@ target_compile_options(sim_allocation_tests PRIVATE -Wno-mismatched-new-delete)
 heft_test(NAME rl_tests SOURCES rl/ppo_math_test.cc rl/checkpoint_test.cc rl/tensorboard_test.cc
   rl/deployable_test.cc rl/train_config_test.cc rl/segment_test.cc DEPS heft::rl)
 heft_test(NAME rl_learning_tests SOURCES rl/cartpole_learning_test.cc DEPS heft::rl TIMEOUT 900)
+# The distributed actor-learner's logic over the in-memory bus.
+heft_test(NAME cluster_tests SOURCES cluster/cluster_logic_test.cc DEPS heft::cluster)
+# The services as processes over Cyclone DDS (loopback, and three network
+# namespaces); they run the binaries in build/bin.
+heft_test(NAME cluster_integration_tests SOURCES cluster/cluster_integration_test.cc cluster/cluster_netns_test.cc
+  DEPS heft::cluster heft::transport TIMEOUT 1200)
+add_dependencies(cluster_integration_tests param_server learner rollout_worker)

@@ -1,6 +1,11 @@
 // rollout_worker: a stateless rollout worker (heft/cluster/rollout_worker.h).
 //   rollout_worker --config CLUSTER.textproto --index K [--id ID]
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
@@ -8,19 +13,50 @@
 #include "heft/cluster/rollout_worker.h"
 #include "heft/cluster/service_bus.h"
 #include "heft/cluster/stop_signal.h"
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
+
+namespace {
+
+// "auto" (compose replicas have no index): the host name's trailing number
+// minus one ("heft_rollout_worker_2" -> 1), else a hash of the host name.
+int AutoIndex() {
+  char host[256] = "";
+  ::gethostname(host, sizeof(host) - 1);
+  const std::string h = host;
+  size_t i = h.size();
+  while (i > 0 && std::isdigit(static_cast<unsigned char>(h[i - 1]))) --i;
+  if (i < h.size() && h.size() - i < 6) return std::max(0, std::stoi(h.substr(i)) - 1);
+  return static_cast<int>(heft::Crc32(h) % 100000);
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"heft rollout worker: steps MuJoCo envs with the latest parameters, streams trajectory chunks"};
-  std::string config_path, id;
-  int index = 0;
+  std::string config_path, id, index_text = "0";
   app.add_option("--config", config_path, "ClusterConfig text proto")->required();
-  app.add_option("--index", index, "Worker index (seed = train.seed + 1000 * (index + 1))")->capture_default_str();
+  app.add_option("--index", index_text, "Worker index (seed = train.seed + 1000 * (index + 1)), or auto")
+      ->capture_default_str();
   app.add_option("--id", id, "Service id (default worker-<index>)");
   CLI11_PARSE(app, argc, argv);
-  if (index < 0) {
-    std::fprintf(stderr, "rollout_worker: --index %d: expected >= 0\n", index);
-    return 2;
+  int index = 0;
+  if (index_text == "auto") {
+    index = AutoIndex();
+  } else {
+    try {
+      size_t used = 0;
+      index = std::stoi(index_text, &used);
+      if (used != index_text.size() || index < 0) throw std::invalid_argument(index_text);
+    } catch (const std::exception&) {
+      std::fprintf(stderr, "rollout_worker: --index '%s': expected an integer >= 0 or auto\n", index_text.c_str());
+      return 2;
+    }
+  }
+  if (id.empty() && index_text == "auto") {
+    char host[256] = "";
+    ::gethostname(host, sizeof(host) - 1);
+    id = std::string("worker-") + host;
   }
   if (id.empty()) id = "worker-" + std::to_string(index);
   const auto& stop = heft::cluster::InstallStopSignals();
