@@ -10,6 +10,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <google/protobuf/io/coded_stream.h>
+
 #include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
@@ -121,6 +123,44 @@ Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source) {
     c.tensors[nt.name()] = std::move(t);
   }
   return c;
+}
+
+config::CheckpointManifest ParseCheckpointManifest(std::string_view bytes, const std::string& source) {
+  VerifyCheckpointBytes(bytes, source);
+  const uint64_t body_size = Get(bytes.data() + 12, 8);
+  const auto* body = reinterpret_cast<const uint8_t*>(bytes.data() + 20);
+  google::protobuf::io::CodedInputStream in(body, static_cast<int>(body_size));
+  config::CheckpointManifest manifest;
+  // Walk CheckpointFile's top-level fields (tag = field << 3 | wire type): decode the manifest, jump over the rest.
+  while (const uint32_t tag = in.ReadTag()) {
+    const uint32_t field = tag >> 3;
+    bool ok = false;
+    uint64_t varint = 0;
+    switch (tag & 7) {
+      case 0: ok = in.ReadVarint64(&varint); break;
+      case 1: ok = in.Skip(8); break;
+      case 5: ok = in.Skip(4); break;
+      case 2: {
+        uint32_t size = 0;
+        ok = in.ReadVarint32(&size);
+        const int offset = in.CurrentPosition();
+        ok = ok && in.Skip(static_cast<int>(size));
+        if (ok && field == config::CheckpointFile::kManifestFieldNumber) {
+          // A repeated occurrence merges into the first, as a full parse would.
+          config::CheckpointManifest part;
+          if (!part.ParseFromArray(body + offset, static_cast<int>(size))) {
+            ThrowError("{}: checkpoint manifest does not parse", source);
+          }
+          manifest.MergeFrom(part);
+        }
+        break;
+      }
+      default: break;  // groups: not in CheckpointFile
+    }
+    if (!ok) ThrowError("{}: checkpoint body does not parse", source);
+  }
+  if (!in.ConsumedEntireMessage()) ThrowError("{}: checkpoint body does not parse", source);
+  return manifest;
 }
 
 void WriteFileAtomically(const std::string& path, std::string_view bytes) {

@@ -40,6 +40,11 @@ Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source);
 // Magic, version, size and CRC-32 only (no protobuf parse): cheap enough to
 // run on every read of a stored blob. Throws heft::Error naming `source`.
 void VerifyCheckpointBytes(std::string_view bytes, const std::string& source);
+// Verifies like VerifyCheckpointBytes, then parses the manifest alone: the
+// tensors are skipped, not copied (the param_server announces each upload's
+// phase and iteration without decoding megabytes of weights). Throws
+// heft::Error naming `source` if the bytes or the manifest do not parse.
+config::CheckpointManifest ParseCheckpointManifest(std::string_view bytes, const std::string& source);
 
 // Temp file, write, fsync, rename, fsync of the directory: readers see the
 // old file or the new one, never a part. Throws heft::Error naming the path.

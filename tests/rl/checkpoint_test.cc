@@ -82,6 +82,29 @@ TEST(Checkpoint, ACorruptedCheckpointFailsItsChecksum) {
   EXPECT_NE(ErrorOf([&] { ReadCheckpoint(dir.File("junk.ckpt")); }).find("not a heft checkpoint"), std::string::npos);
 }
 
+TEST(Checkpoint, TheManifestAloneParsesLikeTheFullCheckpoint) {
+  Checkpoint c;
+  c.manifest.set_robot("l7");
+  c.manifest.set_phase(config::TrainConfig::ADAPTER);
+  c.manifest.set_iteration(12);
+  c.manifest.set_frames(34567);
+  c.manifest.set_critic_layout("c[3]@0");
+  c.tensors["w"] = HostTensor{{3, 1000}, std::vector<float>(3000, 0.25f)};
+  c.tensors["a"] = HostTensor{{2}, {1, 2}};
+  const std::string bytes = SerializeCheckpoint(c);
+  const config::CheckpointManifest m = ParseCheckpointManifest(bytes, "blob");
+  EXPECT_EQ(m.SerializeAsString(), ParseCheckpoint(bytes, "blob").manifest.SerializeAsString());
+  EXPECT_EQ(m.robot(), "l7");
+  EXPECT_EQ(m.phase(), config::TrainConfig::ADAPTER);
+  EXPECT_EQ(m.iteration(), 12);
+  EXPECT_EQ(m.frames(), 34567);
+  // It verifies the bytes first, like every reader.
+  std::string bad = bytes;
+  bad[bad.size() / 2] ^= 0x40;
+  EXPECT_NE(ErrorOf([&] { ParseCheckpointManifest(bad, "blob"); }).find("blob: checksum mismatch"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { ParseCheckpointManifest("junk", "blob"); }).find("not a heft checkpoint"), std::string::npos);
+}
+
 TEST(Checkpoint, TensorsOfOtherNetworkSizesAreRejectedByName) {
   RmaLearner small(SmallNet(), config::PpoConfig(), SmallDims(), 2, 1, 1);
   LearnerDims wider = SmallDims();
