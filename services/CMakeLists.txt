@@ -1,1 +1,2 @@
 # Thin service mains: parse the config, build the module objects, run.
+add_subdirectory(param_server)

@@ -15,3 +15,6 @@ target_compile_options(sim_allocation_tests PRIVATE -Wno-mismatched-new-delete)
 heft_test(NAME rl_tests SOURCES rl/ppo_math_test.cc rl/checkpoint_test.cc rl/tensorboard_test.cc
   rl/deployable_test.cc rl/train_config_test.cc DEPS heft::rl)
 heft_test(NAME rl_learning_tests SOURCES rl/cartpole_learning_test.cc DEPS heft::rl TIMEOUT 900)
+# The parameter store, server and client over the in-memory bus; torch-free.
+heft_test(NAME cluster_param_tests SOURCES cluster/param_store_test.cc cluster/param_server_test.cc
+  DEPS heft::cluster_params)

@@ -1,0 +1,157 @@
+#include "heft/cluster/param_store.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "tests/cluster/param_test_util.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft::cluster {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ErrorOf;
+using testing::FlipByte;
+using testing::MakeCheckpointBlob;
+
+using Versions = std::vector<int64_t>;
+
+TEST(ParamStore, PutThenGetReturnsTheSameBytesUnderTheVersionedName) {
+  testing::TempDir tmp;
+  ParamStore store(tmp.File("params"), 5);
+  EXPECT_EQ(store.Latest(), 0);
+  EXPECT_FALSE(store.Get(1));
+  const std::string blob = MakeCheckpointBlob(10, 1000, 1);
+  store.Put(3, blob);
+  EXPECT_EQ(store.Latest(), 3);
+  EXPECT_EQ(store.Versions(), Versions{3});
+  EXPECT_EQ(store.PathFor(3), tmp.File("params/v0000000003.ckpt"));
+  EXPECT_TRUE(fs::exists(tmp.File("params/v0000000003.ckpt")));
+  EXPECT_FALSE(fs::exists(tmp.File("params/v0000000003.ckpt.tmp")));
+  EXPECT_EQ(store.Get(3), blob);
+  std::string error;
+  EXPECT_FALSE(store.Get(2, &error));
+  EXPECT_NE(error.find("version 2 is not stored"), std::string::npos) << error;
+}
+
+TEST(ParamStore, KeepsOnlyTheNewestKeepVersions) {
+  testing::TempDir tmp;
+  ParamStore store(tmp.File("params"), 3);
+  for (int64_t v = 1; v <= 5; ++v) store.Put(v, MakeCheckpointBlob(v, 100, v));
+  EXPECT_EQ(store.Versions(), (Versions{3, 4, 5}));
+  EXPECT_FALSE(fs::exists(store.PathFor(1)));
+  EXPECT_FALSE(fs::exists(store.PathFor(2)));
+  EXPECT_FALSE(store.Get(2));
+  EXPECT_EQ(store.Get(3), MakeCheckpointBlob(3, 100, 3));
+}
+
+TEST(ParamStore, AReopenedStoreServesTheSameVersions) {
+  testing::TempDir tmp;
+  {
+    ParamStore store(tmp.File("params"), 2);
+    for (int64_t v : {2, 4, 7}) store.Put(v, MakeCheckpointBlob(v, 100, v));
+  }
+  // A "restart", with a smaller keep: the reopened store prunes too.
+  ParamStore again(tmp.File("params"), 2);
+  EXPECT_EQ(again.Versions(), (Versions{4, 7}));
+  EXPECT_EQ(again.Latest(), 7);
+  EXPECT_EQ(again.Get(4), MakeCheckpointBlob(4, 100, 4));
+  EXPECT_EQ(again.Get(7), MakeCheckpointBlob(7, 100, 7));
+  ParamStore one(tmp.File("params"), 1);
+  EXPECT_EQ(one.Versions(), Versions{7});
+}
+
+TEST(ParamStore, OpenRemovesLeftoverTempFilesAndMovesCorruptFilesAside) {
+  testing::TempDir tmp;
+  const std::string dir = tmp.File("params");
+  {
+    ParamStore store(dir, 5);
+    for (int64_t v : {1, 2, 3}) store.Put(v, MakeCheckpointBlob(v, 1000, v));
+  }
+  // A crash mid-write leaves a temp file; a disk error flips a byte of v3; v4 is cut short.
+  std::ofstream(dir + "/v0000000005.ckpt.tmp") << "half a checkpoint";
+  FlipByte(dir + "/v0000000003.ckpt", 100);
+  const std::string v4 = MakeCheckpointBlob(4, 1000, 4);
+  std::ofstream(dir + "/v0000000004.ckpt", std::ios::binary) << v4.substr(0, v4.size() / 2);
+  std::ofstream(dir + "/README") << "not a version";
+
+  ParamStore store(dir, 5);
+  EXPECT_EQ(store.Versions(), (Versions{1, 2}));
+  EXPECT_EQ(store.Latest(), 2);
+  EXPECT_EQ(store.corrupt_files(), 2);
+  EXPECT_FALSE(fs::exists(dir + "/v0000000005.ckpt.tmp"));
+  EXPECT_FALSE(fs::exists(dir + "/v0000000003.ckpt"));
+  EXPECT_TRUE(fs::exists(dir + "/corrupt/v0000000003.ckpt"));
+  EXPECT_TRUE(fs::exists(dir + "/corrupt/v0000000004.ckpt"));
+  EXPECT_TRUE(fs::exists(dir + "/README"));  // not the store's to remove
+  EXPECT_FALSE(store.Get(3));
+  EXPECT_FALSE(store.Get(4));
+  EXPECT_EQ(store.Get(2), MakeCheckpointBlob(2, 1000, 2));
+  // The store carries on after its latest good version; a later corrupt v3 is kept beside the first.
+  store.Put(3, MakeCheckpointBlob(3, 1000, 30));
+  FlipByte(store.PathFor(3), 50);
+  EXPECT_FALSE(store.Get(3));
+  EXPECT_TRUE(fs::exists(dir + "/corrupt/v0000000003.ckpt.1"));
+}
+
+TEST(ParamStore, CorruptionAfterOpenIsDetectedOnGetAndNeverServed) {
+  testing::TempDir tmp;
+  ParamStore store(tmp.File("params"), 5);
+  store.Put(1, MakeCheckpointBlob(1, 1000, 1));
+  store.Put(2, MakeCheckpointBlob(2, 1000, 2));
+  FlipByte(store.PathFor(2), 200);
+  std::string error;
+  EXPECT_FALSE(store.Get(2, &error));
+  EXPECT_NE(error.find("checksum mismatch"), std::string::npos) << error;
+  EXPECT_NE(error.find("v0000000002.ckpt"), std::string::npos) << error;
+  EXPECT_EQ(store.Versions(), Versions{1});
+  EXPECT_EQ(store.Latest(), 1);
+  EXPECT_EQ(store.corrupt_files(), 1);
+  EXPECT_TRUE(fs::exists(tmp.File("params/corrupt/v0000000002.ckpt")));
+  EXPECT_EQ(store.Get(1), MakeCheckpointBlob(1, 1000, 1));
+  // A file removed behind the store's back is forgotten too.
+  fs::remove(store.PathFor(1));
+  EXPECT_FALSE(store.Get(1));
+  EXPECT_EQ(store.Latest(), 0);
+}
+
+TEST(ParamStore, RejectsAVersionRegressionAndLosesNothingStored) {
+  testing::TempDir tmp;
+  const std::string dir = tmp.File("params");
+  ParamStore store(dir, 5);
+  const std::string five = MakeCheckpointBlob(5, 1000, 5);
+  store.Put(5, five);
+  for (int64_t v : {5, 4}) {
+    const std::string msg = ErrorOf([&] { store.Put(v, MakeCheckpointBlob(v, 1000, 99)); });
+    EXPECT_NE(msg.find(dir), std::string::npos) << msg;
+    EXPECT_NE(msg.find("version " + std::to_string(v)), std::string::npos) << msg;
+    EXPECT_NE(msg.find("latest stored version 5"), std::string::npos) << msg;
+  }
+  EXPECT_NE(ErrorOf([&] { store.Put(0, five); }).find("must be >= 1"), std::string::npos);
+  EXPECT_EQ(store.Versions(), Versions{5});
+  EXPECT_EQ(store.Get(5), five);
+  EXPECT_FALSE(fs::exists(store.PathFor(4)));
+}
+
+TEST(ParamStore, RejectsBytesThatAreNotACheckpoint) {
+  testing::TempDir tmp;
+  ParamStore store(tmp.File("params"), 5);
+  EXPECT_NE(ErrorOf([&] { store.Put(1, "definitely not a checkpoint file"); }).find("not a heft checkpoint"),
+            std::string::npos);
+  std::string cut = MakeCheckpointBlob(1, 1000, 1);
+  cut.pop_back();
+  EXPECT_NE(ErrorOf([&] { store.Put(1, cut); }).find("truncated"), std::string::npos);
+  EXPECT_EQ(store.Latest(), 0);
+  EXPECT_TRUE(fs::is_empty(tmp.File("params")));
+}
+
+TEST(ParamStore, RejectsKeepBelowOne) {
+  testing::TempDir tmp;
+  const std::string msg = ErrorOf([&] { ParamStore store(tmp.File("params"), 0); });
+  EXPECT_NE(msg.find("keep_versions 0"), std::string::npos) << msg;
+}
+
+}  // namespace
+}  // namespace heft::cluster
