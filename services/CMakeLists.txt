@@ -1,3 +1,4 @@
 # Thin service mains: parse the config, build the module objects, run.
+add_subdirectory(param_server)
 add_subdirectory(learner)
 add_subdirectory(rollout_worker)
