@@ -1,6 +1,10 @@
 #include "heft/cluster/param_store.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <thread>
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
@@ -89,6 +93,12 @@ void ParamStore::Put(int64_t version, std::string_view bytes) {
                latest);
   }
   try {
+    if (const char* pause = std::getenv("HEFT_FAULT_PARAM_WRITE_PAUSE_S"); pause != nullptr && *pause != '\0') {
+      // Fault injection (the kill -9 mid-write integration test): stop with
+      // half the bytes in the temp file, as a crash in the write would.
+      std::ofstream(PathFor(version) + ".tmp", std::ios::binary).write(bytes.data(), bytes.size() / 2);
+      std::this_thread::sleep_for(std::chrono::duration<double>(std::atof(pause)));
+    }
     WriteFileAtomically(PathFor(version), bytes);
   } catch (const fs::filesystem_error& e) {
     ThrowError("{}: version {}: write failed ({})", dir_, version, e.code().message());
