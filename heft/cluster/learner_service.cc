@@ -118,7 +118,8 @@ struct LearnerService::Impl {
       ann = params.Latest(0.2);
       SeenParamServer(&stored);
       if (ann && ann->version() >= stored) break;
-      if (stored == 0 && Clock::now() > wait_until) break;
+      // A server whose heartbeat says it stores nothing has nothing to announce.
+      if (stored == 0 && (param_server_seen || Clock::now() > wait_until)) break;
       Beat();
     }
     if (stop.load()) return false;

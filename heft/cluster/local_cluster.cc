@@ -1,5 +1,6 @@
 #include "heft/cluster/local_cluster.h"
 
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <thread>
 #include <vector>
 
@@ -79,7 +80,7 @@ TEST(TrajectoryChunk, EachDefectIsNamed) {
   const auto config = testing::TinyCluster(dir.path(), 1);
   const auto schema = SchemaOf(config);
   RolloutSegment seg;
-  auto with = [&](auto edit) {
+  auto with = [&](const std::function<void(TrajectoryChunk&)>& edit) -> std::string {
     auto c = ZeroChunk(schema, 1);
     edit(c);
     return ValidateChunk(c, schema, &seg);
@@ -111,7 +112,7 @@ TEST(TrajectoryChunk, ConfigFingerprintIgnoresPerWorkerFieldsOnly) {
   ec.set_seed(1234);
   ec.set_num_threads(3);
   EXPECT_EQ(ConfigFingerprint(ec, *robot), base);
-  ec.mutable_payload()->set_max_load_kg(ec.payload().max_load_kg() + 1);
+  ec.mutable_payload()->set_global_cap_kg(ec.payload().global_cap_kg() + 1);
   EXPECT_NE(ConfigFingerprint(ec, *robot), base);
 }
 

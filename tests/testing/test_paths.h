@@ -40,6 +40,7 @@ class TempDir {
     std::filesystem::remove_all(path_, ec);
   }
   std::string File(const std::string& name) const { return (path_ / name).string(); }
+  std::string path() const { return path_.string(); }
 
  private:
   std::filesystem::path path_;
