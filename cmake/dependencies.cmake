@@ -7,6 +7,10 @@ find_package(fmt REQUIRED)
 find_package(GTest REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 
+# Cyclone DDS 0.10 (C API; cyclonedds-dev + cyclonedds-tools for idlc).
+# Only heft/transport links it.
+find_package(CycloneDDS REQUIRED)
+
 find_package(mujoco REQUIRED)
 # Debian bug: mujoco's exported INTERFACE_INCLUDE_DIRECTORIES names
 # /usr/include/libqhull_r/, which only exists with libqhull-dev; drop

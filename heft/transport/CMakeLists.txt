@@ -1,5 +1,16 @@
-# Messaging middleware adapters. Cyclone DDS stays inside this module.
+# Messaging middleware adapters. Cyclone DDS stays inside this module: its
+# headers appear only in this folder's .cc files and it is a PRIVATE link dep.
+
+# The IDL type, generated to C by idlc. idlc_generate makes an INTERFACE
+# target whose sources would be compiled into every target linking it, so it
+# is compiled once here, without heft's warning flags (generated code).
+idlc_generate(TARGET heft_transport_idl FILES keyed_blob.idl)
+add_library(heft_transport_idl_c STATIC)
+target_link_libraries(heft_transport_idl_c PRIVATE heft_transport_idl)
+target_link_libraries(heft_transport_idl_c PUBLIC CycloneDDS::ddsc)
+target_include_directories(heft_transport_idl_c PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+
 heft_module(NAME transport
-  SOURCES memory_bus.cc
+  SOURCES memory_bus.cc dds_config.cc dds_bus.cc dds_benchmark.cc
   PUBLIC_DEPS heft::common
-  PRIVATE_DEPS Threads::Threads)
+  PRIVATE_DEPS heft_transport_idl_c CycloneDDS::ddsc Threads::Threads)

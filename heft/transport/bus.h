@@ -30,8 +30,8 @@ struct TopicQos {
   Durability durability = Durability::kVolatile;
   // 0 = keep all (bounded by max_queued_samples), else keep-last(depth) per key.
   int history_depth = 0;
-  // Keep-all queue bound (per reader, and the writer's unacknowledged
-  // samples): the back-pressure point.
+  // Keep-all queue bound per reader: the back-pressure point. (On DDS the
+  // writer may also hold ~500 kB unacknowledged; see dds_bus.h.)
   int max_queued_samples = 64;
   // How long Write() waits for room in a full keep-all queue.
   double max_blocking_s = 1.0;
@@ -57,8 +57,9 @@ class Writer {
 class Reader {
  public:
   virtual ~Reader() = default;
-  // Takes the oldest available sample, waiting up to timeout_s (0: do not
-  // wait). Returns false if none arrived in time.
+  // Takes the oldest available sample (on DDS: the oldest of some key; order
+  // holds per key only), waiting up to timeout_s (0: do not wait). Returns
+  // false if none arrived in time.
   virtual bool Take(Sample* sample, double timeout_s) = 0;
   virtual int matched_writers() const = 0;
   virtual const std::string& topic() const = 0;

@@ -43,6 +43,9 @@ inline TopicQos ParamAnnounceQos() {
 // Anyone -> param_server: "send me version V". Reliable, volatile.
 inline constexpr const char* kParamRequestTopic = "heft_param_request";
 // param_server -> requester: a stored version in chunks. Reliable keep-all.
+// Every reader of the topic receives every chunk, whoever asked: a process
+// that is not fetching must still take and drop them, because on DDS a full
+// keep-all reader stalls everything its process receives (dds_bus.h).
 inline constexpr const char* kParamBlobTopic = "heft_param_blob";
 // Learner -> param_server: a new version in chunks. Reliable keep-all.
 inline constexpr const char* kParamUploadTopic = "heft_param_upload";
