@@ -15,3 +15,8 @@ target_compile_options(sim_allocation_tests PRIVATE -Wno-mismatched-new-delete)
 heft_test(NAME rl_tests SOURCES rl/ppo_math_test.cc rl/checkpoint_test.cc rl/tensorboard_test.cc
   rl/deployable_test.cc rl/train_config_test.cc DEPS heft::rl)
 heft_test(NAME rl_learning_tests SOURCES rl/cartpole_learning_test.cc DEPS heft::rl TIMEOUT 900)
+# Memory and DDS buses. DDS tests pin Cyclone to lo and start peer processes
+# of this same binary (dds_process_test.cc).
+heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_test.cc
+  transport/dds_config_test.cc transport/dds_process_test.cc transport/dds_benchmark_test.cc
+  DEPS heft::transport TIMEOUT 300)
