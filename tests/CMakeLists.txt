@@ -25,3 +25,8 @@ add_dependencies(cluster_integration_tests param_server learner rollout_worker)
 # The parameter store, server and client over the in-memory bus; torch-free.
 heft_test(NAME cluster_param_tests SOURCES cluster/param_store_test.cc cluster/param_server_test.cc
   DEPS heft::cluster_params)
+# Memory and DDS buses. DDS tests pin Cyclone to lo and start peer processes
+# of this same binary (dds_process_test.cc).
+heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_test.cc
+  transport/dds_config_test.cc transport/dds_process_test.cc transport/dds_benchmark_test.cc
+  DEPS heft::transport TIMEOUT 300)
