@@ -202,9 +202,9 @@ int BenchCluster(const BenchClusterOptions& o) {
   cluster::ChunkBuilder builder(
       cluster::MakeChunkSchema(ec, *robot, layouts, base.train.ppo().rollout_length(), n / 2));
   const size_t chunk_bytes = builder.chunk().ByteSizeLong();
-  const auto raw = transport::RawDdsBlobLoop(o.domain_id + 1, chunk_bytes, o.transport_seconds);
-  auto writer_bus = transport::MakeDdsBus(o.domain_id + 2);
-  auto reader_bus = transport::MakeDdsBus(o.domain_id + 2);
+  const auto raw = transport::RawDdsBlobLoop(o.domain_id + 2, chunk_bytes, o.transport_seconds);
+  auto writer_bus = transport::MakeDdsBus(o.domain_id + 3);
+  auto reader_bus = transport::MakeDdsBus(o.domain_id + 3);
   const auto bus = transport::BusBlobLoop(*writer_bus, *reader_bus, "heft_bench_blob", transport::TrajectoryQos(),
                                           chunk_bytes, o.transport_seconds);
   const double transport_ratio = bus.bytes_per_second / std::max(1e-9, raw.bytes_per_second);

@@ -23,7 +23,7 @@ struct BenchClusterOptions {
   std::string config = "configs/cluster/g1_local.textproto";
   int iterations = 8;
   double transport_seconds = 3.0;
-  int domain_id = 57;  // a domain of its own, so a running cluster is not disturbed
+  int domain_id = 57;  // domains of its own (this one and the next three), so a running cluster is not disturbed
 };
 int BenchCluster(const BenchClusterOptions& options);
 

@@ -1,7 +1,11 @@
 #include "heft/cluster/learner_service.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
 #include <filesystem>
 #include <thread>
 
@@ -40,8 +44,8 @@ std::string ReasonKey(const std::string& why) {
 }  // namespace
 
 struct LearnerService::Impl {
-  Impl(transport::Bus& b, const LoadedClusterConfig& c, std::string learner_id)
-      : bus(b), config(c), identity(std::move(learner_id), Heartbeat::LEARNER), params(b, identity.id()) {
+  Impl(transport::Bus& b, transport::Bus& data, const LoadedClusterConfig& c, std::string learner_id)
+      : bus(b), data_bus(data), config(c), identity(std::move(learner_id), Heartbeat::LEARNER), params(b, identity.id()) {
     log = GetLogger("learner");
     const auto& ec = config.train.env_config();
     robot = RobotModel::Load(ec.robot());
@@ -51,11 +55,15 @@ struct LearnerService::Impl {
     learner = std::make_unique<RmaLearner>(config.train.network(), config.train.ppo(), schema.dims, columns,
                                            config.train.seed(), config.train.torch_threads());
     counters.lag_histogram.assign(config.cluster.learner().lag_histogram_bins(), 0);
-    chunk_reader = bus.CreateReader(transport::kTrajectoryTopic, transport::TrajectoryQos());
+    chunk_reader = data_bus.CreateReader(transport::kTrajectoryTopic, transport::TrajectoryQos());
     status_reader = bus.CreateReader(transport::kStatusTopic, transport::StatusQos());
     status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     ckpt_dir = (fs::path(config.run_dir) / "checkpoints").string();
+    queue_capacity = config.cluster.learner().receive_queue_chunks() > 0 ? config.cluster.learner().receive_queue_chunks()
+                                                                        : 2 * config.chunks_per_update + 2;
+    receiver = std::thread([this] { ReceiveLoop(); });
   }
+  ~Impl() { StopReceiver(); }
 
   // ---- start / resume ----
 
@@ -160,6 +168,7 @@ struct LearnerService::Impl {
 
   void Publish() {
     ++version;
+    current_version.store(version);
     Checkpoint c = MakeTrainingCheckpoint(*robot, config.train, layouts, *learner, config.train.phase(), iteration,
                                           frames, progress);
     c.manifest.set_version(version);
@@ -194,25 +203,112 @@ struct LearnerService::Impl {
               counters.chunks_rejected);
   }
 
-  bool Handle(const transport::Sample& sample) {
+  // ---- receiving (its own thread) ----
+  //
+  // Cyclone stops delivering *anything* to a process while one of its
+  // keep-all readers is full (acknowledgements for its own writers
+  // included), so the trajectory reader is drained by a thread that never
+  // writes, into a bounded queue. When that queue is full, chunks already
+  // too old to train on are retired first (counted as dropped for lag by
+  // the main loop); only a queue full of fresh chunks stops the thread,
+  // which is the back-pressure the workers feel.
+  struct Received {
+    std::string key;
+    size_t payload_bytes = 0;
+    bool parsed = false;
+    std::string why;  // validation failure
+    bool stale = false;
+    TrajectoryChunk chunk;  // arrays cleared when invalid or stale
+    RolloutSegment segment;
+  };
+
+  static void StripArrays(TrajectoryChunk* c) {
+    TrajectoryChunk meta;
+    meta.set_worker_id(c->worker_id());
+    meta.set_incarnation(c->incarnation());
+    meta.set_sequence(c->sequence());
+    meta.set_policy_version(c->policy_version());
+    meta.set_steps(c->steps());
+    meta.set_envs(c->envs());
+    *c = std::move(meta);
+  }
+
+  bool HoldsArrays(const Received& r) const { return r.parsed && r.why.empty() && !r.stale; }
+
+  bool RetireStaleLocked() {
+    const int64_t v = current_version.load();
+    bool any = false;
+    for (auto& r : queue) {
+      if (HoldsArrays(r) && v - r.chunk.policy_version() > config.cluster.learner().max_policy_lag()) {
+        StripArrays(&r.chunk);
+        r.stale = true;
+        --held;
+        any = true;
+      }
+    }
+    return any;
+  }
+
+  void ReceiveLoop() {
+    transport::Sample s;
+    while (!receiver_stop.load()) {
+      if (!chunk_reader->Take(&s, 0.1)) continue;
+      Received r;
+      r.key = s.key;
+      r.payload_bytes = s.payload.size();
+      r.parsed = r.chunk.ParseFromString(s.payload);
+      s.payload = std::string();
+      if (r.parsed) {
+        r.why = ValidateChunk(r.chunk, schema, &r.segment);
+        if (!r.why.empty()) StripArrays(&r.chunk);
+      }
+      std::unique_lock<std::mutex> lock(queue_mu);
+      while (HoldsArrays(r) && held >= queue_capacity && !receiver_stop.load()) {
+        if (!RetireStaleLocked()) queue_cv.wait_for(lock, std::chrono::milliseconds(100));
+      }
+      if (HoldsArrays(r)) ++held;
+      queue.push_back(std::move(r));
+      queue_cv.notify_all();
+    }
+  }
+
+  void StopReceiver() {
+    receiver_stop = true;
+    queue_cv.notify_all();
+    if (receiver.joinable()) receiver.join();
+  }
+
+  // Takes the oldest received chunk, waiting up to timeout_s.
+  bool NextReceived(Received* out, double timeout_s) {
+    std::unique_lock<std::mutex> lock(queue_mu);
+    if (!queue_cv.wait_for(lock, std::chrono::duration<double>(std::max(0.0, timeout_s)),
+                           [&] { return !queue.empty(); })) {
+      return false;
+    }
+    *out = std::move(queue.front());
+    queue.pop_front();
+    if (HoldsArrays(*out)) --held;
+    queue_cv.notify_all();
+    return true;
+  }
+
+  bool Handle(Received& r) {
     ++counters.chunks_received;
-    TrajectoryChunk chunk;
-    if (!chunk.ParseFromString(sample.payload)) {
-      Reject(fmt::format("payload: {} bytes do not parse as a TrajectoryChunk (truncated?)", sample.payload.size()),
-             sample.key);
+    if (!r.parsed) {
+      Reject(fmt::format("payload: {} bytes do not parse as a TrajectoryChunk (truncated?)", r.payload_bytes), r.key);
       return true;
     }
+    const TrajectoryChunk& chunk = r.chunk;
     const int64_t chunk_frames = static_cast<int64_t>(chunk.steps()) * chunk.envs();
     counters.frames_received += chunk_frames;
     auto& per = counters.per_worker[fmt::format("{}/{}", chunk.worker_id(), chunk.incarnation())];
     ++per.first;
     per.second += chunk_frames;
-    RolloutSegment seg;
-    const std::string why = ValidateChunk(chunk, schema, &seg);
-    if (!why.empty()) {
-      Reject(why, chunk.worker_id());
+    if (!r.why.empty()) {
+      Reject(r.why, chunk.worker_id());
       return true;
     }
+    const RolloutSegment& seg = r.segment;
     if (chunk.policy_version() > version || chunk.policy_version() < 1) {
       Reject(fmt::format("field policy_version: {} (this learner is at version {})", chunk.policy_version(), version),
              chunk.worker_id());
@@ -223,7 +319,7 @@ struct LearnerService::Impl {
     ++hist[std::min<int64_t>(lag, static_cast<int64_t>(hist.size()) - 1)];
     lag_sum += static_cast<double>(lag);
     ++lag_count;
-    if (lag > config.cluster.learner().max_policy_lag()) {
+    if (r.stale || lag > config.cluster.learner().max_policy_lag()) {
       ++counters.chunks_dropped_lag;
       log->debug("dropped chunk {} of {}: lag {} > {}", chunk.sequence(), chunk.worker_id(), lag,
                  config.cluster.learner().max_policy_lag());
@@ -341,9 +437,9 @@ struct LearnerService::Impl {
   }
 
   bool Poll(double timeout_s) {
-    transport::Sample sample;
-    const bool got = chunk_reader->Take(&sample, timeout_s);
-    if (got) Handle(sample);
+    Received received;
+    const bool got = NextReceived(&received, timeout_s);
+    if (got) Handle(received);
     CheckUploaded();
     int64_t ignored;
     SeenParamServer(&ignored);  // keep the status queue drained
@@ -352,6 +448,7 @@ struct LearnerService::Impl {
   }
 
   transport::Bus& bus;
+  transport::Bus& data_bus;
   LoadedClusterConfig config;
   ServiceIdentity identity;
   ParamClient params;
@@ -362,6 +459,14 @@ struct LearnerService::Impl {
   int columns = 0;
   std::unique_ptr<RmaLearner> learner;
   std::unique_ptr<transport::Reader> chunk_reader, status_reader;
+  std::mutex queue_mu;
+  std::condition_variable queue_cv;
+  std::deque<Received> queue;
+  int held = 0;  // queued chunks that still hold their arrays
+  int queue_capacity = 0;
+  std::atomic<int64_t> current_version{0};
+  std::atomic<bool> receiver_stop{false};
+  std::thread receiver;
   std::unique_ptr<transport::Writer> status_writer;
   std::unique_ptr<TensorBoardWriter> tb;
   std::string ckpt_dir;
@@ -385,8 +490,9 @@ struct LearnerService::Impl {
   int64_t first_update_frames = 0;
 };
 
-LearnerService::LearnerService(transport::Bus& bus, const LoadedClusterConfig& config, std::string id)
-    : impl_(std::make_unique<Impl>(bus, config, std::move(id))) {}
+LearnerService::LearnerService(transport::Bus& bus, transport::Bus& data_bus, const LoadedClusterConfig& config,
+                               std::string id)
+    : impl_(std::make_unique<Impl>(bus, data_bus, config, std::move(id))) {}
 LearnerService::~LearnerService() = default;
 
 bool LearnerService::Start(const std::atomic<bool>& stop) { return impl_->Start(stop); }
@@ -400,7 +506,7 @@ LearnerResult LearnerService::Run(const std::atomic<bool>& stop) {
   auto& im = *impl_;
   im.log->info("{}: {} columns per update ({} chunks of {} envs x {} steps), max lag {}, bus {}", im.identity.id(),
                im.columns, im.config.chunks_per_update, im.config.worker_envs, im.schema.steps,
-               im.config.cluster.learner().max_policy_lag(), im.bus.Describe());
+               im.config.cluster.learner().max_policy_lag(), im.data_bus.Describe());
   while (!stop.load() && !im.BudgetDone()) im.Poll(0.2);
   im.state = im.BudgetDone() ? "done" : "stopped";
   LearnerResult r;

@@ -54,7 +54,9 @@ struct LearnerResult {
 
 class LearnerService {
  public:
-  LearnerService(transport::Bus& bus, const LoadedClusterConfig& config, std::string id);
+  // `bus` carries parameters and heartbeats, `data_bus` the trajectory
+  // chunks (its own DDS domain; the same Bus is fine in memory).
+  LearnerService(transport::Bus& bus, transport::Bus& data_bus, const LoadedClusterConfig& config, std::string id);
   ~LearnerService();
 
   // Waits for the param_server (heartbeat or announcement), resumes from its

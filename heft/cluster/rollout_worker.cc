@@ -23,9 +23,9 @@ double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::d
 }  // namespace
 
 struct RolloutWorker::Impl {
-  Impl(transport::Bus& b, const LoadedClusterConfig& c, std::string worker_id, int index,
+  Impl(transport::Bus& b, transport::Bus& data, const LoadedClusterConfig& c, std::string worker_id, int index,
        std::shared_ptr<const MotionSet> motions)
-      : bus(b), config(c), identity(std::move(worker_id), Heartbeat::ROLLOUT_WORKER), params(b, identity.id()) {
+      : bus(b), data_bus(data), config(c), identity(std::move(worker_id), Heartbeat::ROLLOUT_WORKER), params(b, identity.id()) {
     log = GetLogger("worker");
     config::EnvConfig ec = config.train.env_config();
     ec.set_num_envs(config.worker_envs);
@@ -47,7 +47,7 @@ struct RolloutWorker::Impl {
     mean.resize(actions.size());
     log_prob.resize(n);
     values.resize(n);
-    chunk_writer = bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
+    chunk_writer = data_bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
     status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     env->Reset();
   }
@@ -170,6 +170,7 @@ struct RolloutWorker::Impl {
   }
 
   transport::Bus& bus;
+  transport::Bus& data_bus;
   LoadedClusterConfig config;
   ServiceIdentity identity;
   ParamClient params;
@@ -190,9 +191,9 @@ struct RolloutWorker::Impl {
   int64_t beat_frames = 0;
 };
 
-RolloutWorker::RolloutWorker(transport::Bus& bus, const LoadedClusterConfig& config, std::string id, int worker_index,
-                             std::shared_ptr<const MotionSet> motions)
-    : impl_(std::make_unique<Impl>(bus, config, std::move(id), worker_index, std::move(motions))) {}
+RolloutWorker::RolloutWorker(transport::Bus& bus, transport::Bus& data_bus, const LoadedClusterConfig& config,
+                             std::string id, int worker_index, std::shared_ptr<const MotionSet> motions)
+    : impl_(std::make_unique<Impl>(bus, data_bus, config, std::move(id), worker_index, std::move(motions))) {}
 
 RolloutWorker::~RolloutWorker() = default;
 
@@ -211,7 +212,7 @@ bool RolloutWorker::Cycle(double send_timeout_s) {
 void RolloutWorker::Run(const std::atomic<bool>& stop) {
   auto& im = *impl_;
   im.log->info("{}: {} envs x {} steps per chunk, robot {}, bus {}", im.identity.id(), im.n, im.steps, im.robot->name(),
-               im.bus.Describe());
+               im.data_bus.Describe());
   im.MaybeHeartbeat(true);
   while (!stop.load()) {
     if (!im.RefreshParameters(im.counters.version > 0 ? 0.0 : im.config.cluster.worker().param_request_period_s())) {

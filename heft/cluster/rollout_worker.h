@@ -29,8 +29,9 @@ struct RolloutWorkerCounters {
 class RolloutWorker {
  public:
   // `motions` null: the train config's library or the built-in clips.
-  RolloutWorker(transport::Bus& bus, const LoadedClusterConfig& config, std::string id, int worker_index,
-                std::shared_ptr<const MotionSet> motions = nullptr);
+  // `bus` carries parameters and heartbeats, `data_bus` the chunks.
+  RolloutWorker(transport::Bus& bus, transport::Bus& data_bus, const LoadedClusterConfig& config, std::string id,
+                int worker_index, std::shared_ptr<const MotionSet> motions = nullptr);
   ~RolloutWorker();
 
   // Until `stop`: parameters, chunk, send, heartbeat.

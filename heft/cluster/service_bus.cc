@@ -7,18 +7,15 @@
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
 
-// The DDS adapter lands with the transport module's DDS work; until then a
-// build without it still compiles and fails clearly at start.
-#if __has_include("heft/transport/dds_bus.h")
 #include "heft/transport/dds_bus.h"
-#define HEFT_HAVE_DDS_BUS 1
-#endif
 
 namespace heft::cluster {
 
-std::unique_ptr<transport::Bus> MakeServiceBus(const ClusterConfig& config, const std::string& config_path) {
-  const int domain = config.dds().domain_id();
-  if (domain < 0) ThrowError("{}: field dds.domain_id: {}: must be >= 0", config_path, domain);
+namespace {
+
+std::unique_ptr<transport::Bus> MakeBusOnDomain(const ClusterConfig& config, const std::string& config_path,
+                                                int domain, const char* field) {
+  if (domain < 0 || domain > 232) ThrowError("{}: field {}: {}: must be in [0, 232]", config_path, field, domain);
   if (config.dds().has_config_file() && !config.dds().config_file().empty()) {
     const std::string xml = ResolveRelativeTo(config_path, config.dds().config_file());
     if (!std::filesystem::is_regular_file(xml)) {
@@ -29,12 +26,25 @@ std::unique_ptr<transport::Bus> MakeServiceBus(const ClusterConfig& config, cons
       ::setenv("CYCLONEDDS_URI", ("file://" + std::filesystem::absolute(xml).string()).c_str(), 0);
     }
   }
-#ifdef HEFT_HAVE_DDS_BUS
   return transport::MakeDdsBus(domain);
-#else
-  ThrowError("{}: this heft was built without DDS (heft/transport/dds_bus.h); cannot join domain {}", config_path,
-             domain);
-#endif
+}
+
+}  // namespace
+
+int DataDomain(const ClusterConfig& config) {
+  return config.dds().data_domain_id() >= 0 ? config.dds().data_domain_id() : config.dds().domain_id() + 1;
+}
+
+std::unique_ptr<transport::Bus> MakeServiceBus(const ClusterConfig& config, const std::string& config_path) {
+  return MakeBusOnDomain(config, config_path, config.dds().domain_id(), "dds.domain_id");
+}
+
+std::unique_ptr<transport::Bus> MakeServiceDataBus(const ClusterConfig& config, const std::string& config_path) {
+  if (DataDomain(config) == config.dds().domain_id()) {
+    ThrowError("{}: field dds.data_domain_id: {} equals dds.domain_id (trajectories need their own domain)", config_path,
+               DataDomain(config));
+  }
+  return MakeBusOnDomain(config, config_path, DataDomain(config), "dds.data_domain_id");
 }
 
 }  // namespace heft::cluster

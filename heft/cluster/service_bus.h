@@ -18,4 +18,12 @@ namespace heft::cluster {
 // the middleware fails to start.
 std::unique_ptr<transport::Bus> MakeServiceBus(const ClusterConfig& config, const std::string& config_path);
 
+// The data-plane Bus (trajectory chunks only) on dds.data_domain_id
+// (default domain_id + 1). Its own domain, because Cyclone stops delivering
+// everything to a process while one of its keep-all readers is full: the
+// learner's full trajectory queue (the workers' back-pressure) must not
+// hold up parameter uploads, fetches or heartbeats.
+std::unique_ptr<transport::Bus> MakeServiceDataBus(const ClusterConfig& config, const std::string& config_path);
+int DataDomain(const ClusterConfig& config);
+
 }  // namespace heft::cluster

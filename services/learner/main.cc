@@ -20,7 +20,8 @@ int main(int argc, char** argv) {
   try {
     const auto config = heft::cluster::LoadClusterConfig(config_path);
     auto bus = heft::cluster::MakeServiceBus(config.cluster, config_path);
-    heft::cluster::LearnerService learner(*bus, config, id);
+    auto data_bus = heft::cluster::MakeServiceDataBus(config.cluster, config_path);
+    heft::cluster::LearnerService learner(*bus, *data_bus, config, id);
     if (!learner.Start(stop)) return 0;
     learner.Run(stop);
     return 0;

@@ -63,7 +63,8 @@ int main(int argc, char** argv) {
   try {
     const auto config = heft::cluster::LoadClusterConfig(config_path);
     auto bus = heft::cluster::MakeServiceBus(config.cluster, config_path);
-    heft::cluster::RolloutWorker worker(*bus, config, id, index);
+    auto data_bus = heft::cluster::MakeServiceDataBus(config.cluster, config_path);
+    heft::cluster::RolloutWorker worker(*bus, *data_bus, config, id, index);
     worker.Run(stop);
     return 0;
   } catch (const heft::Error& e) {

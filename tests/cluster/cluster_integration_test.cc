@@ -47,6 +47,11 @@ class ClusterIntegration : public ::testing::Test {
     WriteFileAtomically(path, TextProtoString(proto));
     return path;
   }
+  static LocalClusterOptions Options(const std::string& path) {
+    LocalClusterOptions o;
+    o.config_path = path;
+    return o;
+  }
   static int64_t Iteration(StatusWatcher& w) { return w.Get("learner").iteration(); }
 
   TempDir dir_;
@@ -82,7 +87,7 @@ TEST_F(ClusterIntegration, TrainsOnLoopbackAccountsForEveryChunkAndRejectsBadOne
   const std::string path = WriteConfig(domain, 1000);
   auto bus = transport::MakeDdsBus(domain);
   StatusWatcher watch(*bus);
-  LocalCluster cluster({path});
+  LocalCluster cluster(Options(path));
   cluster.StartAll();
   ASSERT_TRUE(watch.WaitFor([](StatusWatcher& w) { return Iteration(w) >= 3; }, 180))
       << "learner log: " << cluster.learner().log_path();
@@ -90,7 +95,8 @@ TEST_F(ClusterIntegration, TrainsOnLoopbackAccountsForEveryChunkAndRejectsBadOne
   // Bad input: rejected, logged, counted; the learner keeps training.
   const auto bad = BadChunks(LoadClusterConfig(path));
   {
-    auto writer = bus->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
+    auto data_bus = transport::MakeDdsBus(domain + 1);
+    auto writer = data_bus->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
     ASSERT_TRUE(watch.WaitFor([&](StatusWatcher&) { return writer->matched_readers() > 0; }, 10));
     for (const auto& b : bad) ASSERT_TRUE(writer->Write("intruder", b));
     const int64_t at = Iteration(watch);
@@ -162,11 +168,11 @@ TEST_F(ClusterIntegration, TrainsOnLoopbackAccountsForEveryChunkAndRejectsBadOne
 }
 
 TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
-  const int domain = 72;
+  const int domain = 74;
   const std::string path = WriteConfig(domain, 1000);
   auto bus = transport::MakeDdsBus(domain);
   StatusWatcher watch(*bus);
-  LocalCluster cluster({path});
+  LocalCluster cluster(Options(path));
   cluster.StartAll();
   ASSERT_TRUE(watch.WaitFor([](StatusWatcher& w) { return Iteration(w) >= 2; }, 180));
 
@@ -181,7 +187,8 @@ TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
   ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) {
     const auto worker = w.Get("worker-0");
     if (worker.incarnation() == old_worker) return false;
-    for (const auto& wc : w.Get("learner").worker_chunks()) {
+    const auto learner = w.Get("learner");
+    for (const auto& wc : learner.worker_chunks()) {
       if (wc.worker_id() == "worker-0" && wc.incarnation() == worker.incarnation() && wc.chunks() > 0) return true;
     }
     return false;

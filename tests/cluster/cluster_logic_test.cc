@@ -124,7 +124,7 @@ class LearnerOverMemoryBus : public ::testing::Test {
     config_.cluster.mutable_learner()->set_max_policy_lag(1);
     server_ = std::make_unique<ParamServer>(*bus_, config_.cluster.param_server(), dir_.File("params"), "ps");
     server_thread_ = std::thread([this] { server_->Run(stop_); });
-    learner_ = std::make_unique<LearnerService>(*bus_, config_, "learner");
+    learner_ = std::make_unique<LearnerService>(*bus_, *bus_, config_, "learner");
     ASSERT_TRUE(learner_->Start(stop_));
     writer_ = bus_->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
     schema_ = SchemaOf(config_);
@@ -218,9 +218,9 @@ TEST(ClusterOverMemoryBus, WorkersAndLearnerTrainAndEveryChunkIsAccountedFor) {
   std::atomic<bool> stop{false}, stop_workers{false};
   ParamServer server(*bus, config.cluster.param_server(), dir.File("params"), "ps");
   std::thread server_thread([&] { server.Run(stop); });
-  LearnerService learner(*bus, config, "learner");
+  LearnerService learner(*bus, *bus, config, "learner");
   std::vector<std::unique_ptr<RolloutWorker>> workers;
-  for (int k = 0; k < 2; ++k) workers.push_back(std::make_unique<RolloutWorker>(*bus, config, "w" + std::to_string(k), k));
+  for (int k = 0; k < 2; ++k) workers.push_back(std::make_unique<RolloutWorker>(*bus, *bus, config, "w" + std::to_string(k), k));
   std::vector<std::thread> worker_threads;
   for (auto& w : workers) worker_threads.emplace_back([&, wp = w.get()] { wp->Run(stop_workers); });
   ASSERT_TRUE(learner.Start(stop));

@@ -89,7 +89,7 @@ TEST(ClusterMultiHost, ThreeNamespacesTrainTogetherOverUnicastPeers) {
 
   TempDir dir;
   const int iterations = 4;
-  const auto proto = testing::TinyClusterProto(dir.File("run"), iterations, /*domain=*/73, /*num_workers=*/2);
+  const auto proto = testing::TinyClusterProto(dir.File("run"), iterations, /*domain=*/76, /*num_workers=*/2);
   const std::string config = dir.File("cluster.textproto");
   WriteFileAtomically(config, TextProtoString(proto));
   // One Cyclone config per "host": its own interface and the others' addresses.
