@@ -52,8 +52,7 @@ class Namespaces {
         "{0} link add hvc{4} netns {1} type veth peer name vc netns {3}; "
         "{0} -n {1} link set hva{4} master br0 up; {0} -n {1} link set hvc{4} master br0 up; "
         "{0} -n {2} addr add 10.77.0.2/24 dev vb; {0} -n {2} link set vb up; "
-        "{0} -n {3} addr add 10.77.0.3/24 dev vc; {0} -n {3} link set vc up; "
-        "{0} netns exec {2} ping -c 1 -W 2 10.77.0.1 > /dev/null; {0} netns exec {3} ping -c 1 -W 2 10.77.0.1 > /dev/null",
+        "{0} -n {3} addr add 10.77.0.3/24 dev vc; {0} -n {3} link set vc up",
         ip, a, b, c, tag));
   }
   ~Namespaces() {
@@ -85,7 +84,8 @@ TEST(ClusterMultiHost, ThreeNamespacesTrainTogetherOverUnicastPeers) {
   const std::string ip = IpBinary();
   if (ip.empty()) GTEST_SKIP() << "no ip(8) binary (iproute2)";
   Namespaces ns(ip);
-  if (!ns.ok()) GTEST_SKIP() << "could not create namespaces with veth pairs and a bridge here";
+  // Root with iproute2 can make namespaces: a failure here is a failure.
+  ASSERT_TRUE(ns.ok()) << "could not create the namespaces, veth pairs and bridge";
 
   TempDir dir;
   const int iterations = 4;
