@@ -164,6 +164,8 @@ int BenchCluster(const BenchClusterOptions& o) {
     cc.set_num_workers(workers);
     cc.set_run_dir((dir / ("cluster" + std::to_string(workers))).string());
     cc.mutable_dds()->set_domain_id(o.domain_id);
+    cc.mutable_dds()->clear_data_domain_id();
+    if (!cc.dds().config_file().empty()) cc.mutable_dds()->set_config_file(fs::absolute(cc.dds().config_file()).string());
     cc.mutable_worker()->set_num_envs(n / workers);
     cc.mutable_worker()->set_num_threads(std::max(1, base.train.env_config().num_threads() / workers));
     cc.mutable_learner()->set_chunks_per_update(workers);

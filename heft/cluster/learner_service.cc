@@ -60,7 +60,7 @@ struct LearnerService::Impl {
     status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     ckpt_dir = (fs::path(config.run_dir) / "checkpoints").string();
     queue_capacity = config.cluster.learner().receive_queue_chunks() > 0 ? config.cluster.learner().receive_queue_chunks()
-                                                                        : 2 * config.chunks_per_update + 2;
+                                                                        : config.chunks_per_update;
     receiver = std::thread([this] { ReceiveLoop(); });
   }
   ~Impl() { StopReceiver(); }
@@ -219,7 +219,8 @@ struct LearnerService::Impl {
     std::string why;  // validation failure
     bool stale = false;
     TrajectoryChunk chunk;  // arrays cleared when invalid or stale
-    RolloutSegment segment;
+    ChunkArrays arrays;
+    RolloutSegment segment;  // points into chunk and arrays: a Received never moves
   };
 
   static void StripArrays(TrajectoryChunk* c) {
@@ -239,9 +240,10 @@ struct LearnerService::Impl {
     const int64_t v = current_version.load();
     bool any = false;
     for (auto& r : queue) {
-      if (HoldsArrays(r) && v - r.chunk.policy_version() > config.cluster.learner().max_policy_lag()) {
-        StripArrays(&r.chunk);
-        r.stale = true;
+      if (HoldsArrays(*r) && v - r->chunk.policy_version() > config.cluster.learner().max_policy_lag()) {
+        StripArrays(&r->chunk);
+        r->arrays = ChunkArrays();
+        r->stale = true;
         --held;
         any = true;
       }
@@ -253,20 +255,20 @@ struct LearnerService::Impl {
     transport::Sample s;
     while (!receiver_stop.load()) {
       if (!chunk_reader->Take(&s, 0.1)) continue;
-      Received r;
-      r.key = s.key;
-      r.payload_bytes = s.payload.size();
-      r.parsed = r.chunk.ParseFromString(s.payload);
+      auto r = std::make_unique<Received>();
+      r->key = s.key;
+      r->payload_bytes = s.payload.size();
+      r->parsed = r->chunk.ParseFromString(s.payload);
       s.payload = std::string();
-      if (r.parsed) {
-        r.why = ValidateChunk(r.chunk, schema, &r.segment);
-        if (!r.why.empty()) StripArrays(&r.chunk);
+      if (r->parsed) {
+        r->why = ValidateChunk(r->chunk, schema, &r->segment, &r->arrays);
+        if (!r->why.empty()) StripArrays(&r->chunk);
       }
       std::unique_lock<std::mutex> lock(queue_mu);
-      while (HoldsArrays(r) && held >= queue_capacity && !receiver_stop.load()) {
+      while (HoldsArrays(*r) && held >= queue_capacity && !receiver_stop.load()) {
         if (!RetireStaleLocked()) queue_cv.wait_for(lock, std::chrono::milliseconds(100));
       }
-      if (HoldsArrays(r)) ++held;
+      if (HoldsArrays(*r)) ++held;
       queue.push_back(std::move(r));
       queue_cv.notify_all();
     }
@@ -279,7 +281,7 @@ struct LearnerService::Impl {
   }
 
   // Takes the oldest received chunk, waiting up to timeout_s.
-  bool NextReceived(Received* out, double timeout_s) {
+  bool NextReceived(std::unique_ptr<Received>* out, double timeout_s) {
     std::unique_lock<std::mutex> lock(queue_mu);
     if (!queue_cv.wait_for(lock, std::chrono::duration<double>(std::max(0.0, timeout_s)),
                            [&] { return !queue.empty(); })) {
@@ -287,7 +289,7 @@ struct LearnerService::Impl {
     }
     *out = std::move(queue.front());
     queue.pop_front();
-    if (HoldsArrays(*out)) --held;
+    if (HoldsArrays(**out)) --held;
     queue_cv.notify_all();
     return true;
   }
@@ -325,7 +327,13 @@ struct LearnerService::Impl {
                  config.cluster.learner().max_policy_lag());
       return true;
     }
-    learner->AddSegment(learner->segment_columns(), seg);
+    try {
+      learner->AddSegment(learner->segment_columns(), seg);
+    } catch (const Error& e) {
+      // e.g. a teacher-phase chunk (student statistics only) after the phase changed.
+      Reject(e.what(), chunk.worker_id());
+      return true;
+    }
     ++counters.chunks_accepted;
     batch.reward_sum += chunk.reward_sum();
     for (int k = 0; k < kNumRewardTerms && k < chunk.reward_term_sums_size(); ++k) {
@@ -437,9 +445,9 @@ struct LearnerService::Impl {
   }
 
   bool Poll(double timeout_s) {
-    Received received;
+    std::unique_ptr<Received> received;
     const bool got = NextReceived(&received, timeout_s);
-    if (got) Handle(received);
+    if (got) Handle(*received);
     CheckUploaded();
     int64_t ignored;
     SeenParamServer(&ignored);  // keep the status queue drained
@@ -461,7 +469,7 @@ struct LearnerService::Impl {
   std::unique_ptr<transport::Reader> chunk_reader, status_reader;
   std::mutex queue_mu;
   std::condition_variable queue_cv;
-  std::deque<Received> queue;
+  std::deque<std::unique_ptr<Received>> queue;
   int held = 0;  // queued chunks that still hold their arrays
   int queue_capacity = 0;
   std::atomic<int64_t> current_version{0};

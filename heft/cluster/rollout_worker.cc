@@ -88,7 +88,8 @@ struct RolloutWorker::Impl {
   }
 
   void Collect() {
-    builder->Begin();
+    // The teacher phase needs only the student observation's statistics.
+    builder->Begin(policy->phase() == config::TrainConfig::TEACHER);
     auto& c = builder->chunk();
     RolloutStats stats;
     for (int t = 0; t < steps; ++t) {

@@ -67,8 +67,9 @@ ChunkSchema MakeChunkSchema(const config::EnvConfig& env, const RobotModel& robo
 
 ChunkBuilder::ChunkBuilder(const ChunkSchema& schema) : schema_(schema) { Begin(); }
 
-void ChunkBuilder::Begin() {
+void ChunkBuilder::Begin(bool student_stats_only) {
   auto& c = chunk_;
+  student_stats_only_ = student_stats_only && schema_.dims.student_obs > 0;
   const auto& d = schema_.dims;
   const size_t rows = static_cast<size_t>(schema_.steps) * schema_.envs, f = sizeof(float);
   c.Clear();
@@ -83,9 +84,15 @@ void ChunkBuilder::Begin() {
   c.set_critic_dim(d.critic_obs);
   c.set_action_dim(d.actions);
   Resize(c.mutable_teacher_obs(), rows * d.teacher_obs, f);
-  Resize(c.mutable_student_obs(), rows * d.student_obs, f);
+  if (student_stats_only_) {
+    student_sum_.assign(d.student_obs, 0.0);
+    student_sum_sq_.assign(d.student_obs, 0.0);
+  } else {
+    Resize(c.mutable_student_obs(), rows * d.student_obs, f);
+  }
   Resize(c.mutable_privileged_obs(), rows * d.privileged_obs, f);
-  Resize(c.mutable_critic_obs(), rows * d.critic_obs, f);
+  c.set_critic_extras_only(true);
+  Resize(c.mutable_critic_obs(), rows * schema_.critic_extra_dim(), f);
   Resize(c.mutable_actions(), rows * d.actions, f);
   Resize(c.mutable_action_mean(), rows * d.actions, f);
   Resize(c.mutable_log_prob(), rows, f);
@@ -106,9 +113,24 @@ void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions
     if (dim > 0) std::memcpy(At(field, row0 * dim, f), src, n * dim * f);
   };
   copy(c.mutable_teacher_obs(), obs.teacher, d.teacher_obs);
-  copy(c.mutable_student_obs(), obs.student, d.student_obs);
+  if (student_stats_only_) {
+    for (size_t i = 0; i < n; ++i) {
+      const float* row = obs.student + i * d.student_obs;
+      for (int j = 0; j < d.student_obs; ++j) {
+        const double x = row[j];
+        student_sum_[j] += x;
+        student_sum_sq_[j] += x * x;
+      }
+    }
+  } else {
+    copy(c.mutable_student_obs(), obs.student, d.student_obs);
+  }
   copy(c.mutable_privileged_obs(), obs.privileged, d.privileged_obs);
-  copy(c.mutable_critic_obs(), obs.critic, d.critic_obs);
+  // Critic rows are [teacher, privileged, extras]: only the extras travel.
+  const int extra = schema_.critic_extra_dim(), skip = d.teacher_obs + d.privileged_obs;
+  for (size_t i = 0; i < n; ++i) {
+    std::memcpy(At(c.mutable_critic_obs(), (row0 + i) * extra, f), obs.critic + i * d.critic_obs + skip, extra * f);
+  }
   copy(c.mutable_actions(), actions, d.actions);
   copy(c.mutable_action_mean(), action_mean, d.actions);
   copy(c.mutable_log_prob(), log_prob, 1);
@@ -135,9 +157,14 @@ void ChunkBuilder::RecordResults(int t, const float* rewards, const uint8_t* ter
 void ChunkBuilder::RecordLast(const float* critic) {
   std::memcpy(chunk_.mutable_last_critic_obs()->data(), critic,
               static_cast<size_t>(schema_.envs) * schema_.dims.critic_obs * sizeof(float));
+  if (student_stats_only_) {
+    chunk_.set_student_sum(std::string(reinterpret_cast<const char*>(student_sum_.data()), student_sum_.size() * 8));
+    chunk_.set_student_sum_sq(
+        std::string(reinterpret_cast<const char*>(student_sum_sq_.data()), student_sum_sq_.size() * 8));
+  }
 }
 
-std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, RolloutSegment* seg) {
+std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, RolloutSegment* seg, ChunkArrays* arrays) {
   if (c.robot() != s.robot) return fmt::format("field robot: '{}', this learner trains '{}'", c.robot(), s.robot);
   if (c.config_fingerprint() != s.config_fingerprint) {
     return fmt::format("field config_fingerprint: '{}', this learner's robot/env config is '{}' (unknown robot config)",
@@ -159,10 +186,16 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
   const int64_t rows = static_cast<int64_t>(s.steps) * s.envs;
   const size_t f = sizeof(float);
   std::string why;
+  const bool student_stats = d.student_obs > 0 && c.student_obs().empty() && !c.student_sum().empty();
+  if (student_stats && (!SizeIs(c.student_sum(), d.student_obs, 8, "student_sum", &why) ||
+                        !SizeIs(c.student_sum_sq(), d.student_obs, 8, "student_sum_sq", &why))) {
+    return why;
+  }
+  const int critic_cols = c.critic_extras_only() ? s.critic_extra_dim() : d.critic_obs;
   if (!SizeIs(c.teacher_obs(), rows * d.teacher_obs, f, "teacher_obs", &why) ||
-      !SizeIs(c.student_obs(), rows * d.student_obs, f, "student_obs", &why) ||
+      (!student_stats && !SizeIs(c.student_obs(), rows * d.student_obs, f, "student_obs", &why)) ||
       !SizeIs(c.privileged_obs(), rows * d.privileged_obs, f, "privileged_obs", &why) ||
-      !SizeIs(c.critic_obs(), rows * d.critic_obs, f, "critic_obs", &why) ||
+      !SizeIs(c.critic_obs(), rows * critic_cols, f, "critic_obs", &why) ||
       !SizeIs(c.actions(), rows * d.actions, f, "actions", &why) ||
       !SizeIs(c.action_mean(), rows * d.actions, f, "action_mean", &why) ||
       !SizeIs(c.log_prob(), rows, f, "log_prob", &why) || !SizeIs(c.values(), rows, f, "values", &why) ||
@@ -191,16 +224,37 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
     return true;
   };
   if (!finite(c.rewards(), "rewards") || !finite(c.actions(), "actions") || !finite(c.log_prob(), "log_prob") ||
-      !finite(c.critic_obs(), "critic_obs") || !finite(c.teacher_obs(), "teacher_obs")) {
+      !finite(c.critic_obs(), "critic_obs") || !finite(c.teacher_obs(), "teacher_obs") ||
+      !finite(c.privileged_obs(), "privileged_obs") || !finite(c.student_obs(), "student_obs") ||
+      !finite(c.last_critic_obs(), "last_critic_obs") || !finite(c.final_critic_obs(), "final_critic_obs")) {
     return why;
+  }
+  const float* critic = Floats(c.critic_obs());
+  if (c.critic_extras_only()) {
+    // Rebuild the critic rows: [teacher, privileged, extras].
+    arrays->critic.resize(static_cast<size_t>(rows) * d.critic_obs);
+    const float* t = Floats(c.teacher_obs());
+    const float* p = Floats(c.privileged_obs());
+    const int extra = s.critic_extra_dim();
+    for (int64_t i = 0; i < rows; ++i) {
+      float* dst = arrays->critic.data() + i * d.critic_obs;
+      std::memcpy(dst, t + i * d.teacher_obs, d.teacher_obs * f);
+      std::memcpy(dst + d.teacher_obs, p + i * d.privileged_obs, d.privileged_obs * f);
+      std::memcpy(dst + d.teacher_obs + d.privileged_obs, critic + i * extra, extra * f);
+    }
+    critic = arrays->critic.data();
   }
   RolloutSegment r;
   r.steps = s.steps;
   r.envs = s.envs;
   r.teacher = Floats(c.teacher_obs());
-  r.student = d.student_obs > 0 ? Floats(c.student_obs()) : nullptr;
+  r.student = d.student_obs > 0 && !student_stats ? Floats(c.student_obs()) : nullptr;
+  if (student_stats) {
+    r.student_sum = reinterpret_cast<const double*>(c.student_sum().data());
+    r.student_sum_sq = reinterpret_cast<const double*>(c.student_sum_sq().data());
+  }
   r.privileged = d.privileged_obs > 0 ? Floats(c.privileged_obs()) : nullptr;
-  r.critic = Floats(c.critic_obs());
+  r.critic = critic;
   r.actions = Floats(c.actions());
   r.action_mean = Floats(c.action_mean());
   r.log_prob = Floats(c.log_prob());

@@ -23,6 +23,8 @@ struct ChunkSchema {
   int steps = 0;
   int envs = 0;
   LearnerDims dims;
+  // Critic columns beyond [teacher, privileged] (the chunk sends only these).
+  int critic_extra_dim() const { return dims.critic_obs - dims.teacher_obs - dims.privileged_obs; }
 };
 
 // CRC-32 (hex) of the robot spec and the env config with the fields that
@@ -38,8 +40,10 @@ class ChunkBuilder {
  public:
   explicit ChunkBuilder(const ChunkSchema& schema);
 
-  // Starts a new chunk (identity and version fields set by the caller via chunk()).
-  void Begin();
+  // Starts a new chunk (identity and version fields set by the caller via
+  // chunk()). `student_stats_only`: send the student observation's column
+  // sums instead of its rows (the TEACHER phase).
+  void Begin(bool student_stats_only = false);
   // Step t's inputs (raw observations [envs][dim] before the step) and the
   // policy's outputs for them.
   void RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* action_mean, const float* log_prob,
@@ -54,11 +58,20 @@ class ChunkBuilder {
  private:
   ChunkSchema schema_;
   TrajectoryChunk chunk_;
+  bool student_stats_only_ = false;
+  std::vector<double> student_sum_, student_sum_sq_;
+};
+
+// What the learner keeps of a validated chunk: the segment and the arrays
+// rebuilt from the wire form (the full critic rows).
+struct ChunkArrays {
+  std::vector<float> critic;
 };
 
 // Learner side: "" when `chunk` fits `schema` (sizes of every array
 // included), else why not. On success `segment` points into the chunk's
-// bytes (valid while the chunk lives).
-std::string ValidateChunk(const TrajectoryChunk& chunk, const ChunkSchema& schema, RolloutSegment* segment);
+// bytes and into `arrays` (valid while both live).
+std::string ValidateChunk(const TrajectoryChunk& chunk, const ChunkSchema& schema, RolloutSegment* segment,
+                          ChunkArrays* arrays);
 
 }  // namespace heft::cluster

@@ -140,8 +140,10 @@ struct RmaLearner::Impl {
   struct PendingStats {
     torch::Tensor sum, sum_sq;
     double count = 0;
+    // Sums in float64: sum_sq / n - mean^2 cancels badly in float32.
     void Add(const torch::Tensor& x) {
-      const auto s1 = x.sum(0), s2 = x.pow(2).sum(0);
+      const auto xd = x.to(torch::kFloat64);
+      const auto s1 = xd.sum(0), s2 = xd.pow(2).sum(0);
       if (!sum.defined()) {
         sum = s1;
         sum_sq = s2;
@@ -151,10 +153,23 @@ struct RmaLearner::Impl {
       }
       count += static_cast<double>(x.size(0));
     }
+    // Precomputed sums over `rows` rows (float64).
+    void AddSums(const double* s1, const double* s2, int dim, double rows) {
+      const auto t1 = torch::from_blob(const_cast<double*>(s1), {dim}, torch::kFloat64);
+      const auto t2 = torch::from_blob(const_cast<double*>(s2), {dim}, torch::kFloat64);
+      if (!sum.defined()) {
+        sum = t1.clone();
+        sum_sq = t2.clone();
+      } else {
+        sum += t1;
+        sum_sq += t2;
+      }
+      count += rows;
+    }
     void MergeInto(Normalizer& norm) {
       if (count <= 0 || !norm) return;
       const auto m = sum / count;
-      norm->Merge(m, (sum_sq / count - m.pow(2)).clamp_min(0.0), count);
+      norm->Merge(m.to(torch::kFloat32), (sum_sq / count - m.pow(2)).clamp_min(0.0).to(torch::kFloat32), count);
       *this = PendingStats();
     }
   };
@@ -587,7 +602,7 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
   if (seg.teacher == nullptr || seg.critic == nullptr || seg.actions == nullptr || seg.action_mean == nullptr ||
       seg.log_prob == nullptr || seg.rewards == nullptr || seg.terminated == nullptr || seg.truncated == nullptr ||
       seg.last_critic == nullptr || (im.dims.privileged_obs > 0 && seg.privileged == nullptr) ||
-      (im.has_student() && seg.student == nullptr) || (seg.num_final > 0 && (seg.final_index == nullptr || seg.final_critic == nullptr))) {
+      (im.has_student() && seg.student == nullptr && seg.student_sum == nullptr) || (seg.num_final > 0 && (seg.final_index == nullptr || seg.final_critic == nullptr))) {
     ThrowError("learner: segment is missing an array");
   }
   torch::NoGradGuard guard;
@@ -604,7 +619,17 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
   store(seg.teacher, im.dims.teacher_obs, im.teacher_norm, im.pending_teacher, im.s_teacher);
   const auto critic_n = store(seg.critic, im.dims.critic_obs, im.critic_norm, im.pending_critic, im.s_critic);
   if (im.dims.privileged_obs > 0) store(seg.privileged, im.dims.privileged_obs, im.privileged_norm, im.pending_privileged, im.s_privileged);
-  if (im.has_student()) store(seg.student, im.dims.student_obs, im.student_norm, im.pending_student, im.s_student);
+  if (im.has_student()) {
+    if (seg.student != nullptr) {
+      store(seg.student, im.dims.student_obs, im.student_norm, im.pending_student, im.s_student);
+    } else if (im.phase == TrainConfig::TEACHER && seg.student_sum != nullptr && seg.student_sum_sq != nullptr) {
+      // The teacher phase trains nothing on student inputs: statistics suffice.
+      im.pending_student.AddSums(seg.student_sum, seg.student_sum_sq, im.dims.student_obs, static_cast<double>(rows));
+    } else {
+      ThrowError("learner: phase {} trains on student observations and the segment has none",
+                 TrainConfig::Phase_Name(im.phase));
+    }
+  }
   const int a = im.dims.actions;
   im.s_actions.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.actions, rows, a).reshape({t, n, a}));
   im.s_mu.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.action_mean, rows, a).reshape({t, n, a}));

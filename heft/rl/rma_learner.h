@@ -61,6 +61,10 @@ struct RolloutSegment {
   int num_final = 0;
   const float* final_critic = nullptr;  // [num_final][critic]
   const float* last_critic = nullptr;   // [envs][critic], after the last step
+  // TEACHER phase: instead of `student` rows, their per-column sum and sum
+  // of squares (float64, [student_obs]) for the student normalizer.
+  const double* student_sum = nullptr;
+  const double* student_sum_sq = nullptr;
 };
 
 // Means over the update's minibatches.

@@ -24,9 +24,10 @@ inline TopicQos TrajectoryQos() {
   q.reliability = Reliability::kReliable;
   q.durability = Durability::kVolatile;
   q.history_depth = 0;
-  // A G1 chunk of 64 envs x 32 steps is ~40 MB: a few queued chunks bound
-  // memory, and more would be too old to train on anyway (policy lag).
-  q.max_queued_samples = 4;
+  // A G1 chunk of 32 envs x 32 steps is ~10 MB. The learner drains this
+  // queue into its own (one batch); anything queued beyond that would only
+  // grow the policy lag, so workers are pushed back early instead.
+  q.max_queued_samples = 2;
   q.max_blocking_s = 2.0;
   return q;
 }

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <random>
 #include <thread>
 #include <vector>
 
@@ -64,7 +65,8 @@ TEST(TrajectoryChunk, AWellFormedChunkValidates) {
   const auto schema = SchemaOf(config);
   const auto chunk = ZeroChunk(schema, 1);
   RolloutSegment seg;
-  EXPECT_EQ(ValidateChunk(chunk, schema, &seg), "");
+  ChunkArrays arrays;
+  EXPECT_EQ(ValidateChunk(chunk, schema, &seg, &arrays), "");
   EXPECT_EQ(seg.steps, 8);
   EXPECT_EQ(seg.envs, 4);
   EXPECT_EQ(seg.num_final, 1);
@@ -72,7 +74,71 @@ TEST(TrajectoryChunk, AWellFormedChunkValidates) {
   // The wire form round-trips.
   TrajectoryChunk back;
   ASSERT_TRUE(back.ParseFromString(chunk.SerializeAsString()));
-  EXPECT_EQ(ValidateChunk(back, schema, &seg), "");
+  EXPECT_EQ(ValidateChunk(back, schema, &seg, &arrays), "");
+}
+
+TEST(TrajectoryChunk, TheWireFormRebuildsCriticRowsAndCarriesStudentStatistics) {
+  TempDir dir;
+  const auto config = testing::TinyCluster(dir.path(), 1);
+  const auto schema = SchemaOf(config);
+  const auto& d = schema.dims;
+  ASSERT_GT(schema.critic_extra_dim(), 0);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<float> u(-2, 2);
+  auto random = [&](size_t n) {
+    std::vector<float> v(n);
+    for (auto& x : v) x = u(rng);
+    return v;
+  };
+  const size_t n = schema.envs;
+  std::vector<std::vector<float>> critic_rows, student_rows;
+  ChunkBuilder b(schema);
+  b.Begin(/*student_stats_only=*/true);
+  std::vector<float> a(n * d.actions), lp(n), v(n), r(n);
+  std::vector<uint8_t> flags(n);
+  for (int t = 0; t < schema.steps; ++t) {
+    auto teacher = random(n * d.teacher_obs), privileged = random(n * d.privileged_obs), student = random(n * d.student_obs),
+         extras = random(n * schema.critic_extra_dim());
+    // A critic row as the env writes it: teacher, privileged, extras.
+    std::vector<float> critic;
+    for (size_t i = 0; i < n; ++i) {
+      critic.insert(critic.end(), teacher.begin() + i * d.teacher_obs, teacher.begin() + (i + 1) * d.teacher_obs);
+      critic.insert(critic.end(), privileged.begin() + i * d.privileged_obs,
+                    privileged.begin() + (i + 1) * d.privileged_obs);
+      critic.insert(critic.end(), extras.begin() + i * schema.critic_extra_dim(),
+                    extras.begin() + (i + 1) * schema.critic_extra_dim());
+    }
+    critic_rows.push_back(critic);
+    student_rows.push_back(student);
+    b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, a.data(), a.data(),
+                   lp.data(), v.data());
+    b.RecordResults(t, r.data(), flags.data(), flags.data(), critic.data());
+  }
+  b.RecordLast(critic_rows.back().data());
+  const auto chunk = b.chunk();
+  EXPECT_TRUE(chunk.student_obs().empty());
+  EXPECT_LT(chunk.critic_obs().size(), n * schema.steps * d.critic_obs * sizeof(float) / 4);
+  RolloutSegment seg;
+  ChunkArrays arrays;
+  ASSERT_EQ(ValidateChunk(chunk, schema, &seg, &arrays), "");
+  for (int t = 0; t < schema.steps; ++t) {
+    for (size_t k = 0; k < n * d.critic_obs; ++k) {
+      ASSERT_EQ(seg.critic[t * n * d.critic_obs + k], critic_rows[t][k]) << t << " " << k;
+    }
+  }
+  EXPECT_EQ(seg.student, nullptr);
+  ASSERT_NE(seg.student_sum, nullptr);
+  for (int j = 0; j < d.student_obs; j += 97) {
+    double sum = 0, sum_sq = 0;
+    for (const auto& rows : student_rows) {
+      for (size_t i = 0; i < n; ++i) {
+        sum += rows[i * d.student_obs + j];
+        sum_sq += static_cast<double>(rows[i * d.student_obs + j]) * rows[i * d.student_obs + j];
+      }
+    }
+    EXPECT_NEAR(seg.student_sum[j], sum, 1e-9) << j;
+    EXPECT_NEAR(seg.student_sum_sq[j], sum_sq, 1e-9) << j;
+  }
 }
 
 TEST(TrajectoryChunk, EachDefectIsNamed) {
@@ -80,10 +146,11 @@ TEST(TrajectoryChunk, EachDefectIsNamed) {
   const auto config = testing::TinyCluster(dir.path(), 1);
   const auto schema = SchemaOf(config);
   RolloutSegment seg;
+  ChunkArrays arrays;
   auto with = [&](const std::function<void(TrajectoryChunk&)>& edit) -> std::string {
     auto c = ZeroChunk(schema, 1);
     edit(c);
-    return ValidateChunk(c, schema, &seg);
+    return ValidateChunk(c, schema, &seg, &arrays);
   };
   EXPECT_NE(with([](TrajectoryChunk& c) { c.mutable_teacher_obs()->resize(100); }).find("field teacher_obs"),
             std::string::npos);

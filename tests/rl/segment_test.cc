@@ -174,6 +174,35 @@ TEST(Segments, StatisticsMergeAfterTheUpdate) {
   }
 }
 
+TEST(Segments, StudentStatisticsAloneFeedTheStudentNormalizerInTheTeacherPhase) {
+  const config::NetworkConfig net;
+  RmaLearner with_rows(net, Ppo(1, 1), Dims(), kEnvs, 7, 1), with_sums(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  std::mt19937 rng(9);
+  const Data a = Rollout(with_rows, rng, kEnvs);
+  std::vector<double> sum(kStudent, 0.0), sum_sq(kStudent, 0.0);
+  for (int r = 0; r < kT * kEnvs; ++r) {
+    for (int j = 0; j < kStudent; ++j) {
+      sum[j] += a.student[r * kStudent + j];
+      sum_sq[j] += static_cast<double>(a.student[r * kStudent + j]) * a.student[r * kStudent + j];
+    }
+  }
+  with_rows.AddSegment(0, SegmentOf(a, kEnvs));
+  RolloutSegment stats_only = SegmentOf(a, kEnvs);
+  stats_only.student = nullptr;
+  stats_only.student_sum = sum.data();
+  stats_only.student_sum_sq = sum_sq.data();
+  with_sums.AddSegment(0, stats_only);
+  with_rows.UpdateFromSegments();
+  with_sums.UpdateFromSegments();
+  for (const char* name : {"student_norm.mean", "student_norm.var"}) {
+    const auto x = with_rows.ExportTensors().at(name).data, y = with_sums.ExportTensors().at(name).data;
+    for (int j = 0; j < kStudent; ++j) EXPECT_NEAR(x[j], y[j], 1e-4 * (1 + std::abs(x[j]))) << name << " " << j;
+  }
+  // The student phase trains on student rows: statistics alone are refused.
+  with_sums.SetPhase(config::TrainConfig::STUDENT);
+  EXPECT_THROW(with_sums.AddSegment(0, stats_only), Error);
+}
+
 TEST(Segments, TimeOutsBootstrapWithTheCriticAndTerminationsDoNot) {
   const config::NetworkConfig net;
   RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
