@@ -25,6 +25,7 @@ endforeach()
 set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_mj_kept}")
 
 find_package(zstd REQUIRED)
+find_package(ZLIB REQUIRED)
 # Debian's libzip CMake package also imports the zipcmp/zipmerge tools,
 # which live in another package, and fails without them: find the library
 # directly instead.

@@ -203,6 +203,7 @@ int BenchCluster(const BenchClusterOptions& o) {
   const auto layouts = BuildObsLayouts(ec, robot->num_joints(), robot->num_keypoints());
   cluster::ChunkBuilder builder(
       cluster::MakeChunkSchema(ec, *robot, layouts, base.train.ppo().rollout_length(), n / 2));
+  builder.Begin(base.train.phase() == config::TrainConfig::TEACHER);  // the wire form the workers send
   const size_t chunk_bytes = builder.chunk().ByteSizeLong();
   const auto raw = transport::RawDdsBlobLoop(o.domain_id + 2, chunk_bytes, o.transport_seconds);
   auto writer_bus = transport::MakeDdsBus(o.domain_id + 3);

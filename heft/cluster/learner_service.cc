@@ -167,6 +167,7 @@ struct LearnerService::Impl {
   // ---- publishing ----
 
   void Publish() {
+    const auto t0 = Clock::now();
     ++version;
     current_version.store(version);
     Checkpoint c = MakeTrainingCheckpoint(*robot, config.train, layouts, *learner, config.train.phase(), iteration,
@@ -174,6 +175,8 @@ struct LearnerService::Impl {
     c.manifest.set_version(version);
     latest_blob = SerializeCheckpoint(c);
     Upload();
+    log->debug("published version {} ({:.1f} MB) in {:.3f} s", version, latest_blob.size() / 1e6,
+               Seconds(t0, Clock::now()));
   }
 
   void Upload() {

@@ -1,5 +1,6 @@
 #include "heft/cluster/rollout_worker.h"
 
+#include <algorithm>
 #include <chrono>
 #include <thread>
 
@@ -50,6 +51,30 @@ struct RolloutWorker::Impl {
     chunk_writer = data_bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
     status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     env->Reset();
+    const int per_version = config.cluster.worker().chunks_per_version();
+    quota = per_version > 0 ? per_version
+                            : (config.chunks_per_update + config.cluster.num_workers() - 1) / config.cluster.num_workers();
+    depth = std::max(1, config.cluster.worker().pipeline_depth());
+  }
+
+  bool MayCollect() const {
+    return counters.chunks_sent < quota * (versions_adopted + depth - 1) + allowance;
+  }
+
+  // Past the flow-control allowance, wait (bounded) for the next version.
+  void WaitForNextVersion(const std::atomic<bool>& stop) {
+    if (MayCollect()) return;
+    const auto deadline = Clock::now() + std::chrono::duration<double>(std::clamp(2.0 * version_interval_s, 1.0, 30.0));
+    state = "waiting for next version";
+    while (!stop.load() && Clock::now() < deadline) {
+      const int64_t before = counters.version;
+      RefreshParameters(0.0);
+      if (counters.version != before && MayCollect()) break;
+      MaybeHeartbeat();
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (!MayCollect()) ++allowance;  // no new version in time: keep the learner fed
+    state = "training";
   }
 
   // Takes the announced version if it is newer than ours. Returns true when
@@ -59,6 +84,7 @@ struct RolloutWorker::Impl {
     if (!ann || ann->version() <= counters.version) return counters.version > 0;
     if (ann->version() == rejected_version) return counters.version > 0;
     state = counters.version > 0 ? "training" : "fetching parameters";
+    const auto fetch_start = Clock::now();
     const auto blob = params.Fetch(ann->version(), 10.0);
     if (!blob) {
       log->warn("{}: version {} announced but not fetched (param_server away?); keeping version {}", identity.id(),
@@ -82,8 +108,14 @@ struct RolloutWorker::Impl {
     }
     if (counters.version > 0) ++counters.parameter_swaps;
     counters.version = ann->version();
+    ++versions_adopted;
+    const auto now = Clock::now();
+    if (have_version_time) version_interval_s = 0.7 * version_interval_s + 0.3 * Seconds(last_version_time, now);
+    last_version_time = now;
+    have_version_time = true;
     state = "training";
-    log->info("{}: using parameter version {} (progress {:.3f})", identity.id(), counters.version, progress);
+    log->info("{}: using parameter version {} (progress {:.3f}; fetched and loaded in {:.3f} s)", identity.id(),
+              counters.version, progress, Seconds(fetch_start, Clock::now()));
     return true;
   }
 
@@ -186,6 +218,15 @@ struct RolloutWorker::Impl {
   std::unique_ptr<transport::Writer> chunk_writer, status_writer;
   RolloutWorkerCounters counters;
   int64_t rejected_version = -1;
+  int64_t versions_adopted = 0;
+  int64_t allowance = 0;  // extra chunks granted after a timed-out wait
+  int quota = 1;
+  int depth = 2;
+  // Time between parameter versions (an exponential average), which bounds
+  // the wait for the next one.
+  double version_interval_s = 5.0;
+  Clock::time_point last_version_time;
+  bool have_version_time = false;
   double progress = 0.0;
   std::string state = "starting";
   Clock::time_point last_beat = Clock::now();
@@ -221,6 +262,8 @@ void RolloutWorker::Run(const std::atomic<bool>& stop) {
       im.MaybeHeartbeat();
       continue;
     }
+    im.WaitForNextVersion(stop);
+    if (stop.load()) break;
     im.Collect();
     im.Send(1e9, &stop);
     im.MaybeHeartbeat();
