@@ -21,7 +21,7 @@ heft_test(NAME cluster_tests SOURCES cluster/cluster_logic_test.cc DEPS heft::cl
 # namespaces); they run the binaries in build/bin.
 heft_test(NAME cluster_integration_tests SOURCES cluster/cluster_integration_test.cc cluster/cluster_netns_test.cc
   DEPS heft::cluster heft::transport TIMEOUT 1200)
-add_dependencies(cluster_integration_tests param_server learner rollout_worker)
+add_dependencies(cluster_integration_tests param_server learner rollout_worker heft)
 # The parameter store, server and client over the in-memory bus; torch-free.
 heft_test(NAME cluster_param_tests SOURCES cluster/param_store_test.cc cluster/param_server_test.cc
   DEPS heft::cluster_params)

@@ -72,6 +72,7 @@ int ClusterUp(const ClusterUpOptions& o) {
   auto bus = cluster::MakeServiceBus(local.config().cluster, lo.config_path);
   auto last_status = Clock::now();
   std::vector<int> restarts(local.num_workers(), 0);
+  int param_server_restarts = 0;
   int code = 0;
   while (true) {
     if (stop.load()) {
@@ -85,6 +86,12 @@ int ClusterUp(const ClusterUpOptions& o) {
       break;
     }
     if (!local.param_server().running()) {
+      if (++param_server_restarts > 5) {
+        std::printf("heft cluster: param_server %s again (log %s); giving up\n", local.param_server().Describe().c_str(),
+                    local.param_server().log_path().c_str());
+        code = 1;
+        break;
+      }
       std::printf("heft cluster: param_server %s; restarting it\n", local.param_server().Describe().c_str());
       local.StartParamServer();
     }

@@ -78,7 +78,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_cluster_cmd->add_option("--transport-seconds", bench_cluster.transport_seconds, "Seconds per transport loop")
       ->capture_default_str();
-  bench_cluster_cmd->add_option("--domain", bench_cluster.domain_id, "DDS domain (uses it and the next two)")
+  bench_cluster_cmd->add_option("--domain", bench_cluster.domain_id, "DDS domain (uses it and the next three)")
       ->capture_default_str();
 
   // heft cluster ...

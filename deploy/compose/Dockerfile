@@ -1,6 +1,7 @@
 # One image for every heft service: the binaries built on the host
 # (scripts/build), the configs and models, and the Debian runtime libraries.
-# Built by deploy/compose/build-image from a local Debian 12 base image.
+# A first version: the deployment issue verifies the package list and adds
+# the build script (local Debian 12 base image, PLATFORM.md).
 FROM localhost/debian:12
 RUN apt-get update && apt-get install -y --no-install-recommends \
       libmujoco2.2.2 libtorch2.0 libopenblas0-pthread libcycloneddsidl0 libddsc0 liblcm1 libprotobuf32 \

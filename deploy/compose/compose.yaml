@@ -5,8 +5,9 @@
 # (configs/dds/container.xml), which is how containers on a compose bridge
 # network discover each other.
 #
-#   deploy/compose/build-image   # builds localhost/heft:latest from build/bin
+#   podman build -t localhost/heft:latest -f deploy/compose/Dockerfile <context with bin/ configs/ models/>
 #   podman-compose -f deploy/compose/compose.yaml up -d
+# (The deployment issue adds the image build script and verifies this file.)
 #
 # Scale the workers by editing `replicas` and re-running `up -d`
 # (podman-compose ignores `up --scale`). Add each new worker's host name to
@@ -40,8 +41,7 @@ services:
     deploy:
       replicas: 2
     # Each replica derives its seed from its index; compose gives no index,
-    # so the worker takes it from its host name's trailing number when
-    # --index is "auto".
+    # so "auto" hashes the container's host name.
     command: ["/opt/heft/bin/rollout_worker", "--config", "/opt/heft/configs/cluster/g1_compose.textproto",
               "--index", "auto"]
 

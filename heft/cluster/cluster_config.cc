@@ -28,12 +28,19 @@ LoadedClusterConfig FinishClusterConfig(const ClusterConfig& cluster, const conf
   fail_if(cl.worker().num_envs() < 0, "worker.num_envs", cl.worker().num_envs(), ">= 0");
   fail_if(cl.worker().num_threads() < 0, "worker.num_threads", cl.worker().num_threads(), ">= 0");
   fail_if(cl.worker().torch_threads() < 1, "worker.torch_threads", cl.worker().torch_threads(), ">= 1");
+  fail_if(cl.worker().chunks_per_version() < 0, "worker.chunks_per_version", cl.worker().chunks_per_version(), ">= 0");
+  fail_if(cl.worker().pipeline_depth() < 1, "worker.pipeline_depth", cl.worker().pipeline_depth(), ">= 1");
+  fail_if(cl.learner().receive_queue_chunks() < 0, "learner.receive_queue_chunks", cl.learner().receive_queue_chunks(),
+          ">= 0");
+  fail_if(cl.learner().checkpoint_every() < 0, "learner.checkpoint_every", cl.learner().checkpoint_every(), ">= 0");
   fail_if(cl.param_server().keep_versions() < 1, "param_server.keep_versions", cl.param_server().keep_versions(), ">= 1");
   fail_if(cl.param_server().chunk_bytes() < 1024, "param_server.chunk_bytes", cl.param_server().chunk_bytes(), ">= 1024");
-  for (const double period : {cl.worker().heartbeat_period_s(), cl.learner().heartbeat_period_s(),
-                              cl.param_server().heartbeat_period_s(), cl.worker().param_request_period_s()}) {
-    fail_if(!(period > 0), "*.heartbeat_period_s / worker.param_request_period_s", period, "> 0");
-  }
+  const std::pair<const char*, double> periods[] = {
+      {"worker.heartbeat_period_s", cl.worker().heartbeat_period_s()},
+      {"learner.heartbeat_period_s", cl.learner().heartbeat_period_s()},
+      {"param_server.heartbeat_period_s", cl.param_server().heartbeat_period_s()},
+      {"worker.param_request_period_s", cl.worker().param_request_period_s()}};
+  for (const auto& [field, period] : periods) fail_if(!(period > 0), field, period, "> 0");
   c.worker_envs = cl.worker().num_envs() > 0 ? cl.worker().num_envs() : c.train.env_config().num_envs();
   c.chunks_per_update = cl.learner().chunks_per_update() > 0 ? cl.learner().chunks_per_update() : cl.num_workers();
   c.run_dir = cl.has_run_dir() && !cl.run_dir().empty() ? cl.run_dir() : c.train.run_dir();
@@ -59,9 +66,14 @@ LoadedClusterConfig LoadClusterConfig(const std::string& path) {
     }
     FinishTrainConfig(&train, path);
   }
-  if (cluster.has_run_dir() && !cluster.run_dir().empty()) cluster.set_run_dir(ResolveRelativeTo(path, cluster.run_dir()));
+  if (cluster.has_run_dir() && !cluster.run_dir().empty()) {
+    cluster.set_run_dir(std::filesystem::absolute(ResolveRelativeTo(path, cluster.run_dir())).string());
+  }
   if (cluster.dds().has_config_file() && !cluster.dds().config_file().empty()) {
-    cluster.mutable_dds()->set_config_file(ResolveRelativeTo(path, cluster.dds().config_file()));
+    // Absolute: later users (MakeServiceBus, generated configs) resolve
+    // relative paths against their own file, which would apply it twice.
+    cluster.mutable_dds()->set_config_file(
+        std::filesystem::absolute(ResolveRelativeTo(path, cluster.dds().config_file())).string());
   }
   return FinishClusterConfig(cluster, train, path);
 }

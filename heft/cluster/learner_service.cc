@@ -215,6 +215,7 @@ struct LearnerService::Impl {
   // too old to train on are retired first (counted as dropped for lag by
   // the main loop); only a queue full of fresh chunks stops the thread,
   // which is the back-pressure the workers feel.
+  static constexpr size_t kMaxQueuedEntries = 256;
   struct Received {
     std::string key;
     size_t payload_bytes = 0;
@@ -263,12 +264,16 @@ struct LearnerService::Impl {
       r->payload_bytes = s.payload.size();
       r->parsed = r->chunk.ParseFromString(s.payload);
       s.payload = std::string();
+      if (!r->parsed) r->chunk.Clear();  // keep nothing of a partial parse
       if (r->parsed) {
         r->why = ValidateChunk(r->chunk, schema, &r->segment, &r->arrays);
         if (!r->why.empty()) StripArrays(&r->chunk);
       }
       std::unique_lock<std::mutex> lock(queue_mu);
-      while (HoldsArrays(*r) && held >= queue_capacity && !receiver_stop.load()) {
+      // Bounded in chunks holding arrays, and in entries of any kind (a flood
+      // of bad messages during a long update must not grow memory).
+      while (((HoldsArrays(*r) && held >= queue_capacity) || queue.size() >= kMaxQueuedEntries) &&
+             !receiver_stop.load()) {
         if (!RetireStaleLocked()) queue_cv.wait_for(lock, std::chrono::milliseconds(100));
       }
       if (HoldsArrays(*r)) ++held;
@@ -297,6 +302,27 @@ struct LearnerService::Impl {
     return true;
   }
 
+  // Bounded: senders choose ids, and every restart is a new incarnation.
+  LearnerCounters::PerWorker& PerWorkerEntry(const std::string& key) {
+    auto& map = counters.per_worker;
+    if (!map.count(key) && map.size() >= 64) {
+      auto oldest = map.begin();
+      for (auto it = map.begin(); it != map.end(); ++it) {
+        if (it->second.last_seen < oldest->second.last_seen) oldest = it;
+      }
+      map.erase(oldest);
+    }
+    auto& e = map[key];
+    e.last_seen = counters.chunks_received;
+    return e;
+  }
+
+  int64_t MissingChunks() const {
+    int64_t missing = 0;
+    for (const auto& [key, w] : counters.per_worker) missing += std::max<int64_t>(0, w.missing());
+    return missing;
+  }
+
   bool Handle(Received& r) {
     ++counters.chunks_received;
     if (!r.parsed) {
@@ -306,9 +332,10 @@ struct LearnerService::Impl {
     const TrajectoryChunk& chunk = r.chunk;
     const int64_t chunk_frames = static_cast<int64_t>(chunk.steps()) * chunk.envs();
     counters.frames_received += chunk_frames;
-    auto& per = counters.per_worker[fmt::format("{}/{}", chunk.worker_id(), chunk.incarnation())];
-    ++per.first;
-    per.second += chunk_frames;
+    auto& per = PerWorkerEntry(fmt::format("{}/{}", chunk.worker_id(), chunk.incarnation()));
+    ++per.chunks;
+    per.frames += chunk_frames;
+    per.max_sequence = std::max<int64_t>(per.max_sequence, static_cast<int64_t>(chunk.sequence()));
     if (!r.why.empty()) {
       Reject(r.why, chunk.worker_id());
       return true;
@@ -321,10 +348,17 @@ struct LearnerService::Impl {
     }
     const int64_t lag = version - chunk.policy_version();
     auto& hist = counters.lag_histogram;
-    ++hist[std::min<int64_t>(lag, static_cast<int64_t>(hist.size()) - 1)];
-    lag_sum += static_cast<double>(lag);
-    ++lag_count;
-    if (r.stale || lag > config.cluster.learner().max_policy_lag()) {
+    auto count_lag = [&] {
+      ++hist[std::min<int64_t>(lag, static_cast<int64_t>(hist.size()) - 1)];
+      lag_sum += static_cast<double>(lag);
+      ++lag_count;
+    };
+    // A teacher-phase chunk carries only student statistics: after the phase
+    // changed it is as stale as an old version (dropped, not bad input).
+    const bool previous_phase = seg.student == nullptr && schema.dims.student_obs > 0 &&
+                                config.train.phase() != TrainConfig::TEACHER;
+    if (r.stale || previous_phase || lag > config.cluster.learner().max_policy_lag()) {
+      count_lag();
       ++counters.chunks_dropped_lag;
       log->debug("dropped chunk {} of {}: lag {} > {}", chunk.sequence(), chunk.worker_id(), lag,
                  config.cluster.learner().max_policy_lag());
@@ -337,6 +371,8 @@ struct LearnerService::Impl {
       Reject(e.what(), chunk.worker_id());
       return true;
     }
+    count_lag();
+    ++per.accepted;
     ++counters.chunks_accepted;
     batch.reward_sum += chunk.reward_sum();
     for (int k = 0; k < kNumRewardTerms && k < chunk.reward_term_sums_size(); ++k) {
@@ -437,12 +473,15 @@ struct LearnerService::Impl {
       const size_t slash = key.rfind('/');
       w->set_worker_id(key.substr(0, slash));
       w->set_incarnation(std::stoull(key.substr(slash + 1)));
-      w->set_chunks(count.first);
-      w->set_frames(count.second);
+      w->set_chunks(count.chunks);
+      w->set_frames(count.frames);
+      w->set_accepted(count.accepted);
+      w->set_missing(count.missing());
     }
     std::string rejected;
     for (const auto& [reason, count] : counters.rejected_by_reason) rejected += fmt::format(" {}={}", reason, count);
     if (!rejected.empty()) h.set_message("rejected:" + rejected);
+    h.set_chunks_missing(MissingChunks());
     last_beat = now;
     status_writer->Write(identity.id(), h.SerializeAsString());
   }
@@ -546,11 +585,13 @@ LearnerResult LearnerService::Run(const std::atomic<bool>& stop) {
         r.iterations, r.frames, r.version, r.frames_per_second, r.steady_frames_per_second, im.counters.chunks_received,
         im.counters.chunks_accepted, im.counters.chunks_dropped_lag, im.counters.chunks_rejected,
         im.counters.frames_received);
+    // Workers whose chunks were trained on, with how many.
+    std::map<std::string, int64_t> accepted;
+    for (const auto& [key, count] : im.counters.per_worker) accepted[key.substr(0, key.rfind('/'))] += count.accepted;
     std::string workers;
-    for (const auto& [key, count] : im.counters.per_worker) {
-      workers += (workers.empty() ? "" : ",") + key.substr(0, key.rfind('/'));
-    }
-    WriteFileAtomically(path, text + "workers=" + workers + "\n");
+    for (const auto& [id, n] : accepted) workers += fmt::format("{}{}:{}", workers.empty() ? "" : ",", id, n);
+    WriteFileAtomically(path, text + "workers_accepted=" + workers + "\nchunks_missing=" +
+                                  std::to_string(im.MissingChunks()) + "\n");
   }
   im.log->info("{}: {} at version {} ({} iterations, {} frames, {:.0f} f/s)", im.identity.id(), im.state, im.version,
                r.iterations, r.frames, r.frames_per_second);

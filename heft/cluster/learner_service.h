@@ -30,15 +30,23 @@ namespace heft::cluster {
 struct LearnerCounters {
   int64_t chunks_received = 0;
   int64_t chunks_accepted = 0;
-  int64_t chunks_dropped_lag = 0;
+  int64_t chunks_dropped_lag = 0;  // too old: lag > max_policy_lag, or acted in the previous phase
   int64_t chunks_rejected = 0;
   std::map<std::string, int64_t> rejected_by_reason;  // first words of the reason
   int64_t frames_received = 0;  // in received chunks that parsed
   int64_t frames_trained = 0;   // in accepted chunks used by updates (this run)
   int64_t iterations = 0;       // updates this run
   std::vector<int64_t> lag_histogram;
-  // Per worker incarnation ("id/incarnation"): chunks and frames received.
-  std::map<std::string, std::pair<int64_t, int64_t>> per_worker;
+  // Per worker incarnation ("id/incarnation"), the 64 most recently heard.
+  struct PerWorker {
+    int64_t chunks = 0, frames = 0, accepted = 0;
+    int64_t max_sequence = -1;  // sequences start at 0 per incarnation
+    int64_t last_seen = 0;      // chunks_received when last heard
+    // Chunks the worker numbered but that never arrived (lost in flight,
+    // e.g. when a learner died with them queued).
+    int64_t missing() const { return max_sequence + 1 - chunks; }
+  };
+  std::map<std::string, PerWorker> per_worker;
 };
 
 struct LearnerResult {

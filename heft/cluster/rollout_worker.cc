@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <map>
 #include <thread>
 
 #include "heft/cluster/param_client.h"
@@ -51,15 +52,37 @@ struct RolloutWorker::Impl {
     chunk_writer = data_bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
     status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     env->Reset();
-    const int per_version = config.cluster.worker().chunks_per_version();
-    quota = per_version > 0 ? per_version
-                            : (config.chunks_per_update + config.cluster.num_workers() - 1) / config.cluster.num_workers();
     depth = std::max(1, config.cluster.worker().pipeline_depth());
+    status_reader = bus.CreateReader(transport::kStatusTopic, transport::StatusQos());
   }
 
-  bool MayCollect() const {
-    return counters.chunks_sent < quota * (versions_adopted + depth - 1) + allowance;
+  int LiveWorkers() {
+    transport::Sample s;
+    while (status_reader->Take(&s, 0.0)) {
+      Heartbeat h;
+      if (!h.ParseFromString(s.payload) || h.role() != Heartbeat::ROLLOUT_WORKER || h.id() == identity.id()) continue;
+      peers[h.id()] = {h.wall_time(), h.state() == "stopped"};
+    }
+    const double now = WallTime();
+    int live = 1;
+    for (const auto& [id, beat] : peers) live += !beat.second && now - beat.first < 10.0;
+    return live;
   }
+
+  int Quota() {
+    const int per_version = config.cluster.worker().chunks_per_version();
+    const int live = LiveWorkers();
+    return per_version > 0 ? per_version : (config.chunks_per_update + live - 1) / live;
+  }
+  // Credits: each adopted version grants a quota (what one update needs
+  // from this worker, given the live workers), each chunk costs one, and
+  // at most pipeline_depth quotas are banked.
+  // The first version fills the pipeline: depth quotas at once.
+  void GrantCredits(bool first) {
+    const int64_t q = Quota(), cap = q * depth;
+    credits = first ? cap : std::min(credits + q, cap);
+  }
+  bool MayCollect() const { return credits > 0; }
 
   // Past the flow-control allowance, wait (bounded) for the next version.
   void WaitForNextVersion(const std::atomic<bool>& stop) {
@@ -73,7 +96,12 @@ struct RolloutWorker::Impl {
       MaybeHeartbeat();
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
-    if (!MayCollect()) ++allowance;  // no new version in time: keep the learner fed
+    if (!MayCollect()) {
+      // No new version in time (a worker gone, a slow learner): keep the
+      // learner fed.
+      ++credits;
+      waited_out = true;
+    }
     state = "training";
   }
 
@@ -106,11 +134,17 @@ struct RolloutWorker::Impl {
       state = "incompatible parameters";
       return counters.version > 0;
     }
-    if (counters.version > 0) ++counters.parameter_swaps;
+    const bool first = counters.version == 0;
+    if (!first) ++counters.parameter_swaps;
     counters.version = ann->version();
-    ++versions_adopted;
+    GrantCredits(first);
     const auto now = Clock::now();
-    if (have_version_time) version_interval_s = 0.7 * version_interval_s + 0.3 * Seconds(last_version_time, now);
+    // Intervals that include a timed-out wait would feed the bound its own
+    // timeouts (and grow it toward the cap): leave them out.
+    if (have_version_time && !waited_out) {
+      version_interval_s = 0.7 * version_interval_s + 0.3 * Seconds(last_version_time, now);
+    }
+    waited_out = false;
     last_version_time = now;
     have_version_time = true;
     state = "training";
@@ -218,15 +252,18 @@ struct RolloutWorker::Impl {
   std::unique_ptr<transport::Writer> chunk_writer, status_writer;
   RolloutWorkerCounters counters;
   int64_t rejected_version = -1;
-  int64_t versions_adopted = 0;
-  int64_t allowance = 0;  // extra chunks granted after a timed-out wait
-  int quota = 1;
+  int64_t credits = 0;
   int depth = 2;
   // Time between parameter versions (an exponential average), which bounds
   // the wait for the next one.
   double version_interval_s = 5.0;
   Clock::time_point last_version_time;
   bool have_version_time = false;
+  bool waited_out = false;
+  // Live workers (self included), from the status topic: the quota per
+  // version is what one update needs from each of them.
+  std::unique_ptr<transport::Reader> status_reader;
+  std::map<std::string, std::pair<double, bool>> peers;  // id -> (wall time, stopped)
   double progress = 0.0;
   std::string state = "starting";
   Clock::time_point last_beat = Clock::now();
@@ -265,7 +302,7 @@ void RolloutWorker::Run(const std::atomic<bool>& stop) {
     im.WaitForNextVersion(stop);
     if (stop.load()) break;
     im.Collect();
-    im.Send(1e9, &stop);
+    if (im.Send(1e9, &stop)) --im.credits;
     im.MaybeHeartbeat();
   }
   im.state = "stopped";

@@ -187,9 +187,19 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
   const size_t f = sizeof(float);
   std::string why;
   const bool student_stats = d.student_obs > 0 && c.student_obs().empty() && !c.student_sum().empty();
-  if (student_stats && (!SizeIs(c.student_sum(), d.student_obs, 8, "student_sum", &why) ||
-                        !SizeIs(c.student_sum_sq(), d.student_obs, 8, "student_sum_sq", &why))) {
-    return why;
+  if (student_stats) {
+    if (!SizeIs(c.student_sum(), d.student_obs, 8, "student_sum", &why) ||
+        !SizeIs(c.student_sum_sq(), d.student_obs, 8, "student_sum_sq", &why)) {
+      return why;
+    }
+    // NaN sums would poison the student normalizer for every later phase.
+    const auto* s1 = reinterpret_cast<const double*>(c.student_sum().data());
+    const auto* s2 = reinterpret_cast<const double*>(c.student_sum_sq().data());
+    for (int j = 0; j < d.student_obs; ++j) {
+      if (!std::isfinite(s1[j]) || !std::isfinite(s2[j]) || s2[j] < 0) {
+        return fmt::format("field student_sum / student_sum_sq: bad value at column {}", j);
+      }
+    }
   }
   const int critic_cols = c.critic_extras_only() ? s.critic_extra_dim() : d.critic_obs;
   if (!SizeIs(c.teacher_obs(), rows * d.teacher_obs, f, "teacher_obs", &why) ||
@@ -206,9 +216,22 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
       !SizeIs(c.last_critic_obs(), static_cast<int64_t>(s.envs) * d.critic_obs, f, "last_critic_obs", &why)) {
     return why;
   }
-  for (int k = 0; k < c.final_index_size(); ++k) {
-    if (c.final_index(k) < 0 || c.final_index(k) >= rows) {
-      return fmt::format("field final_index[{}]: {} outside [0, {})", k, c.final_index(k), rows);
+  // Exactly the time-out rows (truncated, not terminated), each once: a
+  // missing one would lose its bootstrap, a duplicate would add it twice.
+  {
+    std::vector<uint8_t> seen(static_cast<size_t>(rows), 0);
+    for (int k = 0; k < c.final_index_size(); ++k) {
+      const int64_t idx = c.final_index(k);
+      if (idx < 0 || idx >= rows) return fmt::format("field final_index[{}]: {} outside [0, {})", k, idx, rows);
+      if (seen[idx]++) return fmt::format("field final_index[{}]: row {} listed twice", k, idx);
+    }
+    const auto* term = reinterpret_cast<const uint8_t*>(c.terminated().data());
+    const auto* trunc = reinterpret_cast<const uint8_t*>(c.truncated().data());
+    for (int64_t i = 0; i < rows; ++i) {
+      if ((trunc[i] && !term[i]) != (seen[i] != 0)) {
+        return fmt::format("field final_index: row {} is {}a time-out but is {}listed", i, seen[i] ? "not " : "",
+                           seen[i] ? "" : "not ");
+      }
     }
   }
   // Non-finite values would poison the normalizers and the networks.
@@ -226,7 +249,8 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
   if (!finite(c.rewards(), "rewards") || !finite(c.actions(), "actions") || !finite(c.log_prob(), "log_prob") ||
       !finite(c.critic_obs(), "critic_obs") || !finite(c.teacher_obs(), "teacher_obs") ||
       !finite(c.privileged_obs(), "privileged_obs") || !finite(c.student_obs(), "student_obs") ||
-      !finite(c.last_critic_obs(), "last_critic_obs") || !finite(c.final_critic_obs(), "final_critic_obs")) {
+      !finite(c.last_critic_obs(), "last_critic_obs") || !finite(c.final_critic_obs(), "final_critic_obs") ||
+      !finite(c.action_mean(), "action_mean") || !finite(c.values(), "values")) {
     return why;
   }
   const float* critic = Floats(c.critic_obs());

@@ -605,6 +605,16 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
       (im.has_student() && seg.student == nullptr && seg.student_sum == nullptr) || (seg.num_final > 0 && (seg.final_index == nullptr || seg.final_critic == nullptr))) {
     ThrowError("learner: segment is missing an array");
   }
+  // Every check before anything changes: a rejected segment leaves no trace.
+  if (im.has_student() && seg.student == nullptr &&
+      !(im.phase == TrainConfig::TEACHER && seg.student_sum != nullptr && seg.student_sum_sq != nullptr)) {
+    ThrowError("learner: phase {} trains on student observations and the segment has none",
+               TrainConfig::Phase_Name(im.phase));
+  }
+  for (int k = 0; k < seg.num_final; ++k) {
+    const int idx = seg.final_index[k];
+    if (idx < 0 || idx >= seg.steps * seg.envs) ThrowError("learner: segment final_index {} outside [0, {})", idx, seg.steps * seg.envs);
+  }
   torch::NoGradGuard guard;
   const int64_t t = t_len, n = seg.envs, rows = t * n;
   const auto cols = torch::indexing::Slice(column, column + n);
@@ -622,12 +632,9 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
   if (im.has_student()) {
     if (seg.student != nullptr) {
       store(seg.student, im.dims.student_obs, im.student_norm, im.pending_student, im.s_student);
-    } else if (im.phase == TrainConfig::TEACHER && seg.student_sum != nullptr && seg.student_sum_sq != nullptr) {
+    } else {
       // The teacher phase trains nothing on student inputs: statistics suffice.
       im.pending_student.AddSums(seg.student_sum, seg.student_sum_sq, im.dims.student_obs, static_cast<double>(rows));
-    } else {
-      ThrowError("learner: phase {} trains on student observations and the segment has none",
-                 TrainConfig::Phase_Name(im.phase));
     }
   }
   const int a = im.dims.actions;
@@ -653,7 +660,6 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
     const float* fp = vf.data_ptr<float>();
     for (int k = 0; k < seg.num_final; ++k) {
       const int idx = seg.final_index[k];
-      if (idx < 0 || idx >= rows) ThrowError("learner: segment final_index {} outside [0, {})", idx, rows);
       if (!seg.truncated[idx] || seg.terminated[idx]) continue;
       const size_t dst = static_cast<size_t>((idx / n) * n_all + column + idx % n);
       im.rewards[dst] += static_cast<float>(im.ppo.gamma() * fp[k]);
@@ -671,6 +677,20 @@ UpdateStats RmaLearner::UpdateFromSegments() {
   auto& im = *impl_;
   if (im.segment_columns != im.num_envs) {
     ThrowError("learner: update with {} of {} columns filled", im.segment_columns, im.num_envs);
+  }
+  // The KL of the adaptive schedule measures how far this update moves the
+  // policy, as in the embedded trainer (where the rollout policy is the
+  // pre-update one): take the pre-update means, not the behaviour means of
+  // chunks acted some versions ago. (The ratio keeps the behaviour
+  // log-probabilities: that is the off-policy correction.)
+  if (im.phase != TrainConfig::ADAPTER) {
+    torch::NoGradGuard guard;
+    const int64_t total = static_cast<int64_t>(im.ppo.rollout_length()) * im.num_envs;
+    auto flat = [&](const torch::Tensor& x) { return x.defined() ? x.reshape({total, -1}) : x; };
+    const auto mu = im.acting_student()
+                        ? im.StudentMean(flat(im.s_student), im.AdapterLatent(flat(im.s_student)))
+                        : im.TeacherMean(flat(im.s_teacher), flat(im.s_privileged));
+    im.s_mu.copy_(mu.reshape(im.s_mu.sizes()));
   }
   const UpdateStats stats = UpdateWithLastValues(im.segment_last_values);
   im.pending_teacher.MergeInto(im.teacher_norm);

@@ -28,5 +28,8 @@ int main(int argc, char** argv) {
   } catch (const heft::Error& e) {
     std::fprintf(stderr, "learner: %s\n", e.what());
     return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "learner: internal error: %s\n", e.what());
+    return 3;
   }
 }

@@ -18,16 +18,13 @@
 
 namespace {
 
-// "auto" (compose replicas have no index): the host name's trailing number
-// minus one ("heft_rollout_worker_2" -> 1), else a hash of the host name.
+// "auto" (compose replicas have no index): a hash of the host name, which
+// is unique per container (a container id) or per machine. Trailing digits
+// are not used: container ids end in arbitrary hex digits.
 int AutoIndex() {
   char host[256] = "";
   ::gethostname(host, sizeof(host) - 1);
-  const std::string h = host;
-  size_t i = h.size();
-  while (i > 0 && std::isdigit(static_cast<unsigned char>(h[i - 1]))) --i;
-  if (i < h.size() && h.size() - i < 6) return std::max(0, std::stoi(h.substr(i)) - 1);
-  return static_cast<int>(heft::Crc32(h) % 100000);
+  return static_cast<int>(heft::Crc32(std::string(host)) % 100000);
 }
 
 }  // namespace
@@ -70,5 +67,8 @@ int main(int argc, char** argv) {
   } catch (const heft::Error& e) {
     std::fprintf(stderr, "rollout_worker: %s\n", e.what());
     return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "rollout_worker: internal error: %s\n", e.what());
+    return 3;
   }
 }

@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "heft/cluster/local_cluster.h"
+#include "heft/cluster/process.h"
 #include "heft/cluster/param_client.h"
 #include "heft/cluster/trajectory_chunk.h"
 #include "heft/common/paths.h"
@@ -152,8 +153,10 @@ TEST_F(ClusterIntegration, TrainsOnLoopbackAccountsForEveryChunkAndRejectsBadOne
   int64_t histogram = 0;
   for (auto v : l.lag_histogram()) histogram += v;
   EXPECT_EQ(histogram, l.chunks_accepted() + l.chunks_dropped_lag());
-  // Every update is one batch of 2 chunks x 8 steps x 4 envs.
-  EXPECT_EQ(l.frames(), l.iteration() * 64);
+  // Every accepted chunk (8 steps x 4 envs) was trained on, two per update,
+  // except an odd one waiting for its batch partner.
+  EXPECT_EQ(l.frames(), (l.chunks_accepted() - l.chunks_accepted() % 2) * 32);
+  EXPECT_EQ(l.chunks_missing(), 0);
   EXPECT_TRUE(std::isfinite(l.value_loss()));
   // The param_server stores what the learner published.
   ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return w.Get("param_server").version() == l.version(); }, 10));
@@ -181,7 +184,10 @@ TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
   cluster.worker(0).Signal(SIGKILL);
   ASSERT_TRUE(cluster.worker(0).Wait(10));
   const int64_t at_kill = Iteration(watch);
-  ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return Iteration(w) >= at_kill + 3; }, 120));
+  // Not just alive: the survivor fills the batches (credits follow the live
+  // workers), at a rate like before. Tiny config: ~0.5 s per update.
+  ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return Iteration(w) >= at_kill + 10; }, 60))
+      << "iterations since the kill: " << Iteration(watch) - at_kill;
   // ... and a restarted worker rejoins (a new incarnation sends chunks).
   cluster.StartWorker(0);
   ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) {
@@ -232,7 +238,10 @@ TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
   const int64_t before = watch.Get("learner").version();
   ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return w.Get("param_server").version() > before; }, 120));
   for (const auto& e : fs::directory_iterator(store)) EXPECT_NE(e.path().extension(), ".tmp") << e.path();
-  // Every version it announces can be fetched and verifies.
+  // Every version it announces can be fetched and verifies. (The learner is
+  // paused so the server does not prune versions while we fetch them.)
+  cluster.learner().Signal(SIGSTOP);
+  std::this_thread::sleep_for(std::chrono::seconds(1));
   ParamClient client(*bus, "integration-test");
   const auto ann = client.Latest(10);
   ASSERT_TRUE(ann);
@@ -243,7 +252,16 @@ TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
     EXPECT_NO_THROW(VerifyCheckpointBytes(*blob, "fetched"));
     EXPECT_EQ(ParseCheckpoint(*blob, "fetched").manifest.version(), v);
   }
+  cluster.learner().Signal(SIGCONT);
   cluster.StopAll();
+}
+
+TEST(ClusterCli, StatusRunsFromTheSourceTreeWithTheRelativeDefaultConfig) {
+  // The default config path is relative to the source tree; it names its
+  // DDS config relative to itself (loopback).
+  const std::string cmd = "cd '" + SourceDir() + "' && '" + ServiceBinary("heft") +
+                          "' cluster status --wait 0.3 > /dev/null 2>&1";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
 }
 
 }  // namespace

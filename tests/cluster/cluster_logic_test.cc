@@ -17,6 +17,7 @@
 #include "heft/cluster/param_server.h"
 #include "heft/cluster/rollout_worker.h"
 #include "heft/cluster/trajectory_chunk.h"
+#include "heft/rl/checkpoint.h"
 #include "heft/robot/robot_model.h"
 #include "heft/sim/observation_layout.h"
 #include "heft/transport/memory_bus.h"
@@ -291,13 +292,16 @@ TEST(ClusterOverMemoryBus, WorkersAndLearnerTrainAndEveryChunkIsAccountedFor) {
   std::vector<std::thread> worker_threads;
   for (auto& w : workers) worker_threads.emplace_back([&, wp = w.get()] { wp->Run(stop_workers); });
   ASSERT_TRUE(learner.Start(stop));
-  while (!learner.BudgetDone()) learner.Poll(0.5);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  auto in_time = [&] { return std::chrono::steady_clock::now() < deadline; };
+  while (!learner.BudgetDone() && in_time()) learner.Poll(0.5);
+  EXPECT_TRUE(learner.BudgetDone()) << "no progress in 120 s";
   stop_workers = true;
   // Drain: a worker blocked on a full queue finishes its write first.
-  while (learner.Poll(0.5)) {
+  while (learner.Poll(0.5) && in_time()) {
   }
   for (auto& t : worker_threads) t.join();
-  while (learner.Poll(0.3)) {
+  while (learner.Poll(0.3) && in_time()) {
   }
   const auto& c = learner.counters();
   EXPECT_GE(c.iterations, 3);
@@ -310,7 +314,8 @@ TEST(ClusterOverMemoryBus, WorkersAndLearnerTrainAndEveryChunkIsAccountedFor) {
     sent_frames += w->counters().frames_sent;
     const std::string key = w->identity().id() + "/" + std::to_string(w->identity().incarnation());
     ASSERT_TRUE(c.per_worker.count(key)) << key;
-    EXPECT_EQ(c.per_worker.at(key).first, w->counters().chunks_sent) << key;
+    EXPECT_EQ(c.per_worker.at(key).chunks, w->counters().chunks_sent) << key;
+    EXPECT_EQ(c.per_worker.at(key).missing(), 0) << key;
   }
   EXPECT_EQ(c.chunks_received, sent);
   EXPECT_EQ(c.frames_received, sent_frames);
@@ -322,6 +327,46 @@ TEST(ClusterOverMemoryBus, WorkersAndLearnerTrainAndEveryChunkIsAccountedFor) {
   stop = true;
   server_thread.join();
   EXPECT_EQ(server.latest_version(), learner.version());
+}
+
+TEST(ClusterOverMemoryBus, AdapterAndStudentPhasesStartFromTheStoredPreviousPhase) {
+  // The same workers (stateless) through all three RMA phases; a new
+  // learner per phase resumes from the param_server's latest version.
+  TempDir dir;
+  auto bus = transport::MakeMemoryBus();
+  std::atomic<bool> stop{false}, stop_workers{false};
+  const auto teacher = testing::TinyCluster(dir.path(), 2);
+  ParamServer server(*bus, teacher.cluster.param_server(), dir.File("params"), "ps");
+  std::thread server_thread([&] { server.Run(stop); });
+  std::vector<std::unique_ptr<RolloutWorker>> workers;
+  for (int k = 0; k < 2; ++k) workers.push_back(std::make_unique<RolloutWorker>(*bus, *bus, teacher, "w" + std::to_string(k), k));
+  std::vector<std::thread> threads;
+  for (auto& w : workers) threads.emplace_back([&, wp = w.get()] { wp->Run(stop_workers); });
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(240);
+  int64_t last_version = 0;
+  for (const auto phase : {config::TrainConfig::TEACHER, config::TrainConfig::ADAPTER, config::TrainConfig::STUDENT}) {
+    auto config = teacher;
+    config.train.set_phase(phase);
+    LearnerService learner(*bus, *bus, config, "learner");
+    ASSERT_TRUE(learner.Start(stop));
+    // Versions carry on across phases: the first of this phase follows the last stored.
+    EXPECT_EQ(learner.version(), last_version + 1) << config::TrainConfig::Phase_Name(phase);
+    while (!learner.BudgetDone() && std::chrono::steady_clock::now() < deadline) learner.Poll(0.5);
+    ASSERT_TRUE(learner.BudgetDone()) << config::TrainConfig::Phase_Name(phase) << ": no progress";
+    EXPECT_EQ(learner.counters().chunks_rejected, 0) << config::TrainConfig::Phase_Name(phase);
+    last_version = learner.version();
+    for (int i = 0; i < 100 && server.latest_version() < last_version; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_EQ(server.latest_version(), last_version);
+    auto blob = const_cast<ParamStore&>(server.store()).Get(last_version);
+    ASSERT_TRUE(blob);
+    EXPECT_EQ(ParseCheckpoint(*blob, "stored").manifest.phase(), phase);
+  }
+  stop_workers = true;
+  for (auto& t : threads) t.join();
+  stop = true;
+  server_thread.join();
 }
 
 }  // namespace

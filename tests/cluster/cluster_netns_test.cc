@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -126,9 +127,13 @@ TEST(ClusterMultiHost, ThreeNamespacesTrainTogetherOverUnicastPeers) {
   ASSERT_FALSE(result.empty()) << "no learner_result.txt; see " << logs;
   EXPECT_EQ(result.at("iterations"), std::to_string(iterations));
   EXPECT_EQ(result.at("chunks_rejected"), "0");
-  // Both remote workers' chunks were trained on.
-  EXPECT_NE(result.at("workers").find("worker-b"), std::string::npos) << result.at("workers");
-  EXPECT_NE(result.at("workers").find("worker-c"), std::string::npos) << result.at("workers");
+  // Both remote workers' chunks were trained on ("id:accepted,...").
+  const std::string& accepted = result.at("workers_accepted");
+  for (const char* id : {"worker-b:", "worker-c:"}) {
+    const size_t at = accepted.find(id);
+    ASSERT_NE(at, std::string::npos) << accepted;
+    EXPECT_GT(std::stoll(accepted.substr(at + std::strlen(id))), 0) << accepted;
+  }
   EXPECT_EQ(std::stoll(result.at("version")), iterations + 1);
   for (auto* p : {&worker_b, &worker_c, &server}) p->Stop(10);
   EXPECT_TRUE(fs::exists(dir.File("run/params")));
