@@ -148,6 +148,11 @@ TEST(ParamServer, AnUploadIsStoredAnnouncedAndFetchedBackInChunks) {
   int64_t fetched = 0;
   EXPECT_EQ(worker.Fetch(0, kPatienceS, &fetched), blob) << worker.last_error();
   EXPECT_EQ(fetched, 1);
+  // The server counts a request after its last reply chunk is written,
+  // which can be after the client has the blob: wait for the count.
+  for (int i = 0; i < 100 && running.server().stats().requests_served < 2; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   const ParamServerStats s = running.server().stats();
   EXPECT_EQ(s.uploads_accepted, 1);
   EXPECT_EQ(s.uploads_rejected, 0);

@@ -149,8 +149,10 @@ TEST(Segments, ANormalizerMismatchShowsAsOffPolicy) {
   const Data a = Rollout(stale, rng, kEnvs);
   learner.AddSegment(0, SegmentOf(a, kEnvs));
   const UpdateStats stats = learner.UpdateFromSegments();
-  EXPECT_GT(stats.kl, 1e-3);
-  EXPECT_GT(stats.clip_fraction, 0.0);
+  // The ratio (behaviour log-probs vs the learner's view of the same
+  // actions) is off; the KL of the schedule compares pre- and post-step
+  // means of the learner itself, so it stays ~0 either way.
+  EXPECT_GT(stats.clip_fraction, 0.05);
 }
 
 TEST(Segments, StatisticsMergeAfterTheUpdate) {
