@@ -38,3 +38,7 @@ add_library(libzip::zip ALIAS heft_libzip)
 
 # libtorch (CPU). Only heft_rl's torch translation units include it.
 find_package(Torch REQUIRED)
+
+# SQLite 3 (libsqlite3-dev): the labeler coordinator's job store. Only
+# heft/labeler links it.
+find_package(SQLite3 REQUIRED)

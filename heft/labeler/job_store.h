@@ -1,0 +1,189 @@
+// The labeler coordinator's durable state: jobs, their tasks (one per motion
+// window) and the caps the workers found, in one SQLite database in WAL mode
+// with synchronous=FULL, so every call that returned has been written through
+// to disk and survives a kill -9 (or power loss) of the coordinator. Every
+// mutating call is one IMMEDIATE transaction: a crash at any point leaves the
+// state of the last committed call, never half of one.
+//
+// Thread-safe: one JobStore may be shared by threads (its calls take turns
+// on its connection). Several JobStores, in threads or processes, may also
+// open the same file; SQLite's locks serialize their writes, and a call that
+// waits longer than the busy timeout (10 s) for another writer throws.
+// SQLite's lock is not fair (a connection writing in a tight loop starves the
+// others), so callers should not spin on it. Never carry an open JobStore
+// across fork(): open one in the child. Keep the -wal and -shm files next to
+// the database: they hold committed transactions not yet copied into it.
+//
+// Times are seconds on the caller's clock (`now_s`), stored as given. Use a
+// wall clock (NowS()): leases must still expire correctly after a restart.
+//
+// Restart policy: Open() does not expire leases. A restarted coordinator
+// keeps every unexpired lease, because its workers may still be working and
+// will report or renew; leases that expired while it was down go back to the
+// queue at its first ExpireLeases() call.
+//
+// Result policy: the first result recorded for a task stands, whichever lease
+// (current, expired or replaced) it carries, because labels are deterministic:
+// a worker that finishes late on an expired lease did the same work as the one
+// that took the task over. Every later result is ignored and counted in the
+// job's duplicate_results.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+struct sqlite3;
+
+namespace heft::labeler {
+
+// One task of a job: label window `window` (0-based, non-overlapping windows)
+// of motion `motion_index` of the job's library. A task's index is its
+// position in the vector given to CreateJob.
+struct TaskSpec {
+  int motion_index = 0;
+  std::string motion_name;
+  int window = 0;
+};
+
+enum class JobState { kQueued, kRunning, kDone, kCancelled };
+// "queued", "running", "done", "cancelled" (as stored).
+const char* JobStateName(JobState state);
+
+struct JobInfo {
+  std::string id;
+  JobState state = JobState::kQueued;
+  int total = 0;           // tasks in the job
+  int done = 0;            // tasks with a result
+  int leased = 0;          // tasks under a lease (including expired ones not yet swept by ExpireLeases)
+  int queued = 0;          // tasks waiting for a lease
+  int64_t duplicates = 0;  // results received for tasks that already had one
+  double created_s = 0;
+  double finished_s = 0;  // when it became done or cancelled; 0 before
+  std::string spec;       // the bytes given to CreateJob
+};
+
+// A task handed to a worker.
+struct Lease {
+  std::string job_id;
+  int task_index = 0;
+  int motion_index = 0;
+  std::string motion_name;
+  int window = 0;
+  int64_t lease_id = 0;  // unique in this store: never handed out twice
+  double expires_s = 0;
+  // How many times the task has been leased, this lease included: 1 for the
+  // first, 2 after one lease expired or was cancelled... (counted at lease
+  // time, so a task that keeps killing its workers shows a growing count).
+  int attempt = 0;
+};
+
+enum class ResultOutcome {
+  kAccepted,     // the task's first result: stored
+  kDuplicate,    // the task already had a result: ignored and counted
+  kUnknownTask,  // no such job or task index: nothing stored
+};
+
+struct TaskResultRow {
+  int task_index = 0;
+  int motion_index = 0;
+  std::string motion_name;
+  int window = 0;
+  double cap_kg = 0;
+  int rollouts = 0;
+  std::string worker;
+  int64_t lease_id = 0;  // the lease the result came with (maybe an expired one)
+  double finished_s = 0;
+};
+
+class JobStore {
+ public:
+  // The schema this code reads and writes.
+  static constexpr int kSchemaVersion = 1;
+
+  // Opens the store at `path`, creating the file and schema if it is missing
+  // or empty. Throws heft::Error naming `path` if it cannot be opened or
+  // created, is not an SQLite database (or is corrupt), is an SQLite
+  // database of something else, or has a schema version other than
+  // kSchemaVersion (a newer one comes from newer code: it is never touched).
+  // A file that fails these checks is left as it was.
+  static std::unique_ptr<JobStore> Open(const std::string& path);
+
+  ~JobStore();
+  JobStore(const JobStore&) = delete;
+  JobStore& operator=(const JobStore&) = delete;
+
+  // Wall-clock seconds since the Unix epoch, for `now_s` arguments.
+  static double NowS();
+
+  // Stores a queued job of `tasks` (in this order) with the caller's
+  // serialized spec, in one transaction, and returns its id: "job-0001",
+  // "job-0002", ... in creation order, never reused. Throws heft::Error
+  // naming the field and value (tasks[i].window, ...) if `tasks` is empty or
+  // a task has a negative index or window, an empty motion name, or repeats
+  // another task's (motion_index, window); nothing is stored then.
+  std::string CreateJob(const std::string& spec_bytes, const std::vector<TaskSpec>& tasks, double now_s = NowS());
+
+  // Cancels job `id`: its queued tasks are never leased again and its leases
+  // end (their renewals fail); results already stored are kept, and a late
+  // result for one of its tasks is still accepted. Cancelling a done or
+  // cancelled job changes nothing. Throws heft::Error naming the path and id
+  // if there is no such job.
+  void CancelJob(const std::string& id, double now_s = NowS());
+
+  // Throws heft::Error naming the path and id if there is no such job.
+  JobInfo GetJob(const std::string& id) const;
+  // Every job, oldest first.
+  std::vector<JobInfo> ListJobs() const;
+
+  // Leases up to `max_tasks` queued tasks to `worker_id` until now_s +
+  // lease_s: the oldest queued or running job's tasks first, in task order,
+  // then the next job's. Returns fewer (or none) when the queue runs short.
+  // Atomic across threads and processes sharing the file: a task is never
+  // under two leases at once. Throws heft::Error naming the field and value
+  // if worker_id is empty, max_tasks < 1 or lease_s is not positive.
+  std::vector<Lease> LeaseTasks(const std::string& worker_id, int max_tasks, double lease_s, double now_s);
+
+  // Heartbeat: extends to now_s + lease_s every lease in `lease_ids` that
+  // `worker_id` still holds and that has not expired. Returns the ids it did
+  // not extend (expired, taken over, finished, cancelled or unknown): the
+  // worker should drop those tasks. Empty means every lease was renewed.
+  // Throws heft::Error naming the field and value if lease_s is not positive.
+  std::vector<int64_t> RenewLeases(const std::string& worker_id, const std::vector<int64_t>& lease_ids,
+                                   double lease_s, double now_s);
+
+  // Returns every leased task whose lease expired at or before now_s to the
+  // queue, and returns how many. The coordinator calls it periodically.
+  int ExpireLeases(double now_s);
+
+  // Records the cap a worker found for task `task_index` of `job_id` (see the
+  // result policy above). Accepted results mark the task done, and the job
+  // done when it was its last task. Throws heft::Error naming the field and
+  // value, storing nothing, if cap_kg is negative or not finite, rollouts
+  // < 1 or worker is empty.
+  ResultOutcome RecordResult(const std::string& job_id, int task_index, int64_t lease_id, const std::string& worker,
+                             double cap_kg, int rollouts, double now_s);
+
+  // The results of job `job_id`, in task order (tasks without one are
+  // absent). Throws heft::Error naming the path and id if there is no such job.
+  std::vector<TaskResultRow> Results(const std::string& job_id) const;
+
+  // Runs SQLite's full integrity check. Throws heft::Error naming the path
+  // and the problems it reports.
+  void CheckIntegrity() const;
+
+  const std::string& path() const { return path_; }
+
+ private:
+  JobStore(std::string path, sqlite3* db);
+
+  const std::string path_;
+  // One connection per store; SQLite connections must not run two
+  // transactions at once, so every method holds mu_ while it uses db_.
+  mutable std::mutex mu_;
+  sqlite3* const db_;
+};
+
+}  // namespace heft::labeler

@@ -1,0 +1,846 @@
+#include "heft/labeler/job_store.h"
+
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <optional>
+#include <set>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "tests/testing/test_paths.h"
+
+namespace heft::labeler {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ErrorOf;
+
+bool Contains(const std::string& haystack, const std::string& needle) {
+  return haystack.find(needle) != std::string::npos;
+}
+
+// motions x windows tasks, motion-major: task i is motion i / windows, window i % windows.
+std::vector<TaskSpec> Grid(int motions, int windows) {
+  std::vector<TaskSpec> tasks;
+  for (int m = 0; m < motions; ++m) {
+    for (int w = 0; w < windows; ++w) tasks.push_back({m, "clip_" + std::to_string(m), w});
+  }
+  return tasks;
+}
+
+// Every field of a job, for comparing two reads of it.
+std::string Describe(const JobInfo& j) {
+  return fmt::format("{} {} total={} done={} leased={} queued={} dup={} created={} finished={} spec={}", j.id,
+                     JobStateName(j.state), j.total, j.done, j.leased, j.queued, j.duplicates, j.created_s,
+                     j.finished_s, j.spec);
+}
+
+std::string Describe(const std::vector<TaskResultRow>& rows) {
+  std::string out;
+  for (const auto& r : rows) {
+    out += fmt::format("[{} m{} {} w{} cap={} n={} by {} lease {} at {}]", r.task_index, r.motion_index,
+                       r.motion_name, r.window, r.cap_kg, r.rollouts, r.worker, r.lease_id, r.finished_s);
+  }
+  return out;
+}
+
+std::vector<int> TaskIndices(const std::vector<Lease>& leases) {
+  std::vector<int> out;
+  for (const auto& l : leases) out.push_back(l.task_index);
+  return out;
+}
+
+// Direct SQLite access, to plant files the store must refuse and to look
+// under it. Aborts the test on an SQLite error.
+void RawExec(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error);
+  EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (error != nullptr ? error : "");
+  sqlite3_free(error);
+  sqlite3_close(db);
+}
+
+int64_t RawInt(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
+  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
+  const int64_t value = sqlite3_column_int64(stmt, 0);
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  return value;
+}
+
+std::string ReadBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// A forked child that runs `body` and reports int32s up a pipe. SQLite
+// connections must not cross a fork, so no JobStore may be open in the
+// parent when it forks: each side opens its own afterwards.
+class Child {
+ public:
+  explicit Child(const std::function<void(int fd)>& body) {
+    int fds[2];
+    HEFT_CHECK(pipe(fds) == 0);
+    pid_ = fork();
+    HEFT_CHECK(pid_ >= 0);
+    if (pid_ == 0) {
+      close(fds[0]);
+      int rc = 0;
+      try {
+        body(fds[1]);
+      } catch (const std::exception& e) {
+        fprintf(stderr, "child: %s\n", e.what());
+        rc = 1;
+      }
+      // _exit: the parent's gtest state and atexit handlers are not the child's to run.
+      _exit(rc);
+    }
+    close(fds[1]);
+    fd_ = fds[0];
+  }
+  ~Child() {
+    if (fd_ >= 0) close(fd_);
+    if (pid_ > 0 && !reaped_) {
+      kill(pid_, SIGKILL);
+      Wait();
+    }
+  }
+
+  static void Send(int fd, int32_t value) { HEFT_CHECK(write(fd, &value, sizeof(value)) == sizeof(value)); }
+
+  // The next value, or nullopt at end of stream.
+  std::optional<int32_t> Receive() {
+    int32_t value = 0;
+    size_t got = 0;
+    while (got < sizeof(value)) {
+      const ssize_t n = read(fd_, reinterpret_cast<char*>(&value) + got, sizeof(value) - got);
+      if (n <= 0) return std::nullopt;
+      got += static_cast<size_t>(n);
+    }
+    return value;
+  }
+  std::vector<int32_t> ReceiveAll() {
+    std::vector<int32_t> out;
+    while (auto v = Receive()) out.push_back(*v);
+    return out;
+  }
+
+  void Kill() { kill(pid_, SIGKILL); }
+  // The raw waitpid status.
+  int Wait() {
+    int status = 0;
+    HEFT_CHECK(waitpid(pid_, &status, 0) == pid_);
+    reaped_ = true;
+    return status;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int fd_ = -1;
+  bool reaped_ = false;
+};
+
+// Makes every LeaseTasks call pause between choosing its tasks and leasing
+// them, so that racing callers would collide if the transaction let them.
+class LeasePause {
+ public:
+  LeasePause() { setenv("HEFT_FAULT_LEASE_PAUSE_MS", "2", 1); }
+  ~LeasePause() { unsetenv("HEFT_FAULT_LEASE_PAUSE_MS"); }
+};
+
+TEST(JobStore, CreatedJobsAreListedOldestFirstWithTheirSpecAndCounts) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  EXPECT_TRUE(store->ListJobs().empty());
+  const std::string spec_a("spec\0with a zero byte", 21);
+  EXPECT_EQ(store->CreateJob(spec_a, Grid(2, 3), 100.0), "job-0001");
+  EXPECT_EQ(store->CreateJob("b", Grid(1, 1), 200.0), "job-0002");
+
+  const JobInfo a = store->GetJob("job-0001");
+  EXPECT_EQ(a.id, "job-0001");
+  EXPECT_EQ(a.state, JobState::kQueued);
+  EXPECT_EQ(a.total, 6);
+  EXPECT_EQ(a.queued, 6);
+  EXPECT_EQ(a.leased, 0);
+  EXPECT_EQ(a.done, 0);
+  EXPECT_EQ(a.duplicates, 0);
+  EXPECT_EQ(a.created_s, 100.0);
+  EXPECT_EQ(a.finished_s, 0.0);
+  EXPECT_EQ(a.spec, spec_a);
+
+  const auto jobs = store->ListJobs();
+  ASSERT_EQ(jobs.size(), 2u);
+  EXPECT_EQ(Describe(jobs[0]), Describe(a));
+  EXPECT_EQ(jobs[1].id, "job-0002");
+  EXPECT_EQ(jobs[1].total, 1);
+  EXPECT_EQ(jobs[1].spec, "b");
+  EXPECT_TRUE(store->Results("job-0001").empty());
+  store->CheckIntegrity();
+}
+
+TEST(JobStore, OpenCreatesAWalDatabaseWithASchemaVersion) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  {
+    auto store = JobStore::Open(path);
+    store->CreateJob("s", Grid(1, 1), 1.0);
+    // Open while the store is: the WAL file exists until the last connection closes.
+    EXPECT_TRUE(fs::exists(path + "-wal"));
+    EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), JobStore::kSchemaVersion);
+  }
+  // journal_mode=WAL persists in the file's header (bytes 18 and 19 are 2).
+  const std::string header = ReadBytes(path).substr(0, 20);
+  EXPECT_EQ(header.substr(0, 16), std::string("SQLite format 3\0", 16));
+  EXPECT_EQ(header[18], 2);
+  EXPECT_EQ(header[19], 2);
+}
+
+TEST(JobStore, LeasesTheOldestJobsTasksFirstInTaskOrderUpToMaxTasks) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string first = store->CreateJob("1", Grid(1, 3), 10.0);
+  const std::string second = store->CreateJob("2", Grid(2, 1), 20.0);
+
+  const auto a = store->LeaseTasks("w1", 2, 30.0, 100.0);
+  ASSERT_EQ(a.size(), 2u);
+  EXPECT_EQ(TaskIndices(a), (std::vector<int>{0, 1}));
+  EXPECT_EQ(a[0].job_id, first);
+  EXPECT_EQ(a[1].motion_name, "clip_0");
+  EXPECT_EQ(a[1].window, 1);
+  EXPECT_EQ(a[0].expires_s, 130.0);
+  EXPECT_EQ(a[0].attempt, 1);
+  EXPECT_NE(a[0].lease_id, a[1].lease_id);
+  EXPECT_EQ(store->GetJob(first).state, JobState::kRunning);
+  EXPECT_EQ(store->GetJob(first).leased, 2);
+  EXPECT_EQ(store->GetJob(second).state, JobState::kQueued);
+
+  // The rest of the first job, then the second job's tasks, in one call.
+  const auto b = store->LeaseTasks("w2", 5, 30.0, 100.0);
+  ASSERT_EQ(b.size(), 3u);
+  EXPECT_EQ(b[0].job_id, first);
+  EXPECT_EQ(b[0].task_index, 2);
+  EXPECT_EQ(b[1].job_id, second);
+  EXPECT_EQ(b[1].task_index, 0);
+  EXPECT_EQ(b[2].task_index, 1);
+  EXPECT_EQ(b[2].motion_index, 1);
+  EXPECT_EQ(b[2].motion_name, "clip_1");
+
+  EXPECT_TRUE(store->LeaseTasks("w3", 4, 30.0, 100.0).empty());
+  std::set<int64_t> ids;
+  for (const auto& l : a) ids.insert(l.lease_id);
+  for (const auto& l : b) ids.insert(l.lease_id);
+  EXPECT_EQ(ids.size(), 5u);
+}
+
+TEST(JobStore, NoTaskIsLeasedTwiceByTwoThreadsOnTwoConnections) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const int kTasks = 200;
+  JobStore::Open(path)->CreateJob("s", Grid(20, kTasks / 20), 1.0);
+
+  auto store_a = JobStore::Open(path);
+  auto store_b = JobStore::Open(path);
+  LeasePause pause;
+  std::atomic<bool> go{false};
+  auto lease_all = [&](JobStore* store, const std::string& worker, std::vector<Lease>* out) {
+    while (!go) std::this_thread::yield();
+    for (int i = 0;; ++i) {
+      std::vector<Lease> got;
+      try {
+        got = store->LeaseTasks(worker, 1 + i % 3, 60.0, 5.0);
+      } catch (const Error& e) {
+        ADD_FAILURE() << worker << ": " << e.what();
+        return;
+      }
+      if (got.empty()) return;
+      out->insert(out->end(), got.begin(), got.end());
+      // A worker's work between leases. Without it one side starves: SQLite's
+      // write lock is not fair, and the waiter sleeps in its busy handler
+      // while the holder takes the lock again at once.
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  };
+  std::vector<Lease> a, b;
+  std::thread ta(lease_all, store_a.get(), "a", &a);
+  std::thread tb(lease_all, store_b.get(), "b", &b);
+  go = true;
+  ta.join();
+  tb.join();
+
+  std::map<int, int> times_leased;
+  std::set<int64_t> lease_ids;
+  for (const auto* side : {&a, &b}) {
+    for (const auto& l : *side) {
+      ++times_leased[l.task_index];
+      lease_ids.insert(l.lease_id);
+      EXPECT_EQ(l.attempt, 1) << "task " << l.task_index;
+    }
+  }
+  EXPECT_EQ(static_cast<int>(times_leased.size()), kTasks);
+  for (const auto& [task, n] : times_leased) EXPECT_EQ(n, 1) << "task " << task;
+  EXPECT_EQ(static_cast<int>(lease_ids.size()), kTasks);
+  EXPECT_GT(a.size(), 0u);
+  EXPECT_GT(b.size(), 0u);
+  EXPECT_EQ(store_a->GetJob("job-0001").leased, kTasks);
+}
+
+TEST(JobStore, NoTaskIsLeasedTwiceByTwoProcesses) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const int kTasks = 200;
+  JobStore::Open(path)->CreateJob("s", Grid(10, kTasks / 10), 1.0);  // closed again before the fork
+
+  auto lease_all = [&path](const std::string& worker, const std::function<void(const Lease&)>& take) {
+    auto store = JobStore::Open(path);
+    for (int i = 0;; ++i) {
+      auto got = store->LeaseTasks(worker, 1 + i % 2, 60.0, 5.0);
+      if (got.empty()) return;
+      for (const auto& l : got) take(l);
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));  // the work (see the threads test)
+    }
+  };
+  LeasePause pause;  // the child inherits it
+  int ready_pipe[2];
+  ASSERT_EQ(pipe(ready_pipe), 0);
+  Child child([&](int fd) {
+    close(ready_pipe[0]);
+    // Both sides start leasing at once, so their transactions interleave.
+    Child::Send(ready_pipe[1], 1);
+    lease_all("child", [fd](const Lease& l) {
+      Child::Send(fd, l.task_index);
+      Child::Send(fd, l.attempt);
+    });
+  });
+  close(ready_pipe[1]);
+  int32_t ready = 0;
+  ASSERT_EQ(read(ready_pipe[0], &ready, sizeof(ready)), static_cast<ssize_t>(sizeof(ready)));
+  close(ready_pipe[0]);
+
+  std::map<int, int> times_leased;
+  int parent_leases = 0;
+  lease_all("parent", [&](const Lease& l) {
+    ++times_leased[l.task_index];
+    ++parent_leases;
+    EXPECT_EQ(l.attempt, 1);
+  });
+  const std::vector<int32_t> from_child = child.ReceiveAll();
+  const int status = child.Wait();
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "child status " << status;
+  ASSERT_EQ(from_child.size() % 2, 0u);
+  for (size_t i = 0; i < from_child.size(); i += 2) {
+    ++times_leased[from_child[i]];
+    EXPECT_EQ(from_child[i + 1], 1) << "task " << from_child[i];
+  }
+  EXPECT_EQ(static_cast<int>(times_leased.size()), kTasks);
+  for (const auto& [task, n] : times_leased) EXPECT_EQ(n, 1) << "task " << task;
+  EXPECT_GT(parent_leases, 0);
+  EXPECT_GT(from_child.size(), 0u);
+  EXPECT_EQ(JobStore::Open(path)->GetJob("job-0001").leased, kTasks);
+}
+
+TEST(JobStore, RenewExtendsOnlyTheWorkersOwnUnexpiredLeases) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 4), 0.0);
+  const auto mine = store->LeaseTasks("w1", 2, 10.0, 0.0);  // expire at 10
+  const auto theirs = store->LeaseTasks("w2", 1, 10.0, 0.0);
+  ASSERT_EQ(mine.size(), 2u);
+  ASSERT_EQ(theirs.size(), 1u);
+
+  // Heartbeat at 8 moves the expiry to 18: an expiry sweep at 12 leaves them.
+  EXPECT_TRUE(store->RenewLeases("w1", {mine[0].lease_id, mine[1].lease_id}, 10.0, 8.0).empty());
+  EXPECT_EQ(store->ExpireLeases(12.0), 1);  // only w2's
+  EXPECT_EQ(store->GetJob(job).leased, 2);
+
+  // Someone else's lease, an unknown one and an expired one are not renewed.
+  const int64_t unknown = 999999;
+  EXPECT_EQ(store->RenewLeases("w2", {mine[0].lease_id, unknown}, 10.0, 12.0),
+            (std::vector<int64_t>{mine[0].lease_id, unknown}));
+  EXPECT_EQ(store->RenewLeases("w1", {mine[0].lease_id, mine[1].lease_id}, 10.0, 18.0),
+            (std::vector<int64_t>{mine[0].lease_id, mine[1].lease_id}));
+  // A finished task's lease is not renewed either: the worker is told to drop it.
+  EXPECT_EQ(store->RecordResult(job, theirs[0].task_index, theirs[0].lease_id, "w2", 5.0, 3, 12.0),
+            ResultOutcome::kAccepted);
+  EXPECT_EQ(store->RenewLeases("w2", {theirs[0].lease_id}, 10.0, 12.0),
+            (std::vector<int64_t>{theirs[0].lease_id}));
+}
+
+TEST(JobStore, ExpiredLeasesGoBackToTheQueueAndAreLeasedAgainInTaskOrder) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 3), 0.0);
+  const auto first = store->LeaseTasks("w1", 2, 10.0, 0.0);
+  EXPECT_EQ(store->ExpireLeases(9.99), 0);
+  EXPECT_EQ(store->ExpireLeases(10.0), 2);  // expiry is inclusive
+  EXPECT_EQ(store->GetJob(job).queued, 3);
+  EXPECT_EQ(store->ExpireLeases(100.0), 0);
+
+  const auto again = store->LeaseTasks("w2", 3, 10.0, 11.0);
+  EXPECT_EQ(TaskIndices(again), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(again[0].attempt, 2);
+  EXPECT_EQ(again[1].attempt, 2);
+  EXPECT_EQ(again[2].attempt, 1);
+  EXPECT_GT(again[0].lease_id, first[1].lease_id);
+  EXPECT_EQ(store->GetJob(job).state, JobState::kRunning);
+}
+
+TEST(JobStore, TwoWorkersOnOneExpiredLeaseKeepTheFirstResultAndCountTheDuplicate) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  // Either may report first: the late worker on the expired lease, or the one that took it over.
+  for (const bool late_first : {true, false}) {
+    const std::string job = store->CreateJob("s", Grid(1, 1), 0.0);
+    const Lease late = store->LeaseTasks("late", 1, 10.0, 0.0).at(0);
+    EXPECT_EQ(store->ExpireLeases(20.0), 1);
+    const Lease takeover = store->LeaseTasks("takeover", 1, 10.0, 20.0).at(0);
+    ASSERT_EQ(takeover.job_id, job);
+    const Lease& winner = late_first ? late : takeover;
+    const Lease& loser = late_first ? takeover : late;
+    const std::string winner_name = late_first ? "late" : "takeover";
+    const std::string loser_name = late_first ? "takeover" : "late";
+
+    EXPECT_EQ(store->RecordResult(job, 0, winner.lease_id, winner_name, 20.0, 3, 25.0), ResultOutcome::kAccepted);
+    EXPECT_EQ(store->RecordResult(job, 0, loser.lease_id, loser_name, 20.0, 3, 26.0), ResultOutcome::kDuplicate);
+    // A third report (a retry) is counted too.
+    EXPECT_EQ(store->RecordResult(job, 0, loser.lease_id, loser_name, 20.0, 3, 27.0), ResultOutcome::kDuplicate);
+
+    const JobInfo info = store->GetJob(job);
+    EXPECT_EQ(info.duplicates, 2);
+    EXPECT_EQ(info.done, 1);
+    EXPECT_EQ(info.state, JobState::kDone);
+    const auto rows = store->Results(job);
+    ASSERT_EQ(rows.size(), 1u);
+    EXPECT_EQ(rows[0].worker, winner_name);
+    EXPECT_EQ(rows[0].lease_id, winner.lease_id);
+    EXPECT_EQ(rows[0].finished_s, 25.0);
+  }
+}
+
+TEST(JobStore, TwoConnectionsReportingOneTaskAtOnceStoreOneResult) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  auto a = JobStore::Open(path);
+  auto b = JobStore::Open(path);
+  for (int round = 0; round < 10; ++round) {
+    const std::string job = a->CreateJob("s", Grid(1, 1), 0.0);
+    const Lease old_lease = a->LeaseTasks("a", 1, 10.0, 0.0).at(0);
+    a->ExpireLeases(10.0);
+    const Lease new_lease = b->LeaseTasks("b", 1, 10.0, 10.0).at(0);
+    std::atomic<int> ready{0};
+    ResultOutcome out_a{}, out_b{};
+    auto report = [&ready](JobStore* s, const std::string& job_id, const Lease& l, const std::string& worker,
+                           ResultOutcome* out) {
+      ++ready;
+      while (ready < 2) std::this_thread::yield();
+      *out = s->RecordResult(job_id, 0, l.lease_id, worker, 10.0, 4, 12.0);
+    };
+    std::thread ta(report, a.get(), job, old_lease, "a", &out_a);
+    std::thread tb(report, b.get(), job, new_lease, "b", &out_b);
+    ta.join();
+    tb.join();
+    ASSERT_NE(out_a, out_b) << "round " << round;
+    EXPECT_TRUE(out_a == ResultOutcome::kAccepted || out_a == ResultOutcome::kDuplicate);
+    EXPECT_TRUE(out_b == ResultOutcome::kAccepted || out_b == ResultOutcome::kDuplicate);
+    const auto rows = a->Results(job);
+    ASSERT_EQ(rows.size(), 1u);
+    EXPECT_EQ(rows[0].worker, out_a == ResultOutcome::kAccepted ? "a" : "b");
+    EXPECT_EQ(rows[0].lease_id, out_a == ResultOutcome::kAccepted ? old_lease.lease_id : new_lease.lease_id);
+    EXPECT_EQ(b->GetJob(job).duplicates, 1);
+  }
+}
+
+TEST(JobStore, AJobIsDoneWhenItsLastTaskHasAResult) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 3), 0.0);
+  const auto leases = store->LeaseTasks("w", 3, 10.0, 0.0);
+  // Out of order: Results() still lists them by task.
+  for (int i : {2, 0}) {
+    EXPECT_EQ(store->RecordResult(job, i, leases[i].lease_id, "w", 5.0 * i, 1 + i, 1.0 + i),
+              ResultOutcome::kAccepted);
+    EXPECT_EQ(store->GetJob(job).state, JobState::kRunning);
+  }
+  EXPECT_EQ(store->GetJob(job).finished_s, 0.0);
+  EXPECT_EQ(store->RecordResult(job, 1, leases[1].lease_id, "w", 30.0, 1, 9.0), ResultOutcome::kAccepted);
+  const JobInfo info = store->GetJob(job);
+  EXPECT_EQ(info.state, JobState::kDone);
+  EXPECT_EQ(info.done, 3);
+  EXPECT_EQ(info.leased, 0);
+  EXPECT_EQ(info.finished_s, 9.0);
+  const auto rows = store->Results(job);
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_EQ(rows[0].task_index, 0);
+  EXPECT_EQ(rows[0].cap_kg, 0.0);
+  EXPECT_EQ(rows[1].cap_kg, 30.0);
+  EXPECT_EQ(rows[2].cap_kg, 10.0);
+  EXPECT_EQ(rows[2].rollouts, 3);
+  EXPECT_EQ(rows[2].window, 2);
+  EXPECT_EQ(rows[2].motion_name, "clip_0");
+  EXPECT_EQ(rows[2].finished_s, 3.0);
+  EXPECT_TRUE(store->LeaseTasks("w", 1, 10.0, 10.0).empty());
+}
+
+TEST(JobStore, KillNineWhileRecordingKeepsEveryCommittedResultAndTheJobStillFinishes) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const int kTasks = 1000;
+  const std::string job = JobStore::Open(path)->CreateJob("s", Grid(10, kTasks / 10), 0.0);
+  auto cap_of = [](int task) { return 5.0 * (task % 7); };
+
+  // Each round a worker-and-coordinator child takes over the previous one's
+  // expired leases, records results one transaction each, reporting each
+  // after its commit, and is killed at an arbitrary point.
+  std::set<int> confirmed;
+  for (int round = 1; round <= 3; ++round) {
+    const double now = 1000.0 * round;
+    Child child([&](int fd) {
+      auto store = JobStore::Open(path);
+      store->ExpireLeases(now);
+      const auto leases = store->LeaseTasks("child" + std::to_string(round), kTasks, 100.0, now);
+      for (const auto& l : leases) {
+        store->RecordResult(job, l.task_index, l.lease_id, "child" + std::to_string(round), cap_of(l.task_index),
+                            1 + l.task_index % 7, now + 1);
+        Child::Send(fd, l.task_index);
+      }
+    });
+    for (int i = 0; i < 40; ++i) {
+      const auto task = child.Receive();
+      ASSERT_TRUE(task) << "child ended early in round " << round;
+      confirmed.insert(*task);
+    }
+    child.Kill();
+    const int status = child.Wait();
+    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "status " << status;
+    // Reports already in the pipe were committed before the kill.
+    for (int32_t task : child.ReceiveAll()) confirmed.insert(task);
+
+    auto store = JobStore::Open(path);
+    store->CheckIntegrity();
+    const auto rows = store->Results(job);
+    std::set<int> stored;
+    for (const auto& r : rows) {
+      stored.insert(r.task_index);
+      EXPECT_EQ(r.cap_kg, cap_of(r.task_index)) << "task " << r.task_index;
+      EXPECT_EQ(r.rollouts, 1 + r.task_index % 7) << "task " << r.task_index;
+      EXPECT_EQ(r.worker.rfind("child", 0), 0u) << r.worker;
+    }
+    for (int task : confirmed) EXPECT_TRUE(stored.count(task)) << "round " << round << ": lost task " << task;
+    // At most the one transaction in flight at the kill committed unreported.
+    EXPECT_LE(stored.size(), confirmed.size() + static_cast<size_t>(round));
+    const JobInfo info = store->GetJob(job);
+    EXPECT_EQ(info.done, static_cast<int>(rows.size()));
+    EXPECT_EQ(info.leased + info.done, kTasks);  // the dead child's leases are kept
+    EXPECT_EQ(info.state, JobState::kRunning);
+    EXPECT_EQ(info.duplicates, 0);
+  }
+
+  // A restarted coordinator finishes the job: the dead worker's leases expire and are taken again.
+  auto store = JobStore::Open(path);
+  EXPECT_EQ(store->ExpireLeases(10000.0), kTasks - store->GetJob(job).done);
+  for (const auto& l : store->LeaseTasks("last", kTasks, 100.0, 10000.0)) {
+    EXPECT_EQ(store->RecordResult(job, l.task_index, l.lease_id, "last", cap_of(l.task_index), 1 + l.task_index % 7,
+                                  10001.0),
+              ResultOutcome::kAccepted);
+  }
+  const JobInfo info = store->GetJob(job);
+  EXPECT_EQ(info.state, JobState::kDone);
+  EXPECT_EQ(info.done, kTasks);
+  const auto rows = store->Results(job);
+  ASSERT_EQ(static_cast<int>(rows.size()), kTasks);
+  for (int i = 0; i < kTasks; ++i) {
+    EXPECT_EQ(rows[i].task_index, i);
+    EXPECT_EQ(rows[i].cap_kg, cap_of(i));
+  }
+  store->CheckIntegrity();
+}
+
+TEST(JobStore, KillNineWhileCreatingJobsLeavesOnlyWholeJobs) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const int kTasks = 3000;
+  JobStore::Open(path);  // the schema, before the fork
+  Child child([&](int fd) {
+    auto store = JobStore::Open(path);
+    for (int i = 0;; ++i) {
+      store->CreateJob("spec" + std::to_string(i), Grid(30, kTasks / 30), i);
+      Child::Send(fd, i);
+    }
+  });
+  std::vector<int32_t> confirmed;
+  for (int i = 0; i < 3; ++i) confirmed.push_back(child.Receive().value());
+  // Into the middle of a later job's transaction, most likely.
+  std::this_thread::sleep_for(std::chrono::milliseconds(3));
+  child.Kill();
+  child.Wait();
+  for (int32_t n : child.ReceiveAll()) confirmed.push_back(n);
+
+  auto store = JobStore::Open(path);
+  store->CheckIntegrity();
+  const auto jobs = store->ListJobs();
+  ASSERT_GE(jobs.size(), confirmed.size());
+  EXPECT_LE(jobs.size(), confirmed.size() + 1);
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    EXPECT_EQ(jobs[i].id, fmt::format("job-{:04d}", i + 1));
+    EXPECT_EQ(jobs[i].spec, "spec" + std::to_string(i));
+    EXPECT_EQ(jobs[i].total, kTasks);
+    EXPECT_EQ(jobs[i].queued, kTasks) << jobs[i].id;
+  }
+  // A job cut off by the kill left no trace, not even a used id.
+  EXPECT_EQ(store->CreateJob("next", Grid(1, 1), 0.0), fmt::format("job-{:04d}", jobs.size() + 1));
+}
+
+TEST(JobStore, AReopenedStoreShowsTheSameStateAndKeepsUnexpiredLeases) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  std::vector<std::string> before;
+  std::string results_before;
+  int64_t held = 0;
+  int64_t last_lease = 0;
+  {
+    auto store = JobStore::Open(path);
+    const std::string a = store->CreateJob("a", Grid(1, 4), 1.0);
+    const std::string b = store->CreateJob("b", Grid(1, 2), 2.0);
+    store->CreateJob("c", Grid(1, 2), 3.0);
+    const auto leases = store->LeaseTasks("w1", 3, 100.0, 10.0);
+    store->RecordResult(a, 0, leases[0].lease_id, "w1", 25.0, 2, 11.0);
+    store->RecordResult(a, 1, leases[1].lease_id, "w1", 20.0, 3, 12.0);
+    store->RecordResult(a, 1, leases[1].lease_id, "w2", 20.0, 3, 13.0);  // a duplicate
+    held = leases[2].lease_id;
+    last_lease = leases[2].lease_id;
+    store->CancelJob(b, 14.0);
+    for (const auto& j : store->ListJobs()) before.push_back(Describe(j));
+    results_before = Describe(store->Results(a));
+  }
+  auto store = JobStore::Open(path);
+  std::vector<std::string> after;
+  for (const auto& j : store->ListJobs()) after.push_back(Describe(j));
+  EXPECT_EQ(after, before);
+  EXPECT_EQ(Describe(store->Results("job-0001")), results_before);
+  // The restart kept w1's lease: its heartbeat still works, and nobody else gets the task.
+  EXPECT_TRUE(store->RenewLeases("w1", {held}, 100.0, 50.0).empty());
+  const auto next = store->LeaseTasks("w2", 10, 100.0, 50.0);
+  EXPECT_EQ(TaskIndices(next), (std::vector<int>{3, 0, 1}));  // job-0001's last task, then job-0003
+  EXPECT_GT(next[0].lease_id, last_lease);
+  EXPECT_EQ(store->CreateJob("d", Grid(1, 1), 4.0), "job-0004");
+}
+
+TEST(JobStore, CancelStopsLeasingEndsLeasesAndKeepsResults) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 5), 0.0);
+  const std::string other = store->CreateJob("t", Grid(1, 1), 0.0);
+  const auto leases = store->LeaseTasks("w", 3, 100.0, 1.0);
+  ASSERT_EQ(leases.size(), 3u);
+  store->RecordResult(job, 0, leases[0].lease_id, "w", 10.0, 2, 2.0);
+  store->CancelJob(job, 3.0);
+
+  JobInfo info = store->GetJob(job);
+  EXPECT_EQ(info.state, JobState::kCancelled);
+  EXPECT_EQ(info.finished_s, 3.0);
+  EXPECT_EQ(info.done, 1);
+  EXPECT_EQ(info.leased, 0);
+  EXPECT_EQ(info.queued, 4);
+  // Its leases are over, and only the other job's task is handed out.
+  EXPECT_EQ(store->RenewLeases("w", {leases[1].lease_id}, 100.0, 4.0), (std::vector<int64_t>{leases[1].lease_id}));
+  const auto next = store->LeaseTasks("w", 10, 100.0, 4.0);
+  ASSERT_EQ(next.size(), 1u);
+  EXPECT_EQ(next[0].job_id, other);
+  // A late result is still a valid label: kept, and the job stays cancelled.
+  EXPECT_EQ(store->RecordResult(job, 1, leases[1].lease_id, "w", 15.0, 2, 5.0), ResultOutcome::kAccepted);
+  EXPECT_EQ(store->GetJob(job).state, JobState::kCancelled);
+  EXPECT_EQ(store->Results(job).size(), 2u);
+  // Cancelling again, or cancelling a done job, changes nothing.
+  store->CancelJob(job, 6.0);
+  EXPECT_EQ(store->GetJob(job).finished_s, 3.0);
+  store->RecordResult(other, 0, next[0].lease_id, "w", 5.0, 1, 7.0);
+  store->CancelJob(other, 8.0);
+  EXPECT_EQ(store->GetJob(other).state, JobState::kDone);
+  EXPECT_EQ(store->GetJob(other).finished_s, 7.0);
+}
+
+// A store with one job and two results, for the bad-input tests to check against.
+struct Stocked {
+  std::string job;
+  std::string results;
+};
+Stocked Stock(const std::string& path) {
+  auto store = JobStore::Open(path);
+  Stocked s;
+  s.job = store->CreateJob("spec", Grid(1, 3), 1.0);
+  const auto leases = store->LeaseTasks("w", 3, 100.0, 1.0);
+  store->RecordResult(s.job, 0, leases[0].lease_id, "w", 30.0, 1, 2.0);
+  store->RecordResult(s.job, 1, leases[1].lease_id, "w", 25.0, 2, 3.0);
+  s.results = Describe(store->Results(s.job));
+  return s;
+}
+
+TEST(JobStore, OpeningANonSqliteFileFailsNamingThePathAndLeavesItUntouched) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("notes.txt");
+  std::string text;
+  for (int i = 0; i < 200; ++i) text += "these are my notes, not a job store\n";
+  std::ofstream(path) << text;
+  const std::string error = ErrorOf([&] { JobStore::Open(path); });
+  EXPECT_TRUE(Contains(error, path)) << error;
+  EXPECT_TRUE(Contains(error, "not an SQLite database")) << error;
+  EXPECT_EQ(ReadBytes(path), text);
+}
+
+TEST(JobStore, OpeningAnotherProgramsSqliteDatabaseFailsAndLeavesItUntouched) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("other.db");
+  RawExec(path, "CREATE TABLE people (name TEXT); INSERT INTO people VALUES ('ada');");
+  const std::string error = ErrorOf([&] { JobStore::Open(path); });
+  EXPECT_TRUE(Contains(error, path)) << error;
+  EXPECT_TRUE(Contains(error, "not a labeler job store")) << error;
+  EXPECT_EQ(RawInt(path, "SELECT count(*) FROM people"), 1);
+  EXPECT_EQ(RawInt(path, "SELECT count(*) FROM sqlite_master"), 1);  // no tables of ours added
+}
+
+TEST(JobStore, OpeningANewerSchemaFailsAndKeepsEverythingStored) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const Stocked stocked = Stock(path);
+  RawExec(path, "UPDATE meta SET value = 7 WHERE key = 'schema_version'");
+  const std::string error = ErrorOf([&] { JobStore::Open(path); });
+  EXPECT_TRUE(Contains(error, path)) << error;
+  EXPECT_TRUE(Contains(error, "schema_version 7 is newer than this build's 1")) << error;
+  EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 7);
+  // Put back, the store reads as before: the failed open lost nothing.
+  RawExec(path, "UPDATE meta SET value = 1 WHERE key = 'schema_version'");
+  auto store = JobStore::Open(path);
+  EXPECT_EQ(Describe(store->Results(stocked.job)), stocked.results);
+  store->CheckIntegrity();
+}
+
+TEST(JobStore, OpeningACorruptStoreFailsNamingThePath) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  Stock(path);
+  ASSERT_FALSE(fs::exists(path + "-wal"));  // checkpointed on close: every byte is in the file
+  const std::string good = ReadBytes(path);
+  const int64_t page = RawInt(path, "PRAGMA page_size");
+  ASSERT_GE(good.size(), static_cast<size_t>(3 * page));
+
+  // A wrecked header: not recognisable as SQLite at all.
+  std::string bad = good;
+  bad.replace(0, 16, "garbage garbage!");
+  std::ofstream(tmp.File("header.db"), std::ios::binary) << bad;
+  std::string error = ErrorOf([&] { JobStore::Open(tmp.File("header.db")); });
+  EXPECT_TRUE(Contains(error, tmp.File("header.db"))) << error;
+  EXPECT_TRUE(Contains(error, "not an SQLite database")) << error;
+
+  // Every page but the first overwritten: the open or the first read fails.
+  bad = good;
+  std::fill(bad.begin() + page, bad.end(), '\xa5');
+  std::ofstream(tmp.File("pages.db"), std::ios::binary) << bad;
+  error = ErrorOf([&] {
+    auto store = JobStore::Open(tmp.File("pages.db"));
+    store->CheckIntegrity();
+  });
+  EXPECT_TRUE(Contains(error, tmp.File("pages.db"))) << error;
+}
+
+TEST(JobStore, OpeningInAMissingDirectoryFailsNamingThePath) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("no/such/dir/jobs.db");
+  const std::string error = ErrorOf([&] { JobStore::Open(path); });
+  EXPECT_TRUE(Contains(error, path)) << error;
+}
+
+TEST(JobStore, UnknownJobIdsAreErrorsNamingTheIdAndLoseNothing) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const Stocked stocked = Stock(path);
+  auto store = JobStore::Open(path);
+  for (const auto& call : std::vector<std::function<void()>>{[&] { store->GetJob("job-9999"); },
+                                                             [&] { store->CancelJob("job-9999", 5.0); },
+                                                             [&] { store->Results("job-9999"); }}) {
+    const std::string error = ErrorOf(call);
+    EXPECT_TRUE(Contains(error, path)) << error;
+    EXPECT_TRUE(Contains(error, "job id 'job-9999': no such job")) << error;
+  }
+  // A worker reporting a task nobody has: rejected, not stored, not counted.
+  EXPECT_EQ(store->RecordResult("job-9999", 0, 1, "w", 5.0, 1, 5.0), ResultOutcome::kUnknownTask);
+  EXPECT_EQ(store->RecordResult(stocked.job, 3, 1, "w", 5.0, 1, 5.0), ResultOutcome::kUnknownTask);
+  EXPECT_EQ(store->RecordResult(stocked.job, -1, 1, "w", 5.0, 1, 5.0), ResultOutcome::kUnknownTask);
+  EXPECT_EQ(store->GetJob(stocked.job).duplicates, 0);
+  EXPECT_EQ(store->ListJobs().size(), 1u);
+  EXPECT_EQ(Describe(store->Results(stocked.job)), stocked.results);
+}
+
+TEST(JobStore, BadTasksAreRejectedNamingTheFieldBeforeAnythingIsStored) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const Stocked stocked = Stock(path);
+  auto store = JobStore::Open(path);
+  auto with = [](const std::function<void(std::vector<TaskSpec>&)>& edit) {
+    auto tasks = Grid(2, 2);
+    edit(tasks);
+    return tasks;
+  };
+  const std::vector<std::pair<std::vector<TaskSpec>, std::string>> cases = {
+      {{}, "tasks: empty"},
+      {with([](auto& t) { t[2].window = -1; }), "tasks[2].window -1: must be >= 0"},
+      {with([](auto& t) { t[1].motion_index = -3; }), "tasks[1].motion_index -3: must be >= 0"},
+      {with([](auto& t) { t[3].motion_name.clear(); }), "tasks[3].motion_name: empty"},
+      {with([](auto& t) { t[3].window = 0; }), "tasks[3]: motion 1 ('clip_1') window 0 is already an earlier task"},
+  };
+  for (const auto& [tasks, expected] : cases) {
+    const std::string error = ErrorOf([&] { store->CreateJob("s", tasks, 9.0); });
+    EXPECT_TRUE(Contains(error, path)) << error;
+    EXPECT_TRUE(Contains(error, expected)) << error;
+  }
+  EXPECT_EQ(store->ListJobs().size(), 1u);
+  EXPECT_EQ(Describe(store->Results(stocked.job)), stocked.results);
+  EXPECT_EQ(store->CreateJob("s", Grid(1, 1), 9.0), "job-0002");  // no id was spent
+}
+
+TEST(JobStore, BadResultsAndLeaseArgumentsAreRejectedNamingTheFieldAndStoringNothing) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  const Stocked stocked = Stock(path);
+  auto store = JobStore::Open(path);
+  const std::vector<std::pair<std::function<void()>, std::string>> cases = {
+      {[&] { store->RecordResult(stocked.job, 2, 3, "w", std::nan(""), 1, 5.0); }, "task 2: cap_kg nan"},
+      {[&] { store->RecordResult(stocked.job, 2, 3, "w", -5.0, 1, 5.0); }, "task 2: cap_kg -5: must be"},
+      {[&] { store->RecordResult(stocked.job, 2, 3, "w", 5.0, 0, 5.0); }, "task 2: rollouts 0: must be >= 1"},
+      {[&] { store->RecordResult(stocked.job, 2, 3, "", 5.0, 1, 5.0); }, "task 2: worker: empty"},
+      {[&] { store->LeaseTasks("", 1, 10.0, 5.0); }, "worker_id: empty"},
+      {[&] { store->LeaseTasks("w", 0, 10.0, 5.0); }, "max_tasks 0: must be >= 1"},
+      {[&] { store->LeaseTasks("w", 1, -1.0, 5.0); }, "lease_s -1: must be positive"},
+      {[&] { store->RenewLeases("w", {3}, 0.0, 5.0); }, "lease_s 0: must be positive"},
+  };
+  for (const auto& [call, expected] : cases) {
+    const std::string error = ErrorOf(call);
+    EXPECT_TRUE(Contains(error, path)) << error;
+    EXPECT_TRUE(Contains(error, expected)) << error;
+  }
+  const JobInfo info = store->GetJob(stocked.job);
+  EXPECT_EQ(info.done, 2);
+  EXPECT_EQ(info.leased, 1);
+  EXPECT_EQ(info.state, JobState::kRunning);
+  EXPECT_EQ(Describe(store->Results(stocked.job)), stocked.results);
+}
+
+}  // namespace
+}  // namespace heft::labeler
