@@ -7,6 +7,7 @@ add_library(heft_proto STATIC
   heft/train.proto
   heft/tensorboard.proto
   heft/cluster.proto
+  heft/labeler.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

@@ -6,3 +6,8 @@ heft_module(NAME labeler_store
   SOURCES job_store.cc
   PUBLIC_DEPS heft::common
   PRIVATE_DEPS SQLite::SQLite3)
+
+# The coordinator (store + DDS) and the workers (Algorithm 1 via heft::wpc).
+heft_module(NAME labeler
+  SOURCES coordinator.cc farm_worker.cc
+  PUBLIC_DEPS heft::labeler_store heft::wpc heft::cluster_params heft::transport heft::proto)

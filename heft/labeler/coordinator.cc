@@ -1,0 +1,281 @@
+#include "heft/labeler/coordinator.h"
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <thread>
+
+#include "fmt/format.h"
+#include "heft/cluster.pb.h"
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/labeler/farm_topics.h"
+#include "heft/transport/topics.h"
+
+namespace heft::labeler {
+
+Coordinator::Coordinator(transport::Bus& bus, const CoordinatorConfig& config, const std::string& id)
+    : bus_(bus), config_(config), identity_(id, cluster::Heartbeat::LABELER_COORDINATOR) {
+  if (!(config.lease_s() > 0)) ThrowError("coordinator: field lease_s: value {}: expected > 0", config.lease_s());
+  store_ = JobStore::Open(config.db());
+  control_ = bus.CreateReader(kControlTopic, FarmQos());
+  lease_requests_ = bus.CreateReader(kLeaseRequestTopic, FarmQos());
+  renewals_ = bus.CreateReader(kLeaseRenewalTopic, FarmQos());
+  results_ = bus.CreateReader(kResultTopic, FarmQos());
+  replies_ = bus.CreateWriter(kControlReplyTopic, FarmQos());
+  grants_ = bus.CreateWriter(kLeaseGrantTopic, FarmQos());
+  status_ = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
+  int unfinished = 0;
+  for (const auto& j : store_->ListJobs()) unfinished += j.state == JobState::kQueued || j.state == JobState::kRunning;
+  GetLogger("labeler")->info("{}: store {} ({} jobs, {} unfinished); lease {} s; bus {}", id, config.db(),
+                             store_->ListJobs().size(), unfinished, config.lease_s(), bus.Describe());
+}
+
+Coordinator::~Coordinator() = default;
+
+int Coordinator::Poll(double timeout_s) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  int handled = 0;
+  while (true) {
+    transport::Sample s;
+    int round = 0;
+    // Results first (they finish work), then renewals, leases, the CLI.
+    while (round < 64 && results_->Take(&s, 0.0)) HandleResult(s.payload), ++round;
+    while (round < 128 && renewals_->Take(&s, 0.0)) HandleRenewal(s.payload), ++round;
+    while (round < 192 && lease_requests_->Take(&s, 0.0)) HandleLeaseRequest(s.payload), ++round;
+    while (round < 256 && control_->Take(&s, 0.0)) HandleControl(s.payload), ++round;
+    handled += round;
+    const double now = JobStore::NowS();
+    if (now - last_expire_ >= 0.5) {
+      last_expire_ = now;
+      const int expired = store_->ExpireLeases(now);
+      if (expired > 0) GetLogger("labeler")->info("{}: {} expired leases back in the queue", identity_.id(), expired);
+    }
+    if (now - last_beat_ >= config_.heartbeat_period_s()) {
+      last_beat_ = now;
+      auto h = identity_.NewHeartbeat("serving");
+      int64_t done = 0, total = 0;
+      for (const auto& j : store_->ListJobs()) {
+        if (j.state == JobState::kCancelled) continue;
+        done += j.done;
+        total += j.total;
+      }
+      h.set_chunks(results_accepted_);
+      h.set_message(fmt::format("windows {}/{}; duplicate results {}; bad messages {}", done, total,
+                                results_duplicate_, bad_messages_));
+      status_->Write(identity_.id(), h.SerializeAsString());
+    }
+    if (round > 0 || std::chrono::steady_clock::now() >= deadline) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return handled;
+}
+
+void Coordinator::Run(const std::atomic<bool>& stop) {
+  while (!stop.load()) Poll(0.1);
+}
+
+JobStatus Coordinator::StatusOf(const JobInfo& j) const {
+  JobStatus s;
+  s.set_job_id(j.id);
+  s.set_state(JobStateName(j.state));
+  s.set_total(j.total);
+  s.set_done(j.done);
+  s.set_leased(j.leased);
+  s.set_queued(j.queued);
+  s.set_duplicates(j.duplicates);
+  s.set_created_s(j.created_s);
+  s.set_finished_s(j.finished_s);
+  s.mutable_spec()->ParseFromString(j.spec);
+  // Rate over the last minute of results (or since the first one).
+  const auto rows = store_->Results(j.id);
+  const double now = JobStore::NowS();
+  int recent = 0;
+  double first = now;
+  int64_t rollouts = 0;
+  for (const auto& r : rows) {
+    rollouts += r.rollouts;
+    if (r.finished_s >= now - 60.0) {
+      ++recent;
+      first = std::min(first, r.finished_s);
+    }
+  }
+  const double span = j.state == JobState::kDone ? std::max(1e-3, j.finished_s - j.created_s) : now - first;
+  s.set_windows_per_second(j.state == JobState::kDone ? rows.size() / span : (recent > 1 ? recent / std::max(span, 1e-3) : 0));
+  s.set_rollouts(rollouts);
+  return s;
+}
+
+config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job_id) {
+  const JobInfo j = store.GetJob(job_id);
+  if (j.state != JobState::kDone) {
+    ThrowError("job {}: not done ({} of {} windows labeled, state {})", job_id, j.done, j.total, JobStateName(j.state));
+  }
+  LabelJobSpec spec;
+  spec.ParseFromString(j.spec);
+  config::PayloadCapsFile f;
+  f.set_format_version(1);
+  f.set_robot(spec.robot());
+  f.set_window_s(spec.window_s());
+  f.set_expert_checkpoint(spec.expert());
+  f.set_load_grid(spec.load_grid());
+  f.set_ramp_s(spec.ramp_s());
+  // Motions in index order, windows in order.
+  std::map<int, std::pair<std::string, std::map<int, double>>> motions;
+  for (const auto& r : store.Results(job_id)) {
+    auto& m = motions[r.motion_index];
+    m.first = r.motion_name;
+    m.second[r.window] = r.cap_kg;
+  }
+  for (const auto& [index, m] : motions) {
+    auto* mc = f.add_motions();
+    mc->set_motion(m.first);
+    int expect = 0;
+    for (const auto& [window, cap] : m.second) {
+      if (window != expect++) ThrowError("job {}: motion {}: window {} has no result", job_id, m.first, expect - 1);
+      mc->add_cap_kg(cap);
+    }
+  }
+  return f;
+}
+
+ControlReply Coordinator::Results(const std::string& job_id) const {
+  ControlReply r;
+  r.set_job_id(job_id);
+  r.set_caps_file(CapsFileOf(*store_, job_id).SerializeAsString());
+  return r;
+}
+
+void Coordinator::HandleControl(const std::string& payload) {
+  auto log = GetLogger("labeler");
+  ControlRequest req;
+  ControlReply reply;
+  if (!req.ParseFromString(payload) || req.requester().empty()) {
+    ++bad_messages_;
+    log->warn("{}: a control message that does not parse ({} bytes); ignored", identity_.id(), payload.size());
+    return;
+  }
+  try {
+    switch (req.op()) {
+      case ControlRequest::SUBMIT: {
+        if (req.tasks_size() == 0) ThrowError("submit: the job has no windows to label");
+        std::vector<TaskSpec> tasks;
+        for (const auto& t : req.tasks()) {
+          if (t.task_index() != static_cast<int>(tasks.size())) {
+            ThrowError("submit: tasks[{}]: task_index {} (tasks must be numbered 0, 1, ...)", tasks.size(), t.task_index());
+          }
+          tasks.push_back(TaskSpec{t.motion_index(), t.motion_name(), t.window()});
+        }
+        const std::string id = store_->CreateJob(req.spec().SerializeAsString(), tasks);
+        reply.set_job_id(id);
+        log->info("{}: job {}: {} windows of {} (expert {}, grid {}, {})", identity_.id(), id, tasks.size(),
+                  req.spec().motions(), req.spec().expert(), req.spec().load_grid(), req.spec().method());
+        break;
+      }
+      case ControlRequest::STATUS:
+        if (req.job_id().empty()) {
+          for (const auto& j : store_->ListJobs()) *reply.add_jobs() = StatusOf(j);
+        } else {
+          *reply.add_jobs() = StatusOf(store_->GetJob(req.job_id()));
+        }
+        break;
+      case ControlRequest::RESULTS:
+        reply = Results(req.job_id());
+        break;
+      case ControlRequest::CANCEL:
+        store_->CancelJob(req.job_id());
+        *reply.add_jobs() = StatusOf(store_->GetJob(req.job_id()));
+        log->info("{}: job {} cancelled", identity_.id(), req.job_id());
+        break;
+      default:
+        ThrowError("field op: {}: unknown", static_cast<int>(req.op()));
+    }
+  } catch (const Error& e) {
+    reply.set_error(e.what());
+  }
+  reply.set_requester(req.requester());
+  reply.set_request_id(req.request_id());
+  replies_->Write(req.requester(), reply.SerializeAsString());
+}
+
+void Coordinator::HandleLeaseRequest(const std::string& payload) {
+  LeaseRequest req;
+  if (!req.ParseFromString(payload) || req.worker_id().empty()) {
+    ++bad_messages_;
+    return;
+  }
+  LeaseGrant grant;
+  grant.set_worker_id(req.worker_id());
+  grant.set_request_id(req.request_id());
+  grant.set_lease_s(config_.lease_s());
+  try {
+    const auto leases =
+        store_->LeaseTasks(req.worker_id(), std::max(1, req.max_tasks()), config_.lease_s(), JobStore::NowS());
+    std::map<std::string, LabelJobSpec> specs;
+    for (const auto& l : leases) {
+      auto* t = grant.add_leases();
+      t->set_job_id(l.job_id);
+      t->mutable_task()->set_task_index(l.task_index);
+      t->mutable_task()->set_motion_index(l.motion_index);
+      t->mutable_task()->set_motion_name(l.motion_name);
+      t->mutable_task()->set_window(l.window);
+      t->set_lease_id(l.lease_id);
+      t->set_expires_s(l.expires_s);
+      if (!specs.count(l.job_id)) specs[l.job_id].ParseFromString(store_->GetJob(l.job_id).spec);
+      *t->mutable_spec() = specs[l.job_id];
+    }
+  } catch (const Error& e) {
+    GetLogger("labeler")->warn("{}: lease request from {}: {}", identity_.id(), req.worker_id(), e.what());
+  }
+  grants_->Write(req.worker_id(), grant.SerializeAsString());
+}
+
+void Coordinator::HandleRenewal(const std::string& payload) {
+  LeaseRenewal r;
+  if (!r.ParseFromString(payload) || r.worker_id().empty()) {
+    ++bad_messages_;
+    return;
+  }
+  try {
+    store_->RenewLeases(r.worker_id(), std::vector<int64_t>(r.lease_ids().begin(), r.lease_ids().end()),
+                        config_.lease_s(), JobStore::NowS());
+  } catch (const Error& e) {
+    GetLogger("labeler")->warn("{}: renewal from {}: {}", identity_.id(), r.worker_id(), e.what());
+  }
+}
+
+void Coordinator::HandleResult(const std::string& payload) {
+  auto log = GetLogger("labeler");
+  TaskResult r;
+  if (!r.ParseFromString(payload) || r.worker_id().empty()) {
+    ++bad_messages_;
+    return;
+  }
+  if (!r.error().empty()) {
+    log->warn("{}: {} could not label task {} of {}: {} (its lease will expire)", identity_.id(), r.worker_id(),
+              r.task_index(), r.job_id(), r.error());
+    return;
+  }
+  try {
+    const auto outcome = store_->RecordResult(r.job_id(), r.task_index(), r.lease_id(), r.worker_id(), r.cap_kg(),
+                                              r.rollouts(), JobStore::NowS());
+    if (outcome == ResultOutcome::kAccepted) {
+      ++results_accepted_;
+      const auto j = store_->GetJob(r.job_id());
+      if (j.state == JobState::kDone) log->info("{}: job {} done ({} windows)", identity_.id(), j.id, j.total);
+    } else if (outcome == ResultOutcome::kDuplicate) {
+      ++results_duplicate_;
+      log->info("{}: duplicate result for task {} of {} from {} (the first stands)", identity_.id(), r.task_index(),
+                r.job_id(), r.worker_id());
+    } else {
+      ++bad_messages_;
+      log->warn("{}: result for unknown task {} of {} from {}", identity_.id(), r.task_index(), r.job_id(),
+                r.worker_id());
+    }
+  } catch (const Error& e) {
+    ++bad_messages_;
+    log->warn("{}: result from {} rejected: {}", identity_.id(), r.worker_id(), e.what());
+  }
+}
+
+}  // namespace heft::labeler

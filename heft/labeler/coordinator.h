@@ -1,0 +1,56 @@
+// The labeler farm's coordinator: owns the JobStore (SQLite), answers the
+// CLI (submit, status, results, cancel), leases tasks (one motion window
+// each) to workers with a lease time-out that their renewals extend, puts
+// expired leases back in the queue, and records results idempotently (the
+// first stands, duplicates are counted). A restarted coordinator reopens
+// the store and carries on: jobs, leases and results are all in SQLite.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+
+#include "heft/cluster/service_identity.h"
+#include "heft/labeler.pb.h"
+#include "heft/labeler/job_store.h"
+#include "heft/transport/bus.h"
+
+namespace heft::labeler {
+
+class Coordinator {
+ public:
+  // Opens (or creates) the store at config.db. Throws heft::Error naming it.
+  Coordinator(transport::Bus& bus, const CoordinatorConfig& config, const std::string& id);
+  ~Coordinator();
+
+  // Handles what has arrived (waiting up to timeout_s for something),
+  // expires leases, heartbeats. Returns the messages handled. A bad message
+  // is logged and answered (CLI) or dropped; it never throws.
+  int Poll(double timeout_s);
+  void Run(const std::atomic<bool>& stop);
+
+  JobStore& store() { return *store_; }
+
+ private:
+  void HandleControl(const std::string& payload);
+  void HandleLeaseRequest(const std::string& payload);
+  void HandleRenewal(const std::string& payload);
+  void HandleResult(const std::string& payload);
+  JobStatus StatusOf(const JobInfo& job) const;
+  ControlReply Results(const std::string& job_id) const;
+
+  transport::Bus& bus_;
+  CoordinatorConfig config_;
+  cluster::ServiceIdentity identity_;
+  std::unique_ptr<JobStore> store_;
+  std::unique_ptr<transport::Reader> control_, lease_requests_, renewals_, results_;
+  std::unique_ptr<transport::Writer> replies_, grants_, status_;
+  double last_expire_ = 0, last_beat_ = 0;
+  int64_t results_accepted_ = 0, results_duplicate_ = 0, bad_messages_ = 0;
+};
+
+// The caps file of a finished job (Algorithm 1's labels per motion, window
+// by window, with the settings). Throws heft::Error if the job is not done.
+config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job_id);
+
+}  // namespace heft::labeler

@@ -1,0 +1,33 @@
+// The labeler farm's DDS topics (heft/transport/bus.h), protobuf bytes as
+// the cluster's (proto/heft/labeler.proto). All reliable: a lost lease
+// request or result only costs a retry or an expired lease, but a lost
+// control reply would leave the CLI waiting.
+#pragma once
+
+#include "heft/transport/bus.h"
+
+namespace heft::labeler {
+
+// CLI -> coordinator and back (the reply keyed by the CLI's requester id).
+inline constexpr const char* kControlTopic = "heft_labeler_control";
+inline constexpr const char* kControlReplyTopic = "heft_labeler_reply";
+// Workers -> coordinator: "give me a task", "still working", results.
+inline constexpr const char* kLeaseRequestTopic = "heft_labeler_lease_request";
+inline constexpr const char* kLeaseRenewalTopic = "heft_labeler_lease_renewal";
+inline constexpr const char* kResultTopic = "heft_labeler_result";
+// Coordinator -> worker (keyed by worker id).
+inline constexpr const char* kLeaseGrantTopic = "heft_labeler_lease";
+
+// Keep-all with room: readers are drained every poll, and a full reader
+// would stall the process's whole domain (heft/transport/dds_bus.h).
+inline transport::TopicQos FarmQos() {
+  transport::TopicQos q;
+  q.reliability = transport::Reliability::kReliable;
+  q.durability = transport::Durability::kVolatile;
+  q.history_depth = 0;
+  q.max_queued_samples = 256;
+  q.max_blocking_s = 2.0;
+  return q;
+}
+
+}  // namespace heft::labeler

@@ -1,0 +1,192 @@
+#include "heft/labeler/farm_worker.h"
+
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <random>
+#include <thread>
+
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/common/paths.h"
+#include "heft/labeler/farm_topics.h"
+#include "heft/motion/motion_library.h"
+#include "heft/robot/robot_model.h"
+#include "heft/sim/env_config.h"
+#include "heft/transport/topics.h"
+#include "heft/wpc/expert.h"
+#include "heft/wpc/window_search.h"
+
+namespace heft::labeler {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// The search settings a job asks for (validated by the CLI; checked again).
+SearchSettings SettingsOf(const LabelJobSpec& spec) {
+  SearchSettings s;
+  s.window_s = spec.window_s();
+  s.grid_kg = ParseLoadGrid(spec.load_grid());
+  s.ramp_s = spec.ramp_s();
+  s.method = ParseMethod(spec.method());
+  return s;
+}
+
+}  // namespace
+
+struct FarmWorker::Impl {
+  Impl(transport::Bus& b, const std::string& worker_id, const FarmWorkerOptions& o)
+      : bus(b), identity(worker_id, cluster::Heartbeat::LABELER_WORKER), options(o) {
+    requests = bus.CreateWriter(kLeaseRequestTopic, FarmQos());
+    renewals = bus.CreateWriter(kLeaseRenewalTopic, FarmQos());
+    results = bus.CreateWriter(kResultTopic, FarmQos());
+    grants = bus.CreateReader(kLeaseGrantTopic, FarmQos());
+    status = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
+    std::random_device rd;
+    request_id = (static_cast<uint64_t>(rd()) << 32) | rd();
+  }
+
+  // The labeler of `job` (built once per job: library, expert, env).
+  WindowLabeler& LabelerFor(const std::string& job, const LabelJobSpec& spec) {
+    if (labeler && labeler_job == job) return *labeler;
+    labeler.reset();
+    auto robot = RobotModel::Load(spec.robot_spec());
+    auto library = MotionLibrary::Open(spec.motions());
+    std::shared_ptr<const MotionSet> motions = library->LoadSet();
+    std::shared_ptr<ExpertPolicy> expert;
+    config::EnvConfig env;
+    if (spec.expert() == "builtin:hold") {
+      expert = std::make_shared<HoldPoseExpert>();
+      env = LoadEnvConfig(SourcePath("configs/env/" + robot->name() + "_tracking.textproto"));
+    } else {
+      auto loaded = LoadExpert(spec.expert(), *robot);
+      expert = loaded.policy;
+      env = loaded.env_config;
+    }
+    LabelerOptions lo;
+    lo.num_threads = options.num_threads;
+    labeler = std::make_unique<WindowLabeler>(env, robot, motions, expert, SettingsOf(spec), lo);
+    labeler_job = job;
+    GetLogger("labeler")->info("{}: job {}: {} motions, {} windows, expert {}", identity.id(), job,
+                               labeler->num_motions(), labeler->total_windows(), spec.expert());
+    return *labeler;
+  }
+
+  std::optional<LeaseGrant> RequestLease() {
+    LeaseRequest req;
+    req.set_worker_id(identity.id());
+    req.set_max_tasks(1);
+    req.set_request_id(++request_id);
+    if (requests->matched_readers() == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no coordinator (yet)
+      return std::nullopt;
+    }
+    requests->Write(identity.id(), req.SerializeAsString());
+    const auto deadline = Clock::now() + std::chrono::duration<double>(options.request_timeout_s);
+    transport::Sample s;
+    while (Clock::now() < deadline) {
+      if (!grants->Take(&s, 0.05)) continue;
+      LeaseGrant g;
+      // Grants are keyed by worker id; other workers' grants are skipped.
+      if (!g.ParseFromString(s.payload) || g.worker_id() != identity.id() || g.request_id() != req.request_id()) continue;
+      return g;
+    }
+    return std::nullopt;
+  }
+
+  bool Step() {
+    Beat("idle");
+    const auto grant = RequestLease();
+    if (!grant || grant->leases_size() == 0) return false;
+    const double lease_s = grant->lease_s() > 0 ? grant->lease_s() : 30.0;
+    for (const auto& lease : grant->leases()) {
+      TaskResult r;
+      r.set_job_id(lease.job_id());
+      r.set_task_index(lease.task().task_index());
+      r.set_lease_id(lease.lease_id());
+      r.set_worker_id(identity.id());
+      // Renew every third of the lease while labeling.
+      std::mutex mu;
+      std::condition_variable cv;
+      bool done = false;
+      std::thread renewer([&] {
+        std::unique_lock<std::mutex> lock(mu);
+        while (!cv.wait_for(lock, std::chrono::duration<double>(lease_s / 3), [&] { return done; })) {
+          LeaseRenewal renewal;
+          renewal.set_worker_id(identity.id());
+          renewal.add_lease_ids(lease.lease_id());
+          renewals->Write(identity.id(), renewal.SerializeAsString());
+        }
+      });
+      const auto t0 = Clock::now();
+      try {
+        auto& labeler = LabelerFor(lease.job_id(), lease.spec());
+        const int motion = lease.task().motion_index();
+        if (motion < 0 || motion >= labeler.num_motions() || labeler.motion_name(motion) != lease.task().motion_name()) {
+          ThrowError("task {}: motion {} '{}' is not in {} at that index", lease.task().task_index(), motion,
+                     lease.task().motion_name(), lease.spec().motions());
+        }
+        Beat("labeling");
+        const WindowResult w = labeler.Label(motion, lease.task().window());
+        r.set_cap_kg(w.cap_kg);
+        r.set_rollouts(w.rollouts);
+        r.set_rollouts_simulated(w.rollouts_simulated);
+        r.set_steps_simulated(w.steps_simulated);
+        counters.rollouts += w.rollouts;
+        counters.steps_simulated += w.steps_simulated;
+      } catch (const Error& e) {
+        r.set_error(e.what());
+        ++counters.errors;
+        GetLogger("labeler")->error("{}: {}", identity.id(), e.what());
+      }
+      r.set_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        done = true;
+      }
+      cv.notify_all();
+      renewer.join();
+      counters.label_seconds += r.seconds();
+      results->Write(identity.id(), r.SerializeAsString());
+      if (r.error().empty()) ++counters.windows;
+    }
+    return true;
+  }
+
+  void Beat(const std::string& state) {
+    const auto now = Clock::now();
+    if (std::chrono::duration<double>(now - last_beat).count() < options.heartbeat_period_s) return;
+    last_beat = now;
+    auto h = identity.NewHeartbeat(state);
+    h.set_chunks(counters.windows);
+    h.set_frames(counters.steps_simulated);
+    status->Write(identity.id(), h.SerializeAsString());
+  }
+
+  transport::Bus& bus;
+  cluster::ServiceIdentity identity;
+  FarmWorkerOptions options;
+  std::unique_ptr<transport::Writer> requests, renewals, results, status;
+  std::unique_ptr<transport::Reader> grants;
+  uint64_t request_id = 0;
+  std::unique_ptr<WindowLabeler> labeler;
+  std::string labeler_job;
+  FarmWorkerCounters counters;
+  Clock::time_point last_beat;
+};
+
+FarmWorker::FarmWorker(transport::Bus& bus, const std::string& id, const FarmWorkerOptions& options)
+    : impl_(std::make_unique<Impl>(bus, id, options)) {}
+FarmWorker::~FarmWorker() = default;
+
+bool FarmWorker::Step() { return impl_->Step(); }
+const FarmWorkerCounters& FarmWorker::counters() const { return impl_->counters; }
+
+void FarmWorker::Run(const std::atomic<bool>& stop) {
+  GetLogger("labeler")->info("{}: labeler worker on {}", impl_->identity.id(), impl_->bus.Describe());
+  while (!stop.load()) {
+    if (!Step()) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+}
+
+}  // namespace heft::labeler

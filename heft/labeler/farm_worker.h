@@ -1,0 +1,48 @@
+// A labeler farm worker: leases one task (a motion window) at a time from
+// the coordinator, labels it with Algorithm 1 (heft/wpc WindowLabeler, the
+// same code as the in-process reference), renews its lease while it works,
+// and reports the cap. Stateless apart from a cache of the current job's
+// labeler (library, expert, rollout env). Survives the coordinator going
+// away: it keeps asking.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+
+#include "heft/cluster/service_identity.h"
+#include "heft/labeler.pb.h"
+#include "heft/transport/bus.h"
+
+namespace heft::labeler {
+
+struct FarmWorkerOptions {
+  int num_threads = 1;             // env threads of the labeler (labels do not depend on it)
+  double request_timeout_s = 1.0;  // how long to wait for a lease grant
+  double heartbeat_period_s = 1.0;
+};
+
+struct FarmWorkerCounters {
+  int64_t windows = 0;   // results sent
+  int64_t rollouts = 0;  // Algorithm 1's count, summed
+  int64_t steps_simulated = 0;
+  double label_seconds = 0;
+  int64_t errors = 0;
+};
+
+class FarmWorker {
+ public:
+  FarmWorker(transport::Bus& bus, const std::string& id, const FarmWorkerOptions& options = {});
+  ~FarmWorker();
+
+  // Leases, labels and reports one task. False if no task was granted.
+  bool Step();
+  void Run(const std::atomic<bool>& stop);
+  const FarmWorkerCounters& counters() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace heft::labeler
