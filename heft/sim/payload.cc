@@ -71,11 +71,15 @@ void PayloadModel::SampleWindow(const WindowCaps& caps, const std::string& motio
                                 double progress, Rng& rng) {
   window_ = window;
   cap_kg_ = caps.CapKg(motion, window);
-  // Eq. window_load_sample: F ~ U(0, cap * clip(p / 0.8, 0, 1)); evaluation
-  // can fix the load instead.
-  target_load_kg_ = config_.fixed_load_kg() > 0
-      ? config_.fixed_load_kg()
-      : rng.Uniform(0.0, LoadUpperBound(cap_kg_, progress, config_.full_scale_progress()));
+  // Eq. window_load_sample: F ~ U(0, cap * clip(p / 0.8, 0, 1)); labeling
+  // and evaluation fix the load instead.
+  if (load_override_kg_ >= 0) {
+    target_load_kg_ = load_override_kg_;
+  } else if (config_.fixed_load_kg() > 0) {
+    target_load_kg_ = config_.fixed_load_kg();
+  } else {
+    target_load_kg_ = rng.Uniform(0.0, LoadUpperBound(cap_kg_, progress, config_.full_scale_progress()));
+  }
   left_fraction_ = rng.Uniform(config_.split_min(), config_.split_max());
   const double cone = config_.cone_deg() * 3.14159265358979323846 / 180.0;
   const double weight_n = target_load_kg_ * config_.gravity();
@@ -89,6 +93,7 @@ void PayloadModel::Reset(const WindowCaps& caps, const std::string& motion, doub
   target_load_kg_ = 0;
   cap_kg_ = 0;
   window_ = -1;
+  clip_time_s_ = clip_time_s;
   if (!config_.enabled()) return;
   SampleWindow(caps, motion, static_cast<int>(std::floor(clip_time_s / config_.window_s())), progress, rng);
   // The first window starts at full target (the start ramp scales it).
@@ -100,6 +105,7 @@ void PayloadModel::Reset(const WindowCaps& caps, const std::string& motion, doub
 
 void PayloadModel::Update(const WindowCaps& caps, const std::string& motion, double clip_time_s,
                           double since_reset_s, double progress, Rng& rng) {
+  clip_time_s_ = clip_time_s;
   if (!config_.enabled()) return;
   const int window = static_cast<int>(std::floor(clip_time_s / config_.window_s()));
   if (window != window_) {

@@ -71,6 +71,17 @@ class PayloadModel {
   // Applied total load now (kg), including ramp and blending.
   double applied_load_kg() const;
 
+  // Labeling (Algorithm 1): every window sampled from now on (call it
+  // before Reset) carries exactly `load_kg`, instead of the config's
+  // fixed_load_kg or Eq. window_load_sample. Unlike fixed_load_kg, 0 here
+  // means no load. A negative value returns to the config. The payload must
+  // be enabled in the config; split and cone still apply.
+  void SetLoadOverrideKg(double load_kg) { load_override_kg_ = load_kg; }
+  double load_override_kg() const { return load_override_kg_; }
+  // Clip time (s) of the last Reset or Update: the time the current window
+  // and load belong to (trace plots pair the two).
+  double clip_time_s() const { return clip_time_s_; }
+
   // Eq. window_load_sample's upper bound: cap * clip(p / p_full, 0, 1).
   static double LoadUpperBound(double cap_kg, double progress, double full_scale_progress);
 
@@ -82,6 +93,8 @@ class PayloadModel {
                     Rng& rng);
 
   config::PayloadConfig config_;
+  double load_override_kg_ = -1;
+  double clip_time_s_ = 0;
   int window_ = -1;
   double target_load_kg_ = 0, cap_kg_ = 0, left_fraction_ = 0.5;
   // Target forces of this window and the forces being blended from.

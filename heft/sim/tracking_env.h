@@ -129,6 +129,11 @@ class TrackingEnv {
   bool truncated() const { return truncated_; }
   double episode_return() const { return episode_return_; }
 
+  // Labeling: this env carries exactly `load_kg` in every window from the
+  // next Reset on (PayloadModel::SetLoadOverrideKg; negative: back to the
+  // config). Needs payload.enabled.
+  void SetPayloadLoadOverrideKg(double load_kg) { payload_.SetLoadOverrideKg(load_kg); }
+
   // For tests and tools.
   const mjModel* model() const { return model_; }
   mjData* data() { return data_; }

@@ -59,10 +59,16 @@ void VectorEnv::ResetEnv(int i, int motion, int start_frame) {
 
 void VectorEnv::SetProgress(double progress) { shared_->progress = progress < 0 ? 0 : (progress > 1 ? 1 : progress); }
 
-void VectorEnv::Step(const float* actions) {
-  // Phase 1: step every env (parallel).
+void VectorEnv::Step(const float* actions, const uint8_t* active) {
+  // Phase 1: step every (active) env (parallel).
   pool_.ParallelFor(envs_.size(), [&](size_t begin, size_t end, int) {
     for (size_t i = begin; i < end; ++i) {
+      if (active && !active[i]) {
+        reward_[i] = 0.0f;
+        std::fill_n(reward_terms_.begin() + i * kNumRewardTerms, kNumRewardTerms, 0.0f);
+        terminated_[i] = truncated_[i] = 0;
+        continue;
+      }
       envs_[i]->Step(actions + i * nq_, Outputs(static_cast<int>(i)));
     }
   });
@@ -70,6 +76,7 @@ void VectorEnv::Step(const float* actions) {
   bool any_done = false;
   for (size_t i = 0; i < envs_.size(); ++i) {
     const TrackingEnv& e = *envs_[i];
+    if (active && !active[i]) continue;
     if (e.terminated() || e.truncated()) {
       any_done = true;
       finished_return_[i] = e.episode_return();

@@ -43,7 +43,11 @@ class VectorEnv {
   void ResetEnv(int i, int motion, int start_frame);
 
   // Steps all envs with actions [num_envs][num_joints].
-  void Step(const float* actions);
+  void Step(const float* actions) { Step(actions, nullptr); }
+  // Steps only envs with active[i] != 0 (all when `active` is null): rows of
+  // the others keep their observations, and their reward and flags read 0.
+  // Labeling uses it to stop simulating rollouts that have ended.
+  void Step(const float* actions, const uint8_t* active);
 
   // WPC training progress p in [0, 1].
   void SetProgress(double progress);
@@ -66,6 +70,7 @@ class VectorEnv {
   const std::vector<int>& finished_length() const { return finished_length_; }
 
   TrackingEnv& env(int i) { return *envs_[i]; }
+  const TrackingEnv& env(int i) const { return *envs_[i]; }
   const ClipSampler& clip_sampler() const { return sampler_; }
 
  private:

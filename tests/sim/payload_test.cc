@@ -86,6 +86,41 @@ TEST(PayloadModel, LabeledCapsApplyPerWindowAndUnlabeledWindowsUseTheGlobalCap) 
   EXPECT_LE(model.target_load_kg(), 10.0);
 }
 
+TEST(PayloadModel, ALoadOverrideFixesEveryWindowsLoadIncludingZero) {
+  config::PayloadConfig c = Instant();
+  c.set_split_min(0.5);
+  c.set_split_max(0.5);
+  c.set_cone_deg(0.0);
+  PayloadModel model(c);
+  WindowCaps caps(30.0);
+  caps.SetMotionCaps("walk", {0.0, 10.0});
+  Rng rng(4, 0);
+  // Labeling: the candidate load, whatever the window's cap or progress.
+  model.SetLoadOverrideKg(12.0);
+  model.Reset(caps, "walk", 1.0, 0.0, rng);
+  EXPECT_DOUBLE_EQ(model.target_load_kg(), 12.0);
+  EXPECT_DOUBLE_EQ(model.clip_time_s(), 1.0);
+  EXPECT_NEAR((model.left_force() - Vec3(0, 0, -6.0 * 9.81)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((model.right_force() - Vec3(0, 0, -6.0 * 9.81)).norm(), 0.0, 1e-12);
+  model.Update(caps, "walk", 6.0, 5.0, 0.0, rng);
+  EXPECT_EQ(model.window(), 1);
+  EXPECT_DOUBLE_EQ(model.target_load_kg(), 12.0);
+  EXPECT_DOUBLE_EQ(model.clip_time_s(), 6.0);
+  // 0 means no load (a config's fixed_load_kg of 0 means "sample").
+  model.SetLoadOverrideKg(0.0);
+  model.Reset(caps, "other", 0.0, 1.0, rng);
+  EXPECT_DOUBLE_EQ(model.target_load_kg(), 0.0);
+  EXPECT_DOUBLE_EQ(model.applied_load_kg(), 0.0);
+  // Negative: back to Eq. window_load_sample.
+  model.SetLoadOverrideKg(-1.0);
+  double sum = 0;
+  for (int i = 0; i < 50; ++i) {
+    model.Reset(caps, "other", 0.0, 1.0, rng);
+    sum += model.target_load_kg();
+  }
+  EXPECT_GT(sum, 0.0);
+}
+
 TEST(PayloadModel, StartRampAndWindowTransitionsAreLinear) {
   config::PayloadConfig c;
   c.set_start_ramp_s(1.0);

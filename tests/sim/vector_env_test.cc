@@ -93,6 +93,37 @@ TEST(VectorEnv, DifferentSeedsGiveDifferentRollouts) {
   EXPECT_NE(std::memcmp(a.privileged_obs(), b.privileged_obs(), n * sizeof(float)), 0);
 }
 
+TEST(VectorEnv, AMaskedStepAdvancesOnlyTheActiveEnvs) {
+  auto robot = LoadRobot("g1");
+  auto c = QuietConfig(*robot, 3);
+  c.set_num_threads(2);
+  VectorEnv masked(c, robot, testing::StandAndSway(*robot, 3.0)), all(c, robot, testing::StandAndSway(*robot, 3.0));
+  for (VectorEnv* env : {&masked, &all}) {
+    for (int i = 0; i < 3; ++i) env->ResetEnv(i, 1, 10);
+  }
+  std::vector<float> actions(3 * 29, 0.1f);
+  const size_t dim = masked.layouts().critic.dim();
+  const std::vector<float> idle_row(masked.critic_obs() + dim, masked.critic_obs() + 2 * dim);
+  const uint8_t active[3] = {1, 0, 1};
+  for (int t = 0; t < 5; ++t) {
+    masked.Step(actions.data(), active);
+    all.Step(actions.data());
+  }
+  EXPECT_EQ(masked.env(0).episode_step(), 5);
+  EXPECT_EQ(masked.env(1).episode_step(), 0);
+  EXPECT_EQ(masked.env(2).episode_step(), 5);
+  // The idle env's row is as its reset wrote it; its reward and flags read 0.
+  EXPECT_EQ(std::memcmp(masked.critic_obs() + dim, idle_row.data(), dim * sizeof(float)), 0);
+  EXPECT_EQ(masked.rewards()[1], 0.0f);
+  EXPECT_EQ(masked.terminated()[1], 0);
+  EXPECT_EQ(masked.truncated()[1], 0);
+  // Active envs compute exactly what an unmasked step computes.
+  for (int i : {0, 2}) {
+    EXPECT_EQ(std::memcmp(masked.critic_obs() + i * dim, all.critic_obs() + i * dim, dim * sizeof(float)), 0) << i;
+    EXPECT_EQ(masked.rewards()[i], all.rewards()[i]) << i;
+  }
+}
+
 TEST(VectorEnv, PdTorqueIsClampedAtTheTorqueLimit) {
   auto robot = LoadRobot("g1");
   auto c = QuietConfig(*robot);
