@@ -30,3 +30,7 @@ heft_test(NAME cluster_param_tests SOURCES cluster/param_store_test.cc cluster/p
 heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_test.cc
   transport/dds_config_test.cc transport/dds_process_test.cc transport/dds_benchmark_test.cc
   DEPS heft::transport TIMEOUT 300)
+# WPC: load grids, window split, Algorithm 1 with torch-free experts, the
+# checkpoint expert, caps files.
+heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc wpc/expert_test.cc
+  DEPS heft::wpc heft::rl)

@@ -1,0 +1,61 @@
+// The WPC expert: a deterministic policy that labels payload feasibility
+// (Appendix "Windowed Payload Curriculum Details": the expert tracks the
+// clean stream with observation noise and domain randomization disabled).
+// The torch-backed expert lives in expert.cc; this header stays torch-free.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "heft/env.pb.h"
+#include "heft/robot/robot_model.h"
+#include "heft/sim/vector_env.h"
+#include "heft/train.pb.h"
+
+namespace heft {
+
+// Fills actions [num_envs][num_joints] from a vector env's current
+// observations. Implementations must be deterministic, and the actions of
+// row i must depend only on row i's observations, never on other rows or
+// on how many rows are live: the labeler evaluates candidate loads side by
+// side in one env and relies on a rollout being a function of its own
+// inputs. Not thread-safe.
+class ExpertPolicy {
+ public:
+  virtual ~ExpertPolicy() = default;
+  virtual void Act(const VectorEnv& env, float* actions) = 0;
+};
+
+// Holds the robot's default pose: all-zero residual actions (PD target =
+// default_pos). A torch-free expert for tests and farm smoke runs.
+class HoldPoseExpert : public ExpertPolicy {
+ public:
+  void Act(const VectorEnv& env, float* actions) override;
+};
+
+// Tracks the clean reference joint by joint: the PD target of each env is
+// its clean stream's joint positions at the next frame. Torch-free; the
+// windows of a clip then differ in what they ask of the robot (tests, farm
+// smoke runs).
+class ReferencePoseExpert : public ExpertPolicy {
+ public:
+  void Act(const VectorEnv& env, float* actions) override;
+};
+
+// An expert checkpoint: its teacher's mean actions and the env config it
+// was trained in (the labeler derives its rollout env from that config).
+struct LoadedExpert {
+  std::shared_ptr<ExpertPolicy> policy;
+  config::EnvConfig env_config;
+  config::CheckpointManifest manifest;
+};
+
+// Reads a training checkpoint (any phase; all phases carry the teacher)
+// and wraps its teacher as an expert: RmaLearner::ActDeterministic with
+// student = false, on one torch thread (torch's thread count is process
+// wide), so labels never depend on the machine's core count. Throws heft::Error naming `checkpoint_path` on a
+// missing or corrupt file, a checkpoint for another robot than `robot`, or
+// observation layouts or joint counts that differ from the robot's.
+LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& robot);
+
+}  // namespace heft

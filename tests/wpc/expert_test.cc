@@ -1,0 +1,91 @@
+#include "heft/wpc/expert.h"
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/rl/trainer.h"
+#include "heft/wpc/window_search.h"
+#include "tests/wpc/wpc_test_util.h"
+
+namespace heft {
+namespace {
+
+using testing::ErrorOf;
+
+// A freshly initialized teacher (small networks) saved as a checkpoint for
+// the G1 test env. Returns the learner that made it, sized for `num_envs`.
+std::unique_ptr<RmaLearner> WriteTeacherCheckpoint(const std::string& path, int num_envs) {
+  auto robot = testing::LoadRobot("g1");
+  config::TrainConfig tc;
+  *tc.mutable_env_config() = testing::TestExpertEnvConfig();
+  auto* net = tc.mutable_network();
+  net->add_actor_hidden(32);
+  net->add_critic_hidden(32);
+  net->add_encoder_hidden(16);
+  net->set_latent_dim(8);
+  net->add_adapter_hidden(16);
+  const EnvObsLayouts layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
+  auto learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), LearnerDimsFor(layouts, robot->num_joints()),
+                                              num_envs, 7, 1);
+  WriteCheckpoint(path, MakeTrainingCheckpoint(*robot, tc, layouts, *learner, config::TrainConfig::TEACHER, 3, 0, 0));
+  return learner;
+}
+
+TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
+  testing::TempDir dir;
+  const std::string path = dir.File("teacher.ckpt");
+  auto learner = WriteTeacherCheckpoint(path, 3);
+  auto robot = testing::LoadRobot("g1");
+  const LoadedExpert expert = LoadExpert(path, *robot);
+  EXPECT_EQ(expert.manifest.robot(), "g1");
+  EXPECT_EQ(expert.env_config.pd().gain_set(), config::PdConfig::STANDBY);
+
+  auto c = testing::TestExpertEnvConfig();
+  c.set_num_envs(3);
+  VectorEnv env(c, robot, testing::StandAndSway(*robot));
+  env.Reset();
+  std::vector<float> got(3 * robot->num_joints()), want(got.size());
+  expert.policy->Act(env, got.data());
+  learner->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
+                            /*student=*/false, want.data());
+  EXPECT_EQ(got, want);
+  float sum = 0;
+  for (float a : got) sum += std::abs(a);
+  EXPECT_GT(sum, 0.0f);
+}
+
+TEST(LoadExpert, LabelsWithACheckpointAreBitIdenticalAcrossRuns) {
+  testing::TempDir dir;
+  const std::string path = dir.File("teacher.ckpt");
+  WriteTeacherCheckpoint(path, 1);
+  auto robot = testing::LoadRobot("g1");
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 6.0)));
+  std::vector<std::vector<int8_t>> runs;
+  for (int threads : {1, 2}) {
+    const LoadedExpert expert = LoadExpert(path, *robot);
+    WindowLabeler labeler(expert.env_config, robot, motions, expert.policy, testing::TestSettings(),
+                          LabelerOptions{threads, 0});
+    runs.push_back(labeler.Label(0, 1).survived);
+  }
+  EXPECT_EQ(runs[0], runs[1]);
+  EXPECT_EQ(runs[0].size(), 7u);
+}
+
+TEST(LoadExpert, RejectsMissingFilesAndCheckpointsForAnotherRobot) {
+  testing::TempDir dir;
+  const std::string path = dir.File("teacher.ckpt");
+  WriteTeacherCheckpoint(path, 1);
+  EXPECT_EQ(ErrorOf([&] { LoadExpert(path, *testing::LoadRobot("l7")); }),
+            path + ": field robot: the expert checkpoint is for robot 'g1', but the labeler runs 'l7'");
+  EXPECT_NE(ErrorOf([&] { LoadExpert(dir.File("none.ckpt"), *testing::LoadRobot("g1")); }).find("none.ckpt"),
+            std::string::npos);
+  WriteFileAtomically(dir.File("junk.ckpt"), "HEFTCKPT but not really");
+  EXPECT_NE(ErrorOf([&] { LoadExpert(dir.File("junk.ckpt"), *testing::LoadRobot("g1")); }).find("junk.ckpt"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace heft
