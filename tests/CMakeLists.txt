@@ -31,6 +31,6 @@ heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_t
   transport/dds_config_test.cc transport/dds_process_test.cc transport/dds_benchmark_test.cc
   DEPS heft::transport TIMEOUT 300)
 # WPC: load grids, window split, Algorithm 1 with torch-free experts, the
-# checkpoint expert, caps files.
+# checkpoint expert, caps files, cap trace plots.
 heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc wpc/expert_test.cc
-  DEPS heft::wpc heft::rl)
+  wpc/trace_plot_test.cc DEPS heft::wpc heft::rl)
