@@ -224,7 +224,7 @@ WindowLabeler::WindowLabeler(const config::EnvConfig& expert_env_config, std::sh
   ValidateSearchSettings(settings_, expert_env_config.control_dt());
   if (options_.num_threads < 1) ThrowError("labeler: num_threads {}: expected >= 1", options_.num_threads);
   if (options_.candidates_per_round < 0) {
-    ThrowError("labeler: candidates_per_round {}: expected >= 0 (0 = the whole grid)", options_.candidates_per_round);
+    ThrowError("labeler: candidates_per_round {}: expected >= 0 (0 = one per thread)", options_.candidates_per_round);
   }
   // The expert tracks the clean stream: both reference streams are clean.
   auto clean = std::make_shared<MotionSet>();
@@ -335,7 +335,8 @@ WindowResult WindowLabeler::Label(int motion, int window) {
   // Algorithm 1 initializes the cap to 0: it stays 0 if nothing survives.
   r.cap_kg = 0.0;
   if (settings_.method == SearchSettings::Method::kLinear) {
-    const int per_round = options_.candidates_per_round > 0 ? std::min(options_.candidates_per_round, n) : n;
+    const int per_round =
+        std::min(n, options_.candidates_per_round > 0 ? options_.candidates_per_round : options_.num_threads);
     r.rollouts = n;
     for (int first = 0; first < n; first += per_round) {
       std::vector<int> round;

@@ -136,9 +136,9 @@ struct LabelerOptions {
   int num_threads = 1;
   // kLinear: candidates simulated side by side per round, from the top of
   // the grid; the search stops after the first round with a survivor.
-  // 0 = the whole grid in one round (lowest latency; simulates every
-  // candidate), 1 = one at a time (Algorithm 1's order; fewest rollouts).
-  // Labels do not depend on it.
+  // 1 = one at a time (Algorithm 1's order; fewest rollouts), the grid's
+  // size or more = all at once (lowest latency; simulates every candidate),
+  // 0 = num_threads (one candidate per thread). Labels do not depend on it.
   int candidates_per_round = 0;
 };
 

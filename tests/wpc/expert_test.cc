@@ -63,15 +63,17 @@ TEST(LoadExpert, LabelsWithACheckpointAreBitIdenticalAcrossRuns) {
   auto robot = testing::LoadRobot("g1");
   auto motions = std::make_shared<MotionSet>();
   motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 6.0)));
-  std::vector<std::vector<int8_t>> runs;
-  for (int threads : {1, 2}) {
+  std::vector<WindowResult> runs;
+  for (const auto& options : {LabelerOptions{1, 7}, LabelerOptions{2, 7}, LabelerOptions{1, 1}}) {
     const LoadedExpert expert = LoadExpert(path, *robot);
-    WindowLabeler labeler(expert.env_config, robot, motions, expert.policy, testing::TestSettings(),
-                          LabelerOptions{threads, 0});
-    runs.push_back(labeler.Label(0, 1).survived);
+    WindowLabeler labeler(expert.env_config, robot, motions, expert.policy, testing::TestSettings(), options);
+    runs.push_back(labeler.Label(0, 1));
   }
-  EXPECT_EQ(runs[0], runs[1]);
-  EXPECT_EQ(runs[0].size(), 7u);
+  EXPECT_EQ(runs[0].survived, runs[1].survived);
+  EXPECT_EQ(runs[0].steps_simulated, runs[1].steps_simulated);
+  EXPECT_EQ(runs[0].cap_kg, runs[2].cap_kg);
+  EXPECT_EQ(runs[0].rollouts, runs[2].rollouts);
+  EXPECT_EQ(runs[0].survived.size(), 7u);
 }
 
 TEST(LoadExpert, RejectsMissingFilesAndCheckpointsForAnotherRobot) {

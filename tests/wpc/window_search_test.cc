@@ -226,7 +226,7 @@ TEST(LabelingEnv, TheLabelerRollsOutOnTheCleanStreamWithNoiseAndRandomizationOff
 struct Labeled {
   std::shared_ptr<const RobotModel> robot;
   std::shared_ptr<MotionSet> motions;
-  // [motion][window], the whole grid per round on 2 threads.
+  // [motion][window], the whole grid in one round, on 2 threads.
   std::vector<std::vector<WindowResult>> batched;
 };
 
@@ -243,7 +243,7 @@ const Labeled& TestLabels() {
     Labeled l;
     l.robot = testing::LoadRobot("g1");
     l.motions = testing::TestMotions(*l.robot);
-    auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 0);
+    auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 7);
     for (int m = 0; m < labeler->num_motions(); ++m) {
       l.batched.emplace_back();
       for (int w = 0; w < labeler->num_windows(m); ++w) l.batched.back().push_back(labeler->Label(m, w));
@@ -269,7 +269,7 @@ TEST(WindowLabeler, SplitsTheTestMotionsIntoTheirWindows) {
 
 TEST(WindowLabeler, SameInputsGiveBitIdenticalLabelsOnAnyThreadCount) {
   const Labeled& l = TestLabels();
-  auto one_thread = MakeLabeler(l, SearchSettings::Method::kLinear, 1, 0);
+  auto one_thread = MakeLabeler(l, SearchSettings::Method::kLinear, 1, 7);
   for (int m = 0; m < one_thread->num_motions(); ++m) {
     for (int w = 0; w < one_thread->num_windows(m); ++w) {
       const WindowResult r = one_thread->Label(m, w);
@@ -279,7 +279,7 @@ TEST(WindowLabeler, SameInputsGiveBitIdenticalLabelsOnAnyThreadCount) {
     }
   }
   // And the same labeler asked again, after other windows ran in its envs.
-  auto again = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 0);
+  auto again = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 100);
   EXPECT_EQ(again->Label(1, 2).survived, l.batched[1][2].survived);
   EXPECT_EQ(again->Label(1, 0).survived, l.batched[1][0].survived);
 }
@@ -313,15 +313,18 @@ TEST(WindowLabeler, StopsAtFirstLoadThatCompletes) {
 
 TEST(WindowLabeler, RoundsOfAnySizeGiveTheSameLabels) {
   const Labeled& l = TestLabels();
-  auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 3);
-  for (int m = 0; m < labeler->num_motions(); ++m) {
-    for (int w = 0; w < labeler->num_windows(m); ++w) {
-      const WindowResult r = labeler->Label(m, w);
-      EXPECT_EQ(r.cap_kg, l.batched[m][w].cap_kg) << m << "/" << w;
-      EXPECT_EQ(r.rollouts, l.batched[m][w].rollouts) << m << "/" << w;
-      // Rounds of 3: candidates up to the end of the round with the survivor.
-      const int first = FirstSurvivor(r);
-      EXPECT_EQ(r.rollouts_simulated, first < 0 ? 7 : std::min(7, (first / 3 + 1) * 3)) << m << "/" << w;
+  // Rounds of 3, and the default: one candidate per thread (2).
+  for (const auto& [per_round, size] : {std::pair{3, 3}, std::pair{0, 2}}) {
+    auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, per_round);
+    for (int m = 0; m < labeler->num_motions(); ++m) {
+      for (int w = 0; w < labeler->num_windows(m); ++w) {
+        const WindowResult r = labeler->Label(m, w);
+        EXPECT_EQ(r.cap_kg, l.batched[m][w].cap_kg) << m << "/" << w;
+        EXPECT_EQ(r.rollouts, l.batched[m][w].rollouts) << m << "/" << w;
+        // Candidates up to the end of the round with the survivor.
+        const int first = FirstSurvivor(r);
+        EXPECT_EQ(r.rollouts_simulated, first < 0 ? 7 : std::min(7, (first / size + 1) * size)) << m << "/" << w;
+      }
     }
   }
 }
@@ -458,7 +461,7 @@ TEST(WindowLabeler, RejectsOutOfRangeWindowsAndDuplicateMotions) {
 
 TEST(LabelAllInProcess, LabelsEveryWindowAndRecordsTheSettings) {
   const Labeled& l = TestLabels();
-  auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 0);
+  auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 7);
   LabelStats stats;
   int calls = 0;
   const config::PayloadCapsFile file =
