@@ -3,6 +3,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <thread>
 
@@ -120,14 +121,14 @@ struct FarmWorker::Impl {
       });
       const auto t0 = Clock::now();
       try {
-        auto& labeler = LabelerFor(lease.job_id(), lease.spec());
+        auto& wl = LabelerFor(lease.job_id(), lease.spec());
         const int motion = lease.task().motion_index();
-        if (motion < 0 || motion >= labeler.num_motions() || labeler.motion_name(motion) != lease.task().motion_name()) {
+        if (motion < 0 || motion >= wl.num_motions() || wl.motion_name(motion) != lease.task().motion_name()) {
           ThrowError("task {}: motion {} '{}' is not in {} at that index", lease.task().task_index(), motion,
                      lease.task().motion_name(), lease.spec().motions());
         }
         Beat("labeling");
-        const WindowResult w = labeler.Label(motion, lease.task().window());
+        const WindowResult w = wl.Label(motion, lease.task().window());
         r.set_cap_kg(w.cap_kg);
         r.set_rollouts(w.rollouts);
         r.set_rollouts_simulated(w.rollouts_simulated);
