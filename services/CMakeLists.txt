@@ -2,3 +2,4 @@
 add_subdirectory(param_server)
 add_subdirectory(learner)
 add_subdirectory(rollout_worker)
+add_subdirectory(labeler)

@@ -37,3 +37,7 @@ heft_test(NAME labeler_store_tests SOURCES labeler/job_store_test.cc DEPS heft::
 # checkpoint expert, caps files, cap trace plots.
 heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc wpc/expert_test.cc
   wpc/trace_plot_test.cc DEPS heft::wpc heft::rl)
+# The labeler farm as processes over DDS (coordinator, workers, CLI).
+heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc
+  DEPS heft::labeler heft::wpc heft::cluster_params heft::motion TIMEOUT 900)
+add_dependencies(labeler_farm_tests labeler heft)

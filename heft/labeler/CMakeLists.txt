@@ -9,5 +9,5 @@ heft_module(NAME labeler_store
 
 # The coordinator (store + DDS) and the workers (Algorithm 1 via heft::wpc).
 heft_module(NAME labeler
-  SOURCES coordinator.cc farm_worker.cc
+  SOURCES coordinator.cc farm_worker.cc farm_client.cc
   PUBLIC_DEPS heft::labeler_store heft::wpc heft::cluster_params heft::transport heft::proto)

@@ -148,6 +148,12 @@ struct FarmWorker::Impl {
       cv.notify_all();
       renewer.join();
       counters.label_seconds += r.seconds();
+      // A volatile write with no coordinator matched would be lost: wait
+      // (bounded) for one. A result lost anyway only costs a re-label when
+      // the lease expires.
+      for (int i = 0; i < 200 && results->matched_readers() == 0; ++i) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
       results->Write(identity.id(), r.SerializeAsString());
       if (r.error().empty()) ++counters.windows;
     }

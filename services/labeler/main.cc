@@ -1,0 +1,210 @@
+// labeler: the WPC labeler farm (heft/labeler, heft/wpc).
+//   labeler coordinator [--db labeler.db] [--lease 30]
+//   labeler worker [--id ID] [--threads N]
+//   labeler submit --motions LIB --expert CKPT|builtin:hold --robot g1|l7 [--window 5 --grid 30:0:5 --ramp 1 --method linear]
+//   labeler status [JOB] | results JOB --out caps.pb | cancel JOB | plot JOB --motion NAME --out trace.svg
+// All roles meet on one DDS domain (--domain, default 20), pinned by
+// --dds-config (default configs/dds/loopback.xml) unless CYCLONEDDS_URI is set.
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+
+#include <CLI/CLI.hpp>
+
+#include "heft/cluster/service_identity.h"
+#include "heft/cluster/stop_signal.h"
+#include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "heft/labeler/coordinator.h"
+#include "heft/labeler/farm_client.h"
+#include "heft/labeler/farm_worker.h"
+#include "heft/motion/motion_library.h"
+#include "heft/robot/robot_model.h"
+#include "heft/sim/env_config.h"
+#include "heft/sim/payload.h"
+#include "heft/transport/dds_bus.h"
+#include "heft/wpc/caps_file.h"
+#include "heft/wpc/expert.h"
+#include "heft/wpc/trace_plot.h"
+#include "heft/wpc/window_search.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace heft;
+
+std::string RobotSpecPath(const std::string& robot) {
+  if (robot != "g1" && robot != "l7") ThrowError("--robot: '{}': expected g1 or l7", robot);
+  return SourcePath("configs/robots/" + robot + ".textproto");
+}
+
+// Checks a job before anything is sent: library, robot, expert, grid.
+labeler::LabelJobSpec CheckedSpec(const std::string& motions, const std::string& expert, const std::string& robot,
+                                  double window, const std::string& grid, double ramp, const std::string& method) {
+  labeler::LabelJobSpec spec;
+  if (!fs::is_directory(motions)) ThrowError("--motions: '{}': no such motion library", motions);
+  spec.set_motions(fs::absolute(motions).string());
+  spec.set_robot(robot);
+  spec.set_robot_spec(RobotSpecPath(robot));
+  auto lib = MotionLibrary::Open(spec.motions());
+  if (lib->robot() != robot) ThrowError("--motions: {}: library is for robot '{}', --robot is '{}'", motions, lib->robot(), robot);
+  auto model = RobotModel::Load(spec.robot_spec());
+  if (expert == "builtin:hold") {
+    spec.set_expert(expert);
+  } else {
+    if (!fs::exists(expert)) ThrowError("--expert: '{}': no such checkpoint", expert);
+    spec.set_expert(fs::absolute(expert).string());
+    LoadExpert(spec.expert(), *model);  // robot, layouts, CRC: throws naming the file
+  }
+  SearchSettings settings;
+  settings.window_s = window;
+  settings.grid_kg = ParseLoadGrid(grid);
+  settings.ramp_s = ramp;
+  settings.method = ParseMethod(method);
+  ValidateSearchSettings(settings, 0.02);
+  spec.set_window_s(window);
+  spec.set_load_grid(FormatLoadGrid(settings.grid_kg));
+  spec.set_ramp_s(ramp);
+  spec.set_method(MethodName(settings.method));
+  return spec;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"heft labeler: the WPC payload-cap labeler farm (Algorithm 1)"};
+  app.require_subcommand(1);
+  int domain = 20;
+  std::string dds_config = SourcePath("configs/dds/loopback.xml");
+  app.add_option("--domain", domain, "DDS domain of the farm")->capture_default_str();
+  app.add_option("--dds-config", dds_config, "Cyclone DDS XML (unless CYCLONEDDS_URI is set)")->capture_default_str();
+  double timeout = 10;
+  app.add_option("--timeout", timeout, "Seconds to wait for the coordinator")->capture_default_str();
+
+  std::string db = "labeler.db";
+  double lease_s = 30;
+  auto* coord = app.add_subcommand("coordinator", "Run the coordinator (SQLite job store)");
+  coord->add_option("--db", db, "SQLite job store")->capture_default_str();
+  coord->add_option("--lease", lease_s, "Lease time-out (s)")->capture_default_str();
+  std::string worker_id;
+  int threads = 1;
+  auto* worker = app.add_subcommand("worker", "Run a worker");
+  worker->add_option("--id", worker_id, "Worker id (default labeler-<host>-<pid>)");
+  worker->add_option("--threads", threads, "Env threads")->capture_default_str();
+  std::string motions, expert, robot = "g1", grid = "30:0:5", method = "linear";
+  double window = 5, ramp = 1;
+  auto* submit = app.add_subcommand("submit", "Submit a labeling job; prints its id");
+  submit->add_option("--motions", motions, "Motion library")->required();
+  submit->add_option("--expert", expert, "Expert checkpoint (or builtin:hold)")->required();
+  submit->add_option("--robot", robot, "g1 or l7")->capture_default_str();
+  submit->add_option("--window", window, "Window length (s)")->capture_default_str();
+  submit->add_option("--grid", grid, "Load grid high:low:step (kg)")->capture_default_str();
+  submit->add_option("--ramp", ramp, "Ramp before each window (s)")->capture_default_str();
+  submit->add_option("--method", method, "linear (Algorithm 1) or bisection")->capture_default_str();
+  std::string job, out, motion_name;
+  auto* status = app.add_subcommand("status", "Progress of one job or all");
+  status->add_option("job", job, "Job id");
+  auto* results = app.add_subcommand("results", "Write a finished job's caps file");
+  results->add_option("job", job, "Job id")->required();
+  results->add_option("--out", out, "Caps file (binary PayloadCapsFile)")->required();
+  auto* cancel = app.add_subcommand("cancel", "Cancel a job (its results are kept)");
+  cancel->add_option("job", job, "Job id")->required();
+  auto* plot = app.add_subcommand("plot", "Cap per window with sampled training loads, as SVG");
+  plot->add_option("job", job, "Job id")->required();
+  plot->add_option("--motion", motion_name, "Motion name")->required();
+  plot->add_option("--out", out, "Output .svg")->required();
+  CLI11_PARSE(app, argc, argv);
+
+  const auto& stop = cluster::InstallStopSignals();
+  try {
+    transport::EnsureDdsConfig(dds_config);
+    auto bus = transport::MakeDdsBus(domain);
+    if (coord->parsed()) {
+      labeler::CoordinatorConfig c;
+      c.set_db(db);
+      c.set_lease_s(lease_s);
+      labeler::Coordinator coordinator(*bus, c, "labeler-coordinator");
+      coordinator.Run(stop);
+      return 0;
+    }
+    if (worker->parsed()) {
+      labeler::FarmWorkerOptions o;
+      o.num_threads = threads;
+      labeler::FarmWorker w(*bus, worker_id.empty() ? cluster::DefaultServiceId("labeler") : worker_id, o);
+      w.Run(stop);
+      return 0;
+    }
+    labeler::FarmClient client(*bus, cluster::DefaultServiceId("labeler-cli"));
+    labeler::ControlRequest req;
+    if (submit->parsed()) {
+      req.set_op(labeler::ControlRequest::SUBMIT);
+      *req.mutable_spec() = CheckedSpec(motions, expert, robot, window, grid, ramp, method);
+      for (const auto& t : labeler::TasksOfLibrary(req.spec().motions(), window)) *req.add_tasks() = t;
+      const auto reply = client.Call(req, timeout);
+      std::printf("%s\n", reply.job_id().c_str());
+      return 0;
+    }
+    if (status->parsed() || cancel->parsed()) {
+      req.set_op(status->parsed() ? labeler::ControlRequest::STATUS : labeler::ControlRequest::CANCEL);
+      req.set_job_id(job);
+      const auto reply = client.Call(req, timeout);
+      for (const auto& s : reply.jobs()) std::printf("%s\n", labeler::FormatJobStatus(s).c_str());
+      if (reply.jobs_size() == 0) std::printf("(no jobs)\n");
+      return 0;
+    }
+    req.set_op(labeler::ControlRequest::RESULTS);
+    req.set_job_id(job);
+    const auto reply = client.Call(req, timeout);
+    config::PayloadCapsFile caps;
+    if (!caps.ParseFromString(reply.caps_file())) ThrowError("job {}: the coordinator sent an unreadable caps file", job);
+    if (results->parsed()) {
+      WriteCapsFile(out, caps);
+      int windows = 0;
+      for (const auto& m : caps.motions()) windows += m.cap_kg_size();
+      std::printf("%s: %d motions, %d windows\n", out.c_str(), caps.motions_size(), windows);
+      return 0;
+    }
+    // plot: the caps of one motion and the loads a training env samples under them.
+    const config::PayloadCapsFile::MotionCaps* mc = nullptr;
+    for (const auto& m : caps.motions()) {
+      if (m.motion() == motion_name) mc = &m;
+    }
+    if (mc == nullptr) ThrowError("--motion: '{}' is not in job {}", motion_name, job);
+    labeler::ControlRequest sreq;
+    sreq.set_op(labeler::ControlRequest::STATUS);
+    sreq.set_job_id(job);
+    const auto spec = client.Call(sreq, timeout).jobs(0).spec();
+    auto model = RobotModel::Load(spec.robot_spec());
+    config::EnvConfig env;
+    std::shared_ptr<ExpertPolicy> policy;
+    if (spec.expert() == "builtin:hold") {
+      env = LoadEnvConfig(SourcePath("configs/env/" + spec.robot() + "_tracking.textproto"));
+      policy = std::make_shared<HoldPoseExpert>();
+    } else {
+      auto loaded = LoadExpert(spec.expert(), *model);
+      env = loaded.env_config;
+      policy = loaded.policy;
+    }
+    auto lib = MotionLibrary::Open(spec.motions());
+    int index = -1;
+    for (size_t i = 0; i < lib->size(); ++i) {
+      if (lib->entry(i).name == motion_name) index = static_cast<int>(i);
+    }
+    if (index < 0) ThrowError("--motion: '{}' is not in {}", motion_name, spec.motions());
+    auto set = lib->LoadSet({index});
+    auto window_caps = std::make_shared<WindowCaps>(env.payload().global_cap_kg());
+    window_caps->SetMotionCaps(motion_name, std::vector<double>(mc->cap_kg().begin(), mc->cap_kg().end()));
+    const auto samples = SampleTrainingLoads(env, model, (*set)[0], window_caps, policy.get());
+    WriteCapTraceSvg(out, motion_name, std::vector<double>(mc->cap_kg().begin(), mc->cap_kg().end()), caps.window_s(),
+                     samples);
+    std::printf("%s: %d windows, %zu sampled loads\n", out.c_str(), mc->cap_kg_size(), samples.size());
+    return 0;
+  } catch (const Error& e) {
+    std::fprintf(stderr, "labeler: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "labeler: internal error: %s\n", e.what());
+    return 3;
+  }
+}
