@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "apps/heft/bench_labeler.h"
 #include "apps/heft/cluster_commands.h"
 #include "apps/heft/commands.h"
 #include "apps/heft/motion_commands.h"
@@ -80,6 +81,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_cluster_cmd->add_option("--domain", bench_cluster.domain_id, "DDS domain (uses it and the next three)")
       ->capture_default_str();
+
+  heft::cli::BenchLabelerOptions bench_labeler;
+  auto* bench_labeler_cmd = bench->add_subcommand(
+      "labeler", "WPC farm windows per core-second vs raw expert rollouts; linear vs bisection rollouts");
+  bench_labeler_cmd->add_option("--clips", bench_labeler.clips, "Procedural clips to label")->capture_default_str();
+  bench_labeler_cmd->add_option("--workers", bench_labeler.workers, "Farm workers")->capture_default_str();
+  bench_labeler_cmd->add_option("--domain", bench_labeler.domain_id, "DDS domain")->capture_default_str();
 
   // heft cluster ...
   auto* cluster = app.add_subcommand("cluster", "The distributed actor-learner on this machine");
@@ -172,6 +180,7 @@ int main(int argc, char** argv) {
     if (bench_learn_cmd->parsed()) return heft::cli::BenchLearn(bench_learn);
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
+    if (bench_labeler_cmd->parsed()) return heft::cli::BenchLabeler(bench_labeler);
     if (cluster_up_cmd->parsed()) return heft::cli::ClusterUp(cluster_up);
     if (cluster_status_cmd->parsed()) return heft::cli::ClusterStatus(cluster_status);
     if (import_cmd->parsed()) return heft::cli::MotionImport(imp);

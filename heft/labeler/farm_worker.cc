@@ -35,6 +35,12 @@ SearchSettings SettingsOf(const LabelJobSpec& spec) {
 
 }  // namespace
 
+std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name) {
+  if (name == "builtin:hold") return std::make_shared<HoldPoseExpert>();
+  if (name == "builtin:reference") return std::make_shared<ReferencePoseExpert>();
+  return nullptr;
+}
+
 struct FarmWorker::Impl {
   Impl(transport::Bus& b, const std::string& worker_id, const FarmWorkerOptions& o)
       : bus(b), identity(worker_id, cluster::Heartbeat::LABELER_WORKER), options(o) {
@@ -56,8 +62,7 @@ struct FarmWorker::Impl {
     std::shared_ptr<const MotionSet> motions = library->LoadSet();
     std::shared_ptr<ExpertPolicy> expert;
     config::EnvConfig env;
-    if (spec.expert() == "builtin:hold") {
-      expert = std::make_shared<HoldPoseExpert>();
+    if ((expert = BuiltinExpert(spec.expert()))) {
       env = LoadEnvConfig(SourcePath("configs/env/" + robot->name() + "_tracking.textproto"));
     } else {
       auto loaded = LoadExpert(spec.expert(), *robot);

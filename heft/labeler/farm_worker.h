@@ -14,6 +14,10 @@
 #include "heft/labeler.pb.h"
 #include "heft/transport/bus.h"
 
+namespace heft {
+class ExpertPolicy;
+}
+
 namespace heft::labeler {
 
 struct FarmWorkerOptions {
@@ -29,6 +33,11 @@ struct FarmWorkerCounters {
   double label_seconds = 0;
   int64_t errors = 0;
 };
+
+// "builtin:hold" (zero actions) and "builtin:reference" (PD to the clean
+// reference): torch-free deterministic experts for tests, smoke runs and
+// benchmarks. nullptr for any other name (a checkpoint path).
+std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name);
 
 class FarmWorker {
  public:

@@ -50,7 +50,7 @@ labeler::LabelJobSpec CheckedSpec(const std::string& motions, const std::string&
   auto lib = MotionLibrary::Open(spec.motions());
   if (lib->robot() != robot) ThrowError("--motions: {}: library is for robot '{}', --robot is '{}'", motions, lib->robot(), robot);
   auto model = RobotModel::Load(spec.robot_spec());
-  if (expert == "builtin:hold") {
+  if (labeler::BuiltinExpert(expert)) {
     spec.set_expert(expert);
   } else {
     if (!fs::exists(expert)) ThrowError("--expert: '{}': no such checkpoint", expert);
@@ -96,7 +96,7 @@ int main(int argc, char** argv) {
   double window = 5, ramp = 1;
   auto* submit = app.add_subcommand("submit", "Submit a labeling job; prints its id");
   submit->add_option("--motions", motions, "Motion library")->required();
-  submit->add_option("--expert", expert, "Expert checkpoint (or builtin:hold)")->required();
+  submit->add_option("--expert", expert, "Expert checkpoint (or builtin:hold, builtin:reference)")->required();
   submit->add_option("--robot", robot, "g1 or l7")->capture_default_str();
   submit->add_option("--window", window, "Window length (s)")->capture_default_str();
   submit->add_option("--grid", grid, "Load grid high:low:step (kg)")->capture_default_str();
@@ -178,9 +178,8 @@ int main(int argc, char** argv) {
     auto model = RobotModel::Load(spec.robot_spec());
     config::EnvConfig env;
     std::shared_ptr<ExpertPolicy> policy;
-    if (spec.expert() == "builtin:hold") {
+    if ((policy = labeler::BuiltinExpert(spec.expert()))) {
       env = LoadEnvConfig(SourcePath("configs/env/" + spec.robot() + "_tracking.textproto"));
-      policy = std::make_shared<HoldPoseExpert>();
     } else {
       auto loaded = LoadExpert(spec.expert(), *model);
       env = loaded.env_config;
