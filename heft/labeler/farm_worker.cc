@@ -1,5 +1,6 @@
 #include "heft/labeler/farm_worker.h"
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
@@ -81,7 +82,7 @@ struct FarmWorker::Impl {
   std::optional<LeaseGrant> RequestLease() {
     LeaseRequest req;
     req.set_worker_id(identity.id());
-    req.set_max_tasks(1);
+    req.set_max_tasks(std::max(1, options.tasks_per_lease));
     req.set_request_id(++request_id);
     if (requests->matched_readers() == 0) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no coordinator (yet)
@@ -105,25 +106,27 @@ struct FarmWorker::Impl {
     const auto grant = RequestLease();
     if (!grant || grant->leases_size() == 0) return false;
     const double lease_s = grant->lease_s() > 0 ? grant->lease_s() : 30.0;
+    // Renew every lease of the grant (every third of the lease) until each is reported.
+    std::mutex mu;
+    std::condition_variable cv;
+    bool done = false;
+    std::vector<int64_t> pending;
+    for (const auto& lease : grant->leases()) pending.push_back(lease.lease_id());
+    std::thread renewer([&] {
+      std::unique_lock<std::mutex> lock(mu);
+      while (!cv.wait_for(lock, std::chrono::duration<double>(lease_s / 3), [&] { return done; })) {
+        LeaseRenewal renewal;
+        renewal.set_worker_id(identity.id());
+        for (int64_t id : pending) renewal.add_lease_ids(id);
+        if (!pending.empty()) renewals->Write(identity.id(), renewal.SerializeAsString());
+      }
+    });
     for (const auto& lease : grant->leases()) {
       TaskResult r;
       r.set_job_id(lease.job_id());
       r.set_task_index(lease.task().task_index());
       r.set_lease_id(lease.lease_id());
       r.set_worker_id(identity.id());
-      // Renew every third of the lease while labeling.
-      std::mutex mu;
-      std::condition_variable cv;
-      bool done = false;
-      std::thread renewer([&] {
-        std::unique_lock<std::mutex> lock(mu);
-        while (!cv.wait_for(lock, std::chrono::duration<double>(lease_s / 3), [&] { return done; })) {
-          LeaseRenewal renewal;
-          renewal.set_worker_id(identity.id());
-          renewal.add_lease_ids(lease.lease_id());
-          renewals->Write(identity.id(), renewal.SerializeAsString());
-        }
-      });
       const auto t0 = Clock::now();
       try {
         auto& wl = LabelerFor(lease.job_id(), lease.spec());
@@ -146,12 +149,6 @@ struct FarmWorker::Impl {
         GetLogger("labeler")->error("{}: {}", identity.id(), e.what());
       }
       r.set_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
-      {
-        std::lock_guard<std::mutex> lock(mu);
-        done = true;
-      }
-      cv.notify_all();
-      renewer.join();
       counters.label_seconds += r.seconds();
       // A volatile write with no coordinator matched would be lost: wait
       // (bounded) for one. A result lost anyway only costs a re-label when
@@ -161,7 +158,15 @@ struct FarmWorker::Impl {
       }
       results->Write(identity.id(), r.SerializeAsString());
       if (r.error().empty()) ++counters.windows;
+      std::lock_guard<std::mutex> lock(mu);
+      pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
     }
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      done = true;
+    }
+    cv.notify_all();
+    renewer.join();
     return true;
   }
 

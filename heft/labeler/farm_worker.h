@@ -24,6 +24,9 @@ struct FarmWorkerOptions {
   int num_threads = 1;             // env threads of the labeler (labels do not depend on it)
   double request_timeout_s = 1.0;  // how long to wait for a lease grant
   double heartbeat_period_s = 1.0;
+  // Tasks per lease request: more amortizes the round trip and the store's
+  // commits; each is renewed while the worker holds it.
+  int tasks_per_lease = 2;
 };
 
 struct FarmWorkerCounters {
