@@ -1,5 +1,6 @@
 #include "apps/heft/cluster_commands.h"
 
+#include <fmt/format.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -8,11 +9,14 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <thread>
+#include <vector>
 
 #include "heft/cluster/cluster_config.h"
 #include "heft/cluster/cluster_status.h"
 #include "heft/cluster/local_cluster.h"
+#include "heft/cluster/process.h"
 #include "heft/cluster/service_bus.h"
 #include "heft/cluster/service_identity.h"
 #include "heft/cluster/stop_signal.h"
@@ -55,6 +59,93 @@ std::map<std::string, double> ReadKeyValues(const std::string& path) {
     if (eq != std::string::npos) kv[line.substr(0, eq)] = std::atof(line.substr(eq + 1).c_str());
   }
   return kv;
+}
+
+// The line BenchDdsPeer prints as its result and CrossProcessLoop reads.
+constexpr char kPeerLinePrefix[] = "dds_peer ";
+
+std::string PeerLine(const std::string& mode, const std::string& role, const transport::ThroughputResult& r) {
+  return fmt::format("{}mode={} role={} samples={} bytes_per_second={:.0f} samples_per_second={:.3f} complete={}",
+                     kPeerLinePrefix, mode, role, r.samples, r.bytes_per_second, r.samples_per_second,
+                     r.complete ? 1 : 0);
+}
+
+// The last result line in a dds-peer log (it may also hold Cyclone's or
+// spdlog's messages).
+transport::ThroughputResult ReadPeerLine(const std::string& log_path) {
+  std::ifstream in(log_path);
+  std::string line, found;
+  while (std::getline(in, line)) {
+    if (line.rfind(kPeerLinePrefix, 0) == 0) found = line;
+  }
+  if (found.empty()) ThrowError("{}: no '{}' result line", log_path, kPeerLinePrefix);
+  std::map<std::string, std::string> kv;
+  std::istringstream items(found.substr(sizeof(kPeerLinePrefix) - 1));
+  std::string item;
+  while (items >> item) {
+    const auto eq = item.find('=');
+    if (eq != std::string::npos) kv[item.substr(0, eq)] = item.substr(eq + 1);
+  }
+  try {
+    transport::ThroughputResult r;
+    r.samples = std::stoll(kv.at("samples"));
+    r.bytes_per_second = std::stod(kv.at("bytes_per_second"));
+    r.samples_per_second = std::stod(kv.at("samples_per_second"));
+    r.complete = kv.at("complete") == "1";
+    return r;
+  } catch (const std::exception&) {
+    ThrowError("{}: malformed result line '{}'", log_path, found);
+  }
+}
+
+// The writer side of `mode` in this process (mode: raw or bus).
+transport::ThroughputResult RunBlobWriter(const std::string& mode, int domain_id, const std::string& topic,
+                                          size_t bytes, double seconds) {
+  if (mode == "raw") return transport::RawDdsBlobWriter(domain_id, topic, bytes, seconds);
+  auto bus = transport::MakeDdsBus(domain_id);
+  return transport::BusBlobWriter(*bus, topic, transport::TrajectoryQos(), bytes, seconds);
+}
+
+// One transport loop across processes, the path a worker's chunks take: the
+// reader in a `heft bench dds-peer` child (this binary again), the writer
+// here. Returns the reader's result; its log goes to `log_dir`.
+transport::ThroughputResult CrossProcessLoop(const std::string& mode, int domain_id, size_t bytes, double seconds,
+                                             const fs::path& log_dir) {
+  // Per process: two benchmarks on one domain must not feed each other.
+  const std::string topic = fmt::format("heft_bench_{}_blob_{}", mode, ::getpid());
+  const std::string log = (log_dir / ("dds_peer_" + mode + ".log")).string();
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  const std::string binary = ec ? cluster::ServiceBinary("heft") : self.string();
+  std::vector<std::string> env;
+  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr) {
+    env.push_back(std::string("CYCLONEDDS_URI=") + uri);
+  }
+  const std::vector<std::string> argv = {
+      binary, "bench", "dds-peer", "--mode", mode, "--role", "reader", "--domain", std::to_string(domain_id),
+      "--seconds", fmt::format("{}", seconds), "--bytes", std::to_string(bytes), "--topic", topic};
+  auto child = cluster::ChildProcess::Spawn(argv, log, env);
+  transport::ThroughputResult written;
+  try {
+    written = RunBlobWriter(mode, domain_id, topic, bytes, seconds);
+  } catch (const Error& e) {
+    ThrowError("bench cluster: {} transport writer: {} (reader {}, log {})", mode, e.what(), child.Describe(), log);
+  }
+  // The reader exits once it took the end marker; on its own timeouts at
+  // worst (dds_benchmark.h), which this bound covers.
+  if (!child.Wait(seconds + 25)) {
+    child.Stop(1.0);
+    ThrowError("bench cluster: {} transport reader did not finish (log {})", mode, log);
+  }
+  if (child.exit_code() != 0) ThrowError("bench cluster: {} transport reader {} (log {})", mode, child.Describe(), log);
+  const auto read = ReadPeerLine(log);
+  if (!read.complete || !written.complete || read.samples != written.samples) {
+    std::printf("warning: %s transport loop incomplete: writer accepted %lld samples (complete %d), reader took %lld "
+                "(complete %d); log %s\n",
+                mode.c_str(), static_cast<long long>(written.samples), written.complete ? 1 : 0,
+                static_cast<long long>(read.samples), read.complete ? 1 : 0, log.c_str());
+  }
+  return read;
 }
 
 }  // namespace
@@ -212,19 +303,37 @@ int BenchCluster(const BenchClusterOptions& o) {
       cluster::MakeChunkSchema(ec, *robot, layouts, base.train.ppo().rollout_length(), n / 2));
   builder.Begin(base.train.phase() == config::TrainConfig::TEACHER);  // the wire form the workers send
   const size_t chunk_bytes = builder.chunk().ByteSizeLong();
-  const auto raw = transport::RawDdsBlobLoop(o.domain_id + 2, chunk_bytes, o.transport_seconds);
-  auto writer_bus = transport::MakeDdsBus(o.domain_id + 3);
-  auto reader_bus = transport::MakeDdsBus(o.domain_id + 3);
-  const auto bus = transport::BusBlobLoop(*writer_bus, *reader_bus, "heft_bench_blob", transport::TrajectoryQos(),
-                                          chunk_bytes, o.transport_seconds);
+  // Writer here, reader in a child process: in one process Cyclone would
+  // hand samples over without UDP, which is not the path workers use.
+  // Domains of their own, so the two runs cannot see each other.
+  const auto raw = CrossProcessLoop("raw", o.domain_id + 2, chunk_bytes, o.transport_seconds, dir);
+  const auto bus = CrossProcessLoop("bus", o.domain_id + 3, chunk_bytes, o.transport_seconds, dir);
   const double transport_ratio = bus.bytes_per_second / std::max(1e-9, raw.bytes_per_second);
-  std::printf("transport:    %.1f MB samples: raw DDS %.0f MB/s, heft bus %.0f MB/s (ratio %.3f)\n", chunk_bytes / 1e6,
-              raw.bytes_per_second / 1e6, bus.bytes_per_second / 1e6, transport_ratio);
+  std::printf("transport:    %.1f MB samples, writer and reader in two processes over lo: raw DDS %.0f MB/s (%lld "
+              "samples), heft bus %.0f MB/s (%lld samples) (ratio %.3f)\n",
+              chunk_bytes / 1e6, raw.bytes_per_second / 1e6, static_cast<long long>(raw.samples),
+              bus.bytes_per_second / 1e6, static_cast<long long>(bus.samples), transport_ratio);
   fs::remove_all(dir);
   std::printf("local_fps=%.0f cluster1_fps=%.0f cluster2_fps=%.0f ratio1=%.3f ratio2=%.3f chunk_mb=%.2f "
-              "raw_dds_mbps=%.0f bus_mbps=%.0f transport_ratio=%.3f\n",
+              "raw_dds_mbps=%.0f bus_mbps=%.0f transport_ratio=%.3f transport_path=cross_process\n",
               local_fps, fps1, fps2, fps1 / std::max(1e-9, local_fps), fps2 / std::max(1e-9, local_fps),
               chunk_bytes / 1e6, raw.bytes_per_second / 1e6, bus.bytes_per_second / 1e6, transport_ratio);
+  return 0;
+}
+
+int BenchDdsPeer(const BenchDdsPeerOptions& o) {
+  // Never Cyclone's default (eth0): the loopback config when nothing is set.
+  transport::EnsureDdsConfig(SourcePath("configs/dds/loopback.xml"));
+  transport::ThroughputResult r;
+  if (o.role == "writer") {
+    r = RunBlobWriter(o.mode, o.domain_id, o.topic, o.bytes, o.seconds);
+  } else if (o.mode == "raw") {
+    r = transport::RawDdsBlobReader(o.domain_id, o.topic, o.seconds, o.bytes);
+  } else {
+    auto bus = transport::MakeDdsBus(o.domain_id);
+    r = transport::BusBlobReader(*bus, o.topic, transport::TrajectoryQos(), o.seconds, o.bytes);
+  }
+  std::printf("%s\n", PeerLine(o.mode, o.role, r).c_str());
   return 0;
 }
 

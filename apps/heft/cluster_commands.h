@@ -1,4 +1,5 @@
-// `heft cluster up|status` and `heft bench cluster`.
+// `heft cluster up|status`, `heft bench cluster` and its hidden helper
+// `heft bench dds-peer`.
 #pragma once
 
 #include <string>
@@ -26,5 +27,21 @@ struct BenchClusterOptions {
   int domain_id = 57;  // domains of its own (this one and the next three), so a running cluster is not disturbed
 };
 int BenchCluster(const BenchClusterOptions& options);
+
+// One side of BenchCluster's transport loop (heft/transport/dds_benchmark.h),
+// run by BenchCluster as a child process so that writer and reader talk
+// across processes over lo, as services do. Prints its result as one line
+// "dds_peer mode=... role=... samples=... bytes_per_second=...
+// samples_per_second=... complete=0|1". Cyclone is configured from
+// $CYCLONEDDS_URI, or from configs/dds/loopback.xml if that is unset.
+struct BenchDdsPeerOptions {
+  std::string mode = "raw";     // raw: the Cyclone C API; bus: heft's DDS Bus with TrajectoryQos()
+  std::string role = "reader";  // reader or writer
+  int domain_id = 59;
+  double seconds = 3.0;  // the writer's write time (the reader's timeouts follow from it)
+  size_t bytes = 0;      // writer: the sample size; reader: the size every sample must have (0: any)
+  std::string topic = "heft_bench_blob";
+};
+int BenchDdsPeer(const BenchDdsPeerOptions& options);
 
 }  // namespace heft::cli

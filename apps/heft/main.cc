@@ -81,6 +81,22 @@ int main(int argc, char** argv) {
   bench_cluster_cmd->add_option("--domain", bench_cluster.domain_id, "DDS domain (uses it and the next three)")
       ->capture_default_str();
 
+  // Hidden: BenchCluster runs it as its transport loop's other process.
+  heft::cli::BenchDdsPeerOptions bench_dds_peer;
+  auto* bench_dds_peer_cmd = bench->add_subcommand("dds-peer", "One side of bench cluster's DDS transport loop");
+  bench_dds_peer_cmd->group("");
+  bench_dds_peer_cmd->add_option("--mode", bench_dds_peer.mode, "raw or bus")
+      ->check(CLI::IsMember({"raw", "bus"}))
+      ->capture_default_str();
+  bench_dds_peer_cmd->add_option("--role", bench_dds_peer.role, "reader or writer")
+      ->check(CLI::IsMember({"reader", "writer"}))
+      ->capture_default_str();
+  bench_dds_peer_cmd->add_option("--domain", bench_dds_peer.domain_id, "DDS domain")->capture_default_str();
+  bench_dds_peer_cmd->add_option("--seconds", bench_dds_peer.seconds, "Writer's seconds")->capture_default_str();
+  bench_dds_peer_cmd->add_option("--bytes", bench_dds_peer.bytes, "Sample bytes (reader: expected, 0: any)")
+      ->capture_default_str();
+  bench_dds_peer_cmd->add_option("--topic", bench_dds_peer.topic, "Topic")->capture_default_str();
+
   // heft cluster ...
   auto* cluster = app.add_subcommand("cluster", "The distributed actor-learner on this machine");
   cluster->require_subcommand(1);
@@ -172,6 +188,7 @@ int main(int argc, char** argv) {
     if (bench_learn_cmd->parsed()) return heft::cli::BenchLearn(bench_learn);
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
+    if (bench_dds_peer_cmd->parsed()) return heft::cli::BenchDdsPeer(bench_dds_peer);
     if (cluster_up_cmd->parsed()) return heft::cli::ClusterUp(cluster_up);
     if (cluster_status_cmd->parsed()) return heft::cli::ClusterStatus(cluster_status);
     if (import_cmd->parsed()) return heft::cli::MotionImport(imp);
