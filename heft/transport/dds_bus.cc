@@ -1,12 +1,14 @@
 #include "heft/transport/dds_bus.h"
 
 #include <dds/dds.h>
+#include <dds/ddsi/ddsi_serdata.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -149,21 +151,80 @@ void CheckQos(const std::string& topic, const TopicQos& qos) {
   }
 }
 
-// The loan of one taken sample, returned on every path out of Take.
-class Loan {
+// One taken serialized sample, unreferenced on every path out of Take.
+class SerdataRef {
  public:
-  Loan(dds_entity_t reader, void** buffer, int32_t count) : reader_(reader), buffer_(buffer), count_(count) {}
-  ~Loan() {
-    if (count_ > 0) dds_return_loan(reader_, buffer_, count_);
+  explicit SerdataRef(ddsi_serdata* data) : data_(data) {}
+  ~SerdataRef() {
+    if (data_ != nullptr) ddsi_serdata_unref(data_);
   }
-  Loan(const Loan&) = delete;
-  Loan& operator=(const Loan&) = delete;
+  SerdataRef(const SerdataRef&) = delete;
+  SerdataRef& operator=(const SerdataRef&) = delete;
 
  private:
-  dds_entity_t reader_;
-  void** buffer_;
-  int32_t count_;
+  ddsi_serdata* data_;
 };
+
+// A KeyedBlob read straight from its serialized form `cdr` (4-byte
+// encapsulation header first). The layout, the same in XCDR1 and XCDR2 for
+// this @final type: uint32 key length (with its NUL), the key, padding to 4
+// (relative to the end of the header), uint32 payload length, the payload.
+// Cyclone has put a received sample in native byte order and checked its
+// lengths against the type; this checks them again rather than trust it.
+// Returns false (nothing assigned) if `cdr` is not plain native-order CDR
+// of that layout.
+bool ParseKeyedBlob(const unsigned char* cdr, size_t size, Sample* sample) {
+#if __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+  constexpr unsigned char kCdr1 = 0x01, kCdr2 = 0x07;  // CDR_LE, CDR2_LE
+#else
+  constexpr unsigned char kCdr1 = 0x00, kCdr2 = 0x06;  // CDR_BE, CDR2_BE
+#endif
+  constexpr size_t kHeader = 4;
+  if (size < kHeader + 4 || cdr[0] != 0 || (cdr[1] != kCdr1 && cdr[1] != kCdr2)) return false;
+  auto read_u32 = [&](size_t off) {
+    uint32_t v;
+    std::memcpy(&v, cdr + off, sizeof v);
+    return v;
+  };
+  size_t off = kHeader;
+  const uint32_t key_size = read_u32(off);
+  off += 4;
+  if (key_size == 0 || key_size > size - off || cdr[off + key_size - 1] != '\0') return false;
+  const size_t key_off = off;
+  off += key_size;
+  off = kHeader + ((off - kHeader + 3) & ~size_t{3});
+  if (off > size || size - off < 4) return false;
+  const uint32_t payload_size = read_u32(off);
+  off += 4;
+  if (payload_size > size - off) return false;
+  sample->key.assign(reinterpret_cast<const char*>(cdr + key_off), key_size - 1);
+  sample->payload.assign(reinterpret_cast<const char*>(cdr + off), payload_size);
+  return true;
+}
+
+// The key and payload of a taken sample. Reads the serialized form in place
+// (ParseKeyedBlob), so the payload is copied once, into `sample`. dds_take
+// would first deserialize it into a loaned sample (a payload-sized
+// allocation and copy) for Take to copy again: with 10 MB chunks between two
+// processes on lo that halved the Bus's throughput against a raw dds_take
+// loop (about 1.2 vs 2.3 GB/s; `heft bench cluster`). A form it does not
+// know is deserialized the ordinary way.
+void CopyOut(ddsi_serdata* data, const std::string& topic, Sample* sample) {
+  const uint32_t size = ddsi_serdata_size(data);
+  ddsrt_iovec_t ref;
+  ddsi_serdata* held = ddsi_serdata_to_ser_ref(data, 0, size, &ref);
+  const bool parsed = ParseKeyedBlob(static_cast<const unsigned char*>(ref.iov_base), ref.iov_len, sample);
+  ddsi_serdata_to_ser_unref(held, &ref);
+  if (parsed) return;
+  heft_transport_idl_KeyedBlob blob{};  // zeroed: deserializing allocates the key and payload
+  const bool ok = ddsi_serdata_to_sample(data, &blob, nullptr, nullptr);
+  if (ok) {
+    sample->key.assign(blob.key != nullptr ? blob.key : "");
+    sample->payload.assign(reinterpret_cast<const char*>(blob.payload._buffer), blob.payload._length);
+  }
+  dds_sample_free(&blob, &heft_transport_idl_KeyedBlob_desc, DDS_FREE_CONTENTS);
+  if (!ok) ThrowError("DDS topic '{}': a sample of {} bytes does not deserialize", topic, size);
+}
 
 class DdsWriter : public Writer {
  public:
@@ -239,17 +300,16 @@ class DdsReader : public Reader {
     std::lock_guard<std::mutex> lock(mu_);
     const auto deadline = Clock::now() + std::chrono::duration<double>(std::max(0.0, timeout_s));
     for (;;) {
-      void* buffer[1] = {nullptr};  // null: Cyclone lends its own sample memory
+      ddsi_serdata* data = nullptr;
       dds_sample_info_t info;
-      const dds_return_t n = CheckDds(dds_take(reader_, buffer, &info, 1, 1), "dds_take", "topic", topic_);
+      const dds_return_t n =
+          CheckDds(dds_takecdr(reader_, &data, 1, &info, DDS_ANY_STATE), "dds_takecdr", "topic", topic_);
       if (n > 0) {
-        Loan loan(reader_, buffer, n);
+        SerdataRef held(data);
         // Invalid samples only report an instance state change (its writer
         // left or disposed it): not data, keep looking.
         if (info.valid_data) {
-          const auto* blob = static_cast<const heft_transport_idl_KeyedBlob*>(buffer[0]);
-          sample->key.assign(blob->key != nullptr ? blob->key : "");
-          sample->payload.assign(reinterpret_cast<const char*>(blob->payload._buffer), blob->payload._length);
+          CopyOut(data, topic_, sample);
           return true;
         }
         continue;

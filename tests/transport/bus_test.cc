@@ -11,8 +11,10 @@
 #include <chrono>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "heft/transport/dds_bus.h"
@@ -220,6 +222,31 @@ TYPED_TEST(BusSemantics, EightMegabyteSampleRoundTripsIntact) {
   EXPECT_TRUE(s.payload == payload);
   ASSERT_TRUE(reader->Take(&s, 5.0));
   EXPECT_EQ(s.payload, "small after large");
+}
+
+// Keys of each length mod 4 (the padding before the payload length on DDS)
+// and payloads that are empty, short or binary with NULs come back exactly.
+TYPED_TEST(BusSemantics, KeysAndPayloadsOfEveryShapeRoundTrip) {
+  this->Open(testing::kDomainShapes);
+  const std::string topic = UniqueTopic("shapes");
+  const TopicQos qos = KeepAll(64, 2.0);
+  auto reader = this->reader_bus().CreateReader(topic, qos);
+  auto writer = this->writer_bus().CreateWriter(topic, qos);
+  ASSERT_TRUE(this->Matched(*writer, *reader));
+
+  std::multiset<std::pair<std::string, std::string>> sent, got;
+  const std::string binary("\0a\0\xff\x01", 5);
+  const std::vector<std::string> payloads = {"", "x", "yz", binary, std::string(255, '\0')};
+  for (int key_length = 0; key_length <= 4; ++key_length) {
+    for (const std::string& payload : payloads) {
+      const std::string key(key_length, static_cast<char>('a' + key_length));
+      ASSERT_TRUE(writer->Write(key, payload));
+      sent.emplace(key, payload);
+    }
+  }
+  Sample s;
+  while (got.size() < sent.size() && reader->Take(&s, 3.0)) got.emplace(s.key, s.payload);
+  EXPECT_EQ(got, sent);
 }
 
 TYPED_TEST(BusSemantics, ReaderKeepsWorkingWhenItsWriterIsReplaced) {

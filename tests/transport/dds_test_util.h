@@ -27,6 +27,7 @@ enum TestDomain : int {
   kDomainWriterReplaced = 46,
   kDomainMatched = 47,
   kDomainErrors = 48,
+  kDomainShapes = 49,
   kDomainProcOrder = 50,
   kDomainProcBackPressure = 51,
   kDomainProcLateJoiner = 52,
