@@ -129,6 +129,7 @@ transport::ThroughputResult CrossProcessLoop(const std::string& mode, int domain
   try {
     written = RunBlobWriter(mode, domain_id, topic, bytes, seconds);
   } catch (const Error& e) {
+    child.running();  // reaps it if it died: Describe then says how
     ThrowError("bench cluster: {} transport writer: {} (reader {}, log {})", mode, e.what(), child.Describe(), log);
   }
   // The reader exits once it took the end marker; on its own timeouts at
