@@ -88,6 +88,21 @@ int main(int argc, char** argv) {
   bench_labeler_cmd->add_option("--clips", bench_labeler.clips, "Procedural clips to label")->capture_default_str();
   bench_labeler_cmd->add_option("--workers", bench_labeler.workers, "Farm workers")->capture_default_str();
   bench_labeler_cmd->add_option("--domain", bench_labeler.domain_id, "DDS domain")->capture_default_str();
+  // Hidden: BenchCluster runs it as its transport loop's other process.
+  heft::cli::BenchDdsPeerOptions bench_dds_peer;
+  auto* bench_dds_peer_cmd = bench->add_subcommand("dds-peer", "One side of bench cluster's DDS transport loop");
+  bench_dds_peer_cmd->group("");
+  bench_dds_peer_cmd->add_option("--mode", bench_dds_peer.mode, "raw or bus")
+      ->check(CLI::IsMember({"raw", "bus"}))
+      ->capture_default_str();
+  bench_dds_peer_cmd->add_option("--role", bench_dds_peer.role, "reader or writer")
+      ->check(CLI::IsMember({"reader", "writer"}))
+      ->capture_default_str();
+  bench_dds_peer_cmd->add_option("--domain", bench_dds_peer.domain_id, "DDS domain")->capture_default_str();
+  bench_dds_peer_cmd->add_option("--seconds", bench_dds_peer.seconds, "Writer's seconds")->capture_default_str();
+  bench_dds_peer_cmd->add_option("--bytes", bench_dds_peer.bytes, "Sample bytes (reader: expected, 0: any)")
+      ->capture_default_str();
+  bench_dds_peer_cmd->add_option("--topic", bench_dds_peer.topic, "Topic")->capture_default_str();
 
   // heft cluster ...
   auto* cluster = app.add_subcommand("cluster", "The distributed actor-learner on this machine");
@@ -181,6 +196,7 @@ int main(int argc, char** argv) {
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
     if (bench_labeler_cmd->parsed()) return heft::cli::BenchLabeler(bench_labeler);
+    if (bench_dds_peer_cmd->parsed()) return heft::cli::BenchDdsPeer(bench_dds_peer);
     if (cluster_up_cmd->parsed()) return heft::cli::ClusterUp(cluster_up);
     if (cluster_status_cmd->parsed()) return heft::cli::ClusterStatus(cluster_status);
     if (import_cmd->parsed()) return heft::cli::MotionImport(imp);
