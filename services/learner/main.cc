@@ -1,6 +1,7 @@
 // learner: the distributed PPO / RMA learner (heft/cluster/learner_service.h).
 //   learner --config CLUSTER.textproto [--id ID]
 #include <cstdio>
+#include <cstdlib>
 
 #include <CLI/CLI.hpp>
 
@@ -9,6 +10,7 @@
 #include "heft/cluster/service_bus.h"
 #include "heft/cluster/stop_signal.h"
 #include "heft/common/error.h"
+#include "heft/common/logging.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"heft learner: consumes trajectory chunks, trains, publishes parameters"};
@@ -22,9 +24,14 @@ int main(int argc, char** argv) {
     auto bus = heft::cluster::MakeServiceBus(config.cluster, config_path);
     auto data_bus = heft::cluster::MakeServiceDataBus(config.cluster, config_path);
     heft::cluster::LearnerService learner(*bus, *data_bus, config, id);
-    if (!learner.Start(stop)) return 0;
-    learner.Run(stop);
-    return 0;
+    if (learner.Start(stop)) learner.Run(stop);
+    // Exit without tearing down DDS: Cyclone 0.10.2 can deadlock deleting a
+    // full keep-all reader (the trajectory reader, while workers still
+    // write). Results, checkpoints and the final heartbeat are already out;
+    // peers notice the participant's loss by its lease.
+    spdlog::apply_all([](const std::shared_ptr<spdlog::logger>& l) { l->flush(); });
+    std::fflush(nullptr);
+    std::_Exit(0);
   } catch (const heft::Error& e) {
     std::fprintf(stderr, "learner: %s\n", e.what());
     return 2;
