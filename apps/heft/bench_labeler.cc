@@ -9,11 +9,15 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <thread>
+
+#include "fmt/format.h"
 
 #include "heft/cluster/process.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
+#include "heft/labeler/farm_worker.h"
 #include "heft/labeler/job_store.h"
 #include "heft/motion/motion_library.h"
 #include "heft/robot/robot_model.h"
@@ -41,10 +45,10 @@ int BenchLabeler(const BenchLabelerOptions& o) {
                           " --seed 3 > /dev/null 2>&1";
   if (std::system(gen.c_str()) != 0) ThrowError("bench labeler: could not generate the motion library");
   auto robot = RobotModel::Load(SourcePath("configs/robots/g1.textproto"));
-  const config::EnvConfig expert_env = LoadEnvConfig(SourcePath("configs/env/g1_tracking.textproto"));
+  const config::EnvConfig expert_env = labeler::BuiltinExpertEnvConfig("g1");
   auto motions = MotionLibrary::Open(lib)->LoadSet();
   auto expert = std::make_shared<ReferencePoseExpert>();
-  std::printf("bench labeler: %d procedural G1 clips, grid 30:0:5, expert: reference-pose PD (torch-free), %d workers\n",
+  std::printf("bench labeler: %d procedural G1 clips, grid 30:0:5, expert: reference-pose PD on standby gains (torch-free), %d workers\n",
               o.clips, o.workers);
   std::printf("machine: %u cores (check it is otherwise idle)\n", std::thread::hardware_concurrency());
 
@@ -82,6 +86,13 @@ int BenchLabeler(const BenchLabelerOptions& o) {
     WindowLabeler lb(expert_env, robot, motions, expert, b, lo);
     bisect = LabelAllInProcess(lb, "builtin:reference", &bisect_stats);
   }
+  std::map<double, int> histogram;
+  for (const auto& m : linear.motions()) {
+    for (double c : m.cap_kg()) ++histogram[c];
+  }
+  std::string hist;
+  for (const auto& [cap, n] : histogram) hist += fmt::format(" {:g}kg:{}", cap, n);
+  std::printf("caps (linear):       %s\n", hist.c_str());
   int differ = 0;
   for (int m = 0; m < linear.motions_size(); ++m) {
     for (int w = 0; w < linear.motions(m).cap_kg_size(); ++w) differ += linear.motions(m).cap_kg(w) != bisect.motions(m).cap_kg(w);

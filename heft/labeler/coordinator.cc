@@ -1,5 +1,6 @@
 #include "heft/labeler/coordinator.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -72,7 +73,15 @@ int Coordinator::Poll(double timeout_s) {
 }
 
 void Coordinator::Run(const std::atomic<bool>& stop) {
-  while (!stop.load()) Poll(0.1);
+  while (!stop.load()) {
+    try {
+      Poll(0.1);
+    } catch (const std::exception& e) {
+      // e.g. SQLite busy past its timeout (an operator's shell holding a lock): log, keep serving.
+      GetLogger("labeler")->error("{}: {}", identity_.id(), e.what());
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+  }
 }
 
 JobStatus Coordinator::StatusOf(const JobInfo& j) const {
@@ -190,7 +199,7 @@ void Coordinator::HandleControl(const std::string& payload) {
       default:
         ThrowError("field op: {}: unknown", static_cast<int>(req.op()));
     }
-  } catch (const Error& e) {
+  } catch (const std::exception& e) {
     reply.set_error(e.what());
   }
   reply.set_requester(req.requester());
@@ -210,7 +219,7 @@ void Coordinator::HandleLeaseRequest(const std::string& payload) {
   grant.set_lease_s(config_.lease_s());
   try {
     const auto leases =
-        store_->LeaseTasks(req.worker_id(), std::max(1, req.max_tasks()), config_.lease_s(), JobStore::NowS());
+        store_->LeaseTasks(req.worker_id(), std::clamp(req.max_tasks(), 1, 16), config_.lease_s(), JobStore::NowS());
     std::map<std::string, LabelJobSpec> specs;
     for (const auto& l : leases) {
       auto* t = grant.add_leases();
@@ -224,7 +233,7 @@ void Coordinator::HandleLeaseRequest(const std::string& payload) {
       if (!specs.count(l.job_id)) specs[l.job_id].ParseFromString(store_->GetJob(l.job_id).spec);
       *t->mutable_spec() = specs[l.job_id];
     }
-  } catch (const Error& e) {
+  } catch (const std::exception& e) {
     GetLogger("labeler")->warn("{}: lease request from {}: {}", identity_.id(), req.worker_id(), e.what());
   }
   grants_->Write(req.worker_id(), grant.SerializeAsString());
@@ -239,7 +248,7 @@ void Coordinator::HandleRenewal(const std::string& payload) {
   try {
     store_->RenewLeases(r.worker_id(), std::vector<int64_t>(r.lease_ids().begin(), r.lease_ids().end()),
                         config_.lease_s(), JobStore::NowS());
-  } catch (const Error& e) {
+  } catch (const std::exception& e) {
     GetLogger("labeler")->warn("{}: renewal from {}: {}", identity_.id(), r.worker_id(), e.what());
   }
 }
@@ -272,7 +281,7 @@ void Coordinator::HandleResult(const std::string& payload) {
       log->warn("{}: result for unknown task {} of {} from {}", identity_.id(), r.task_index(), r.job_id(),
                 r.worker_id());
     }
-  } catch (const Error& e) {
+  } catch (const std::exception& e) {
     ++bad_messages_;
     log->warn("{}: result from {} rejected: {}", identity_.id(), r.worker_id(), e.what());
   }

@@ -1,5 +1,6 @@
 #include "heft/labeler/farm_client.h"
 
+#include <algorithm>
 #include <chrono>
 #include <random>
 #include <thread>
@@ -51,7 +52,8 @@ std::vector<TaskRef> TasksOfLibrary(const std::string& library_dir, double windo
   std::vector<TaskRef> tasks;
   for (size_t i = 0; i < lib->size(); ++i) {
     const auto& e = lib->entry(i);
-    const int windows = NumWindows(e.num_frames / lib->fps(), window_s);
+    // As the labeler counts them: NumWindows of the clip's duration, (n - 1) / fps.
+    const int windows = NumWindows(std::max(0, e.num_frames - 1) / lib->fps(), window_s);
     for (int w = 0; w < windows; ++w) {
       TaskRef t;
       t.set_task_index(static_cast<int>(tasks.size()));

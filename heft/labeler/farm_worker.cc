@@ -36,6 +36,12 @@ SearchSettings SettingsOf(const LabelJobSpec& spec) {
 
 }  // namespace
 
+config::EnvConfig BuiltinExpertEnvConfig(const std::string& robot_name) {
+  config::EnvConfig env = LoadEnvConfig(SourcePath("configs/env/" + robot_name + "_tracking.textproto"));
+  env.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);
+  return env;
+}
+
 std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name) {
   if (name == "builtin:hold") return std::make_shared<HoldPoseExpert>();
   if (name == "builtin:reference") return std::make_shared<ReferencePoseExpert>();
@@ -64,7 +70,7 @@ struct FarmWorker::Impl {
     std::shared_ptr<ExpertPolicy> expert;
     config::EnvConfig env;
     if ((expert = BuiltinExpert(spec.expert()))) {
-      env = LoadEnvConfig(SourcePath("configs/env/" + robot->name() + "_tracking.textproto"));
+      env = BuiltinExpertEnvConfig(robot->name());
     } else {
       auto loaded = LoadExpert(spec.expert(), *robot);
       expert = loaded.policy;
@@ -143,9 +149,11 @@ struct FarmWorker::Impl {
         r.set_steps_simulated(w.steps_simulated);
         counters.rollouts += w.rollouts;
         counters.steps_simulated += w.steps_simulated;
-      } catch (const Error& e) {
+      } catch (const std::exception& e) {
+        // heft::Error or anything else: report it, keep serving.
         r.set_error(e.what());
         ++counters.errors;
+        labeler.reset();  // rebuild the job's labeler next time
         GetLogger("labeler")->error("{}: {}", identity.id(), e.what());
       }
       r.set_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
@@ -156,8 +164,10 @@ struct FarmWorker::Impl {
       for (int i = 0; i < 200 && results->matched_readers() == 0; ++i) {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
       }
-      results->Write(identity.id(), r.SerializeAsString());
-      if (r.error().empty()) ++counters.windows;
+      bool sent = false;
+      for (int attempt = 0; attempt < 5 && !(sent = results->Write(identity.id(), r.SerializeAsString())); ++attempt) {
+      }
+      if (sent && r.error().empty()) ++counters.windows;
       std::lock_guard<std::mutex> lock(mu);
       pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
     }

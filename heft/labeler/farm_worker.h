@@ -11,6 +11,7 @@
 #include <string>
 
 #include "heft/cluster/service_identity.h"
+#include "heft/env.pb.h"
 #include "heft/labeler.pb.h"
 #include "heft/transport/bus.h"
 
@@ -41,6 +42,10 @@ struct FarmWorkerCounters {
 // reference): torch-free deterministic experts for tests, smoke runs and
 // benchmarks. nullptr for any other name (a checkpoint path).
 std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name);
+// Their env: configs/env/<robot>_tracking.textproto with the standby PD
+// gains (policy gains cannot hold a robot up without a policy; see
+// RobotSpec standby_kp_scale), so their caps depend on the load.
+config::EnvConfig BuiltinExpertEnvConfig(const std::string& robot_name);
 
 class FarmWorker {
  public:

@@ -179,7 +179,7 @@ int main(int argc, char** argv) {
     config::EnvConfig env;
     std::shared_ptr<ExpertPolicy> policy;
     if ((policy = labeler::BuiltinExpert(spec.expert()))) {
-      env = LoadEnvConfig(SourcePath("configs/env/" + spec.robot() + "_tracking.textproto"));
+      env = labeler::BuiltinExpertEnvConfig(spec.robot());
     } else {
       auto loaded = LoadExpert(spec.expert(), *model);
       env = loaded.env_config;

@@ -18,6 +18,7 @@
 
 #include "heft/cluster/process.h"
 #include "heft/common/paths.h"
+#include "heft/labeler/farm_worker.h"
 #include "heft/labeler/job_store.h"
 #include "heft/motion/motion_library.h"
 #include "heft/motion/procedural.h"
@@ -79,7 +80,8 @@ class Farm : public ::testing::Test {
     return r;
   }
   std::string Submit(const std::string& grid = "30:0:5") {
-    const CliRun r = Cli({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--robot", "g1", "--grid", grid});
+    const CliRun r =
+        Cli({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:reference", "--robot", "g1", "--grid", grid});
     EXPECT_EQ(r.code, 0) << r.out;
     std::string id = r.out.substr(0, r.out.find('\n'));
     return id;
@@ -98,9 +100,8 @@ class Farm : public ::testing::Test {
     auto robot = RobotModel::Load(SourcePath("configs/robots/g1.textproto"));
     auto set = MotionLibrary::Open(dir_.File("lib"))->LoadSet();
     SearchSettings s;
-    WindowLabeler labeler(LoadEnvConfig(SourcePath("configs/env/g1_tracking.textproto")), robot, set,
-                          std::make_shared<HoldPoseExpert>(), s);
-    return LabelAllInProcess(labeler, "builtin:hold");
+    WindowLabeler labeler(BuiltinExpertEnvConfig("g1"), robot, set, std::make_shared<ReferencePoseExpert>(), s);
+    return LabelAllInProcess(labeler, "builtin:reference");
   }
 
   TempDir dir_;
@@ -130,6 +131,10 @@ TEST_F(Farm, CapsEqualTheInProcessAlgorithmWindowForWindow) {
     }
   }
   EXPECT_GT(windows, 0);
+  // The comparison means something only if the labels vary.
+  std::set<double> distinct;
+  for (const auto& m : ref.motions()) distinct.insert(m.cap_kg().begin(), m.cap_kg().end());
+  EXPECT_GE(distinct.size(), 2u) << "every window got the same cap: the test expert/env do not discriminate";
   EXPECT_EQ(farm.load_grid(), ref.load_grid());
   EXPECT_EQ(farm.window_s(), 5.0);
   // Both workers took part.
@@ -220,7 +225,8 @@ TEST_F(Farm, BadSubmissionsAreClearErrorsAndNothingStoredIsLost) {
     c.manifest.set_num_joints(29);
     WriteCheckpoint(dir_.File("l7.ckpt"), c);
   }
-  expect_error({"submit", "--motions", dir_.File("lib"), "--expert", dir_.File("l7.ckpt"), "--robot", "g1"}, "l7");
+  expect_error({"submit", "--motions", dir_.File("lib"), "--expert", dir_.File("l7.ckpt"), "--robot", "g1"},
+               "robot 'l7'");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--grid", "30:0:-5"}, "30:0:-5");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--grid", "thirty"}, "thirty");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--robot", "l7"}, "robot");
