@@ -12,6 +12,7 @@
 #include "heft/common/logging.h"
 #include "heft/labeler/farm_topics.h"
 #include "heft/transport/topics.h"
+#include "heft/wpc/window_search.h"
 
 namespace heft::labeler {
 
@@ -129,6 +130,9 @@ config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job
   f.set_expert_checkpoint(spec.expert());
   f.set_load_grid(spec.load_grid());
   f.set_ramp_s(spec.ramp_s());
+  f.set_search_method(spec.method());
+  f.set_expert_crc32(spec.expert_crc32());
+  f.set_motion_library(spec.motions());
   // Motions in index order, windows in order.
   std::map<int, std::pair<std::string, std::map<int, double>>> motions;
   for (const auto& r : store.Results(job_id)) {
@@ -168,6 +172,16 @@ void Coordinator::HandleControl(const std::string& payload) {
     switch (req.op()) {
       case ControlRequest::SUBMIT: {
         if (req.tasks_size() == 0) ThrowError("submit: the job has no windows to label");
+        // The CLI checked the job; a message from anywhere else is checked here too.
+        const auto& spec = req.spec();
+        ParseLoadGrid(spec.load_grid());
+        ParseMethod(spec.method());
+        if (!(spec.window_s() > 0) || !(spec.ramp_s() >= 0)) {
+          ThrowError("submit: field window_s / ramp_s: {} / {}: expected > 0 / >= 0", spec.window_s(), spec.ramp_s());
+        }
+        if (spec.motions().empty() || spec.expert().empty() || spec.robot_spec().empty()) {
+          ThrowError("submit: fields motions, expert and robot_spec must be set");
+        }
         std::vector<TaskSpec> tasks;
         for (const auto& t : req.tasks()) {
           if (t.task_index() != static_cast<int>(tasks.size())) {
@@ -266,6 +280,16 @@ void Coordinator::HandleResult(const std::string& payload) {
     return;
   }
   try {
+    // A cap must be a load of the job's grid (or 0): a first result stands
+    // for good, so a bad one must not get in.
+    {
+      LabelJobSpec spec;
+      spec.ParseFromString(store_->GetJob(r.job_id()).spec);
+      const auto grid = ParseLoadGrid(spec.load_grid());
+      if (r.cap_kg() != 0 && std::find(grid.begin(), grid.end(), r.cap_kg()) == grid.end()) {
+        ThrowError("field cap_kg: {} is not a load of the job's grid {}", r.cap_kg(), spec.load_grid());
+      }
+    }
     const auto outcome = store_->RecordResult(r.job_id(), r.task_index(), r.lease_id(), r.worker_id(), r.cap_kg(),
                                               r.rollouts(), JobStore::NowS());
     if (outcome == ResultOutcome::kAccepted) {

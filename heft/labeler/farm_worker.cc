@@ -100,8 +100,10 @@ struct FarmWorker::Impl {
     while (Clock::now() < deadline) {
       if (!grants->Take(&s, 0.05)) continue;
       LeaseGrant g;
-      // Grants are keyed by worker id; other workers' grants are skipped.
-      if (!g.ParseFromString(s.payload) || g.worker_id() != identity.id() || g.request_id() != req.request_id()) continue;
+      // Grants are keyed by worker id; other workers' grants are skipped. A
+      // late grant of an earlier request is still ours: take it (its tasks
+      // would otherwise sit leased until they expire).
+      if (!g.ParseFromString(s.payload) || g.worker_id() != identity.id()) continue;
       return g;
     }
     return std::nullopt;

@@ -17,6 +17,7 @@ config::PayloadCapsFile MakeCapsFileHeader(const SearchSettings& settings, const
   file.set_expert_checkpoint(expert_checkpoint);
   file.set_load_grid(FormatLoadGrid(settings.grid_kg));
   file.set_ramp_s(settings.ramp_s);
+  file.set_search_method(MethodName(settings.method));
   return file;
 }
 

@@ -14,7 +14,9 @@
 
 #include "heft/cluster/service_identity.h"
 #include "heft/cluster/stop_signal.h"
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
+#include "heft/rl/checkpoint.h"
 #include "heft/common/paths.h"
 #include "heft/labeler/coordinator.h"
 #include "heft/labeler/farm_client.h"
@@ -56,6 +58,7 @@ labeler::LabelJobSpec CheckedSpec(const std::string& motions, const std::string&
     if (!fs::exists(expert)) ThrowError("--expert: '{}': no such checkpoint", expert);
     spec.set_expert(fs::absolute(expert).string());
     LoadExpert(spec.expert(), *model);  // robot, layouts, CRC: throws naming the file
+    spec.set_expert_crc32(Crc32(ReadFileBytes(spec.expert())));
   }
   SearchSettings settings;
   settings.window_s = window;

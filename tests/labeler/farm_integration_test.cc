@@ -136,6 +136,9 @@ TEST_F(Farm, CapsEqualTheInProcessAlgorithmWindowForWindow) {
   for (const auto& m : ref.motions()) distinct.insert(m.cap_kg().begin(), m.cap_kg().end());
   EXPECT_GE(distinct.size(), 2u) << "every window got the same cap: the test expert/env do not discriminate";
   EXPECT_EQ(farm.load_grid(), ref.load_grid());
+  EXPECT_EQ(farm.search_method(), "linear");
+  EXPECT_EQ(farm.search_method(), ref.search_method());
+  EXPECT_EQ(farm.motion_library(), dir_.File("lib"));
   EXPECT_EQ(farm.window_s(), 5.0);
   // Both workers took part.
   std::set<std::string> workers;
