@@ -61,27 +61,36 @@ struct FarmWorker::Impl {
   }
 
   // The labeler of `job` (built once per job: library, expert, env).
-  WindowLabeler& LabelerFor(const std::string& job, const LabelJobSpec& spec) {
-    if (labeler && labeler_job == job) return *labeler;
+  // The labeler of one motion of `job`. The job's robot, library index and
+  // expert load once per job; a motion's clip and rollout env once per
+  // motion (leases come in task order, so a motion's windows follow each
+  // other): a worker never holds a whole library in memory.
+  WindowLabeler& LabelerFor(const std::string& job, const LabelJobSpec& spec, int motion) {
+    if (labeler && labeler_job == job && labeler_motion == motion) return *labeler;
     labeler.reset();
-    auto robot = RobotModel::Load(spec.robot_spec());
-    auto library = MotionLibrary::Open(spec.motions());
-    std::shared_ptr<const MotionSet> motions = library->LoadSet();
-    std::shared_ptr<ExpertPolicy> expert;
-    config::EnvConfig env;
-    if ((expert = BuiltinExpert(spec.expert()))) {
-      env = BuiltinExpertEnvConfig(robot->name());
-    } else {
-      auto loaded = LoadExpert(spec.expert(), *robot);
-      expert = loaded.policy;
-      env = loaded.env_config;
+    if (job_loaded != job) {
+      job_robot = RobotModel::Load(spec.robot_spec());
+      job_library = MotionLibrary::Open(spec.motions());
+      if ((job_expert = BuiltinExpert(spec.expert()))) {
+        job_env = BuiltinExpertEnvConfig(job_robot->name());
+      } else {
+        auto loaded = LoadExpert(spec.expert(), *job_robot);
+        job_expert = loaded.policy;
+        job_env = loaded.env_config;
+      }
+      job_loaded = job;
+      GetLogger("labeler")->info("{}: job {}: {} motions in {}, expert {}", identity.id(), job, job_library->size(),
+                                 spec.motions(), spec.expert());
+    }
+    if (motion < 0 || motion >= static_cast<int>(job_library->size())) {
+      ThrowError("motion index {} outside {} ({} clips)", motion, spec.motions(), job_library->size());
     }
     LabelerOptions lo;
     lo.num_threads = options.num_threads;
-    labeler = std::make_unique<WindowLabeler>(env, robot, motions, expert, SettingsOf(spec), lo);
+    labeler = std::make_unique<WindowLabeler>(job_env, job_robot, job_library->LoadSet({motion}), job_expert,
+                                              SettingsOf(spec), lo);
     labeler_job = job;
-    GetLogger("labeler")->info("{}: job {}: {} motions, {} windows, expert {}", identity.id(), job,
-                               labeler->num_motions(), labeler->total_windows(), spec.expert());
+    labeler_motion = motion;
     return *labeler;
   }
 
@@ -137,14 +146,14 @@ struct FarmWorker::Impl {
       r.set_worker_id(identity.id());
       const auto t0 = Clock::now();
       try {
-        auto& wl = LabelerFor(lease.job_id(), lease.spec());
         const int motion = lease.task().motion_index();
-        if (motion < 0 || motion >= wl.num_motions() || wl.motion_name(motion) != lease.task().motion_name()) {
-          ThrowError("task {}: motion {} '{}' is not in {} at that index", lease.task().task_index(), motion,
-                     lease.task().motion_name(), lease.spec().motions());
+        auto& wl = LabelerFor(lease.job_id(), lease.spec(), motion);
+        if (wl.motion_name(0) != lease.task().motion_name()) {
+          ThrowError("task {}: motion {} of {} is '{}', the task names '{}'", lease.task().task_index(), motion,
+                     lease.spec().motions(), wl.motion_name(0), lease.task().motion_name());
         }
         Beat("labeling");
-        const WindowResult w = wl.Label(motion, lease.task().window());
+        const WindowResult w = wl.Label(0, lease.task().window());
         r.set_cap_kg(w.cap_kg);
         r.set_rollouts(w.rollouts);
         r.set_rollouts_simulated(w.rollouts_simulated);
@@ -200,6 +209,12 @@ struct FarmWorker::Impl {
   uint64_t request_id = 0;
   std::unique_ptr<WindowLabeler> labeler;
   std::string labeler_job;
+  int labeler_motion = -1;
+  std::string job_loaded;
+  std::shared_ptr<const RobotModel> job_robot;
+  std::shared_ptr<const MotionLibrary> job_library;
+  std::shared_ptr<ExpertPolicy> job_expert;
+  config::EnvConfig job_env;
   FarmWorkerCounters counters;
   Clock::time_point last_beat;
 };
