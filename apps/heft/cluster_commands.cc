@@ -323,7 +323,7 @@ int BenchCluster(const BenchClusterOptions& o) {
 }
 
 int BenchDdsPeer(const BenchDdsPeerOptions& o) {
-  // Never Cyclone's default (eth0): the loopback config when nothing is set.
+  // Never Cyclone's default interface: the loopback config when nothing is set.
   transport::EnsureDdsConfig(SourcePath("configs/dds/loopback.xml"));
   transport::ThroughputResult r;
   if (o.role == "writer") {

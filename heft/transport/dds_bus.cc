@@ -75,8 +75,8 @@ DdsParticipant::DdsParticipant(int domain_id, const std::optional<std::string>& 
       if (uri == nullptr || *uri == '\0') {
         domains.erase(domain_id);
         ThrowError(
-            "DDS domain {}: CYCLONEDDS_URI is not set, and Cyclone's default would use eth0: pass a config "
-            "to MakeDdsBus or call EnsureDdsConfig(\"configs/dds/loopback.xml\")",
+            "DDS domain {}: CYCLONEDDS_URI is not set, and Cyclone's default would pick the machine's external "
+            "interface: pass a config to MakeDdsBus or call EnsureDdsConfig(\"configs/dds/loopback.xml\")",
             domain_id);
       }
     }

@@ -38,7 +38,7 @@
 // instance that lives as long as its writer: use few keys (a service or
 // worker id), not one per version or chunk.
 //
-// Network configuration: Cyclone's default uses eth0, which nothing heft
+// Network configuration: Cyclone's default picks the external interface, which nothing heft
 // runs may send on. So either pass a config (the overload below), or set
 // CYCLONEDDS_URI, e.g. with EnsureDdsConfig("configs/dds/loopback.xml") at
 // the top of main; MakeDdsBus(domain_id) refuses to start without one.

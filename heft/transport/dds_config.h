@@ -3,7 +3,7 @@
 // tests, `heft cluster` and the files under configs/dds/ never drift apart.
 //
 // Why these settings: Cyclone picks the first multicast-capable interface
-// (eth0 here) by default, and nothing heft runs may send there, so every
+// (this machine's external one) by default, and nothing heft runs may send there, so every
 // config names its interface or, in containers, relies on the container's
 // only interface; multicast is off everywhere (container and netns networks
 // do not route it), which makes the unicast peer list the discovery

@@ -1,7 +1,7 @@
 // Multi-host: three network namespaces joined by veth pairs through a
 // bridge (param_server + learner in one, a rollout worker in each of the
 // others), discovering each other by configured unicast peers (multicast
-// off). The test creates and removes the namespaces; nothing touches eth0.
+// off). The test creates and removes the namespaces; nothing leaves them.
 #include <unistd.h>
 
 #include <cstdlib>

@@ -37,7 +37,7 @@ enum TestDomain : int {
 };
 
 // Points CYCLONEDDS_URI at the loopback config (the XML itself, which Cyclone
-// accepts in place of a file URI), so nothing a test starts sends on eth0.
+// accepts in place of a file URI), so nothing a test starts leaves loopback.
 // Overwrites whatever the shell set. Call before creating a DDS Bus.
 inline void PinCycloneToLoopback() { ::setenv("CYCLONEDDS_URI", DdsConfigXml(LoopbackDdsOptions()).c_str(), 1); }
 
