@@ -52,19 +52,10 @@ struct NormalizerImpl : torch::nn::Module {
   }
   void Update(const torch::Tensor& x) {
     torch::NoGradGuard guard;
-    const double n = static_cast<double>(x.size(0));
-    const auto batch_mean = x.mean(0);
-    const auto batch_var = x.var(0, /*unbiased=*/false);
-    const auto total = count + n;
-    const auto delta = batch_mean - mean;
-    // mu' = mu + delta n / N';  M2' = var c + var_b n + delta^2 c n / N'
-    const auto new_mean = mean + delta * n / total;
-    const auto m2 = var * count + batch_var * n + delta.pow(2) * count * n / total;
-    mean.copy_(new_mean);
-    var.copy_(m2 / total);
-    count.copy_(total);
+    Merge(x.mean(0), x.var(0, /*unbiased=*/false), static_cast<double>(x.size(0)));
   }
-  // Merges a batch's (mean, population variance, count) into the statistics.
+  // Merges a batch's (mean, population variance, count) into the statistics:
+  // mu' = mu + delta n / N';  M2' = var c + var_b n + delta^2 c n / N'.
   void Merge(const torch::Tensor& batch_mean, const torch::Tensor& batch_var, double n) {
     torch::NoGradGuard guard;
     const auto total = count + n;
