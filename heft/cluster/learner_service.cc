@@ -29,11 +29,6 @@ using Clock = std::chrono::steady_clock;
 using config::TrainConfig;
 double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
 
-std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
-}
-
 // "field teacher_obs: 12 bytes, ..." -> "teacher_obs" (the counter key).
 std::string ReasonKey(const std::string& why) {
   std::string key = why.substr(0, why.find(':'));
@@ -96,7 +91,7 @@ struct LearnerService::Impl {
       frames = ckpt.manifest.frames();
       start_progress = ckpt.manifest.progress();
       version = stored_version;
-      log->info("resuming {} from {} (version {}, iteration {}, {} frames)", Lower(TrainConfig::Phase_Name(phase)),
+      log->info("resuming {} from {} (version {}, iteration {}, {} frames)", PhaseName(phase),
                 source, version, iteration, frames);
       return;
     }
@@ -108,7 +103,7 @@ struct LearnerService::Impl {
     learner->SetPhase(phase);
     learner->ResetLearningRate();
     version = stored_version;
-    log->info("starting {} from {} (version {})", Lower(TrainConfig::Phase_Name(phase)), source, version);
+    log->info("starting {} from {} (version {})", PhaseName(phase), source, version);
   }
 
   bool Start(const std::atomic<bool>& stop) {
@@ -149,14 +144,14 @@ struct LearnerService::Impl {
       }
       ResumeFrom(ReadCheckpoint(path), path, 0);
     } else {
-      log->info("no stored parameters: starting {} from scratch", Lower(TrainConfig::Phase_Name(config.train.phase())));
+      log->info("no stored parameters: starting {} from scratch", PhaseName(config.train.phase()));
     }
     learner->SetPhase(config.train.phase());
     start_iteration = iteration;
     start_frames = frames;
     start_time = Clock::now();
     tb = std::make_unique<TensorBoardWriter>(
-        (fs::path(config.run_dir) / "tensorboard" / Lower(TrainConfig::Phase_Name(config.train.phase()))).string());
+        (fs::path(config.run_dir) / "tensorboard" / PhaseName(config.train.phase())).string());
     progress = TrainingProgress(config.train, frames, 0, 0.0, start_progress);
     // The first version of this run: the same weights, this run's phase.
     Publish();
@@ -415,7 +410,7 @@ struct LearnerService::Impl {
     if (tc.log_every() > 0 && iteration % tc.log_every() == 0) {
       log->info("[{}] it {} | v{} | {:.2f}M frames | {:.0f} f/s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
                 "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | lag {:.2f} | dropped {} rejected {} | update {:.2f}s",
-                Lower(TrainConfig::Phase_Name(tc.phase())), iteration, version + 1, frames / 1e6, fps,
+                PhaseName(tc.phase()), iteration, version + 1, frames / 1e6, fps,
                 batch.reward_sum / std::max<int64_t>(1, batch.samples), episodes.mean_length,
                 episodes.termination_rate, last_stats.value_loss, last_stats.kl, last_stats.learning_rate,
                 lag_count > 0 ? lag_sum / lag_count : 0.0, counters.chunks_dropped_lag, counters.chunks_rejected,

@@ -168,16 +168,7 @@ struct RolloutWorker::Impl {
       stats.env_seconds += Seconds(t1, Clock::now());
       stats.act_seconds += Seconds(t0, t1);
       builder->RecordResults(t, env->rewards(), env->terminated(), env->truncated(), env->final_critic_obs());
-      for (int i = 0; i < n; ++i) {
-        stats.reward_sum += env->rewards()[i];
-        for (int k = 0; k < kNumRewardTerms; ++k) stats.term_sums[k] += env->reward_terms()[i * kNumRewardTerms + k];
-        if (env->terminated()[i] || env->truncated()[i]) {
-          ++stats.finished;
-          stats.terminated += env->terminated()[i];
-          stats.return_sum += env->finished_return()[i];
-          stats.length_sum += env->finished_length()[i];
-        }
-      }
+      stats.AddStep(*env);
     }
     builder->RecordLast(env->critic_obs());
     c.set_worker_id(identity.id());

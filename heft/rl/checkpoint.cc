@@ -32,12 +32,6 @@ uint64_t Get(const char* p, int bytes) {
   return v;
 }
 
-std::string PhaseName(config::TrainConfig::Phase phase) {
-  std::string name = config::TrainConfig::Phase_Name(phase);
-  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
-  return name;
-}
-
 std::vector<std::pair<int64_t, std::string>> ListCheckpoints(const std::string& dir,
                                                             config::TrainConfig::Phase phase) {
   std::vector<std::pair<int64_t, std::string>> found;
@@ -55,6 +49,12 @@ std::vector<std::pair<int64_t, std::string>> ListCheckpoints(const std::string& 
 }
 
 }  // namespace
+
+std::string PhaseName(config::TrainConfig::Phase phase) {
+  std::string name = config::TrainConfig::Phase_Name(phase);
+  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+  return name;
+}
 
 int64_t HostTensor::numel() const {
   int64_t n = 1;

@@ -58,6 +58,10 @@ void WriteCheckpoint(const std::string& path, const Checkpoint& checkpoint);
 // "PATH: checksum mismatch (corrupt checkpoint)" and the like.
 Checkpoint ReadCheckpoint(const std::string& path);
 
+// "teacher", "adapter", "student": checkpoint file names, TensorBoard
+// folders, logs.
+std::string PhaseName(config::TrainConfig::Phase phase);
+
 // "<dir>/<phase>_<iteration 8 digits>.ckpt".
 std::string CheckpointPath(const std::string& dir, config::TrainConfig::Phase phase, int64_t iteration);
 

@@ -25,11 +25,6 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using config::TrainConfig;
 
-std::string Lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
-}
-
 }  // namespace
 
 // Throws naming the first observation group whose layout differs.
@@ -64,6 +59,19 @@ TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
 }
 
 RolloutStats::RolloutStats() : term_sums(kNumRewardTerms, 0.0) {}
+
+void RolloutStats::AddStep(const VectorEnv& env) {
+  for (int i = 0; i < env.num_envs(); ++i) {
+    reward_sum += env.rewards()[i];
+    for (int k = 0; k < kNumRewardTerms; ++k) term_sums[k] += env.reward_terms()[i * kNumRewardTerms + k];
+    if (env.terminated()[i] || env.truncated()[i]) {
+      ++finished;
+      terminated += env.terminated()[i];
+      return_sum += env.finished_return()[i];
+      length_sum += env.finished_length()[i];
+    }
+  }
+}
 
 void EpisodeMeans::Update(const RolloutStats& r) {
   if (r.finished <= 0) return;
@@ -247,7 +255,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   learner.SetPhase(phase);
   if (!same_phase) learner.ResetLearningRate();
 
-  TensorBoardWriter tb((fs::path(config.run_dir()) / "tensorboard" / Lower(TrainConfig::Phase_Name(phase))).string());
+  TensorBoardWriter tb((fs::path(config.run_dir()) / "tensorboard" / PhaseName(phase)).string());
   const int64_t start_frames = frames, start_iteration = iteration;
   const auto start = Clock::now();
   // Training time, without the time the observer takes (evaluations).
@@ -289,16 +297,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       rollout.env_seconds += std::chrono::duration<double>(Clock::now() - t1).count();
       rollout.act_seconds += std::chrono::duration<double>(t1 - t0).count();
       learner.Record(env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
-      for (int i = 0; i < n; ++i) {
-        rollout.reward_sum += env.rewards()[i];
-        for (int k = 0; k < kNumRewardTerms; ++k) rollout.term_sums[k] += env.reward_terms()[i * kNumRewardTerms + k];
-        if (env.terminated()[i] || env.truncated()[i]) {
-          ++rollout.finished;
-          rollout.terminated += env.terminated()[i];
-          rollout.return_sum += env.finished_return()[i];
-          rollout.length_sum += env.finished_length()[i];
-        }
-      }
+      rollout.AddStep(env);
     }
     const ObsBatch last{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
     const auto update_start = Clock::now();
@@ -328,7 +327,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
       log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
                 "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s{}",
-                Lower(TrainConfig::Phase_Name(phase)), iteration, frames / 1e6, fps, std::max(0.0, eta),
+                PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate, stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
                 phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));

@@ -17,6 +17,8 @@
 
 namespace heft {
 
+class VectorEnv;
+
 // Parses a TrainConfig file: resolves `env`, `motions` and `run_dir`
 // relative to it, loads and defaults the env config. Throws heft::Error
 // naming the file and field on any problem (unknown fields included).
@@ -73,6 +75,8 @@ struct RolloutStats {
   double return_sum = 0, length_sum = 0;
   double env_seconds = 0, act_seconds = 0;
   RolloutStats();
+  // Adds the rewards, reward terms and finished episodes of env's last Step().
+  void AddStep(const VectorEnv& env);
 };
 
 // Episode means of an iteration (kept from the last iteration that ended
