@@ -42,6 +42,18 @@ config::EnvConfig BuiltinExpertEnvConfig(const std::string& robot_name) {
   return env;
 }
 
+JobExpert LoadJobExpert(const std::string& expert, const RobotModel& robot) {
+  JobExpert e;
+  if ((e.policy = BuiltinExpert(expert))) {
+    e.env_config = BuiltinExpertEnvConfig(robot.name());
+  } else {
+    auto loaded = LoadExpert(expert, robot);
+    e.policy = loaded.policy;
+    e.env_config = loaded.env_config;
+  }
+  return e;
+}
+
 std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name) {
   if (name == "builtin:hold") return std::make_shared<HoldPoseExpert>();
   if (name == "builtin:reference") return std::make_shared<ReferencePoseExpert>();
@@ -71,13 +83,7 @@ struct FarmWorker::Impl {
     if (job_loaded != job) {
       job_robot = RobotModel::Load(spec.robot_spec());
       job_library = MotionLibrary::Open(spec.motions());
-      if ((job_expert = BuiltinExpert(spec.expert()))) {
-        job_env = BuiltinExpertEnvConfig(job_robot->name());
-      } else {
-        auto loaded = LoadExpert(spec.expert(), *job_robot);
-        job_expert = loaded.policy;
-        job_env = loaded.env_config;
-      }
+      job_expert = LoadJobExpert(spec.expert(), *job_robot);
       job_loaded = job;
       GetLogger("labeler")->info("{}: job {}: {} motions in {}, expert {}", identity.id(), job, job_library->size(),
                                  spec.motions(), spec.expert());
@@ -87,8 +93,8 @@ struct FarmWorker::Impl {
     }
     LabelerOptions lo;
     lo.num_threads = options.num_threads;
-    labeler = std::make_unique<WindowLabeler>(job_env, job_robot, job_library->LoadSet({motion}), job_expert,
-                                              SettingsOf(spec), lo);
+    labeler = std::make_unique<WindowLabeler>(job_expert.env_config, job_robot, job_library->LoadSet({motion}),
+                                              job_expert.policy, SettingsOf(spec), lo);
     labeler_job = job;
     labeler_motion = motion;
     return *labeler;
@@ -213,8 +219,7 @@ struct FarmWorker::Impl {
   std::string job_loaded;
   std::shared_ptr<const RobotModel> job_robot;
   std::shared_ptr<const MotionLibrary> job_library;
-  std::shared_ptr<ExpertPolicy> job_expert;
-  config::EnvConfig job_env;
+  JobExpert job_expert;
   FarmWorkerCounters counters;
   Clock::time_point last_beat;
 };

@@ -17,6 +17,7 @@
 
 namespace heft {
 class ExpertPolicy;
+class RobotModel;
 }
 
 namespace heft::labeler {
@@ -46,6 +47,15 @@ std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name);
 // gains (policy gains cannot hold a robot up without a policy; see
 // RobotSpec standby_kp_scale), so their caps depend on the load.
 config::EnvConfig BuiltinExpertEnvConfig(const std::string& robot_name);
+
+// A job's expert and the env its rollouts run in: a built-in expert on
+// BuiltinExpertEnvConfig, or a checkpoint's teacher with the env it was
+// trained in (LoadExpert). Throws heft::Error naming the checkpoint.
+struct JobExpert {
+  std::shared_ptr<ExpertPolicy> policy;
+  config::EnvConfig env_config;
+};
+JobExpert LoadJobExpert(const std::string& expert, const RobotModel& robot);
 
 class FarmWorker {
  public:

@@ -179,15 +179,8 @@ int main(int argc, char** argv) {
     sreq.set_job_id(job);
     const auto spec = client.Call(sreq, timeout).jobs(0).spec();
     auto model = RobotModel::Load(spec.robot_spec());
-    config::EnvConfig env;
-    std::shared_ptr<ExpertPolicy> policy;
-    if ((policy = labeler::BuiltinExpert(spec.expert()))) {
-      env = labeler::BuiltinExpertEnvConfig(spec.robot());
-    } else {
-      auto loaded = LoadExpert(spec.expert(), *model);
-      env = loaded.env_config;
-      policy = loaded.policy;
-    }
+    const auto job_expert = labeler::LoadJobExpert(spec.expert(), *model);
+    const config::EnvConfig& env = job_expert.env_config;
     auto lib = MotionLibrary::Open(spec.motions());
     int index = -1;
     for (size_t i = 0; i < lib->size(); ++i) {
@@ -197,7 +190,7 @@ int main(int argc, char** argv) {
     auto set = lib->LoadSet({index});
     auto window_caps = std::make_shared<WindowCaps>(env.payload().global_cap_kg());
     window_caps->SetMotionCaps(motion_name, std::vector<double>(mc->cap_kg().begin(), mc->cap_kg().end()));
-    const auto samples = SampleTrainingLoads(env, model, (*set)[0], window_caps, policy.get());
+    const auto samples = SampleTrainingLoads(env, model, (*set)[0], window_caps, job_expert.policy.get());
     WriteCapTraceSvg(out, motion_name, std::vector<double>(mc->cap_kg().begin(), mc->cap_kg().end()), caps.window_s(),
                      samples);
     std::printf("%s: %d windows, %zu sampled loads\n", out.c_str(), mc->cap_kg_size(), samples.size());
