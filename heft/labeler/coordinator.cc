@@ -19,6 +19,9 @@ namespace heft::labeler {
 Coordinator::Coordinator(transport::Bus& bus, const CoordinatorConfig& config, const std::string& id)
     : bus_(bus), config_(config), identity_(id, cluster::Heartbeat::LABELER_COORDINATOR) {
   if (!(config.lease_s() > 0)) ThrowError("coordinator: field lease_s: value {}: expected > 0", config.lease_s());
+  if (config.max_attempts() < 1) {
+    ThrowError("coordinator: field max_attempts: value {}: expected >= 1", config.max_attempts());
+  }
   store_ = JobStore::Open(config.db());
   control_ = bus.CreateReader(kControlTopic, FarmQos());
   lease_requests_ = bus.CreateReader(kLeaseRequestTopic, FarmQos());
@@ -26,11 +29,13 @@ Coordinator::Coordinator(transport::Bus& bus, const CoordinatorConfig& config, c
   results_ = bus.CreateReader(kResultTopic, FarmQos());
   replies_ = bus.CreateWriter(kControlReplyTopic, FarmQos());
   grants_ = bus.CreateWriter(kLeaseGrantTopic, FarmQos());
+  revocations_ = bus.CreateWriter(kLeaseRevocationTopic, FarmQos());
   status_ = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
   int unfinished = 0;
   for (const auto& j : store_->ListJobs()) unfinished += j.state == JobState::kQueued || j.state == JobState::kRunning;
-  GetLogger("labeler")->info("{}: store {} ({} jobs, {} unfinished); lease {} s; bus {}", id, config.db(),
-                             store_->ListJobs().size(), unfinished, config.lease_s(), bus.Describe());
+  GetLogger("labeler")->info("{}: store {} ({} jobs, {} unfinished); lease {} s, {} attempts per task; bus {}", id,
+                             config.db(), store_->ListJobs().size(), unfinished, config.lease_s(),
+                             config.max_attempts(), bus.Describe());
 }
 
 Coordinator::~Coordinator() = default;
@@ -50,21 +55,22 @@ int Coordinator::Poll(double timeout_s) {
     const double now = JobStore::NowS();
     if (now - last_expire_ >= 0.5) {
       last_expire_ = now;
-      const int expired = store_->ExpireLeases(now);
+      const int expired = store_->ExpireLeases(now, config_.max_attempts());
       if (expired > 0) GetLogger("labeler")->info("{}: {} expired leases back in the queue", identity_.id(), expired);
     }
     if (now - last_beat_ >= config_.heartbeat_period_s()) {
       last_beat_ = now;
       auto h = identity_.NewHeartbeat("serving");
-      int64_t done = 0, total = 0;
+      int64_t done = 0, total = 0, failed = 0;
       for (const auto& j : store_->ListJobs()) {
         if (j.state == JobState::kCancelled) continue;
         done += j.done;
         total += j.total;
+        failed += j.failed;
       }
       h.set_chunks(results_accepted_);
-      h.set_message(fmt::format("windows {}/{}; duplicate results {}; bad messages {}", done, total,
-                                results_duplicate_, bad_messages_));
+      h.set_message(fmt::format("windows {}/{}; failed {}; duplicate results {}; bad messages {}", done, total,
+                                failed, results_duplicate_, bad_messages_));
       status_->Write(identity_.id(), h.SerializeAsString());
     }
     if (round > 0 || std::chrono::steady_clock::now() >= deadline) break;
@@ -96,28 +102,40 @@ JobStatus Coordinator::StatusOf(const JobInfo& j) const {
   s.set_duplicates(j.duplicates);
   s.set_created_s(j.created_s);
   s.set_finished_s(j.finished_s);
+  s.set_failed(j.failed);
   s.mutable_spec()->ParseFromString(j.spec);
-  // Rate over the last minute of results (or since the first one).
-  const auto rows = store_->Results(j.id);
-  const double now = JobStore::NowS();
-  int recent = 0;
-  double first = now;
-  int64_t rollouts = 0;
-  for (const auto& r : rows) {
-    rollouts += r.rollouts;
-    if (r.finished_s >= now - 60.0) {
-      ++recent;
-      first = std::min(first, r.finished_s);
+  if (j.failed > 0) {
+    const auto failures = store_->Failures(j.id);
+    for (size_t i = 0; i < failures.size() && i < 5; ++i) {
+      const auto& f = failures[i];
+      s.add_failures(fmt::format("{} window {}: {}", f.motion_name, f.window, f.error));
     }
   }
-  const double span = j.state == JobState::kDone ? std::max(1e-3, j.finished_s - j.created_s) : now - first;
-  s.set_windows_per_second(j.state == JobState::kDone ? rows.size() / span : (recent > 1 ? recent / std::max(span, 1e-3) : 0));
-  s.set_rollouts(rollouts);
+  // Rate over the last minute of results (SQL aggregates: a status of a
+  // 100k-window job reads no rows).
+  const double now = JobStore::NowS();
+  const ResultStats stats = store_->Stats(j.id, now - 60.0);
+  const bool finished = j.state == JobState::kDone || j.state == JobState::kFailed;
+  if (finished) {
+    s.set_windows_per_second(stats.results / std::max(1e-3, j.finished_s - j.created_s));
+  } else if (stats.recent > 1) {
+    s.set_windows_per_second(stats.recent / std::max(now - stats.first_recent_s, 1e-3));
+  }
+  s.set_rollouts(stats.rollouts);
   return s;
 }
 
 config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job_id) {
   const JobInfo j = store.GetJob(job_id);
+  if (j.state == JobState::kFailed) {
+    std::string list;
+    const auto failures = store.Failures(job_id);
+    for (size_t i = 0; i < failures.size() && i < 5; ++i) {
+      list += fmt::format("; {} window {}: {}", failures[i].motion_name, failures[i].window, failures[i].error);
+    }
+    ThrowError("job {}: failed: {} of {} windows could not be labeled{}{}", job_id, j.failed, j.total, list,
+               failures.size() > 5 ? "; ..." : "");
+  }
   if (j.state != JobState::kDone) {
     ThrowError("job {}: not done ({} of {} windows labeled, state {})", job_id, j.done, j.total, JobStateName(j.state));
   }
@@ -164,8 +182,7 @@ void Coordinator::HandleControl(const std::string& payload) {
   ControlRequest req;
   ControlReply reply;
   if (!req.ParseFromString(payload) || req.requester().empty()) {
-    ++bad_messages_;
-    log->warn("{}: a control message that does not parse ({} bytes); ignored", identity_.id(), payload.size());
+    BadMessage(kControlTopic, payload.size());
     return;
   }
   try {
@@ -205,11 +222,16 @@ void Coordinator::HandleControl(const std::string& payload) {
       case ControlRequest::RESULTS:
         reply = Results(req.job_id());
         break;
-      case ControlRequest::CANCEL:
-        store_->CancelJob(req.job_id());
+      case ControlRequest::CANCEL: {
+        const auto ended = store_->CancelJob(req.job_id());
         *reply.add_jobs() = StatusOf(store_->GetJob(req.job_id()));
-        log->info("{}: job {} cancelled", identity_.id(), req.job_id());
+        // Tell the workers now rather than at their next renewal.
+        std::map<std::string, std::vector<int64_t>> by_worker;
+        for (const auto& e : ended) by_worker[e.worker].push_back(e.lease_id);
+        for (const auto& [worker, ids] : by_worker) Revoke(worker, ids, "job " + req.job_id() + " cancelled");
+        log->info("{}: job {} cancelled ({} leases revoked)", identity_.id(), req.job_id(), ended.size());
         break;
+      }
       default:
         ThrowError("field op: {}: unknown", static_cast<int>(req.op()));
     }
@@ -224,7 +246,7 @@ void Coordinator::HandleControl(const std::string& payload) {
 void Coordinator::HandleLeaseRequest(const std::string& payload) {
   LeaseRequest req;
   if (!req.ParseFromString(payload) || req.worker_id().empty()) {
-    ++bad_messages_;
+    BadMessage(kLeaseRequestTopic, payload.size());
     return;
   }
   LeaseGrant grant;
@@ -256,12 +278,14 @@ void Coordinator::HandleLeaseRequest(const std::string& payload) {
 void Coordinator::HandleRenewal(const std::string& payload) {
   LeaseRenewal r;
   if (!r.ParseFromString(payload) || r.worker_id().empty()) {
-    ++bad_messages_;
+    BadMessage(kLeaseRenewalTopic, payload.size());
     return;
   }
   try {
-    store_->RenewLeases(r.worker_id(), std::vector<int64_t>(r.lease_ids().begin(), r.lease_ids().end()),
-                        config_.lease_s(), JobStore::NowS());
+    const auto lost = store_->RenewLeases(
+        r.worker_id(), std::vector<int64_t>(r.lease_ids().begin(), r.lease_ids().end()), config_.lease_s(),
+        JobStore::NowS());
+    if (!lost.empty()) Revoke(r.worker_id(), lost, "lease expired, finished, cancelled or taken over");
   } catch (const std::exception& e) {
     GetLogger("labeler")->warn("{}: renewal from {}: {}", identity_.id(), r.worker_id(), e.what());
   }
@@ -271,23 +295,26 @@ void Coordinator::HandleResult(const std::string& payload) {
   auto log = GetLogger("labeler");
   TaskResult r;
   if (!r.ParseFromString(payload) || r.worker_id().empty()) {
-    ++bad_messages_;
-    return;
-  }
-  if (!r.error().empty()) {
-    log->warn("{}: {} could not label task {} of {}: {} (its lease will expire)", identity_.id(), r.worker_id(),
-              r.task_index(), r.job_id(), r.error());
+    BadMessage(kResultTopic, payload.size());
     return;
   }
   try {
+    if (!r.error().empty()) {
+      const auto outcome = store_->RecordFailure(r.job_id(), r.task_index(), r.lease_id(), r.worker_id(), r.error(),
+                                                 config_.max_attempts(), JobStore::NowS());
+      log->warn("{}: {} could not label task {} of {}: {} ({})", identity_.id(), r.worker_id(), r.task_index(),
+                r.job_id(), r.error(),
+                outcome == FailureOutcome::kFailed     ? "last attempt: the task failed"
+                : outcome == FailureOutcome::kRequeued ? "back in the queue"
+                                                       : "a stale lease: ignored");
+      return;
+    }
     // A cap must be a load of the job's grid (or 0): a first result stands
     // for good, so a bad one must not get in.
     {
-      LabelJobSpec spec;
-      spec.ParseFromString(store_->GetJob(r.job_id()).spec);
-      const auto grid = ParseLoadGrid(spec.load_grid());
+      const auto& grid = GridOf(r.job_id());
       if (r.cap_kg() != 0 && std::find(grid.begin(), grid.end(), r.cap_kg()) == grid.end()) {
-        ThrowError("field cap_kg: {} is not a load of the job's grid {}", r.cap_kg(), spec.load_grid());
+        ThrowError("field cap_kg: {} is not a load of job {}'s grid {}", r.cap_kg(), r.job_id(), FormatLoadGrid(grid));
       }
     }
     const auto outcome = store_->RecordResult(r.job_id(), r.task_index(), r.lease_id(), r.worker_id(), r.cap_kg(),
@@ -309,6 +336,33 @@ void Coordinator::HandleResult(const std::string& payload) {
     ++bad_messages_;
     log->warn("{}: result from {} rejected: {}", identity_.id(), r.worker_id(), e.what());
   }
+}
+
+void Coordinator::BadMessage(const char* topic, size_t bytes) {
+  // Logged, but not without bound: a broken peer may send thousands.
+  if (++bad_messages_ <= 20 || bad_messages_ % 1000 == 0) {
+    GetLogger("labeler")->warn("{}: a message on {} that does not parse or names no sender ({} bytes); ignored "
+                               "({} bad messages so far)",
+                               identity_.id(), topic, bytes, bad_messages_);
+  }
+}
+
+const std::vector<double>& Coordinator::GridOf(const std::string& job_id) {
+  auto it = grids_.find(job_id);
+  if (it == grids_.end()) {
+    LabelJobSpec spec;
+    spec.ParseFromString(store_->GetJob(job_id).spec);  // throws on an unknown job
+    it = grids_.emplace(job_id, ParseLoadGrid(spec.load_grid())).first;
+  }
+  return it->second;
+}
+
+void Coordinator::Revoke(const std::string& worker, const std::vector<int64_t>& lease_ids, const std::string& reason) {
+  LeaseRevocation r;
+  r.set_worker_id(worker);
+  for (int64_t id : lease_ids) r.add_lease_ids(id);
+  r.set_reason(reason);
+  revocations_->Write(worker, r.SerializeAsString());
 }
 
 }  // namespace heft::labeler

@@ -7,8 +7,10 @@
 #pragma once
 
 #include <atomic>
+#include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "heft/cluster/service_identity.h"
 #include "heft/labeler.pb.h"
@@ -36,6 +38,10 @@ class Coordinator {
   void HandleLeaseRequest(const std::string& payload);
   void HandleRenewal(const std::string& payload);
   void HandleResult(const std::string& payload);
+  void BadMessage(const char* topic, size_t bytes);
+  void Revoke(const std::string& worker, const std::vector<int64_t>& lease_ids, const std::string& reason);
+  // The job's load grid (parsed once per job: specs never change).
+  const std::vector<double>& GridOf(const std::string& job_id);
   JobStatus StatusOf(const JobInfo& job) const;
   ControlReply Results(const std::string& job_id) const;
 
@@ -44,13 +50,15 @@ class Coordinator {
   cluster::ServiceIdentity identity_;
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<transport::Reader> control_, lease_requests_, renewals_, results_;
-  std::unique_ptr<transport::Writer> replies_, grants_, status_;
+  std::unique_ptr<transport::Writer> replies_, grants_, revocations_, status_;
+  std::map<std::string, std::vector<double>> grids_;
   double last_expire_ = 0, last_beat_ = 0;
   int64_t results_accepted_ = 0, results_duplicate_ = 0, bad_messages_ = 0;
 };
 
 // The caps file of a finished job (Algorithm 1's labels per motion, window
-// by window, with the settings). Throws heft::Error if the job is not done.
+// by window, with the settings). Throws heft::Error if the job is not done
+// (naming its failed windows and their errors if it failed).
 config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job_id);
 
 }  // namespace heft::labeler

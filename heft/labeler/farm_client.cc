@@ -2,16 +2,75 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <filesystem>
 #include <random>
 #include <thread>
 
 #include "fmt/format.h"
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "heft/labeler/farm_worker.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/robot/robot_model.h"
+#include "heft/sim/env_config.h"
+#include "heft/sim/payload.h"
+#include "heft/wpc/expert.h"
+#include "heft/wpc/trace_plot.h"
 #include "heft/labeler/farm_topics.h"
 #include "heft/motion/motion_library.h"
 #include "heft/wpc/window_search.h"
 
 namespace heft::labeler {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string RobotSpecPath(const std::string& robot) {
+  if (robot != "g1" && robot != "l7") ThrowError("--robot: '{}': expected g1 or l7", robot);
+  return SourcePath("configs/robots/" + robot + ".textproto");
+}
+
+}  // namespace
+
+LabelJobSpec CheckedJobSpec(const std::string& motions, const std::string& expert, const std::string& robot,
+                            double window, const std::string& grid, double ramp, const std::string& method) {
+  LabelJobSpec spec;
+  if (!fs::is_directory(motions)) ThrowError("--motions: '{}': no such motion library", motions);
+  spec.set_motions(fs::absolute(motions).string());
+  spec.set_robot(robot);
+  spec.set_robot_spec(RobotSpecPath(robot));
+  auto lib = MotionLibrary::Open(spec.motions());
+  if (lib->robot() != robot) ThrowError("--motions: {}: library is for robot '{}', --robot is '{}'", motions, lib->robot(), robot);
+  auto model = RobotModel::Load(spec.robot_spec());
+  if (BuiltinExpert(expert)) {
+    spec.set_expert(expert);
+  } else {
+    if (!fs::exists(expert)) ThrowError("--expert: '{}': no such checkpoint", expert);
+    spec.set_expert(fs::absolute(expert).string());
+    spec.set_expert_crc32(Crc32(ReadFileBytes(spec.expert())));
+  }
+  // Robot, layouts, CRC: throws naming the file.
+  const JobExpert job_expert = LoadJobExpert(spec.expert(), *model);
+  const double control_hz = 1.0 / job_expert.env_config.control_dt();
+  if (std::abs(lib->fps() - control_hz) > 1e-6) {
+    ThrowError("--motions: {}: library fps {} differs from the expert env's control rate {} Hz (rollouts step the "
+               "reference once per control step: resample the library)",
+               motions, lib->fps(), control_hz);
+  }
+  SearchSettings settings;
+  settings.window_s = window;
+  settings.grid_kg = ParseLoadGrid(grid);
+  settings.ramp_s = ramp;
+  settings.method = ParseMethod(method);
+  ValidateSearchSettings(settings, job_expert.env_config.control_dt());
+  spec.set_window_s(window);
+  spec.set_load_grid(FormatLoadGrid(settings.grid_kg));
+  spec.set_ramp_s(ramp);
+  spec.set_method(MethodName(settings.method));
+  return spec;
+}
 
 FarmClient::FarmClient(transport::Bus& bus, std::string requester) : requester_(std::move(requester)) {
   std::random_device rd;
@@ -73,14 +132,51 @@ std::string FormatJobStatus(const JobStatus& s) {
   std::string bar(filled, '#');
   bar += std::string(kWidth - filled, '.');
   std::string eta = "-";
-  if (s.state() == "done") {
-    eta = "done";
+  if (s.state() == "done" || s.state() == "failed" || s.state() == "cancelled") {
+    eta = s.state();
   } else if (s.windows_per_second() > 0) {
-    eta = fmt::format("{:.0f}s", (s.total() - s.done()) / s.windows_per_second());
+    eta = fmt::format("{:.0f}s", (s.total() - s.done() - s.failed()) / s.windows_per_second());
   }
-  return fmt::format("{} {:<9} [{}] {}/{} windows  {:.2f}/s  ETA {}  (leased {}, duplicates {}, rollouts {})", s.job_id(),
-                     s.state(), bar, s.done(), s.total(), s.windows_per_second(), eta, s.leased(), s.duplicates(),
-                     s.rollouts());
+  std::string line = fmt::format(
+      "{} {:<9} [{}] {}/{} windows  {:.2f}/s  ETA {}  (leased {}, failed {}, duplicates {}, rollouts {})", s.job_id(),
+      s.state(), bar, s.done(), s.total(), s.windows_per_second(), eta, s.leased(), s.failed(), s.duplicates(),
+      s.rollouts());
+  for (const auto& f : s.failures()) line += "\n    failed: " + f;
+  return line;
+}
+
+void WriteJobTracePlot(const LabelJobSpec& spec, const config::PayloadCapsFile& caps, const std::string& motion,
+                       const std::string& out, const TracePlotOptions& options, size_t* num_samples) {
+  if (fs::path(out).extension() != ".svg") {
+    ThrowError("--out: '{}': the trace plot is written as SVG (name it .svg; convert with any SVG tool for PNG)", out);
+  }
+  if (!(options.progress >= 0 && options.progress <= 1)) {
+    ThrowError("--progress: {}: expected WPC training progress p in [0, 1]", options.progress);
+  }
+  const config::PayloadCapsFile::MotionCaps* mc = nullptr;
+  for (const auto& m : caps.motions()) {
+    if (m.motion() == motion) mc = &m;
+  }
+  if (mc == nullptr) ThrowError("--motion: '{}' is not in the job's caps", motion);
+  auto model = RobotModel::Load(spec.robot_spec());
+  const auto job_expert = LoadJobExpert(spec.expert(), *model);
+  const config::EnvConfig env =
+      options.training_env.empty() ? job_expert.env_config : LoadEnvConfig(options.training_env);
+  auto lib = MotionLibrary::Open(spec.motions());
+  int index = -1;
+  for (size_t i = 0; i < lib->size(); ++i) {
+    if (lib->entry(i).name == motion) index = static_cast<int>(i);
+  }
+  if (index < 0) ThrowError("--motion: '{}' is not in {}", motion, spec.motions());
+  auto set = lib->LoadSet({index});
+  const std::vector<double> caps_kg(mc->cap_kg().begin(), mc->cap_kg().end());
+  auto window_caps = std::make_shared<WindowCaps>(env.payload().global_cap_kg());
+  window_caps->SetMotionCaps(motion, caps_kg);
+  TraceSamplingOptions so;
+  so.progress = options.progress;
+  const auto samples = SampleTrainingLoads(env, model, (*set)[0], window_caps, job_expert.policy.get(), so);
+  WriteCapTraceSvg(out, motion, caps_kg, caps.window_s(), samples);
+  if (num_samples) *num_samples = samples.size();
 }
 
 }  // namespace heft::labeler

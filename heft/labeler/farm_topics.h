@@ -15,8 +15,10 @@ inline constexpr const char* kControlReplyTopic = "heft_labeler_reply";
 inline constexpr const char* kLeaseRequestTopic = "heft_labeler_lease_request";
 inline constexpr const char* kLeaseRenewalTopic = "heft_labeler_lease_renewal";
 inline constexpr const char* kResultTopic = "heft_labeler_result";
-// Coordinator -> worker (keyed by worker id).
+// Coordinator -> worker (keyed by worker id): grants, and revocations of
+// leases the worker must stop working on.
 inline constexpr const char* kLeaseGrantTopic = "heft_labeler_lease";
+inline constexpr const char* kLeaseRevocationTopic = "heft_labeler_revoke";
 
 // Keep-all with room: readers are drained every poll, and a full reader
 // would stall the process's whole domain (heft/transport/dds_bus.h).

@@ -1,13 +1,17 @@
 #include "heft/labeler/farm_worker.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <cstdlib>
 #include <mutex>
 #include <optional>
 #include <random>
+#include <set>
 #include <thread>
 
+#include "fmt/format.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
@@ -67,9 +71,14 @@ struct FarmWorker::Impl {
     renewals = bus.CreateWriter(kLeaseRenewalTopic, FarmQos());
     results = bus.CreateWriter(kResultTopic, FarmQos());
     grants = bus.CreateReader(kLeaseGrantTopic, FarmQos());
+    revocations = bus.CreateReader(kLeaseRevocationTopic, FarmQos());
     status = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     std::random_device rd;
     request_id = (static_cast<uint64_t>(rd()) << 32) | rd();
+    // Fault injection (the raced-lease test): a worker that never hears its
+    // revocations, like one cut off from the coordinator's messages.
+    const char* ignore = std::getenv("HEFT_FAULT_IGNORE_REVOCATIONS");
+    ignore_revocations = ignore != nullptr && std::string(ignore) == "1";
   }
 
   // The labeler of `job` (built once per job: library, expert, env).
@@ -93,6 +102,7 @@ struct FarmWorker::Impl {
     }
     LabelerOptions lo;
     lo.num_threads = options.num_threads;
+    lo.stop_requested = [this] { return Revoked(current_lease.load()); };
     labeler = std::make_unique<WindowLabeler>(job_expert.env_config, job_robot, job_library->LoadSet({motion}),
                                               job_expert.policy, SettingsOf(spec), lo);
     labeler_job = job;
@@ -100,7 +110,46 @@ struct FarmWorker::Impl {
     return *labeler;
   }
 
+  bool Revoked(int64_t lease_id) {
+    std::lock_guard<std::mutex> lock(revoked_mu);
+    return revoked.count(lease_id) > 0;
+  }
+
+  // Takes what has arrived on the grant and revocation topics without
+  // waiting. Every worker's reader sees every worker's grants (keyed by
+  // worker id), so they are drained while labeling too: a reader left full
+  // would hold up the coordinator's writes. Our own late grant (of a request
+  // that timed out) is kept for the next Step: its tasks are leased to us.
+  void DrainControl() {
+    transport::Sample s;
+    while (grants->Take(&s, 0.0)) {
+      LeaseGrant g;
+      if (g.ParseFromString(s.payload) && g.worker_id() == identity.id() && g.leases_size() > 0) {
+        std::lock_guard<std::mutex> lock(revoked_mu);
+        late_grants.push_back(std::move(g));
+      }
+    }
+    while (revocations->Take(&s, 0.0)) {
+      LeaseRevocation r;
+      if (!r.ParseFromString(s.payload) || r.worker_id() != identity.id()) continue;
+      if (ignore_revocations) continue;
+      std::lock_guard<std::mutex> lock(revoked_mu);
+      for (int64_t id : r.lease_ids()) revoked.insert(id);
+      GetLogger("labeler")->info("{}: {} lease(s) revoked: {}", identity.id(), r.lease_ids_size(), r.reason());
+    }
+  }
+
+  std::optional<LeaseGrant> TakeLateGrant() {
+    std::lock_guard<std::mutex> lock(revoked_mu);
+    if (late_grants.empty()) return std::nullopt;
+    LeaseGrant g = std::move(late_grants.front());
+    late_grants.erase(late_grants.begin());
+    return g;
+  }
+
   std::optional<LeaseGrant> RequestLease() {
+    DrainControl();
+    if (auto late = TakeLateGrant()) return late;
     LeaseRequest req;
     req.set_worker_id(identity.id());
     req.set_max_tasks(std::max(1, options.tasks_per_lease));
@@ -129,7 +178,8 @@ struct FarmWorker::Impl {
     const auto grant = RequestLease();
     if (!grant || grant->leases_size() == 0) return false;
     const double lease_s = grant->lease_s() > 0 ? grant->lease_s() : 30.0;
-    // Renew every lease of the grant (every third of the lease) until each is reported.
+    // Renew every lease of the grant (every third of the lease) until each
+    // is reported, and take revocations and others' grants meanwhile.
     std::mutex mu;
     std::condition_variable cv;
     bool done = false;
@@ -137,14 +187,29 @@ struct FarmWorker::Impl {
     for (const auto& lease : grant->leases()) pending.push_back(lease.lease_id());
     std::thread renewer([&] {
       std::unique_lock<std::mutex> lock(mu);
-      while (!cv.wait_for(lock, std::chrono::duration<double>(lease_s / 3), [&] { return done; })) {
+      auto next_renewal = Clock::now() + std::chrono::duration<double>(lease_s / 3);
+      while (!cv.wait_for(lock, std::chrono::milliseconds(100), [&] { return done; })) {
+        DrainControl();
+        if (Clock::now() < next_renewal) continue;
+        next_renewal = Clock::now() + std::chrono::duration<double>(lease_s / 3);
         LeaseRenewal renewal;
         renewal.set_worker_id(identity.id());
-        for (int64_t id : pending) renewal.add_lease_ids(id);
-        if (!pending.empty()) renewals->Write(identity.id(), renewal.SerializeAsString());
+        for (int64_t id : pending) {
+          if (!Revoked(id)) renewal.add_lease_ids(id);
+        }
+        if (renewal.lease_ids_size() > 0) renewals->Write(identity.id(), renewal.SerializeAsString());
       }
     });
     for (const auto& lease : grant->leases()) {
+      if (Revoked(lease.lease_id())) {
+        ++counters.revoked;
+        GetLogger("labeler")->info("{}: task {} of {} revoked before it started; skipped", identity.id(),
+                                   lease.task().task_index(), lease.job_id());
+        std::lock_guard<std::mutex> lock(mu);
+        pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
+        continue;
+      }
+      current_lease = lease.lease_id();
       TaskResult r;
       r.set_job_id(lease.job_id());
       r.set_task_index(lease.task().task_index());
@@ -166,6 +231,15 @@ struct FarmWorker::Impl {
         r.set_steps_simulated(w.steps_simulated);
         counters.rollouts += w.rollouts;
         counters.steps_simulated += w.steps_simulated;
+      } catch (const LabelStopped& e) {
+        // Revoked mid-window: nobody wants this result any more.
+        ++counters.revoked;
+        current_lease = 0;
+        GetLogger("labeler")->info("{}: task {} of {} revoked: {}", identity.id(), lease.task().task_index(),
+                                   lease.job_id(), e.what());
+        std::lock_guard<std::mutex> lock(mu);
+        pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
+        continue;
       } catch (const std::exception& e) {
         // heft::Error or anything else: report it, keep serving.
         r.set_error(e.what());
@@ -173,6 +247,7 @@ struct FarmWorker::Impl {
         labeler.reset();  // rebuild the job's labeler next time
         GetLogger("labeler")->error("{}: {}", identity.id(), e.what());
       }
+      current_lease = 0;
       r.set_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
       counters.label_seconds += r.seconds();
       // A volatile write with no coordinator matched would be lost: wait
@@ -194,6 +269,11 @@ struct FarmWorker::Impl {
     }
     cv.notify_all();
     renewer.join();
+    {
+      // Lease ids are never reused: the ones of this grant are done with.
+      std::lock_guard<std::mutex> lock(revoked_mu);
+      for (const auto& lease : grant->leases()) revoked.erase(lease.lease_id());
+    }
     return true;
   }
 
@@ -204,6 +284,7 @@ struct FarmWorker::Impl {
     auto h = identity.NewHeartbeat(state);
     h.set_chunks(counters.windows);
     h.set_frames(counters.steps_simulated);
+    h.set_message(fmt::format("windows {}; errors {}; revoked {}", counters.windows, counters.errors, counters.revoked));
     status->Write(identity.id(), h.SerializeAsString());
   }
 
@@ -211,7 +292,13 @@ struct FarmWorker::Impl {
   cluster::ServiceIdentity identity;
   FarmWorkerOptions options;
   std::unique_ptr<transport::Writer> requests, renewals, results, status;
-  std::unique_ptr<transport::Reader> grants;
+  std::unique_ptr<transport::Reader> grants, revocations;
+  // Guards revoked and late_grants (the renewer thread fills them).
+  std::mutex revoked_mu;
+  std::set<int64_t> revoked;
+  std::vector<LeaseGrant> late_grants;
+  std::atomic<int64_t> current_lease{0};
+  bool ignore_revocations = false;
   uint64_t request_id = 0;
   std::unique_ptr<WindowLabeler> labeler;
   std::string labeler_job;

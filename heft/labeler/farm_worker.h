@@ -1,7 +1,9 @@
 // A labeler farm worker: leases one task (a motion window) at a time from
 // the coordinator, labels it with Algorithm 1 (heft/wpc WindowLabeler, the
 // same code as the in-process reference), renews its lease while it works,
-// and reports the cap. Stateless apart from a cache of the current job's
+// and reports the cap. A lease the coordinator revokes (cancelled job, or
+// expired and taken over) is dropped within a fraction of a second, mid-
+// rollout if need be. Stateless apart from a cache of the current job's
 // labeler (library, expert, rollout env). Survives the coordinator going
 // away: it keeps asking.
 #pragma once
@@ -37,6 +39,7 @@ struct FarmWorkerCounters {
   int64_t steps_simulated = 0;
   double label_seconds = 0;
   int64_t errors = 0;
+  int64_t revoked = 0;  // leases the coordinator revoked (cancelled job, taken over): stopped, no result sent
 };
 
 // "builtin:hold" (zero actions) and "builtin:reference" (PD to the clean

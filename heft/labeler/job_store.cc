@@ -131,36 +131,52 @@ class Transaction {
   bool committed_ = false;
 };
 
-constexpr const char* kSchema = R"sql(
--- schema_version: the layout below; next_job, next_lease: id counters, never reused.
-CREATE TABLE meta (
-  key TEXT PRIMARY KEY,
-  value INTEGER NOT NULL);
-CREATE TABLE jobs (
+// The jobs and tasks tables, by name (the v1 -> v2 migration builds them
+// under a temporary name). v2 added the 'failed' states and last_error.
+std::string JobsTableSql(const std::string& name) {
+  return fmt::format(R"sql(
+CREATE TABLE {} (
   id TEXT PRIMARY KEY,
   seq INTEGER NOT NULL UNIQUE,
   spec BLOB NOT NULL,
-  state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'done', 'cancelled')),
+  state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'done', 'failed', 'cancelled')),
   created_at REAL NOT NULL,
   finished_at REAL,
   total_tasks INTEGER NOT NULL,
-  duplicate_results INTEGER NOT NULL DEFAULT 0);
-CREATE TABLE tasks (
+  duplicate_results INTEGER NOT NULL DEFAULT 0);)sql",
+                     name);
+}
+
+std::string TasksTableSql(const std::string& name) {
+  return fmt::format(R"sql(
+CREATE TABLE {} (
   job_id TEXT NOT NULL REFERENCES jobs (id),
   task_index INTEGER NOT NULL,
   motion_index INTEGER NOT NULL,
   motion_name TEXT NOT NULL,
   window_index INTEGER NOT NULL,
-  state TEXT NOT NULL CHECK (state IN ('queued', 'leased', 'done')),
+  state TEXT NOT NULL CHECK (state IN ('queued', 'leased', 'done', 'failed')),
   lease_id INTEGER,
   lease_worker TEXT,
   lease_expires_at REAL,
   attempts INTEGER NOT NULL DEFAULT 0,
-  PRIMARY KEY (job_id, task_index));
+  last_error TEXT,
+  PRIMARY KEY (job_id, task_index));)sql",
+                     name);
+}
+
+constexpr const char* kTaskIndexes = R"sql(
 -- LeaseTasks: a job's queued tasks in order; GetJob: counts per state.
 CREATE INDEX tasks_by_state ON tasks (job_id, state, task_index);
 CREATE INDEX tasks_by_expiry ON tasks (lease_expires_at) WHERE state = 'leased';
 CREATE UNIQUE INDEX tasks_by_lease ON tasks (lease_id) WHERE lease_id IS NOT NULL;
+)sql";
+
+constexpr const char* kResultsAndMeta = R"sql(
+-- schema_version: the layout; next_job, next_lease: id counters, never reused.
+CREATE TABLE meta (
+  key TEXT PRIMARY KEY,
+  value INTEGER NOT NULL);
 CREATE TABLE results (
   job_id TEXT NOT NULL,
   task_index INTEGER NOT NULL,
@@ -171,6 +187,7 @@ CREATE TABLE results (
   finished_at REAL NOT NULL,
   PRIMARY KEY (job_id, task_index),
   FOREIGN KEY (job_id, task_index) REFERENCES tasks (job_id, task_index));
+CREATE INDEX results_by_time ON results (job_id, finished_at);
 INSERT INTO meta (key, value) VALUES ('next_job', 1), ('next_lease', 1);
 )sql";
 
@@ -180,13 +197,14 @@ int64_t QueryInt(const Db& db, const char* sql) {
   return s.Int(0);
 }
 
-// Whether the file holds no schema at all (new or empty). Otherwise checks
-// it is a job store of kSchemaVersion, and throws naming the path if not.
-bool IsFreshOrThrow(const Db& db) {
+// The file's schema version: 0 if it holds no schema at all (new or
+// empty). Otherwise checks it is a job store this build can open (version
+// 1, migrated on open, or kSchemaVersion) and throws naming the path if not.
+int64_t StoredSchemaVersion(const Db& db) {
   // The first read of the file: a non-database fails here, with NOTADB.
   const int64_t objects = QueryInt(db, "SELECT count(*) FROM sqlite_master");
   const int64_t app_id = QueryInt(db, "PRAGMA application_id");
-  if (objects == 0 && app_id == 0) return true;
+  if (objects == 0 && app_id == 0) return 0;
   if (app_id != kApplicationId) {
     ThrowError("{}: an SQLite database, but not a labeler job store (application_id {:#x}, expected {:#x}); "
                "left untouched",
@@ -199,18 +217,63 @@ bool IsFreshOrThrow(const Db& db) {
     ThrowError("{}: schema_version {} is newer than this build's {}: open it with newer code; left untouched",
                db.path, version, JobStore::kSchemaVersion);
   }
-  if (version != JobStore::kSchemaVersion) {
-    ThrowError("{}: schema_version {}: this build reads only version {} (no migration); left untouched", db.path,
-               version, JobStore::kSchemaVersion);
+  if (version < 1) {
+    ThrowError("{}: schema_version {}: not a version any build wrote (corrupt); left untouched", db.path, version);
   }
-  return false;
+  return version;
+}
+
+// Version 1 -> 2: the jobs and tasks tables gain the 'failed' state (and
+// tasks a last_error column). SQLite cannot change a CHECK in place, so
+// both are rebuilt (new table, copy, drop, rename) in one transaction,
+// with foreign keys off for the swap and checked before the commit.
+void MigrateV1ToV2(const Db& db) {
+  Exec(db, "PRAGMA foreign_keys = OFF");  // a no-op inside a transaction, so before it
+  {
+    Transaction txn(db, /*write=*/true);
+    Exec(db, JobsTableSql("jobs_v2").c_str());
+    Exec(db,
+         "INSERT INTO jobs_v2 (id, seq, spec, state, created_at, finished_at, total_tasks, duplicate_results) "
+         "SELECT id, seq, spec, state, created_at, finished_at, total_tasks, duplicate_results FROM jobs");
+    Exec(db, TasksTableSql("tasks_v2").c_str());
+    Exec(db,
+         "INSERT INTO tasks_v2 (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
+         "lease_worker, lease_expires_at, attempts) SELECT job_id, task_index, motion_index, motion_name, "
+         "window_index, state, lease_id, lease_worker, lease_expires_at, attempts FROM tasks");
+    Exec(db, "DROP TABLE tasks");
+    Exec(db, "DROP TABLE jobs");
+    Exec(db, "ALTER TABLE jobs_v2 RENAME TO jobs");
+    Exec(db, "ALTER TABLE tasks_v2 RENAME TO tasks");
+    Exec(db, kTaskIndexes);
+    Exec(db, "CREATE INDEX IF NOT EXISTS results_by_time ON results (job_id, finished_at)");
+    Exec(db, "UPDATE meta SET value = 2 WHERE key = 'schema_version'");
+    Statement fk(db, "PRAGMA foreign_key_check");
+    if (fk.Step()) ThrowError("{}: migrating to schema version 2: table {} row {} lost its reference", db.path, fk.Text(0), fk.Int(1));
+    txn.Commit();
+  }
+  Exec(db, "PRAGMA foreign_keys = ON");
+}
+
+// Brings job `id`'s state up to date after one of its tasks finished or
+// failed: with nothing queued or leased it is done, or failed if a task
+// failed. A cancelled job stays cancelled.
+void SettleJob(const Db& db, const std::string& id, double now_s) {
+  Statement s(db,
+              "UPDATE jobs SET "
+              "state = CASE WHEN EXISTS (SELECT 1 FROM tasks WHERE job_id = ?1 AND state IN ('queued', 'leased')) "
+              "THEN 'running' WHEN EXISTS (SELECT 1 FROM tasks WHERE job_id = ?1 AND state = 'failed') "
+              "THEN 'failed' ELSE 'done' END, "
+              "finished_at = CASE WHEN EXISTS (SELECT 1 FROM tasks WHERE job_id = ?1 "
+              "AND state IN ('queued', 'leased')) THEN NULL ELSE ?2 END "
+              "WHERE id = ?1 AND state IN ('queued', 'running', 'done', 'failed')");
+  s.BindText(1, id).BindReal(2, now_s).Run();
 }
 
 JobState ParseJobState(const Db& db, const std::string& text) {
-  for (JobState s : {JobState::kQueued, JobState::kRunning, JobState::kDone, JobState::kCancelled}) {
+  for (JobState s : {JobState::kQueued, JobState::kRunning, JobState::kDone, JobState::kFailed, JobState::kCancelled}) {
     if (text == JobStateName(s)) return s;
   }
-  ThrowError("{}: {}: stored job state '{}' is not queued, running, done or cancelled", db.path, db.what, text);
+  ThrowError("{}: {}: stored job state '{}' is not queued, running, done, failed or cancelled", db.path, db.what, text);
 }
 
 // Reads a job's row and its task counts; `id` must exist or it throws.
@@ -237,6 +300,7 @@ JobInfo ReadJob(const Db& db, const std::string& id) {
     if (state == "queued") info.queued = n;
     if (state == "leased") info.leased = n;
     if (state == "done") info.done = n;
+    if (state == "failed") info.failed = n;
   }
   return info;
 }
@@ -251,6 +315,8 @@ const char* JobStateName(JobState state) {
       return "running";
     case JobState::kDone:
       return "done";
+    case JobState::kFailed:
+      return "failed";
     case JobState::kCancelled:
       return "cancelled";
   }
@@ -281,7 +347,7 @@ std::unique_ptr<JobStore> JobStore::Open(const std::string& path) {
 
   // Checked before anything writes (even the WAL switch rewrites the header):
   // a foreign or newer file is left exactly as it was.
-  bool fresh = IsFreshOrThrow(db);
+  int64_t version = StoredSchemaVersion(db);
   {
     Statement s(db, "PRAGMA journal_mode = WAL");
     if (!s.Step() || s.Text(0) != "wal") ThrowError("{}: cannot switch the job store to WAL journaling", path);
@@ -289,18 +355,28 @@ std::unique_ptr<JobStore> JobStore::Open(const std::string& path) {
   // FULL: the WAL is synced at every commit, so a returned call is on disk.
   Exec(db, "PRAGMA synchronous = FULL");
   Exec(db, "PRAGMA foreign_keys = ON");
-  if (fresh) {
+  if (version == 0) {
     Transaction txn(db, /*write=*/true);
     // Another process may have created the schema since the check above.
-    fresh = IsFreshOrThrow(db);
-    if (fresh) {
-      Exec(db, kSchema);
-      Statement version(db, "INSERT INTO meta (key, value) VALUES ('schema_version', ?)");
-      version.BindInt(1, kSchemaVersion).Run();
+    version = StoredSchemaVersion(db);
+    if (version == 0) {
+      Exec(db, kResultsAndMeta);
+      Exec(db, JobsTableSql("jobs").c_str());
+      Exec(db, TasksTableSql("tasks").c_str());
+      Exec(db, kTaskIndexes);
+      Statement v(db, "INSERT INTO meta (key, value) VALUES ('schema_version', ?)");
+      v.BindInt(1, kSchemaVersion).Run();
       Exec(db, fmt::format("PRAGMA application_id = {}", kApplicationId).c_str());
     }
     txn.Commit();
-    if (fresh) GetLogger(kLogger)->info("{}: created a job store (schema version {})", path, kSchemaVersion);
+    if (version == 0) {
+      GetLogger(kLogger)->info("{}: created a job store (schema version {})", path, kSchemaVersion);
+      return store;
+    }
+  }
+  if (version == 1) {
+    MigrateV1ToV2(db);
+    GetLogger(kLogger)->info("{}: migrated the job store from schema version 1 to {}", path, kSchemaVersion);
   }
   return store;
 }
@@ -344,12 +420,18 @@ std::string JobStore::CreateJob(const std::string& spec_bytes, const std::vector
   return id;
 }
 
-void JobStore::CancelJob(const std::string& id, double now_s) {
+std::vector<EndedLease> JobStore::CancelJob(const std::string& id, double now_s) {
   std::lock_guard<std::mutex> lock(mu_);
   const Db db{db_, path_, "cancelling a job"};
   Transaction txn(db, /*write=*/true);
   const JobState state = ReadJob(db, id).state;
-  if (state == JobState::kDone || state == JobState::kCancelled) return;
+  std::vector<EndedLease> ended;
+  if (state == JobState::kDone || state == JobState::kFailed || state == JobState::kCancelled) return ended;
+  {
+    Statement s(db, "SELECT lease_worker, lease_id FROM tasks WHERE job_id = ? AND state = 'leased'");
+    s.BindText(1, id);
+    while (s.Step()) ended.push_back(EndedLease{s.Text(0), s.Int(1)});
+  }
   Statement job(db, "UPDATE jobs SET state = 'cancelled', finished_at = ? WHERE id = ?");
   job.BindReal(1, now_s).BindText(2, id).Run();
   // Ending the leases makes the workers' next heartbeat tell them to stop.
@@ -358,6 +440,7 @@ void JobStore::CancelJob(const std::string& id, double now_s) {
                    "WHERE job_id = ? AND state = 'leased'");
   leases.BindText(1, id).Run();
   txn.Commit();
+  return ended;
 }
 
 JobInfo JobStore::GetJob(const std::string& id) const {
@@ -474,17 +557,123 @@ std::vector<int64_t> JobStore::RenewLeases(const std::string& worker_id, const s
   return lost;
 }
 
-int JobStore::ExpireLeases(double now_s) {
+int JobStore::ExpireLeases(double now_s, int max_attempts) {
   std::lock_guard<std::mutex> lock(mu_);
   const Db db{db_, path_, "expiring leases"};
   Transaction txn(db, /*write=*/true);
+  int expired = 0;
+  if (max_attempts > 0) {
+    // Jobs whose tasks fail here must be settled afterwards.
+    std::vector<std::string> jobs;
+    {
+      Statement s(db,
+                  "SELECT DISTINCT job_id FROM tasks WHERE state = 'leased' AND lease_expires_at <= ? "
+                  "AND attempts >= ?");
+      s.BindReal(1, now_s).BindInt(2, max_attempts);
+      while (s.Step()) jobs.push_back(s.Text(0));
+    }
+    Statement fail(db,
+                   "UPDATE tasks SET state = 'failed', lease_worker = NULL, lease_expires_at = NULL, "
+                   "last_error = 'lease expired on attempt ' || attempts || ' of ' || ?2 || "
+                   "': its worker stopped renewing it (killed, hung or cut off)' || "
+                   "CASE WHEN last_error IS NULL THEN '' ELSE '; before that: ' || last_error END "
+                   "WHERE state = 'leased' AND lease_expires_at <= ?1 AND attempts >= ?2");
+    fail.BindReal(1, now_s).BindInt(2, max_attempts).Run();
+    expired += sqlite3_changes(db_);
+    for (const auto& job : jobs) SettleJob(db, job, now_s);
+  }
   Statement s(db,
               "UPDATE tasks SET state = 'queued', lease_id = NULL, lease_worker = NULL, lease_expires_at = NULL "
               "WHERE state = 'leased' AND lease_expires_at <= ?");
   s.BindReal(1, now_s).Run();
-  const int expired = sqlite3_changes(db_);
+  expired += sqlite3_changes(db_);
   txn.Commit();
   return expired;
+}
+
+FailureOutcome JobStore::RecordFailure(const std::string& job_id, int task_index, int64_t lease_id,
+                                       const std::string& worker, const std::string& error, int max_attempts,
+                                       double now_s) {
+  if (max_attempts < 1) {
+    ThrowError("{}: failure of {} task {}: max_attempts {}: must be >= 1", path_, job_id, task_index, max_attempts);
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  const Db db{db_, path_, "recording a failure"};
+  Transaction txn(db, /*write=*/true);
+  int attempts = 0;
+  {
+    // Only the current holder's report counts: a stale lease's task has
+    // moved on (re-leased, done or cancelled).
+    Statement task(db,
+                   "SELECT attempts FROM tasks WHERE job_id = ? AND task_index = ? AND state = 'leased' "
+                   "AND lease_id = ? AND lease_worker = ?");
+    task.BindText(1, job_id).BindInt(2, task_index).BindInt(3, lease_id).BindText(4, worker);
+    if (!task.Step()) return FailureOutcome::kStale;
+    attempts = static_cast<int>(task.Int(0));
+  }
+  const bool failed = attempts >= max_attempts;
+  Statement s(db,
+              "UPDATE tasks SET state = ?, lease_id = CASE WHEN ? THEN lease_id ELSE NULL END, "
+              "lease_worker = NULL, lease_expires_at = NULL, last_error = ? WHERE job_id = ? AND task_index = ?");
+  s.BindText(1, failed ? "failed" : "queued").BindInt(2, failed ? 1 : 0);
+  s.BindText(3, fmt::format("attempt {} of {} on '{}': {}", attempts, max_attempts, worker, error));
+  s.BindText(4, job_id).BindInt(5, task_index).Run();
+  if (failed) SettleJob(db, job_id, now_s);
+  txn.Commit();
+  return failed ? FailureOutcome::kFailed : FailureOutcome::kRequeued;
+}
+
+std::vector<TaskFailure> JobStore::Failures(const std::string& job_id) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const Db db{db_, path_, "reading failures"};
+  Transaction txn(db, /*write=*/false);
+  {
+    Statement job(db, "SELECT 1 FROM jobs WHERE id = ?");
+    job.BindText(1, job_id);
+    if (!job.Step()) ThrowError("{}: job id '{}': no such job", path_, job_id);
+  }
+  Statement s(db,
+              "SELECT task_index, motion_index, motion_name, window_index, attempts, last_error FROM tasks "
+              "WHERE job_id = ? AND state = 'failed' ORDER BY task_index");
+  s.BindText(1, job_id);
+  std::vector<TaskFailure> failures;
+  while (s.Step()) {
+    TaskFailure f;
+    f.task_index = static_cast<int>(s.Int(0));
+    f.motion_index = static_cast<int>(s.Int(1));
+    f.motion_name = s.Text(2);
+    f.window = static_cast<int>(s.Int(3));
+    f.attempts = static_cast<int>(s.Int(4));
+    f.error = s.Text(5);
+    failures.push_back(std::move(f));
+  }
+  txn.Commit();
+  return failures;
+}
+
+ResultStats JobStore::Stats(const std::string& job_id, double since_s) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const Db db{db_, path_, "reading result statistics"};
+  Transaction txn(db, /*write=*/false);
+  ResultStats r;
+  {
+    Statement s(db, "SELECT count(*), coalesce(sum(rollouts), 0) FROM results WHERE job_id = ?");
+    s.BindText(1, job_id);
+    if (s.Step()) {
+      r.results = s.Int(0);
+      r.rollouts = s.Int(1);
+    }
+  }
+  {
+    Statement s(db, "SELECT count(*), min(finished_at) FROM results WHERE job_id = ? AND finished_at >= ?");
+    s.BindText(1, job_id).BindReal(2, since_s);
+    if (s.Step()) {
+      r.recent = s.Int(0);
+      r.first_recent_s = s.IsNull(1) ? 0.0 : s.Real(1);
+    }
+  }
+  txn.Commit();
+  return r;
 }
 
 ResultOutcome JobStore::RecordResult(const std::string& job_id, int task_index, int64_t lease_id,
@@ -528,17 +717,12 @@ ResultOutcome JobStore::RecordResult(const std::string& job_id, int task_index, 
   insert.BindInt(6, lease_id).BindReal(7, now_s).Run();
   // The done task keeps its last lease_id, for tracing; it holds no lease any more.
   Statement done(db,
-                 "UPDATE tasks SET state = 'done', lease_worker = NULL, lease_expires_at = NULL "
+                 "UPDATE tasks SET state = 'done', lease_worker = NULL, lease_expires_at = NULL, last_error = NULL "
                  "WHERE job_id = ? AND task_index = ?");
   done.BindText(1, job_id).BindInt(2, task_index).Run();
-  // A cancelled job stays cancelled; an active one is done with its last task.
-  Statement finish(db,
-                   "UPDATE jobs SET state = CASE WHEN EXISTS (SELECT 1 FROM tasks WHERE job_id = ?1 "
-                   "AND state IN ('queued', 'leased')) THEN 'running' ELSE 'done' END, "
-                   "finished_at = CASE WHEN EXISTS (SELECT 1 FROM tasks WHERE job_id = ?1 "
-                   "AND state IN ('queued', 'leased')) THEN NULL ELSE ?2 END "
-                   "WHERE id = ?1 AND state IN ('queued', 'running')");
-  finish.BindText(1, job_id).BindReal(2, now_s).Run();
+  // A cancelled job stays cancelled; an active one is done with its last
+  // task (and a failed one whose failed task this was may become done).
+  SettleJob(db, job_id, now_s);
   txn.Commit();
   return ResultOutcome::kAccepted;
 }

@@ -22,6 +22,13 @@
 // will report or renew; leases that expired while it was down go back to the
 // queue at its first ExpireLeases() call.
 //
+// Failure policy: a task whose worker reports an error goes straight back to
+// the queue, and one whose lease expires goes back at the sweep, until it
+// has been leased max_attempts times; then it is failed (with the last
+// error) and never leased again. A job whose tasks are all done or failed
+// is failed if any failed. A result that still arrives for a failed task
+// is accepted (labels are deterministic) and may turn the job done.
+//
 // Result policy: the first result recorded for a task stands, whichever lease
 // (current, expired or replaced) it carries, because labels are deterministic:
 // a worker that finishes late on an expired lease did the same work as the one
@@ -48,8 +55,8 @@ struct TaskSpec {
   int window = 0;
 };
 
-enum class JobState { kQueued, kRunning, kDone, kCancelled };
-// "queued", "running", "done", "cancelled" (as stored).
+enum class JobState { kQueued, kRunning, kDone, kFailed, kCancelled };
+// "queued", "running", "done", "failed", "cancelled" (as stored).
 const char* JobStateName(JobState state);
 
 struct JobInfo {
@@ -59,6 +66,7 @@ struct JobInfo {
   int done = 0;            // tasks with a result
   int leased = 0;          // tasks under a lease (including expired ones not yet swept by ExpireLeases)
   int queued = 0;          // tasks waiting for a lease
+  int failed = 0;          // tasks given up on (see the failure policy)
   int64_t duplicates = 0;  // results received for tasks that already had one
   double created_s = 0;
   double finished_s = 0;  // when it became done or cancelled; 0 before
@@ -86,6 +94,36 @@ enum class ResultOutcome {
   kUnknownTask,  // no such job or task index: nothing stored
 };
 
+enum class FailureOutcome {
+  kRequeued,  // back in the queue for another attempt
+  kFailed,    // that was its last attempt: failed for good
+  kStale,     // the lease is no longer the task's (expired, re-leased, done, cancelled): ignored
+};
+
+// A task given up on, with its last error.
+struct TaskFailure {
+  int task_index = 0;
+  int motion_index = 0;
+  std::string motion_name;
+  int window = 0;
+  int attempts = 0;
+  std::string error;
+};
+
+// A lease that CancelJob ended: its worker should stop.
+struct EndedLease {
+  std::string worker;
+  int64_t lease_id = 0;
+};
+
+// Aggregates of a job's results, for status lines (no row copies).
+struct ResultStats {
+  int64_t results = 0;
+  int64_t rollouts = 0;       // summed over results
+  int64_t recent = 0;         // results finished at or after since_s
+  double first_recent_s = 0;  // the earliest of those; 0 if none
+};
+
 struct TaskResultRow {
   int task_index = 0;
   int motion_index = 0;
@@ -101,7 +139,8 @@ struct TaskResultRow {
 class JobStore {
  public:
   // The schema this code reads and writes.
-  static constexpr int kSchemaVersion = 1;
+  // 2 added the failed states; a version 1 file is migrated on open.
+  static constexpr int kSchemaVersion = 2;
 
   // Opens the store at `path`, creating the file and schema if it is missing
   // or empty. Throws heft::Error naming `path` if it cannot be opened or
@@ -128,10 +167,11 @@ class JobStore {
 
   // Cancels job `id`: its queued tasks are never leased again and its leases
   // end (their renewals fail); results already stored are kept, and a late
-  // result for one of its tasks is still accepted. Cancelling a done or
-  // cancelled job changes nothing. Throws heft::Error naming the path and id
-  // if there is no such job.
-  void CancelJob(const std::string& id, double now_s = NowS());
+  // result for one of its tasks is still accepted. Returns the leases it
+  // ended, so their workers can be told at once. Cancelling a done, failed
+  // or cancelled job changes nothing. Throws heft::Error naming the path
+  // and id if there is no such job.
+  std::vector<EndedLease> CancelJob(const std::string& id, double now_s = NowS());
 
   // Throws heft::Error naming the path and id if there is no such job.
   JobInfo GetJob(const std::string& id) const;
@@ -155,8 +195,23 @@ class JobStore {
                                    double lease_s, double now_s);
 
   // Returns every leased task whose lease expired at or before now_s to the
-  // queue, and returns how many. The coordinator calls it periodically.
-  int ExpireLeases(double now_s);
+  // queue, or fails it if it has been leased max_attempts times (0: no
+  // limit), and returns how many. The coordinator calls it periodically.
+  int ExpireLeases(double now_s, int max_attempts = 0);
+
+  // The holder of lease `lease_id` could not label its task: `error` is
+  // kept, and the task goes back to the queue or, on its max_attempts-th
+  // attempt, fails (see the failure policy). A report on a lease the task
+  // no longer has is ignored (kStale). Throws heft::Error if max_attempts < 1.
+  FailureOutcome RecordFailure(const std::string& job_id, int task_index, int64_t lease_id, const std::string& worker,
+                               const std::string& error, int max_attempts, double now_s);
+
+  // The failed tasks of job `job_id`, in task order. Throws heft::Error
+  // naming the path and id if there is no such job.
+  std::vector<TaskFailure> Failures(const std::string& job_id) const;
+
+  // Counts over job `job_id`'s results (an unknown id has none).
+  ResultStats Stats(const std::string& job_id, double since_s) const;
 
   // Records the cap a worker found for task `task_index` of `job_id` (see the
   // result policy above). Accepted results mark the task done, and the job

@@ -300,6 +300,10 @@ std::vector<int8_t> WindowLabeler::RunCandidates(int motion, int window, const s
   const uint8_t* terminated = env_->terminated();
   const uint8_t* truncated = env_->truncated();
   for (int s = 1; s <= f.steps() && live > 0; ++s) {
+    if (s % 25 == 0 && options_.stop_requested && options_.stop_requested()) {
+      throw LabelStopped(fmt::format("motion {} window {}: stopped at step {} of {}", names_[motion], window, s,
+                                     f.steps()));
+    }
     expert_->Act(*env_, actions_.data());
     env_->Step(actions_.data(), active_.data());
     if (steps) *steps += live;

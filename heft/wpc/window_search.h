@@ -37,6 +37,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -140,6 +141,15 @@ struct LabelerOptions {
   // size or more = all at once (lowest latency; simulates every candidate),
   // 0 = num_threads (one candidate per thread). Labels do not depend on it.
   int candidates_per_round = 0;
+  // Polled every 25 control steps of a rollout (when set): once it returns
+  // true, Label abandons the window by throwing LabelStopped (the labeler
+  // farm's worker stops a window whose lease was revoked).
+  std::function<bool()> stop_requested;
+};
+
+// Thrown by WindowLabeler::Label when LabelerOptions::stop_requested said so.
+struct LabelStopped : std::runtime_error {
+  using std::runtime_error::runtime_error;
 };
 
 // Runs Algorithm 1 on the windows of a motion set. Candidate j always runs

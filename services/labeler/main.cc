@@ -1,8 +1,8 @@
 // labeler: the WPC labeler farm (heft/labeler, heft/wpc).
-//   labeler coordinator [--db labeler.db] [--lease 30]
+//   labeler coordinator [--db labeler.db] [--lease 30] [--max-attempts 3]
 //   labeler worker [--id ID] [--threads N]
 //   labeler submit --motions LIB --expert CKPT|builtin:hold --robot g1|l7 [--window 5 --grid 30:0:5 --ramp 1 --method linear]
-//   labeler status [JOB] | results JOB --out caps.pb | cancel JOB | plot JOB --motion NAME --out trace.svg
+//   labeler status [JOB] | results JOB --out caps.pb | cancel JOB | plot JOB --motion NAME --out trace.svg [--progress 1 --train-config ENV]
 // All roles meet on one DDS domain (--domain, default 20), pinned by
 // --dds-config (default configs/dds/loopback.xml) unless CYCLONEDDS_URI is set.
 #include <unistd.h>
@@ -14,64 +14,18 @@
 
 #include "heft/cluster/service_identity.h"
 #include "heft/cluster/stop_signal.h"
-#include "heft/common/checksum.h"
 #include "heft/common/error.h"
-#include "heft/rl/checkpoint.h"
 #include "heft/common/paths.h"
 #include "heft/labeler/coordinator.h"
 #include "heft/labeler/farm_client.h"
 #include "heft/labeler/farm_worker.h"
-#include "heft/motion/motion_library.h"
-#include "heft/robot/robot_model.h"
-#include "heft/sim/env_config.h"
-#include "heft/sim/payload.h"
 #include "heft/transport/dds_bus.h"
 #include "heft/wpc/caps_file.h"
-#include "heft/wpc/expert.h"
-#include "heft/wpc/trace_plot.h"
-#include "heft/wpc/window_search.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using namespace heft;
-
-std::string RobotSpecPath(const std::string& robot) {
-  if (robot != "g1" && robot != "l7") ThrowError("--robot: '{}': expected g1 or l7", robot);
-  return SourcePath("configs/robots/" + robot + ".textproto");
-}
-
-// Checks a job before anything is sent: library, robot, expert, grid.
-labeler::LabelJobSpec CheckedSpec(const std::string& motions, const std::string& expert, const std::string& robot,
-                                  double window, const std::string& grid, double ramp, const std::string& method) {
-  labeler::LabelJobSpec spec;
-  if (!fs::is_directory(motions)) ThrowError("--motions: '{}': no such motion library", motions);
-  spec.set_motions(fs::absolute(motions).string());
-  spec.set_robot(robot);
-  spec.set_robot_spec(RobotSpecPath(robot));
-  auto lib = MotionLibrary::Open(spec.motions());
-  if (lib->robot() != robot) ThrowError("--motions: {}: library is for robot '{}', --robot is '{}'", motions, lib->robot(), robot);
-  auto model = RobotModel::Load(spec.robot_spec());
-  if (labeler::BuiltinExpert(expert)) {
-    spec.set_expert(expert);
-  } else {
-    if (!fs::exists(expert)) ThrowError("--expert: '{}': no such checkpoint", expert);
-    spec.set_expert(fs::absolute(expert).string());
-    LoadExpert(spec.expert(), *model);  // robot, layouts, CRC: throws naming the file
-    spec.set_expert_crc32(Crc32(ReadFileBytes(spec.expert())));
-  }
-  SearchSettings settings;
-  settings.window_s = window;
-  settings.grid_kg = ParseLoadGrid(grid);
-  settings.ramp_s = ramp;
-  settings.method = ParseMethod(method);
-  ValidateSearchSettings(settings, 0.02);
-  spec.set_window_s(window);
-  spec.set_load_grid(FormatLoadGrid(settings.grid_kg));
-  spec.set_ramp_s(ramp);
-  spec.set_method(MethodName(settings.method));
-  return spec;
-}
 
 }  // namespace
 
@@ -90,6 +44,9 @@ int main(int argc, char** argv) {
   auto* coord = app.add_subcommand("coordinator", "Run the coordinator (SQLite job store)");
   coord->add_option("--db", db, "SQLite job store")->capture_default_str();
   coord->add_option("--lease", lease_s, "Lease time-out (s)")->capture_default_str();
+  int max_attempts = 3;
+  coord->add_option("--max-attempts", max_attempts, "Leases of a task (errors and expiries) before it fails")
+      ->capture_default_str();
   std::string worker_id;
   int threads = 1;
   auto* worker = app.add_subcommand("worker", "Run a worker");
@@ -117,6 +74,11 @@ int main(int argc, char** argv) {
   plot->add_option("job", job, "Job id")->required();
   plot->add_option("--motion", motion_name, "Motion name")->required();
   plot->add_option("--out", out, "Output .svg")->required();
+  labeler::TracePlotOptions plot_options;
+  plot->add_option("--progress", plot_options.progress, "WPC training progress p of the sampled loads")
+      ->capture_default_str();
+  plot->add_option("--train-config", plot_options.training_env,
+                   "Env config the loads are sampled in (default: the expert's training env)");
   CLI11_PARSE(app, argc, argv);
 
   const auto& stop = cluster::InstallStopSignals();
@@ -127,6 +89,7 @@ int main(int argc, char** argv) {
       labeler::CoordinatorConfig c;
       c.set_db(db);
       c.set_lease_s(lease_s);
+      c.set_max_attempts(max_attempts);
       labeler::Coordinator coordinator(*bus, c, "labeler-coordinator");
       coordinator.Run(stop);
       return 0;
@@ -142,7 +105,7 @@ int main(int argc, char** argv) {
     labeler::ControlRequest req;
     if (submit->parsed()) {
       req.set_op(labeler::ControlRequest::SUBMIT);
-      *req.mutable_spec() = CheckedSpec(motions, expert, robot, window, grid, ramp, method);
+      *req.mutable_spec() = labeler::CheckedJobSpec(motions, expert, robot, window, grid, ramp, method);
       for (const auto& t : labeler::TasksOfLibrary(req.spec().motions(), window)) *req.add_tasks() = t;
       const auto reply = client.Call(req, timeout);
       std::printf("%s\n", reply.job_id().c_str());
@@ -169,31 +132,14 @@ int main(int argc, char** argv) {
       return 0;
     }
     // plot: the caps of one motion and the loads a training env samples under them.
-    const config::PayloadCapsFile::MotionCaps* mc = nullptr;
-    for (const auto& m : caps.motions()) {
-      if (m.motion() == motion_name) mc = &m;
-    }
-    if (mc == nullptr) ThrowError("--motion: '{}' is not in job {}", motion_name, job);
     labeler::ControlRequest sreq;
     sreq.set_op(labeler::ControlRequest::STATUS);
     sreq.set_job_id(job);
     const auto spec = client.Call(sreq, timeout).jobs(0).spec();
-    auto model = RobotModel::Load(spec.robot_spec());
-    const auto job_expert = labeler::LoadJobExpert(spec.expert(), *model);
-    const config::EnvConfig& env = job_expert.env_config;
-    auto lib = MotionLibrary::Open(spec.motions());
-    int index = -1;
-    for (size_t i = 0; i < lib->size(); ++i) {
-      if (lib->entry(i).name == motion_name) index = static_cast<int>(i);
-    }
-    if (index < 0) ThrowError("--motion: '{}' is not in {}", motion_name, spec.motions());
-    auto set = lib->LoadSet({index});
-    auto window_caps = std::make_shared<WindowCaps>(env.payload().global_cap_kg());
-    window_caps->SetMotionCaps(motion_name, std::vector<double>(mc->cap_kg().begin(), mc->cap_kg().end()));
-    const auto samples = SampleTrainingLoads(env, model, (*set)[0], window_caps, job_expert.policy.get());
-    WriteCapTraceSvg(out, motion_name, std::vector<double>(mc->cap_kg().begin(), mc->cap_kg().end()), caps.window_s(),
-                     samples);
-    std::printf("%s: %d windows, %zu sampled loads\n", out.c_str(), mc->cap_kg_size(), samples.size());
+    size_t samples = 0;
+    labeler::WriteJobTracePlot(spec, caps, motion_name, out, plot_options, &samples);
+    std::printf("%s: motion %s, %zu sampled loads at progress %.2f\n", out.c_str(), motion_name.c_str(), samples,
+                plot_options.progress);
     return 0;
   } catch (const Error& e) {
     std::fprintf(stderr, "labeler: %s\n", e.what());

@@ -18,12 +18,16 @@
 
 #include "heft/cluster/process.h"
 #include "heft/common/paths.h"
+#include "heft/labeler/farm_topics.h"
 #include "heft/labeler/farm_worker.h"
 #include "heft/labeler/job_store.h"
 #include "heft/motion/motion_library.h"
 #include "heft/motion/procedural.h"
 #include "heft/rl/checkpoint.h"
+#include "heft/motion/csv_import.h"
 #include "heft/robot/robot_model.h"
+#include "heft/transport/dds_bus.h"
+#include "heft/transport/topics.h"
 #include "heft/sim/env_config.h"
 #include "heft/wpc/caps_file.h"
 #include "heft/wpc/expert.h"
@@ -57,13 +61,19 @@ class Farm : public ::testing::Test {
   std::vector<std::string> Base() const {
     return {cluster::ServiceBinary("labeler"), "--domain", std::to_string(domain_), "--timeout", "20"};
   }
-  ChildProcess Start(std::vector<std::string> args, const std::string& log) {
+  ChildProcess Start(std::vector<std::string> args, const std::string& log, const std::vector<std::string>& env = {}) {
     auto argv = Base();
     argv.insert(argv.end(), args.begin(), args.end());
-    return ChildProcess::Spawn(argv, dir_.File(log));
+    return ChildProcess::Spawn(argv, dir_.File(log), env);
   }
-  ChildProcess Coordinator(double lease_s = 2.0) {
-    return Start({"coordinator", "--db", dir_.File("jobs.db"), "--lease", std::to_string(lease_s)}, "coordinator.log");
+  ChildProcess Coordinator(double lease_s = 2.0, int max_attempts = 3) {
+    return Start({"coordinator", "--db", dir_.File("jobs.db"), "--lease", std::to_string(lease_s), "--max-attempts",
+                  std::to_string(max_attempts)},
+                 "coordinator.log");
+  }
+  std::string Log(const std::string& name) {
+    std::ifstream in(dir_.File(name));
+    return std::string(std::istreambuf_iterator<char>(in), {});
   }
   // Runs a CLI command to completion and returns its exit code and stdout+stderr.
   CliRun Cli(const std::vector<std::string>& args) {
@@ -170,8 +180,10 @@ TEST_F(Farm, SurvivesAKilledWorkerACoordinatorRestartAndARacedLease) {
 
   // 2. Two workers race on one expired lease: b is paused holding a lease
   // past its expiry, c takes the task over, then b resumes and reports
-  // too: one result is kept, the duplicate counted.
-  auto b = Start({"worker", "--id", "b"}, "b.log");
+  // too: one result is kept, the duplicate counted. (b plays a worker cut
+  // off from the coordinator's messages, which never hears that its lease
+  // was revoked: a worker that hears it stops and sends nothing.)
+  auto b = Start({"worker", "--id", "b"}, "b.log", {"HEFT_FAULT_IGNORE_REVOCATIONS=1"});
   ASSERT_TRUE(WaitFor([&] {
     const auto j = Job(job);
     return j.leased > 0 && j.done > done_at_kill;
@@ -209,6 +221,132 @@ TEST_F(Farm, SurvivesAKilledWorkerACoordinatorRestartAndARacedLease) {
   }
 }
 
+TEST_F(Farm, CancellingARunningJobRevokesItsLeasesAtOnceAndKeepsItsResults) {
+  domain_ = 80;
+  MakeLibrary(6);
+  // A long lease: without the revocation the worker would go on for 60 s.
+  auto coordinator = Coordinator(60.0);
+  const std::string job = Submit();
+  auto w = Start({"worker", "--id", "w"}, "w.log");
+  ASSERT_TRUE(WaitFor([&] { return Job(job).done >= 1 && Job(job).leased > 0; }, 90)) << Cli({"status", job}).out;
+  const CliRun cancel = Cli({"cancel", job});
+  ASSERT_EQ(cancel.code, 0) << cancel.out;
+  EXPECT_NE(cancel.out.find("cancelled"), std::string::npos) << cancel.out;
+  const int done_at_cancel = Job(job).done;
+  // The worker hears of it within a second or two (not at lease expiry)
+  // and stops mid-window: nothing more is leased or labeled for the job.
+  ASSERT_TRUE(WaitFor([&] { return Log("w.log").find("revoked") != std::string::npos; }, 10)) << Log("w.log");
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const JobInfo after = Job(job);
+  EXPECT_EQ(after.state, JobState::kCancelled);
+  EXPECT_EQ(after.leased, 0);
+  EXPECT_LE(after.done, done_at_cancel + 1);  // at most a result already on the wire
+  EXPECT_GE(after.done, 1);                  // the results before the cancel are kept
+  EXPECT_EQ(static_cast<int>(JobStore::Open(dir_.File("jobs.db"))->Results(job).size()), after.done);
+  // The worker keeps serving: a new job is labeled to the end.
+  const std::string next = Submit("30:0:15");
+  ASSERT_TRUE(WaitFor([&] { return Job(next).state == JobState::kDone; }, 180)) << Cli({"status", next}).out;
+  const CliRun results = Cli({"results", job, "--out", dir_.File("x.pb")});
+  EXPECT_EQ(results.code, 2);
+  EXPECT_NE(results.out.find("cancelled"), std::string::npos) << results.out;
+}
+
+TEST_F(Farm, AWindowThatCannotBeLabeledIsRetriedThenFailsTheJobNamingTheError) {
+  domain_ = 82;
+  MakeLibrary(2);
+  auto coordinator = Coordinator(5.0, /*max_attempts=*/2);
+  const std::string job = Submit();
+  const int total = Job(job).total;
+  // Damage the library after the submit: the last clip's record is cut
+  // short, so its windows cannot be loaded on any worker.
+  std::string shard;
+  for (const auto& e : fs::directory_iterator(dir_.File("lib"))) {
+    if (e.path().filename().string().rfind("shard-", 0) == 0) shard = e.path().string();
+  }
+  ASSERT_FALSE(shard.empty());
+  fs::resize_file(shard, fs::file_size(shard) - 64);
+  auto w1 = Start({"worker", "--id", "w1"}, "w1.log");
+  auto w2 = Start({"worker", "--id", "w2"}, "w2.log");
+  ASSERT_TRUE(WaitFor([&] { return Job(job).state == JobState::kFailed; }, 180)) << Cli({"status", job}).out;
+  const JobInfo info = Job(job);
+  EXPECT_GT(info.failed, 0);
+  EXPECT_GT(info.done, 0) << "the undamaged clip's windows are labeled";
+  EXPECT_EQ(info.done + info.failed, total);
+  const auto failures = JobStore::Open(dir_.File("jobs.db"))->Failures(job);
+  ASSERT_EQ(static_cast<int>(failures.size()), info.failed);
+  for (const auto& f : failures) {
+    EXPECT_EQ(f.attempts, 2) << f.error;
+    EXPECT_NE(f.error.find("attempt 2 of 2"), std::string::npos) << f.error;
+  }
+  const CliRun status = Cli({"status", job});
+  EXPECT_NE(status.out.find("failed"), std::string::npos) << status.out;
+  const CliRun results = Cli({"results", job, "--out", dir_.File("caps.pb")});
+  EXPECT_EQ(results.code, 2) << results.out;
+  EXPECT_NE(results.out.find("could not be labeled"), std::string::npos) << results.out;
+  EXPECT_NE(results.out.find(failures[0].motion_name), std::string::npos) << results.out;
+  EXPECT_FALSE(fs::exists(dir_.File("caps.pb")));
+}
+
+TEST_F(Farm, MalformedMessagesOnEveryTopicAreCountedAndTheFarmKeepsServing) {
+  domain_ = 84;
+  auto coordinator = Coordinator(10.0);
+  const std::string job = Submit("30:0:15");
+  {
+    // Another process on the farm's domain sends junk and lies.
+    auto bus = transport::MakeDdsBus(domain_);
+    auto control = bus->CreateWriter(kControlTopic, FarmQos());
+    auto requests = bus->CreateWriter(kLeaseRequestTopic, FarmQos());
+    auto renewals = bus->CreateWriter(kLeaseRenewalTopic, FarmQos());
+    auto results = bus->CreateWriter(kResultTopic, FarmQos());
+    ASSERT_TRUE(WaitFor([&] { return results->matched_readers() > 0 && control->matched_readers() > 0; }, 20));
+    const std::string junk = "\xff\xff\xff\xff not protobuf";
+    for (auto* w : {control.get(), requests.get(), renewals.get(), results.get()}) EXPECT_TRUE(w->Write("x", junk));
+    // Well-formed but wrong: a cap off the grid, an unknown job, a negative
+    // cap, a renewal of leases nobody holds, a lease request for 10^6 tasks.
+    TaskResult r;
+    r.set_job_id(job);
+    r.set_task_index(0);
+    r.set_lease_id(1);
+    r.set_worker_id("liar");
+    r.set_rollouts(1);
+    r.set_cap_kg(12.5);
+    EXPECT_TRUE(results->Write("liar", r.SerializeAsString()));
+    r.set_cap_kg(-5);
+    EXPECT_TRUE(results->Write("liar", r.SerializeAsString()));
+    r.set_cap_kg(15);
+    r.set_job_id("job-9999");
+    EXPECT_TRUE(results->Write("liar", r.SerializeAsString()));
+    LeaseRenewal renewal;
+    renewal.set_worker_id("liar");
+    renewal.add_lease_ids(424242);
+    EXPECT_TRUE(renewals->Write("liar", renewal.SerializeAsString()));
+    LeaseRequest greedy;
+    greedy.set_worker_id("greedy");
+    greedy.set_max_tasks(1000000);
+    EXPECT_TRUE(requests->Write("greedy", greedy.SerializeAsString()));
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+  }
+  // The greedy lease got at most the coordinator's clamp (16) and expires;
+  // nothing the liar said was stored.
+  EXPECT_LE(Job(job).leased, 16);
+  EXPECT_EQ(Job(job).done, 0);
+  const CliRun status = Cli({"status", job});
+  EXPECT_EQ(status.code, 0) << status.out;
+  // A real worker finishes the job with the true labels.
+  auto w = Start({"worker", "--id", "w"}, "w.log");
+  ASSERT_TRUE(WaitFor([&] { return Job(job).state == JobState::kDone; }, 180)) << Cli({"status", job}).out;
+  for (const auto& row : JobStore::Open(dir_.File("jobs.db"))->Results(job)) {
+    EXPECT_NE(row.worker, "liar");
+    EXPECT_TRUE(row.cap_kg == 30 || row.cap_kg == 15 || row.cap_kg == 0) << row.cap_kg;
+  }
+  const std::string log = Log("coordinator.log");
+  EXPECT_NE(log.find("does not parse"), std::string::npos) << log;
+  EXPECT_NE(log.find("not a load of job"), std::string::npos) << log;
+  EXPECT_NE(log.find("job id 'job-9999': no such job"), std::string::npos) << log;
+  EXPECT_NE(log.find("cap_kg: -5 is not a load"), std::string::npos) << log;
+  EXPECT_NE(log.find("heft_labeler_lease_renewal that does not parse"), std::string::npos) << log;
+}
+
 TEST_F(Farm, BadSubmissionsAreClearErrorsAndNothingStoredIsLost) {
   domain_ = 66;
   auto coordinator = Coordinator();
@@ -233,6 +371,17 @@ TEST_F(Farm, BadSubmissionsAreClearErrorsAndNothingStoredIsLost) {
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--grid", "30:0:-5"}, "30:0:-5");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--grid", "thirty"}, "thirty");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--robot", "l7"}, "robot");
+  // A library at 30 fps: the expert's env steps at 50 Hz.
+  {
+    auto robot = RobotModel::Load(SourcePath("configs/robots/g1.textproto"));
+    auto lib = MotionLibrary::Open(dir_.File("lib"));
+    const auto motion = lib->Load(0);
+    const Clip slow = ResampleClip(*robot, *motion.clean, 30.0);
+    MotionLibraryWriter writer(dir_.File("lib30"), lib->robot(), lib->joint_names(), lib->body_names(), 30.0);
+    writer.Add(slow, nullptr, "resampled");
+    writer.Finish();
+  }
+  expect_error({"submit", "--motions", dir_.File("lib30"), "--expert", "builtin:hold"}, "fps 30 differs");
   expect_error({"results", "job-9999", "--out", dir_.File("x.pb")}, "job-9999");
   expect_error({"results", job, "--out", dir_.File("x.pb")}, "not done");  // no workers ran
   // The first job is intact.

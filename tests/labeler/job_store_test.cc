@@ -651,7 +651,12 @@ TEST(JobStore, CancelStopsLeasingEndsLeasesAndKeepsResults) {
   const auto leases = store->LeaseTasks("w", 3, 100.0, 1.0);
   ASSERT_EQ(leases.size(), 3u);
   store->RecordResult(job, 0, leases[0].lease_id, "w", 10.0, 2, 2.0);
-  store->CancelJob(job, 3.0);
+  // The two leases still held are ended and named, for their workers.
+  const auto ended = store->CancelJob(job, 3.0);
+  ASSERT_EQ(ended.size(), 2u);
+  EXPECT_EQ(ended[0].worker, "w");
+  std::set<int64_t> ended_ids{ended[0].lease_id, ended[1].lease_id};
+  EXPECT_EQ(ended_ids, (std::set<int64_t>{leases[1].lease_id, leases[2].lease_id}));
 
   JobInfo info = store->GetJob(job);
   EXPECT_EQ(info.state, JobState::kCancelled);
@@ -669,12 +674,183 @@ TEST(JobStore, CancelStopsLeasingEndsLeasesAndKeepsResults) {
   EXPECT_EQ(store->GetJob(job).state, JobState::kCancelled);
   EXPECT_EQ(store->Results(job).size(), 2u);
   // Cancelling again, or cancelling a done job, changes nothing.
-  store->CancelJob(job, 6.0);
+  EXPECT_TRUE(store->CancelJob(job, 6.0).empty());
   EXPECT_EQ(store->GetJob(job).finished_s, 3.0);
   store->RecordResult(other, 0, next[0].lease_id, "w", 5.0, 1, 7.0);
   store->CancelJob(other, 8.0);
   EXPECT_EQ(store->GetJob(other).state, JobState::kDone);
   EXPECT_EQ(store->GetJob(other).finished_s, 7.0);
+}
+
+TEST(JobStore, AFailingTaskIsRetriedUpToMaxAttemptsThenFailsTheJobWithItsError) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 2), 0.0);
+  // Task 0 errors on every attempt; task 1 is labeled.
+  auto l = store->LeaseTasks("w", 2, 100.0, 1.0);
+  ASSERT_EQ(l.size(), 2u);
+  EXPECT_EQ(store->RecordResult(job, 1, l[1].lease_id, "w", 20.0, 3, 1.5), ResultOutcome::kAccepted);
+  EXPECT_EQ(store->RecordFailure(job, 0, l[0].lease_id, "w", "clip file missing", 3, 2.0), FailureOutcome::kRequeued);
+  // A second report on that lease is stale: the task moved on.
+  EXPECT_EQ(store->RecordFailure(job, 0, l[0].lease_id, "w", "again", 3, 2.1), FailureOutcome::kStale);
+  EXPECT_EQ(store->GetJob(job).queued, 1);
+  l = store->LeaseTasks("w2", 1, 100.0, 3.0);
+  ASSERT_EQ(l.size(), 1u);
+  EXPECT_EQ(l[0].attempt, 2);
+  // Another worker's report on w2's lease is stale too.
+  EXPECT_EQ(store->RecordFailure(job, 0, l[0].lease_id, "w", "not mine", 3, 3.5), FailureOutcome::kStale);
+  EXPECT_EQ(store->RecordFailure(job, 0, l[0].lease_id, "w2", "clip file missing", 3, 4.0), FailureOutcome::kRequeued);
+  l = store->LeaseTasks("w3", 1, 100.0, 5.0);
+  ASSERT_EQ(l.size(), 1u);
+  EXPECT_EQ(l[0].attempt, 3);
+  EXPECT_EQ(store->RecordFailure(job, 0, l[0].lease_id, "w3", "clip file missing", 3, 6.0), FailureOutcome::kFailed);
+  JobInfo info = store->GetJob(job);
+  EXPECT_EQ(info.state, JobState::kFailed) << Describe(info);
+  EXPECT_EQ(info.failed, 1);
+  EXPECT_EQ(info.done, 1);
+  EXPECT_EQ(info.queued, 0);
+  EXPECT_EQ(info.finished_s, 6.0);
+  EXPECT_TRUE(store->LeaseTasks("w", 5, 100.0, 7.0).empty());  // never leased again
+  const auto failures = store->Failures(job);
+  ASSERT_EQ(failures.size(), 1u);
+  EXPECT_EQ(failures[0].task_index, 0);
+  EXPECT_EQ(failures[0].attempts, 3);
+  EXPECT_TRUE(Contains(failures[0].error, "attempt 3 of 3 on 'w3': clip file missing")) << failures[0].error;
+  // A late result for the failed task is a valid label: the job is done after all.
+  EXPECT_EQ(store->RecordResult(job, 0, l[0].lease_id, "w3", 5.0, 7, 8.0), ResultOutcome::kAccepted);
+  info = store->GetJob(job);
+  EXPECT_EQ(info.state, JobState::kDone) << Describe(info);
+  EXPECT_EQ(info.failed, 0);
+  EXPECT_TRUE(store->Failures(job).empty());
+  store->CheckIntegrity();
+}
+
+TEST(JobStore, ATaskWhoseLeasesKeepExpiringFailsAtMaxAttempts) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 1), 0.0);
+  ASSERT_EQ(store->LeaseTasks("w", 1, 1.0, 0.0).size(), 1u);
+  EXPECT_EQ(store->ExpireLeases(2.0, 2), 1);
+  EXPECT_EQ(store->GetJob(job).queued, 1);
+  ASSERT_EQ(store->LeaseTasks("w", 1, 1.0, 3.0).size(), 1u);
+  EXPECT_EQ(store->ExpireLeases(5.0, 2), 1);
+  const JobInfo info = store->GetJob(job);
+  EXPECT_EQ(info.state, JobState::kFailed) << Describe(info);
+  EXPECT_EQ(info.failed, 1);
+  const auto failures = store->Failures(job);
+  ASSERT_EQ(failures.size(), 1u);
+  EXPECT_TRUE(Contains(failures[0].error, "lease expired on attempt 2 of 2")) << failures[0].error;
+  // Without a limit (0) expiry only requeues.
+  const std::string other = store->CreateJob("t", Grid(1, 1), 6.0);
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_EQ(store->LeaseTasks("w", 1, 1.0, 10.0 * i + 7).size(), 1u);
+    EXPECT_EQ(store->ExpireLeases(10.0 * i + 9), 1);
+  }
+  EXPECT_EQ(store->GetJob(other).queued, 1);
+  EXPECT_EQ(store->GetJob(other).failed, 0);
+}
+
+TEST(JobStore, StatsCountResultsRolloutsAndRecentOnes) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 3), 0.0);
+  const auto l = store->LeaseTasks("w", 3, 100.0, 0.0);
+  store->RecordResult(job, 0, l[0].lease_id, "w", 30.0, 1, 10.0);
+  store->RecordResult(job, 1, l[1].lease_id, "w", 25.0, 2, 20.0);
+  store->RecordResult(job, 2, l[2].lease_id, "w", 0.0, 7, 30.0);
+  const ResultStats s = store->Stats(job, 15.0);
+  EXPECT_EQ(s.results, 3);
+  EXPECT_EQ(s.rollouts, 10);
+  EXPECT_EQ(s.recent, 2);
+  EXPECT_EQ(s.first_recent_s, 20.0);
+  EXPECT_EQ(store->Stats("job-9999", 0.0).results, 0);
+}
+
+// The version 1 layout, as the first release wrote it.
+constexpr const char* kSchemaV1 = R"sql(
+-- schema_version: the layout below; next_job, next_lease: id counters, never reused.
+CREATE TABLE meta (
+  key TEXT PRIMARY KEY,
+  value INTEGER NOT NULL);
+CREATE TABLE jobs (
+  id TEXT PRIMARY KEY,
+  seq INTEGER NOT NULL UNIQUE,
+  spec BLOB NOT NULL,
+  state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'done', 'cancelled')),
+  created_at REAL NOT NULL,
+  finished_at REAL,
+  total_tasks INTEGER NOT NULL,
+  duplicate_results INTEGER NOT NULL DEFAULT 0);
+CREATE TABLE tasks (
+  job_id TEXT NOT NULL REFERENCES jobs (id),
+  task_index INTEGER NOT NULL,
+  motion_index INTEGER NOT NULL,
+  motion_name TEXT NOT NULL,
+  window_index INTEGER NOT NULL,
+  state TEXT NOT NULL CHECK (state IN ('queued', 'leased', 'done')),
+  lease_id INTEGER,
+  lease_worker TEXT,
+  lease_expires_at REAL,
+  attempts INTEGER NOT NULL DEFAULT 0,
+  PRIMARY KEY (job_id, task_index));
+-- LeaseTasks: a job's queued tasks in order; GetJob: counts per state.
+CREATE INDEX tasks_by_state ON tasks (job_id, state, task_index);
+CREATE INDEX tasks_by_expiry ON tasks (lease_expires_at) WHERE state = 'leased';
+CREATE UNIQUE INDEX tasks_by_lease ON tasks (lease_id) WHERE lease_id IS NOT NULL;
+CREATE TABLE results (
+  job_id TEXT NOT NULL,
+  task_index INTEGER NOT NULL,
+  cap_kg REAL NOT NULL,
+  rollouts INTEGER NOT NULL,
+  worker TEXT NOT NULL,
+  lease_id INTEGER NOT NULL,
+  finished_at REAL NOT NULL,
+  PRIMARY KEY (job_id, task_index),
+  FOREIGN KEY (job_id, task_index) REFERENCES tasks (job_id, task_index));
+INSERT INTO meta (key, value) VALUES ('next_job', 1), ('next_lease', 1);
+)sql";
+
+TEST(JobStore, AVersionOneStoreIsMigratedKeepingEveryJobLeaseAndResult) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  RawExec(path, kSchemaV1);
+  RawExec(path,
+          "INSERT INTO meta (key, value) VALUES ('schema_version', 1); PRAGMA application_id = 1214604916;"
+          "INSERT INTO jobs (id, seq, spec, state, created_at, total_tasks, duplicate_results) "
+          "VALUES ('job-0001', 1, x'0102', 'running', 1.0, 3, 4);"
+          "UPDATE meta SET value = 2 WHERE key = 'next_job'; UPDATE meta SET value = 9 WHERE key = 'next_lease';"
+          "INSERT INTO tasks (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
+          "lease_worker, lease_expires_at, attempts) VALUES "
+          "('job-0001', 0, 0, 'walk', 0, 'done', 5, NULL, NULL, 1),"
+          "('job-0001', 1, 0, 'walk', 1, 'leased', 8, 'w', 1000.0, 2),"
+          "('job-0001', 2, 1, 'run', 0, 'queued', NULL, NULL, NULL, 0);"
+          "INSERT INTO results VALUES ('job-0001', 0, 25.0, 2, 'w', 5, 3.0);");
+  auto store = JobStore::Open(path);
+  EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 2);
+  JobInfo info = store->GetJob("job-0001");
+  EXPECT_EQ(info.state, JobState::kRunning);
+  EXPECT_EQ(info.done, 1);
+  EXPECT_EQ(info.leased, 1);
+  EXPECT_EQ(info.queued, 1);
+  EXPECT_EQ(info.duplicates, 4);
+  EXPECT_EQ(info.spec, std::string("\x01\x02", 2));
+  const auto rows = store->Results("job-0001");
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0].cap_kg, 25.0);
+  // The unexpired lease is still w's, and the counters go on.
+  EXPECT_TRUE(store->RenewLeases("w", {8}, 10.0, 100.0).empty());
+  const auto l = store->LeaseTasks("w2", 1, 10.0, 100.0);
+  ASSERT_EQ(l.size(), 1u);
+  EXPECT_EQ(l[0].lease_id, 9);
+  // The new states work on the migrated tables.
+  EXPECT_EQ(store->RecordFailure("job-0001", 2, 9, "w2", "boom", 1, 101.0), FailureOutcome::kFailed);
+  EXPECT_EQ(store->GetJob("job-0001").failed, 1);
+  EXPECT_EQ(store->CreateJob("s", Grid(1, 1), 102.0), "job-0002");
+  store->CheckIntegrity();
+  // Reopening a migrated store is a plain open.
+  store.reset();
+  store = JobStore::Open(path);
+  EXPECT_EQ(store->GetJob("job-0001").failed, 1);
 }
 
 // A store with one job and two results, for the bad-input tests to check against.
@@ -723,10 +899,10 @@ TEST(JobStore, OpeningANewerSchemaFailsAndKeepsEverythingStored) {
   RawExec(path, "UPDATE meta SET value = 7 WHERE key = 'schema_version'");
   const std::string error = ErrorOf([&] { JobStore::Open(path); });
   EXPECT_TRUE(Contains(error, path)) << error;
-  EXPECT_TRUE(Contains(error, "schema_version 7 is newer than this build's 1")) << error;
+  EXPECT_TRUE(Contains(error, "schema_version 7 is newer than this build's 2")) << error;
   EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 7);
   // Put back, the store reads as before: the failed open lost nothing.
-  RawExec(path, "UPDATE meta SET value = 1 WHERE key = 'schema_version'");
+  RawExec(path, "UPDATE meta SET value = 2 WHERE key = 'schema_version'");
   auto store = JobStore::Open(path);
   EXPECT_EQ(Describe(store->Results(stocked.job)), stocked.results);
   store->CheckIntegrity();

@@ -67,7 +67,7 @@ TEST(CapsFile, ALabeledFileRoundTripsThroughDisk) {
   auto motions = std::make_shared<MotionSet>();
   motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 6.0)));
   WindowLabeler labeler(testing::TestExpertEnvConfig(), robot, motions, std::make_shared<HoldPoseExpert>(),
-                        testing::TestSettings(), LabelerOptions{2, 0});
+                        testing::TestSettings(), LabelerOptions{2, 0, {}});
   const auto file = LabelAllInProcess(labeler, "builtin:hold_pose");
   testing::TempDir dir;
   WriteCapsFile(dir.File("caps.pb"), file);

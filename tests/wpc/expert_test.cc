@@ -64,7 +64,7 @@ TEST(LoadExpert, LabelsWithACheckpointAreBitIdenticalAcrossRuns) {
   auto motions = std::make_shared<MotionSet>();
   motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 6.0)));
   std::vector<WindowResult> runs;
-  for (const auto& options : {LabelerOptions{1, 7}, LabelerOptions{2, 7}, LabelerOptions{1, 1}}) {
+  for (const auto& options : {LabelerOptions{1, 7, {}}, LabelerOptions{2, 7, {}}, LabelerOptions{1, 1, {}}}) {
     const LoadedExpert expert = LoadExpert(path, *robot);
     WindowLabeler labeler(expert.env_config, robot, motions, expert.policy, testing::TestSettings(), options);
     runs.push_back(labeler.Label(0, 1));

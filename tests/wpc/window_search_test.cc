@@ -234,7 +234,7 @@ std::unique_ptr<WindowLabeler> MakeLabeler(const Labeled& l, SearchSettings::Met
   SearchSettings s = testing::TestSettings();
   s.method = method;
   return std::make_unique<WindowLabeler>(testing::TestExpertEnvConfig(), l.robot, l.motions,
-                                         std::make_shared<ReferencePoseExpert>(), s, LabelerOptions{threads, per_round});
+                                         std::make_shared<ReferencePoseExpert>(), s, LabelerOptions{threads, per_round, {}});
 }
 
 // The test motions labeled once for the whole binary.
