@@ -35,6 +35,7 @@ include(cmake/heft_module.cmake)
 enable_testing()
 
 add_subdirectory(proto)
+add_subdirectory(lcm)
 add_subdirectory(heft)
 add_subdirectory(apps)
 add_subdirectory(services)

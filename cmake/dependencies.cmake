@@ -42,3 +42,15 @@ find_package(Torch REQUIRED)
 # SQLite 3 (libsqlite3-dev): the labeler coordinator's job store. Only
 # heft/labeler links it.
 find_package(SQLite3 REQUIRED)
+
+# LCM 1.3.1 (liblcm-dev, liblcm-bin): no CMake config, and lcm.pc needs the
+# glib dev files, so find the pieces directly. Only heft/transport's LCM
+# adapter links liblcm; the generated message headers (lcm/) need only
+# <lcm/lcm_coretypes.h>.
+find_path(LCM_INCLUDE_DIR lcm/lcm-cpp.hpp REQUIRED)
+find_library(LCM_LIBRARY lcm REQUIRED)
+find_program(LCM_GEN_EXECUTABLE lcm-gen REQUIRED)
+add_library(heft_liblcm INTERFACE)
+target_include_directories(heft_liblcm SYSTEM INTERFACE ${LCM_INCLUDE_DIR})
+target_link_libraries(heft_liblcm INTERFACE ${LCM_LIBRARY})
+add_library(lcm::lcm ALIAS heft_liblcm)

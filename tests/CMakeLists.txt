@@ -41,3 +41,5 @@ heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc
 heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc
   DEPS heft::labeler heft::wpc heft::cluster_params heft::motion TIMEOUT 900)
 add_dependencies(labeler_farm_tests labeler heft)
+# The LCM adapter and heft_lcm messages over memq:// (no network).
+heft_test(NAME transport_lcm_tests SOURCES transport/lcm_test.cc DEPS heft::transport_lcm TIMEOUT 120)

@@ -14,3 +14,12 @@ heft_module(NAME transport
   SOURCES memory_bus.cc dds_config.cc dds_bus.cc dds_benchmark.cc
   PUBLIC_DEPS heft::common
   PRIVATE_DEPS heft_transport_idl_c CycloneDDS::ddsc Threads::Threads)
+
+# The LCM adapter (teleop middleware): liblcm is PRIVATE, so only
+# lcm_endpoint.cc includes <lcm/lcm-cpp.hpp>; the generated heft_lcm message
+# structs (lcm/) are PUBLIC and header-only. A separate target so the teleop
+# side does not link Cyclone DDS.
+heft_module(NAME transport_lcm
+  SOURCES lcm_messages.cc lcm_endpoint.cc
+  PUBLIC_DEPS heft::common heft::lcm_types
+  PRIVATE_DEPS lcm::lcm)
