@@ -7,6 +7,7 @@
 #include "apps/heft/cluster_commands.h"
 #include "apps/heft/commands.h"
 #include "apps/heft/motion_commands.h"
+#include "apps/heft/teleop_commands.h"
 #include "apps/heft/train_commands.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
@@ -184,6 +185,37 @@ int main(int argc, char** argv) {
   export_cmd->add_option("--clip", export_clip, "Clip name")->required();
   export_cmd->add_option("--out", export_out, "Output .npz")->required();
 
+  // heft robot sim, heft vr replay: the robot and the VR rig over LCM.
+  auto* robot = app.add_subcommand("robot", "The robot over LCM (simulated)");
+  robot->require_subcommand(1);
+  heft::cli::RobotSimOptions robot_sim;
+  auto* robot_sim_cmd = robot->add_subcommand(
+      "sim", "MuJoCo robot over LCM: robot_state_t at 500 Hz, PD commands, damping watchdog");
+  robot_sim_cmd->add_option("--robot", robot_sim.robot, "l7, g1 or a RobotSpec path")->capture_default_str();
+  robot_sim_cmd->add_option("--lcm-url", robot_sim.lcm_url,
+                            "LCM URL (default $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0)");
+  robot_sim_cmd->add_option("--command-timeout-ms", robot_sim.command_timeout_ms,
+                            "Damping only after this long without a valid command")
+      ->capture_default_str();
+  robot_sim_cmd->add_option("--gantry-s", robot_sim.gantry_s, "Elastic band holds the pelvis for this many sim s")
+      ->capture_default_str();
+  robot_sim_cmd->add_option("--duration", robot_sim.duration_s, "Sim seconds (0 = until SIGINT/SIGTERM)")
+      ->capture_default_str();
+  auto* vr = app.add_subcommand("vr", "VR streams over LCM");
+  vr->require_subcommand(1);
+  heft::cli::VrReplayCliOptions vr_replay;
+  auto* vr_replay_cmd = vr->add_subcommand(
+      "replay", "Play a motion library clip, an .npz clip or an lcm-logger log as vr_frame_t at its rate");
+  vr_replay_cmd->add_option("file", vr_replay.file, "Library directory, .npz or LCM log")->required();
+  vr_replay_cmd->add_option("--clip", vr_replay.clip, "Library clip name (default: the first)");
+  vr_replay_cmd->add_option("--robot", vr_replay.robot, "Robot (.npz; overrides a library's)");
+  vr_replay_cmd->add_flag("--clean", vr_replay.clean, "Library: the clean stream instead of the raw one");
+  vr_replay_cmd->add_flag("--three-point", vr_replay.three_point, "Only head and hands (no pelvis, feet)");
+  vr_replay_cmd->add_option("--rate", vr_replay.rate, "Playback speed")->capture_default_str();
+  vr_replay_cmd->add_flag("--loop", vr_replay.loop, "Loop until SIGINT/SIGTERM");
+  vr_replay_cmd->add_option("--lcm-url", vr_replay.lcm_url, "LCM URL (default as heft robot sim)");
+  vr_replay_cmd->add_option("--channel", vr_replay.channel, "LCM channel")->capture_default_str();
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (sim_demo_cmd->parsed()) return heft::cli::SimDemo(demo);
@@ -207,6 +239,8 @@ int main(int argc, char** argv) {
     if (split_cmd->parsed()) return heft::cli::MotionSplit(split);
     if (stats_cmd->parsed()) return heft::cli::MotionStats(stats_lib);
     if (inspect_cmd->parsed()) return heft::cli::MotionInspect(inspect_path, inspect_clip, inspect_robot);
+    if (robot_sim_cmd->parsed()) return heft::cli::RobotSim(robot_sim);
+    if (vr_replay_cmd->parsed()) return heft::cli::VrReplay(vr_replay);
     if (export_cmd->parsed()) return heft::cli::MotionExport(export_lib, export_clip, export_out);
   } catch (const heft::Error& e) {
     heft::GetLogger("heft")->error("{}", e.what());

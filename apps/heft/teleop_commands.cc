@@ -1,0 +1,74 @@
+#include "apps/heft/teleop_commands.h"
+
+#include <cstdio>
+#include <filesystem>
+
+#include "apps/heft/commands.h"
+#include "heft/cluster/stop_signal.h"
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/motion/motion_library.h"
+#include "heft/motion/npz.h"
+#include "heft/teleop/sim_robot.h"
+#include "heft/teleop/vr_stream.h"
+#include "heft/transport/lcm_endpoint.h"
+
+namespace heft::cli {
+
+int RobotSim(const RobotSimOptions& options) {
+  const auto& stop = cluster::InstallStopSignals();
+  auto robot = RobotModel::Load(RobotSpecPath(options.robot));
+  SimRobotOptions sim;
+  sim.lcm_url = options.lcm_url;
+  sim.command_timeout_ms = options.command_timeout_ms;
+  sim.gantry_s = options.gantry_s;
+  sim.duration_s = options.duration_s;
+  const SimRobotSummary summary = RunSimRobot(robot, sim, stop);
+  std::printf("robot sim: %s\n", summary.Describe().c_str());
+  std::fflush(stdout);
+  return 0;
+}
+
+int VrReplay(const VrReplayCliOptions& options) {
+  namespace fs = std::filesystem;
+  const auto& stop = cluster::InstallStopSignals();
+  if (!fs::exists(options.file)) ThrowError("{}: no such file or library", options.file);
+  VrReplayOptions replay;
+  replay.channel = options.channel;
+  replay.rate = options.rate;
+  replay.loop = options.loop;
+  LcmEndpoint lcm(options.lcm_url);
+  VrReplaySummary summary;
+  const bool is_library = fs::is_directory(options.file);
+  const bool is_npz = fs::path(options.file).extension() == ".npz";
+  if (is_library || is_npz) {
+    std::shared_ptr<const Clip> clip;
+    std::shared_ptr<const RobotModel> robot;
+    if (is_library) {
+      auto library = MotionLibrary::Open(options.file);
+      if (library->size() == 0) ThrowError("{}: the library has no clips", options.file);
+      const int index = options.clip.empty() ? 0 : library->Find(options.clip);
+      if (index < 0) ThrowError("{}: --clip '{}': no such clip", options.file, options.clip);
+      robot = RobotModel::Load(RobotSpecPath(options.robot.empty() ? library->robot() : options.robot));
+      const ReferenceMotion motion = library->Load(static_cast<size_t>(index));
+      clip = options.clean ? motion.clean : motion.raw;
+    } else {
+      if (options.robot.empty()) ThrowError("{}: --robot is required for .npz files", options.file);
+      robot = RobotModel::Load(RobotSpecPath(options.robot));
+      clip = std::make_shared<Clip>(ReadNpz(options.file, robot.get()));
+    }
+    const VrTrackerMap trackers = MakeVrTrackerMap(*robot, *clip, !options.three_point);
+    GetLogger("vr_replay")->info("{}: clip '{}', {} frames at {:.1f} Hz x {:.2f} on {} ({})", options.file,
+                                 clip->name, clip->num_frames, clip->fps, options.rate, options.channel, lcm.url());
+    summary = ReplayClip(lcm, *clip, trackers, replay, stop);
+  } else {
+    GetLogger("vr_replay")->info("{}: LCM log, channel {} x {:.2f} ({})", options.file, options.channel,
+                                 options.rate, lcm.url());
+    summary = ReplayLcmLog(lcm, options.file, replay, stop);
+  }
+  std::printf("vr replay: %s\n", summary.Describe().c_str());
+  std::fflush(stdout);
+  return 0;
+}
+
+}  // namespace heft::cli

@@ -1,0 +1,31 @@
+// `heft robot sim` and `heft vr replay`: the robot and the VR rig over LCM
+// (heft/teleop), for the teleop gateway.
+#pragma once
+
+#include <string>
+
+namespace heft::cli {
+
+struct RobotSimOptions {
+  std::string robot = "l7";
+  std::string lcm_url;  // "" = $LCM_DEFAULT_URL or udpm://239.255.76.67:7667?ttl=0
+  double command_timeout_ms = 100.0;
+  double gantry_s = 0.0;
+  double duration_s = 0.0;
+};
+int RobotSim(const RobotSimOptions& options);
+
+struct VrReplayCliOptions {
+  std::string file;
+  std::string clip;   // library clip name (default: the first)
+  std::string robot;  // for .npz files; libraries name their robot
+  bool clean = false; // library: the clean stream instead of the raw one
+  bool three_point = false;
+  double rate = 1.0;
+  bool loop = false;
+  std::string lcm_url;
+  std::string channel = "HEFT_VR_FRAME";
+};
+int VrReplay(const VrReplayCliOptions& options);
+
+}  // namespace heft::cli

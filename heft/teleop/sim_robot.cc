@@ -1,0 +1,325 @@
+#include "heft/teleop/sim_robot.h"
+
+#include <time.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/robot/robot_state.h"
+#include "heft/transport/lcm_channels.h"
+#include "heft/transport/lcm_endpoint.h"
+#include "heft/transport/lcm_messages.h"
+
+namespace heft {
+namespace {
+
+// Elastic band gains (per robot kg for the linear part): critically damped
+// enough to hold a standing humanoid still under its own PD ramp.
+constexpr double kBandKpPerKg = 150.0;   // N/m per kg
+constexpr double kBandKdPerKg = 20.0;    // N*s/m per kg
+constexpr double kBandKpRot = 2000.0;    // N*m/rad
+constexpr double kBandKdRot = 200.0;     // N*m*s/rad
+
+int64_t MonotonicNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+void SleepUntilNs(int64_t t_ns) {
+  timespec ts{};
+  ts.tv_sec = t_ns / 1000000000;
+  ts.tv_nsec = t_ns % 1000000000;
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+  }
+}
+
+// Logs at most once per second per message kind, with the count in between.
+class RateLimitedLog {
+ public:
+  void Log(const std::string& what, int64_t now_ns) {
+    ++suppressed_;
+    if (now_ns - last_ns_ < 1000000000 && last_ns_ != 0) return;
+    GetLogger("robot_sim")->warn("{} ({} like this since the last report)", what, suppressed_);
+    suppressed_ = 0;
+    last_ns_ = now_ns;
+  }
+
+ private:
+  int64_t last_ns_ = 0;
+  int64_t suppressed_ = 0;
+};
+
+class SimRobot {
+ public:
+  SimRobot(std::shared_ptr<const RobotModel> robot, const SimRobotOptions& options)
+      : robot_(std::move(robot)), options_(options), nq_(robot_->num_joints()), lcm_(options.lcm_url) {
+    model_ = mj_copyModel(nullptr, robot_->model());
+    model_->opt.timestep = 1.0 / options_.physics_hz;
+    data_ = mj_makeData(model_);
+    nominal_damping_.assign(model_->dof_damping, model_->dof_damping + model_->nv);
+    tau_.assign(nq_, 0.0);
+    imu_vel_prev_[0] = imu_vel_prev_[1] = imu_vel_prev_[2] = 0;
+
+    // Standing at the init pose, feet flat.
+    const double root_pos[3] = {0, 0, robot_->spec().standing_root_height_m()};
+    const double root_quat[4] = {1, 0, 0, 0};
+    WriteRobotQpos(*robot_, root_pos, root_quat, robot_->init_pos().data(), data_);
+    mj_forward(model_, data_);
+    std::copy(root_pos, root_pos + 3, band_pos_);
+    std::copy(root_quat, root_quat + 4, band_quat_);
+    mj_step1(model_, data_);
+
+    state_.num_joints = nq_;
+    state_.q.resize(nq_);
+    state_.dq.resize(nq_);
+    state_.tau_est.resize(nq_);
+    truth_.num_bodies = robot_->num_keypoints();
+    truth_.body_pos.assign(truth_.num_bodies, std::vector<double>(3, 0.0));
+
+    lcm_.Subscribe<heft_lcm::robot_command_t>(
+        lcm_channels::kRobotCommand,
+        [this](const std::string&, const heft_lcm::robot_command_t& cmd) { OnCommand(cmd); });
+  }
+
+  ~SimRobot() {
+    mj_deleteData(data_);
+    mj_deleteModel(model_);
+  }
+
+  SimRobotSummary Run(const std::atomic<bool>& stop) {
+    auto log = GetLogger("robot_sim");
+    const double dt = model_->opt.timestep;
+    const int64_t dt_ns = static_cast<int64_t>(std::llround(dt * 1e9));
+    const int64_t max_steps =
+        options_.duration_s > 0 ? static_cast<int64_t>(std::llround(options_.duration_s / dt)) : -1;
+    const int64_t gantry_steps = static_cast<int64_t>(std::llround(options_.gantry_s / dt));
+    log->info("{}: {} joints, physics {:.0f} Hz, state on {}, commands on {}, LCM {}; gantry {:.2f} s, "
+              "command timeout {:.0f} ms",
+              robot_->name(), nq_, options_.physics_hz, lcm_channels::kRobotState, lcm_channels::kRobotCommand,
+              lcm_.url(), options_.gantry_s, options_.command_timeout_ms);
+    const int64_t wall_start = MonotonicNs();
+    int64_t schedule_start = wall_start, schedule_step = 0;
+    bool damping = true;
+    for (int64_t k = 0; (max_steps < 0 || k < max_steps) && !stop.load(); ++k) {
+      // Pace to the wall clock: step k starts at schedule_start + k dt.
+      const int64_t due = schedule_start + (k - schedule_step) * dt_ns;
+      int64_t now = MonotonicNs();
+      if (now < due) {
+        SleepUntilNs(due);
+        now = MonotonicNs();
+      } else {
+        const double late_ms = (now - due) * 1e-6;
+        summary_.max_late_ms = std::max(summary_.max_late_ms, late_ms);
+        if (now - due > dt_ns) ++summary_.late_steps;
+        if (late_ms > options_.max_lag_ms) {
+          ++summary_.resyncs;
+          schedule_start = now;
+          schedule_step = k;
+        }
+      }
+      now_ns_ = now;
+
+      lcm_.HandleAvailable();
+      PublishState(k);
+      if (k % options_.truth_every_steps == 0) PublishTruth(k);
+
+      // Watchdog: damping only without a live command.
+      const bool live = have_command_ && (now - last_command_ns_) * 1e-6 <= options_.command_timeout_ms;
+      if (live && damping) {
+        log->info("commands live (seq {}): applying PD commands", command_.seq);
+      } else if (!live && !damping && have_command_) {
+        ++summary_.watchdog_events;
+        log->warn("no valid command for {:.0f} ms: damping only", options_.command_timeout_ms);
+      }
+      damping = !live;
+      if (damping) ++summary_.damping_steps;
+
+      const bool band = k < gantry_steps;
+      if (band) ++summary_.gantry_steps;
+      if (k == gantry_steps && gantry_steps > 0) log->info("gantry released at {:.2f} s", k * dt);
+      ApplyControl(damping, band);
+      mj_step2(model_, data_);
+      mju_copy(data_->qacc_warmstart, data_->qacc, model_->nv);
+      mj_step1(model_, data_);
+      ++summary_.steps;
+    }
+    summary_.sim_time_s = summary_.steps * dt;
+    summary_.wall_s = (MonotonicNs() - wall_start) * 1e-9;
+    summary_.final_base_height_m = data_->qpos[robot_->root_qpos_adr() + 2];
+    const LcmEndpointCounters& c = lcm_.counters();
+    summary_.dropped_undecodable = c.decode_failures;
+    return summary_;
+  }
+
+ private:
+  void OnCommand(const heft_lcm::robot_command_t& cmd) {
+    ++summary_.commands_received;
+    if (!CommandCrcValid(cmd)) {
+      ++summary_.dropped_crc;
+      crc_log_.Log(fmt::format("dropped command seq {}: bad CRC {}", cmd.seq, cmd.crc), now_ns_);
+      return;
+    }
+    if (cmd.num_joints != nq_) {
+      ++summary_.dropped_num_joints;
+      nj_log_.Log(fmt::format("dropped command seq {}: num_joints = {}, expected {}", cmd.seq, cmd.num_joints, nq_),
+                  now_ns_);
+      return;
+    }
+    const std::string error = ValidateRobotCommand(cmd, nq_);
+    if (!error.empty()) {
+      ++summary_.dropped_invalid;
+      invalid_log_.Log(fmt::format("dropped command seq {}: {}", cmd.seq, error), now_ns_);
+      return;
+    }
+    ++summary_.commands_applied;
+    command_ = cmd;
+    have_command_ = true;
+    last_command_ns_ = now_ns_;
+  }
+
+  // tau = clip(kp (q_des - q) + kd (dq_des - dq) + tau_ff) through implicit
+  // damping: kd joins the dof damping (implicit under Euler) and kd dq is
+  // added back explicitly, so the net torque is the clipped PD torque to
+  // first order without explicit-PD instability at high kd (as TrackingEnv).
+  void ApplyControl(bool damping, bool band) {
+    const auto& qadr = robot_->joint_qpos_adr();
+    const auto& dadr = robot_->joint_dof_adr();
+    const auto& act = robot_->actuator_ids();
+    for (int j = 0; j < nq_; ++j) {
+      const double q = data_->qpos[qadr[j]];
+      const double dq = data_->qvel[dadr[j]];
+      double kp = 0, kd = robot_->kd()[j], q_des = q, dq_des = 0, ff = 0;
+      if (!damping) {
+        kp = command_.kp[j];
+        kd = command_.kd[j];
+        q_des = command_.q_des[j];
+        dq_des = command_.dq_des[j];
+        ff = command_.tau_ff[j];
+      }
+      const double limit = robot_->torque_limit()[j];
+      const double tau = std::clamp(kp * (q_des - q) + kd * (dq_des - dq) + ff, -limit, limit);
+      tau_[j] = tau;
+      data_->ctrl[act[j]] = tau;
+      model_->dof_damping[dadr[j]] = nominal_damping_[dadr[j]] + kd;
+      data_->qfrc_applied[dadr[j]] = kd * dq;
+    }
+    double* f = data_->qfrc_applied + robot_->root_dof_adr();
+    if (!band) {
+      std::fill(f, f + 6, 0.0);
+      return;
+    }
+    // Elastic band: a spring-damper on the free joint towards the start pose
+    // (linear dofs world frame, angular dofs body frame).
+    const double* p = data_->qpos + robot_->root_qpos_adr();
+    const double* v = data_->qvel + robot_->root_dof_adr();
+    const double mass = robot_->total_mass();
+    for (int i = 0; i < 3; ++i) f[i] = kBandKpPerKg * mass * (band_pos_[i] - p[i]) - kBandKdPerKg * mass * v[i];
+    double q_inv[4], q_err[4], err[3];
+    mju_negQuat(q_inv, p + 3);
+    mju_mulQuat(q_err, q_inv, band_quat_);
+    if (q_err[0] < 0) mju_scl(q_err, q_err, -1, 4);
+    mju_quat2Vel(err, q_err, 1.0);
+    for (int i = 0; i < 3; ++i) f[3 + i] = kBandKpRot * err[i] - kBandKdRot * v[3 + i];
+  }
+
+  void PublishState(int64_t tick) {
+    const auto& qadr = robot_->joint_qpos_adr();
+    const auto& dadr = robot_->joint_dof_adr();
+    state_.tick = tick;
+    state_.timestamp_us = RealtimeNowUs();
+    for (int j = 0; j < nq_; ++j) {
+      state_.q[j] = static_cast<float>(data_->qpos[qadr[j]]);
+      state_.dq[j] = static_cast<float>(data_->qvel[dadr[j]]);
+      state_.tau_est[j] = static_cast<float>(tau_[j]);
+    }
+    // IMU site: orientation, body-frame gyro, and specific force
+    // R^T (dv/dt - g) from the site's world velocity.
+    const int site = robot_->imu_site_id();
+    double quat[4], vel_local[6], vel_world[6];
+    mju_mat2Quat(quat, data_->site_xmat + 9 * site);
+    mj_objectVelocity(model_, data_, mjOBJ_SITE, site, vel_local, 1);
+    mj_objectVelocity(model_, data_, mjOBJ_SITE, site, vel_world, 0);
+    if (tick == 0) std::copy(vel_world + 3, vel_world + 6, imu_vel_prev_);
+    double acc_world[3], acc_local[3];
+    for (int i = 0; i < 3; ++i) {
+      acc_world[i] = (vel_world[3 + i] - imu_vel_prev_[i]) / model_->opt.timestep - model_->opt.gravity[i];
+      imu_vel_prev_[i] = vel_world[3 + i];
+    }
+    mju_rotVecMatT(acc_local, acc_world, data_->site_xmat + 9 * site);
+    for (int i = 0; i < 4; ++i) state_.imu_quat[i] = static_cast<float>(quat[i]);
+    for (int i = 0; i < 3; ++i) state_.imu_gyro[i] = static_cast<float>(vel_local[i]);
+    for (int i = 0; i < 3; ++i) state_.imu_acc[i] = static_cast<float>(acc_local[i]);
+    if (lcm_.Publish(lcm_channels::kRobotState, state_)) ++summary_.states_published;
+  }
+
+  void PublishTruth(int64_t tick) {
+    const double* p = data_->qpos + robot_->root_qpos_adr();
+    const double* v = data_->qvel + robot_->root_dof_adr();
+    truth_.tick = tick;
+    truth_.timestamp_us = RealtimeNowUs();
+    for (int i = 0; i < 3; ++i) truth_.base_pos[i] = p[i];
+    for (int i = 0; i < 4; ++i) truth_.base_quat[i] = p[3 + i];
+    for (int i = 0; i < 3; ++i) truth_.base_lin_vel_world[i] = v[i];
+    for (int i = 0; i < 3; ++i) truth_.base_ang_vel_body[i] = v[3 + i];
+    const auto& bodies = robot_->keypoint_body_ids();
+    for (size_t b = 0; b < bodies.size(); ++b) {
+      for (int i = 0; i < 3; ++i) truth_.body_pos[b][i] = data_->xpos[3 * bodies[b] + i];
+    }
+    if (lcm_.Publish(lcm_channels::kSimTruth, truth_)) ++summary_.truth_published;
+  }
+
+  std::shared_ptr<const RobotModel> robot_;
+  SimRobotOptions options_;
+  const int nq_;
+  LcmEndpoint lcm_;
+  mjModel* model_ = nullptr;
+  mjData* data_ = nullptr;
+  std::vector<double> nominal_damping_, tau_;
+  double band_pos_[3] = {}, band_quat_[4] = {1, 0, 0, 0};
+  double imu_vel_prev_[3] = {};
+
+  heft_lcm::robot_command_t command_;
+  bool have_command_ = false;
+  int64_t last_command_ns_ = 0, now_ns_ = 0;
+  heft_lcm::robot_state_t state_;
+  heft_lcm::sim_truth_t truth_;
+  RateLimitedLog crc_log_, nj_log_, invalid_log_;
+  SimRobotSummary summary_;
+};
+
+}  // namespace
+
+std::string SimRobotSummary::Describe() const {
+  return fmt::format(
+      "steps={} sim_time_s={:.3f} wall_s={:.3f} late_steps={} max_late_ms={:.2f} resyncs={} states_published={} "
+      "truth_published={} commands_received={} commands_applied={} dropped_crc={} dropped_num_joints={} "
+      "dropped_invalid={} dropped_undecodable={} watchdog_events={} damping_steps={} gantry_steps={} "
+      "final_base_height_m={:.4f}",
+      steps, sim_time_s, wall_s, late_steps, max_late_ms, resyncs, states_published, truth_published,
+      commands_received, commands_applied, dropped_crc, dropped_num_joints, dropped_invalid, dropped_undecodable,
+      watchdog_events, damping_steps, gantry_steps, final_base_height_m);
+}
+
+SimRobotSummary RunSimRobot(std::shared_ptr<const RobotModel> robot, const SimRobotOptions& options,
+                            const std::atomic<bool>& stop) {
+  if (!(options.physics_hz >= 50 && options.physics_hz <= 10000)) {
+    ThrowError("physics_hz = {}: expected 50..10000", options.physics_hz);
+  }
+  if (options.truth_every_steps < 1) ThrowError("truth_every_steps = {}: expected >= 1", options.truth_every_steps);
+  if (!(options.command_timeout_ms > 0)) {
+    ThrowError("--command-timeout-ms = {}: expected > 0", options.command_timeout_ms);
+  }
+  if (!(options.gantry_s >= 0)) ThrowError("--gantry-s = {}: expected >= 0", options.gantry_s);
+  if (!(options.duration_s >= 0)) ThrowError("--duration = {}: expected >= 0 (0 = until a signal)", options.duration_s);
+  SimRobot sim(std::move(robot), options);
+  return sim.Run(stop);
+}
+
+}  // namespace heft
