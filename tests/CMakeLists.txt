@@ -43,3 +43,5 @@ heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc
 add_dependencies(labeler_farm_tests labeler heft)
 # The LCM adapter and heft_lcm messages over memq:// (no network).
 heft_test(NAME transport_lcm_tests SOURCES transport/lcm_test.cc DEPS heft::transport_lcm TIMEOUT 120)
+# Teleop stand-ins: clip VR frames and log replay over memq:// (no network).
+heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc DEPS heft::teleop_sim lcm::lcm TIMEOUT 120)
