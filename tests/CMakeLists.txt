@@ -45,3 +45,8 @@ add_dependencies(labeler_farm_tests labeler heft)
 heft_test(NAME transport_lcm_tests SOURCES transport/lcm_test.cc DEPS heft::transport_lcm TIMEOUT 120)
 # Teleop stand-ins: clip VR frames and log replay over memq:// (no network).
 heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc DEPS heft::teleop_sim lcm::lcm TIMEOUT 120)
+# `heft robot sim` and `heft vr replay` as processes over LCM UDP multicast,
+# in the test binary's own network namespace (it re-execs under unshare -n).
+heft_test(NAME teleop_netns_tests SOURCES teleop/teleop_netns_test.cc
+  DEPS heft::teleop_sim heft::cluster_params heft::motion TIMEOUT 300)
+add_dependencies(teleop_netns_tests heft)

@@ -1,0 +1,286 @@
+// `heft robot sim` and `heft vr replay` as processes over LCM UDP multicast,
+// inside this binary's own network namespace: main() re-execs the binary
+// under `unshare -n` with lo up and a 224.0.0.0/4 route on lo, so nothing
+// joins a multicast group on the external interface or leaves the host.
+#include <sys/types.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "heft/cluster/process.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/motion_library.h"
+#include "heft/teleop/vr_stream.h"
+#include "heft/transport/lcm_endpoint.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr const char* kInsideEnv = "HEFT_LCM_NETNS";
+std::string g_skip_reason;
+
+// The key=value pairs of the last line of `path` that starts with `prefix`.
+std::map<std::string, std::string> SummaryLine(const std::string& path, const std::string& prefix) {
+  std::ifstream in(path);
+  std::string line, last;
+  while (std::getline(in, line)) {
+    if (line.rfind(prefix, 0) == 0) last = line.substr(prefix.size());
+  }
+  std::map<std::string, std::string> kv;
+  std::istringstream words(last);
+  std::string word;
+  while (words >> word) {
+    const auto eq = word.find('=');
+    if (eq != std::string::npos) kv[word.substr(0, eq)] = word.substr(eq + 1);
+  }
+  return kv;
+}
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+class TeleopNetns : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!g_skip_reason.empty()) GTEST_SKIP() << g_skip_reason;
+  }
+};
+
+TEST_F(TeleopNetns, OnlyLoopbackExistsInTheNamespace) {
+  // Ask netlink (namespace-aware; /sys/class/net still shows the host's).
+  FILE* p = popen("ip -o link show | cut -d: -f2", "r");
+  ASSERT_NE(p, nullptr);
+  std::vector<std::string> links;
+  char buf[256];
+  while (std::fgets(buf, sizeof(buf), p) != nullptr) {
+    std::istringstream line(buf);
+    std::string name;
+    if (line >> name) links.push_back(name);
+  }
+  pclose(p);
+  EXPECT_EQ(links, std::vector<std::string>{"lo"});
+}
+
+TEST_F(TeleopNetns, RobotSimStreamsStateHoldsPoseUnderPdAndDropsBadCommands) {
+  auto robot = RobotModel::Load(testing::RobotSpec("l7"));
+  const int nq = robot->num_joints();
+  testing::TempDir dir;
+  LcmEndpoint lcm;  // the default udpm URL, on lo in this namespace
+  std::vector<int64_t> ticks;
+  std::vector<std::chrono::steady_clock::time_point> arrivals;
+  std::vector<heft_lcm::sim_truth_t> truths;
+  std::string state_error;
+  lcm.Subscribe<heft_lcm::robot_state_t>(lcm_channels::kRobotState,
+                                         [&](const std::string&, const heft_lcm::robot_state_t& s) {
+                                           if (state_error.empty()) state_error = ValidateRobotState(s, nq);
+                                           ticks.push_back(s.tick);
+                                           arrivals.push_back(std::chrono::steady_clock::now());
+                                         });
+  lcm.Subscribe<heft_lcm::sim_truth_t>(lcm_channels::kSimTruth,
+                                       [&](const std::string&, const heft_lcm::sim_truth_t& t) { truths.push_back(t); });
+
+  auto sim = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "robot", "sim", "--robot", "l7",
+                                           "--gantry-s", "1", "--duration", "4"},
+                                          dir.File("sim.log"));
+  // Stand-mode PD holding the init pose, sent on every other state message.
+  heft_lcm::robot_command_t hold;
+  hold.num_joints = nq;
+  for (int j = 0; j < nq; ++j) {
+    hold.q_des.push_back(static_cast<float>(robot->init_pos()[j]));
+    hold.dq_des.push_back(0.0f);
+    hold.kp.push_back(static_cast<float>(robot->kp()[j] * robot->spec().standby_kp_scale()));
+    hold.kd.push_back(static_cast<float>(robot->kd()[j] * robot->spec().standby_kd_scale()));
+    hold.tau_ff.push_back(0.0f);
+  }
+  int64_t seq = 0;
+  bool sent_bad = false;
+  size_t seen = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (sim.running() && std::chrono::steady_clock::now() < deadline) {
+    lcm.HandleFor(0.005);
+    for (; seen < ticks.size(); ++seen) {
+      if (ticks[seen] % 2 != 0) continue;
+      hold.seq = seq++;
+      hold.timestamp_us = RealtimeNowUs();
+      SealCommand(hold);
+      lcm.Publish(lcm_channels::kRobotCommand, hold);
+      if (!sent_bad && ticks[seen] >= 1500) {
+        // One corrupted CRC and one sealed command with the wrong num_joints.
+        sent_bad = true;
+        heft_lcm::robot_command_t bad = hold;
+        bad.crc ^= 0x1;
+        lcm.Publish(lcm_channels::kRobotCommand, bad);
+        heft_lcm::robot_command_t short_cmd = hold;
+        short_cmd.num_joints = 12;
+        for (auto* v : {&short_cmd.q_des, &short_cmd.dq_des, &short_cmd.kp, &short_cmd.kd, &short_cmd.tau_ff}) {
+          v->resize(12);
+        }
+        SealCommand(short_cmd);
+        lcm.Publish(lcm_channels::kRobotCommand, short_cmd);
+      }
+    }
+  }
+  ASSERT_TRUE(sim.Wait(10)) << ReadAll(sim.log_path());
+  ASSERT_EQ(sim.exit_code(), 0) << ReadAll(sim.log_path());
+  lcm.HandleAvailable();
+  const std::string log = ReadAll(sim.log_path());
+
+  // State: valid, ticks strictly increasing, none lost, about 500 per second.
+  EXPECT_EQ(state_error, "");
+  ASSERT_GT(ticks.size(), 1000u) << log;
+  for (size_t i = 1; i < ticks.size(); ++i) ASSERT_GT(ticks[i], ticks[i - 1]) << "at " << i;
+  const int64_t span = ticks.back() - ticks.front();
+  EXPECT_GE(static_cast<double>(ticks.size()), 0.98 * (span + 1));
+  const double rate_hz = span / Seconds(arrivals.front(), arrivals.back());
+  EXPECT_GT(rate_hz, 300.0);
+  EXPECT_LT(rate_hz, 700.0);
+
+  // The robot stays up after the gantry lets go (sim_truth_t at 50 Hz).
+  ASSERT_GT(truths.size(), 150u);
+  double min_height = 1e9;
+  for (const auto& t : truths) {
+    EXPECT_EQ(t.num_bodies, robot->num_keypoints());
+    if (t.tick > 600) min_height = std::min(min_height, t.base_pos[2]);
+  }
+  EXPECT_GT(min_height, 0.9 * robot->spec().standing_root_height_m()) << log;
+
+  // The exit summary counts the two bad commands as dropped.
+  auto summary = SummaryLine(sim.log_path(), "robot sim: ");
+  ASSERT_FALSE(summary.empty()) << log;
+  EXPECT_EQ(summary["steps"], "2000");
+  EXPECT_EQ(summary["dropped_crc"], "1") << log;
+  EXPECT_EQ(summary["dropped_num_joints"], "1") << log;
+  EXPECT_EQ(summary["dropped_invalid"], "0");
+  EXPECT_GT(std::stoll(summary["commands_applied"]), 500);
+  EXPECT_NE(log.find("bad CRC"), std::string::npos);
+}
+
+TEST_F(TeleopNetns, RobotSimFallsBackToDampingWhenCommandsStop) {
+  auto robot = RobotModel::Load(testing::RobotSpec("g1"));
+  testing::TempDir dir;
+  LcmEndpoint lcm;
+  heft_lcm::robot_command_t hold;
+  hold.num_joints = robot->num_joints();
+  for (int j = 0; j < robot->num_joints(); ++j) {
+    hold.q_des.push_back(static_cast<float>(robot->init_pos()[j]));
+    hold.dq_des.push_back(0.0f);
+    hold.kp.push_back(static_cast<float>(robot->kp()[j] * robot->spec().standby_kp_scale()));
+    hold.kd.push_back(static_cast<float>(robot->kd()[j] * robot->spec().standby_kd_scale()));
+    hold.tau_ff.push_back(0.0f);
+  }
+  int states = 0;
+  lcm.Subscribe<heft_lcm::robot_state_t>(lcm_channels::kRobotState,
+                                         [&](const std::string&, const heft_lcm::robot_state_t& s) {
+                                           // Commands for the first 0.5 s of ticks only.
+                                           if (++states % 5 == 0 && s.tick < 250) {
+                                             hold.seq = s.tick;
+                                             SealCommand(hold);
+                                             lcm.Publish(lcm_channels::kRobotCommand, hold);
+                                           }
+                                         });
+  auto sim = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "robot", "sim", "--robot", "g1",
+                                           "--gantry-s", "2", "--duration", "1.5", "--command-timeout-ms", "50"},
+                                          dir.File("sim.log"));
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (sim.running() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.005);
+  ASSERT_TRUE(sim.Wait(10));
+  auto summary = SummaryLine(sim.log_path(), "robot sim: ");
+  const std::string log = ReadAll(sim.log_path());
+  EXPECT_EQ(summary["watchdog_events"], "1") << log;
+  EXPECT_GT(std::stoll(summary["damping_steps"]), 400) << log;
+  EXPECT_NE(log.find("damping only"), std::string::npos);
+}
+
+TEST_F(TeleopNetns, VrReplaySendsClipFramesAtTheClipRate) {
+  auto robot = RobotModel::Load(testing::RobotSpec("l7"));
+  testing::TempDir dir;
+  const Clip clip = MakeSquatSwayClip(*robot, 1.0);  // 51 frames, 50 Hz
+  {
+    MotionLibraryWriter writer(dir.File("lib"), robot->name(), robot->joint_names(), robot->keypoint_names(),
+                               clip.fps);
+    writer.Add(clip, nullptr, "builtin");
+    writer.Finish();
+  }
+  LcmEndpoint lcm;
+  std::vector<heft_lcm::vr_frame_t> frames;
+  std::vector<std::chrono::steady_clock::time_point> arrivals;
+  lcm.Subscribe<heft_lcm::vr_frame_t>(lcm_channels::kVrFrame, [&](const std::string&, const heft_lcm::vr_frame_t& f) {
+    frames.push_back(f);
+    arrivals.push_back(std::chrono::steady_clock::now());
+  });
+  auto replay = cluster::ChildProcess::Spawn(
+      {cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib"), "--clip", clip.name}, dir.File("vr.log"));
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (replay.running() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.005);
+  ASSERT_TRUE(replay.Wait(10));
+  EXPECT_EQ(replay.exit_code(), 0) << ReadAll(replay.log_path());
+  lcm.HandleAvailable();
+
+  ASSERT_EQ(static_cast<int>(frames.size()), clip.num_frames) << ReadAll(replay.log_path());
+  const VrTrackerMap map = MakeVrTrackerMap(*robot, clip);
+  for (int i = 0; i < clip.num_frames; ++i) {
+    EXPECT_EQ(frames[i].seq, i);
+    EXPECT_EQ(ValidateVrFrame(frames[i]), "");
+    const heft_lcm::vr_frame_t expected = ClipVrFrame(clip, map, i, i, frames[i].timestamp_us);
+    EXPECT_EQ(frames[i].names, expected.names);
+    // The library stores float32 body poses: compare to float precision.
+    for (int k = 0; k < expected.num_points; ++k) {
+      for (int a = 0; a < 3; ++a) EXPECT_NEAR(frames[i].position[k][a], expected.position[k][a], 1e-5) << i;
+    }
+  }
+  // 50 Hz by the sender's timestamps and by arrival.
+  const double sent_hz = (clip.num_frames - 1) / ((frames.back().timestamp_us - frames.front().timestamp_us) * 1e-6);
+  const double arrival_hz = (clip.num_frames - 1) / Seconds(arrivals.front(), arrivals.back());
+  EXPECT_NEAR(sent_hz, 50.0, 5.0);
+  EXPECT_NEAR(arrival_hz, 50.0, 10.0);
+  auto summary = SummaryLine(replay.log_path(), "vr replay: ");
+  EXPECT_EQ(summary["frames_sent"], std::to_string(clip.num_frames));
+}
+
+}  // namespace
+}  // namespace heft
+
+// Re-executes this binary inside a fresh network namespace (as root), or
+// runs every test as skipped with the reason when that is not possible.
+int main(int argc, char** argv) {
+  if (std::getenv(heft::kInsideEnv) == nullptr) {
+    if (std::system("unshare -n true > /dev/null 2>&1") == 0) {
+      setenv(heft::kInsideEnv, "1", 1);
+      // The binary's own path ("/proc/self/exe" would name sh inside sh).
+      std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
+      std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-n"), const_cast<char*>("sh"),
+                                 const_cast<char*>("-c"),
+                                 const_cast<char*>("ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
+                                                   "exec \"$0\" \"$@\""),
+                                 self.data()};
+      for (int i = 1; i < argc; ++i) args.push_back(argv[i]);
+      args.push_back(nullptr);
+      execvp("unshare", args.data());
+      heft::g_skip_reason = "exec unshare failed";
+    } else {
+      heft::g_skip_reason = "cannot create a network namespace (unshare -n needs root): LCM multicast tests skipped";
+    }
+  }
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
