@@ -9,8 +9,8 @@
 namespace heft {
 namespace {
 
-// Appends nothing and returns true while the checks pass; the first failure
-// sets `error_` and later checks are skipped.
+// Field checks that keep the first failure: each returns true while all
+// checks so far passed; after a failure the later checks do nothing.
 class Checker {
  public:
   bool ok() const { return error_.empty(); }

@@ -75,8 +75,8 @@ bool CommandCrcValid(const heft_lcm::robot_command_t& cmd);
 // or, for vr_frame_t orientations, all zero = none).
 std::string ValidateVrFrame(const heft_lcm::vr_frame_t& frame);
 std::string ValidateRobotState(const heft_lcm::robot_state_t& state, int num_joints);
-// Also checks num_joints == `num_joints`, kp, kd >= 0 and the CRC is not
-// checked here (CommandCrcValid).
+// The state and command checks also require num_joints == `num_joints`;
+// commands need kp, kd >= 0. The CRC is CommandCrcValid's job, not these.
 std::string ValidateRobotCommand(const heft_lcm::robot_command_t& cmd, int num_joints);
 
 // Largest |position| a VR point may have, metres.
