@@ -10,38 +10,6 @@
 #include "heft/sim/env_config.h"
 
 namespace heft {
-namespace {
-
-int MaxStep(const google::protobuf::RepeatedField<int32_t>& steps) {
-  int m = 0;
-  for (int s : steps) m = std::max(m, s);
-  return m;
-}
-
-}  // namespace
-
-ReferenceOffsets ReferenceOffsets::From(const ObsLayout& l, const std::string& prefix) {
-  ReferenceOffsets o;
-  o.root_pos = l.Get(prefix + "root_pos_command").offset;
-  o.root_rot = l.Get(prefix + "root_rot_command").offset;
-  o.joint_pos = l.Get(prefix + "target_joint_pos").offset;
-  o.joint_diff = l.Get(prefix + "target_joint_diff").offset;
-  o.height = l.Get(prefix + "target_root_height").offset;
-  o.gravity = l.Get(prefix + "target_gravity").offset;
-  return o;
-}
-
-ActorOffsets ActorOffsets::From(const ObsLayout& l) {
-  ActorOffsets o;
-  o.boot = l.Has("boot_indicator") ? l.Get("boot_indicator").offset : -1;
-  o.ref = ReferenceOffsets::From(l, "");
-  o.gyro = l.Get("gyro_history").offset;
-  o.gravity = l.Get("gravity_history").offset;
-  o.joint_pos = l.Get("joint_pos_history").offset;
-  o.joint_vel = l.Get("joint_vel_history").offset;
-  o.previous_actions = l.Get("previous_actions").offset;
-  return o;
-}
 
 PrivilegedOffsets PrivilegedOffsets::From(const ObsLayout& l) {
   PrivilegedOffsets o;
@@ -136,17 +104,16 @@ TrackingEnv::TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t strea
   }
   action_.assign(nq_, 0.0);
   previous_action_.assign(nq_, 0.0);
-  action_ring_.assign(static_cast<size_t>(config_.observation().previous_actions()) * nq_, 0.0);
+  action_history_.Init(config_.observation().previous_actions(), nq_);
   target_.assign(nq_, 0.0);
   previous_target_.assign(nq_, 0.0);
   kp_.assign(nq_, 0.0);
   kd_.assign(nq_, 0.0);
   torque_.assign(nq_, 0.0);
 
-  history_len_ = MaxStep(config_.observation().proprio_history_steps()) + 1;
-  frame_width_ = 6 + 2 * nq_;
-  history_.assign(static_cast<size_t>(history_len_) * frame_width_, 0.0);
-  boot_steps_ = history_len_ - 1;
+  history_.Init(MaxStep(config_.observation().proprio_history_steps()), nq_);
+  history_frame_.assign(6 + 2 * nq_, 0.0);
+  boot_steps_ = history_.length() - 1;
 }
 
 TrackingEnv::~TrackingEnv() {
@@ -209,8 +176,7 @@ void TrackingEnv::Reset(int motion, int start_frame, const EnvOutputs& out) {
     target_[j] = previous_target_[j] = f.joint_pos[j];
     action_[j] = previous_action_[j] = 0.0;
   }
-  std::fill(action_ring_.begin(), action_ring_.end(), 0.0);
-  action_ring_head_ = 0;
+  action_history_.Clear();
 
   const auto& dr = config_.randomization();
   next_push_s_ = dr.enabled() ? rng_.Uniform(dr.push_interval_s().min(), dr.push_interval_s().max()) : 1e30;
@@ -230,7 +196,7 @@ void TrackingEnv::Reset(int motion, int start_frame, const EnvOutputs& out) {
   }
   // Fill the whole history with the first frame (the boot indicator marks
   // these padded steps).
-  for (int i = 0; i < history_len_; ++i) PushHistory();
+  for (int i = 0; i < history_.length(); ++i) PushHistory();
 
   WriteObservations(out);
   if (out.reward) *out.reward = 0.0f;
@@ -253,8 +219,7 @@ void TrackingEnv::ComputeFootContacts() {
 }
 
 void TrackingEnv::PushHistory() {
-  history_head_ = (history_head_ + 1) % history_len_;
-  double* f = &history_[static_cast<size_t>(history_head_) * frame_width_];
+  double* f = history_frame_.data();
   const Quat q = QuatFromWxyz(state_.root_quat.data());
   const Vec3 g = ProjectedGravity(q);
   const auto& noise = config_.observation_noise();
@@ -264,17 +229,15 @@ void TrackingEnv::PushHistory() {
   for (int i = 0; i < 3; ++i) f[3 + i] = g[i] + n(noise.gravity());
   for (int j = 0; j < nq_; ++j) f[6 + j] = state_.joint_pos[j] + n(noise.joint_pos());
   for (int j = 0; j < nq_; ++j) f[6 + nq_ + j] = state_.joint_vel[j] + n(noise.joint_vel());
+  history_.Push(f, f + 3, f + 6, f + 6 + nq_);
 }
 
 void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
   const ReferenceMotion& ref = (*shared_->motions)[motion_];
   const double clip_clip = robot_.spec().action_clip();
 
-  // Actions: a_{t-1} into the ring, then q_target = default + scale * clip(a).
-  if (!action_ring_.empty()) {
-    action_ring_head_ = (action_ring_head_ + 1) % config_.observation().previous_actions();
-    std::copy(action_.begin(), action_.end(), action_ring_.begin() + static_cast<size_t>(action_ring_head_) * nq_);
-  }
+  // Actions: q_target = default + scale * clip(a); the applied action is
+  // the newest of the observation's previous actions.
   std::copy(action_.begin(), action_.end(), previous_action_.begin());
   std::copy(target_.begin(), target_.end(), previous_target_.begin());
   for (int j = 0; j < nq_; ++j) {
@@ -282,6 +245,7 @@ void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
     action_[j] = a;
     target_[j] = ActionToTarget(a, robot_.default_pos()[j], robot_.action_scale()[j], clip_clip);
   }
+  action_history_.Push(action_.data());
 
   // Payload for this control step (world-frame forces on the wrist-roll links).
   const double since_reset = episode_step_ * config_.control_dt();
@@ -423,89 +387,22 @@ bool TrackingEnv::CheckTermination() {
   return false;
 }
 
-void TrackingEnv::WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
-                                 const ReferenceOffsets& offsets, const double* q_meas, float* out) const {
-  const int frame = start_frame_ + episode_step_;
-  const FrameView now = ClipFrame(stream, frame);
-  const Quat r0_inv = QuatFromWxyz(now.root_quat).conjugate();
-  const Vec3 p0 = Vec3From(now.root_pos);
-  const Quat robot_inv = QuatFromWxyz(state_.root_quat.data()).conjugate();
-
-  float* pos = out + offsets.root_pos;
-  float* rot = out + offsets.root_rot;
-  float* jpos = out + offsets.joint_pos;
-  float* jdiff = out + offsets.joint_diff;
-  float* height = out + offsets.height;
-  float* grav = out + offsets.gravity;
-  int m = 0;
-  for (int i = 0; i < steps.size(); ++i) {
-    const FrameView f = ClipFrame(stream, frame + steps[i]);
-    const Quat qf = QuatFromWxyz(f.root_quat);
-    if (steps[i] != 0) {
-      // R_ref(t)^T (p_ref(t+k) - p_ref(t))
-      const Vec3 d = r0_inv * (Vec3From(f.root_pos) - p0);
-      for (int c = 0; c < 3; ++c) pos[3 * m + c] = static_cast<float>(d[c]);
-      ++m;
-    }
-    // rot6d(q_robot^-1 q_ref(t+k))
-    Rot6d(robot_inv * qf, rot + 6 * i);
-    for (int j = 0; j < nq_; ++j) {
-      jpos[i * nq_ + j] = static_cast<float>(f.joint_pos[j]);
-      jdiff[i * nq_ + j] = static_cast<float>(f.joint_pos[j] - q_meas[j]);
-    }
-    height[i] = static_cast<float>(f.root_pos[2]);
-    const Vec3 g = ProjectedGravity(qf);
-    for (int c = 0; c < 3; ++c) grav[3 * i + c] = static_cast<float>(g[c]);
-  }
-}
-
 void TrackingEnv::WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
                              float* out) const {
-  const auto& obs = config_.observation();
   if (offsets.boot >= 0) out[offsets.boot] = episode_step_ < boot_steps_ ? 1.0f : 0.0f;
   // Measured (noisy) joint positions: the newest history frame.
-  const double* q_meas = &history_[static_cast<size_t>(history_head_) * frame_width_ + 6];
-  WriteReference(*(*shared_->motions)[motion_].raw, steps, offsets.ref, q_meas, out);
-
-  const auto& hist = obs.proprio_history_steps();
-  float* gyro = out + offsets.gyro;
-  float* grav = out + offsets.gravity;
-  float* jpos = out + offsets.joint_pos;
-  float* jvel = out + offsets.joint_vel;
-  for (int i = 0; i < hist.size(); ++i) {
-    const int slot = (history_head_ - hist[i] + history_len_ * 64) % history_len_;
-    const double* f = &history_[static_cast<size_t>(slot) * frame_width_];
-    for (int c = 0; c < 3; ++c) {
-      gyro[3 * i + c] = static_cast<float>(f[c]);
-      grav[3 * i + c] = static_cast<float>(f[3 + c]);
-    }
-    for (int j = 0; j < nq_; ++j) {
-      jpos[i * nq_ + j] = static_cast<float>(f[6 + j]);
-      jvel[i * nq_ + j] = static_cast<float>(f[6 + nq_ + j]);
-    }
-  }
-  // Previous actions, newest (a_{t-1}) first.
-  float* prev = out + offsets.previous_actions;
-  const int na = obs.previous_actions();
-  // The policy's previous commands, newest first: action_ is the command just
-  // applied (the "previous action" of the next decision), then the ring from
-  // its head back.
-  for (int i = 0; i < na; ++i) {
-    const double* a;
-    if (i == 0) {
-      a = action_.data();
-    } else {
-      const int slot = (action_ring_head_ - (i - 1) + na * 64) % na;
-      a = &action_ring_[static_cast<size_t>(slot) * nq_];
-    }
-    for (int j = 0; j < nq_; ++j) prev[i * nq_ + j] = static_cast<float>(a[j]);
-  }
+  const double* q_meas = history_.Frame(0) + 6;
+  const ClipReferenceFrames raw(*(*shared_->motions)[motion_].raw, start_frame_ + episode_step_);
+  WriteReferenceObservation(raw, steps, offsets.ref, state_.root_quat.data(), q_meas, nq_, out);
+  WriteProprioObservation(history_, action_history_, config_.observation().proprio_history_steps(), offsets, out);
 }
 
 void TrackingEnv::WritePrivileged(float* out) const {
   const PrivilegedOffsets& po = shared_->privileged_offsets;
   const ReferenceMotion& ref = (*shared_->motions)[motion_];
-  WriteReference(*ref.clean, config_.observation().teacher_reference_steps(), po.ref, state_.joint_pos.data(), out);
+  const ClipReferenceFrames clean(*ref.clean, start_frame_ + episode_step_);
+  WriteReferenceObservation(clean, config_.observation().teacher_reference_steps(), po.ref, state_.root_quat.data(),
+                            state_.joint_pos.data(), nq_, out);
 
   const FrameView r = ClipFrame(*ref.clean, start_frame_ + episode_step_);
   const Quat q = QuatFromWxyz(state_.root_quat.data());

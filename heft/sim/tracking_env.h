@@ -29,6 +29,7 @@
 #include "heft/motion/motion_set.h"
 #include "heft/robot/robot_model.h"
 #include "heft/robot/robot_state.h"
+#include "heft/sim/actor_observation.h"
 #include "heft/sim/clip_sampler.h"
 #include "heft/sim/observation_layout.h"
 #include "heft/sim/payload.h"
@@ -36,20 +37,6 @@
 #include "heft/sim/rewards.h"
 
 namespace heft {
-
-// Offsets of the reference blocks of one stream within an observation.
-struct ReferenceOffsets {
-  int root_pos = 0, root_rot = 0, joint_pos = 0, joint_diff = 0, height = 0, gravity = 0;
-  static ReferenceOffsets From(const ObsLayout& layout, const std::string& prefix);
-};
-
-// Block offsets resolved once, so the step path does no name lookups.
-struct ActorOffsets {
-  int boot = -1;  // -1 when the boot indicator is off
-  ReferenceOffsets ref;
-  int gyro = 0, gravity = 0, joint_pos = 0, joint_vel = 0, previous_actions = 0;
-  static ActorOffsets From(const ObsLayout& layout);
-};
 
 struct PrivilegedOffsets {
   ReferenceOffsets ref;
@@ -154,10 +141,6 @@ class TrackingEnv {
   void WriteObservations(const EnvOutputs& out);
   void WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
                   float* out) const;
-  // `measured_q`: the joint positions the target differences use (noisy
-  // measurement for actors, true state for privileged inputs).
-  void WriteReference(const Clip& stream, const google::protobuf::RepeatedField<int32_t>& steps,
-                      const ReferenceOffsets& offsets, const double* measured_q, float* out) const;
   void WritePrivileged(float* out) const;
   void FillRewardInputs(int frame, RewardInputs* in) const;
 
@@ -185,17 +168,17 @@ class TrackingEnv {
   double air_time_[2] = {0, 0}, touchdown_air_time_[2] = {0, 0};
   std::vector<int8_t> geom_foot_;  // per geom: -1, or foot side
 
-  // Actions: newest first ring of previous actions; targets for the delay.
+  // Actions: the applied ones, newest first (the observation's previous
+  // actions); targets for the delay.
   std::vector<double> action_, previous_action_;
-  std::vector<double> action_ring_;  // previous_actions x nq
-  int action_ring_head_ = 0;
+  ActionHistory action_history_;
   std::vector<double> target_, previous_target_;
   std::vector<double> kp_, kd_, torque_;
 
-  // Proprioceptive history ring: gyro(3), gravity(3), q(nq), qd(nq) per
-  // frame, with observation noise baked in when the frame is recorded.
-  int history_len_ = 1, history_head_ = 0, frame_width_ = 0;
-  std::vector<double> history_;
+  // Proprioceptive history, with observation noise baked in when a frame
+  // is recorded; history_frame_ is the frame being recorded.
+  ProprioHistory history_;
+  std::vector<double> history_frame_;
   int boot_steps_ = 0;
 };
 
