@@ -8,6 +8,7 @@ add_library(heft_proto STATIC
   heft/tensorboard.proto
   heft/cluster.proto
   heft/labeler.proto
+  heft/teleop.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

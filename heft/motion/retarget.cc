@@ -868,4 +868,103 @@ Clip Retarget(const RobotModel& robot, const HumanMotion& human, const config::R
   return clip;
 }
 
+struct OnlineRetargeter::Impl {
+  Impl(std::shared_ptr<const RobotModel> r, const config::RetargetConfig& c)
+      : robot(std::move(r)), config(c), ik(*robot, config), data(mj_makeData(robot->model())) {
+    joints.assign(robot->num_joints(), 0.0);
+  }
+  ~Impl() { mj_deleteData(data); }
+
+  std::shared_ptr<const RobotModel> robot;
+  config::RetargetConfig config;  // ik_damping and posture_weight (KeypointIk keeps a reference)
+  KeypointIk ik;
+  mjData* data;
+  int iterations = 6;
+  bool fresh = true;
+  std::vector<PositionTask> positions;
+  std::vector<OrientationTask> rotations;
+  std::vector<double> joints;
+};
+
+namespace {
+
+config::RetargetConfig OnlineIkConfig(const OnlineRetargetOptions& o) {
+  if (o.iterations < 1) ThrowError("online retarget: iterations {}: expected >= 1", o.iterations);
+  if (!(o.damping >= 0) || !std::isfinite(o.damping)) {
+    ThrowError("online retarget: damping {}: expected finite and >= 0", o.damping);
+  }
+  if (!(o.posture_weight >= 0) || !std::isfinite(o.posture_weight)) {
+    ThrowError("online retarget: posture_weight {}: expected finite and >= 0", o.posture_weight);
+  }
+  config::RetargetConfig c;
+  c.set_ik_damping(o.damping);
+  c.set_posture_weight(o.posture_weight);
+  return c;
+}
+
+}  // namespace
+
+OnlineRetargeter::OnlineRetargeter(std::shared_ptr<const RobotModel> robot, const OnlineRetargetOptions& options)
+    : impl_(std::make_unique<Impl>(std::move(robot), OnlineIkConfig(options))) {
+  impl_->iterations = options.iterations;
+  Reset();
+}
+
+OnlineRetargeter::~OnlineRetargeter() = default;
+
+void OnlineRetargeter::Reset() {
+  const RobotModel& r = *impl_->robot;
+  mj_resetData(r.model(), impl_->data);
+  double* root = impl_->data->qpos + r.root_qpos_adr();
+  root[0] = root[1] = 0.0;
+  root[2] = r.spec().standing_root_height_m() > 0 ? r.spec().standing_root_height_m() : root[2];
+  root[3] = 1.0;
+  root[4] = root[5] = root[6] = 0.0;
+  for (int j = 0; j < r.num_joints(); ++j) impl_->data->qpos[r.joint_qpos_adr()[j]] = r.init_pos()[j];
+  impl_->fresh = true;
+}
+
+int OnlineRetargeter::Solve(const std::vector<TrackerTarget>& targets) {
+  Impl& m = *impl_;
+  const RobotModel& r = *m.robot;
+  m.positions.clear();
+  m.rotations.clear();
+  for (const TrackerTarget& t : targets) {
+    HEFT_CHECK(t.body > 0 && t.body < r.model()->nbody, "tracker body {}", t.body);
+    PositionTask p;
+    p.body = t.body;
+    p.target = Vec3(t.pos[0], t.pos[1], t.pos[2]);
+    p.weight = Vec3::Constant(t.position_weight);
+    m.positions.push_back(p);
+    if (t.has_orientation && t.orientation_weight > 0) {
+      OrientationTask o;
+      o.body = t.body;
+      o.target = QuatFromWxyz(t.quat);
+      o.weight = t.orientation_weight;
+      m.rotations.push_back(o);
+    }
+  }
+  if (m.fresh) {
+    // Start at the root target (the pelvis, when tracked) so the first
+    // solve does not have to walk the whole body there.
+    for (const TrackerTarget& t : targets) {
+      if (t.body != r.root_body_id()) continue;
+      double* root = m.data->qpos + r.root_qpos_adr();
+      for (int c = 0; c < 3; ++c) root[c] = t.pos[c];
+      if (t.has_orientation) {
+        for (int c = 0; c < 4; ++c) root[3 + c] = t.quat[c];
+      }
+    }
+  }
+  const int iterations = m.fresh ? 5 * m.iterations : m.iterations;
+  m.fresh = false;
+  const int used = m.ik.Solve(m.data, m.positions, m.rotations, {}, iterations);
+  for (int j = 0; j < r.num_joints(); ++j) m.joints[j] = m.data->qpos[r.joint_qpos_adr()[j]];
+  return used;
+}
+
+const double* OnlineRetargeter::root_pos() const { return impl_->data->qpos + impl_->robot->root_qpos_adr(); }
+const double* OnlineRetargeter::root_quat() const { return impl_->data->qpos + impl_->robot->root_qpos_adr() + 3; }
+const double* OnlineRetargeter::joint_pos() const { return impl_->joints.data(); }
+
 }  // namespace heft

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "heft/motion.pb.h"
 #include "heft/motion/clip.h"
@@ -95,5 +97,53 @@ config::RetargetConfig LoadRetargetConfig(const std::string& path);
 // null. Thread-safe: the robot is only read.
 Clip Retarget(const RobotModel& robot, const HumanMotion& human, const config::RetargetConfig& config,
               RetargetQuality* quality, const std::function<void(int, int)>& progress = {});
+
+// Online retargeting for teleoperation: the same damped least-squares
+// keypoint IK as Retarget() (joint limits respected, posture pull to the
+// init pose), solved one live frame at a time and warm-started from the
+// previous solution. Targets are robot bodies with world positions and
+// optional orientations (VR trackers mapped onto the robot); no ground
+// pass (a live frame has no future to label contacts from).
+struct TrackerTarget {
+  int body = -1;  // robot body id
+  double pos[3] = {0, 0, 0};
+  double quat[4] = {1, 0, 0, 0};  // w x y z; used when has_orientation
+  bool has_orientation = false;
+  double position_weight = 1.0;
+  double orientation_weight = 0.1;
+};
+
+struct OnlineRetargetOptions {
+  int iterations = 6;  // per frame (5x for the first after Reset)
+  double damping = 1e-3;
+  double posture_weight = 1e-3;
+};
+
+class OnlineRetargeter {
+ public:
+  // Throws heft::Error naming the option if iterations < 1 or a weight is
+  // negative or not finite.
+  OnlineRetargeter(std::shared_ptr<const RobotModel> robot, const OnlineRetargetOptions& options);
+  ~OnlineRetargeter();
+  OnlineRetargeter(const OnlineRetargeter&) = delete;
+  OnlineRetargeter& operator=(const OnlineRetargeter&) = delete;
+
+  // The next Solve starts from the init pose (standing at the origin).
+  void Reset();
+  // Moves the solution toward `targets` (bodies must be valid ids);
+  // returns the iterations used. Allocation-free after the first call with
+  // as many targets.
+  int Solve(const std::vector<TrackerTarget>& targets);
+
+  // The solution: root position (3), root orientation (w x y z) and the
+  // joint positions in RobotSpec order.
+  const double* root_pos() const;
+  const double* root_quat() const;
+  const double* joint_pos() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace heft

@@ -5,3 +5,10 @@ heft_module(NAME teleop_sim
   SOURCES sim_robot.cc vr_stream.cc
   PUBLIC_DEPS heft::transport_lcm heft::motion heft::robot
   PRIVATE_DEPS lcm::lcm)
+
+# The gateway's logic (modes, safety, retargeting, the student's
+# observation); I/O-free, so tests drive it with synthetic messages.
+heft_module(NAME teleop
+  SOURCES gateway.cc
+  PUBLIC_DEPS heft::transport_lcm heft::sim heft::motion heft::robot heft::proto
+  PRIVATE_DEPS heft::rl_deploy)

@@ -1,0 +1,648 @@
+#include "heft/teleop/gateway.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include <mujoco/mujoco.h>
+
+#include "fmt/format.h"
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/common/math.h"
+#include "heft/common/text_proto.h"
+#include "heft/robot/pd_controller.h"
+#include "heft/rl/deployable_policy.h"
+#include "heft/sim/env_config.h"
+
+namespace heft {
+namespace {
+
+constexpr const char* kLogger = "teleop";
+
+Quat ImuQuat(const heft_lcm::robot_state_t& s) {
+  return Quat(s.imu_quat[0], s.imu_quat[1], s.imu_quat[2], s.imu_quat[3]).normalized();
+}
+
+int MinStep(const google::protobuf::RepeatedField<int32_t>& steps) {
+  int m = 0;
+  for (int s : steps) m = std::min(m, s);
+  return m;
+}
+
+// The scripted reference follower: q_target = the reference's current
+// joints, so action = (q_ref - default) / scale (inside the action clip).
+class ReferenceFollower final : public TeleopPolicy {
+ public:
+  ReferenceFollower(const RobotModel& robot, const ObsLayout& layout)
+      : robot_(robot), dim_(layout.dim()), joint_pos_(layout.Get("target_joint_pos").offset) {
+    // Block "target_joint_pos" holds the reference steps in layout order;
+    // the step-0 entry is the current frame.
+    step0_ = -1;
+  }
+  void SetStepZeroIndex(int index) { step0_ = index; }
+  int observation_dim() const override { return dim_; }
+  void Act(const float* obs, float* action) override {
+    const int nq = robot_.num_joints();
+    const float* q_ref = obs + joint_pos_ + step0_ * nq;
+    for (int j = 0; j < nq; ++j) {
+      action[j] = static_cast<float>((q_ref[j] - robot_.default_pos()[j]) / robot_.action_scale()[j]);
+    }
+  }
+  std::string Describe() const override { return "builtin:reference (scripted: PD to the reference's joints)"; }
+
+ private:
+  const RobotModel& robot_;
+  int dim_, joint_pos_, step0_;
+};
+
+class DeployableTeleopPolicy final : public TeleopPolicy {
+ public:
+  DeployableTeleopPolicy(DeployablePolicy policy, std::string path) : policy_(std::move(policy)), path_(std::move(path)) {}
+  int observation_dim() const override { return policy_.observation_dim(); }
+  void Act(const float* obs, float* action) override { policy_.Act(obs, action); }
+  std::string Describe() const override {
+    return fmt::format("{} (student + adapter, {} inputs, latent {})", path_, policy_.observation_dim(),
+                       policy_.latent_dim());
+  }
+
+ private:
+  DeployablePolicy policy_;
+  std::string path_;
+};
+
+}  // namespace
+
+const char* TeleopModeName(TeleopMode mode) {
+  switch (mode) {
+    case TeleopMode::kPassive:
+      return "passive";
+    case TeleopMode::kStandby:
+      return "standby";
+    case TeleopMode::kPolicy:
+      return "policy";
+    case TeleopMode::kDamping:
+      return "damping";
+  }
+  return "?";
+}
+
+std::unique_ptr<TeleopPolicy> LoadTeleopPolicy(const std::string& policy, const RobotModel& robot,
+                                               const ObsLayout& layout) {
+  if (policy == "builtin:reference") {
+    auto p = std::make_unique<ReferenceFollower>(robot, layout);
+    return p;
+  }
+  DeployablePolicy d = DeployablePolicy::Load(policy);
+  if (!d.manifest().robot().empty() && d.manifest().robot() != robot.name()) {
+    ThrowError("{}: a policy for robot '{}', the gateway drives '{}'", policy, d.manifest().robot(), robot.name());
+  }
+  if (d.observation_dim() != layout.dim()) {
+    ThrowError("{}: the student takes {} inputs, the env config's student layout has {} ({})", policy,
+               d.observation_dim(), layout.dim(), layout.Describe());
+  }
+  if (d.action_dim() != robot.num_joints()) {
+    ThrowError("{}: the student outputs {} actions, {} has {} joints", policy, d.action_dim(), robot.name(),
+               robot.num_joints());
+  }
+  return std::make_unique<DeployableTeleopPolicy>(std::move(d), policy);
+}
+
+config::TeleopConfig LoadTeleopConfig(const std::string& path) {
+  const auto c = LoadTextProto<config::TeleopConfig>(path);
+  auto positive = [&](const char* field, double v) {
+    if (!(v > 0) || !std::isfinite(v)) ThrowError("{}: field {}: {}: expected a positive number", path, field, v);
+  };
+  if (c.robot() != "g1" && c.robot() != "l7") ThrowError("{}: field robot: '{}': expected g1 or l7", path, c.robot());
+  positive("tick_hz", c.tick_hz());
+  positive("stale_vr_ms", c.stale_vr_ms());
+  positive("stale_state_ms", c.stale_state_ms());
+  positive("standby_ramp_s", c.standby_ramp_s());
+  positive("max_joint_step_rad", c.max_joint_step_rad());
+  positive("max_tilt_deg", c.max_tilt_deg());
+  positive("max_joint_vel_rps", c.max_joint_vel_rps());
+  positive("max_gyro_rps", c.max_gyro_rps());
+  positive("status_hz", c.status_hz());
+  if (!(c.stale_vr_hold_s() >= 0)) ThrowError("{}: field stale_vr_hold_s: {}: expected >= 0", path, c.stale_vr_hold_s());
+  if (c.max_future_steps() < -1) {
+    ThrowError("{}: field max_future_steps: {}: expected -1 (all) or >= 0", path, c.max_future_steps());
+  }
+  if (c.ik_iterations() < 1) ThrowError("{}: field ik_iterations: {}: expected >= 1", path, c.ik_iterations());
+  if (!(c.tracker_scale() > 0)) ThrowError("{}: field tracker_scale: {}: expected > 0", path, c.tracker_scale());
+  return c;
+}
+
+bool CommandSendable(const heft_lcm::robot_command_t& command, int num_joints, std::string* why) {
+  if (!CommandCrcValid(command)) {
+    if (why) *why = fmt::format("command seq {}: CRC {:#010x} does not match its contents", command.seq,
+                                static_cast<uint32_t>(command.crc));
+    return false;
+  }
+  const std::string error = ValidateRobotCommand(command, num_joints);
+  if (!error.empty()) {
+    if (why) *why = fmt::format("command seq {}: {}", command.seq, error);
+    return false;
+  }
+  return true;
+}
+
+// One reference frame on the tick grid.
+struct TeleopGateway::RefFrame {
+  double root_pos[3] = {0, 0, 0};
+  double root_quat[4] = {1, 0, 0, 0};
+  std::vector<double> joint_pos;
+  int64_t seq = -1;
+};
+
+// The reference window: one frame per tick, the newest last. "Now" for the
+// student is `future` ticks before the newest, so its future steps up to
+// `future` are real frames; steps beyond are held at the newest.
+class TeleopGateway::RefWindow final : public ReferenceFrames {
+ public:
+  RefWindow(int capacity, int future, int nq) : frames_(capacity), future_(future) {
+    for (auto& f : frames_) f.joint_pos.assign(nq, 0.0);
+  }
+  RefFrame& Push() {
+    head_ = (head_ + 1) % static_cast<int>(frames_.size());
+    count_ = std::min(count_ + 1, static_cast<int>(frames_.size()));
+    return frames_[head_];
+  }
+  void Clear() { count_ = 0; }
+  int count() const { return count_; }
+  const RefFrame& Newest() const { return frames_[head_]; }
+  // The frame `offset` ticks from "now", clamped to what is held.
+  const RefFrame& Frame(int offset) const {
+    const int back = std::clamp(future_ - offset, 0, std::max(0, count_ - 1));
+    const int n = static_cast<int>(frames_.size());
+    return frames_[(head_ - back + n) % n];
+  }
+  FrameView At(int offset) const override {
+    const RefFrame& f = Frame(offset);
+    FrameView v;
+    v.root_pos = f.root_pos;
+    v.root_quat = f.root_quat;
+    v.joint_pos = f.joint_pos.data();
+    return v;
+  }
+
+ private:
+  std::vector<RefFrame> frames_;
+  int future_;
+  int head_ = 0, count_ = 0;
+};
+
+TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr<const RobotModel> robot,
+                             const config::EnvConfig& env_config, std::unique_ptr<TeleopPolicy> policy)
+    : config_(config), robot_(std::move(robot)), env_(env_config), policy_(std::move(policy)),
+      nq_(robot_->num_joints()) {
+  tick_s_ = 1.0 / config_.tick_hz();
+  if (std::abs(tick_s_ - env_.control_dt()) > 1e-9) {
+    ThrowError("teleop config: field tick_hz: {} Hz differs from the student's control rate {} Hz (env control_dt {})",
+               config_.tick_hz(), 1.0 / env_.control_dt(), env_.control_dt());
+  }
+  const auto layouts = BuildObsLayouts(env_, nq_, robot_->num_keypoints());
+  layout_ = layouts.student;
+  offsets_ = ActorOffsets::From(layout_);
+  const auto& obs = env_.observation();
+  if (policy_->observation_dim() != layout_.dim()) {
+    ThrowError("teleop: policy {} takes {} inputs, the student layout has {}", policy_->Describe(),
+               policy_->observation_dim(), layout_.dim());
+  }
+  if (auto* follower = dynamic_cast<ReferenceFollower*>(policy_.get())) {
+    int index = -1;
+    for (int i = 0; i < obs.student_reference_steps_size(); ++i) {
+      if (obs.student_reference_steps(i) == 0) index = i;
+    }
+    if (index < 0) ThrowError("teleop: builtin:reference needs a step 0 in student_reference_steps");
+    follower->SetStepZeroIndex(index);
+  }
+  const int max_future = MaxStep(obs.student_reference_steps());
+  future_ = config_.max_future_steps() < 0 ? max_future : std::min(config_.max_future_steps(), max_future);
+  const int past = -MinStep(obs.student_reference_steps());
+  window_ = std::make_unique<RefWindow>(future_ + past + 1, future_, nq_);
+
+  history_.Init(MaxStep(obs.proprio_history_steps()), nq_);
+  actions_.Init(obs.previous_actions(), nq_);
+  boot_steps_ = history_.length() - 1;
+  obs_.assign(layout_.dim(), 0.0f);
+  action_.assign(nq_, 0.0f);
+  applied_action_.assign(nq_, 0.0);
+  q_meas_.assign(nq_, 0.0);
+  dq_meas_.assign(nq_, 0.0);
+  q_des_.assign(nq_, 0.0);
+  last_q_des_.assign(nq_, 0.0);
+  standby_from_.assign(nq_, 0.0);
+
+  OnlineRetargetOptions ro;
+  ro.iterations = config_.ik_iterations();
+  ro.damping = config_.ik_damping();
+  ro.posture_weight = config_.ik_posture_weight();
+  retargeter_ = std::make_unique<OnlineRetargeter>(robot_, ro);
+  // VR tracker names -> robot bodies (as heft/teleop/vr_stream.h maps clip bodies).
+  const mjModel* m = robot_->model();
+  auto body = [&](const std::string& name) { return name.empty() ? -1 : mj_name2id(m, mjOBJ_BODY, name.c_str()); };
+  auto hand = [&](const std::string& mimic, int payload_index) {
+    const int b = body(mimic);
+    return b >= 0 ? b : robot_->payload_body_ids()[payload_index];
+  };
+  tracker_bodies_ = {{"head", robot_->head_body_id()},
+                     {"left_hand", hand("left_hand_mimic", 0)},
+                     {"right_hand", hand("right_hand_mimic", 1)},
+                     {"pelvis", robot_->root_body_id()},
+                     {"left_foot", robot_->foot_body_ids()[0]},
+                     {"right_foot", robot_->foot_body_ids()[1]}};
+  GetLogger(kLogger)->info("{}", Describe());
+}
+
+TeleopGateway::~TeleopGateway() = default;
+
+std::string TeleopGateway::Describe() const {
+  return fmt::format("teleop gateway: {} at {:.0f} Hz; policy {}; student layout {} inputs; future steps up to {} "
+                     "(+{:.0f} ms reference latency); history {} steps; stale VR {} ms (hold {} s), stale state {} ms",
+                     robot_->name(), config_.tick_hz(), policy_->Describe(), layout_.dim(), future_,
+                     future_ * tick_s_ * 1000.0, history_.length() - 1, config_.stale_vr_ms(),
+                     config_.stale_vr_hold_s(), config_.stale_state_ms());
+}
+
+void TeleopGateway::Reject(int64_t* counter, const std::string& why) {
+  ++*counter;
+  counters_.last_rejection = why;
+  if (*counter <= 20 || *counter % 500 == 0) GetLogger(kLogger)->warn("rejected: {} ({} so far)", why, *counter);
+}
+
+void TeleopGateway::SetMode(TeleopMode to, const std::string& cause, int64_t now_us) {
+  if (to == mode_) return;
+  transitions_.push_back(TeleopTransition{now_us, mode_, to, cause});
+  GetLogger(kLogger)->info("mode {} -> {}: {}", TeleopModeName(mode_), TeleopModeName(to), cause);
+  const TeleopMode from = mode_;
+  mode_ = to;
+  if (to == TeleopMode::kStandby) {
+    // Ramp from where the robot is (or from the last command when coming
+    // out of POLICY, which is where the joints are headed).
+    for (int j = 0; j < nq_; ++j) {
+      standby_from_[j] = from == TeleopMode::kPolicy && have_last_q_des_ ? last_q_des_[j] : state_.q[j];
+    }
+    standby_start_us_ = now_us;
+  }
+  if (to == TeleopMode::kPolicy) {
+    // A fresh episode for the student: the history padded with the present
+    // (the boot indicator marks the padding), no previous actions.
+    const Quat q = ImuQuat(state_);
+    const Vec3 g = ProjectedGravity(q);
+    double gyro[3], grav[3];
+    for (int c = 0; c < 3; ++c) gyro[c] = state_.imu_gyro[c], grav[c] = g[c];
+    std::copy(state_.q.begin(), state_.q.end(), q_meas_.begin());
+    std::copy(state_.dq.begin(), state_.dq.end(), dq_meas_.begin());
+    history_.Fill(gyro, grav, q_meas_.data(), dq_meas_.data());
+    actions_.Clear();
+    counters_.policy_ticks = 0;
+  }
+}
+
+bool TeleopGateway::StateFresh(int64_t now_us) const {
+  return have_state_ && now_us - state_time_us_ <= config_.stale_state_ms() * 1000.0;
+}
+
+bool TeleopGateway::VrFresh(int64_t now_us) const {
+  return have_vr_ && now_us - vr_time_us_ <= config_.stale_vr_ms() * 1000.0;
+}
+
+void TeleopGateway::OnVrFrame(const heft_lcm::vr_frame_t& frame, int64_t now_us) {
+  const std::string error = ValidateVrFrame(frame);
+  if (!error.empty()) return Reject(&counters_.vr_rejected, "VR frame seq " + std::to_string(frame.seq) + ": " + error);
+  if (frame.timestamp_us > now_us + config_.future_tolerance_ms() * 1000.0) {
+    return Reject(&counters_.vr_rejected,
+                  fmt::format("VR frame seq {}: timestamp {} us is {:.1f} ms in the future", frame.seq,
+                              frame.timestamp_us, (frame.timestamp_us - now_us) / 1000.0));
+  }
+  if (have_vr_ && (frame.timestamp_us <= vr_.timestamp_us || frame.seq <= vr_.seq)) {
+    return Reject(&counters_.vr_rejected,
+                  fmt::format("VR frame seq {} at {} us goes backwards (last accepted: seq {} at {} us)", frame.seq,
+                              frame.timestamp_us, vr_.seq, vr_.timestamp_us));
+  }
+  bool has_head_and_hands = true;
+  for (const char* needed : {"head", "left_hand", "right_hand"}) {
+    has_head_and_hands &= std::find(frame.names.begin(), frame.names.end(), needed) != frame.names.end();
+  }
+  if (!has_head_and_hands) {
+    return Reject(&counters_.vr_rejected,
+                  fmt::format("VR frame seq {}: needs trackers head, left_hand and right_hand", frame.seq));
+  }
+  vr_ = frame;
+  have_vr_ = vr_pending_ = true;
+  vr_time_us_ = now_us;
+  ++counters_.vr_frames;
+}
+
+void TeleopGateway::OnRobotState(const heft_lcm::robot_state_t& state, int64_t now_us) {
+  const std::string error = ValidateRobotState(state, nq_);
+  if (!error.empty()) {
+    return Reject(&counters_.state_rejected, "robot state tick " + std::to_string(state.tick) + ": " + error);
+  }
+  if (have_state_ && state.tick <= state_.tick) {
+    return Reject(&counters_.state_rejected,
+                  fmt::format("robot state tick {} is not after tick {}", state.tick, state_.tick));
+  }
+  state_ = state;
+  have_state_ = true;
+  state_time_us_ = now_us;
+  ++counters_.states;
+}
+
+bool TeleopGateway::OnModeRequest(const heft_lcm::mode_request_t& r, int64_t now_us) {
+  ++counters_.mode_requests;
+  const std::string who = r.source.empty() ? "an operator" : r.source;
+  if (r.estop) {
+    // An e-stop is honored whatever else the message says.
+    estop_latched_ = true;
+    SetMode(TeleopMode::kDamping, "e-stop from " + who, now_us);
+    last_request_seq_ = std::max(last_request_seq_, r.seq);
+    return true;
+  }
+  if (r.mode < 0 || r.mode > 3) {
+    Reject(&counters_.mode_requests_rejected, fmt::format("mode request seq {}: mode {} is not 0..3", r.seq, int{r.mode}));
+    return false;
+  }
+  if (r.seq <= last_request_seq_) {
+    Reject(&counters_.mode_requests_rejected,
+           fmt::format("mode request seq {}: not after seq {} (replayed or reordered)", r.seq, last_request_seq_));
+    return false;
+  }
+  const double age_s = (now_us - r.timestamp_us) / 1e6;
+  if (age_s > config_.max_mode_request_age_s() || age_s < -config_.future_tolerance_ms() / 1000.0) {
+    Reject(&counters_.mode_requests_rejected,
+           fmt::format("mode request seq {}: timestamp {:.3f} s from now (limit {} s)", r.seq, -age_s,
+                       config_.max_mode_request_age_s()));
+    return false;
+  }
+  last_request_seq_ = r.seq;
+  const auto to = static_cast<TeleopMode>(r.mode);
+  std::string refusal;
+  if (to == TeleopMode::kDamping) {
+    SetMode(to, "damping requested by " + who, now_us);
+    return true;
+  }
+  if (to == TeleopMode::kPassive) {
+    estop_latched_ = false;
+    SetMode(to, "passive requested by " + who, now_us);
+    return false;
+  }
+  if (mode_ == TeleopMode::kDamping) {
+    refusal = "damping is latched: request passive first";
+  } else if (!StateFresh(now_us)) {
+    refusal = "no fresh robot state";
+  } else if (to == TeleopMode::kStandby) {
+    SetMode(to, "standby requested by " + who, now_us);
+    return false;
+  } else if (mode_ != TeleopMode::kStandby && mode_ != TeleopMode::kPolicy) {
+    refusal = "policy starts from standby";
+  } else if (mode_ == TeleopMode::kStandby && (now_us - standby_start_us_) < config_.standby_ramp_s() * 1e6) {
+    refusal = "the standby ramp has not finished";
+  } else if (!VrFresh(now_us)) {
+    refusal = "no fresh VR frames";
+  } else {
+    SetMode(to, "policy requested by " + who, now_us);
+    return false;
+  }
+  Reject(&counters_.mode_requests_rejected,
+         fmt::format("mode request seq {} for {} from {} refused in {}: {}", r.seq, TeleopModeName(to), who,
+                     TeleopModeName(mode_), refusal));
+  return false;
+}
+
+void TeleopGateway::RetargetLatest() {
+  // Tracker positions scaled about the pelvis tracker (or the head).
+  const int n = vr_.num_points;
+  int anchor = -1;
+  for (int i = 0; i < n; ++i) {
+    if (vr_.names[i] == "pelvis") anchor = i;
+  }
+  targets_.clear();
+  for (int i = 0; i < n; ++i) {
+    int body_id = -1;
+    for (const auto& [name, b] : tracker_bodies_) {
+      if (name == vr_.names[i]) body_id = b;
+    }
+    if (body_id < 0) continue;  // trackers the robot has no body for
+    TrackerTarget t;
+    t.body = body_id;
+    for (int c = 0; c < 3; ++c) {
+      const double origin = anchor >= 0 ? vr_.position[anchor][c] : 0.0;
+      t.pos[c] = anchor >= 0 ? origin + config_.tracker_scale() * (vr_.position[i][c] - origin) : vr_.position[i][c];
+    }
+    const auto& q = vr_.orientation[i];
+    t.has_orientation = q[0] != 0 || q[1] != 0 || q[2] != 0 || q[3] != 0;
+    for (int c = 0; c < 4; ++c) t.quat[c] = q[c];
+    const bool pelvis = body_id == robot_->root_body_id();
+    t.position_weight = config_.ik_position_weight() * (pelvis ? config_.ik_pelvis_weight() : 1.0);
+    t.orientation_weight = config_.ik_orientation_weight() * (pelvis ? config_.ik_pelvis_weight() : 1.0);
+    targets_.push_back(t);
+  }
+  retargeter_->Solve(targets_);
+}
+
+void TeleopGateway::PushReference() {
+  // One frame per tick: the newest VR frame retargeted (once), or the
+  // previous frame again while none arrives (holding the last reference).
+  if (!have_vr_) return;
+  const bool fresh = vr_pending_;
+  if (fresh) RetargetLatest();
+  if (!fresh && window_->count() > 0) {
+    const RefFrame last = window_->Newest();
+    RefFrame& f = window_->Push();
+    std::copy(last.root_pos, last.root_pos + 3, f.root_pos);
+    std::copy(last.root_quat, last.root_quat + 4, f.root_quat);
+    f.joint_pos = last.joint_pos;
+    f.seq = last.seq;
+    return;
+  }
+  RefFrame& f = window_->Push();
+  std::copy(retargeter_->root_pos(), retargeter_->root_pos() + 3, f.root_pos);
+  std::copy(retargeter_->root_quat(), retargeter_->root_quat() + 4, f.root_quat);
+  std::copy(retargeter_->joint_pos(), retargeter_->joint_pos() + nq_, f.joint_pos.begin());
+  f.seq = vr_.seq;
+  vr_pending_ = false;
+}
+
+std::string TeleopGateway::GuardViolation() const {
+  const Vec3 g = ProjectedGravity(ImuQuat(state_));
+  const double tilt_deg = std::acos(std::clamp(-g.z(), -1.0, 1.0)) * 180.0 / M_PI;
+  if (tilt_deg > config_.max_tilt_deg()) {
+    return fmt::format("base tilt {:.1f} deg > {} deg", tilt_deg, config_.max_tilt_deg());
+  }
+  for (int c = 0; c < 3; ++c) {
+    if (std::abs(state_.imu_gyro[c]) > config_.max_gyro_rps()) {
+      return fmt::format("gyro[{}] {:.2f} rad/s > {} rad/s", c, state_.imu_gyro[c], config_.max_gyro_rps());
+    }
+  }
+  for (int j = 0; j < nq_; ++j) {
+    if (std::abs(state_.dq[j]) > config_.max_joint_vel_rps()) {
+      return fmt::format("joint {} ({}) velocity {:.2f} rad/s > {} rad/s", j, robot_->joint_names()[j], state_.dq[j],
+                         config_.max_joint_vel_rps());
+    }
+  }
+  return "";
+}
+
+void TeleopGateway::RunPolicy() {
+  // The student's observation exactly as training builds it
+  // (heft/sim/actor_observation.h): the measured state into the history,
+  // then reference and proprio blocks.
+  const Quat q = ImuQuat(state_);
+  const Vec3 g = ProjectedGravity(q);
+  double gyro[3], grav[3];
+  for (int c = 0; c < 3; ++c) gyro[c] = state_.imu_gyro[c], grav[c] = g[c];
+  std::copy(state_.q.begin(), state_.q.end(), q_meas_.begin());
+  std::copy(state_.dq.begin(), state_.dq.end(), dq_meas_.begin());
+  history_.Push(gyro, grav, q_meas_.data(), dq_meas_.data());
+  if (offsets_.boot >= 0) obs_[offsets_.boot] = counters_.policy_ticks < boot_steps_ ? 1.0f : 0.0f;
+  double root_quat[4] = {q.w(), q.x(), q.y(), q.z()};
+  WriteReferenceObservation(*window_, env_.observation().student_reference_steps(), offsets_.ref, root_quat,
+                            history_.Frame(0) + 6, nq_, obs_.data());
+  WriteProprioObservation(history_, actions_, env_.observation().proprio_history_steps(), offsets_, obs_.data());
+  policy_->Act(obs_.data(), action_.data());
+  const double clip = robot_->spec().action_clip();
+  for (int j = 0; j < nq_; ++j) {
+    const double a = std::isfinite(action_[j]) ? static_cast<double>(action_[j]) : 0.0;
+    applied_action_[j] = a;
+    q_des_[j] = ActionToTarget(a, robot_->default_pos()[j], robot_->action_scale()[j], clip);
+  }
+  actions_.Push(applied_action_.data());
+  ++counters_.policy_ticks;
+}
+
+bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) {
+  cmd->num_joints = nq_;
+  for (auto* v : {&cmd->q_des, &cmd->dq_des, &cmd->kp, &cmd->kd, &cmd->tau_ff}) v->assign(nq_, 0.0f);
+  const auto& spec = robot_->spec();
+  const bool limited = mode_ == TeleopMode::kStandby || mode_ == TeleopMode::kPolicy;
+  for (int j = 0; j < nq_; ++j) {
+    double kp = 0, kd = 0, target = state_.q[j];
+    switch (mode_) {
+      case TeleopMode::kPassive:
+        break;
+      case TeleopMode::kDamping:
+        kd = robot_->kd()[j] * config_.damping_kd_scale();
+        break;
+      case TeleopMode::kStandby: {
+        const double s = std::clamp((now_us - standby_start_us_) / (config_.standby_ramp_s() * 1e6), 0.0, 1.0);
+        const double w = s * s * (3 - 2 * s);  // smoothstep: no jerk at either end
+        target = standby_from_[j] + w * (robot_->init_pos()[j] - standby_from_[j]);
+        kp = robot_->kp()[j] * spec.standby_kp_scale();
+        kd = robot_->kd()[j] * spec.standby_kd_scale();
+        break;
+      }
+      case TeleopMode::kPolicy:
+        target = q_des_[j];
+        kp = robot_->kp()[j];
+        kd = robot_->kd()[j];
+        break;
+    }
+    if (limited) {
+      // Joint range less a margin, a per-tick step from the last command,
+      // and the torque kp (q_des - q) may ask for.
+      const double margin = config_.joint_limit_margin_rad();
+      target = std::clamp(target, robot_->joint_lower()[j] + margin, robot_->joint_upper()[j] - margin);
+      if (have_last_q_des_) {
+        const double step = config_.max_joint_step_rad();
+        target = std::clamp(target, last_q_des_[j] - step, last_q_des_[j] + step);
+      }
+      if (kp > 0) {
+        const double reach = robot_->torque_limit()[j] / kp;
+        target = std::clamp(target, state_.q[j] - reach, state_.q[j] + reach);
+      }
+    }
+    cmd->q_des[j] = static_cast<float>(target);
+    cmd->kp[j] = static_cast<float>(kp);
+    cmd->kd[j] = static_cast<float>(kd);
+    last_q_des_[j] = target;
+  }
+  have_last_q_des_ = limited;
+  cmd->seq = ++seq_;
+  cmd->timestamp_us = now_us;
+  SealCommand(*cmd);
+  std::string why;
+  if (!CommandSendable(*cmd, nq_, &why)) {
+    Reject(&counters_.commands_refused, why + " (not sent)");
+    return false;
+  }
+  ++counters_.commands;
+  return true;
+}
+
+bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd) {
+  const auto t0 = std::chrono::steady_clock::now();
+  ++counters_.ticks;
+  if (!have_state_) return false;
+  const bool active = mode_ == TeleopMode::kStandby || mode_ == TeleopMode::kPolicy;
+  // Robot state first: without it nothing else can be trusted.
+  if (active && !StateFresh(now_us)) {
+    ++counters_.stale_state_events;
+    SetMode(TeleopMode::kDamping,
+            fmt::format("stale robot state: {:.1f} ms old > {} ms", (now_us - state_time_us_) / 1000.0,
+                        config_.stale_state_ms()),
+            now_us);
+  } else if (active) {
+    const std::string guard = GuardViolation();
+    if (!guard.empty()) {
+      ++counters_.guard_trips;
+      SetMode(TeleopMode::kDamping, "guard: " + guard, now_us);
+    }
+  }
+  // VR: hold, then standby.
+  if (VrFresh(now_us)) {
+    vr_stale_since_us_ = -1;
+  } else if (mode_ == TeleopMode::kPolicy) {
+    if (vr_stale_since_us_ < 0) {
+      vr_stale_since_us_ = now_us;
+      ++counters_.stale_vr_events;
+      GetLogger(kLogger)->warn("stale VR input ({:.1f} ms since the last frame): holding the last reference",
+                               have_vr_ ? (now_us - vr_time_us_) / 1000.0 : -1.0);
+    }
+    if (now_us - vr_stale_since_us_ > config_.stale_vr_hold_s() * 1e6) {
+      SetMode(TeleopMode::kStandby,
+              fmt::format("stale VR input: none for {:.0f} ms (held the last reference {} s)",
+                          (now_us - vr_time_us_) / 1000.0, config_.stale_vr_hold_s()),
+              now_us);
+    }
+  }
+  PushReference();
+  if (mode_ == TeleopMode::kPolicy) {
+    if (vr_stale_since_us_ >= 0) ++counters_.held_reference_ticks;
+    RunPolicy();
+  }
+  const bool sendable = FillCommand(now_us, cmd);
+  last_compute_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  max_compute_s_ = std::max(max_compute_s_, last_compute_s_);
+  return sendable;
+}
+
+bool TeleopGateway::EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) {
+  if (!have_state_) return false;
+  SetMode(TeleopMode::kDamping, "e-stop", now_us);
+  return FillCommand(now_us, cmd);
+}
+
+heft_lcm::gateway_status_t TeleopGateway::Status(int64_t now_us) const {
+  heft_lcm::gateway_status_t s;
+  s.timestamp_us = now_us;
+  s.tick = counters_.ticks;
+  s.mode = static_cast<int8_t>(mode_);
+  s.mode_cause = transitions_.empty() ? "start" : transitions_.back().cause;
+  s.vr_frames = counters_.vr_frames;
+  s.vr_rejected = counters_.vr_rejected;
+  s.state_rejected = counters_.state_rejected;
+  s.commands_sent = counters_.commands;
+  s.stale_vr_events = counters_.stale_vr_events;
+  s.stale_state_events = counters_.stale_state_events;
+  s.compute_us_last = static_cast<float>(last_compute_s_ * 1e6);
+  s.compute_us_max = static_cast<float>(max_compute_s_ * 1e6);
+  s.reference_latency_ms = static_cast<float>(future_ * tick_s_ * 1000.0);
+  s.reference_seq = window_->count() > 0 ? window_->Frame(0).seq : -1;
+  s.mode_requests_rejected = counters_.mode_requests_rejected;
+  s.commands_refused = counters_.commands_refused;
+  s.guard_trips = counters_.guard_trips;
+  return s;
+}
+
+}  // namespace heft
