@@ -155,6 +155,10 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   fail_if(p.transition_s() < 0, "payload.transition_s", p.transition_s(), ">= 0");
   fail_if(p.start_ramp_s() < 0, "payload.start_ramp_s", p.start_ramp_s(), ">= 0");
   fail_if(!(p.gravity() > 0), "payload.gravity", p.gravity(), "> 0 (m/s^2)");
+  if (p.curriculum() == config::PayloadConfig::EPISODE && !p.caps_file().empty()) {
+    ThrowError("{}: field payload.caps_file: value '{}': expected empty under payload.curriculum EPISODE (one "
+               "global load per episode; window caps do not apply)", src, p.caps_file());
+  }
   fail_if(p.fixed_load_kg() < 0 || p.fixed_load_kg() > 200, "payload.fixed_load_kg", p.fixed_load_kg(), "in [0, 200] kg");
 
   const auto& dr = c.randomization();

@@ -70,7 +70,8 @@ Vec3 PayloadModel::SampleConeDirection(double cone_rad, Rng& rng) {
 void PayloadModel::SampleWindow(const WindowCaps& caps, const std::string& motion, int window,
                                 double progress, Rng& rng) {
   window_ = window;
-  cap_kg_ = caps.CapKg(motion, window);
+  // The EPISODE curriculum (TWIST2+FC) ignores window labels.
+  cap_kg_ = config_.curriculum() == config::PayloadConfig::EPISODE ? caps.global_cap_kg() : caps.CapKg(motion, window);
   // Eq. window_load_sample: F ~ U(0, cap * clip(p / 0.8, 0, 1)); labeling
   // and evaluation fix the load instead.
   if (load_override_kg_ >= 0) {
@@ -108,7 +109,10 @@ void PayloadModel::Update(const WindowCaps& caps, const std::string& motion, dou
   clip_time_s_ = clip_time_s;
   if (!config_.enabled()) return;
   const int window = static_cast<int>(std::floor(clip_time_s / config_.window_s()));
-  if (window != window_) {
+  if (window != window_ && config_.curriculum() == config::PayloadConfig::EPISODE) {
+    // One load per episode: a new window keeps it.
+    window_ = window;
+  } else if (window != window_) {
     // Blend from what is applied now (before the ramp factor).
     const double blend_prev = config_.transition_s() > 0
         ? Clamp((since_reset_s - change_time_s_) / config_.transition_s(), 0.0, 1.0) : 1.0;

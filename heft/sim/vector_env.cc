@@ -84,7 +84,7 @@ void VectorEnv::Step(const float* actions, const uint8_t* active) {
       sampler_.Record(e.motion(), e.terminated());
     }
   }
-  if (!any_done) return;
+  if (!any_done || !auto_reset_) return;
   sampler_.Rebuild();
   // Phase 3: reset finished envs (parallel). Their reward/flags stay as the
   // step wrote them; only observations are replaced.

@@ -52,6 +52,13 @@ class VectorEnv {
   // WPC training progress p in [0, 1].
   void SetProgress(double progress);
 
+  // On by default. Off: an env that terminates or times out is not reset;
+  // its state, frame and observation row stay those of the step that ended
+  // the episode (evaluation reads the last frame), and the caller must
+  // ResetEnv it before stepping it again.
+  void set_auto_reset(bool on) { auto_reset_ = on; }
+  bool auto_reset() const { return auto_reset_; }
+
   const float* student_obs() const { return student_.data(); }
   const float* teacher_obs() const { return teacher_.data(); }
   const float* privileged_obs() const { return privileged_.data(); }
@@ -85,6 +92,7 @@ class VectorEnv {
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<double> finished_return_;
   std::vector<int> finished_length_;
+  bool auto_reset_ = true;
 };
 
 }  // namespace heft

@@ -86,6 +86,33 @@ TEST(PayloadModel, LabeledCapsApplyPerWindowAndUnlabeledWindowsUseTheGlobalCap) 
   EXPECT_LE(model.target_load_kg(), 10.0);
 }
 
+TEST(PayloadModel, EpisodeCurriculumSamplesOneGlobalLoadPerEpisodeAndIgnoresWindowCaps) {
+  // TWIST2+FC: F ~ U(0, global_cap * clip(p / 0.8, 0, 1)) once per episode.
+  config::PayloadConfig c = Instant();
+  c.set_curriculum(config::PayloadConfig::EPISODE);
+  WindowCaps caps(30.0);
+  caps.SetMotionCaps("walk", {0.0, 0.0, 0.0});
+  PayloadModel model(c);
+  Rng rng(3, 0);
+  double sum = 0;
+  const int n = 2000;
+  for (int trial = 0; trial < n; ++trial) {
+    model.Reset(caps, "walk", 1.0, 0.4, rng);  // bound 30 * 0.5 = 15 kg
+    const double load = model.target_load_kg();
+    ASSERT_LE(load, 15.0);
+    EXPECT_DOUBLE_EQ(model.cap_kg(), 30.0);  // the window's label 0 is ignored
+    sum += load;
+    // Later windows keep the episode's load and forces.
+    const Vec3 left = model.left_force();
+    model.Update(caps, "walk", 6.0, 5.0, 0.4, rng);
+    model.Update(caps, "walk", 11.0, 10.0, 0.4, rng);
+    ASSERT_EQ(model.window(), 2);
+    ASSERT_DOUBLE_EQ(model.target_load_kg(), load);
+    ASSERT_TRUE(model.left_force().isApprox(left) || left.norm() < 1e-12);
+  }
+  EXPECT_NEAR(sum / n, 7.5, 0.4);
+}
+
 TEST(PayloadModel, ALoadOverrideFixesEveryWindowsLoadIncludingZero) {
   config::PayloadConfig c = Instant();
   c.set_split_min(0.5);

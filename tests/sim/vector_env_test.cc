@@ -220,6 +220,25 @@ TEST(VectorEnv, TimeOutsAndTerminationsAreKeptApart) {
   EXPECT_EQ(env.env(0).episode_step(), 0);
 }
 
+TEST(VectorEnv, WithoutAutoResetAFinishedEnvKeepsItsLastFrame) {
+  auto robot = LoadRobot("g1");
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 1.0)));  // 51 frames
+  VectorEnv env(QuietConfig(*robot), robot, motions);
+  env.set_auto_reset(false);
+  env.ResetEnv(0, 0, 0);
+  const std::vector<float> a = ActionsFor(*robot, robot->init_pos().data());
+  int steps = 0;
+  while (!env.truncated()[0] && steps < 100) {
+    env.Step(a.data());
+    ++steps;
+  }
+  EXPECT_EQ(steps, 50);
+  // Still on the clip's last frame, not a new episode's first.
+  EXPECT_EQ(env.env(0).frame(), 50);
+  EXPECT_EQ(env.env(0).episode_step(), 50);
+}
+
 TEST(ClipSampler, FailureWeightingFavorsClipsThatFail) {
   config::ResetConfig c;
   ClipSampler sampler(c, 3);
