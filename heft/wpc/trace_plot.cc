@@ -4,47 +4,20 @@
 #include <cmath>
 
 #include "heft/common/error.h"
+#include "heft/common/svg.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/sim/vector_env.h"
 
 namespace heft {
 namespace {
 
+using svg::EscapeXml;
+using svg::Num;
+using svg::TickStep;
+
 // Figure geometry (px).
 constexpr double kWidth = 800, kHeight = 360;
 constexpr double kLeft = 64, kRight = 24, kTop = 44, kBottom = 52;
-
-std::string EscapeXml(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
-// The smallest of 1, 2, 5 x 10^k that splits `range` into at most `max_ticks`.
-double TickStep(double range, int max_ticks) {
-  const double raw = range / max_ticks;
-  const double base = std::pow(10.0, std::floor(std::log10(raw)));
-  for (double m : {1.0, 2.0, 5.0, 10.0}) {
-    if (m * base >= raw) return m * base;
-  }
-  return 10 * base;
-}
-
-std::string Num(double v) {
-  std::string s = fmt::format("{:.2f}", v);
-  while (s.back() == '0') s.pop_back();
-  if (s.back() == '.') s.pop_back();
-  return s == "-0" ? "0" : s;
-}
 
 }  // namespace
 
