@@ -37,6 +37,11 @@ heft_test(NAME labeler_store_tests SOURCES labeler/job_store_test.cc DEPS heft::
 # checkpoint expert, caps files, cap trace plots.
 heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc wpc/expert_test.cc
   wpc/trace_plot_test.cc DEPS heft::wpc heft::rl)
+# Evaluation: metrics on synthetic rollouts, the rollout runner and a small
+# payload sweep in the G1 simulator, reports and bad input.
+heft_test(NAME eval_tests SOURCES eval/metrics_test.cc eval/rollout_test.cc eval/report_test.cc
+  eval/ablation_configs_test.cc
+  DEPS heft::eval heft::rl heft::motion)
 # The labeler farm as processes over DDS (coordinator, workers, CLI).
 heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc
   DEPS heft::labeler heft::wpc heft::cluster_params heft::motion TIMEOUT 900)

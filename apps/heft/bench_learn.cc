@@ -8,10 +8,10 @@
 #include "apps/heft/train_commands.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
+#include "heft/eval/rollout.h"
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/procedural.h"
 #include "heft/rl/checkpoint.h"
-#include "heft/rl/evaluate.h"
 #include "heft/rl/learner_benchmark.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/trainer.h"
@@ -102,18 +102,22 @@ int BenchLearn(const BenchLearnOptions& o) {
       clip->name = "standing_" + std::to_string(k);
       starts->Add(clip);
     }
+    RolloutOptions survival;
+    survival.payload_kg = o.payload_kg;
+    survival.randomize = true;
+    survival.seed = 17;
     auto l8 = make_learner(8);
-    const EvalResult s = EvaluatePolicy(tc.env_config(), robot, starts, [&](const VectorEnv& env, float* a) {
+    const EvalMetrics s = EvaluatePolicy(tc.env_config(), robot, starts, [&](const VectorEnv& env, float* a) {
       l8->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
-    }, EvalOptions{o.payload_kg, /*randomize=*/true, /*seed=*/17});
+    }, survival);
     auto lw = make_learner(std::min<int>(32, static_cast<int>(walks->size())));
-    const EvalResult w = EvaluatePolicy(tc.env_config(), robot, walks, [&](const VectorEnv& env, float* a) {
+    const EvalMetrics w = EvaluatePolicy(tc.env_config(), robot, walks, [&](const VectorEnv& env, float* a) {
       lw->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
     });
-    last_survival = s.success_rate;
+    last_survival = s.success;
     last_mpjpe = w.mpjpe_m;
     std::printf("%8.1f %12lld %10.0f %13.1f%% %12.4f\n", r.seconds / 60.0, static_cast<long long>(r.frames),
-                r.frames / std::max(1.0, r.seconds), 100.0 * s.success_rate, w.mpjpe_m);
+                r.frames / std::max(1.0, r.seconds), 100.0 * s.success, w.mpjpe_m);
     std::fflush(stdout);
   };
   const TrainResult result = Train(tc, motions, evaluate);

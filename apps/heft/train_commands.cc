@@ -9,12 +9,12 @@
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
 #include "heft/common/text_proto.h"
+#include "heft/eval/rollout.h"
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/motion_library.h"
 #include "heft/motion/procedural.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/deployable_policy.h"
-#include "heft/rl/evaluate.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/trainer.h"
 
@@ -59,7 +59,7 @@ std::unique_ptr<RmaLearner> LearnerFor(const Checkpoint& c, const EnvObsLayouts&
   return learner;
 }
 
-EvalResult EvaluateCheckpoint(const std::string& path, const TrainConfig& tc, std::shared_ptr<const RobotModel> robot,
+EvalMetrics EvaluateCheckpoint(const std::string& path, const TrainConfig& tc, std::shared_ptr<const RobotModel> robot,
                               std::shared_ptr<const MotionSet> motions, bool student) {
   const Checkpoint c = ReadCheckpoint(path);
   const int batch = std::min<int>(static_cast<int>(motions->size()), 32);
@@ -137,14 +137,14 @@ int TrainDemo(const DemoOptions& o) {
 
   // 4. Evaluate both, export the deployable student.
   auto motions = LoadTrainingMotions(teacher, *robot);
-  const EvalResult te = EvaluateCheckpoint(tr.checkpoint, teacher, robot, motions, false);
-  const EvalResult se = EvaluateCheckpoint(sr.checkpoint, student, robot, motions, true);
+  const EvalMetrics te = EvaluateCheckpoint(tr.checkpoint, teacher, robot, motions, false);
+  const EvalMetrics se = EvaluateCheckpoint(sr.checkpoint, student, robot, motions, true);
   const Checkpoint d = DeployableSubset(ReadCheckpoint(sr.checkpoint), sr.checkpoint);
   ExportDeployablePolicy(run + "/student.policy", d.manifest, d.tensors);
   std::printf("\nHEFT demo (%s, %zu clips, no payload):\n", robot->name().c_str(), motions->size());
   std::printf("  teacher: %.2fM frames, success %.1f%% (%d/%d), MPJPE %.3f m\n", tr.frames / 1e6,
-              100.0 * te.success_rate, te.successes, te.rollouts, te.mpjpe_m);
-  std::printf("  student: success %.1f%% (%d/%d), MPJPE %.3f m\n", 100.0 * se.success_rate, se.successes, se.rollouts,
+              100.0 * te.success, te.successes, te.rollouts, te.mpjpe_m);
+  std::printf("  student: success %.1f%% (%d/%d), MPJPE %.3f m\n", 100.0 * se.success, se.successes, se.rollouts,
               se.mpjpe_m);
   std::printf("  deployable student + adapter: %s/student.policy\n  TensorBoard logs: %s/tensorboard\n", run.c_str(),
               run.c_str());

@@ -6,6 +6,6 @@ heft_module(NAME rl_deploy
 
 # Training: torch stays private to heft_rl (its public headers are torch-free).
 heft_module(NAME rl
-  SOURCES gae.cc tensorboard_writer.cc rma_learner.cc trainer.cc evaluate.cc learner_benchmark.cc
+  SOURCES gae.cc tensorboard_writer.cc rma_learner.cc trainer.cc learner_benchmark.cc
   PUBLIC_DEPS heft::rl_deploy heft::sim heft::common heft::proto
   PRIVATE_DEPS ${TORCH_LIBRARIES})

@@ -173,7 +173,15 @@ TrainConfig LoadTrainConfig(const std::string& path) {
   if (!c.has_env_config()) {
     if (!c.has_env() || c.env().empty()) ThrowError("{}: field env: must name an EnvConfig file", path);
     *c.mutable_env_config() = LoadEnvConfig(ResolveRelativeTo(path, c.env()));
-    for (const auto& o : c.env_overrides()) ApplyTextProtoOverride(o, c.mutable_env_config());
+    for (const auto& o : c.env_overrides()) {
+      ApplyTextProtoOverride(o, c.mutable_env_config());
+      // A caps file named by an override is relative to this file, as the
+      // env config's own is relative to the env config.
+      auto* p = c.mutable_env_config()->mutable_payload();
+      if (o.rfind("payload.caps_file=", 0) == 0 && !p->caps_file().empty()) {
+        p->set_caps_file(ResolveRelativeTo(path, p->caps_file()));
+      }
+    }
   } else if (c.env_config().has_robot()) {
     c.mutable_env_config()->set_robot(ResolveRelativeTo(path, c.env_config().robot()));
   }

@@ -1,0 +1,153 @@
+// Appendix "Evaluation Protocol" metrics on synthetic rollouts with
+// hand-computed values.
+#include "heft/eval/metrics.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+
+namespace heft {
+namespace {
+
+constexpr double kYaw90[4] = {0.70710678118654752, 0.0, 0.0, 0.70710678118654752};
+constexpr double kIdentity[4] = {1.0, 0.0, 0.0, 0.0};
+
+struct Frame {
+  double p[3], q[4], v[3], w[3], k[6];           // robot (2 keypoints)
+  double rp[3], rq[4], rv[3], rw[3], rk[6];      // reference
+};
+
+RolloutTrace Make(const std::string& name, int horizon, bool completed, const std::vector<Frame>& frames) {
+  RolloutTrace r;
+  r.motion = name;
+  r.horizon = horizon;
+  r.completed = completed;
+  r.num_keypoints = 2;
+  for (const Frame& f : frames) r.AddFrame(f.p, f.q, f.v, f.w, f.k, f.rp, f.rq, f.rv, f.rw, f.rk);
+  return r;
+}
+
+// Completed, horizon 2. Frame 0 carries large errors that must not count.
+// t=1: keypoint errors 0.3 and 0.1; the robot is yawed 90 deg and moves
+//      along world +y at 1 m/s, which is body +x: no velocity error against
+//      a reference moving along +x unrotated (a world-frame error would be
+//      sqrt 2); yaw rate 1 rad/s against 0: e_w 1.
+// t=2: keypoint errors 0.4 and 0.1; v (1,0,0) against (0.4,0,0): e_v 0.6.
+// Root: starts at (10,10), ends at (11,10.3): displacement (1,0.3) against
+// the reference's (1.4,0): e_XY = |(-0.4, 0.3)| = 0.5.
+RolloutTrace Completed() {
+  std::vector<Frame> f(3);
+  f[0] = {{10, 10, 0.8}, {1, 0, 0, 0}, {9, 9, 9}, {9, 9, 9}, {5, 0, 0, 0, 5, 0},
+          {0, 0, 0.8}, {1, 0, 0, 0}, {0, 0, 0}, {0, 0, 0}, {0, 0, 0, 0, 0, 0}};
+  f[1] = {{10.5, 10, 0.8}, {kYaw90[0], 0, 0, kYaw90[3]}, {0, 1, 0}, {0, 0, 1}, {0.3, 0, 0, 1, 1, 1.1},
+          {0.5, 0, 0.8}, {1, 0, 0, 0}, {1, 0, 0}, {0, 0, 0}, {0, 0, 0, 1, 1, 1}};
+  f[2] = {{11, 10.3, 0.8}, {1, 0, 0, 0}, {1, 0, 0}, {0, 0, 0}, {0, 0.4, 0, 2, 2, 2.1},
+          {1.4, 0, 0.8}, {1, 0, 0, 0}, {0.4, 0, 0}, {0, 0, 0}, {0, 0, 0, 2, 2, 2}};
+  return Make("completed", 2, true, f);
+}
+
+// Terminated after one evaluated frame of a horizon of 4 (the terminating
+// step's frame is never recorded). t=1: keypoint errors 0.2 and 0.1,
+// v (0,0,0) against (0.2,0,0): e_v 0.2; w (0,0,0.5) against 0: e_w 0.5.
+// Root (0.1,0) against (0.5,0): e_XY 0.4.
+RolloutTrace Terminated() {
+  std::vector<Frame> f(2);
+  f[0] = {{0, 0, 0.8}, {1, 0, 0, 0}, {0, 0, 0}, {0, 0, 0}, {0, 0, 0, 0, 0, 0},
+          {0, 0, 0.8}, {1, 0, 0, 0}, {0, 0, 0}, {0, 0, 0}, {0, 0, 0, 0, 0, 0}};
+  f[1] = {{0.1, 0, 0.8}, {1, 0, 0, 0}, {0, 0, 0}, {0, 0, 0.5}, {0, 0, 0.2, 0, 0.1, 0},
+          {0.5, 0, 0.8}, {1, 0, 0, 0}, {0.2, 0, 0}, {0, 0, 0}, {0, 0, 0, 0, 0, 0}};
+  return Make("terminated", 4, false, f);
+}
+
+TEST(RolloutSums, SumsFramesOneToTAndSkipsTheResetFrame) {
+  const RolloutSums s = SumRollout(Completed());
+  EXPECT_EQ(s.frames, 2);
+  EXPECT_NEAR(s.keypoint_error_sum, 0.3 + 0.1 + 0.4 + 0.1, 1e-12);
+  EXPECT_NEAR(s.lin_vel_error_sum, 0.0 + 0.6, 1e-12);
+  EXPECT_NEAR(s.ang_vel_error_sum, 1.0 + 0.0, 1e-12);
+  EXPECT_NEAR(s.final_xy_error, 0.5, 1e-12);
+}
+
+TEST(RolloutSums, VelocitiesAreComparedInEachOnesBodyFrame) {
+  // Both yawed 90 deg, both moving along world +y: no error. The robot
+  // unrotated while the reference is yawed: body (0,1,0) vs (1,0,0).
+  RolloutTrace r;
+  r.num_keypoints = 0;
+  const double p[3] = {0, 0, 0}, v[3] = {0, 1, 0}, zero[3] = {0, 0, 0};
+  r.AddFrame(p, kIdentity, zero, zero, nullptr, p, kIdentity, zero, zero, nullptr);
+  r.AddFrame(p, kYaw90, v, zero, nullptr, p, kYaw90, v, zero, nullptr);
+  r.AddFrame(p, kIdentity, v, zero, nullptr, p, kYaw90, v, zero, nullptr);
+  r.horizon = 2;
+  r.completed = true;
+  const RolloutSums s = SumRollout(r);
+  EXPECT_NEAR(s.lin_vel_error_sum, 0.0 + std::sqrt(2.0), 1e-12);
+}
+
+TEST(ComputeMetrics, SuccessIsSegmentWeightedAndMeansAreFrameWeighted) {
+  const EvalMetrics m = ComputeMetrics({Completed(), Terminated()});
+  EXPECT_EQ(m.rollouts, 2);
+  EXPECT_EQ(m.successes, 1);
+  // One of two segments completes, whatever their lengths.
+  EXPECT_DOUBLE_EQ(m.success, 0.5);
+  // e_XY: one value per rollout, (0.5 + 0.4) / 2.
+  EXPECT_NEAR(m.final_xy_error_m, 0.45, 1e-12);
+  // sum_i T_i = 2 + 1 frames; the terminated rollout's frame counts.
+  EXPECT_EQ(m.frames, 3);
+  // MPJPE = (0.3 + 0.1 + 0.4 + 0.1 + 0.2 + 0.1) / (3 frames x 2 keypoints)
+  // = 0.2 (a per-rollout mean of means would be (0.225 + 0.15) / 2).
+  EXPECT_NEAR(m.mpjpe_m, 1.2 / 6.0, 1e-12);
+  // e_v = (0 + 0.6 + 0.2) / 3, e_w = (1 + 0 + 0.5) / 3.
+  EXPECT_NEAR(m.root_lin_vel_error_mps, 0.8 / 3.0, 1e-12);
+  EXPECT_NEAR(m.root_ang_vel_error_radps, 0.5, 1e-12);
+}
+
+TEST(ComputeMetrics, ARolloutThatTerminatesOnItsFirstStepCountsOnlyForSuccess) {
+  RolloutTrace first_step = Terminated();
+  // Keep frame 0 only.
+  for (auto* v : {&first_step.root_pos, &first_step.root_lin_vel, &first_step.root_ang_vel, &first_step.ref_root_pos,
+                  &first_step.ref_root_lin_vel, &first_step.ref_root_ang_vel}) {
+    v->resize(3);
+  }
+  first_step.root_quat.resize(4);
+  first_step.ref_root_quat.resize(4);
+  first_step.keypoint_pos.resize(6);
+  first_step.ref_keypoint_pos.resize(6);
+  EXPECT_EQ(first_step.evaluated_frames(), 0);
+  EXPECT_DOUBLE_EQ(FinalRootErrorXy(first_step), 0.0);
+  const EvalMetrics m = ComputeMetrics({Completed(), first_step});
+  EXPECT_DOUBLE_EQ(m.success, 0.5);
+  EXPECT_EQ(m.frames, 2);
+  EXPECT_NEAR(m.mpjpe_m, 0.9 / 4.0, 1e-12);
+  EXPECT_NEAR(m.final_xy_error_m, 0.25, 1e-12);
+}
+
+TEST(ComputeMetrics, AnEmptySetIsAllZeros) {
+  const EvalMetrics m = ComputeMetrics({});
+  EXPECT_EQ(m.rollouts, 0);
+  EXPECT_EQ(m.success, 0.0);
+  EXPECT_EQ(m.mpjpe_m, 0.0);
+}
+
+TEST(RolloutTrace, MalformedRolloutsAreRejectedWithTheArrayNamed) {
+  RolloutTrace r = Completed();
+  r.ref_root_quat.pop_back();
+  EXPECT_THROW(
+      {
+        try {
+          ComputeMetrics({r});
+        } catch (const Error& e) {
+          EXPECT_NE(std::string(e.what()).find("ref_root_quat"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      Error);
+  RolloutTrace short_complete = Completed();
+  short_complete.horizon = 5;  // "completed" but only 2 frames recorded
+  EXPECT_THROW(SumRollout(short_complete), Error);
+  EXPECT_THROW(SumRollout(RolloutTrace{}), Error);
+}
+
+}  // namespace
+}  // namespace heft
