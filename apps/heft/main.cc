@@ -6,6 +6,7 @@
 #include "apps/heft/bench_labeler.h"
 #include "apps/heft/cluster_commands.h"
 #include "apps/heft/commands.h"
+#include "apps/heft/eval_commands.h"
 #include "apps/heft/motion_commands.h"
 #include "apps/heft/train_commands.h"
 #include "heft/common/error.h"
@@ -104,6 +105,30 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_dds_peer_cmd->add_option("--topic", bench_dds_peer.topic, "Topic")->capture_default_str();
 
+  // heft eval ...
+  heft::cli::EvalOptions eval;
+  auto* eval_cmd = app.add_subcommand(
+      "eval", "Evaluate a policy on D_VR, D_random or D_dynamic over a payload grid (CSV, table, plot)");
+  eval_cmd->add_option("--policy", eval.policy, "Training checkpoint (.ckpt) or exported .policy");
+  eval_cmd->add_option("--robot", eval.robot, "g1 or l7 (must be the policy's)");
+  eval_cmd->add_option("--motions", eval.motions, "d_vr, d_random, d_dynamic (under --splits) or a library");
+  eval_cmd->add_option("--splits", eval.splits, "Where the named splits are (default runs/<robot>/splits)");
+  eval_cmd->add_option("--payload", eval.payload, "Total two-hand load grid low:high:step in kg, 0..60")
+      ->capture_default_str();
+  eval_cmd->add_option("--rollouts", eval.rollouts, "Rollouts per segment")->capture_default_str();
+  eval_cmd->add_option("--segment-s", eval.segment_s, "Cut clips into segments of S seconds (0 = whole clips)")
+      ->capture_default_str();
+  eval_cmd->add_option("--out", eval.out, "Output directory (default runs/eval/<label>_<split>)");
+  eval_cmd->add_option("--label", eval.label, "Policy name in tables and plots (default: the file's stem)");
+  eval_cmd->add_option("--threads", eval.threads, "Simulation (and torch) threads")->capture_default_str();
+  eval_cmd->add_flag("--noise", eval.noise, "Keep observation noise on");
+  eval_cmd->add_flag("--randomize", eval.randomize, "Keep domain randomization on");
+  eval_cmd->add_option("--seed", eval.seed, "Seed")->capture_default_str();
+  heft::cli::EvalCompareOptions eval_compare;
+  auto* eval_compare_cmd = eval_cmd->add_subcommand("compare", "Runs side by side: one table and one payload plot");
+  eval_compare_cmd->add_option("runs", eval_compare.runs, "Run directories (or eval.csv files)")->required();
+  eval_compare_cmd->add_option("--out", eval_compare.out, "Output directory (default runs/eval/compare)");
+
   // heft cluster ...
   auto* cluster = app.add_subcommand("cluster", "The distributed actor-learner on this machine");
   cluster->require_subcommand(1);
@@ -189,6 +214,8 @@ int main(int argc, char** argv) {
     if (sim_demo_cmd->parsed()) return heft::cli::SimDemo(demo);
     if (demo_cmd->parsed()) return heft::cli::TrainDemo(train_demo);
     if (train_cmd->parsed()) return heft::cli::TrainCommand(train);
+    if (eval_compare_cmd->parsed()) return heft::cli::EvalCompare(eval_compare);
+    if (eval_cmd->parsed()) return heft::cli::EvalCommand(eval);
     if (export_policy_cmd->parsed()) return heft::cli::ExportCommand(export_opts);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
     if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);

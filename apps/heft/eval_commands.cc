@@ -1,0 +1,100 @@
+// `heft eval` and `heft eval compare`: thin wiring of heft/eval.
+#include "apps/heft/eval_commands.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+
+#include "apps/heft/commands.h"
+#include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/common/paths.h"
+#include "heft/eval/policy.h"
+#include "heft/eval/report.h"
+#include "heft/eval/sweep.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/sim/env_config.h"
+
+namespace heft::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+void WriteReports(const std::string& dir, const std::vector<SweepRow>& rows, const std::string& title) {
+  fs::create_directories(dir);
+  WriteFileAtomically(dir + "/eval.csv", SweepCsv(rows));
+  WriteFileAtomically(dir + "/table.md", ReportMarkdown(rows));
+  WriteFileAtomically(dir + "/payload.svg", PayloadSweepSvg(rows, title));
+}
+
+}  // namespace
+
+int EvalCommand(const EvalOptions& o) {
+  auto log = GetLogger("eval");
+  if (o.policy.empty() || o.robot.empty() || o.motions.empty()) {
+    ThrowError("heft eval: --policy, --robot and --motions are required (or `heft eval compare RUN...`)");
+  }
+  if (o.robot != "g1" && o.robot != "l7") ThrowError("--robot '{}': expected g1 or l7", o.robot);
+  if (o.rollouts < 1) ThrowError("--rollouts {}: expected >= 1", o.rollouts);
+  if (o.threads < 1) ThrowError("--threads {}: expected >= 1", o.threads);
+  if (o.segment_s < 0) ThrowError("--segment-s {}: expected >= 0 (0 = whole clips)", o.segment_s);
+  // Cheap checks first: the grid and the split, then the policy.
+  const std::vector<double> loads = ParsePayloadGrid(o.payload);
+  auto robot = RobotModel::Load(RobotSpecPath(o.robot));
+  const std::string splits = o.splits.empty() ? SourcePath("runs/" + o.robot + "/splits") : o.splits;
+  const EvalSplit split = ResolveEvalSplit(o.motions, splits);
+  auto policy = LoadEvalPolicy(o.policy, *robot, o.threads);
+  auto motions = LoadEvalSplit(split, *robot);
+  if (o.rollouts > 1 && !o.noise && !o.randomize) {
+    log->warn("--rollouts {} without --noise or --randomize: the simulation is deterministic, so a segment's "
+              "rollouts are identical", o.rollouts);
+  }
+  const std::string label = o.label.empty() ? fs::path(o.policy).stem().string() : o.label;
+  const std::string out = o.out.empty() ? SourcePath("runs/eval/" + label + "_" + split.name) : o.out;
+
+  RolloutOptions ro;
+  ro.rollouts_per_segment = o.rollouts;
+  ro.segment_s = o.segment_s;
+  ro.num_threads = o.threads;
+  ro.observation_noise = o.noise;
+  ro.randomize = o.randomize;
+  ro.seed = o.seed;
+  config::EnvConfig training = policy->env_config();
+  log->info("{} ({} {}) on {} ({} clips) at {} load(s), {} rollout(s) per segment, {} threads", o.policy,
+            robot->name(), policy->kind(), split.name, motions->size(), loads.size(), o.rollouts, o.threads);
+  const SweepResult r = RunPayloadSweep(
+      training, robot, motions, [&](const VectorEnv& env, float* a) { policy->Act(env, a); }, loads, ro, label,
+      split.name, /*keep_rollouts=*/true);
+  WriteReports(out, r.rows, robot->name() + " " + label + " on " + split.name);
+  WriteFileAtomically(out + "/rollouts.csv", RolloutsCsv(r.rollouts));
+  std::printf("%s\nwrote %s/{eval.csv,rollouts.csv,table.md,payload.svg}\n", ReportMarkdown(r.rows).c_str(),
+              out.c_str());
+  return 0;
+}
+
+int EvalCompare(const EvalCompareOptions& o) {
+  if (o.runs.empty()) ThrowError("heft eval compare: expected one or more RUN directories");
+  std::vector<SweepRow> rows;
+  std::vector<std::string> labels;
+  for (const std::string& run : o.runs) {
+    const std::string csv = fs::is_directory(run) ? run + "/eval.csv" : run;
+    if (!fs::exists(csv)) ThrowError("heft eval compare: {}: no eval.csv (run `heft eval` first)", csv);
+    auto part = ParseSweepCsv(ReadFileBytes(csv), csv);
+    if (part.empty()) ThrowError("{}: no rows", csv);
+    // Two runs of one label (e.g. the same policy on two splits) stay apart.
+    const std::string label = part.front().policy;
+    const bool taken = std::find(labels.begin(), labels.end(), label) != labels.end();
+    const std::string unique = taken ? label + " (" + fs::path(run).filename().string() + ")" : label;
+    labels.push_back(unique);
+    for (auto& r : part) {
+      if (taken) r.policy = unique;
+      rows.push_back(r);
+    }
+  }
+  const std::string out = o.out.empty() ? SourcePath("runs/eval/compare") : o.out;
+  WriteReports(out, rows, "payload sweep: " + std::to_string(o.runs.size()) + " runs");
+  std::printf("%s\nwrote %s/{eval.csv,table.md,payload.svg}\n", ReportMarkdown(rows).c_str(), out.c_str());
+  return 0;
+}
+
+}  // namespace heft::cli

@@ -1,0 +1,34 @@
+// `heft eval` (a policy on an evaluation split over a payload grid) and
+// `heft eval compare` (runs side by side). The logic lives in heft/eval.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace heft::cli {
+
+struct EvalOptions {
+  std::string policy;
+  std::string robot;
+  std::string motions;      // d_vr | d_random | d_dynamic | a library directory
+  std::string splits;       // where named splits live (default runs/<robot>/splits)
+  std::string payload = "0";
+  int rollouts = 1;
+  double segment_s = 0;
+  std::string out;          // default runs/eval/<label>_<split>
+  std::string label;        // default: the policy file's stem
+  int threads = 2;
+  bool noise = false;
+  bool randomize = false;
+  uint64_t seed = 1;
+};
+int EvalCommand(const EvalOptions& options);
+
+struct EvalCompareOptions {
+  std::vector<std::string> runs;  // run directories (or eval.csv files)
+  std::string out;                // default runs/eval/compare
+};
+int EvalCompare(const EvalCompareOptions& options);
+
+}  // namespace heft::cli
