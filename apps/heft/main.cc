@@ -241,6 +241,16 @@ int main(int argc, char** argv) {
   vr_replay_cmd->add_option("--lcm-url", vr_replay.lcm_url, "LCM URL (default as heft robot sim)");
   vr_replay_cmd->add_option("--channel", vr_replay.channel, "LCM channel")->capture_default_str();
 
+  // heft teleop mode: an operator's mode request / e-stop to the gateway.
+  auto* teleop = app.add_subcommand("teleop", "Talk to a running teleop_gateway over LCM");
+  teleop->require_subcommand(1);
+  heft::cli::TeleopModeOptions teleop_mode;
+  auto* teleop_mode_cmd = teleop->add_subcommand("mode", "Request a mode: passive, standby, policy, damping or estop");
+  teleop_mode_cmd->add_option("mode", teleop_mode.mode, "passive | standby | policy | damping | estop")->required();
+  teleop_mode_cmd->add_option("--lcm-url", teleop_mode.lcm_url, "LCM URL (default as heft robot sim)");
+  teleop_mode_cmd->add_option("--source", teleop_mode.source, "Who asks (logged by the gateway)")
+      ->capture_default_str();
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (sim_demo_cmd->parsed()) return heft::cli::SimDemo(demo);
@@ -268,6 +278,7 @@ int main(int argc, char** argv) {
     if (inspect_cmd->parsed()) return heft::cli::MotionInspect(inspect_path, inspect_clip, inspect_robot);
     if (robot_sim_cmd->parsed()) return heft::cli::RobotSim(robot_sim);
     if (vr_replay_cmd->parsed()) return heft::cli::VrReplay(vr_replay);
+    if (teleop_mode_cmd->parsed()) return heft::cli::TeleopMode(teleop_mode);
     if (export_cmd->parsed()) return heft::cli::MotionExport(export_lib, export_clip, export_out);
   } catch (const heft::Error& e) {
     heft::GetLogger("heft")->error("{}", e.what());

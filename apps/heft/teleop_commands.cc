@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <vector>
 
 #include "apps/heft/commands.h"
 #include "heft/cluster/stop_signal.h"
@@ -11,7 +12,9 @@
 #include "heft/motion/npz.h"
 #include "heft/teleop/sim_robot.h"
 #include "heft/teleop/vr_stream.h"
+#include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
+#include "heft/transport/lcm_messages.h"
 
 namespace heft::cli {
 
@@ -68,6 +71,24 @@ int VrReplay(const VrReplayCliOptions& options) {
   }
   std::printf("vr replay: %s\n", summary.Describe().c_str());
   std::fflush(stdout);
+  return 0;
+}
+
+int TeleopMode(const TeleopModeOptions& options) {
+  const std::vector<std::string> names = {"passive", "standby", "policy", "damping"};
+  heft_lcm::mode_request_t r{};
+  r.timestamp_us = RealtimeNowUs();
+  r.seq = r.timestamp_us;
+  r.source = options.source;
+  r.estop = options.mode == "estop";
+  r.mode = r.estop ? heft_lcm::mode_request_t::DAMPING : -1;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (options.mode == names[i]) r.mode = static_cast<int8_t>(i);
+  }
+  if (r.mode < 0) ThrowError("mode '{}': expected passive, standby, policy, damping or estop", options.mode);
+  LcmEndpoint lcm(options.lcm_url);
+  if (!lcm.Publish(lcm_channels::kModeRequest, r)) ThrowError("{}: could not publish the request", lcm.url());
+  std::printf("sent %s (seq %lld) on %s\n", options.mode.c_str(), static_cast<long long>(r.seq), lcm.url().c_str());
   return 0;
 }
 

@@ -1,5 +1,5 @@
 // `heft robot sim` and `heft vr replay`: the robot and the VR rig over LCM
-// (heft/teleop), for the teleop gateway.
+// (heft/teleop), for the teleop gateway; `heft teleop mode`: the operator.
 #pragma once
 
 #include <string>
@@ -27,5 +27,14 @@ struct VrReplayCliOptions {
   std::string channel = "HEFT_VR_FRAME";
 };
 int VrReplay(const VrReplayCliOptions& options);
+
+struct TeleopModeOptions {
+  std::string mode;  // passive | standby | policy | damping | estop
+  std::string lcm_url;
+  std::string source = "heft teleop mode";
+};
+// Publishes one mode_request_t (seq = the wall clock in us, so requests
+// from separate invocations increase).
+int TeleopMode(const TeleopModeOptions& options);
 
 }  // namespace heft::cli

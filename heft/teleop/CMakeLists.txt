@@ -9,6 +9,6 @@ heft_module(NAME teleop_sim
 # The gateway's logic (modes, safety, retargeting, the student's
 # observation); I/O-free, so tests drive it with synthetic messages.
 heft_module(NAME teleop
-  SOURCES gateway.cc
+  SOURCES gateway.cc gateway_service.cc
   PUBLIC_DEPS heft::transport_lcm heft::sim heft::motion heft::robot heft::proto
-  PRIVATE_DEPS heft::rl_deploy)
+  PRIVATE_DEPS heft::rl_deploy lcm::lcm)
