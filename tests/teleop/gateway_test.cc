@@ -1,0 +1,404 @@
+// The teleop gateway's modes and safety layer, driven with synthetic
+// messages on a synthetic clock (no I/O): each case checks the mode it
+// leads to and when, to the tick.
+#include "heft/teleop/gateway.h"
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/math.h"
+#include "heft/common/paths.h"
+#include "heft/motion/procedural.h"
+#include "heft/sim/env_config.h"
+#include "heft/teleop/vr_stream.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+constexpr int64_t kTickUs = 20000;
+constexpr int64_t kStart = 1'700'000'000'000'000;  // a realistic CLOCK_REALTIME
+
+class Gateway : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    robot_ = RobotModel::Load(testing::RobotSpec("l7"));
+    env_ = LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto"));
+    config_.set_robot("l7");
+    config_.set_policy("builtin:reference");
+    auto specs = SlowWalkSpecs(1, 3);
+    specs[0].duration_s = 8.0;
+    clip_ = GenerateMotion(*robot_, specs[0]);
+    trackers_ = MakeVrTrackerMap(*robot_, clip_);
+    Make();
+  }
+  void Make() {
+    const auto layouts = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints());
+    gw_ = std::make_unique<TeleopGateway>(config_, robot_, env_,
+                                          LoadTeleopPolicy(config_.policy(), *robot_, layouts.student));
+  }
+  heft_lcm::robot_state_t State() {
+    heft_lcm::robot_state_t s{};
+    s.tick = ++state_tick_;
+    s.timestamp_us = now_;
+    s.num_joints = robot_->num_joints();
+    s.q.assign(robot_->init_pos().begin(), robot_->init_pos().end());
+    s.dq.assign(s.num_joints, 0.0f);
+    s.tau_est.assign(s.num_joints, 0.0f);
+    s.imu_quat[0] = 1;
+    s.imu_acc[2] = 9.81f;
+    return s;
+  }
+  heft_lcm::vr_frame_t Vr() {
+    return ClipVrFrame(clip_, trackers_, static_cast<int>(vr_seq_), vr_seq_, now_);
+  }
+  heft_lcm::mode_request_t Request(int8_t mode, bool estop = false) {
+    heft_lcm::mode_request_t r{};
+    r.timestamp_us = now_;
+    r.seq = ++request_seq_;
+    r.mode = mode;
+    r.estop = estop;
+    r.source = "test";
+    return r;
+  }
+  // Advances one tick: state (unless stopped), VR (unless stopped), Tick.
+  bool Step(heft_lcm::robot_command_t* cmd = nullptr) {
+    now_ += kTickUs;
+    if (feed_state_) gw_->OnRobotState(tilted_ ? Tilted() : State(), now_ - 1000);
+    if (feed_vr_) {
+      gw_->OnVrFrame(Vr(), now_ - 2000);
+      ++vr_seq_;
+    }
+    heft_lcm::robot_command_t local;
+    return gw_->Tick(now_, cmd ? cmd : &local);
+  }
+  heft_lcm::robot_state_t Tilted() {
+    auto s = State();
+    const Quat q(Eigen::AngleAxisd(tilt_rad_, Vec3::UnitX()));
+    s.imu_quat[0] = static_cast<float>(q.w());
+    s.imu_quat[1] = static_cast<float>(q.x());
+    s.imu_quat[2] = static_cast<float>(q.y());
+    s.imu_quat[3] = static_cast<float>(q.z());
+    return s;
+  }
+  void StepFor(double seconds) {
+    const int n = static_cast<int>(std::lround(seconds * 1e6 / kTickUs));
+    for (int i = 0; i < n; ++i) Step();
+  }
+  // PASSIVE -> STANDBY -> (ramp) -> POLICY.
+  void Engage() {
+    Step();
+    gw_->OnModeRequest(Request(heft_lcm::mode_request_t::STANDBY), now_);
+    ASSERT_EQ(gw_->mode(), TeleopMode::kStandby);
+    StepFor(config_.standby_ramp_s() + 0.04);
+    gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+    ASSERT_EQ(gw_->mode(), TeleopMode::kPolicy) << gw_->counters().last_rejection;
+  }
+  const TeleopTransition& Last() const { return gw_->transitions().back(); }
+
+  std::shared_ptr<const RobotModel> robot_;
+  config::EnvConfig env_;
+  config::TeleopConfig config_;
+  Clip clip_;
+  VrTrackerMap trackers_;
+  std::unique_ptr<TeleopGateway> gw_;
+  int64_t now_ = kStart, state_tick_ = 0, vr_seq_ = 0, request_seq_ = 0;
+  bool feed_state_ = true, feed_vr_ = true, tilted_ = false;
+  double tilt_rad_ = 0;
+};
+
+TEST_F(Gateway, StartsPassiveThenStandbyRampsToTheInitPoseThenPolicyTracks) {
+  heft_lcm::robot_command_t cmd;
+  EXPECT_FALSE(gw_->Tick(now_, &cmd)) << "no robot state: nothing to send";
+  ASSERT_TRUE(Step(&cmd));
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPassive);
+  for (int j = 0; j < cmd.num_joints; ++j) {
+    EXPECT_EQ(cmd.kp[j], 0.0f);
+    EXPECT_EQ(cmd.kd[j], 0.0f);
+  }
+  EXPECT_TRUE(CommandSendable(cmd, robot_->num_joints(), nullptr));
+  // Policy straight from passive is refused.
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPassive);
+  EXPECT_EQ(gw_->counters().mode_requests_rejected, 1);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::STANDBY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kStandby);
+  ASSERT_TRUE(Step(&cmd));
+  const auto& spec = robot_->spec();
+  EXPECT_NEAR(cmd.kp[0], robot_->kp()[0] * spec.standby_kp_scale(), 1e-3);
+  // Policy before the ramp is done is refused; after it, accepted.
+  StepFor(1.0);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kStandby);
+  EXPECT_NE(gw_->counters().last_rejection.find("ramp has not finished"), std::string::npos);
+  StepFor(1.1);
+  ASSERT_TRUE(Step(&cmd));
+  for (int j = 0; j < cmd.num_joints; ++j) EXPECT_NEAR(cmd.q_des[j], robot_->init_pos()[j], 1e-4);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kPolicy) << gw_->counters().last_rejection;
+  StepFor(1.0);
+  ASSERT_TRUE(Step(&cmd));
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
+  EXPECT_NEAR(cmd.kp[0], robot_->kp()[0], 1e-3);
+  EXPECT_EQ(gw_->counters().policy_ticks, 51);  // 50 ticks, then one more
+  // The reference lags the newest VR frame by the future steps (16 ticks).
+  const auto status = gw_->Status(now_);
+  EXPECT_EQ(gw_->reference_delay_ticks(), 16);
+  EXPECT_FLOAT_EQ(status.reference_latency_ms, 320.0f);
+  EXPECT_EQ(status.reference_seq, vr_seq_ - 1 - 16);
+  EXPECT_EQ(status.mode, heft_lcm::gateway_status_t::POLICY);
+  // Every transition was logged with its cause.
+  ASSERT_EQ(gw_->transitions().size(), 2u);
+  EXPECT_EQ(gw_->transitions()[0].cause, "standby requested by test");
+  EXPECT_EQ(gw_->transitions()[1].cause, "policy requested by test");
+}
+
+TEST_F(Gateway, StaleVrHoldsTheLastReferenceThenRampsToStandby) {
+  Engage();
+  StepFor(1.0);
+  const int64_t stopped = now_;  // the last frame arrived 2 ms before this tick
+  feed_vr_ = false;
+  const int64_t held_seq = gw_->Status(now_).reference_seq;
+  // Fresh for 100 ms, then held for 0.5 s: still POLICY at +0.58 s.
+  StepFor(0.58);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
+  EXPECT_EQ(gw_->counters().stale_vr_events, 1);
+  EXPECT_GT(gw_->counters().held_reference_ticks, 20);
+  // The held reference plays out the buffered future, then stays at the newest frame.
+  EXPECT_EQ(gw_->Status(now_).reference_seq, held_seq + 16);
+  StepFor(0.1);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kStandby);
+  const double after_s = (Last().time_us - stopped) / 1e6;
+  // Stale after > 100 ms (first tick at +0.12 s), standby after the 0.5 s hold: within one tick of +0.62 s.
+  EXPECT_GE(after_s, 0.62 - 1e-9);
+  EXPECT_LE(after_s, 0.62 + 0.02 + 1e-9);
+  EXPECT_NE(Last().cause.find("stale VR input"), std::string::npos) << Last().cause;
+  // VR back: policy again on request.
+  feed_vr_ = true;
+  StepFor(config_.standby_ramp_s() + 0.04);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy) << gw_->counters().last_rejection;
+}
+
+TEST_F(Gateway, StaleRobotStateDampsWithinOneTickOfTheLimit) {
+  Engage();
+  StepFor(0.5);
+  const int64_t last_state = now_ - 1000;
+  feed_state_ = false;
+  heft_lcm::robot_command_t cmd;
+  for (int i = 0; i < 5 && gw_->mode() == TeleopMode::kPolicy; ++i) Step(&cmd);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kDamping);
+  const double ms = (Last().time_us - last_state) / 1000.0;
+  EXPECT_GT(ms, 50.0);
+  EXPECT_LE(ms, 50.0 + 20.0);
+  EXPECT_NE(Last().cause.find("stale robot state"), std::string::npos) << Last().cause;
+  // The very command of that tick is damping: no stiffness, damping gains.
+  for (int j = 0; j < cmd.num_joints; ++j) {
+    EXPECT_EQ(cmd.kp[j], 0.0f);
+    EXPECT_NEAR(cmd.kd[j], robot_->kd()[j], 1e-4);
+  }
+  EXPECT_EQ(gw_->counters().stale_state_events, 1);
+  // State back: still latched in damping until an operator goes passive.
+  feed_state_ = true;
+  StepFor(0.2);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kDamping);
+}
+
+TEST_F(Gateway, EStopDampsAtOnceAndStaysLatchedUntilPassive) {
+  Engage();
+  StepFor(0.3);
+  EXPECT_TRUE(gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY, /*estop=*/true), now_));
+  EXPECT_EQ(gw_->mode(), TeleopMode::kDamping);
+  EXPECT_EQ(Last().time_us, now_);
+  heft_lcm::robot_command_t cmd;
+  ASSERT_TRUE(gw_->EmergencyCommand(now_, &cmd));
+  for (int j = 0; j < cmd.num_joints; ++j) EXPECT_EQ(cmd.kp[j], 0.0f);
+  EXPECT_TRUE(CommandSendable(cmd, robot_->num_joints(), nullptr));
+  ASSERT_TRUE(Step(&cmd));
+  for (int j = 0; j < cmd.num_joints; ++j) EXPECT_EQ(cmd.kp[j], 0.0f);
+  // Standby or policy requests are refused while latched.
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::STANDBY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kDamping);
+  EXPECT_NE(gw_->counters().last_rejection.find("latched"), std::string::npos);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::PASSIVE), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPassive);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::STANDBY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kStandby);
+}
+
+TEST_F(Gateway, BadVrFramesAreRejectedCountedAndChangeNothing) {
+  Engage();
+  StepFor(0.2);
+  const int64_t frames = gw_->counters().vr_frames;
+  auto expect_rejected = [&](heft_lcm::vr_frame_t f, const std::string& text) {
+    const int64_t before = gw_->counters().vr_rejected;
+    gw_->OnVrFrame(f, now_);
+    EXPECT_EQ(gw_->counters().vr_rejected, before + 1) << text;
+    EXPECT_NE(gw_->counters().last_rejection.find(text), std::string::npos) << gw_->counters().last_rejection;
+    EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
+  };
+  auto f = Vr();
+  f.position[1][2] = std::numeric_limits<double>::quiet_NaN();
+  expect_rejected(f, "position[1][2] ('left_hand')");
+  f = Vr();
+  f.orientation[3][0] = std::numeric_limits<double>::infinity();
+  expect_rejected(f, "orientation[3]");
+  f = Vr();
+  f.position[0][0] = 1e4;
+  expect_rejected(f, "position[0][0]");
+  // From the future (200 ms ahead; tolerance 50 ms).
+  f = Vr();
+  f.seq = vr_seq_ + 100;
+  f.timestamp_us = now_ + 200000;
+  expect_rejected(f, "in the future");
+  // Backwards in time, and a repeated seq.
+  f = Vr();
+  f.seq = vr_seq_ + 101;
+  f.timestamp_us = now_ - 500000;
+  expect_rejected(f, "goes backwards");
+  f = Vr();
+  f.seq = vr_seq_ - 1;
+  f.timestamp_us = now_ + 1000;
+  expect_rejected(f, "goes backwards");
+  // A frame without the hands.
+  f = Vr();
+  f.seq = vr_seq_ + 102;
+  f.timestamp_us = now_ + 1000;
+  f.names[1] = "elbow";
+  expect_rejected(f, "needs trackers head, left_hand and right_hand");
+  EXPECT_EQ(gw_->counters().vr_frames, frames);
+  // Good frames keep flowing and the policy keeps running.
+  StepFor(0.5);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
+  EXPECT_GT(gw_->counters().vr_frames, frames);
+}
+
+TEST_F(Gateway, BadRobotStatesAndModeRequestsAreRejectedAndCounted) {
+  Engage();
+  auto s = State();
+  s.q[3] = std::numeric_limits<float>::quiet_NaN();
+  gw_->OnRobotState(s, now_);
+  EXPECT_EQ(gw_->counters().state_rejected, 1);
+  EXPECT_NE(gw_->counters().last_rejection.find("q[3]"), std::string::npos) << gw_->counters().last_rejection;
+  s = State();
+  s.tick = 1;  // repeats an old tick
+  gw_->OnRobotState(s, now_);
+  EXPECT_EQ(gw_->counters().state_rejected, 2);
+  s = State();
+  s.num_joints = 12;
+  gw_->OnRobotState(s, now_);
+  EXPECT_EQ(gw_->counters().state_rejected, 3);
+  // Replayed and stale mode requests.
+  auto r = Request(heft_lcm::mode_request_t::PASSIVE);
+  r.seq = 1;
+  gw_->OnModeRequest(r, now_);
+  EXPECT_NE(gw_->counters().last_rejection.find("replayed or reordered"), std::string::npos);
+  r = Request(heft_lcm::mode_request_t::PASSIVE);
+  r.timestamp_us = now_ - 5'000'000;
+  gw_->OnModeRequest(r, now_);
+  EXPECT_NE(gw_->counters().last_rejection.find("from now"), std::string::npos);
+  r = Request(9);
+  gw_->OnModeRequest(r, now_);
+  EXPECT_NE(gw_->counters().last_rejection.find("mode 9"), std::string::npos);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
+  EXPECT_EQ(gw_->counters().mode_requests_rejected, 3);
+}
+
+TEST_F(Gateway, GuardsOnTiltJointVelocityAndGyroDamp) {
+  Engage();
+  StepFor(0.2);
+  tilted_ = true;
+  tilt_rad_ = 70.0 * M_PI / 180.0;
+  Step();
+  ASSERT_EQ(gw_->mode(), TeleopMode::kDamping);
+  EXPECT_NE(Last().cause.find("base tilt 70.0 deg > 60 deg"), std::string::npos) << Last().cause;
+  EXPECT_EQ(gw_->counters().guard_trips, 1);
+
+  auto restart = [&] {
+    tilted_ = false;
+    gw_->OnModeRequest(Request(heft_lcm::mode_request_t::PASSIVE), now_);
+    Engage();
+  };
+  restart();
+  feed_state_ = false;
+  auto s = State();
+  s.dq[5] = 40.0f;
+  gw_->OnRobotState(s, now_);
+  heft_lcm::robot_command_t cmd;
+  gw_->Tick(now_ + 100, &cmd);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kDamping);
+  EXPECT_NE(Last().cause.find("velocity 40.00 rad/s"), std::string::npos) << Last().cause;
+  feed_state_ = true;
+  restart();
+  feed_state_ = false;
+  s = State();
+  s.imu_gyro[1] = 15.0f;
+  gw_->OnRobotState(s, now_);
+  gw_->Tick(now_ + 100, &cmd);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kDamping);
+  EXPECT_NE(Last().cause.find("gyro[1] 15.00"), std::string::npos) << Last().cause;
+}
+
+TEST_F(Gateway, CommandsStayInsideJointTorqueAndRateLimits) {
+  // A reference far from the robot: the commands must still respect every limit.
+  Engage();
+  heft_lcm::robot_command_t prev, cmd;
+  Step(&prev);
+  const double margin = config_.joint_limit_margin_rad();
+  for (int i = 0; i < 100; ++i) {
+    ASSERT_TRUE(Step(&cmd));
+    for (int j = 0; j < cmd.num_joints; ++j) {
+      EXPECT_GE(cmd.q_des[j], robot_->joint_lower()[j] + margin - 1e-5);
+      EXPECT_LE(cmd.q_des[j], robot_->joint_upper()[j] - margin + 1e-5);
+      EXPECT_LE(std::abs(cmd.q_des[j] - prev.q_des[j]), config_.max_joint_step_rad() + 1e-5);
+      const double q = robot_->init_pos()[j];  // the synthetic state
+      EXPECT_LE(std::abs(cmd.kp[j] * (cmd.q_des[j] - q)), robot_->torque_limit()[j] * (1 + 1e-5));
+      EXPECT_EQ(cmd.tau_ff[j], 0.0f);
+    }
+    prev = cmd;
+  }
+}
+
+TEST_F(Gateway, ACommandWithACorruptedCrcIsNeverSendable) {
+  Step();
+  heft_lcm::robot_command_t cmd;
+  ASSERT_TRUE(Step(&cmd));
+  std::string why;
+  EXPECT_TRUE(CommandSendable(cmd, robot_->num_joints(), &why)) << why;
+  auto bad = cmd;
+  bad.q_des[4] += 0.5f;  // changed after sealing
+  EXPECT_FALSE(CommandSendable(bad, robot_->num_joints(), &why));
+  EXPECT_NE(why.find("CRC"), std::string::npos) << why;
+  bad = cmd;
+  bad.crc ^= 1;
+  EXPECT_FALSE(CommandSendable(bad, robot_->num_joints(), &why));
+  SealCommand(bad);
+  EXPECT_TRUE(CommandSendable(bad, robot_->num_joints(), &why));
+}
+
+TEST_F(Gateway, BadConfigsAndPoliciesAreClearErrors) {
+  config_.set_tick_hz(100);
+  EXPECT_NE(testing::ErrorOf([&] { Make(); }).find("tick_hz: 100 Hz differs from the student's control rate 50 Hz"),
+            std::string::npos);
+  config_.set_tick_hz(50);
+  const auto layouts = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints());
+  EXPECT_NE(testing::ErrorOf([&] { LoadTeleopPolicy("/nonexistent/student.policy", *robot_, layouts.student); })
+                .find("/nonexistent/student.policy"),
+            std::string::npos);
+  testing::TempDir dir;
+  const std::string path = dir.File("bad.textproto");
+  {
+    std::FILE* f = std::fopen(path.c_str(), "w");
+    std::fputs("robot: \"l7\"\nstale_state_ms: -5\n", f);
+    std::fclose(f);
+  }
+  EXPECT_NE(testing::ErrorOf([&] { LoadTeleopConfig(path); }).find("field stale_state_ms: -5"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace heft
