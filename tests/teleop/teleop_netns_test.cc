@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -20,7 +21,12 @@
 #include <gtest/gtest.h>
 
 #include "heft/cluster/process.h"
+#include "heft/common/math.h"
+#include "heft/common/paths.h"
+#include "heft/eval/metrics.h"
 #include "heft/motion/builtin_clips.h"
+#include "heft/motion/procedural.h"
+#include "heft/motion/vr_artifacts.h"
 #include "heft/motion/motion_library.h"
 #include "heft/teleop/vr_stream.h"
 #include "heft/transport/lcm_endpoint.h"
@@ -255,6 +261,139 @@ TEST_F(TeleopNetns, VrReplaySendsClipFramesAtTheClipRate) {
   EXPECT_NEAR(arrival_hz, 50.0, 10.0);
   auto summary = SummaryLine(replay.log_path(), "vr replay: ");
   EXPECT_EQ(summary["frames_sent"], std::to_string(clip.num_frames));
+}
+
+// The sim-to-sim path end to end: a raw VR-like walking stream (the VR
+// artifact simulator's, of a procedural L7 walk) replays over LCM into
+// teleop_gateway, which retargets it, runs the reference follower at
+// 50 Hz through the safety layer and drives `heft robot sim` over LCM.
+// The scripted follower has no balance (no trained L7 student exists
+// here), so the simulated robot hangs on its gantry band the whole run:
+// the test shows the interface, timing and tracking of the limbs, not
+// walking balance. It reports the evaluation metrics (heft/eval) against
+// the clean stream, and the root-relative keypoint error.
+TEST_F(TeleopNetns, AVrWalkingStreamDrivesTheSimulatedRobotThroughTheGateway) {
+  auto robot = RobotModel::Load(testing::RobotSpec("l7"));
+  testing::TempDir dir;
+  auto specs = SlowWalkSpecs(1, 3);
+  specs[0].duration_s = 6.0;
+  const Clip clean = GenerateMotion(*robot, specs[0]);
+  config::VrArtifactConfig artifacts;
+  artifacts.set_drift_xy_m_per_sqrt_s(0.02);
+  artifacts.set_drift_bias_mps(0.0);
+  const Clip raw = SimulateVrArtifacts(*robot, clean, artifacts, 5);
+  {
+    MotionLibraryWriter writer(dir.File("lib"), robot->name(), robot->joint_names(), robot->keypoint_names(),
+                               clean.fps);
+    writer.Add(clean, &raw, "procedural");
+    writer.Finish();
+  }
+  LcmEndpoint lcm;
+  std::vector<heft_lcm::sim_truth_t> truths;
+  heft_lcm::gateway_status_t status{};
+  status.mode = -1;
+  status.reference_seq = -1;
+  // (truth, the reference seq the gateway was at when it arrived)
+  std::vector<int64_t> truth_seq;
+  int64_t max_reference_seq = -1;
+  std::map<int, int> modes;
+  lcm.Subscribe<heft_lcm::gateway_status_t>(lcm_channels::kGatewayStatus,
+                                            [&](const std::string&, const heft_lcm::gateway_status_t& s) {
+                                              status = s;
+                                              ++modes[s.mode];
+                                              max_reference_seq = std::max(max_reference_seq, s.reference_seq);
+                                            });
+  lcm.Subscribe<heft_lcm::sim_truth_t>(lcm_channels::kSimTruth, [&](const std::string&, const heft_lcm::sim_truth_t& t) {
+    if (status.mode == heft_lcm::gateway_status_t::POLICY && status.reference_seq >= 0) {
+      truths.push_back(t);
+      truth_seq.push_back(status.reference_seq);
+    }
+  });
+  auto sim = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "robot", "sim", "--robot", "l7",
+                                           "--gantry-s", "60", "--duration", "25"},
+                                          dir.File("sim.log"));
+  auto gateway = cluster::ChildProcess::Spawn({cluster::ServiceBinary("teleop_gateway"), "--config",
+                                               SourcePath("configs/teleop/l7.textproto"), "--auto-engage",
+                                               "--duration", "22"},
+                                              dir.File("gateway.log"));
+  // Standby (2 s ramp) needs no VR; policy needs fresh frames: start the
+  // stream once the gateway is in standby with its ramp done.
+  auto pump_until = [&](const std::function<bool()>& done, double seconds) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.005);
+    return done();
+  };
+  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
+      << ReadAll(gateway.log_path());
+  pump_until([] { return false; }, 2.2);
+  auto replay = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib")},
+                                             dir.File("vr.log"));
+  ASSERT_TRUE(pump_until([&] { return !replay.running(); }, 30)) << ReadAll(replay.log_path());
+  // The last frames reach the reference's "now" 16 ticks (0.32 s) later.
+  pump_until([&] { return max_reference_seq >= clean.num_frames - 1; }, 3);
+  ASSERT_TRUE(gateway.Wait(30));
+  ASSERT_TRUE(sim.Wait(30));
+  EXPECT_EQ(gateway.exit_code(), 0) << ReadAll(gateway.log_path());
+  EXPECT_EQ(sim.exit_code(), 0) << ReadAll(sim.log_path());
+
+  // The gateway engaged once and never left POLICY while the stream played
+  // (the stream's end is a stale-VR fall back to standby, after it).
+  const std::string gateway_log = ReadAll(gateway.log_path());
+  EXPECT_NE(gateway_log.find("passive -> standby"), std::string::npos) << gateway_log;
+  EXPECT_NE(gateway_log.find("standby -> policy"), std::string::npos) << gateway_log;
+  EXPECT_EQ(gateway_log.find("-> damping"), std::string::npos) << gateway_log;
+  auto gw = SummaryLine(gateway.log_path(), "teleop_gateway: ");
+  EXPECT_EQ(gw["vr_rejected"], "0");
+  EXPECT_EQ(gw["state_rejected"], "0");
+  EXPECT_EQ(gw["commands_refused"], "0");
+  EXPECT_EQ(gw["guard_trips"], "0");
+  EXPECT_EQ(max_reference_seq, clean.num_frames - 1) << "the reference reached the stream's last frame";
+  auto rs = SummaryLine(sim.log_path(), "robot sim: ");
+  EXPECT_EQ(rs["dropped_crc"], "0");
+  EXPECT_EQ(rs["dropped_invalid"], "0");
+  EXPECT_GE(std::stoll(rs["commands_applied"]), std::stoll(gw["commands_published"]) * 95 / 100);
+
+  // Tracking, against the clean stream the raw one was made from.
+  ASSERT_GT(truths.size(), 200u) << "sim truth while in POLICY";
+  const int nk = robot->num_keypoints();
+  RolloutTrace trace;
+  trace.motion = clean.name;
+  trace.num_keypoints = nk;
+  trace.horizon = static_cast<int>(truths.size()) - 1;
+  trace.completed = true;
+  double rel_error_sum = 0;
+  int rel_frames = 0;
+  for (size_t i = 0; i < truths.size(); ++i) {
+    const auto& t = truths[i];
+    const FrameView r = ClipFrame(clean, static_cast<int>(truth_seq[i]));
+    const Quat q(t.base_quat[0], t.base_quat[1], t.base_quat[2], t.base_quat[3]);
+    const Vec3 w_world = q * Vec3(t.base_ang_vel_body[0], t.base_ang_vel_body[1], t.base_ang_vel_body[2]);
+    std::vector<double> kp(3 * nk);
+    for (int k = 0; k < nk; ++k) {
+      for (int c = 0; c < 3; ++c) kp[3 * k + c] = t.body_pos[k][c];
+    }
+    trace.AddFrame(t.base_pos, t.base_quat, t.base_lin_vel_world, w_world.data(), kp.data(), r.root_pos, r.root_quat,
+                   r.root_lin_vel, r.root_ang_vel, r.body_pos);
+    // Root-relative keypoints (each in its own root frame): the limbs.
+    const Quat qr = QuatFromWxyz(r.root_quat);
+    for (int k = 0; k < nk; ++k) {
+      const Vec3 x = q.conjugate() * (Vec3(kp[3 * k], kp[3 * k + 1], kp[3 * k + 2]) - Vec3From(t.base_pos));
+      const Vec3 xr = qr.conjugate() * (Vec3From(r.body_pos + 3 * k) - Vec3From(r.root_pos));
+      rel_error_sum += (x - xr).norm();
+    }
+    ++rel_frames;
+  }
+  const EvalMetrics m = ComputeMetrics({trace});
+  const double rel_mpjpe = rel_error_sum / (rel_frames * nk);
+  std::printf("sim-to-sim tracking over %lld frames (robot on its gantry band): mpjpe_m=%.4f e_xy_m=%.3f "
+              "root_lin_vel_error_mps=%.3f root_ang_vel_error_radps=%.3f root_relative_mpjpe_m=%.4f "
+              "jitter_p99_us=%s compute_p99_us=%s\n",
+              m.frames, m.mpjpe_m, m.final_xy_error_m, m.root_lin_vel_error_mps, m.root_ang_vel_error_radps, rel_mpjpe,
+              gw["jitter_p99_us"].c_str(), gw["compute_p99_us"].c_str());
+  // The limbs follow the reference (the root is held by the band).
+  EXPECT_LT(rel_mpjpe, 0.08);
+  const double height = truths.back().base_pos[2];
+  EXPECT_GT(height, 0.8) << "the robot stayed up";
 }
 
 }  // namespace
