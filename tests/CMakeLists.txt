@@ -29,6 +29,7 @@ heft_test(NAME cluster_param_tests SOURCES cluster/param_store_test.cc cluster/p
 # of this same binary (dds_process_test.cc).
 heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_test.cc
   transport/dds_config_test.cc transport/dds_process_test.cc transport/dds_benchmark_test.cc
+  transport/health_file_test.cc
   DEPS heft::transport TIMEOUT 300)
 # The labeler coordinator's job store; the tests also open the database
 # directly to plant foreign, newer-schema and corrupt files.

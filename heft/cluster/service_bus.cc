@@ -8,6 +8,7 @@
 #include "heft/common/paths.h"
 
 #include "heft/transport/dds_bus.h"
+#include "heft/transport/health_file.h"
 
 namespace heft::cluster {
 
@@ -26,7 +27,8 @@ std::unique_ptr<transport::Bus> MakeBusOnDomain(const ClusterConfig& config, con
       ::setenv("CYCLONEDDS_URI", ("file://" + std::filesystem::absolute(xml).string()).c_str(), 0);
     }
   }
-  return transport::MakeDdsBus(domain);
+  // HEFT_HEALTH_FILE (compose health checks): touched on every heartbeat.
+  return transport::WithHealthFileFromEnv(transport::MakeDdsBus(domain));
 }
 
 }  // namespace

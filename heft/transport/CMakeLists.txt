@@ -11,7 +11,7 @@ target_link_libraries(heft_transport_idl_c PUBLIC CycloneDDS::ddsc)
 target_include_directories(heft_transport_idl_c PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 
 heft_module(NAME transport
-  SOURCES memory_bus.cc dds_config.cc dds_bus.cc dds_benchmark.cc
+  SOURCES memory_bus.cc dds_config.cc dds_bus.cc dds_benchmark.cc health_file.cc
   PUBLIC_DEPS heft::common
   PRIVATE_DEPS heft_transport_idl_c CycloneDDS::ddsc Threads::Threads)
 

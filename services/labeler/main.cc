@@ -20,6 +20,7 @@
 #include "heft/labeler/farm_client.h"
 #include "heft/labeler/farm_worker.h"
 #include "heft/transport/dds_bus.h"
+#include "heft/transport/health_file.h"
 #include "heft/wpc/caps_file.h"
 
 namespace {
@@ -84,7 +85,8 @@ int main(int argc, char** argv) {
   const auto& stop = cluster::InstallStopSignals();
   try {
     transport::EnsureDdsConfig(dds_config);
-    auto bus = transport::MakeDdsBus(domain);
+    // HEFT_HEALTH_FILE (compose health checks): touched on every heartbeat.
+    auto bus = transport::WithHealthFileFromEnv(transport::MakeDdsBus(domain));
     if (coord->parsed()) {
       labeler::CoordinatorConfig c;
       c.set_db(db);
