@@ -54,6 +54,16 @@ std::string FormatStatusTable(const std::vector<Heartbeat>& beats, double now) {
                          h.iteration(), h.chunks_accepted(), h.chunks_dropped_lag(), h.chunks_rejected());
       for (int k = 0; k < h.lag_histogram_size(); ++k) out += (k ? " " : "") + std::to_string(h.lag_histogram(k));
       out += "]" + (h.message().empty() ? std::string() : " | " + h.message()) + "\n";
+      // The workers the learner hears from (chunks accepted, summed over
+      // incarnations): in a compose network the status reader usually
+      // reaches only the hubs, and this line is how it sees replicas join.
+      std::map<std::string, int64_t> accepted;
+      for (const auto& w : h.worker_chunks()) accepted[w.worker_id()] += w.accepted();
+      if (!accepted.empty()) {
+        out += fmt::format("{:<16} workers {}:", "", accepted.size());
+        for (const auto& [id, n] : accepted) out += fmt::format(" {}={}", id, n);
+        out += "\n";
+      }
     }
   }
   if (beats.empty()) out += "(no service heartbeats on this domain)\n";

@@ -45,6 +45,13 @@ DdsNetworkOptions ContainerDdsOptions() {
   return o;
 }
 
+DdsNetworkOptions LabelerContainerDdsOptions() {
+  DdsNetworkOptions o;
+  // The coordinator is every labeler flow's hub (leases, results, jobs).
+  o.peers = {"labeler_coordinator"};
+  return o;
+}
+
 std::string DdsConfigXml(const DdsNetworkOptions& options) {
   if (!options.interface_name.empty()) CheckName("interface_name", options.interface_name);
   for (const auto& peer : options.peers) CheckName("peer", peer);

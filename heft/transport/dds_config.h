@@ -72,6 +72,12 @@ DdsNetworkOptions LoopbackDdsOptions();
 // (podman-compose: <project>_worker_<n>) to `peers`.
 DdsNetworkOptions ContainerDdsOptions();
 
+// The labeler farm on a compose network: peer labeler_coordinator by
+// service name (configs/dds/labeler_container.xml). Labeler workers
+// (replicas) and one-off clients (submit, status, results) contact the
+// coordinator, which answers them: the farm scales without listing them.
+DdsNetworkOptions LabelerContainerDdsOptions();
+
 // The Cyclone XML for `options` (a complete document: <CycloneDDS> with one
 // <Domain id="any">). Throws heft::Error if a field is out of range or an
 // interface/peer name is empty or holds characters no name can have.

@@ -12,6 +12,7 @@
 
 #include <gtest/gtest.h>
 
+#include "heft/cluster/cluster_status.h"
 #include "heft/cluster/learner_service.h"
 #include "heft/cluster/param_client.h"
 #include "heft/cluster/param_server.h"
@@ -367,6 +368,32 @@ TEST(ClusterOverMemoryBus, AdapterAndStudentPhasesStartFromTheStoredPreviousPhas
   for (auto& t : threads) t.join();
   stop = true;
   server_thread.join();
+}
+
+}  // namespace
+}  // namespace heft::cluster
+
+namespace heft::cluster {
+namespace {
+
+TEST(ClusterStatusTable, TheLearnersRowListsTheWorkersItHearsFrom) {
+  Heartbeat learner;
+  learner.set_id("learner");
+  learner.set_role(Heartbeat::LEARNER);
+  learner.set_version(7);
+  learner.set_wall_time(100.0);
+  for (const auto& [id, inc, acc] : {std::tuple<const char*, int, int>{"worker-b", 1, 3}, {"worker-a", 1, 2},
+                                     {"worker-b", 2, 4}}) {
+    auto* w = learner.add_worker_chunks();
+    w->set_worker_id(id);
+    w->set_incarnation(inc);
+    w->set_accepted(acc);
+  }
+  const std::string table = FormatStatusTable({learner}, 101.0);
+  EXPECT_NE(table.find("workers 2: worker-a=2 worker-b=7\n"), std::string::npos) << table;
+  Heartbeat alone = learner;
+  alone.clear_worker_chunks();
+  EXPECT_EQ(FormatStatusTable({alone}, 101.0).find("workers "), std::string::npos);
 }
 
 }  // namespace

@@ -41,6 +41,10 @@ TEST(DdsConfigXml, ContainerFileIsTheHelpersOutputForServicePeers) {
   ExpectConfigFileIsGenerated("container.xml", ContainerDdsOptions());
 }
 
+TEST(DdsConfigXml, LabelerContainerFileIsTheHelpersOutputForTheCoordinator) {
+  ExpectConfigFileIsGenerated("labeler_container.xml", LabelerContainerDdsOptions());
+}
+
 TEST(DdsConfigXml, NetnsTemplateIsTheHelpersOutputWithPlaceholders) {
   ExpectConfigFileIsGenerated("netns_template.xml", NetnsTemplateOptions());
 }
