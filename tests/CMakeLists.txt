@@ -57,3 +57,9 @@ heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc teleop/gateway_test
 heft_test(NAME teleop_netns_tests SOURCES teleop/teleop_netns_test.cc
   DEPS heft::teleop_sim heft::cluster_params heft::motion heft::eval TIMEOUT 300)
 add_dependencies(teleop_netns_tests heft teleop_gateway)
+
+# deploy/compose/docker-compose.yml, statically and through podman-compose's
+# parser (seconds; skipped, exit 77, where podman-compose is missing). The
+# end-to-end deploy/compose/smoke takes minutes and needs root: not in ctest.
+add_test(NAME compose_config COMMAND ${PROJECT_SOURCE_DIR}/deploy/compose/check-config)
+set_tests_properties(compose_config PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60 LABELS deploy)

@@ -1,49 +1,128 @@
-# heft's distributed actor-learner as containers (podman-compose 1.0.3 or
-# docker compose). One image holds all service binaries; each service runs
-# one of them with the same cluster config. Cyclone DDS runs with
-# multicast off and the peers listed by service name
-# (configs/dds/container.xml), which is how containers on a compose bridge
-# network discover each other.
+# heft's distributed actor-learner and WPC labeler farm as containers, for
+# `docker compose` and (verified on the project's machines) podman-compose
+# 1.0.3. Plain compose specification: every podman-only setting lives in
+# deploy/compose/containers.conf and the scripts next to this file.
 #
-#   podman build -t localhost/heft:latest -f deploy/compose/Dockerfile <context with bin/ configs/ models/>
-#   podman-compose -f deploy/compose/compose.yaml up -d
-# (The deployment issue adds the image build script and verifies this file.)
+#   deploy/compose/build-images                      # localhost/heft-core, localhost/heft
+#   docker compose -f deploy/compose/docker-compose.yml up -d
+#   docker compose -f deploy/compose/docker-compose.yml up -d --scale rollout_worker=4
+#   HEFT_WORKERS=4 podman-compose -f deploy/compose/docker-compose.yml up -d   # podman-compose ignores --scale
+#   docker compose -f deploy/compose/docker-compose.yml exec learner heft cluster status
 #
-# Scale the workers by editing `replicas` and re-running `up -d`
-# (podman-compose ignores `up --scale`). Add each new worker's host name to
-# the peer list in configs/dds/container.xml if you run more than it lists.
+# DDS: multicast off, unicast peers by service name (configs/dds/
+# container.xml lists param_server and learner, labeler_container.xml the
+# coordinator; configs/dds/README.md says why). Replicas are never listed:
+# they contact the hubs, which answer them, so scaling needs no config edit.
+# The network is internal: containers reach each other and nothing else.
+#
+# Paths: every volume is mounted at the same absolute path in every
+# container that uses it (the labeler roles pass library, checkpoint and
+# caps paths to each other). README.md lists them.
 name: heft
 
-x-service: &service
-  image: localhost/heft:latest
+x-heft: &heft
+  image: ${HEFT_IMAGE:-localhost/heft:latest}
   init: true
-  environment:
-    CYCLONEDDS_URI: file:///opt/heft/configs/dds/container.xml
-  volumes:
+  networks: [heft]
+  volumes: &train-volumes
+    - ../../configs:/opt/heft/configs:ro
     - heft-runs:/opt/heft/runs
-  restart: on-failure
+    - heft-checkpoints:/opt/heft/runs/g1_compose/params
+    - heft-tensorboard:/opt/heft/runs/g1_compose/tensorboard
+    - heft-caps:/data/caps
+    - heft-motions:/data/motions
+  environment: &train-env
+    CYCLONEDDS_URI: file:///opt/heft/configs/dds/container.xml
+    HEFT_HEALTH_FILE: /tmp/heft-health
+    HEFT_WAIT_FOR: param_server learner
+  # Heartbeats touch HEFT_HEALTH_FILE once a second; a service whose
+  # heartbeat loop stalls for 30 s is unhealthy.
+  healthcheck: &health
+    test: ["CMD-SHELL", "test $$(( $$(date +%s) - $$(stat -c %Y /tmp/heft-health 2>/dev/null || echo 0) )) -lt 30"]
+    interval: 10s
+    timeout: 5s
+    retries: 3
+    start_period: 60s
 
 services:
+  # Versioned parameters (atomic, CRC-checked writes): restarts at any time
+  # and serves its latest version again.
   param_server:
-    <<: *service
+    <<: *heft
+    image: ${HEFT_CORE_IMAGE:-localhost/heft-core:latest}
     hostname: param_server
-    command: ["/opt/heft/bin/param_server", "--config", "/opt/heft/configs/cluster/g1_compose.textproto"]
+    environment:
+      <<: *train-env
+      HEFT_WAIT_FOR: param_server
+    volumes:
+      - ../../configs:/opt/heft/configs:ro
+      - heft-runs:/opt/heft/runs
+      - heft-checkpoints:/opt/heft/runs/g1_compose/params
+    command: ["param_server", "--config", "${HEFT_CLUSTER_CONFIG:-configs/cluster/g1_compose.textproto}"]
+    restart: unless-stopped
 
+  # Resumes from the param_server's latest version after a crash; exits 0
+  # when its budget is done, and then stays down.
   learner:
-    <<: *service
+    <<: *heft
     hostname: learner
     depends_on: [param_server]
-    command: ["/opt/heft/bin/learner", "--config", "/opt/heft/configs/cluster/g1_compose.textproto"]
+    command: ["learner", "--config", "${HEFT_CLUSTER_CONFIG:-configs/cluster/g1_compose.textproto}"]
+    restart: on-failure
+    healthcheck:
+      <<: *health
+      # A PPO update blocks the heartbeat loop: allow for a long one.
+      test: ["CMD-SHELL", "test $$(( $$(date +%s) - $$(stat -c %Y /tmp/heft-health 2>/dev/null || echo 0) )) -lt 120"]
 
+  # Stateless: any replica may die or be added at any time (seed from the
+  # container's host name, `--index auto`).
   rollout_worker:
-    <<: *service
-    depends_on: [param_server]
+    <<: *heft
+    depends_on: [param_server, learner]
     deploy:
-      replicas: 2
-    # Each replica derives its seed from its index; compose gives no index,
-    # so "auto" hashes the container's host name.
-    command: ["/opt/heft/bin/rollout_worker", "--config", "/opt/heft/configs/cluster/g1_compose.textproto",
+      replicas: ${HEFT_WORKERS:-2}
+    command: ["rollout_worker", "--config", "${HEFT_CLUSTER_CONFIG:-configs/cluster/g1_compose.textproto}",
               "--index", "auto"]
+    restart: unless-stopped
+
+  # The labeler farm's SQLite (WAL) job store: a restarted coordinator
+  # reopens it and carries on. Also where `labeler submit|status|results`
+  # run (docker compose exec labeler_coordinator labeler ...).
+  labeler_coordinator:
+    <<: *heft
+    hostname: labeler_coordinator
+    environment: &labeler-env
+      CYCLONEDDS_URI: file:///opt/heft/configs/dds/labeler_container.xml
+      HEFT_HEALTH_FILE: /tmp/heft-health
+      HEFT_WAIT_FOR: labeler_coordinator
+    volumes: &labeler-volumes
+      - ../../configs:/opt/heft/configs:ro
+      - heft-jobs:/data/jobs
+      - heft-caps:/data/caps
+      - heft-motions:/data/motions
+      - heft-checkpoints:/opt/heft/runs/g1_compose/params:ro
+    command: ["labeler", "coordinator", "--db", "/data/jobs/labeler.db"]
+    restart: unless-stopped
+
+  # Leases expire and go back to the queue: workers may die or be added.
+  labeler_worker:
+    <<: *heft
+    depends_on: [labeler_coordinator]
+    environment: *labeler-env
+    volumes: *labeler-volumes
+    deploy:
+      replicas: ${HEFT_LABELER_WORKERS:-1}
+    command: ["labeler", "worker"]
+    restart: unless-stopped
+
+networks:
+  heft:
+    internal: true
 
 volumes:
   heft-runs:
+  heft-checkpoints:
+  heft-tensorboard:
+  heft-caps:
+  heft-jobs:
+  heft-motions:
