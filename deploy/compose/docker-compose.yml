@@ -36,9 +36,11 @@ x-heft: &heft
     HEFT_HEALTH_FILE: /tmp/heft-health
     HEFT_WAIT_FOR: param_server learner
   # Heartbeats touch HEFT_HEALTH_FILE once a second; a service whose
-  # heartbeat loop stalls for 30 s is unhealthy.
+  # heartbeat loop stalls for 30 s is unhealthy. (The string form is
+  # CMD-SHELL; podman-compose 1.0.3 consumes a list form in place, which
+  # breaks the second replica sharing it.)
   healthcheck: &health
-    test: ["CMD-SHELL", "test $$(( $$(date +%s) - $$(stat -c %Y /tmp/heft-health 2>/dev/null || echo 0) )) -lt 30"]
+    test: "test $$(( $$(date +%s) - $$(stat -c %Y /tmp/heft-health 2>/dev/null || echo 0) )) -lt 30"
     interval: 10s
     timeout: 5s
     retries: 3
@@ -72,7 +74,7 @@ services:
     healthcheck:
       <<: *health
       # A PPO update blocks the heartbeat loop: allow for a long one.
-      test: ["CMD-SHELL", "test $$(( $$(date +%s) - $$(stat -c %Y /tmp/heft-health 2>/dev/null || echo 0) )) -lt 120"]
+      test: "test $$(( $$(date +%s) - $$(stat -c %Y /tmp/heft-health 2>/dev/null || echo 0) )) -lt 120"
 
   # Stateless: any replica may die or be added at any time (seed from the
   # container's host name, `--index auto`).
