@@ -13,7 +13,7 @@
       <ParticipantIndex>auto</ParticipantIndex>
       <MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>
       <Peers>
-        <Peer address="param_server"/>
+        <Peer address="param-server"/>
         <Peer address="learner"/>
       </Peers>
     </Discovery>

@@ -13,7 +13,7 @@
       <ParticipantIndex>auto</ParticipantIndex>
       <MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>
       <Peers>
-        <Peer address="labeler_coordinator"/>
+        <Peer address="labeler-coordinator"/>
       </Peers>
     </Discovery>
     <Internal>

@@ -9,9 +9,10 @@
 #   HEFT_WORKERS=4 podman-compose -f deploy/compose/docker-compose.yml up -d   # podman-compose ignores --scale
 #   docker compose -f deploy/compose/docker-compose.yml exec learner heft cluster status
 #
-# DDS: multicast off, unicast peers by service name (configs/dds/
-# container.xml lists param_server and learner, labeler_container.xml the
-# coordinator; configs/dds/README.md says why). Replicas are never listed:
+# DDS: multicast off, unicast peers by host name (configs/dds/
+# container.xml lists param-server and learner, labeler_container.xml
+# labeler-coordinator: network aliases of the services, as Cyclone does not
+# resolve names with '_'; configs/dds/README.md says why). Replicas are never listed:
 # they contact the hubs, which answer them, so scaling needs no config edit.
 # The network is internal: containers reach each other and nothing else.
 #
@@ -34,7 +35,7 @@ x-heft: &heft
   environment: &train-env
     CYCLONEDDS_URI: file:///opt/heft/configs/dds/container.xml
     HEFT_HEALTH_FILE: /tmp/heft-health
-    HEFT_WAIT_FOR: param_server learner
+    HEFT_WAIT_FOR: param-server learner
   # Heartbeats touch HEFT_HEALTH_FILE once a second; a service whose
   # heartbeat loop stalls for 30 s is unhealthy. (The string form is
   # CMD-SHELL; podman-compose 1.0.3 consumes a list form in place, which
@@ -52,10 +53,14 @@ services:
   param_server:
     <<: *heft
     image: ${HEFT_CORE_IMAGE:-localhost/heft-core:latest}
-    hostname: param_server
+    # DDS peers are host names: Cyclone does not resolve names with '_'.
+    hostname: param-server
+    networks:
+      heft:
+        aliases: [param-server]
     environment:
       <<: *train-env
-      HEFT_WAIT_FOR: param_server
+      HEFT_WAIT_FOR: param-server
     volumes:
       - ../../configs:/opt/heft/configs:ro
       - heft-runs:/opt/heft/runs
@@ -92,11 +97,14 @@ services:
   # run (docker compose exec labeler_coordinator labeler ...).
   labeler_coordinator:
     <<: *heft
-    hostname: labeler_coordinator
+    hostname: labeler-coordinator
+    networks:
+      heft:
+        aliases: [labeler-coordinator]
     environment: &labeler-env
       CYCLONEDDS_URI: file:///opt/heft/configs/dds/labeler_container.xml
       HEFT_HEALTH_FILE: /tmp/heft-health
-      HEFT_WAIT_FOR: labeler_coordinator
+      HEFT_WAIT_FOR: labeler-coordinator
     volumes: &labeler-volumes
       - ../../configs:/opt/heft/configs:ro
       - heft-jobs:/data/jobs

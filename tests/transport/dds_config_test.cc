@@ -73,7 +73,7 @@ TEST(DdsConfigXml, NetnsOptionsNameTheVethAndEveryPeer) {
 TEST(DdsConfigXml, ContainerOptionsPinNoInterface) {
   const std::string xml = DdsConfigXml(ContainerDdsOptions());
   EXPECT_EQ(xml.find("NetworkInterface"), std::string::npos);
-  EXPECT_NE(xml.find("<Peer address=\"param_server\"/>"), std::string::npos);
+  EXPECT_NE(xml.find("<Peer address=\"param-server\"/>"), std::string::npos);
   EXPECT_NE(xml.find("<Peer address=\"learner\"/>"), std::string::npos);
 }
 
