@@ -7,12 +7,15 @@
 #   docker compose -f deploy/compose/docker-compose.yml up -d
 #   docker compose -f deploy/compose/docker-compose.yml up -d --scale rollout_worker=4
 #   HEFT_WORKERS=4 podman-compose -f deploy/compose/docker-compose.yml up -d   # podman-compose ignores --scale
-#   docker compose -f deploy/compose/docker-compose.yml exec learner heft cluster status
+#   docker compose -f deploy/compose/docker-compose.yml exec learner heft cluster status \
+#       --config configs/cluster/g1_compose.textproto
 #
-# DDS: multicast off, unicast peers by host name (configs/dds/
+# DDS: multicast off, unicast peers by service name (configs/dds/
 # container.xml lists param-server and learner, labeler_container.xml
-# labeler-coordinator: network aliases of the services, as Cyclone does not
-# resolve names with '_'; configs/dds/README.md says why). Replicas are never listed:
+# labeler-coordinator; configs/dds/README.md says why). The services that
+# are DDS peers have names without '_' (Cyclone 0.10.2 does not resolve
+# such names, and podman-compose 1.0.3 has no network aliases); the
+# replicas, which nobody resolves, keep the binaries' names. Replicas are never listed:
 # they contact the hubs, which answer them, so scaling needs no config edit.
 # The network is internal: containers reach each other and nothing else.
 #
@@ -50,14 +53,10 @@ x-heft: &heft
 services:
   # Versioned parameters (atomic, CRC-checked writes): restarts at any time
   # and serves its latest version again.
-  param_server:
+  param-server:
     <<: *heft
     image: ${HEFT_CORE_IMAGE:-localhost/heft-core:latest}
-    # DDS peers are host names: Cyclone does not resolve names with '_'.
     hostname: param-server
-    networks:
-      heft:
-        aliases: [param-server]
     environment:
       <<: *train-env
       HEFT_WAIT_FOR: param-server
@@ -73,7 +72,7 @@ services:
   learner:
     <<: *heft
     hostname: learner
-    depends_on: [param_server]
+    depends_on: [param-server]
     command: ["learner", "--config", "${HEFT_CLUSTER_CONFIG:-configs/cluster/g1_compose.textproto}"]
     restart: on-failure
     healthcheck:
@@ -85,7 +84,7 @@ services:
   # container's host name, `--index auto`).
   rollout_worker:
     <<: *heft
-    depends_on: [param_server, learner]
+    depends_on: [param-server, learner]
     deploy:
       replicas: ${HEFT_WORKERS:-2}
     command: ["rollout_worker", "--config", "${HEFT_CLUSTER_CONFIG:-configs/cluster/g1_compose.textproto}",
@@ -94,13 +93,10 @@ services:
 
   # The labeler farm's SQLite (WAL) job store: a restarted coordinator
   # reopens it and carries on. Also where `labeler submit|status|results`
-  # run (docker compose exec labeler_coordinator labeler ...).
-  labeler_coordinator:
+  # run (docker compose exec labeler-coordinator labeler ...).
+  labeler-coordinator:
     <<: *heft
     hostname: labeler-coordinator
-    networks:
-      heft:
-        aliases: [labeler-coordinator]
     environment: &labeler-env
       CYCLONEDDS_URI: file:///opt/heft/configs/dds/labeler_container.xml
       HEFT_HEALTH_FILE: /tmp/heft-health
@@ -117,7 +113,7 @@ services:
   # Leases expire and go back to the queue: workers may die or be added.
   labeler_worker:
     <<: *heft
-    depends_on: [labeler_coordinator]
+    depends_on: [labeler-coordinator]
     environment: *labeler-env
     volumes: *labeler-volumes
     deploy:

@@ -41,9 +41,9 @@ DdsNetworkOptions ContainerDdsOptions() {
   // to list the other (a hub answers the replica that contacts it; checked
   // with two network namespaces), so worker replicas need no entry here. A
   // tool that must see every replica (cluster status) adds their names.
-  // Host names, not the compose service names: Cyclone 0.10.2 does not
-  // resolve a name with '_' ("unknown address"; host names have none), so
-  // the compose file gives param_server the network alias param-server.
+  // Cyclone 0.10.2 does not resolve a host name with '_' ("unknown
+  // address"; DNS host names have none), so the compose service of the
+  // param_server binary is named param-server.
   o.peers = {"param-server", "learner"};
   return o;
 }
@@ -51,7 +51,7 @@ DdsNetworkOptions ContainerDdsOptions() {
 DdsNetworkOptions LabelerContainerDdsOptions() {
   DdsNetworkOptions o;
   // The coordinator is every labeler flow's hub (leases, results, jobs).
-  o.peers = {"labeler-coordinator"};  // labeler_coordinator's network alias (no '_')
+  o.peers = {"labeler-coordinator"};  // the compose service (no '_', as above)
   return o;
 }
 

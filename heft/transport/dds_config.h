@@ -66,15 +66,15 @@ struct DdsNetworkOptions {
 DdsNetworkOptions LoopbackDdsOptions();
 
 // A compose network: no interface pin, peers param-server and learner by
-// host name (configs/dds/container.xml; param-server is the compose
-// service param_server's network alias: Cyclone does not resolve names with '_'). Worker replicas find the hubs
-// and are answered by them; to reach a replica from a process that it does
-// not contact itself (e.g. `heft cluster status`), append its container name
-// (podman-compose: <project>_worker_<n>) to `peers`.
+// compose service name (configs/dds/container.xml; the param_server
+// binary's service is param-server, since Cyclone does not resolve names
+// with '_'). Worker replicas find the hubs and are answered by them; to
+// reach a replica from a process that it does not contact itself (e.g.
+// `heft cluster status`), append its container name to `peers`.
 DdsNetworkOptions ContainerDdsOptions();
 
-// The labeler farm on a compose network: peer labeler-coordinator (the
-// service labeler_coordinator's network alias; configs/dds/labeler_container.xml). Labeler workers
+// The labeler farm on a compose network: peer labeler-coordinator by
+// service name (configs/dds/labeler_container.xml). Labeler workers
 // (replicas) and one-off clients (submit, status, results) contact the
 // coordinator, which answers them: the farm scales without listing them.
 DdsNetworkOptions LabelerContainerDdsOptions();
