@@ -8,6 +8,7 @@
 #include "apps/heft/commands.h"
 #include "apps/heft/eval_commands.h"
 #include "apps/heft/motion_commands.h"
+#include "apps/heft/bench_teleop.h"
 #include "apps/heft/teleop_commands.h"
 #include "apps/heft/train_commands.h"
 #include "heft/common/error.h"
@@ -90,6 +91,14 @@ int main(int argc, char** argv) {
   bench_labeler_cmd->add_option("--clips", bench_labeler.clips, "Procedural clips to label")->capture_default_str();
   bench_labeler_cmd->add_option("--workers", bench_labeler.workers, "Farm workers")->capture_default_str();
   bench_labeler_cmd->add_option("--domain", bench_labeler.domain_id, "DDS domain")->capture_default_str();
+  heft::cli::BenchTeleopOptions bench_teleop;
+  auto* bench_teleop_cmd = bench->add_subcommand(
+      "teleop", "Gateway compute per tick (paper-size student) vs bare inference; VR->command over LCM; jitter");
+  bench_teleop_cmd->add_option("--robot", bench_teleop.robot, "l7 or g1")->capture_default_str();
+  bench_teleop_cmd->add_option("--train-config", bench_teleop.train_config,
+                               "Network sizes (default configs/train/<robot>_student_paper.textproto)");
+  bench_teleop_cmd->add_option("--ticks", bench_teleop.ticks, "Ticks timed for the compute part")->capture_default_str();
+  bench_teleop_cmd->add_option("--seconds", bench_teleop.seconds, "Seconds of the LCM part")->capture_default_str();
   // Hidden: BenchCluster runs it as its transport loop's other process.
   heft::cli::BenchDdsPeerOptions bench_dds_peer;
   auto* bench_dds_peer_cmd = bench->add_subcommand("dds-peer", "One side of bench cluster's DDS transport loop");
@@ -279,6 +288,7 @@ int main(int argc, char** argv) {
     if (robot_sim_cmd->parsed()) return heft::cli::RobotSim(robot_sim);
     if (vr_replay_cmd->parsed()) return heft::cli::VrReplay(vr_replay);
     if (teleop_mode_cmd->parsed()) return heft::cli::TeleopMode(teleop_mode);
+    if (bench_teleop_cmd->parsed()) return heft::cli::BenchTeleop(bench_teleop, argc, argv);
     if (export_cmd->parsed()) return heft::cli::MotionExport(export_lib, export_clip, export_out);
   } catch (const heft::Error& e) {
     heft::GetLogger("heft")->error("{}", e.what());

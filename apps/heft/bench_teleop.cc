@@ -1,0 +1,293 @@
+#include "apps/heft/bench_teleop.h"
+
+#include <sched.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <mutex>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "heft/common/rng.h"
+#include "heft/motion/procedural.h"
+#include "heft/rl/deployable_policy.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/rl/trainer.h"
+#include "heft/sim/env_config.h"
+#include "heft/teleop/gateway.h"
+#include "heft/teleop/gateway_service.h"
+#include "heft/teleop/vr_stream.h"
+#include "heft/transport/lcm_channels.h"
+#include "heft/transport/lcm_endpoint.h"
+
+namespace heft::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr const char* kInsideEnv = "HEFT_BENCH_TELEOP_NETNS";
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
+}
+
+double Us(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::micro>(b - a).count(); }
+
+// A paper-size student + adapter with the L7 layout, exported as the robot
+// PC would load it (random weights: timing does not depend on them).
+std::string ExportPaperStudent(const RobotModel& robot, const config::EnvConfig& env, const std::string& train_path,
+                               const std::string& out) {
+  const config::TrainConfig train = LoadTrainConfig(train_path);
+  const auto layouts = BuildObsLayouts(env, robot.num_joints(), robot.num_keypoints());
+  LearnerDims dims;
+  dims.teacher_obs = layouts.teacher.dim();
+  dims.student_obs = layouts.student.dim();
+  dims.privileged_obs = layouts.privileged.dim();
+  dims.critic_obs = layouts.critic.dim();
+  dims.actions = robot.num_joints();
+  RmaLearner learner(train.network(), train.ppo(), dims, 1, 1, 1);
+  learner.SetPhase(config::TrainConfig::ADAPTER);
+  config::CheckpointManifest manifest;
+  manifest.set_robot(robot.name());
+  manifest.set_num_joints(robot.num_joints());
+  manifest.mutable_config()->mutable_network()->CopyFrom(train.network());
+  ExportDeployablePolicy(out, manifest, learner.ExportDeployable());
+  return out;
+}
+
+struct SyntheticRobot {
+  const RobotModel& robot;
+  int64_t tick = 0;
+  heft_lcm::robot_state_t State(int64_t now_us) {
+    heft_lcm::robot_state_t s{};
+    s.tick = ++tick;
+    s.timestamp_us = now_us;
+    s.num_joints = robot.num_joints();
+    s.q.assign(robot.init_pos().begin(), robot.init_pos().end());
+    s.dq.assign(s.num_joints, 0.0f);
+    s.tau_est.assign(s.num_joints, 0.0f);
+    s.imu_quat[0] = 1;
+    s.imu_acc[2] = 9.81f;
+    return s;
+  }
+};
+
+heft_lcm::mode_request_t Request(int8_t mode, int64_t seq, int64_t now_us) {
+  heft_lcm::mode_request_t r{};
+  r.timestamp_us = now_us;
+  r.seq = seq;
+  r.mode = mode;
+  r.source = "bench";
+  return r;
+}
+
+bool InsideOwnNetns() { return std::getenv(kInsideEnv) != nullptr; }
+
+}  // namespace
+
+int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
+  // Part 2 sends LCM multicast: only inside a network namespace of our own
+  // (never on the external interface). Re-run the whole benchmark there.
+  if (!InsideOwnNetns() && std::system("unshare -n true > /dev/null 2>&1") == 0) {
+    setenv(kInsideEnv, "1", 1);
+    std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
+    std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-n"), const_cast<char*>("sh"),
+                               const_cast<char*>("-c"),
+                               const_cast<char*>("ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
+                                                 "exec \"$0\" \"$@\""),
+                               self.data()};
+    for (int i = 1; i < argc; ++i) args.push_back(argv[i]);
+    args.push_back(nullptr);
+    execvp("unshare", args.data());
+    ThrowError("bench teleop: exec unshare failed");
+  }
+  const bool netns = InsideOwnNetns();
+
+  auto robot = RobotModel::Load(SourcePath("configs/robots/" + o.robot + ".textproto"));
+  const config::EnvConfig env = LoadEnvConfig(SourcePath("configs/env/" + o.robot + "_tracking.textproto"));
+  const auto layouts = BuildObsLayouts(env, robot->num_joints(), robot->num_keypoints());
+  const std::string train_path =
+      o.train_config.empty() ? SourcePath("configs/train/" + o.robot + "_student_paper.textproto") : o.train_config;
+  const std::string policy_path = (std::filesystem::temp_directory_path() /
+                                   ("heft_bench_teleop_" + std::to_string(getpid()) + ".policy"))
+                                      .string();
+  ExportPaperStudent(*robot, env, train_path, policy_path);
+  DeployablePolicy bare = DeployablePolicy::Load(policy_path);
+  std::printf("bench teleop: %s, student %d inputs -> latent %d -> %d actions (%s)\n", o.robot.c_str(),
+              bare.observation_dim(), bare.latent_dim(), bare.action_dim(), train_path.c_str());
+
+  auto specs = SlowWalkSpecs(1, 3);
+  specs[0].duration_s = 8.0;
+  const Clip clip = GenerateMotion(*robot, specs[0]);
+  const VrTrackerMap trackers = MakeVrTrackerMap(*robot, clip);
+  config::TeleopConfig tc;
+  tc.set_robot(o.robot);
+
+  // Part 1: compute per tick on one core.
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(0, &one);
+  const bool pinned = sched_setaffinity(0, sizeof(one), &one) == 0;
+  std::vector<double> act_us, tick_us, follower_us;
+  {
+    std::vector<float> obs(bare.observation_dim()), action(bare.action_dim());
+    Rng rng(7, 0);
+    for (auto& x : obs) x = static_cast<float>(rng.Uniform(-1, 1));
+    for (int i = 0; i < 50; ++i) bare.Act(obs.data(), action.data());
+    for (int i = 0; i < o.ticks; ++i) {
+      const auto t0 = Clock::now();
+      bare.Act(obs.data(), action.data());
+      act_us.push_back(Us(t0, Clock::now()));
+    }
+  }
+  auto run_ticks = [&](const std::string& policy, std::vector<double>* out) {
+    TeleopGateway gw(tc, robot, env, LoadTeleopPolicy(policy, *robot, layouts.student));
+    SyntheticRobot sr{*robot};
+    int64_t now = 1'700'000'000'000'000, seq = 0, frame = 0;
+    heft_lcm::robot_command_t cmd;
+    auto step = [&] {
+      now += 20000;
+      gw.OnRobotState(sr.State(now), now - 1000);
+      gw.OnVrFrame(ClipVrFrame(clip, trackers, static_cast<int>(frame % clip.num_frames), frame, now - 2000), now);
+      ++frame;
+      gw.Tick(now, &cmd);
+    };
+    step();
+    gw.OnModeRequest(Request(1, ++seq, now), now);
+    for (int i = 0; i < 105; ++i) step();
+    gw.OnModeRequest(Request(2, ++seq, now), now);
+    if (gw.mode() != TeleopMode::kPolicy) ThrowError("bench teleop: the gateway did not engage the policy");
+    for (int i = 0; i < o.ticks; ++i) {
+      step();
+      out->push_back(gw.last_tick_compute_s() * 1e6);
+    }
+    if (gw.mode() != TeleopMode::kPolicy) ThrowError("bench teleop: the gateway left the policy mode");
+  };
+  run_ticks(policy_path, &tick_us);
+  run_ticks("builtin:reference", &follower_us);
+  if (pinned) {
+    cpu_set_t all;
+    CPU_ZERO(&all);
+    for (int c = 0; c < static_cast<int>(std::thread::hardware_concurrency()); ++c) CPU_SET(c, &all);
+    sched_setaffinity(0, sizeof(all), &all);
+  }
+  std::printf("compute per tick (%s, %d ticks): gateway p50 %.0f us p99 %.0f us; student+adapter alone p50 %.0f us "
+              "p99 %.0f us; gateway without inference (reference follower) p50 %.0f us p99 %.0f us\n",
+              pinned ? "one core" : "unpinned", o.ticks, Quantile(tick_us, 0.5), Quantile(tick_us, 0.99),
+              Quantile(act_us, 0.5), Quantile(act_us, 0.99), Quantile(follower_us, 0.5), Quantile(follower_us, 0.99));
+
+  // Part 2: over LCM, in this namespace.
+  double wire_p50 = 0, wire_p99 = 0, vr_p50 = 0, vr_p99 = 0;
+  GatewayRunSummary run;
+  if (netns) {
+    LcmEndpoint gw_lcm, pub, sub;
+    std::mutex mu;
+    std::vector<Clock::time_point> vr_sent, cmd_arrived;
+    std::vector<double> wire;
+    std::atomic<bool> policy_on{false}, stop{false};
+    std::atomic<int64_t> ping_sent_ns{0};
+    sub.Subscribe<heft_lcm::robot_command_t>(lcm_channels::kRobotCommand,
+                                             [&](const std::string&, const heft_lcm::robot_command_t&) {
+                                               if (!policy_on) return;
+                                               std::lock_guard<std::mutex> lock(mu);
+                                               cmd_arrived.push_back(Clock::now());
+                                             });
+    sub.Subscribe<heft_lcm::gateway_status_t>(lcm_channels::kGatewayStatus,
+                                              [&](const std::string&, const heft_lcm::gateway_status_t& s) {
+                                                policy_on = s.mode == heft_lcm::gateway_status_t::POLICY;
+                                              });
+    sub.Subscribe<heft_lcm::robot_command_t>("BENCH_PING", [&](const std::string&, const heft_lcm::robot_command_t&) {
+      wire.push_back((Clock::now().time_since_epoch().count() - ping_sent_ns.load()) / 1000.0);
+    });
+    std::thread receiver([&] {
+      while (!stop) sub.HandleFor(0.01);
+    });
+    // LCM's own one-way latency for a command-sized message (the baseline).
+    {
+      heft_lcm::robot_command_t ping{};
+      ping.num_joints = robot->num_joints();
+      for (auto* v : {&ping.q_des, &ping.dq_des, &ping.kp, &ping.kd, &ping.tau_ff}) v->assign(ping.num_joints, 0.0f);
+      for (int i = 0; i < 500; ++i) {
+        ping_sent_ns = Clock::now().time_since_epoch().count();
+        pub.Publish("BENCH_PING", ping);
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+    }
+    TeleopGateway gw(tc, robot, env, LoadTeleopPolicy(policy_path, *robot, layouts.student));
+    GatewayRunOptions ro;
+    ro.duration_s = o.seconds + 3.0;
+    ro.auto_engage = true;
+    std::thread gateway([&] { run = RunGateway(gw, gw_lcm, ro, stop); });
+    // The robot at 500 Hz, VR frames at random phases (15-25 ms apart) so
+    // their latencies sample the whole tick.
+    std::mt19937 rng(11);
+    std::uniform_int_distribution<int> gap_us(15000, 25000);
+    SyntheticRobot sr{*robot};
+    const auto end = Clock::now() + std::chrono::duration<double>(o.seconds + 3.0);
+    auto next_vr = Clock::now();
+    int64_t frame = 0;
+    while (Clock::now() < end) {
+      pub.Publish(lcm_channels::kRobotState, sr.State(RealtimeNowUs()));
+      if (Clock::now() >= next_vr) {
+        const auto f = ClipVrFrame(clip, trackers, static_cast<int>(frame % clip.num_frames), frame, RealtimeNowUs());
+        const auto t = Clock::now();
+        pub.Publish(lcm_channels::kVrFrame, f);
+        if (policy_on) {
+          std::lock_guard<std::mutex> lock(mu);
+          vr_sent.push_back(t);
+        }
+        ++frame;
+        next_vr += std::chrono::microseconds(gap_us(rng));
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(2000));
+    }
+    gateway.join();
+    stop = true;
+    receiver.join();
+    // Each VR frame to the first command on the wire after it.
+    std::vector<double> vr_us;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      for (const auto& s : vr_sent) {
+        auto it = std::lower_bound(cmd_arrived.begin(), cmd_arrived.end(), s);
+        if (it != cmd_arrived.end()) vr_us.push_back(Us(s, *it));
+      }
+    }
+    wire_p50 = Quantile(wire, 0.5);
+    wire_p99 = Quantile(wire, 0.99);
+    vr_p50 = Quantile(vr_us, 0.5);
+    vr_p99 = Quantile(vr_us, 0.99);
+    std::printf("over LCM (udpm in the benchmark's own network namespace): VR frame -> command on the wire p50 %.0f "
+                "us p99 %.0f us over %zu frames (includes the wait for the next 20 ms tick); LCM one-way %.0f / "
+                "%.0f us; tick jitter p50 %.0f us p99 %.0f us; %s\n",
+                vr_p50, vr_p99, vr_us.size(), wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
+                run.final_mode.c_str());
+  } else {
+    std::printf("over LCM: skipped (no network namespace of our own: needs root for unshare -n; LCM multicast "
+                "is never sent on the external interface)\n");
+  }
+  std::filesystem::remove(policy_path);
+  const double tick_p99 = Quantile(tick_us, 0.99);
+  std::printf(
+      "robot=%s compute_p50_us=%.1f compute_p99_us=%.1f inference_p50_us=%.1f inference_p99_us=%.1f "
+      "compute_over_inference_p50=%.3f compute_p99_over_1ms_goal=%.3f compute_p99_over_20ms_tick=%.4f "
+      "follower_p50_us=%.1f vr_to_command_p50_us=%.0f vr_to_command_p99_us=%.0f lcm_one_way_p50_us=%.0f "
+      "lcm_one_way_p99_us=%.0f jitter_p50_us=%.0f jitter_p99_us=%.0f pinned_one_core=%d netns=%d\n",
+      o.robot.c_str(), Quantile(tick_us, 0.5), tick_p99, Quantile(act_us, 0.5), Quantile(act_us, 0.99),
+      Quantile(tick_us, 0.5) / std::max(1e-9, Quantile(act_us, 0.5)), tick_p99 / 1000.0, tick_p99 / 20000.0,
+      Quantile(follower_us, 0.5), vr_p50, vr_p99, wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
+      pinned ? 1 : 0, netns ? 1 : 0);
+  return 0;
+}
+
+}  // namespace heft::cli

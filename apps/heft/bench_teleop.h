@@ -1,0 +1,25 @@
+// `heft bench teleop`: the teleop gateway's cost and latency.
+//   1. compute per tick (one core, no I/O), paper-size student + adapter
+//      (configs/train/l7_student_paper.textproto): the gateway's Tick
+//      (retarget, reference window, observation, inference, limits, CRC)
+//      against the bare student + adapter inference, p50 and p99;
+//   2. VR frame to command on the wire over LCM (UDP multicast inside the
+//      benchmark's own network namespace; memq:// when it cannot make one),
+//      against LCM's own one-way latency for a command-sized message;
+//   3. tick jitter of the 50 Hz loop.
+#pragma once
+
+#include <string>
+
+namespace heft::cli {
+
+struct BenchTeleopOptions {
+  std::string robot = "l7";
+  std::string train_config;  // "" = configs/train/<robot>_student_paper.textproto
+  int ticks = 2000;          // part 1
+  double seconds = 6.0;      // part 2 (and the jitter)
+};
+// `argv0` and `args` re-run the benchmark inside `unshare -n` for part 2.
+int BenchTeleop(const BenchTeleopOptions& options, int argc, char** argv);
+
+}  // namespace heft::cli
