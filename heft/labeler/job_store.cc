@@ -132,7 +132,9 @@ class Transaction {
 };
 
 // The jobs and tasks tables, by name (the v1 -> v2 migration builds them
-// under a temporary name). v2 added the 'failed' states and last_error.
+// under a temporary name). v2 added the 'failed' states, last_error, and
+// retry_worker / retry_at (the worker whose error requeued the task, and
+// when it may have it again).
 std::string JobsTableSql(const std::string& name) {
   return fmt::format(R"sql(
 CREATE TABLE {} (
@@ -161,6 +163,8 @@ CREATE TABLE {} (
   lease_expires_at REAL,
   attempts INTEGER NOT NULL DEFAULT 0,
   last_error TEXT,
+  retry_worker TEXT,
+  retry_at REAL,
   PRIMARY KEY (job_id, task_index));)sql",
                      name);
 }
@@ -170,6 +174,18 @@ constexpr const char* kTaskIndexes = R"sql(
 CREATE INDEX tasks_by_state ON tasks (job_id, state, task_index);
 CREATE INDEX tasks_by_expiry ON tasks (lease_expires_at) WHERE state = 'leased';
 CREATE UNIQUE INDEX tasks_by_lease ON tasks (lease_id) WHERE lease_id IS NOT NULL;
+)sql";
+
+// v2: every lease ever handed out (LeaseTasks writes it), so RecordResult
+// can tell a real holder's result (current, expired or replaced lease) from
+// one nobody was leased.
+constexpr const char* kLeaseLog = R"sql(
+CREATE TABLE lease_log (
+  lease_id INTEGER PRIMARY KEY,
+  job_id TEXT NOT NULL,
+  task_index INTEGER NOT NULL,
+  worker TEXT NOT NULL,
+  FOREIGN KEY (job_id, task_index) REFERENCES tasks (job_id, task_index));
 )sql";
 
 constexpr const char* kResultsAndMeta = R"sql(
@@ -224,34 +240,63 @@ int64_t StoredSchemaVersion(const Db& db) {
 }
 
 // Version 1 -> 2: the jobs and tasks tables gain the 'failed' state (and
-// tasks a last_error column). SQLite cannot change a CHECK in place, so
-// both are rebuilt (new table, copy, drop, rename) in one transaction,
-// with foreign keys off for the swap and checked before the commit.
-void MigrateV1ToV2(const Db& db) {
+// tasks last_error, retry_worker and retry_at columns), and the lease log
+// is created. SQLite cannot change a CHECK in place, so both tables are
+// rebuilt (new table, copy, drop, rename) in one transaction, with foreign
+// keys off for the swap and checked before the commit. The lease log gets
+// every lease v1 still knows of: the tasks' lease_id (with its holder, or
+// for a done task the worker of the result on that lease) and each
+// result's lease; an expired v1 lease whose task was leased again is
+// forgotten (v1 kept no record of it), so a result still arriving on it
+// is refused as not leased. Returns false if another connection migrated
+// the file first (the version is read again under the write lock, so two
+// processes opening one v1 store at once migrate it once).
+bool MigrateV1ToV2(const Db& db) {
   Exec(db, "PRAGMA foreign_keys = OFF");  // a no-op inside a transaction, so before it
-  {
+  bool migrated = false;
+  try {
     Transaction txn(db, /*write=*/true);
-    Exec(db, JobsTableSql("jobs_v2").c_str());
-    Exec(db,
-         "INSERT INTO jobs_v2 (id, seq, spec, state, created_at, finished_at, total_tasks, duplicate_results) "
-         "SELECT id, seq, spec, state, created_at, finished_at, total_tasks, duplicate_results FROM jobs");
-    Exec(db, TasksTableSql("tasks_v2").c_str());
-    Exec(db,
-         "INSERT INTO tasks_v2 (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
-         "lease_worker, lease_expires_at, attempts) SELECT job_id, task_index, motion_index, motion_name, "
-         "window_index, state, lease_id, lease_worker, lease_expires_at, attempts FROM tasks");
-    Exec(db, "DROP TABLE tasks");
-    Exec(db, "DROP TABLE jobs");
-    Exec(db, "ALTER TABLE jobs_v2 RENAME TO jobs");
-    Exec(db, "ALTER TABLE tasks_v2 RENAME TO tasks");
-    Exec(db, kTaskIndexes);
-    Exec(db, "CREATE INDEX IF NOT EXISTS results_by_time ON results (job_id, finished_at)");
-    Exec(db, "UPDATE meta SET value = 2 WHERE key = 'schema_version'");
-    Statement fk(db, "PRAGMA foreign_key_check");
-    if (fk.Step()) ThrowError("{}: migrating to schema version 2: table {} row {} lost its reference", db.path, fk.Text(0), fk.Int(1));
+    if (StoredSchemaVersion(db) == 1) {
+      Exec(db, JobsTableSql("jobs_v2").c_str());
+      Exec(db,
+           "INSERT INTO jobs_v2 (id, seq, spec, state, created_at, finished_at, total_tasks, duplicate_results) "
+           "SELECT id, seq, spec, state, created_at, finished_at, total_tasks, duplicate_results FROM jobs");
+      Exec(db, TasksTableSql("tasks_v2").c_str());
+      Exec(db,
+           "INSERT INTO tasks_v2 (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
+           "lease_worker, lease_expires_at, attempts) SELECT job_id, task_index, motion_index, motion_name, "
+           "window_index, state, lease_id, lease_worker, lease_expires_at, attempts FROM tasks");
+      Exec(db, "DROP TABLE tasks");
+      Exec(db, "DROP TABLE jobs");
+      Exec(db, "ALTER TABLE jobs_v2 RENAME TO jobs");
+      Exec(db, "ALTER TABLE tasks_v2 RENAME TO tasks");
+      Exec(db, kTaskIndexes);
+      Exec(db, kLeaseLog);
+      Exec(db,
+           "INSERT OR IGNORE INTO lease_log (lease_id, job_id, task_index, worker) "
+           "SELECT t.lease_id, t.job_id, t.task_index, coalesce(t.lease_worker, (SELECT r.worker FROM results r "
+           "WHERE r.job_id = t.job_id AND r.task_index = t.task_index AND r.lease_id = t.lease_id)) "
+           "FROM tasks t WHERE t.lease_id IS NOT NULL AND coalesce(t.lease_worker, (SELECT r.worker FROM results r "
+           "WHERE r.job_id = t.job_id AND r.task_index = t.task_index AND r.lease_id = t.lease_id)) IS NOT NULL");
+      Exec(db,
+           "INSERT OR IGNORE INTO lease_log (lease_id, job_id, task_index, worker) "
+           "SELECT lease_id, job_id, task_index, worker FROM results");
+      Exec(db, "CREATE INDEX IF NOT EXISTS results_by_time ON results (job_id, finished_at)");
+      Exec(db, "UPDATE meta SET value = 2 WHERE key = 'schema_version'");
+      Statement fk(db, "PRAGMA foreign_key_check");
+      if (fk.Step()) {
+        ThrowError("{}: migrating to schema version 2: table {} row {} lost its reference", db.path, fk.Text(0),
+                   fk.Int(1));
+      }
+      migrated = true;
+    }
     txn.Commit();
+  } catch (...) {
+    Exec(db, "PRAGMA foreign_keys = ON");
+    throw;
   }
   Exec(db, "PRAGMA foreign_keys = ON");
+  return migrated;
 }
 
 // Brings job `id`'s state up to date after one of its tasks finished or
@@ -364,6 +409,7 @@ std::unique_ptr<JobStore> JobStore::Open(const std::string& path) {
       Exec(db, JobsTableSql("jobs").c_str());
       Exec(db, TasksTableSql("tasks").c_str());
       Exec(db, kTaskIndexes);
+      Exec(db, kLeaseLog);
       Statement v(db, "INSERT INTO meta (key, value) VALUES ('schema_version', ?)");
       v.BindInt(1, kSchemaVersion).Run();
       Exec(db, fmt::format("PRAGMA application_id = {}", kApplicationId).c_str());
@@ -374,8 +420,7 @@ std::unique_ptr<JobStore> JobStore::Open(const std::string& path) {
       return store;
     }
   }
-  if (version == 1) {
-    MigrateV1ToV2(db);
+  if (version == 1 && MigrateV1ToV2(db)) {
     GetLogger(kLogger)->info("{}: migrated the job store from schema version 1 to {}", path, kSchemaVersion);
   }
   return store;
@@ -489,15 +534,19 @@ std::vector<Lease> JobStore::LeaseTasks(const std::string& worker_id, int max_ta
   std::vector<Lease> leases;
   Statement pick(db,
                  "SELECT task_index, motion_index, motion_name, window_index, attempts FROM tasks "
-                 "WHERE job_id = ? AND state = 'queued' ORDER BY task_index LIMIT ?");
+                 "WHERE job_id = ?1 AND state = 'queued' "
+                 "AND (retry_worker IS NULL OR retry_worker <> ?3 OR retry_at <= ?4) "
+                 "ORDER BY task_index LIMIT ?2");
   Statement mark(db,
                  "UPDATE tasks SET state = 'leased', lease_id = ?, lease_worker = ?, lease_expires_at = ?, "
                  "attempts = attempts + 1 WHERE job_id = ? AND task_index = ?");
+  Statement log(db, "INSERT INTO lease_log (lease_id, job_id, task_index, worker) VALUES (?, ?, ?, ?)");
   Statement running(db, "UPDATE jobs SET state = 'running' WHERE id = ? AND state = 'queued'");
   for (const std::string& job_id : active) {
     if (static_cast<int>(leases.size()) >= max_tasks) break;
     const size_t first = leases.size();
     pick.BindText(1, job_id).BindInt(2, max_tasks - static_cast<int>(leases.size()));
+    pick.BindText(3, worker_id).BindReal(4, now_s);
     while (pick.Step()) {
       Lease l;
       l.job_id = job_id;
@@ -521,6 +570,8 @@ std::vector<Lease> JobStore::LeaseTasks(const std::string& worker_id, int max_ta
       mark.BindInt(1, l.lease_id).BindText(2, worker_id).BindReal(3, l.expires_s).BindText(4, l.job_id);
       mark.BindInt(5, l.task_index).Run();
       mark.Reset();
+      log.BindInt(1, l.lease_id).BindText(2, l.job_id).BindInt(3, l.task_index).BindText(4, worker_id).Run();
+      log.Reset();
     }
     if (leases.size() > first) {
       running.BindText(1, job_id).Run();
@@ -612,12 +663,16 @@ FailureOutcome JobStore::RecordFailure(const std::string& job_id, int task_index
     attempts = static_cast<int>(task.Int(0));
   }
   const bool failed = attempts >= max_attempts;
+  // Requeued, the task is kept from `worker` (its fault may be local: a
+  // missing mount) until retry_at; any other worker may take it at once.
   Statement s(db,
               "UPDATE tasks SET state = ?, lease_id = CASE WHEN ? THEN lease_id ELSE NULL END, "
-              "lease_worker = NULL, lease_expires_at = NULL, last_error = ? WHERE job_id = ? AND task_index = ?");
+              "lease_worker = NULL, lease_expires_at = NULL, last_error = ?, retry_worker = ?, retry_at = ? "
+              "WHERE job_id = ? AND task_index = ?");
   s.BindText(1, failed ? "failed" : "queued").BindInt(2, failed ? 1 : 0);
   s.BindText(3, fmt::format("attempt {} of {} on '{}': {}", attempts, max_attempts, worker, error));
-  s.BindText(4, job_id).BindInt(5, task_index).Run();
+  s.BindText(4, worker).BindReal(5, now_s + kRetryBackoffS * attempts);
+  s.BindText(6, job_id).BindInt(7, task_index).Run();
   if (failed) SettleJob(db, job_id, now_s);
   txn.Commit();
   return failed ? FailureOutcome::kFailed : FailureOutcome::kRequeued;
@@ -693,6 +748,13 @@ ResultOutcome JobStore::RecordResult(const std::string& job_id, int task_index, 
     Statement task(db, "SELECT 1 FROM tasks WHERE job_id = ? AND task_index = ?");
     task.BindText(1, job_id).BindInt(2, task_index);
     if (!task.Step()) return ResultOutcome::kUnknownTask;
+  }
+  {
+    // Only a worker the task was really leased to (under this lease id) may
+    // report; whether that lease is still current does not matter.
+    Statement leased(db, "SELECT 1 FROM lease_log WHERE lease_id = ? AND job_id = ? AND task_index = ? AND worker = ?");
+    leased.BindInt(1, lease_id).BindText(2, job_id).BindInt(3, task_index).BindText(4, worker);
+    if (!leased.Step()) return ResultOutcome::kNotLeased;
   }
   {
     Statement stored(db, "SELECT cap_kg, worker FROM results WHERE job_id = ? AND task_index = ?");

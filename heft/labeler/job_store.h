@@ -22,15 +22,20 @@
 // will report or renew; leases that expired while it was down go back to the
 // queue at its first ExpireLeases() call.
 //
-// Failure policy: a task whose worker reports an error goes straight back to
-// the queue, and one whose lease expires goes back at the sweep, until it
-// has been leased max_attempts times; then it is failed (with the last
+// Failure policy: a task whose worker reports an error goes back to the
+// queue at once for every other worker, but not for the one that reported
+// it until kRetryBackoffS x attempts later (a fault local to one worker, a
+// missing mount, must not burn every attempt in a second); one whose lease
+// expires goes back at the sweep. So on until it has been leased
+// max_attempts times; then it is failed (with the last
 // error) and never leased again. A job whose tasks are all done or failed
 // is failed if any failed. A result that still arrives for a failed task
 // is accepted (labels are deterministic) and may turn the job done.
 //
-// Result policy: the first result recorded for a task stands, whichever lease
-// (current, expired or replaced) it carries, because labels are deterministic:
+// Result policy: a result is taken only from a worker the task was really
+// leased to, under the lease id it carries (every lease is logged); the first
+// such result stands, whichever lease (current, expired or replaced) it
+// carries, because labels are deterministic:
 // a worker that finishes late on an expired lease did the same work as the one
 // that took the task over. Every later result is ignored and counted in the
 // job's duplicate_results.
@@ -92,6 +97,7 @@ enum class ResultOutcome {
   kAccepted,     // the task's first result: stored
   kDuplicate,    // the task already had a result: ignored and counted
   kUnknownTask,  // no such job or task index: nothing stored
+  kNotLeased,    // the task was never leased to this worker under this lease id: nothing stored
 };
 
 enum class FailureOutcome {
@@ -139,8 +145,12 @@ struct TaskResultRow {
 class JobStore {
  public:
   // The schema this code reads and writes.
-  // 2 added the failed states; a version 1 file is migrated on open.
+  // 2 added the failed states, per-worker retry times and the lease log; a
+  // version 1 file is migrated on open.
   static constexpr int kSchemaVersion = 2;
+  // A task requeued by a worker's error is not leased to that worker again
+  // for kRetryBackoffS x (its attempts so far) seconds.
+  static constexpr double kRetryBackoffS = 5.0;
 
   // Opens the store at `path`, creating the file and schema if it is missing
   // or empty. Throws heft::Error naming `path` if it cannot be opened or
@@ -180,7 +190,9 @@ class JobStore {
 
   // Leases up to `max_tasks` queued tasks to `worker_id` until now_s +
   // lease_s: the oldest queued or running job's tasks first, in task order,
-  // then the next job's. Returns fewer (or none) when the queue runs short.
+  // then the next job's, skipping tasks whose error on `worker_id` requeued
+  // them until their retry time (see the failure policy). Every lease is
+  // logged for RecordResult. Returns fewer (or none) when the queue runs short.
   // Atomic across threads and processes sharing the file: a task is never
   // under two leases at once. Throws heft::Error naming the field and value
   // if worker_id is empty, max_tasks < 1 or lease_s is not positive.
@@ -200,8 +212,9 @@ class JobStore {
   int ExpireLeases(double now_s, int max_attempts = 0);
 
   // The holder of lease `lease_id` could not label its task: `error` is
-  // kept, and the task goes back to the queue or, on its max_attempts-th
-  // attempt, fails (see the failure policy). A report on a lease the task
+  // kept, and the task goes back to the queue (not for `worker` until
+  // now_s + kRetryBackoffS x attempts) or, on its max_attempts-th attempt,
+  // fails (see the failure policy). A report on a lease the task
   // no longer has is ignored (kStale). Throws heft::Error if max_attempts < 1.
   FailureOutcome RecordFailure(const std::string& job_id, int task_index, int64_t lease_id, const std::string& worker,
                                const std::string& error, int max_attempts, double now_s);
@@ -214,7 +227,8 @@ class JobStore {
   ResultStats Stats(const std::string& job_id, double since_s) const;
 
   // Records the cap a worker found for task `task_index` of `job_id` (see the
-  // result policy above). Accepted results mark the task done, and the job
+  // result policy above: kNotLeased unless `worker` was leased the task
+  // under `lease_id`). Accepted results mark the task done, and the job
   // done when it was its last task. Throws heft::Error naming the field and
   // value, storing nothing, if cap_kg is negative or not finite, rollouts
   // < 1 or worker is empty.

@@ -725,6 +725,70 @@ TEST(JobStore, AFailingTaskIsRetriedUpToMaxAttemptsThenFailsTheJobWithItsError) 
   store->CheckIntegrity();
 }
 
+TEST(JobStore, AWorkersErrorKeepsTheTaskFromItUntilItsRetryTimeButNotFromOthers) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 3), 0.0);
+  const Lease first = store->LeaseTasks("w1", 1, 100.0, 1.0).at(0);
+  ASSERT_EQ(first.task_index, 0);
+  EXPECT_EQ(store->RecordFailure(job, 0, first.lease_id, "w1", "mount missing", 5, 2.0), FailureOutcome::kRequeued);
+  // w1 asks again at once: task 0 (attempt 1: retry 5 s later) is not its, the next is.
+  EXPECT_EQ(TaskIndices(store->LeaseTasks("w1", 1, 100.0, 2.1)), (std::vector<int>{1}));
+  // w2 gets task 0 at once.
+  const Lease second = store->LeaseTasks("w2", 1, 100.0, 2.2).at(0);
+  EXPECT_EQ(second.task_index, 0);
+  EXPECT_EQ(second.attempt, 2);
+  // w2's error (attempt 2) keeps it from w2 for 10 s; w1's own retry time
+  // is now w2's: w1 may have it again.
+  EXPECT_EQ(store->RecordFailure(job, 0, second.lease_id, "w2", "mount missing", 5, 3.0), FailureOutcome::kRequeued);
+  EXPECT_EQ(TaskIndices(store->LeaseTasks("w2", 5, 100.0, 3.1)), (std::vector<int>{2}));
+  EXPECT_TRUE(store->LeaseTasks("w2", 5, 100.0, 12.9).empty());
+  const Lease third = store->LeaseTasks("w1", 1, 100.0, 4.0).at(0);
+  EXPECT_EQ(third.task_index, 0);
+  EXPECT_EQ(third.attempt, 3);
+  // w1 fails it again (attempt 3): 15 s for w1; nobody else is asking.
+  EXPECT_EQ(store->RecordFailure(job, 0, third.lease_id, "w1", "mount missing", 5, 5.0), FailureOutcome::kRequeued);
+  EXPECT_TRUE(store->LeaseTasks("w1", 5, 100.0, 5.0).empty());
+  EXPECT_TRUE(store->LeaseTasks("w1", 5, 100.0, 19.9).empty());
+  const auto later = store->LeaseTasks("w1", 5, 100.0, 20.0);
+  ASSERT_EQ(TaskIndices(later), (std::vector<int>{0}));
+  EXPECT_EQ(later[0].attempt, 4);
+  // An expired lease (not an error) keeps the task from nobody new.
+  EXPECT_EQ(store->ExpireLeases(200.0), 3);
+  EXPECT_EQ(TaskIndices(store->LeaseTasks("w3", 5, 100.0, 200.0)), (std::vector<int>{0, 1, 2}));
+  store->CheckIntegrity();
+}
+
+TEST(JobStore, AResultIsTakenOnlyFromAWorkerTheTaskWasLeasedToUnderThatLease) {
+  testing::TempDir tmp;
+  auto store = JobStore::Open(tmp.File("jobs.db"));
+  const std::string job = store->CreateJob("s", Grid(1, 3), 0.0);
+  const auto leases = store->LeaseTasks("w", 2, 10.0, 0.0);
+  ASSERT_EQ(leases.size(), 2u);
+  // Nobody leased "liar" anything; "w" did not hold task 2, nor task 0 under task 1's lease.
+  EXPECT_EQ(store->RecordResult(job, 0, leases[0].lease_id, "liar", 30.0, 1, 1.0), ResultOutcome::kNotLeased);
+  EXPECT_EQ(store->RecordResult(job, 2, leases[0].lease_id, "w", 30.0, 1, 1.0), ResultOutcome::kNotLeased);
+  EXPECT_EQ(store->RecordResult(job, 0, leases[1].lease_id, "w", 30.0, 1, 1.0), ResultOutcome::kNotLeased);
+  EXPECT_EQ(store->RecordResult(job, 0, 424242, "w", 30.0, 1, 1.0), ResultOutcome::kNotLeased);
+  EXPECT_EQ(store->RecordResult("job-9999", 0, leases[0].lease_id, "w", 30.0, 1, 1.0), ResultOutcome::kUnknownTask);
+  EXPECT_TRUE(store->Results(job).empty());
+  EXPECT_EQ(store->GetJob(job).duplicates, 0);
+  // The raced lease: w's lease on task 0 expires and w2 takes it over; w's
+  // late result is still a real holder's, and stands if it comes first.
+  EXPECT_EQ(store->ExpireLeases(20.0), 2);
+  const auto takeover = store->LeaseTasks("w2", 1, 10.0, 20.0);
+  ASSERT_EQ(TaskIndices(takeover), (std::vector<int>{0}));
+  EXPECT_EQ(store->RecordResult(job, 0, leases[0].lease_id, "w", 30.0, 1, 21.0), ResultOutcome::kAccepted);
+  EXPECT_EQ(store->RecordResult(job, 0, takeover[0].lease_id, "w2", 30.0, 1, 22.0), ResultOutcome::kDuplicate);
+  // A liar's claim on a done task is refused, not counted as a duplicate.
+  EXPECT_EQ(store->RecordResult(job, 0, takeover[0].lease_id, "liar", 30.0, 1, 23.0), ResultOutcome::kNotLeased);
+  EXPECT_EQ(store->GetJob(job).duplicates, 1);
+  const auto rows = store->Results(job);
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0].worker, "w");
+  store->CheckIntegrity();
+}
+
 TEST(JobStore, ATaskWhoseLeasesKeepExpiringFailsAtMaxAttempts) {
   testing::TempDir tmp;
   auto store = JobStore::Open(tmp.File("jobs.db"));
@@ -837,6 +901,10 @@ TEST(JobStore, AVersionOneStoreIsMigratedKeepingEveryJobLeaseAndResult) {
   const auto rows = store->Results("job-0001");
   ASSERT_EQ(rows.size(), 1u);
   EXPECT_EQ(rows[0].cap_kg, 25.0);
+  // The lease log knows the leases v1 held: w's current lease and the done task's.
+  EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log"), 2);
+  EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log WHERE lease_id = 5 AND task_index = 0 AND worker = 'w'"), 1);
+  EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log WHERE lease_id = 8 AND task_index = 1 AND worker = 'w'"), 1);
   // The unexpired lease is still w's, and the counters go on.
   EXPECT_TRUE(store->RenewLeases("w", {8}, 10.0, 100.0).empty());
   const auto l = store->LeaseTasks("w2", 1, 10.0, 100.0);
@@ -847,10 +915,54 @@ TEST(JobStore, AVersionOneStoreIsMigratedKeepingEveryJobLeaseAndResult) {
   EXPECT_EQ(store->GetJob("job-0001").failed, 1);
   EXPECT_EQ(store->CreateJob("s", Grid(1, 1), 102.0), "job-0002");
   store->CheckIntegrity();
+  // w's result on its migrated lease is a real holder's; a liar's is not.
+  EXPECT_EQ(store->RecordResult("job-0001", 1, 8, "liar", 25.0, 2, 103.0), ResultOutcome::kNotLeased);
+  EXPECT_EQ(store->RecordResult("job-0001", 1, 8, "w", 25.0, 2, 103.0), ResultOutcome::kAccepted);
   // Reopening a migrated store is a plain open.
   store.reset();
   store = JobStore::Open(path);
   EXPECT_EQ(store->GetJob("job-0001").failed, 1);
+}
+
+TEST(JobStore, TwoProcessesOpeningOneVersionOneStoreAtOnceMigrateItOnce) {
+  for (int round = 0; round < 5; ++round) {
+    testing::TempDir tmp;
+    const std::string path = tmp.File("jobs.db");
+    RawExec(path, kSchemaV1);
+    RawExec(path,
+            "INSERT INTO meta (key, value) VALUES ('schema_version', 1); PRAGMA application_id = 1214604916;"
+            "INSERT INTO jobs (id, seq, spec, state, created_at, total_tasks) VALUES ('job-0001', 1, x'01', "
+            "'running', 1.0, 1); UPDATE meta SET value = 2 WHERE key = 'next_job';"
+            "INSERT INTO tasks (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
+            "lease_worker, lease_expires_at, attempts) VALUES ('job-0001', 0, 0, 'walk', 0, 'leased', 1, 'w', "
+            "1000.0, 1); UPDATE meta SET value = 2 WHERE key = 'next_lease';");
+    // Both children read version 1 before either migrates: they wait at a
+    // pipe, then open together.
+    int go[2];
+    ASSERT_EQ(pipe(go), 0);
+    std::vector<std::unique_ptr<Child>> children;
+    for (int c = 0; c < 2; ++c) {
+      children.push_back(std::make_unique<Child>([&](int fd) {
+        close(go[1]);
+        char byte;
+        HEFT_CHECK(read(go[0], &byte, 1) == 0);
+        auto store = JobStore::Open(path);
+        Child::Send(fd, store->GetJob("job-0001").leased);
+      }));
+    }
+    close(go[0]);
+    close(go[1]);  // releases both
+    for (auto& child : children) {
+      EXPECT_EQ(child->ReceiveAll(), (std::vector<int32_t>{1})) << "round " << round;
+      const int status = child->Wait();
+      EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "round " << round;
+    }
+    auto store = JobStore::Open(path);
+    EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 2);
+    EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log"), 1);
+    EXPECT_EQ(store->GetJob("job-0001").leased, 1);
+    store->CheckIntegrity();
+  }
 }
 
 // A store with one job and two results, for the bad-input tests to check against.
