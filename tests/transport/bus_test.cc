@@ -176,6 +176,30 @@ TYPED_TEST(BusSemantics, KeepLastOneKeepsOnlyTheNewestSamplePerKey) {
   EXPECT_EQ(got["c"], newest);
 }
 
+// The labeler farm's grant and revocation topics: reliable keep-last per
+// key, so a reader that does not take never holds up the writer.
+TYPED_TEST(BusSemantics, ReliableKeepLastNeverBlocksOnAReaderThatDoesNotTake) {
+  this->Open(testing::kDomainKeepLast);
+  const std::string topic = UniqueTopic("keep_last_stalled");
+  TopicQos qos;
+  qos.history_depth = 4;
+  qos.max_blocking_s = 2.0;
+  auto reader = this->reader_bus().CreateReader(topic, qos);
+  auto writer = this->writer_bus().CreateWriter(topic, qos);
+  ASSERT_TRUE(this->Matched(*writer, *reader));
+
+  const auto t0 = Clock::now();
+  for (int v = 0; v < 1000; ++v) {
+    for (const char* key : {"a", "b"}) ASSERT_TRUE(writer->Write(key, std::to_string(v))) << v;
+  }
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), qos.max_blocking_s);
+  std::map<std::string, std::vector<std::string>> got;
+  for (const auto& s : this->Drain(*reader, 0.3)) got[s.key].push_back(s.payload);
+  const std::vector<std::string> newest = {"996", "997", "998", "999"};
+  EXPECT_EQ(got["a"], newest);
+  EXPECT_EQ(got["b"], newest);
+}
+
 TYPED_TEST(BusSemantics, TransientLocalLateJoinerReceivesTheLatestSamplePerKey) {
   this->Open(testing::kDomainLateJoiner);
   const std::string topic = UniqueTopic("late_joiner");

@@ -83,6 +83,7 @@ class PeerRole {
     if (role == "echo") return Echo();
     if (role == "write") return WriteSequence();
     if (role == "publish_latest") return PublishLatest();
+    if (role == "listen_keep_last") return ListenKeepLast();
     FAIL() << "unknown peer role " << role;
   }
 
@@ -167,6 +168,16 @@ class PeerRole {
     WaitForCommand("stop");
   }
 
+  // A keep-last reader on <prefix>_ping that takes nothing (the parent
+  // stops this process with SIGSTOP: no acknowledgements either).
+  void ListenKeepLast() {
+    TopicQos qos;
+    qos.history_depth = std::stoi(spec_.at("depth"));
+    qos.max_blocking_s = 2.0;
+    auto in = bus_->CreateReader(spec_.at("prefix") + "_ping", qos);
+    WaitForCommand("stop");
+  }
+
   std::map<std::string, std::string> spec_;
   Clock::time_point start_;
   std::unique_ptr<Bus> bus_;
@@ -205,6 +216,7 @@ class Peer {
     }
   }
   bool started() const { return pid_ > 0; }
+  int Signal(int sig) { return pid_ > 0 ? ::kill(pid_, sig) : -1; }
   // Waits up to timeout_s for the peer to exit; true if it has.
   bool Exited(double timeout_s) {
     if (pid_ <= 0) return true;
@@ -335,6 +347,32 @@ TEST_F(DdsAcrossProcesses, ARemoteReaderThatDoesNotTakePushesBackOnTheWriterAndL
   }
   EXPECT_FALSE(pong->Take(&s, 0.2));
   Finish(&peer, "holder");
+}
+
+// The labeler farm's grants and revocations: a stopped worker (SIGSTOP: it
+// neither takes nor acknowledges) must not hold up the coordinator's
+// reliable keep-last writes, which it would on keep-all (the test above).
+TEST_F(DdsAcrossProcesses, AStoppedRemoteKeepLastReaderNeverBlocksTheWriter) {
+  Open(testing::kDomainProcKeepLastStalled, "proc_keep_last_stalled");
+  TopicQos qos;
+  qos.history_depth = 4;
+  qos.max_blocking_s = 2.0;
+  auto ping = bus_->CreateWriter(prefix_ + "_ping", qos);
+  Peer peer(Spec("listen_keep_last", "stalled", "depth=4"));
+  ASSERT_TRUE(peer.started());
+  ASSERT_TRUE(WaitFor([&] { return ping->matched_readers() > 0; }, 10.0));
+  ASSERT_EQ(peer.Signal(SIGSTOP), 0);
+  // 2 MB over two keys, far past Cyclone's WhcHigh (<= 500 kB), in 1 kB samples.
+  const std::string filler(1 << 10, 'x');
+  double slowest_s = 0;
+  for (int i = 0; i < 2000; ++i) {
+    const auto t0 = Clock::now();
+    ASSERT_TRUE(ping->Write(i % 2 ? "a" : "b", std::to_string(i) + ":" + filler)) << "write " << i << " refused";
+    slowest_s = std::max(slowest_s, std::chrono::duration<double>(Clock::now() - t0).count());
+  }
+  EXPECT_LT(slowest_s, 0.5) << "a write waited for the stopped reader";
+  ASSERT_EQ(peer.Signal(SIGCONT), 0);
+  Finish(&peer, "stalled");
 }
 
 TEST_F(DdsAcrossProcesses, LateJoinerGetsTheLatestPerKeyFromAnotherProcess) {

@@ -32,6 +32,7 @@ enum TestDomain : int {
   kDomainProcBackPressure = 51,
   kDomainProcLateJoiner = 52,
   kDomainProcWriterReplaced = 53,
+  kDomainProcKeepLastStalled = 54,
   kDomainBenchRaw = 55,
   kDomainBenchBus = 56,
 };
