@@ -315,7 +315,13 @@ std::vector<int8_t> WindowLabeler::RunCandidates(int motion, int window, const s
         survived[j] = 1;
       } else {
         // The only time-out left is the clip's end, which is the last step.
-        HEFT_CHECK(!truncated[j], "motion {} window {}: time-out at step {} of {}", motion, window, s, f.steps());
+        // Anything else is a bad env or clip: an error the caller reports
+        // (a farm worker sends it to the coordinator), not an abort.
+        if (truncated[j]) {
+          ThrowError("labeler: motion {} window {}: rollout {} timed out at step {} of {} (only the clip's end, "
+                     "the last step, may end a rollout early)",
+                     names_[motion], window, j, s, f.steps());
+        }
         continue;
       }
       active_[j] = 0;
