@@ -40,9 +40,10 @@ class WindowCaps {
   std::unordered_map<std::string, std::vector<double>> caps_;
 };
 
-// Reads a PayloadCapsFile. Throws heft::Error naming the file and field on
-// a missing or corrupt file, a window length other than `window_s`, a robot
-// other than `robot` (when both are set), or a cap outside [0, 200] kg.
+// Reads a PayloadCapsFile. Throws heft::Error naming the file, field and
+// value on a missing or corrupt file, a window length other than
+// `window_s`, no robot, a robot other than `robot` (when set), a motion
+// without a name or listed twice, or a cap outside [0, 200] kg.
 std::shared_ptr<WindowCaps> LoadWindowCaps(const std::string& path, double global_cap_kg, double window_s,
                                            const std::string& robot);
 

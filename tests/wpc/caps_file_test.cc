@@ -62,6 +62,30 @@ TEST(CapsFile, WrittenFileReadsBackAndLoadsAsTrainingsWindowCaps) {
   EXPECT_NE(ErrorOf([&] { LoadWindowCaps(path, 30.0, 4.0, "g1"); }).find("field window_s"), std::string::npos);
 }
 
+TEST(CapsFile, TrainingRefusesAFileWithoutARobotOrWithAMotionTwiceNamingTheField) {
+  testing::TempDir dir;
+  const std::string path = dir.File("caps.pb");
+  // Written raw: WriteCapsFile would refuse these.
+  auto write = [&](const config::PayloadCapsFile& f) { WriteFileAtomically(path, f.SerializeAsString()); };
+  config::PayloadCapsFile f = SmallFile();
+  f.clear_robot();
+  write(f);
+  EXPECT_EQ(ErrorOf([&] { LoadWindowCaps(path, 30.0, 5.0, "g1"); }),
+            path + ": field robot: empty: expected the robot the caps were labeled on");
+  EXPECT_EQ(ErrorOf([&] { LoadWindowCaps(path, 30.0, 5.0, ""); }),
+            path + ": field robot: empty: expected the robot the caps were labeled on");
+  f = SmallFile();
+  f.mutable_motions(1)->set_motion("walk");
+  write(f);
+  EXPECT_EQ(ErrorOf([&] { LoadWindowCaps(path, 30.0, 5.0, "g1"); }),
+            path + ": field motions[1].motion: value 'walk': the motion appears twice (also motions[0])");
+  f = SmallFile();
+  f.mutable_motions(0)->clear_motion();
+  write(f);
+  EXPECT_EQ(ErrorOf([&] { LoadWindowCaps(path, 30.0, 5.0, "g1"); }),
+            path + ": field motions[0].motion: empty: expected a motion name");
+}
+
 TEST(CapsFile, ALabeledFileRoundTripsThroughDisk) {
   auto robot = testing::LoadRobot("g1");
   auto motions = std::make_shared<MotionSet>();
