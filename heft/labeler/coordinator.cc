@@ -11,14 +11,47 @@
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/labeler/farm_topics.h"
+#include "heft/labeler/farm_worker.h"
 #include "heft/transport/topics.h"
 #include "heft/wpc/window_search.h"
 
 namespace heft::labeler {
 
+void ValidateSubmit(const ControlRequest& req) {
+  if (req.tasks_size() == 0) ThrowError("submit: field tasks: empty: the job has no windows to label");
+  const auto& spec = req.spec();
+  if (spec.motions().empty() || spec.expert().empty() || spec.robot_spec().empty()) {
+    ThrowError("submit: fields motions, expert and robot_spec must be set");
+  }
+  if (!BuiltinExpert(spec.expert()) && !spec.has_expert_crc32()) {
+    ThrowError("submit: field expert_crc32: unset for checkpoint '{}' (workers check the checkpoint against it)",
+               spec.expert());
+  }
+  SearchSettings settings;
+  settings.window_s = spec.window_s();
+  settings.grid_kg = ParseLoadGrid(spec.load_grid());
+  settings.ramp_s = spec.ramp_s();
+  settings.method = ParseMethod(spec.method());
+  // The experts' envs step at 50 Hz (CheckedJobSpec checks the expert's own rate).
+  try {
+    ValidateSearchSettings(settings, kSubmitControlDtS);
+  } catch (const Error& e) {
+    ThrowError("submit: {}", e.what());
+  }
+  for (int i = 0; i < req.tasks_size(); ++i) {
+    const auto& t = req.tasks(i);
+    if (t.task_index() != i) {
+      ThrowError("submit: tasks[{}]: task_index {} (tasks must be numbered 0, 1, ...)", i, t.task_index());
+    }
+    if (t.motion_name().empty()) ThrowError("submit: tasks[{}].motion_name: empty", i);
+  }
+}
+
 Coordinator::Coordinator(transport::Bus& bus, const CoordinatorConfig& config, const std::string& id)
     : bus_(bus), config_(config), identity_(id, cluster::Heartbeat::LABELER_COORDINATOR) {
-  if (!(config.lease_s() > 0)) ThrowError("coordinator: field lease_s: value {}: expected > 0", config.lease_s());
+  if (!(config.lease_s() > 0) || !std::isfinite(config.lease_s())) {
+    ThrowError("coordinator: field lease_s: value {}: expected > 0 and finite", config.lease_s());
+  }
   if (config.max_attempts() < 1) {
     ThrowError("coordinator: field max_attempts: value {}: expected >= 1", config.max_attempts());
   }
@@ -28,8 +61,8 @@ Coordinator::Coordinator(transport::Bus& bus, const CoordinatorConfig& config, c
   renewals_ = bus.CreateReader(kLeaseRenewalTopic, FarmQos());
   results_ = bus.CreateReader(kResultTopic, FarmQos());
   replies_ = bus.CreateWriter(kControlReplyTopic, FarmQos());
-  grants_ = bus.CreateWriter(kLeaseGrantTopic, FarmQos());
-  revocations_ = bus.CreateWriter(kLeaseRevocationTopic, FarmQos());
+  grants_ = bus.CreateWriter(kLeaseGrantTopic, FarmWorkerQos());
+  revocations_ = bus.CreateWriter(kLeaseRevocationTopic, FarmWorkerQos());
   status_ = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
   int unfinished = 0;
   for (const auto& j : store_->ListJobs()) unfinished += j.state == JobState::kQueued || j.state == JobState::kRunning;
@@ -188,24 +221,11 @@ void Coordinator::HandleControl(const std::string& payload) {
   try {
     switch (req.op()) {
       case ControlRequest::SUBMIT: {
-        if (req.tasks_size() == 0) ThrowError("submit: the job has no windows to label");
-        // The CLI checked the job; a message from anywhere else is checked here too.
-        const auto& spec = req.spec();
-        ParseLoadGrid(spec.load_grid());
-        ParseMethod(spec.method());
-        if (!(spec.window_s() > 0) || !(spec.ramp_s() >= 0)) {
-          ThrowError("submit: field window_s / ramp_s: {} / {}: expected > 0 / >= 0", spec.window_s(), spec.ramp_s());
-        }
-        if (spec.motions().empty() || spec.expert().empty() || spec.robot_spec().empty()) {
-          ThrowError("submit: fields motions, expert and robot_spec must be set");
-        }
+        // The CLI checked the job (CheckedJobSpec); a message from anywhere
+        // else is checked here too, as far as it can be without the files.
+        ValidateSubmit(req);
         std::vector<TaskSpec> tasks;
-        for (const auto& t : req.tasks()) {
-          if (t.task_index() != static_cast<int>(tasks.size())) {
-            ThrowError("submit: tasks[{}]: task_index {} (tasks must be numbered 0, 1, ...)", tasks.size(), t.task_index());
-          }
-          tasks.push_back(TaskSpec{t.motion_index(), t.motion_name(), t.window()});
-        }
+        for (const auto& t : req.tasks()) tasks.push_back(TaskSpec{t.motion_index(), t.motion_name(), t.window()});
         const std::string id = store_->CreateJob(req.spec().SerializeAsString(), tasks);
         reply.set_job_id(id);
         log->info("{}: job {}: {} windows of {} (expert {}, grid {}, {})", identity_.id(), id, tasks.size(),
@@ -327,6 +347,10 @@ void Coordinator::HandleResult(const std::string& payload) {
       ++results_duplicate_;
       log->info("{}: duplicate result for task {} of {} from {} (the first stands)", identity_.id(), r.task_index(),
                 r.job_id(), r.worker_id());
+    } else if (outcome == ResultOutcome::kNotLeased) {
+      ++bad_messages_;
+      log->warn("{}: result for task {} of {} from {} on lease {}, which was never its: rejected", identity_.id(),
+                r.task_index(), r.job_id(), r.worker_id(), r.lease_id());
     } else {
       ++bad_messages_;
       log->warn("{}: result for unknown task {} of {} from {}", identity_.id(), r.task_index(), r.job_id(),

@@ -56,6 +56,17 @@ class Coordinator {
   int64_t results_accepted_ = 0, results_duplicate_ = 0, bad_messages_ = 0;
 };
 
+// The control step SUBMIT checks window_s and ramp_s against (the farm's
+// experts run at 50 Hz; the CLI checks the expert's own rate).
+inline constexpr double kSubmitControlDtS = 0.02;
+
+// Checks a SUBMIT as far as it can be without reading the files it names:
+// tasks numbered 0, 1, ... with motion names, the paths set (and the
+// checkpoint's CRC), grid, method, window and ramp valid for
+// kSubmitControlDtS (ValidateSearchSettings). Throws heft::Error naming the
+// field and value.
+void ValidateSubmit(const ControlRequest& request);
+
 // The caps file of a finished job (Algorithm 1's labels per motion, window
 // by window, with the settings). Throws heft::Error if the job is not done
 // (naming its failed windows and their errors if it failed).
