@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdlib>
 #include <mutex>
@@ -12,11 +13,13 @@
 #include <thread>
 
 #include "fmt/format.h"
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
 #include "heft/labeler/farm_topics.h"
 #include "heft/motion/motion_library.h"
+#include "heft/rl/checkpoint.h"
 #include "heft/robot/robot_model.h"
 #include "heft/sim/env_config.h"
 #include "heft/transport/topics.h"
@@ -58,6 +61,16 @@ JobExpert LoadJobExpert(const std::string& expert, const RobotModel& robot) {
   return e;
 }
 
+void CheckJobExpertUnchanged(const LabelJobSpec& spec) {
+  if (BuiltinExpert(spec.expert())) return;
+  const uint32_t now = Crc32(ReadFileBytes(spec.expert()));
+  if (now != spec.expert_crc32()) {
+    ThrowError("expert checkpoint {}: CRC-32 {:#010x}, the job recorded {:#010x} at submit: the checkpoint changed "
+               "since the job was submitted (resubmit the job to label with the new one)",
+               spec.expert(), now, spec.expert_crc32());
+  }
+}
+
 std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name) {
   if (name == "builtin:hold") return std::make_shared<HoldPoseExpert>();
   if (name == "builtin:reference") return std::make_shared<ReferencePoseExpert>();
@@ -70,8 +83,8 @@ struct FarmWorker::Impl {
     requests = bus.CreateWriter(kLeaseRequestTopic, FarmQos());
     renewals = bus.CreateWriter(kLeaseRenewalTopic, FarmQos());
     results = bus.CreateWriter(kResultTopic, FarmQos());
-    grants = bus.CreateReader(kLeaseGrantTopic, FarmQos());
-    revocations = bus.CreateReader(kLeaseRevocationTopic, FarmQos());
+    grants = bus.CreateReader(kLeaseGrantTopic, FarmWorkerQos());
+    revocations = bus.CreateReader(kLeaseRevocationTopic, FarmWorkerQos());
     status = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     std::random_device rd;
     request_id = (static_cast<uint64_t>(rd()) << 32) | rd();
@@ -81,19 +94,27 @@ struct FarmWorker::Impl {
     ignore_revocations = ignore != nullptr && std::string(ignore) == "1";
   }
 
-  // The labeler of `job` (built once per job: library, expert, env).
   // The labeler of one motion of `job`. The job's robot, library index and
   // expert load once per job; a motion's clip and rollout env once per
   // motion (leases come in task order, so a motion's windows follow each
-  // other): a worker never holds a whole library in memory.
+  // other): a worker never holds a whole library in memory. Cached by job
+  // id and spec: a coordinator on a fresh store hands out job-0001 again.
   WindowLabeler& LabelerFor(const std::string& job, const LabelJobSpec& spec, int motion) {
-    if (labeler && labeler_job == job && labeler_motion == motion) return *labeler;
+    const std::string key = job + '\0' + spec.SerializeAsString();
+    if (labeler && labeler_key == key && labeler_motion == motion) return *labeler;
     labeler.reset();
-    if (job_loaded != job) {
-      job_robot = RobotModel::Load(spec.robot_spec());
-      job_library = MotionLibrary::Open(spec.motions());
-      job_expert = LoadJobExpert(spec.expert(), *job_robot);
-      job_loaded = job;
+    if (job_key != key) {
+      // Loaded into locals and kept only when all of it loaded: a throw
+      // leaves no mix of two jobs' robot, library and expert.
+      CheckJobExpertUnchanged(spec);
+      auto robot = RobotModel::Load(spec.robot_spec());
+      auto library = MotionLibrary::Open(spec.motions());
+      JobExpert expert = LoadJobExpert(spec.expert(), *robot);
+      job_key.clear();
+      job_robot = std::move(robot);
+      job_library = std::move(library);
+      job_expert = std::move(expert);
+      job_key = key;
       GetLogger("labeler")->info("{}: job {}: {} motions in {}, expert {}", identity.id(), job, job_library->size(),
                                  spec.motions(), spec.expert());
     }
@@ -105,7 +126,7 @@ struct FarmWorker::Impl {
     lo.stop_requested = [this] { return Revoked(current_lease.load()); };
     labeler = std::make_unique<WindowLabeler>(job_expert.env_config, job_robot, job_library->LoadSet({motion}),
                                               job_expert.policy, SettingsOf(spec), lo);
-    labeler_job = job;
+    labeler_key = key;
     labeler_motion = motion;
     return *labeler;
   }
@@ -117,9 +138,10 @@ struct FarmWorker::Impl {
 
   // Takes what has arrived on the grant and revocation topics without
   // waiting. Every worker's reader sees every worker's grants (keyed by
-  // worker id), so they are drained while labeling too: a reader left full
-  // would hold up the coordinator's writes. Our own late grant (of a request
-  // that timed out) is kept for the next Step: its tasks are leased to us.
+  // worker id); the topics are keep-last per worker, so a reader left
+  // undrained only loses old samples, but revocations must be heard while
+  // labeling. Our own late grant (of a request that timed out) is kept for
+  // the next Step, and renewed meanwhile: its tasks are leased to us.
   void DrainControl() {
     transport::Sample s;
     while (grants->Take(&s, 0.0)) {
@@ -137,6 +159,18 @@ struct FarmWorker::Impl {
       for (int64_t id : r.lease_ids()) revoked.insert(id);
       GetLogger("labeler")->info("{}: {} lease(s) revoked: {}", identity.id(), r.lease_ids_size(), r.reason());
     }
+  }
+
+  // The lease ids of the late grants waiting for a Step, less revoked ones.
+  std::vector<int64_t> LateGrantLeaseIds() {
+    std::lock_guard<std::mutex> lock(revoked_mu);
+    std::vector<int64_t> ids;
+    for (const auto& g : late_grants) {
+      for (const auto& l : g.leases()) {
+        if (!revoked.count(l.lease_id())) ids.push_back(l.lease_id());
+      }
+    }
+    return ids;
   }
 
   std::optional<LeaseGrant> TakeLateGrant() {
@@ -174,7 +208,29 @@ struct FarmWorker::Impl {
   }
 
   bool Step() {
-    Beat("idle");
+    Beat(consecutive_errors > 0 ? "backing off" : "idle");
+    if (const auto now = Clock::now(); now < backoff_until) {
+      // After errors: wait (in slices, so Run sees its stop flag) before
+      // asking for more work; revocations and grants are still drained,
+      // and a late grant (leased to us already) ends the wait.
+      DrainControl();
+      if (LateGrantLeaseIds().empty()) {
+        std::this_thread::sleep_for(std::min<Clock::duration>(backoff_until - now, std::chrono::milliseconds(200)));
+        return false;
+      }
+    }
+    {
+      // Revocations of leases we no longer hold or wait for are done with
+      // (lease ids are never reused): keep only those of pending late grants.
+      std::lock_guard<std::mutex> lock(revoked_mu);
+      std::set<int64_t> keep;
+      for (const auto& g : late_grants) {
+        for (const auto& l : g.leases()) {
+          if (revoked.count(l.lease_id())) keep.insert(l.lease_id());
+        }
+      }
+      revoked.swap(keep);
+    }
     const auto grant = RequestLease();
     if (!grant || grant->leases_size() == 0) return false;
     const double lease_s = grant->lease_s() > 0 ? grant->lease_s() : 30.0;
@@ -197,6 +253,9 @@ struct FarmWorker::Impl {
         for (int64_t id : pending) {
           if (!Revoked(id)) renewal.add_lease_ids(id);
         }
+        // Our late grants (arrived while labeling) wait for the next Step:
+        // renew them too, or they expire before we start them.
+        for (int64_t id : LateGrantLeaseIds()) renewal.add_lease_ids(id);
         if (renewal.lease_ids_size() > 0) renewals->Write(identity.id(), renewal.SerializeAsString());
       }
     });
@@ -260,6 +319,7 @@ struct FarmWorker::Impl {
       for (int attempt = 0; attempt < 5 && !(sent = results->Write(identity.id(), r.SerializeAsString())); ++attempt) {
       }
       if (sent && r.error().empty()) ++counters.windows;
+      consecutive_errors = r.error().empty() ? 0 : consecutive_errors + 1;
       std::lock_guard<std::mutex> lock(mu);
       pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
     }
@@ -273,6 +333,15 @@ struct FarmWorker::Impl {
       // Lease ids are never reused: the ones of this grant are done with.
       std::lock_guard<std::mutex> lock(revoked_mu);
       for (const auto& lease : grant->leases()) revoked.erase(lease.lease_id());
+    }
+    // Errors in a row (a labeled window resets the count): back off,
+    // doubling per error, before asking for more work.
+    if (consecutive_errors > 0) {
+      const double wait_s = std::min(options.max_error_backoff_s,
+                                     options.error_backoff_s * std::ldexp(1.0, std::min(consecutive_errors - 1, 30)));
+      backoff_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wait_s));
+      GetLogger("labeler")->warn("{}: {} error(s) in a row: waiting {} s before asking for more work",
+                                 identity.id(), consecutive_errors, wait_s);
     }
     return true;
   }
@@ -301,14 +370,16 @@ struct FarmWorker::Impl {
   bool ignore_revocations = false;
   uint64_t request_id = 0;
   std::unique_ptr<WindowLabeler> labeler;
-  std::string labeler_job;
+  std::string labeler_key;  // job id + '\0' + serialized spec
   int labeler_motion = -1;
-  std::string job_loaded;
+  std::string job_key;  // of job_robot, job_library, job_expert
   std::shared_ptr<const RobotModel> job_robot;
   std::shared_ptr<const MotionLibrary> job_library;
   JobExpert job_expert;
   FarmWorkerCounters counters;
   Clock::time_point last_beat;
+  int consecutive_errors = 0;       // tasks in a row that ended in an error
+  Clock::time_point backoff_until;  // no lease requests before this
 };
 
 FarmWorker::FarmWorker(transport::Bus& bus, const std::string& id, const FarmWorkerOptions& options)

@@ -4,7 +4,8 @@
 // and reports the cap. A lease the coordinator revokes (cancelled job, or
 // expired and taken over) is dropped within a fraction of a second, mid-
 // rollout if need be. Stateless apart from a cache of the current job's
-// labeler (library, expert, rollout env). Survives the coordinator going
+// labeler (library, expert, rollout env), keyed by job id and spec (a
+// coordinator on a fresh store reuses job ids). Survives the coordinator going
 // away: it keeps asking.
 #pragma once
 
@@ -31,6 +32,11 @@ struct FarmWorkerOptions {
   // Tasks per lease request: more amortizes the round trip and the store's
   // commits; each is renewed while the worker holds it.
   int tasks_per_lease = 2;
+  // After n consecutive tasks that ended in errors, the worker waits
+  // min(max_error_backoff_s, error_backoff_s x 2^(n-1)) before asking for
+  // more (a local fault, a missing mount, must not fail task after task).
+  double error_backoff_s = 1.0;
+  double max_error_backoff_s = 30.0;
 };
 
 struct FarmWorkerCounters {
@@ -60,12 +66,19 @@ struct JobExpert {
 };
 JobExpert LoadJobExpert(const std::string& expert, const RobotModel& robot);
 
+// Throws heft::Error naming the file and both CRCs if the job's expert is a
+// checkpoint whose CRC-32 now differs from the one recorded at submit
+// (spec.expert_crc32): it changed since the job was submitted, and labels
+// from it would not be the job's. Built-in experts pass.
+void CheckJobExpertUnchanged(const LabelJobSpec& spec);
+
 class FarmWorker {
  public:
   FarmWorker(transport::Bus& bus, const std::string& id, const FarmWorkerOptions& options = {});
   ~FarmWorker();
 
-  // Leases, labels and reports one task. False if no task was granted.
+  // Leases, labels and reports the tasks of one grant. False if no task was
+  // granted (or it is backing off after errors: it then waits at most 0.2 s).
   bool Step();
   void Run(const std::atomic<bool>& stop);
   const FarmWorkerCounters& counters() const;
