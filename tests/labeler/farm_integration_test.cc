@@ -17,7 +17,9 @@
 #include <gtest/gtest.h>
 
 #include "heft/cluster/process.h"
+#include "heft/common/checksum.h"
 #include "heft/common/paths.h"
+#include "heft/labeler/coordinator.h"
 #include "heft/labeler/farm_topics.h"
 #include "heft/labeler/farm_worker.h"
 #include "heft/labeler/job_store.h"
@@ -117,6 +119,74 @@ class Farm : public ::testing::Test {
   TempDir dir_;
   int domain_ = 62;
 };
+
+TEST(FarmWorkerExpert, ACheckpointRewrittenAfterTheSubmitIsAnErrorNamingTheFileAndBothCrcs) {
+  TempDir dir;
+  const std::string path = dir.File("expert.ckpt");
+  WriteFileAtomically(path, "the checkpoint the job was submitted with");
+  LabelJobSpec spec;
+  spec.set_expert(path);
+  spec.set_expert_crc32(Crc32(ReadFileBytes(path)));
+  CheckJobExpertUnchanged(spec);  // unchanged: passes
+  WriteFileAtomically(path, "a checkpoint trained further since");
+  const std::string error = testing::ErrorOf([&] { CheckJobExpertUnchanged(spec); });
+  EXPECT_NE(error.find(path), std::string::npos) << error;
+  EXPECT_NE(error.find("changed since the job was submitted"), std::string::npos) << error;
+  EXPECT_NE(error.find(fmt::format("{:#010x}", Crc32(ReadFileBytes(path)))), std::string::npos) << error;
+  EXPECT_NE(error.find(fmt::format("{:#010x}", spec.expert_crc32())), std::string::npos) << error;
+  // A missing checkpoint names it too; built-in experts have no file.
+  fs::remove(path);
+  EXPECT_NE(testing::ErrorOf([&] { CheckJobExpertUnchanged(spec); }).find(path), std::string::npos);
+  spec.set_expert("builtin:hold");
+  spec.clear_expert_crc32();
+  CheckJobExpertUnchanged(spec);
+}
+
+TEST(CoordinatorSubmit, IsCheckedLikeTheCliAsFarAsItCanBeWithoutTheFiles) {
+  ControlRequest ok;
+  ok.set_op(ControlRequest::SUBMIT);
+  auto* spec = ok.mutable_spec();
+  spec->set_motions("/lib");
+  spec->set_expert("/runs/expert.ckpt");
+  spec->set_expert_crc32(1234);
+  spec->set_robot("g1");
+  spec->set_robot_spec("/configs/robots/g1.textproto");
+  for (int i = 0; i < 2; ++i) {
+    auto* t = ok.add_tasks();
+    t->set_task_index(i);
+    t->set_motion_index(0);
+    t->set_motion_name("walk");
+    t->set_window(i);
+  }
+  ValidateSubmit(ok);
+  auto error = [&](const std::function<void(ControlRequest&)>& edit) {
+    ControlRequest r = ok;
+    edit(r);
+    return testing::ErrorOf([&] { ValidateSubmit(r); });
+  };
+  EXPECT_NE(error([](ControlRequest& r) { r.clear_tasks(); }).find("field tasks: empty"), std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_tasks(1)->clear_motion_name(); }).find("tasks[1].motion_name: empty"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_tasks(1)->set_task_index(5); }).find("tasks[1]: task_index 5"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_window_s(5.01); }).find("window_s: value 5.01"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_ramp_s(std::nan("")); }).find("ramp_s: value nan"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_load_grid("300:0:5"); }).find("300:0:5"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_load_grid("thirty"); }).find("thirty"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_method("random"); }).find("random"), std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_expert_crc32(); }).find("field expert_crc32"),
+            std::string::npos);
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_motions(); }).find("motions"), std::string::npos);
+  EXPECT_EQ(error([](ControlRequest& r) {
+              r.mutable_spec()->set_expert("builtin:hold");
+              r.mutable_spec()->clear_expert_crc32();
+            }),
+            "");
+}
 
 TEST_F(Farm, CapsEqualTheInProcessAlgorithmWindowForWindow) {
   auto coordinator = Coordinator(10.0);
@@ -235,7 +305,13 @@ TEST_F(Farm, CancellingARunningJobRevokesItsLeasesAtOnceAndKeepsItsResults) {
   const int done_at_cancel = Job(job).done;
   // The worker hears of it within a second or two (not at lease expiry)
   // and stops mid-window: nothing more is leased or labeled for the job.
-  ASSERT_TRUE(WaitFor([&] { return Log("w.log").find("revoked") != std::string::npos; }, 10)) << Log("w.log");
+  // It stopped its window: mid-rollout (LabelStopped, logged "revoked: ...
+  // stopped at step") or, for a lease of the grant not yet begun, before it.
+  ASSERT_TRUE(WaitFor([&] {
+    const std::string log = Log("w.log");
+    return log.find("stopped at step") != std::string::npos ||
+           log.find("revoked before it started") != std::string::npos;
+  }, 10)) << Log("w.log");
   std::this_thread::sleep_for(std::chrono::seconds(2));
   const JobInfo after = Job(job);
   EXPECT_EQ(after.state, JobState::kCancelled);
@@ -301,7 +377,7 @@ TEST_F(Farm, MalformedMessagesOnEveryTopicAreCountedAndTheFarmKeepsServing) {
     ASSERT_TRUE(WaitFor([&] { return results->matched_readers() > 0 && control->matched_readers() > 0; }, 20));
     const std::string junk = "\xff\xff\xff\xff not protobuf";
     for (auto* w : {control.get(), requests.get(), renewals.get(), results.get()}) EXPECT_TRUE(w->Write("x", junk));
-    // Well-formed but wrong: a cap off the grid, an unknown job, a negative
+    // Well-formed but wrong: a cap off the grid, a result without a lease, an unknown job, a negative
     // cap, a renewal of leases nobody holds, a lease request for 10^6 tasks.
     TaskResult r;
     r.set_job_id(job);
@@ -310,6 +386,8 @@ TEST_F(Farm, MalformedMessagesOnEveryTopicAreCountedAndTheFarmKeepsServing) {
     r.set_worker_id("liar");
     r.set_rollouts(1);
     r.set_cap_kg(12.5);
+    EXPECT_TRUE(results->Write("liar", r.SerializeAsString()));
+    r.set_cap_kg(15);  // on the grid, but nobody leased the liar anything
     EXPECT_TRUE(results->Write("liar", r.SerializeAsString()));
     r.set_cap_kg(-5);
     EXPECT_TRUE(results->Write("liar", r.SerializeAsString()));
@@ -342,6 +420,7 @@ TEST_F(Farm, MalformedMessagesOnEveryTopicAreCountedAndTheFarmKeepsServing) {
   const std::string log = Log("coordinator.log");
   EXPECT_NE(log.find("does not parse"), std::string::npos) << log;
   EXPECT_NE(log.find("not a load of job"), std::string::npos) << log;
+  EXPECT_NE(log.find("from liar on lease 1, which was never its: rejected"), std::string::npos) << log;
   EXPECT_NE(log.find("job id 'job-9999': no such job"), std::string::npos) << log;
   EXPECT_NE(log.find("cap_kg: -5 is not a load"), std::string::npos) << log;
   EXPECT_NE(log.find("heft_labeler_lease_renewal that does not parse"), std::string::npos) << log;
@@ -370,7 +449,8 @@ TEST_F(Farm, BadSubmissionsAreClearErrorsAndNothingStoredIsLost) {
                "robot 'l7'");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--grid", "30:0:-5"}, "30:0:-5");
   expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--grid", "thirty"}, "thirty");
-  expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--robot", "l7"}, "robot");
+  expect_error({"submit", "--motions", dir_.File("lib"), "--expert", "builtin:hold", "--robot", "l7"},
+               "library is for robot 'g1', --robot is 'l7'");
   // A library at 30 fps: the expert's env steps at 50 Hz.
   {
     auto robot = RobotModel::Load(SourcePath("configs/robots/g1.textproto"));
