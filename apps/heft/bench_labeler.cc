@@ -3,6 +3,8 @@
 // linear (Algorithm 1) and bisection searches.
 #include "apps/heft/bench_labeler.h"
 
+#include <sys/resource.h>
+
 #include <unistd.h>
 
 #include <chrono>
@@ -115,6 +117,14 @@ int BenchLabeler(const BenchLabelerOptions& o) {
       return v;
     };
     const std::string db = (dir / "jobs.db").string();
+    // CPU time of the farm's processes (coordinator, workers, the submit
+    // CLI), measured when they are reaped.
+    auto children_cpu_s = [] {
+      rusage u{};
+      getrusage(RUSAGE_CHILDREN, &u);
+      return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+    };
+    const double cpu_before = children_cpu_s();
     auto coordinator = cluster::ChildProcess::Spawn(with({"coordinator", "--db", db, "--lease", "60"}),
                                                     (dir / "coordinator.log").string());
     std::vector<cluster::ChildProcess> workers;
@@ -137,20 +147,27 @@ int BenchLabeler(const BenchLabelerOptions& o) {
     if (job.rfind("job-", 0) != 0) ThrowError("bench labeler: submit failed: {}", job);
     auto store = labeler::JobStore::Open(db);
     while (store->GetJob(job).state != labeler::JobState::kDone) {
+      if (store->GetJob(job).state == labeler::JobState::kFailed) {
+        ThrowError("bench labeler: job {} failed; see the worker logs in {}", job, dir.string());
+      }
       if (Since(t0) > 1800) ThrowError("bench labeler: the farm did not finish in 30 min");
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
     const double wall = Since(t0);
     for (auto& w : workers) w.Stop(5);
     coordinator.Stop(5);
+    const double cpu_s = children_cpu_s() - cpu_before;
     // The farm labels the same windows as the in-process linear search
     // (same plan: one candidate at a time), so it simulates the same steps.
+    // Core-seconds are the CPU time its processes used (from their start,
+    // so each worker's first job load is in it).
     const int cores = std::min<int>(o.workers, static_cast<int>(std::thread::hardware_concurrency()));
-    farm_windows_per_core_s = windows / (wall * cores);
-    farm_steps_per_core_s = linear_stats.steps_simulated / (wall * cores);
-    std::printf("farm:                 %.0f windows in %.1f s on %d workers: %.3f windows/core-s, %.0f steps/core-s "
-                "(%.3f of raw rollouts; includes job load, leasing, DDS, SQLite)\n",
-                windows, wall, o.workers, farm_windows_per_core_s, farm_steps_per_core_s,
+    farm_windows_per_core_s = windows / cpu_s;
+    farm_steps_per_core_s = linear_stats.steps_simulated / cpu_s;
+    std::printf("farm:                 %.0f windows in %.1f s wall on %d workers, %.1f CPU-s measured (%.1f core-s of "
+                "wall): %.3f windows/CPU-s, %.0f steps/CPU-s (%.3f of raw rollouts; includes job load, leasing, DDS, "
+                "SQLite and the coordinator)\n",
+                windows, wall, o.workers, cpu_s, wall * cores, farm_windows_per_core_s, farm_steps_per_core_s,
                 farm_steps_per_core_s / raw_steps_per_s);
   }
   fs::remove_all(dir);
