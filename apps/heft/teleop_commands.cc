@@ -1,6 +1,8 @@
 #include "apps/heft/teleop_commands.h"
 
+#include <chrono>
 #include <cstdio>
+#include <thread>
 #include <filesystem>
 #include <vector>
 
@@ -87,7 +89,13 @@ int TeleopMode(const TeleopModeOptions& options) {
   }
   if (r.mode < 0) ThrowError("mode '{}': expected passive, standby, policy, damping or estop", options.mode);
   LcmEndpoint lcm(options.lcm_url);
-  if (!lcm.Publish(lcm_channels::kModeRequest, r)) ThrowError("{}: could not publish the request", lcm.url());
+  // UDP may drop one datagram: an e-stop or damping request goes out 5
+  // times over 40 ms (the gateway honors each; repeats change nothing).
+  const int copies = r.mode == heft_lcm::mode_request_t::DAMPING ? 5 : 1;
+  for (int i = 0; i < copies; ++i) {
+    if (!lcm.Publish(lcm_channels::kModeRequest, r)) ThrowError("{}: could not publish the request", lcm.url());
+    if (i + 1 < copies) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   std::printf("sent %s (seq %lld) on %s\n", options.mode.c_str(), static_cast<long long>(r.seq), lcm.url().c_str());
   return 0;
 }

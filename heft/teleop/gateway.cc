@@ -49,7 +49,10 @@ class ReferenceFollower final : public TeleopPolicy {
       action[j] = static_cast<float>((q_ref[j] - robot_.default_pos()[j]) / robot_.action_scale()[j]);
     }
   }
-  std::string Describe() const override { return "builtin:reference (scripted: PD to the reference's joints)"; }
+  std::string Describe() const override {
+    return "builtin:reference (scripted: PD to the reference's joints, standby gains)";
+  }
+  bool uses_standby_gains() const override { return true; }
 
  private:
   const RobotModel& robot_;
@@ -168,6 +171,7 @@ class TeleopGateway::RefWindow final : public ReferenceFrames {
     return frames_[head_];
   }
   void Clear() { count_ = 0; }
+  int capacity() const { return static_cast<int>(frames_.size()); }
   int count() const { return count_; }
   const RefFrame& Newest() const { return frames_[head_]; }
   // The frame `offset` ticks from "now", clamped to what is held.
@@ -282,6 +286,11 @@ void TeleopGateway::SetMode(TeleopMode to, const std::string& cause, int64_t now
     for (int j = 0; j < nq_; ++j) {
       standby_from_[j] = from == TeleopMode::kPolicy && have_last_q_des_ ? last_q_des_[j] : state_.q[j];
     }
+    if (from != TeleopMode::kPolicy) {
+      // The first standby command steps from where the robot is.
+      std::copy(state_.q.begin(), state_.q.end(), last_q_des_.begin());
+      have_last_q_des_ = true;
+    }
     standby_start_us_ = now_us;
   }
   if (to == TeleopMode::kPolicy) {
@@ -307,18 +316,36 @@ bool TeleopGateway::VrFresh(int64_t now_us) const {
   return have_vr_ && now_us - vr_time_us_ <= config_.stale_vr_ms() * 1000.0;
 }
 
-void TeleopGateway::OnVrFrame(const heft_lcm::vr_frame_t& frame, int64_t now_us) {
+void TeleopGateway::OnVrFrame(const heft_lcm::vr_frame_t& frame, int64_t now_us, int64_t wall_us) {
+  if (wall_us < 0) wall_us = now_us;
   const std::string error = ValidateVrFrame(frame);
   if (!error.empty()) return Reject(&counters_.vr_rejected, "VR frame seq " + std::to_string(frame.seq) + ": " + error);
-  if (frame.timestamp_us > now_us + config_.future_tolerance_ms() * 1000.0) {
+  if (frame.source != heft_lcm::vr_frame_t::SOURCE_TRACKERS) {
+    return Reject(&counters_.vr_rejected,
+                  fmt::format("VR frame seq {}: source {} (a full-body joint set) is not supported by this gateway; "
+                              "send SOURCE_TRACKERS (0)",
+                              frame.seq, int{frame.source}));
+  }
+  if (frame.timestamp_us > wall_us + config_.future_tolerance_ms() * 1000.0) {
     return Reject(&counters_.vr_rejected,
                   fmt::format("VR frame seq {}: timestamp {} us is {:.1f} ms in the future", frame.seq,
-                              frame.timestamp_us, (frame.timestamp_us - now_us) / 1000.0));
+                              frame.timestamp_us, (frame.timestamp_us - wall_us) / 1000.0));
   }
-  if (have_vr_ && (frame.timestamp_us <= vr_.timestamp_us || frame.seq <= vr_.seq)) {
+  if (config_.max_vr_frame_age_ms() > 0 && frame.timestamp_us < wall_us - config_.max_vr_frame_age_ms() * 1000.0) {
     return Reject(&counters_.vr_rejected,
-                  fmt::format("VR frame seq {} at {} us goes backwards (last accepted: seq {} at {} us)", frame.seq,
-                              frame.timestamp_us, vr_.seq, vr_.timestamp_us));
+                  fmt::format("VR frame seq {}: {:.1f} ms old on arrival (limit {} ms)", frame.seq,
+                              (wall_us - frame.timestamp_us) / 1000.0, config_.max_vr_frame_age_ms()));
+  }
+  const bool gap = !VrFresh(now_us);
+  if (have_vr_ && (frame.timestamp_us <= vr_.timestamp_us || frame.seq <= vr_.seq)) {
+    // After a gap a lower seq (with a newer timestamp) is a restarted stream.
+    const bool restarted = gap && frame.timestamp_us > vr_.timestamp_us;
+    if (!restarted) {
+      return Reject(&counters_.vr_rejected,
+                    fmt::format("VR frame seq {} at {} us goes backwards (last accepted: seq {} at {} us)", frame.seq,
+                                frame.timestamp_us, vr_.seq, vr_.timestamp_us));
+    }
+    GetLogger(kLogger)->info("VR stream restarted: seq {} after seq {}", frame.seq, vr_.seq);
   }
   bool has_head_and_hands = true;
   for (const char* needed : {"head", "left_hand", "right_hand"}) {
@@ -340,8 +367,12 @@ void TeleopGateway::OnRobotState(const heft_lcm::robot_state_t& state, int64_t n
     return Reject(&counters_.state_rejected, "robot state tick " + std::to_string(state.tick) + ": " + error);
   }
   if (have_state_ && state.tick <= state_.tick) {
-    return Reject(&counters_.state_rejected,
-                  fmt::format("robot state tick {} is not after tick {}", state.tick, state_.tick));
+    // After a gap a lower tick is a restarted robot (or bridge).
+    if (StateFresh(now_us)) {
+      return Reject(&counters_.state_rejected,
+                    fmt::format("robot state tick {} is not after tick {}", state.tick, state_.tick));
+    }
+    GetLogger(kLogger)->info("robot state restarted: tick {} after tick {}", state.tick, state_.tick);
   }
   state_ = state;
   have_state_ = true;
@@ -349,45 +380,45 @@ void TeleopGateway::OnRobotState(const heft_lcm::robot_state_t& state, int64_t n
   ++counters_.states;
 }
 
-bool TeleopGateway::OnModeRequest(const heft_lcm::mode_request_t& r, int64_t now_us) {
+bool TeleopGateway::OnModeRequest(const heft_lcm::mode_request_t& r, int64_t now_us, int64_t wall_us) {
+  if (wall_us < 0) wall_us = now_us;
   ++counters_.mode_requests;
   const std::string who = r.source.empty() ? "an operator" : r.source;
-  if (r.estop) {
-    // An e-stop is honored whatever else the message says.
-    estop_latched_ = true;
-    SetMode(TeleopMode::kDamping, "e-stop from " + who, now_us);
-    last_request_seq_ = std::max(last_request_seq_, r.seq);
+  if (r.estop || r.mode == heft_lcm::mode_request_t::DAMPING) {
+    // Honored whatever its seq or timestamp: safety never waits on a check.
+    SetMode(TeleopMode::kDamping, (r.estop ? "e-stop from " : "damping requested by ") + who, now_us);
     return true;
   }
   if (r.mode < 0 || r.mode > 3) {
     Reject(&counters_.mode_requests_rejected, fmt::format("mode request seq {}: mode {} is not 0..3", r.seq, int{r.mode}));
     return false;
   }
-  if (r.seq <= last_request_seq_) {
+  auto last = last_request_seq_.find(who);
+  if (last != last_request_seq_.end() && r.seq <= last->second) {
     Reject(&counters_.mode_requests_rejected,
-           fmt::format("mode request seq {}: not after seq {} (replayed or reordered)", r.seq, last_request_seq_));
+           fmt::format("mode request seq {} from {}: not after its seq {} (replayed or reordered)", r.seq, who,
+                       last->second));
     return false;
   }
-  const double age_s = (now_us - r.timestamp_us) / 1e6;
+  const double age_s = (wall_us - r.timestamp_us) / 1e6;
   if (age_s > config_.max_mode_request_age_s() || age_s < -config_.future_tolerance_ms() / 1000.0) {
     Reject(&counters_.mode_requests_rejected,
            fmt::format("mode request seq {}: timestamp {:.3f} s from now (limit {} s)", r.seq, -age_s,
                        config_.max_mode_request_age_s()));
     return false;
   }
-  last_request_seq_ = r.seq;
+  last_request_seq_[who] = r.seq;
   const auto to = static_cast<TeleopMode>(r.mode);
   std::string refusal;
-  if (to == TeleopMode::kDamping) {
-    SetMode(to, "damping requested by " + who, now_us);
-    return true;
-  }
+  const int window_frames = window_->capacity();
   if (to == TeleopMode::kPassive) {
-    estop_latched_ = false;
-    SetMode(to, "passive requested by " + who, now_us);
-    return false;
-  }
-  if (mode_ == TeleopMode::kDamping) {
+    if (mode_ == TeleopMode::kPolicy) {
+      refusal = "not from policy (request standby or damping first)";
+    } else {
+      SetMode(to, "passive requested by " + who, now_us);
+      return false;
+    }
+  } else if (mode_ == TeleopMode::kDamping) {
     refusal = "damping is latched: request passive first";
   } else if (!StateFresh(now_us)) {
     refusal = "no fresh robot state";
@@ -400,6 +431,9 @@ bool TeleopGateway::OnModeRequest(const heft_lcm::mode_request_t& r, int64_t now
     refusal = "the standby ramp has not finished";
   } else if (!VrFresh(now_us)) {
     refusal = "no fresh VR frames";
+  } else if (fresh_vr_ticks_ < window_frames) {
+    refusal = fmt::format("the reference window holds {} fresh frames of {} (history and future steps)",
+                          fresh_vr_ticks_, window_frames);
   } else {
     SetMode(to, "policy requested by " + who, now_us);
     return false;
@@ -411,11 +445,20 @@ bool TeleopGateway::OnModeRequest(const heft_lcm::mode_request_t& r, int64_t now
 }
 
 void TeleopGateway::RetargetLatest() {
-  // Tracker positions scaled about the pelvis tracker (or the head).
+  // Tracker positions scaled about the pelvis tracker; without one, about
+  // the point on the floor below the head (heights scale from the floor).
   const int n = vr_.num_points;
-  int anchor = -1;
+  int anchor = -1, head = -1;
   for (int i = 0; i < n; ++i) {
     if (vr_.names[i] == "pelvis") anchor = i;
+    if (vr_.names[i] == "head") head = i;
+  }
+  double origin[3] = {0, 0, 0};
+  if (anchor >= 0) {
+    for (int c = 0; c < 3; ++c) origin[c] = vr_.position[anchor][c];
+  } else if (head >= 0) {
+    origin[0] = vr_.position[head][0];
+    origin[1] = vr_.position[head][1];
   }
   targets_.clear();
   for (int i = 0; i < n; ++i) {
@@ -426,10 +469,7 @@ void TeleopGateway::RetargetLatest() {
     if (body_id < 0) continue;  // trackers the robot has no body for
     TrackerTarget t;
     t.body = body_id;
-    for (int c = 0; c < 3; ++c) {
-      const double origin = anchor >= 0 ? vr_.position[anchor][c] : 0.0;
-      t.pos[c] = anchor >= 0 ? origin + config_.tracker_scale() * (vr_.position[i][c] - origin) : vr_.position[i][c];
-    }
+    for (int c = 0; c < 3; ++c) t.pos[c] = origin[c] + config_.tracker_scale() * (vr_.position[i][c] - origin[c]);
     const auto& q = vr_.orientation[i];
     t.has_orientation = q[0] != 0 || q[1] != 0 || q[2] != 0 || q[3] != 0;
     for (int c = 0; c < 4; ++c) t.quat[c] = q[c];
@@ -532,24 +572,27 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
         kd = robot_->kd()[j] * spec.standby_kd_scale();
         break;
       }
-      case TeleopMode::kPolicy:
+      case TeleopMode::kPolicy: {
+        const bool stiff = policy_->uses_standby_gains();
         target = q_des_[j];
-        kp = robot_->kp()[j];
-        kd = robot_->kd()[j];
+        kp = robot_->kp()[j] * (stiff ? spec.standby_kp_scale() : 1.0);
+        kd = robot_->kd()[j] * (stiff ? spec.standby_kd_scale() : 1.0);
         break;
+      }
     }
     if (limited) {
-      // Joint range less a margin, a per-tick step from the last command,
-      // and the torque kp (q_des - q) may ask for.
+      // The torque kp (q_des - q) may ask for, the joint range less a
+      // margin, then a per-tick step from the last command (last, so range
+      // and step always hold).
+      if (kp > 0) {
+        const double reach = robot_->torque_limit()[j] / kp;
+        target = std::clamp(target, state_.q[j] - reach, state_.q[j] + reach);
+      }
       const double margin = config_.joint_limit_margin_rad();
       target = std::clamp(target, robot_->joint_lower()[j] + margin, robot_->joint_upper()[j] - margin);
       if (have_last_q_des_) {
         const double step = config_.max_joint_step_rad();
         target = std::clamp(target, last_q_des_[j] - step, last_q_des_[j] + step);
-      }
-      if (kp > 0) {
-        const double reach = robot_->torque_limit()[j] / kp;
-        target = std::clamp(target, state_.q[j] - reach, state_.q[j] + reach);
       }
     }
     cmd->q_des[j] = static_cast<float>(target);
@@ -557,7 +600,7 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
     cmd->kd[j] = static_cast<float>(kd);
     last_q_des_[j] = target;
   }
-  have_last_q_des_ = limited;
+  if (!limited) have_last_q_des_ = false;
   cmd->seq = ++seq_;
   cmd->timestamp_us = now_us;
   SealCommand(*cmd);
@@ -570,7 +613,8 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
   return true;
 }
 
-bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd) {
+bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd, int64_t wall_us) {
+  (void)wall_us;  // no sender timestamps to check at a tick
   const auto t0 = std::chrono::steady_clock::now();
   ++counters_.ticks;
   if (!have_state_) return false;
@@ -589,10 +633,16 @@ bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd) {
       SetMode(TeleopMode::kDamping, "guard: " + guard, now_us);
     }
   }
-  // VR: hold, then standby.
+  // VR: hold, then standby. After a gap the window starts over, so the
+  // student never sees held frames stitched to a new pose.
   if (VrFresh(now_us)) {
     vr_stale_since_us_ = -1;
-  } else if (mode_ == TeleopMode::kPolicy) {
+    if (fresh_vr_ticks_ == 0 && mode_ != TeleopMode::kPolicy) window_->Clear();
+    ++fresh_vr_ticks_;
+  } else {
+    fresh_vr_ticks_ = 0;
+  }
+  if (!VrFresh(now_us) && mode_ == TeleopMode::kPolicy) {
     if (vr_stale_since_us_ < 0) {
       vr_stale_since_us_ = now_us;
       ++counters_.stale_vr_events;
@@ -617,9 +667,9 @@ bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd) {
   return sendable;
 }
 
-bool TeleopGateway::EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) {
+bool TeleopGateway::EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* cmd, const std::string& cause) {
   if (!have_state_) return false;
-  SetMode(TeleopMode::kDamping, "e-stop", now_us);
+  SetMode(TeleopMode::kDamping, cause, now_us);
   return FillCommand(now_us, cmd);
 }
 

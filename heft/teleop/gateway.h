@@ -14,30 +14,43 @@
 //   DAMPING  kp = 0, kd only: the e-stop and fault mode. Latched: it is left
 //            only by a PASSIVE request (then STANDBY, then POLICY).
 // Requests: STANDBY from PASSIVE or POLICY; POLICY from a finished STANDBY
-// with fresh VR frames and robot state; PASSIVE from anything; DAMPING or
-// estop from anything. Every transition is logged with its cause.
+// with fresh robot state and a reference window full of fresh VR frames;
+// PASSIVE from STANDBY or DAMPING (never from POLICY: a walking robot must
+// not go limp on one request); DAMPING or estop from anything. Sequence
+// numbers are checked per request source. Every transition is logged with
+// its cause.
 //
 // Safety, checked every tick (and on every message):
 //   - a VR frame that fails validation (NaN, inf, out of range), is stamped
-//     more than future_tolerance_ms ahead of now, or goes backwards in time
-//     or seq is rejected and counted;
+//     more than future_tolerance_ms ahead of now or more than
+//     max_vr_frame_age_ms behind it, or goes backwards in time or seq is
+//     rejected and counted (after a gap longer than stale_vr_ms a lower seq
+//     is a restarted stream and is accepted);
 //   - VR input older than stale_vr_ms: POLICY holds the last reference; if
-//     it stays stale for stale_vr_hold_s more, the gateway ramps to STANDBY;
+//     it stays stale for stale_vr_hold_s more, the gateway ramps to STANDBY.
+//     After a gap the reference window starts over, and POLICY needs it
+//     full of fresh frames again (history and future steps);
 //   - robot state older than stale_state_ms (or none): DAMPING from STANDBY
 //     or POLICY; a state that fails validation or repeats a tick is
-//     rejected and counted (so it does not count as fresh);
+//     rejected and counted (so it does not count as fresh); after a gap
+//     longer than stale_state_ms a lower tick is a restarted robot;
 //   - guards (STANDBY, POLICY): base tilt > max_tilt_deg, |dq| >
 //     max_joint_vel_rps, |gyro| > max_gyro_rps -> DAMPING;
-//   - command limits: q_des inside the joint range less a margin, moving at
-//     most max_joint_step_rad per tick, and kp (q_des - q) within the torque
-//     limit; tau_ff = 0;
-//   - an e-stop request puts the very next command (EmergencyCommand, sent
-//     by the service at once) and every one after it in DAMPING;
+//   - command limits, in this order: kp (q_des - q) within the torque limit,
+//     q_des inside the joint range less a margin, and at most
+//     max_joint_step_rad from the previous command (from the measured q
+//     when standby starts). Range and step always hold; the torque bound
+//     holds unless the step limit keeps q_des from following a fast q;
+//     tau_ff = 0;
+//   - an e-stop or damping request puts the very next command
+//     (EmergencyCommand, sent by the service at once) and every one after
+//     it in DAMPING, whatever its seq or timestamp;
 //   - every command is sealed with its CRC and checked again before it may
 //     be sent (CommandSendable).
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -62,6 +75,10 @@ class TeleopPolicy {
   virtual int observation_dim() const = 0;
   virtual void Act(const float* observation, float* action) = 0;
   virtual std::string Describe() const = 0;
+  // PD gains in POLICY: the RobotSpec's (what a student is trained with),
+  // or its standby gains (a controller without balance needs the stiffer
+  // gains to stand, as the labeler's built-in experts do).
+  virtual bool uses_standby_gains() const { return false; }
 };
 
 // "builtin:reference" (the scripted reference follower: actions that put
@@ -97,23 +114,30 @@ class TeleopGateway {
                 const config::EnvConfig& env_config, std::unique_ptr<TeleopPolicy> policy);
   ~TeleopGateway();
 
-  // Received messages, with the receiver's clock (CLOCK_REALTIME us).
-  void OnVrFrame(const heft_lcm::vr_frame_t& frame, int64_t now_us);
+  // Received messages. `now_us`: the receiver's monotonic clock (every
+  // freshness check, ramp and hold runs on it, so a wall-clock step cannot
+  // make stale input look fresh); `wall_us`: its CLOCK_REALTIME, against
+  // which the senders' timestamps are checked (-1: the same as now_us, for
+  // tests on one synthetic clock).
+  void OnVrFrame(const heft_lcm::vr_frame_t& frame, int64_t now_us, int64_t wall_us = -1);
   void OnRobotState(const heft_lcm::robot_state_t& state, int64_t now_us);
-  // True when it was an e-stop (the caller sends EmergencyCommand at once).
-  bool OnModeRequest(const heft_lcm::mode_request_t& request, int64_t now_us);
+  // True when it asks for damping (e-stop or a damping request): the
+  // caller sends EmergencyCommand at once.
+  bool OnModeRequest(const heft_lcm::mode_request_t& request, int64_t now_us, int64_t wall_us = -1);
 
-  // One control tick: safety checks and mode updates, then the command for
-  // this tick (sealed). Returns false if there is nothing to send: no robot
-  // state yet, or the command failed its own check (counted in
-  // commands_refused; a command that fails it is never sent).
-  bool Tick(int64_t now_us, heft_lcm::robot_command_t* command);
+  // One control tick (now_us monotonic, wall_us as above): safety checks
+  // and mode updates, then the command for this tick (sealed). Returns
+  // false if there is nothing to send: no robot state yet, or the command
+  // failed its own check (counted in commands_refused; a command that fails
+  // it is never sent).
+  bool Tick(int64_t now_us, heft_lcm::robot_command_t* command, int64_t wall_us = -1);
   // A sealed damping command from the latest state (no tick's work), for an
   // e-stop between ticks. False without a robot state.
-  bool EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* command);
+  bool EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* command, const std::string& cause = "e-stop");
 
   heft_lcm::gateway_status_t Status(int64_t now_us) const;
   TeleopMode mode() const { return mode_; }
+  int num_joints() const { return nq_; }
   const std::vector<TeleopTransition>& transitions() const { return transitions_; }
   const TeleopCounters& counters() const { return counters_; }
   // Ticks the reference lags the newest VR frame (the future steps' cost).
@@ -147,7 +171,6 @@ class TeleopGateway {
   int future_ = 0;
 
   TeleopMode mode_ = TeleopMode::kPassive;
-  bool estop_latched_ = false;
   std::vector<TeleopTransition> transitions_;
   TeleopCounters counters_;
 
@@ -158,7 +181,8 @@ class TeleopGateway {
   bool have_vr_ = false, vr_pending_ = false;
   heft_lcm::vr_frame_t vr_;
   int64_t vr_time_us_ = 0, vr_stale_since_us_ = -1;
-  int64_t last_request_seq_ = -1;
+  int fresh_vr_ticks_ = 0;  // consecutive ticks with fresh VR since the last gap
+  std::map<std::string, int64_t> last_request_seq_;  // per source
 
   // Retargeting and the reference window.
   std::unique_ptr<OnlineRetargeter> retargeter_;

@@ -15,6 +15,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// The gateway's timers run on the monotonic clock.
+int64_t MonotonicNowUs() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch()).count();
+}
+
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -26,11 +31,11 @@ double Quantile(std::vector<double> v, double q) {
 
 std::string GatewayRunSummary::Describe() const {
   return fmt::format(
-      "ticks={} commands_published={} emergency_commands={} mode={} vr_frames={} vr_rejected={} states={} "
+      "ticks={} missed_ticks={} commands_published={} commands_refused_at_send={} emergency_commands={} mode={} vr_frames={} vr_rejected={} states={} "
       "state_rejected={} mode_requests={} mode_requests_rejected={} commands_refused={} stale_vr_events={} "
       "stale_state_events={} guard_trips={} policy_ticks={} held_reference_ticks={} jitter_p50_us={:.0f} "
       "jitter_p99_us={:.0f} jitter_max_us={:.0f} compute_p50_us={:.0f} compute_p99_us={:.0f} compute_max_us={:.0f}",
-      ticks, commands_published, emergency_commands, final_mode, counters.vr_frames, counters.vr_rejected,
+      ticks, missed_ticks, commands_published, commands_refused_at_send, emergency_commands, final_mode, counters.vr_frames, counters.vr_rejected,
       counters.states, counters.state_rejected, counters.mode_requests, counters.mode_requests_rejected,
       counters.commands_refused, counters.stale_vr_events, counters.stale_state_events, counters.guard_trips,
       counters.policy_ticks, counters.held_reference_ticks, jitter_p50_us, jitter_p99_us, jitter_max_us,
@@ -42,25 +47,27 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
   auto log = GetLogger("teleop");
   GatewayRunSummary summary;
   heft_lcm::robot_command_t command;
+  const int num_joints = gateway.num_joints();
   auto publish = [&](heft_lcm::robot_command_t& c) {
     std::string why;
-    if (!CommandSendable(c, static_cast<int>(c.q_des.size()), &why)) {
+    if (!CommandSendable(c, num_joints, &why)) {
+      ++summary.commands_refused_at_send;
       log->error("not sent: {}", why);
       return false;
     }
     return lcm.Publish(lcm_channels::kRobotCommand, c);
   };
   lcm.Subscribe<heft_lcm::vr_frame_t>(lcm_channels::kVrFrame, [&](const std::string&, const heft_lcm::vr_frame_t& f) {
-    gateway.OnVrFrame(f, RealtimeNowUs());
+    gateway.OnVrFrame(f, MonotonicNowUs(), RealtimeNowUs());
   });
   lcm.Subscribe<heft_lcm::robot_state_t>(lcm_channels::kRobotState,
                                          [&](const std::string&, const heft_lcm::robot_state_t& s) {
-                                           gateway.OnRobotState(s, RealtimeNowUs());
+                                           gateway.OnRobotState(s, MonotonicNowUs());
                                          });
   lcm.Subscribe<heft_lcm::mode_request_t>(
       lcm_channels::kModeRequest, [&](const std::string&, const heft_lcm::mode_request_t& r) {
-        const int64_t now = RealtimeNowUs();
-        if (gateway.OnModeRequest(r, now) && gateway.EmergencyCommand(now, &command)) {
+        const int64_t now = MonotonicNowUs();
+        if (gateway.OnModeRequest(r, now, RealtimeNowUs()) && gateway.EmergencyCommand(now, &command)) {
           // Damping now, not at the next tick.
           if (publish(command)) ++summary.emergency_commands;
         }
@@ -83,14 +90,16 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
     for (auto now = Clock::now(); now < next; now = Clock::now()) {
       lcm.HandleFor(std::chrono::duration<double>(next - now).count());
     }
-    lcm.HandleAvailable();
+    // Bounded, so a message flood cannot starve the tick.
+    for (int i = 0; i < 256 && lcm.HandleFor(0.0) > 0; ++i) {
+    }
     const auto started = Clock::now();
     jitter_us.push_back(std::chrono::duration<double, std::micro>(started - next).count());
-    const int64_t now_us = RealtimeNowUs();
+    const int64_t now_us = MonotonicNowUs(), wall_us = RealtimeNowUs();
     if (options.auto_engage) {
       const TeleopMode mode = gateway.mode();
       heft_lcm::mode_request_t r{};
-      r.timestamp_us = now_us;
+      r.timestamp_us = wall_us;
       r.source = "auto-engage";
       r.estop = false;
       r.mode = -1;
@@ -99,10 +108,10 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
       if (mode == TeleopMode::kStandby && c.vr_frames > 0 && summary.ticks % 25 == 0) r.mode = 2;
       if (r.mode >= 0) {
         r.seq = ++auto_seq;
-        gateway.OnModeRequest(r, now_us);
+        gateway.OnModeRequest(r, now_us, wall_us);
       }
     }
-    if (gateway.Tick(now_us, &command)) {
+    if (gateway.Tick(now_us, &command, wall_us)) {
       if (options.corrupt_crc_every > 0 && (summary.ticks + 1) % options.corrupt_crc_every == 0) {
         command.crc ^= 0x1;  // fault injection: this one must not go out
       }
@@ -112,11 +121,19 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
     if (summary.ticks % status_every == 0) lcm.Publish(lcm_channels::kGatewayStatus, gateway.Status(now_us));
     ++summary.ticks;
     next += tick;
-    if (Clock::now() > next + 5 * tick) {
-      log->warn("the tick loop fell {} ticks behind; restarting the schedule",
-                std::chrono::duration<double>(Clock::now() - next) / tick);
-      next = Clock::now() + tick;
+    // Late by a whole tick or more: skip the missed ticks (never run them
+    // back to back: the student's history is one frame per 20 ms).
+    const auto now = Clock::now();
+    if (now >= next) {
+      const int64_t missed = 1 + (now - next) / tick;
+      summary.missed_ticks += missed;
+      next += missed * tick;
+      if (summary.missed_ticks <= 10) log->warn("the tick loop fell behind: {} tick(s) skipped", missed);
     }
+  }
+  // Leaving: damping, not the last policy command held by the robot.
+  if (gateway.EmergencyCommand(MonotonicNowUs(), &command, "the gateway is stopping") && publish(command)) {
+    log->info("stopping: sent a damping command");
   }
   summary.jitter_p50_us = Quantile(jitter_us, 0.5);
   summary.jitter_p99_us = Quantile(jitter_us, 0.99);

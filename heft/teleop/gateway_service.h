@@ -2,7 +2,8 @@
 // mode requests, ticks a TeleopGateway at its rate on a steady schedule,
 // and publishes each tick's command (only if it passes CommandSendable)
 // and the gateway status. An e-stop request is answered with a damping
-// command at once, not at the next tick.
+// command at once, not at the next tick, and leaving the loop sends one
+// last damping command. Timers run on the monotonic clock.
 #pragma once
 
 #include <atomic>
@@ -31,7 +32,9 @@ struct GatewayRunOptions {
 
 struct GatewayRunSummary {
   int64_t ticks = 0;
+  int64_t missed_ticks = 0;  // skipped because the loop fell a whole tick behind
   int64_t commands_published = 0;
+  int64_t commands_refused_at_send = 0;
   int64_t emergency_commands = 0;
   // Tick start minus its scheduled time, and the gateway's compute per tick (us).
   double jitter_p50_us = 0, jitter_p99_us = 0, jitter_max_us = 0;

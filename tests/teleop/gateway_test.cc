@@ -37,10 +37,10 @@ class Gateway : public ::testing::Test {
     trackers_ = MakeVrTrackerMap(*robot_, clip_);
     Make();
   }
-  void Make() {
+  void Make(std::unique_ptr<TeleopPolicy> policy = nullptr) {
     const auto layouts = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints());
-    gw_ = std::make_unique<TeleopGateway>(config_, robot_, env_,
-                                          LoadTeleopPolicy(config_.policy(), *robot_, layouts.student));
+    if (!policy) policy = LoadTeleopPolicy(config_.policy(), *robot_, layouts.student);
+    gw_ = std::make_unique<TeleopGateway>(config_, robot_, env_, std::move(policy));
   }
   heft_lcm::robot_state_t State() {
     heft_lcm::robot_state_t s{};
@@ -144,7 +144,8 @@ TEST_F(Gateway, StartsPassiveThenStandbyRampsToTheInitPoseThenPolicyTracks) {
   StepFor(1.0);
   ASSERT_TRUE(Step(&cmd));
   EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
-  EXPECT_NEAR(cmd.kp[0], robot_->kp()[0], 1e-3);
+  // The scripted follower runs on the standby gains (a student on the policy gains).
+  EXPECT_NEAR(cmd.kp[0], robot_->kp()[0] * spec.standby_kp_scale(), 1e-3);
   EXPECT_EQ(gw_->counters().policy_ticks, 51);  // 50 ticks, then one more
   // The reference lags the newest VR frame by the future steps (16 ticks).
   const auto status = gw_->Status(now_);
@@ -259,7 +260,7 @@ TEST_F(Gateway, BadVrFramesAreRejectedCountedAndChangeNothing) {
   // Backwards in time, and a repeated seq.
   f = Vr();
   f.seq = vr_seq_ + 101;
-  f.timestamp_us = now_ - 500000;
+  f.timestamp_us = now_ - 100000;  // older than the last accepted frame
   expect_rejected(f, "goes backwards");
   f = Vr();
   f.seq = vr_seq_ - 1;
@@ -344,24 +345,52 @@ TEST_F(Gateway, GuardsOnTiltJointVelocityAndGyroDamp) {
   EXPECT_NE(Last().cause.find("gyro[1] 15.00"), std::string::npos) << Last().cause;
 }
 
+// A policy that slams every joint from one end of the action range to the
+// other each tick, far outside the joint limits.
+class BangBangPolicy final : public TeleopPolicy {
+ public:
+  BangBangPolicy(int dim, int nq) : dim_(dim), nq_(nq) {}
+  int observation_dim() const override { return dim_; }
+  void Act(const float*, float* action) override {
+    sign_ = -sign_;
+    for (int j = 0; j < nq_; ++j) action[j] = 10.0f * sign_ * (j % 2 ? 1.0f : -1.0f);
+  }
+  std::string Describe() const override { return "bang-bang (test)"; }
+
+ private:
+  int dim_, nq_;
+  float sign_ = 1;
+};
+
 TEST_F(Gateway, CommandsStayInsideJointTorqueAndRateLimits) {
-  // A reference far from the robot: the commands must still respect every limit.
+  const auto layouts = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints());
+  Make(std::make_unique<BangBangPolicy>(layouts.student.dim(), robot_->num_joints()));
   Engage();
   heft_lcm::robot_command_t prev, cmd;
-  Step(&prev);
+  // The last standby command is the first "previous": the switch to policy is checked too.
+  ASSERT_TRUE(Step(&prev));
   const double margin = config_.joint_limit_margin_rad();
+  int range_bound = 0, step_bound = 0;
   for (int i = 0; i < 100; ++i) {
+    // The measured joints wander too.
     ASSERT_TRUE(Step(&cmd));
     for (int j = 0; j < cmd.num_joints; ++j) {
-      EXPECT_GE(cmd.q_des[j], robot_->joint_lower()[j] + margin - 1e-5);
-      EXPECT_LE(cmd.q_des[j], robot_->joint_upper()[j] - margin + 1e-5);
-      EXPECT_LE(std::abs(cmd.q_des[j] - prev.q_des[j]), config_.max_joint_step_rad() + 1e-5);
+      const double lo = robot_->joint_lower()[j] + margin, hi = robot_->joint_upper()[j] - margin;
+      EXPECT_GE(cmd.q_des[j], lo - 1e-5);
+      EXPECT_LE(cmd.q_des[j], hi + 1e-5);
+      const double step = std::abs(cmd.q_des[j] - prev.q_des[j]);
+      EXPECT_LE(step, config_.max_joint_step_rad() + 1e-5);
+      range_bound += std::abs(cmd.q_des[j] - lo) < 1e-4 || std::abs(cmd.q_des[j] - hi) < 1e-4;
+      step_bound += std::abs(step - config_.max_joint_step_rad()) < 1e-4;
       const double q = robot_->init_pos()[j];  // the synthetic state
       EXPECT_LE(std::abs(cmd.kp[j] * (cmd.q_des[j] - q)), robot_->torque_limit()[j] * (1 + 1e-5));
       EXPECT_EQ(cmd.tau_ff[j], 0.0f);
     }
     prev = cmd;
   }
+  // The limits did the work (the policy asked for far more).
+  EXPECT_GT(step_bound, 100);
+  EXPECT_GT(gw_->counters().policy_ticks, 100);
 }
 
 TEST_F(Gateway, ACommandWithACorruptedCrcIsNeverSendable) {
@@ -398,6 +427,76 @@ TEST_F(Gateway, BadConfigsAndPoliciesAreClearErrors) {
     std::fclose(f);
   }
   EXPECT_NE(testing::ErrorOf([&] { LoadTeleopConfig(path); }).find("field stale_state_ms: -5"), std::string::npos);
+}
+
+TEST_F(Gateway, DampingRequestsAreHonoredWhateverTheirSeqAndPassiveIsRefusedFromPolicy) {
+  Engage();
+  StepFor(0.2);
+  auto r = Request(heft_lcm::mode_request_t::PASSIVE);
+  gw_->OnModeRequest(r, now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy);
+  EXPECT_NE(gw_->counters().last_rejection.find("not from policy"), std::string::npos);
+  r = Request(heft_lcm::mode_request_t::DAMPING);
+  r.seq = -5;                            // replayed
+  r.timestamp_us = now_ - 60'000'000;    // a minute old
+  EXPECT_TRUE(gw_->OnModeRequest(r, now_));
+  EXPECT_EQ(gw_->mode(), TeleopMode::kDamping);
+  // Sources have their own sequences: another source's low seq is fine.
+  auto other = Request(heft_lcm::mode_request_t::PASSIVE);
+  other.seq = 1;
+  other.source = "console-2";
+  gw_->OnModeRequest(other, now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPassive) << gw_->counters().last_rejection;
+}
+
+TEST_F(Gateway, AfterAVrGapPolicyWaitsForAWholeWindowOfFreshFrames) {
+  Engage();
+  StepFor(0.2);
+  feed_vr_ = false;
+  StepFor(1.0);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kStandby);
+  StepFor(config_.standby_ramp_s());
+  // The stream restarts from seq 0 (a new replay): accepted after the gap.
+  vr_seq_ = 0;
+  feed_vr_ = true;
+  StepFor(0.1);  // 5 fresh frames: not enough for 16 future + 8 past + now
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kStandby);
+  EXPECT_NE(gw_->counters().last_rejection.find("the reference window holds 5 fresh frames of 25"), std::string::npos)
+      << gw_->counters().last_rejection;
+  StepFor(0.4);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  EXPECT_EQ(gw_->mode(), TeleopMode::kPolicy) << gw_->counters().last_rejection;
+  EXPECT_EQ(gw_->counters().vr_rejected, 0);
+}
+
+TEST_F(Gateway, ARestartedRobotIsAcceptedAfterAGapButNotARepeatedTickWhileFresh) {
+  Step();
+  auto s = State();
+  gw_->OnRobotState(s, now_);
+  s.tick = 1;
+  gw_->OnRobotState(s, now_ + 1000);
+  EXPECT_EQ(gw_->counters().state_rejected, 1);
+  // 100 ms later (stale), the robot restarted: tick 1 is accepted.
+  gw_->OnRobotState(s, now_ + 100000);
+  EXPECT_EQ(gw_->counters().state_rejected, 1);
+}
+
+TEST_F(Gateway, LateAndFullBodyVrFramesAreRejected) {
+  Step();
+  auto f = Vr();
+  f.seq = 1000;
+  f.timestamp_us = now_ - 400000;  // 400 ms old on arrival (limit 250 ms)
+  gw_->OnVrFrame(f, now_);
+  EXPECT_NE(gw_->counters().last_rejection.find("400.0 ms old on arrival"), std::string::npos)
+      << gw_->counters().last_rejection;
+  f = Vr();
+  f.seq = 1001;
+  f.timestamp_us = now_ + 10;
+  f.source = heft_lcm::vr_frame_t::SOURCE_BODY;
+  gw_->OnVrFrame(f, now_);
+  EXPECT_NE(gw_->counters().last_rejection.find("not supported"), std::string::npos) << gw_->counters().last_rejection;
+  EXPECT_EQ(gw_->counters().vr_rejected, 2);
 }
 
 }  // namespace

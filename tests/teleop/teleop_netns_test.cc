@@ -65,6 +65,16 @@ double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_cloc
   return std::chrono::duration<double>(b - a).count();
 }
 
+// configs/teleop/l7.textproto with the stale-input limits widened: these
+// tests share two cores with builds, where a process can stall for tens
+// of ms; the limits themselves are tested to the tick in gateway_test.cc.
+std::string TolerantTeleopConfig(const testing::TempDir& dir) {
+  const std::string path = dir.File("teleop.textproto");
+  std::ofstream(path) << "robot: \"l7\"\npolicy: \"builtin:reference\"\n"
+                      << "stale_state_ms: 250\nstale_vr_ms: 250\nmax_vr_frame_age_ms: 500\n";
+  return path;
+}
+
 class TeleopNetns : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -313,8 +323,7 @@ TEST_F(TeleopNetns, AVrWalkingStreamDrivesTheSimulatedRobotThroughTheGateway) {
                                            "--gantry-s", "60", "--duration", "25"},
                                           dir.File("sim.log"));
   auto gateway = cluster::ChildProcess::Spawn({cluster::ServiceBinary("teleop_gateway"), "--config",
-                                               SourcePath("configs/teleop/l7.textproto"), "--auto-engage",
-                                               "--duration", "22"},
+                                               TolerantTeleopConfig(dir), "--auto-engage", "--duration", "22"},
                                               dir.File("gateway.log"));
   // Standby (2 s ramp) needs no VR; policy needs fresh frames: start the
   // stream once the gateway is in standby with its ramp done.
@@ -340,8 +349,24 @@ TEST_F(TeleopNetns, AVrWalkingStreamDrivesTheSimulatedRobotThroughTheGateway) {
   // (the stream's end is a stale-VR fall back to standby, after it).
   const std::string gateway_log = ReadAll(gateway.log_path());
   EXPECT_NE(gateway_log.find("passive -> standby"), std::string::npos) << gateway_log;
-  EXPECT_NE(gateway_log.find("standby -> policy"), std::string::npos) << gateway_log;
-  EXPECT_EQ(gateway_log.find("-> damping"), std::string::npos) << gateway_log;
+  // The transitions the gateway printed at exit.
+  std::vector<std::string> transitions;
+  {
+    std::istringstream lines(gateway_log);
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.rfind("transition ", 0) == 0) transitions.push_back(line.substr(line.find(' ', 11) + 1));
+    }
+  }
+  ASSERT_GE(transitions.size(), 2u) << gateway_log;
+  EXPECT_EQ(transitions[0], "passive -> standby: standby requested by auto-engage");
+  EXPECT_EQ(transitions[1], "standby -> policy: policy requested by auto-engage");
+  // After that only the stream's end (stale VR) and the exit's damping.
+  for (size_t i = 2; i < transitions.size(); ++i) {
+    const bool expected = transitions[i].rfind("policy -> standby: stale VR input", 0) == 0 ||
+                          transitions[i].find("-> damping: the gateway is stopping") != std::string::npos;
+    EXPECT_TRUE(expected) << transitions[i];
+  }
   auto gw = SummaryLine(gateway.log_path(), "teleop_gateway: ");
   EXPECT_EQ(gw["vr_rejected"], "0");
   EXPECT_EQ(gw["state_rejected"], "0");
@@ -392,8 +417,109 @@ TEST_F(TeleopNetns, AVrWalkingStreamDrivesTheSimulatedRobotThroughTheGateway) {
               gw["jitter_p99_us"].c_str(), gw["compute_p99_us"].c_str());
   // The limbs follow the reference (the root is held by the band).
   EXPECT_LT(rel_mpjpe, 0.08);
-  const double height = truths.back().base_pos[2];
-  EXPECT_GT(height, 0.8) << "the robot stayed up";
+}
+
+// The same path with the band released before the policy starts, on a
+// standing stream the scripted follower can balance (squats and sways):
+// the robot follows without falling. Then two safety cases over the real
+// wire: every 25th command has its CRC corrupted after sealing (none may
+// reach the robot), and an e-stop request must be answered by a damping
+// command within one tick.
+TEST_F(TeleopNetns, AStandingStreamIsFollowedWithoutFallingAndEStopDampsWithinATick) {
+  auto robot = RobotModel::Load(testing::RobotSpec("l7"));
+  testing::TempDir dir;
+  const Clip clean = MakeSquatSwayClip(*robot, 8.0, 0.1);
+  {
+    MotionLibraryWriter writer(dir.File("lib"), robot->name(), robot->joint_names(), robot->keypoint_names(),
+                               clean.fps);
+    writer.Add(clean, nullptr, "builtin");
+    writer.Finish();
+  }
+  LcmEndpoint lcm;
+  heft_lcm::gateway_status_t status{};
+  status.mode = -1;
+  double min_height = 1e9;
+  int policy_truths = 0;
+  std::vector<std::pair<std::chrono::steady_clock::time_point, heft_lcm::robot_command_t>> commands;
+  lcm.Subscribe<heft_lcm::gateway_status_t>(lcm_channels::kGatewayStatus,
+                                            [&](const std::string&, const heft_lcm::gateway_status_t& s) { status = s; });
+  lcm.Subscribe<heft_lcm::sim_truth_t>(lcm_channels::kSimTruth, [&](const std::string&, const heft_lcm::sim_truth_t& t) {
+    if (status.mode != heft_lcm::gateway_status_t::POLICY) return;
+    min_height = std::min(min_height, t.base_pos[2]);
+    ++policy_truths;
+  });
+  lcm.Subscribe<heft_lcm::robot_command_t>(lcm_channels::kRobotCommand,
+                                           [&](const std::string&, const heft_lcm::robot_command_t& c) {
+                                             commands.emplace_back(std::chrono::steady_clock::now(), c);
+                                           });
+  auto pump_until = [&](const std::function<bool()>& done, double seconds) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.002);
+    return done();
+  };
+  // The band holds the robot through the 2 s standby ramp only.
+  auto sim = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "robot", "sim", "--robot", "l7",
+                                           "--gantry-s", "2.5", "--duration", "20"},
+                                          dir.File("sim.log"));
+  auto gateway = cluster::ChildProcess::Spawn(
+      {cluster::ServiceBinary("teleop_gateway"), "--config", TolerantTeleopConfig(dir), "--auto-engage",
+       "--duration", "18", "--fault-corrupt-crc-every", "25"},
+      dir.File("gateway.log"));
+  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
+      << ReadAll(gateway.log_path());
+  auto replay = cluster::ChildProcess::Spawn(
+      {cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib"), "--clean"}, dir.File("vr.log"));
+  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::POLICY; }, 15))
+      << ReadAll(gateway.log_path());
+  // Six seconds of policy with the band gone.
+  pump_until([] { return false; }, 6.0);
+  ASSERT_EQ(status.mode, heft_lcm::gateway_status_t::POLICY) << ReadAll(gateway.log_path());
+  EXPECT_GT(policy_truths, 250);
+  EXPECT_GT(min_height, 0.8) << "the robot fell while following";
+  // E-stop from here: the first damping command must follow within a tick.
+  heft_lcm::mode_request_t estop{};
+  estop.timestamp_us = RealtimeNowUs();
+  estop.seq = 1;
+  estop.estop = true;
+  estop.mode = heft_lcm::mode_request_t::DAMPING;
+  estop.source = "test";
+  const size_t before = commands.size();
+  const auto sent = std::chrono::steady_clock::now();
+  ASSERT_TRUE(lcm.Publish(lcm_channels::kModeRequest, estop));
+  auto damping_seen = [&] {
+    for (size_t i = before; i < commands.size(); ++i) {
+      const auto& c = commands[i].second;
+      bool damping = c.num_joints > 0;
+      for (int j = 0; j < c.num_joints; ++j) damping &= c.kp[j] == 0.0f && c.kd[j] > 0.0f;
+      if (damping) return true;
+    }
+    return false;
+  };
+  ASSERT_TRUE(pump_until(damping_seen, 1.0)) << ReadAll(gateway.log_path());
+  double first_damping_ms = -1;
+  for (size_t i = before; i < commands.size() && first_damping_ms < 0; ++i) {
+    const auto& c = commands[i].second;
+    bool damping = true;
+    for (int j = 0; j < c.num_joints; ++j) damping &= c.kp[j] == 0.0f && c.kd[j] > 0.0f;
+    if (damping) first_damping_ms = std::chrono::duration<double, std::milli>(commands[i].first - sent).count();
+  }
+  std::printf("e-stop -> first damping command on the wire: %.2f ms\n", first_damping_ms);
+  EXPECT_LT(first_damping_ms, 20.0) << "within one 20 ms tick";
+  ASSERT_TRUE(gateway.Wait(30));
+  ASSERT_TRUE(sim.Wait(30));
+  replay.Stop(5);
+  const std::string gateway_log = ReadAll(gateway.log_path());
+  EXPECT_NE(gateway_log.find("-> damping: e-stop from test"), std::string::npos) << gateway_log;
+  auto gw = SummaryLine(gateway.log_path(), "teleop_gateway: ");
+  auto rs = SummaryLine(sim.log_path(), "robot sim: ");
+  EXPECT_GE(std::stoll(gw["emergency_commands"]), 1);
+  // Every 25th command was corrupted after sealing: refused, never sent.
+  EXPECT_GT(std::stoll(gw["commands_refused_at_send"]), 20) << gateway_log;
+  EXPECT_EQ(rs["dropped_crc"], "0") << "a corrupted command reached the robot";
+  EXPECT_EQ(gw["guard_trips"], "0");
+  // Every command that went out was applied (the last exit damping may race the sim's end).
+  EXPECT_GE(std::stoll(rs["commands_applied"]) + 2,
+            std::stoll(gw["commands_published"]) + std::stoll(gw["emergency_commands"]));
 }
 
 }  // namespace
