@@ -100,6 +100,10 @@ std::unique_ptr<TeleopPolicy> LoadTeleopPolicy(const std::string& policy, const 
   if (!d.manifest().robot().empty() && d.manifest().robot() != robot.name()) {
     ThrowError("{}: a policy for robot '{}', the gateway drives '{}'", policy, d.manifest().robot(), robot.name());
   }
+  if (!d.manifest().student_layout().empty() && d.manifest().student_layout() != layout.Describe()) {
+    ThrowError("{}: the student was trained on observation layout {}, the gateway's env config gives {}", policy,
+               d.manifest().student_layout(), layout.Describe());
+  }
   if (d.observation_dim() != layout.dim()) {
     ThrowError("{}: the student takes {} inputs, the env config's student layout has {} ({})", policy,
                d.observation_dim(), layout.dim(), layout.Describe());
