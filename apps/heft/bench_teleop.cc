@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "heft/common/error.h"
+#include "heft/common/netns.h"
 #include "heft/common/paths.h"
 #include "heft/common/rng.h"
 #include "heft/motion/procedural.h"
@@ -98,19 +99,8 @@ bool InsideOwnNetns() { return std::getenv(kInsideEnv) != nullptr; }
 int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   // Part 2 sends LCM multicast: only inside a network namespace of our own
   // (never on the external interface). Re-run the whole benchmark there.
-  if (!InsideOwnNetns() && std::system("unshare -n true > /dev/null 2>&1") == 0) {
-    setenv(kInsideEnv, "1", 1);
-    std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
-    std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-n"), const_cast<char*>("sh"),
-                               const_cast<char*>("-c"),
-                               const_cast<char*>("ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
-                                                 "exec \"$0\" \"$@\""),
-                               self.data()};
-    for (int i = 1; i < argc; ++i) args.push_back(argv[i]);
-    args.push_back(nullptr);
-    execvp("unshare", args.data());
-    ThrowError("bench teleop: exec unshare failed");
-  }
+  std::string no_netns;
+  ReexecInOwnNetworkNamespace(kInsideEnv, argc, argv, &no_netns);
   const bool netns = InsideOwnNetns();
 
   auto robot = RobotModel::Load(SourcePath("configs/robots/" + o.robot + ".textproto"));
@@ -273,8 +263,9 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
                 vr_p50, vr_p99, vr_us.size(), wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
                 run.final_mode.c_str());
   } else {
-    std::printf("over LCM: skipped (no network namespace of our own: needs root for unshare -n; LCM multicast "
-                "is never sent on the external interface); its keys below read 0, netns=0\n");
+    std::printf("over LCM: skipped (%s; LCM multicast is never sent on the external interface); its keys below "
+                "read 0, netns=0\n",
+                no_netns.c_str());
   }
   std::filesystem::remove(policy_path);
   const double tick_p99 = Quantile(tick_us, 0.99);

@@ -298,15 +298,10 @@ void TeleopGateway::SetMode(TeleopMode to, const std::string& cause, int64_t now
     standby_start_us_ = now_us;
   }
   if (to == TeleopMode::kPolicy) {
-    // A fresh episode for the student: the history padded with the present
-    // (the boot indicator marks the padding), no previous actions.
-    const Quat q = ImuQuat(state_);
-    const Vec3 g = ProjectedGravity(q);
-    double gyro[3], grav[3];
-    for (int c = 0; c < 3; ++c) gyro[c] = state_.imu_gyro[c], grav[c] = g[c];
-    std::copy(state_.q.begin(), state_.q.end(), q_meas_.begin());
-    std::copy(state_.dq.begin(), state_.dq.end(), dq_meas_.begin());
-    history_.Fill(gyro, grav, q_meas_.data(), dq_meas_.data());
+    // A fresh episode for the student: at its first tick the history is
+    // padded with that tick's state (as training's reset fills it with the
+    // first frame; the boot indicator marks the padding), no previous actions.
+    history_fill_pending_ = true;
     actions_.Clear();
     counters_.policy_ticks = 0;
   }
@@ -538,7 +533,12 @@ void TeleopGateway::RunPolicy() {
   for (int c = 0; c < 3; ++c) gyro[c] = state_.imu_gyro[c], grav[c] = g[c];
   std::copy(state_.q.begin(), state_.q.end(), q_meas_.begin());
   std::copy(state_.dq.begin(), state_.dq.end(), dq_meas_.begin());
-  history_.Push(gyro, grav, q_meas_.data(), dq_meas_.data());
+  if (history_fill_pending_) {
+    history_.Fill(gyro, grav, q_meas_.data(), dq_meas_.data());
+    history_fill_pending_ = false;
+  } else {
+    history_.Push(gyro, grav, q_meas_.data(), dq_meas_.data());
+  }
   if (offsets_.boot >= 0) obs_[offsets_.boot] = counters_.policy_ticks < boot_steps_ ? 1.0f : 0.0f;
   double root_quat[4] = {q.w(), q.x(), q.y(), q.z()};
   WriteReferenceObservation(*window_, env_.observation().student_reference_steps(), offsets_.ref, root_quat,

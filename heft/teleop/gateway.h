@@ -196,6 +196,7 @@ class TeleopGateway {
   ProprioHistory history_;
   ActionHistory actions_;
   int boot_steps_ = 0;
+  bool history_fill_pending_ = false;
   std::vector<float> obs_, action_;
   std::vector<double> applied_action_, q_meas_, dq_meas_;
 

@@ -22,6 +22,7 @@
 
 #include "heft/cluster/process.h"
 #include "heft/common/math.h"
+#include "heft/common/netns.h"
 #include "heft/common/paths.h"
 #include "heft/eval/metrics.h"
 #include "heft/motion/builtin_clips.h"
@@ -528,24 +529,8 @@ TEST_F(TeleopNetns, AStandingStreamIsFollowedWithoutFallingAndEStopDampsWithinAT
 // Re-executes this binary inside a fresh network namespace (as root), or
 // runs every test as skipped with the reason when that is not possible.
 int main(int argc, char** argv) {
-  if (std::getenv(heft::kInsideEnv) == nullptr) {
-    if (std::system("unshare -n true > /dev/null 2>&1") == 0) {
-      setenv(heft::kInsideEnv, "1", 1);
-      // The binary's own path ("/proc/self/exe" would name sh inside sh).
-      std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
-      std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-n"), const_cast<char*>("sh"),
-                                 const_cast<char*>("-c"),
-                                 const_cast<char*>("ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
-                                                   "exec \"$0\" \"$@\""),
-                                 self.data()};
-      for (int i = 1; i < argc; ++i) args.push_back(argv[i]);
-      args.push_back(nullptr);
-      execvp("unshare", args.data());
-      heft::g_skip_reason = "exec unshare failed";
-    } else {
-      heft::g_skip_reason = "cannot create a network namespace (unshare -n needs root): LCM multicast tests skipped";
-    }
-  }
+  heft::ReexecInOwnNetworkNamespace(heft::kInsideEnv, argc, argv, &heft::g_skip_reason);
+  if (!heft::g_skip_reason.empty()) heft::g_skip_reason += ": LCM multicast tests skipped";
   ::testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
 }
