@@ -10,6 +10,7 @@
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
 #include "heft/eval/policy.h"
+#include "heft/eval/recording.h"
 #include "heft/eval/report.h"
 #include "heft/eval/sweep.h"
 #include "heft/rl/checkpoint.h"
@@ -67,8 +68,11 @@ int EvalCommand(const EvalOptions& o) {
       split.name, /*keep_rollouts=*/true);
   WriteReports(out, r.rows, robot->name() + " " + label + " on " + split.name);
   WriteFileAtomically(out + "/rollouts.csv", RolloutsCsv(r.rollouts));
-  std::printf("%s\nwrote %s/{eval.csv,rollouts.csv,table.md,payload.svg}\n", ReportMarkdown(r.rows).c_str(),
-              out.c_str());
+  if (o.record) {
+    WriteRecording(out, {robot->name(), fs::absolute(split.dir).lexically_normal().string(), split.name}, r.rollouts);
+  }
+  std::printf("%s\nwrote %s/{eval.csv,rollouts.csv,table.md,payload.svg%s}\n", ReportMarkdown(r.rows).c_str(),
+              out.c_str(), o.record ? ",recorded_rollouts.csv,recording.txt" : "");
   return 0;
 }
 

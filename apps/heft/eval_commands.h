@@ -21,6 +21,8 @@ struct EvalOptions {
   int threads = 2;
   bool noise = false;
   bool randomize = false;
+  // Also write recorded_rollouts.csv + recording.txt for `heft view RUN`.
+  bool record = false;
   uint64_t seed = 1;
 };
 int EvalCommand(const EvalOptions& options);

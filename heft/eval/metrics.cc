@@ -32,6 +32,11 @@ void RolloutTrace::AddFrame(const double* rp, const double* rq, const double* rv
   Append(&ref_keypoint_pos, fkp, 3 * num_keypoints);
 }
 
+void RolloutTrace::AddPlayback(const double* jp, const double* force) {
+  Append(&joint_pos, jp, num_joints);
+  Append(&wrist_force, force, 6);
+}
+
 void RolloutTrace::Validate() const {
   const size_t frames = root_pos.size() / 3;
   if (frames == 0 || root_pos.size() % 3 != 0) {
@@ -52,6 +57,18 @@ void RolloutTrace::Validate() const {
     if (a.v.size() != frames * a.per_frame) {
       ThrowError("rollout '{}' segment {}: {} has {} values: expected {} frames x {}", motion, segment, a.name,
                  a.v.size(), frames, a.per_frame);
+    }
+  }
+  if (num_joints < 0) ThrowError("rollout '{}': num_joints {}: expected >= 0", motion, num_joints);
+  const struct {
+    const char* name;
+    const std::vector<double>& v;
+    size_t per_frame;
+  } playback[] = {{"joint_pos", joint_pos, static_cast<size_t>(num_joints)}, {"wrist_force", wrist_force, 6}};
+  for (const auto& a : playback) {
+    if (!a.v.empty() && a.v.size() != frames * a.per_frame) {
+      ThrowError("rollout '{}' segment {}: {} has {} values: expected none or {} frames x {}", motion, segment,
+                 a.name, a.v.size(), frames, a.per_frame);
     }
   }
   if (completed && static_cast<int>(frames) - 1 != horizon) {

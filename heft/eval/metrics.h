@@ -59,6 +59,14 @@ struct RolloutTrace {
   std::vector<double> root_pos, root_quat, root_lin_vel, root_ang_vel, keypoint_pos;
   // The clean reference at the same frames, same layouts.
   std::vector<double> ref_root_pos, ref_root_quat, ref_root_lin_vel, ref_root_ang_vel, ref_keypoint_pos;
+  // For playback (heft view; metrics ignore them), empty or one entry per
+  // recorded frame: the clip frame of frame 0 (frame t is start_frame + t),
+  // joint positions [T_i + 1][num_joints] (with root_pos/root_quat: the
+  // qpos) and the world-frame force on each payload body [T_i + 1][2][3]
+  // (left, right).
+  int start_frame = 0;
+  int num_joints = 0;
+  std::vector<double> joint_pos, wrist_force;
 
   // T_i: recorded frames after frame 0.
   int evaluated_frames() const { return root_pos.empty() ? 0 : static_cast<int>(root_pos.size() / 3) - 1; }
@@ -67,8 +75,12 @@ struct RolloutTrace {
                 const double* root_ang_vel, const double* keypoint_pos, const double* ref_root_pos,
                 const double* ref_root_quat, const double* ref_root_lin_vel, const double* ref_root_ang_vel,
                 const double* ref_keypoint_pos);
+  // Appends one frame's playback arrays (joint_pos: num_joints values,
+  // wrist_force: 6).
+  void AddPlayback(const double* joint_pos, const double* wrist_force);
   // Throws heft::Error naming the motion and array if the arrays disagree
-  // in frame count or size, or frame 0 is missing.
+  // in frame count or size (playback arrays: empty or every frame), or
+  // frame 0 is missing.
   void Validate() const;
 };
 

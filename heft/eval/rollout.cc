@@ -86,6 +86,10 @@ std::vector<RolloutTrace> RunRollouts(const config::EnvConfig& training, std::sh
     const RobotStateBuffer& s = e.robot_state();
     r->AddFrame(s.root_pos.data(), s.root_quat.data(), s.root_lin_vel.data(), s.root_ang_vel.data(),
                 s.body_pos.data(), ref.root_pos, ref.root_quat, ref.root_lin_vel, ref.root_ang_vel, ref.body_pos);
+    // Playback (heft view): joints and the payload force on each wrist.
+    double force[6];
+    for (int side = 0; side < 2; ++side) std::copy_n(e.applied_force(side), 3, force + 3 * side);
+    r->AddPlayback(s.joint_pos.data(), force);
   };
 
   for (int first = 0; first < jobs; first += batch) {
@@ -104,6 +108,8 @@ std::vector<RolloutTrace> RunRollouts(const config::EnvConfig& training, std::sh
       r.load_kg = options.payload_kg;
       r.horizon = seg.horizon();
       r.num_keypoints = nk;
+      r.start_frame = seg.start_frame;
+      r.num_joints = robot->num_joints();
       record(i, &r);  // frame 0: the reset state
     }
     int remaining = n;
