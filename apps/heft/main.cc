@@ -11,6 +11,7 @@
 #include "apps/heft/bench_teleop.h"
 #include "apps/heft/teleop_commands.h"
 #include "apps/heft/train_commands.h"
+#include "apps/heft/view_commands.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 
@@ -133,6 +134,7 @@ int main(int argc, char** argv) {
   eval_cmd->add_option("--threads", eval.threads, "Simulation (and torch) threads")->capture_default_str();
   eval_cmd->add_flag("--noise", eval.noise, "Keep observation noise on");
   eval_cmd->add_flag("--randomize", eval.randomize, "Keep domain randomization on");
+  eval_cmd->add_flag("--record", eval.record, "Record every rollout's qpos and wrist loads for `heft view RUN`");
   eval_cmd->add_option("--seed", eval.seed, "Seed")->capture_default_str();
   heft::cli::EvalCompareOptions eval_compare;
   auto* eval_compare_cmd = eval_cmd->add_subcommand("compare", "Runs side by side: one table and one payload plot");
@@ -260,7 +262,23 @@ int main(int argc, char** argv) {
   teleop_mode_cmd->add_option("--source", teleop_mode.source, "Who asks (logged by the gateway)")
       ->capture_default_str();
 
+  // heft view: reference and rollout side by side in a local web page.
+  heft::ViewOptions view;
+  auto* view_cmd = app.add_subcommand(
+      "view", "Serve a local page (127.0.0.1) that plays a reference clip and a rollout side by side");
+  view_cmd->add_option("source", view.source, "Motion library dir, .npz clip, or eval run dir (heft eval --record)")
+      ->required();
+  view_cmd->add_option("--clip", view.clip, "Library: clip name (default: the first); run: the motion to show");
+  view_cmd->add_option("--rollout", view.rollout, "Run: rollout index (default: the first, or the first of --clip)");
+  view_cmd->add_option("--caps", view.caps, "WPC caps file (.pb): show the current window's cap");
+  view_cmd->add_option("--robot", view.robot, "g1, l7 or a RobotSpec path (default: the library's or run's; npz: g1)");
+  view_cmd->add_option("--port", view.port, "Port on 127.0.0.1 (0 = a free one)")->capture_default_str();
+  bool no_open = false;
+  view_cmd->add_flag("--no-open", no_open, "Do not open a browser");
+  view_cmd->add_option("--three-dir", view.three_dir, "three.js (libjs-three) directory")->capture_default_str();
+
   CLI11_PARSE(app, argc, argv);
+  view.open_browser = !no_open;
   try {
     if (sim_demo_cmd->parsed()) return heft::cli::SimDemo(demo);
     if (demo_cmd->parsed()) return heft::cli::TrainDemo(train_demo);
@@ -289,6 +307,7 @@ int main(int argc, char** argv) {
     if (vr_replay_cmd->parsed()) return heft::cli::VrReplay(vr_replay);
     if (teleop_mode_cmd->parsed()) return heft::cli::TeleopMode(teleop_mode);
     if (bench_teleop_cmd->parsed()) return heft::cli::BenchTeleop(bench_teleop, argc, argv);
+    if (view_cmd->parsed()) return heft::cli::ViewCommand(view);
     if (export_cmd->parsed()) return heft::cli::MotionExport(export_lib, export_clip, export_out);
   } catch (const heft::Error& e) {
     heft::GetLogger("heft")->error("{}", e.what());
