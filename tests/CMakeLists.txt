@@ -56,3 +56,13 @@ heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc teleop/gateway_test
 heft_test(NAME teleop_netns_tests SOURCES teleop/teleop_netns_test.cc
   DEPS heft::teleop_sim heft::cluster_params heft::motion heft::eval TIMEOUT 300)
 add_dependencies(teleop_netns_tests heft teleop_gateway)
+# The viewer: geoms and FK poses as JSON, scenes from libraries, .npz clips
+# and recorded eval runs, caps, the loopback HTTP server.
+heft_test(NAME view_tests SOURCES view/scene_test.cc
+  DEPS heft::view heft::eval heft::wpc heft::motion)
+# `heft view` in headless Debian chromium on 127.0.0.1 (skips without
+# /usr/bin/chromium): the page plays a generated clip; the screenshot shows
+# the robot.
+heft_test(NAME view_browser_tests SOURCES view/viewer_browser_test.cc
+  DEPS heft::cluster_params heft::motion ZLIB::ZLIB TIMEOUT 300)
+add_dependencies(view_browser_tests heft)

@@ -111,7 +111,7 @@ std::vector<RolloutTrace> ParseRecordedRollouts(const std::string& text, const s
       out.push_back(std::move(r));
     }
     if (out.empty() || rollout != static_cast<int>(out.size()) - 1 ||
-        frame != out.back().evaluated_frames() + 1) {
+        frame != static_cast<int>(out.back().root_pos.size() / 3)) {
       ThrowError("{}: line {}: rollout {} frame {}: frames out of order", source, number, rollout, frame);
     }
     RolloutTrace& r = out.back();

@@ -236,7 +236,8 @@ function main(scene) {
   });
 
   setFrame(0);
-  function tick(now) {
+  let lastStep = -1;
+  function step(now) {
     if (playing) {
       if (last !== null) {
         const next = frame + (now - last) / 1000 * scene.fps;
@@ -253,11 +254,18 @@ function main(scene) {
     controls.update();
     renderer.render(world, camera);
     ++framesDrawn;
+    lastStep = performance.now();
     document.title = 'heft-view ok frames_drawn=' + framesDrawn + ' frame=' + Math.floor(frame) + '/' + (numFrames - 1) +
         ' tracks=' + tracks.length + ' geoms=' + geoms.length;
+  }
+  function tick(now) {
+    step(now);
     requestAnimationFrame(tick);
   }
   requestAnimationFrame(tick);
+  // Where the browser gives no animation frames (headless --dump-dom, some
+  // background tabs), a timer keeps playback going.
+  setInterval(() => { if (performance.now() - lastStep > 100) step(performance.now()); }, 50);
 }
 
 fetch('/scene.json').then(r => {
