@@ -118,7 +118,7 @@ function main(scene) {
   camera.up.set(0, 0, 1);
   const lateral = overlay ? 0 : 1.0;   // metres between tracks, along -Y
   const spread = (tracks.length - 1) * lateral;
-  camera.position.set(3.2, -1.2 - spread / 2 - 2.0, 1.6);
+  camera.position.set(3.4, -spread / 2 - 1.4, 1.4);  // front-left of the robots (they face +X)
   const controls = new THREE.OrbitControls(camera, renderer.domElement);
   controls.target.set(0, -spread / 2, 0.75);
   controls.update();
@@ -184,9 +184,16 @@ function main(scene) {
     document.getElementById('time').textContent = (fi / scene.fps).toFixed(2) + ' s  frame ' + fi + '/' + (numFrames - 1);
     const ref = tracks[0];
     const cap = capAt(ref.first_clip_frame + fi);
-    document.getElementById('cap').textContent = cap
-        ? 'window ' + cap.window + ' cap ' + cap.cap + ' kg' + (cap.labeled ? '' : ' (global)')
-        : 'no caps file';
+    let capText = cap ? 'window ' + cap.window + ' cap ' + cap.cap + ' kg' + (cap.labeled ? '' : ' (global)')
+                      : 'no caps file';
+    // The load a rollout carries now (left + right), from its recorded forces.
+    const loaded = tracks.find(t => t.wrist_force);
+    if (loaded) {
+      const k = Math.min(fi, loaded.frames - 1), w = loaded.wrist_force;
+      const kg = side => Math.hypot(w[6 * k + 3 * side], w[6 * k + 3 * side + 1], w[6 * k + 3 * side + 2]) / kGravity;
+      capText += ' | load ' + kg(0).toFixed(1) + ' + ' + kg(1).toFixed(1) + ' kg';
+    }
+    document.getElementById('cap').textContent = capText;
     capRow.textContent = cap ? 'caps: ' + scene.caps.source : '';
     center.set(0, 0, 0);
     for (const v of views) {
