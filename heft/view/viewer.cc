@@ -70,6 +70,9 @@ ViewerCaps LoadCaps(const std::string& path, const RobotModel& robot, const std:
 ViewSourceKind ClassifyViewSource(const std::string& source) {
   if (fs::is_directory(source)) {
     if (fs::exists(fs::path(source) / "recording.txt")) return ViewSourceKind::kRun;
+    if (fs::exists(fs::path(source) / "eval.csv")) {
+      ThrowError("{}: an eval run without recorded rollouts: run `heft eval ... --record` to write them", source);
+    }
     return ViewSourceKind::kLibrary;
   }
   if (fs::is_regular_file(source) && fs::path(source).extension() == ".npz") return ViewSourceKind::kNpz;

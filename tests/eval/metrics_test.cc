@@ -149,5 +149,21 @@ TEST(RolloutTrace, MalformedRolloutsAreRejectedWithTheArrayNamed) {
   EXPECT_THROW(SumRollout(RolloutTrace{}), Error);
 }
 
+TEST(RolloutTrace, PlaybackArraysAreOptionalButCoverEveryFrameWhenPresent) {
+  RolloutTrace r = Completed();
+  EXPECT_NO_THROW(r.Validate());  // none recorded
+  r.num_joints = 2;
+  const double q[2] = {0.1, 0.2}, f[6] = {0, 0, -9.81, 0, 0, -9.81};
+  r.AddPlayback(q, f);
+  try {
+    r.Validate();
+    ADD_FAILURE() << "one playback frame of " << r.evaluated_frames() + 1 << " was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("joint_pos"), std::string::npos) << e.what();
+  }
+  while (r.joint_pos.size() < 2u * (r.evaluated_frames() + 1)) r.AddPlayback(q, f);
+  EXPECT_NO_THROW(r.Validate());
+}
+
 }  // namespace
 }  // namespace heft

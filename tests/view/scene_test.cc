@@ -8,6 +8,8 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -131,6 +133,12 @@ TEST(BuildViewerScene, ALibraryClipOrAnNpzGivesTheReferenceTrack) {
   o.clip.clear();
   s = BuildViewerScene(o, ByName);
   EXPECT_EQ(s.tracks[0].frames, clip.num_frames);
+
+  std::filesystem::create_directories(dir.File("run"));
+  std::ofstream(dir.File("run/eval.csv")) << "x\n";
+  o.source = dir.File("run");
+  EXPECT_NE(ErrorOf([&] { BuildViewerScene(o, ByName); }).find("without recorded rollouts: run `heft eval ... --record`"),
+            std::string::npos);
 
   o.source = dir.File("missing.txt");
   EXPECT_NE(ErrorOf([&] { BuildViewerScene(o, ByName); }).find("expected a motion library directory"),
