@@ -218,6 +218,13 @@ void Coordinator::HandleControl(const std::string& payload) {
     BadMessage(kControlTopic, payload.size());
     return;
   }
+  // A repeated request (the CLI resends until it hears back) gets the
+  // reply it already got: a resent SUBMIT makes no second job.
+  const auto key = std::make_pair(req.requester(), req.request_id());
+  if (const auto it = reply_cache_.find(key); it != reply_cache_.end()) {
+    replies_->Write(req.requester(), it->second);
+    return;
+  }
   try {
     switch (req.op()) {
       case ControlRequest::SUBMIT: {
@@ -260,7 +267,18 @@ void Coordinator::HandleControl(const std::string& payload) {
   }
   reply.set_requester(req.requester());
   reply.set_request_id(req.request_id());
-  replies_->Write(req.requester(), reply.SerializeAsString());
+  const std::string bytes = reply.SerializeAsString();
+  replies_->Write(req.requester(), bytes);
+  // Keep the last replies (not RESULTS: they are large and read-only, so a
+  // repeat may just be answered again).
+  if (req.op() != ControlRequest::RESULTS) {
+    reply_cache_[key] = bytes;
+    reply_order_.push_back(key);
+    while (reply_order_.size() > 256) {
+      reply_cache_.erase(reply_order_.front());
+      reply_order_.pop_front();
+    }
+  }
 }
 
 void Coordinator::HandleLeaseRequest(const std::string& payload) {

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <atomic>
+#include <deque>
 #include <map>
 #include <memory>
 #include <string>
@@ -52,6 +53,9 @@ class Coordinator {
   std::unique_ptr<transport::Reader> control_, lease_requests_, renewals_, results_;
   std::unique_ptr<transport::Writer> replies_, grants_, revocations_, status_;
   std::map<std::string, std::vector<double>> grids_;
+  // Replies to the last control requests, by (requester, request_id).
+  std::map<std::pair<std::string, uint64_t>, std::string> reply_cache_;
+  std::deque<std::pair<std::string, uint64_t>> reply_order_;
   double last_expire_ = 0, last_beat_ = 0;
   int64_t results_accepted_ = 0, results_duplicate_ = 0, bad_messages_ = 0;
 };

@@ -82,26 +82,38 @@ FarmClient::FarmClient(transport::Bus& bus, std::string requester) : requester_(
 ControlReply FarmClient::Call(ControlRequest request, double timeout_s) {
   request.set_requester(requester_);
   request.set_request_id(++next_id_);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  // Discovery is asynchronous: wait for the coordinator's reader first.
-  while (requests_->matched_readers() == 0) {
-    if (std::chrono::steady_clock::now() > deadline) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point deadline =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout_s));
+  // Discovery is asynchronous: wait for the coordinator's reader, and for
+  // its reply writer to have matched our reader (a volatile reply written
+  // before that would be lost).
+  while (requests_->matched_readers() == 0 || replies_->matched_writers() == 0) {
+    if (Clock::now() > deadline) {
       ThrowError("no labeler coordinator answered within {} s (is `labeler coordinator` running on this DDS domain?)",
                  timeout_s);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // let its reply writer match our reader too
-  if (!requests_->Write(requester_, request.SerializeAsString())) ThrowError("the coordinator is not taking requests");
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the match is seen on both sides
+  // At least once: the request is resent (same request_id) until a reply
+  // comes; the coordinator answers a repeat from its reply cache, so a
+  // resent SUBMIT never makes a second job.
+  const std::string bytes = request.SerializeAsString();
   transport::Sample s;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (!replies_->Take(&s, 0.05)) continue;
-    ControlReply reply;
-    if (!reply.ParseFromString(s.payload) || reply.requester() != requester_ || reply.request_id() != request.request_id()) {
-      continue;
+  while (Clock::now() < deadline) {
+    if (!requests_->Write(requester_, bytes)) ThrowError("the coordinator is not taking requests");
+    const Clock::time_point resend = std::min<Clock::time_point>(deadline, Clock::now() + std::chrono::seconds(2));
+    while (Clock::now() < resend) {
+      if (!replies_->Take(&s, 0.05)) continue;
+      ControlReply reply;
+      if (!reply.ParseFromString(s.payload) || reply.requester() != requester_ ||
+          reply.request_id() != request.request_id()) {
+        continue;
+      }
+      if (!reply.error().empty()) ThrowError("{}", reply.error());
+      return reply;
     }
-    if (!reply.error().empty()) ThrowError("{}", reply.error());
-    return reply;
   }
   ThrowError("the labeler coordinator did not reply within {} s", timeout_s);
 }

@@ -198,7 +198,8 @@ TEST_F(Farm, CapsEqualTheInProcessAlgorithmWindowForWindow) {
   const CliRun status = Cli({"status", job});
   EXPECT_NE(status.out.find("done"), std::string::npos) << status.out;
   EXPECT_NE(status.out.find("windows"), std::string::npos) << status.out;
-  ASSERT_EQ(Cli({"results", job, "--out", dir_.File("caps.pb")}).code, 0);
+  const CliRun results = Cli({"results", job, "--out", dir_.File("caps.pb")});
+  ASSERT_EQ(results.code, 0) << results.out;
   const auto farm = ReadCapsFile(dir_.File("caps.pb"));
   const auto ref = Reference();
   ASSERT_EQ(farm.motions_size(), ref.motions_size());
