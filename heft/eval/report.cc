@@ -131,16 +131,11 @@ std::string RolloutsCsv(const std::vector<RolloutTrace>& rollouts) {
   return out;
 }
 
-std::string PaperTableMarkdown(const std::vector<SweepRow>& rows, double load_kg) {
-  std::vector<const SweepRow*> at;
-  for (const auto& r : rows) {
-    if (std::abs(r.load_kg - load_kg) < 1e-9) at.push_back(&r);
-  }
+namespace {
+
+// One paper-layout table of rows of one split at one load.
+std::string PaperTableOfSplit(const std::vector<const SweepRow*>& at, const std::string& split, double load_kg) {
   const auto& cols = PaperColumns();
-  std::string split = at.empty() ? "" : at.front()->split;
-  for (const SweepRow* r : at) {
-    if (r->split != split) split = "mixed splits";
-  }
   std::string out = fmt::format("**{} kg evaluation on {}**\n\n| Policy |", svg::Num(load_kg), split);
   for (const auto& c : cols) out += fmt::format(" {} |", c.title);
   out += "\n|:---|";
@@ -160,6 +155,30 @@ std::string PaperTableMarkdown(const std::vector<SweepRow>& rows, double load_kg
       out += best ? fmt::format(" **{}** |", v) : fmt::format(" {} |", v);
     }
     out += "\n";
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string PaperTableMarkdown(const std::vector<SweepRow>& rows, double load_kg) {
+  // One table per split (in first-seen order): the best of a column is only
+  // meaningful among runs on the same motions.
+  std::vector<std::string> splits;
+  for (const auto& r : rows) {
+    if (std::abs(r.load_kg - load_kg) < 1e-9 && std::find(splits.begin(), splits.end(), r.split) == splits.end()) {
+      splits.push_back(r.split);
+    }
+  }
+  if (splits.empty()) return PaperTableOfSplit({}, "", load_kg);
+  std::string out;
+  for (const std::string& split : splits) {
+    std::vector<const SweepRow*> at;
+    for (const auto& r : rows) {
+      if (std::abs(r.load_kg - load_kg) < 1e-9 && r.split == split) at.push_back(&r);
+    }
+    if (!out.empty()) out += "\n";
+    out += PaperTableOfSplit(at, split, load_kg);
   }
   return out;
 }

@@ -34,7 +34,12 @@ TEST(AblationConfigs, PmgAblationsDifferOnlyInTheirMotionLibrary) {
     for (const std::string name : {"mocap_no_noise", "mocap_generic_noise", "pmg"}) {
       const TrainConfig c = Load(robot + "_ablation_" + name);
       EXPECT_NE(c.motions().find("runs/" + robot + "/motions/"), std::string::npos) << c.motions();
-      ExpectOnlyDifferences(robot, name, [](TrainConfig* t) { t->clear_motions(); });
+      // No payload: the PMG comparison is no-payload tracking.
+      EXPECT_FALSE(c.env_config().payload().enabled()) << robot << "_ablation_" << name;
+      ExpectOnlyDifferences(robot, name, [](TrainConfig* t) {
+        t->clear_motions();
+        t->mutable_env_config()->mutable_payload()->clear_enabled();
+      });
     }
   }
 }
@@ -46,7 +51,13 @@ TEST(AblationConfigs, WpcAblationsDifferInPayloadCapsAndCurriculumOnly) {
     t->clear_motions();
     t->mutable_env_config()->mutable_payload()->clear_caps_file();
   });
+  // Each WPC-stage ablation trains something different from the others
+  // and from PMG (which has no payload).
+  const TrainConfig pmg = Load("l7_ablation_pmg");
+  EXPECT_FALSE(pmg.env_config().payload().enabled());
   const TrainConfig no_expert = Load("l7_ablation_wpc_no_expert");
+  EXPECT_TRUE(no_expert.env_config().payload().enabled());
+  EXPECT_TRUE(wpc.env_config().payload().enabled());
   EXPECT_TRUE(no_expert.env_config().payload().caps_file().empty());
   EXPECT_EQ(no_expert.env_config().payload().global_cap_kg(), 30.0);
   ExpectOnlyDifferences("l7", "wpc_no_expert", [](TrainConfig* t) {

@@ -99,14 +99,21 @@ TEST(RunRollouts, ResultsDoNotDependOnTheThreadCountOrBatchSize) {
   RolloutOptions a;
   a.num_threads = 1;
   a.payload_kg = 10;
+  // Both threads busy (a batch of every segment on 2 threads), and one env
+  // at a time.
   RolloutOptions b = a;
   b.num_threads = 2;
-  b.max_envs = 1;
+  RolloutOptions c = a;
+  c.max_envs = 1;
   const EvalMetrics ma = EvaluatePolicy(QuietConfig(*robot), robot, motions, TrackReference, a);
   const EvalMetrics mb = EvaluatePolicy(QuietConfig(*robot), robot, motions, TrackReference, b);
-  EXPECT_EQ(ma.frames, mb.frames);
-  EXPECT_EQ(ma.mpjpe_m, mb.mpjpe_m);
-  EXPECT_EQ(ma.root_lin_vel_error_mps, mb.root_lin_vel_error_mps);
+  const EvalMetrics mc = EvaluatePolicy(QuietConfig(*robot), robot, motions, TrackReference, c);
+  for (const EvalMetrics* m : {&mb, &mc}) {
+    EXPECT_EQ(ma.frames, m->frames);
+    EXPECT_EQ(ma.mpjpe_m, m->mpjpe_m);
+    EXPECT_EQ(ma.root_lin_vel_error_mps, m->root_lin_vel_error_mps);
+    EXPECT_EQ(ma.root_ang_vel_error_radps, m->root_ang_vel_error_radps);
+  }
 }
 
 TEST(EvaluationEnvConfig, TurnsOffNoiseRandomizationAndPushesAndFixesAnEvenDownwardLoad) {
