@@ -280,11 +280,11 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       "compute_over_inference_p50=%.3f compute_p99_over_1ms_goal=%.3f compute_p99_over_20ms_tick=%.4f "
       "follower_p50_us=%.1f vr_to_command_p50_us=%.0f vr_to_command_p99_us=%.0f lcm_one_way_p50_us=%.0f "
       "lcm_one_way_p99_us=%.0f jitter_p50_us=%.0f jitter_p99_us=%.0f reference_delay_ms=%.0f pinned_one_core=%d "
-      "netns=%d\n",
+      "netns=%d deploy_march=%s\n",
       o.robot.c_str(), Quantile(tick_us, 0.5), tick_p99, Quantile(act_us, 0.5), Quantile(act_us, 0.99),
       Quantile(tick_us, 0.5) / std::max(1e-9, Quantile(act_us, 0.5)), tick_p99 / 1000.0, tick_p99 / 20000.0,
       Quantile(follower_us, 0.5), vr_p50, vr_p99, wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
-      reference_delay_ms, pinned ? 1 : 0, netns ? 1 : 0);
+      reference_delay_ms, pinned ? 1 : 0, netns ? 1 : 0, DeployablePolicyMarch());
   return 0;
 }
 

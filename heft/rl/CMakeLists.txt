@@ -3,6 +3,15 @@
 heft_module(NAME rl_deploy
   SOURCES checkpoint.cc deployable_policy.cc
   PUBLIC_DEPS heft::common heft::proto Eigen3::Eigen)
+# The student's matrix-vector products are the gateway's main cost per tick.
+# A build for one robot PC may compile them for its CPU, e.g.
+# -DHEFT_DEPLOY_MARCH=native or x86-64-v3 (AVX2 + FMA); the default stays
+# portable (baseline x86-64), like every other target.
+set(HEFT_DEPLOY_MARCH "" CACHE STRING "-march for the deployable policy's inference (empty: portable)")
+if(HEFT_DEPLOY_MARCH)
+  set_source_files_properties(deployable_policy.cc PROPERTIES COMPILE_OPTIONS "-march=${HEFT_DEPLOY_MARCH};-O3"
+    COMPILE_DEFINITIONS "HEFT_DEPLOY_MARCH_NAME=\"${HEFT_DEPLOY_MARCH}\"")
+endif()
 
 # Training: torch stays private to heft_rl (its public headers are torch-free).
 heft_module(NAME rl

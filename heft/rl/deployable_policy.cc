@@ -100,6 +100,14 @@ void DeployablePolicy::Act(const float* observation, float* action) {
   RunMlp(actor_, actor_in_.data(), action);
 }
 
+const char* DeployablePolicyMarch() {
+#ifdef HEFT_DEPLOY_MARCH_NAME
+  return HEFT_DEPLOY_MARCH_NAME;
+#else
+  return "portable";
+#endif
+}
+
 void ExportDeployablePolicy(const std::string& path, const config::CheckpointManifest& manifest,
                             const std::map<std::string, HostTensor>& tensors) {
   Checkpoint c;

@@ -45,6 +45,10 @@ class DeployablePolicy {
   std::vector<float> normalized_, actor_in_, scratch_a_, scratch_b_;
 };
 
+// The -march the inference was compiled for (HEFT_DEPLOY_MARCH), or
+// "portable".
+const char* DeployablePolicyMarch();
+
 // Writes the student, adapter and normalizer of `tensors` (from
 // RmaLearner::ExportDeployable) with `manifest` as a checkpoint-format file.
 void ExportDeployablePolicy(const std::string& path, const config::CheckpointManifest& manifest,
