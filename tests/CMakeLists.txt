@@ -56,6 +56,9 @@ heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc teleop/gateway_test
 heft_test(NAME teleop_netns_tests SOURCES teleop/teleop_netns_test.cc
   DEPS heft::teleop_sim heft::cluster_params heft::motion heft::eval TIMEOUT 300)
 add_dependencies(teleop_netns_tests heft teleop_gateway)
+# Real-time processes (500 Hz sim, 50 Hz gateway): run alone, not beside
+# another test's load on the two cores.
+set_tests_properties(teleop_netns_tests PROPERTIES RUN_SERIAL TRUE)
 # The viewer: geoms and FK poses as JSON, scenes from libraries, .npz clips
 # and recorded eval runs, caps, the loopback HTTP server.
 heft_test(NAME view_tests SOURCES view/scene_test.cc

@@ -66,13 +66,14 @@ double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_cloc
   return std::chrono::duration<double>(b - a).count();
 }
 
-// configs/teleop/l7.textproto with the stale-input limits widened: these
-// tests share two cores with builds, where a process can stall for tens
-// of ms; the limits themselves are tested to the tick in gateway_test.cc.
+// configs/teleop/l7.textproto with the stale-input limits widened to 1 s:
+// these tests share two cores with builds and browsers, where a process
+// can stall for a quarter of a second (seen in CI); the limits themselves
+// are tested to the tick in gateway_test.cc.
 std::string TolerantTeleopConfig(const testing::TempDir& dir) {
   const std::string path = dir.File("teleop.textproto");
   std::ofstream(path) << "robot: \"l7\"\npolicy: \"builtin:reference\"\n"
-                      << "stale_state_ms: 250\nstale_vr_ms: 250\nmax_vr_frame_age_ms: 500\n";
+                      << "stale_state_ms: 1000\nstale_vr_ms: 1000\nmax_vr_frame_age_ms: 2000\n";
   return path;
 }
 
