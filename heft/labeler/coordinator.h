@@ -7,6 +7,7 @@
 #pragma once
 
 #include <atomic>
+#include <deque>
 #include <map>
 #include <memory>
 #include <string>
@@ -52,9 +53,23 @@ class Coordinator {
   std::unique_ptr<transport::Reader> control_, lease_requests_, renewals_, results_;
   std::unique_ptr<transport::Writer> replies_, grants_, revocations_, status_;
   std::map<std::string, std::vector<double>> grids_;
+  // Replies to the last control requests, by (requester, request_id).
+  std::map<std::pair<std::string, uint64_t>, std::string> reply_cache_;
+  std::deque<std::pair<std::string, uint64_t>> reply_order_;
   double last_expire_ = 0, last_beat_ = 0;
   int64_t results_accepted_ = 0, results_duplicate_ = 0, bad_messages_ = 0;
 };
+
+// The control step SUBMIT checks window_s and ramp_s against (the farm's
+// experts run at 50 Hz; the CLI checks the expert's own rate).
+inline constexpr double kSubmitControlDtS = 0.02;
+
+// Checks a SUBMIT as far as it can be without reading the files it names:
+// tasks numbered 0, 1, ... with motion names, the paths set (and the
+// checkpoint's CRC), grid, method, window and ramp valid for
+// kSubmitControlDtS (ValidateSearchSettings). Throws heft::Error naming the
+// field and value.
+void ValidateSubmit(const ControlRequest& request);
 
 // The caps file of a finished job (Algorithm 1's labels per motion, window
 // by window, with the settings). Throws heft::Error if the job is not done
