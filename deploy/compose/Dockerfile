@@ -19,7 +19,9 @@ ARG BASE_IMAGE=localhost/debian:12
 FROM ${BASE_IMAGE} AS build
 ENV DEBIAN_FRONTEND=noninteractive
 COPY scripts/setup /src/scripts/setup
-RUN /src/scripts/setup && rm -rf /var/lib/apt/lists/*
+# The packages only tests and tools use (the viewer's browser test, lcm-spy's
+# Java types) are not needed to build the services.
+RUN HEFT_SETUP_EXCLUDE="chromium libjs-three liblcm-java" /src/scripts/setup && rm -rf /var/lib/apt/lists/*
 COPY . /src
 WORKDIR /src
 # RelWithDebInfo (-O2 -g1) is heft's usual build (scripts/build), so a
