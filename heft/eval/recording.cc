@@ -1,5 +1,7 @@
 #include "heft/eval/recording.h"
 
+#include "heft/eval/csv.h"
+
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -17,17 +19,6 @@ constexpr const char* kFixedHeader =
     "rollout,motion,segment,repeat,load_kg,start_frame,horizon,completed,frame,root_x,root_y,root_z,root_qw,root_qx,root_qy,"
     "root_qz,force_l_x,force_l_y,force_l_z,force_r_x,force_r_y,force_r_z";
 constexpr int kFixedFields = 22;
-
-std::vector<std::string> SplitOn(const std::string& line, char sep) {
-  std::vector<std::string> out;
-  size_t begin = 0;
-  while (true) {
-    const size_t at = line.find(sep, begin);
-    out.push_back(line.substr(begin, at == std::string::npos ? std::string::npos : at - begin));
-    if (at == std::string::npos) return out;
-    begin = at + 1;
-  }
-}
 
 std::string Header(int num_joints) {
   std::string h = kFixedHeader;
@@ -74,25 +65,18 @@ std::vector<RolloutTrace> ParseRecordedRollouts(const std::string& text, const s
   if (!std::getline(in, line) || line.rfind(kFixedHeader, 0) != 0) {
     ThrowError("{}: line 1: expected a recorded_rollouts.csv header starting '{}'", source, kFixedHeader);
   }
-  const int nj = static_cast<int>(SplitOn(line, ',').size()) - kFixedFields;
+  const int nj = static_cast<int>(eval_csv::SplitFields(line).size()) - kFixedFields;
   if (line != Header(nj)) ThrowError("{}: line 1: joint columns: expected j0..j{}", source, nj - 1);
   std::vector<RolloutTrace> out;
   int number = 1;
   while (std::getline(in, line)) {
     ++number;
     if (line.empty()) continue;
-    const auto f = SplitOn(line, ',');
+    const auto f = eval_csv::SplitFields(line);
     if (static_cast<int>(f.size()) != kFixedFields + nj) {
       ThrowError("{}: line {}: {} fields: expected {}", source, number, f.size(), kFixedFields + nj);
     }
-    auto num = [&](int i) {
-      char* end = nullptr;
-      const double v = std::strtod(f[i].c_str(), &end);
-      if (f[i].empty() || end != f[i].c_str() + f[i].size() || !std::isfinite(v)) {
-        ThrowError("{}: line {}: field {} '{}': expected a number", source, number, i + 1, f[i]);
-      }
-      return v;
-    };
+    auto num = [&](int i) { return eval_csv::Number(f, i, source, number); };
     const int rollout = static_cast<int>(num(0));
     const int frame = static_cast<int>(num(8));
     if (frame == 0) {

@@ -1,5 +1,7 @@
 #include "heft/eval/report.h"
 
+#include "heft/eval/csv.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -21,17 +23,6 @@ constexpr const char* kCsvHeader =
 void CheckLabel(const std::string& s, const char* what) {
   if (s.find_first_of(",\"\n\r") != std::string::npos) {
     ThrowError("eval csv: {} '{}': expected no comma, quote or newline", what, s);
-  }
-}
-
-std::vector<std::string> SplitComma(const std::string& line) {
-  std::vector<std::string> out;
-  size_t begin = 0;
-  while (true) {
-    const size_t comma = line.find(',', begin);
-    out.push_back(line.substr(begin, comma == std::string::npos ? std::string::npos : comma - begin));
-    if (comma == std::string::npos) return out;
-    begin = comma + 1;
   }
 }
 
@@ -92,16 +83,9 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
   while (std::getline(in, line)) {
     ++number;
     if (line.empty()) continue;
-    const auto f = SplitComma(line);
+    const auto f = eval_csv::SplitFields(line);
     if (f.size() != 12) ThrowError("{}: line {}: {} fields: expected 12", source, number, f.size());
-    auto num = [&](int i) {
-      char* end = nullptr;
-      const double v = std::strtod(f[i].c_str(), &end);
-      if (f[i].empty() || end != f[i].c_str() + f[i].size() || !std::isfinite(v)) {
-        ThrowError("{}: line {}: field {} '{}': expected a number", source, number, i + 1, f[i]);
-      }
-      return v;
-    };
+    auto num = [&](int i) { return eval_csv::Number(f, i, source, number); };
     SweepRow r{f[0], f[1], f[2], num(3), {}};
     r.metrics.rollouts = static_cast<int>(num(4));
     r.metrics.successes = static_cast<int>(num(5));
