@@ -1,4 +1,3 @@
-# syntax=docker/dockerfile:1
 # heft's service images, built from the repository root:
 #   podman build -f deploy/compose/Dockerfile --target heft -t localhost/heft:latest .
 # (deploy/compose/build-images does this with the host's ccache mounted.)

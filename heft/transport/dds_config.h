@@ -70,7 +70,8 @@ DdsNetworkOptions LoopbackDdsOptions();
 // binary's service is param-server, since Cyclone does not resolve names
 // with '_'). Worker replicas find the hubs and are answered by them; to
 // reach a replica from a process that it does not contact itself (e.g.
-// `heft cluster status`), append its container name to `peers`.
+// `heft cluster status`), append its hostname (container id) or IP to
+// `peers` (not its container name: replica names contain '_').
 DdsNetworkOptions ContainerDdsOptions();
 
 // The labeler farm on a compose network: peer labeler-coordinator by
