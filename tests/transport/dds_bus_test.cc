@@ -39,7 +39,7 @@ class ScopedCycloneUri {
   std::optional<std::string> saved_;
 };
 
-TEST(DdsBus, RefusesToStartWithoutCycloneUriRatherThanUseEth0) {
+TEST(DdsBus, RefusesToStartWithoutCycloneUriRatherThanUseTheExternalInterface) {
   ScopedCycloneUri restore;
   ::unsetenv("CYCLONEDDS_URI");
   const std::string error = ErrorOf([] { MakeDdsBus(testing::kDomainConfig); });
