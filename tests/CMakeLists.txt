@@ -50,7 +50,7 @@ add_dependencies(labeler_farm_tests labeler heft)
 # The LCM adapter and heft_lcm messages over memq:// (no network).
 heft_test(NAME transport_lcm_tests SOURCES transport/lcm_test.cc DEPS heft::transport_lcm TIMEOUT 120)
 # Teleop stand-ins: clip VR frames and log replay over memq:// (no network).
-heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc teleop/gateway_test.cc
+heft_test(NAME teleop_tests SOURCES teleop/vr_stream_test.cc teleop/gateway_test.cc teleop/gateway_observation_test.cc
   DEPS heft::teleop heft::teleop_sim lcm::lcm TIMEOUT 120)
 # `heft robot sim` and `heft vr replay` as processes over LCM UDP multicast,
 # in the test binary's own network namespace (it re-execs under unshare -n).
