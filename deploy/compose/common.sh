@@ -1,6 +1,6 @@
 # Sourced by the scripts in deploy/compose: podman settings for these
 # machines (runc, explicit ulimits, netavark) through CONTAINERS_CONF.
-# Nothing here is needed with Docker; compose.yaml holds no podman-only
+# Nothing here is needed with Docker; docker-compose.yml holds no podman-only
 # setting.
 compose_dir="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo_root="$(cd "$compose_dir/../.." && pwd)"
@@ -15,7 +15,15 @@ die() { log "error: $*"; exit 1; }
 debian_mirror() {
   local m=""
   if compgen -G "/etc/apt/sources.list.d/*.sources" >/dev/null; then
-    m=$(awk '/^URIs:/ {print $2; exit}' $(grep -l -i 'bookworm' /etc/apt/sources.list.d/*.sources | head -1) 2>/dev/null || true)
+    # The first stanza whose Suites has plain bookworm (not -security or
+    # -updates only), in any .sources file; never reads stdin.
+    m=$(awk 'BEGIN { RS = ""; FS = "\n" }
+             { uri = ""; main = 0
+               for (i = 1; i <= NF; i++) {
+                 if ($i ~ /^URIs:/) { split($i, f, /[ \t]+/); uri = f[2] }
+                 if ($i ~ /^Suites:/ && $i ~ /(^|[ \t])bookworm([ \t]|$)/) main = 1
+               }
+               if (main && uri ~ /^https?:/) { print uri; exit } }' /etc/apt/sources.list.d/*.sources </dev/null)
   fi
   if [ -z "$m" ] && [ -f /etc/apt/sources.list ]; then
     m=$(awk '$1 == "deb" && $0 ~ /bookworm/ && $0 !~ /security/ {for (i = 2; i <= NF; i++) if ($i ~ /^https?:/) {print $i; exit}}' /etc/apt/sources.list)

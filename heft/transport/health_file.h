@@ -3,7 +3,7 @@
 // publishes a heartbeat on the status topic (topics.h, kStatusTopic), at
 // most once a second. A health check then needs no DDS participant and no
 // torch: "the file changed in the last N seconds" means the service's
-// heartbeat loop is running (deploy/compose/compose.yaml checks its mtime).
+// heartbeat loop is running (deploy/compose/docker-compose.yml checks its mtime).
 //
 //   auto bus = WithHealthFileFromEnv(MakeDdsBus(domain));  // HEFT_HEALTH_FILE=/tmp/heft-health
 #pragma once
