@@ -536,11 +536,23 @@ void TeleopGateway::RunPolicy() {
   if (history_fill_pending_) {
     history_.Fill(gyro, grav, q_meas_.data(), dq_meas_.data());
     history_fill_pending_ = false;
+    // The robot's IMU yaw and the VR world's headings are unrelated on
+    // hardware; training starts every episode with the robot facing the
+    // reference (reference-state init). Align them once, at engage.
+    heading_offset_ = config_.align_heading_at_engage()
+                          ? Yaw(q) - Yaw(QuatFromWxyz(window_->Frame(0).root_quat))
+                          : 0.0;
+    if (heading_offset_ != 0.0) {
+      GetLogger(kLogger)->info("heading aligned at engage: robot yaw - reference yaw = {:.1f} deg",
+                               heading_offset_ * 180.0 / M_PI);
+    }
   } else {
     history_.Push(gyro, grav, q_meas_.data(), dq_meas_.data());
   }
   if (offsets_.boot >= 0) obs_[offsets_.boot] = counters_.policy_ticks < boot_steps_ ? 1.0f : 0.0f;
-  double root_quat[4] = {q.w(), q.x(), q.y(), q.z()};
+  // The robot's orientation in the reference's frame (heading aligned).
+  const Quat aligned = YawQuat(-heading_offset_) * q;
+  double root_quat[4] = {aligned.w(), aligned.x(), aligned.y(), aligned.z()};
   WriteReferenceObservation(*window_, env_.observation().student_reference_steps(), offsets_.ref, root_quat,
                             history_.Frame(0) + 6, nq_, obs_.data());
   WriteProprioObservation(history_, actions_, env_.observation().proprio_history_steps(), offsets_, obs_.data());

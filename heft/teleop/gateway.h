@@ -197,6 +197,7 @@ class TeleopGateway {
   ActionHistory actions_;
   int boot_steps_ = 0;
   bool history_fill_pending_ = false;
+  double heading_offset_ = 0.0;  // robot IMU yaw minus the reference's, at engage
   std::vector<float> obs_, action_;
   std::vector<double> applied_action_, q_meas_, dq_meas_;
 

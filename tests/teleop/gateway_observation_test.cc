@@ -151,5 +151,73 @@ TEST(GatewayObservation, ProprioceptiveBlocksEqualTrainingsForTheSameStatesAndAc
   EXPECT_NE(policy->seen[ticks - 1][prev.offset], 0.0f);
 }
 
+// A robot whose IMU says it faces 90 degrees left of the VR world's
+// heading: aligned at engage, the student's root orientation command is
+// the reference's own (as training's episodes start facing the reference);
+// unaligned, it would ask for a 90 degree turn.
+TEST(GatewayObservation, TheHeadingIsAlignedAtEngage) {
+  auto robot = RobotModel::Load(testing::RobotSpec("l7"));
+  const config::EnvConfig env = LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto"));
+  const ObsLayout layout = BuildObsLayouts(env, robot->num_joints(), robot->num_keypoints()).student;
+  const Clip clip = MakeStandingClip(*robot, 4.0);
+  const VrTrackerMap trackers = MakeVrTrackerMap(*robot, clip);
+  const int nq = robot->num_joints();
+  const ActorOffsets offsets = ActorOffsets::From(layout);
+  int step0 = -1;
+  for (int i = 0; i < env.observation().student_reference_steps_size(); ++i) {
+    if (env.observation().student_reference_steps(i) == 0) step0 = i;
+  }
+  ASSERT_GE(step0, 0);
+  auto run = [&](bool align) {
+    config::TeleopConfig tc;
+    tc.set_robot("l7");
+    tc.set_align_heading_at_engage(align);
+    auto recording = std::make_unique<RecordingPolicy>(layout.dim(), nq);
+    RecordingPolicy* policy = recording.get();
+    TeleopGateway gw(tc, robot, env, std::move(recording));
+    int64_t now = 1'700'000'000'000'000, tick = 0, seq = 0;
+    const Quat yawed = YawQuat(M_PI / 2);
+    heft_lcm::robot_command_t cmd;
+    auto step = [&] {
+      now += 20000;
+      heft_lcm::robot_state_t s{};
+      s.tick = ++tick;
+      s.num_joints = nq;
+      s.q.assign(robot->init_pos().begin(), robot->init_pos().end());
+      s.dq.assign(nq, 0.0f);
+      s.tau_est.assign(nq, 0.0f);
+      s.imu_quat[0] = static_cast<float>(yawed.w());
+      s.imu_quat[3] = static_cast<float>(yawed.z());
+      s.imu_acc[2] = 9.81f;
+      gw.OnRobotState(s, now - 1000);
+      gw.OnVrFrame(ClipVrFrame(clip, trackers, static_cast<int>(seq), seq, now - 2000), now - 2000);
+      ++seq;
+      gw.Tick(now, &cmd);
+    };
+    step();
+    heft_lcm::mode_request_t r{};
+    r.timestamp_us = now;
+    r.seq = 1;
+    r.mode = heft_lcm::mode_request_t::STANDBY;
+    gw.OnModeRequest(r, now);
+    for (int i = 0; i < 110; ++i) step();
+    r.seq = 2;
+    r.timestamp_us = now;
+    r.mode = heft_lcm::mode_request_t::POLICY;
+    gw.OnModeRequest(r, now);
+    EXPECT_EQ(gw.mode(), TeleopMode::kPolicy) << gw.counters().last_rejection;
+    for (int i = 0; i < 3; ++i) step();
+    const float* rot = policy->seen.back().data() + offsets.ref.root_rot + 6 * step0;
+    return std::vector<float>(rot, rot + 6);
+  };
+  // rot6d = the first two columns of the rotation: identity is 1 0 0 0 1 0.
+  const auto aligned = run(true);
+  EXPECT_NEAR(aligned[0], 1.0, 0.05);
+  EXPECT_NEAR(aligned[4], 1.0, 0.05);
+  const auto unaligned = run(false);
+  EXPECT_NEAR(unaligned[0], 0.0, 0.05);  // a 90 degree yaw error
+  EXPECT_NEAR(std::abs(unaligned[1]), 1.0, 0.05);
+}
+
 }  // namespace
 }  // namespace heft
