@@ -97,6 +97,13 @@ RolloutSums SumRollout(const RolloutTrace& r) {
       s.keypoint_error_sum += (Vec3From(&r.keypoint_pos[k]) - Vec3From(&r.ref_keypoint_pos[k])).norm();
     }
     const size_t q = 4 * static_cast<size_t>(t), v = 3 * static_cast<size_t>(t);
+    const Quat rq = QuatFromWxyz(&r.root_quat[q]).conjugate(), fq = QuatFromWxyz(&r.ref_root_quat[q]).conjugate();
+    const Vec3 rp = Vec3From(&r.root_pos[v]), fp = Vec3From(&r.ref_root_pos[v]);
+    for (int j = 0; j < nk; ++j) {
+      const size_t k = (static_cast<size_t>(t) * nk + j) * 3;
+      s.local_keypoint_error_sum +=
+          (rq * (Vec3From(&r.keypoint_pos[k]) - rp) - fq * (Vec3From(&r.ref_keypoint_pos[k]) - fp)).norm();
+    }
     s.lin_vel_error_sum +=
         (ToBody(&r.root_quat[q], &r.root_lin_vel[v]) - ToBody(&r.ref_root_quat[q], &r.ref_root_lin_vel[v])).norm();
     s.ang_vel_error_sum +=
@@ -108,7 +115,7 @@ RolloutSums SumRollout(const RolloutTrace& r) {
 
 EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
   EvalMetrics m;
-  double keypoint = 0, lin = 0, ang = 0, xy = 0;
+  double keypoint = 0, local_keypoint = 0, lin = 0, ang = 0, xy = 0;
   long long keypoint_terms = 0;
   for (const RolloutTrace& r : rollouts) {
     const RolloutSums s = SumRollout(r);
@@ -116,6 +123,7 @@ EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
     if (r.completed) ++m.successes;
     m.frames += s.frames;
     keypoint += s.keypoint_error_sum;
+    local_keypoint += s.local_keypoint_error_sum;
     keypoint_terms += static_cast<long long>(s.frames) * r.num_keypoints;
     lin += s.lin_vel_error_sum;
     ang += s.ang_vel_error_sum;
@@ -124,7 +132,10 @@ EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
   if (m.rollouts == 0) return m;
   m.success = static_cast<double>(m.successes) / m.rollouts;
   m.final_xy_error_m = xy / m.rollouts;
-  if (keypoint_terms > 0) m.mpjpe_m = keypoint / keypoint_terms;
+  if (keypoint_terms > 0) {
+    m.mpjpe_m = keypoint / keypoint_terms;
+    m.mpjpe_local_m = local_keypoint / keypoint_terms;
+  }
   if (m.frames > 0) {
     m.root_lin_vel_error_mps = lin / m.frames;
     m.root_ang_vel_error_radps = ang / m.frames;

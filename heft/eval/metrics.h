@@ -88,6 +88,7 @@ struct RolloutTrace {
 struct RolloutSums {
   int frames = 0;                // T_i
   double keypoint_error_sum = 0; // sum_t sum_j ||x - x^||
+  double local_keypoint_error_sum = 0;  // sum_t sum_j ||R^T (x - p) - R^^T (x^ - p^)||
   double lin_vel_error_sum = 0;  // sum_t ||R^T v - R^^T v^||
   double ang_vel_error_sum = 0;  // sum_t ||R^T w - R^^T w^||
   double final_xy_error = 0;     // e_XY^i
@@ -104,6 +105,10 @@ struct EvalMetrics {
   double success = 0;          // successes / N (segment-weighted)
   double final_xy_error_m = 0; // mean e_XY^i over the N rollouts
   double mpjpe_m = 0;          // frame-weighted
+  // The same over root-relative keypoints (each in its own root frame), a
+  // reading that leaves root drift to e_XY; heft's addition, reported next
+  // to the paper's MPJPE.
+  double mpjpe_local_m = 0;
   double root_lin_vel_error_mps = 0;
   double root_ang_vel_error_radps = 0;
   long long frames = 0;        // sum_i T_i

@@ -18,7 +18,7 @@ namespace {
 
 constexpr const char* kCsvHeader =
     "policy,robot,split,load_kg,rollouts,successes,success,final_xy_error_m,mpjpe_m,root_lin_vel_error_mps,"
-    "root_ang_vel_error_radps,frames";
+    "root_ang_vel_error_radps,frames,mpjpe_local_m";
 
 void CheckLabel(const std::string& s, const char* what) {
   if (s.find_first_of(",\"\n\r") != std::string::npos) {
@@ -65,9 +65,9 @@ std::string SweepCsv(const std::vector<SweepRow>& rows) {
     CheckLabel(r.robot, "robot");
     CheckLabel(r.split, "split");
     const EvalMetrics& m = r.metrics;
-    out += fmt::format("{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{}\n", r.policy, r.robot, r.split,
-                       r.load_kg, m.rollouts, m.successes, m.success, m.final_xy_error_m, m.mpjpe_m,
-                       m.root_lin_vel_error_mps, m.root_ang_vel_error_radps, m.frames);
+    out += fmt::format("{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{:.6f}\n", r.policy, r.robot,
+                       r.split, r.load_kg, m.rollouts, m.successes, m.success, m.final_xy_error_m, m.mpjpe_m,
+                       m.root_lin_vel_error_mps, m.root_ang_vel_error_radps, m.frames, m.mpjpe_local_m);
   }
   return out;
 }
@@ -84,7 +84,7 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
     ++number;
     if (line.empty()) continue;
     const auto f = eval_csv::SplitFields(line);
-    if (f.size() != 12) ThrowError("{}: line {}: {} fields: expected 12", source, number, f.size());
+    if (f.size() != 13) ThrowError("{}: line {}: {} fields: expected 13", source, number, f.size());
     auto num = [&](int i) { return eval_csv::Number(f, i, source, number); };
     SweepRow r{f[0], f[1], f[2], num(3), {}};
     r.metrics.rollouts = static_cast<int>(num(4));
@@ -95,6 +95,7 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
     r.metrics.root_lin_vel_error_mps = num(9);
     r.metrics.root_ang_vel_error_radps = num(10);
     r.metrics.frames = static_cast<long long>(num(11));
+    r.metrics.mpjpe_local_m = num(12);
     rows.push_back(r);
   }
   return rows;
@@ -169,16 +170,17 @@ std::string PaperTableMarkdown(const std::vector<SweepRow>& rows, double load_kg
 
 std::string AllMetricsMarkdown(const std::vector<SweepRow>& rows) {
   std::string out =
-      "| Policy | Split | Load (kg) | Rollouts | Success | e_XY (m) | MPJPE (m) | Root Vel Error (m/s) | "
-      "Root Angvel Error (rad/s) | Frames |\n|:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+      "| Policy | Split | Load (kg) | Rollouts | Success | e_XY (m) | MPJPE (m) | MPJPE root-relative (m) | "
+      "Root Vel Error (m/s) | Root Angvel Error (rad/s) | Frames |\n"
+      "|:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const std::string& p : Policies(rows)) {
     for (const auto& r : rows) {
       if (r.policy != p) continue;
       const EvalMetrics& m = r.metrics;
-      out += fmt::format("| {} | {} | {} | {} | {:.2f} ({}/{}) | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {} |\n", r.policy,
-                         r.split, svg::Num(r.load_kg), m.rollouts, m.success, m.successes, m.rollouts,
-                         m.final_xy_error_m, m.mpjpe_m, m.root_lin_vel_error_mps, m.root_ang_vel_error_radps,
-                         m.frames);
+      out += fmt::format("| {} | {} | {} | {} | {:.2f} ({}/{}) | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {} |\n",
+                         r.policy, r.split, svg::Num(r.load_kg), m.rollouts, m.success, m.successes, m.rollouts,
+                         m.final_xy_error_m, m.mpjpe_m, m.mpjpe_local_m, m.root_lin_vel_error_mps,
+                         m.root_ang_vel_error_radps, m.frames);
     }
   }
   return out;

@@ -165,5 +165,26 @@ TEST(RolloutTrace, PlaybackArraysAreOptionalButCoverEveryFrameWhenPresent) {
   EXPECT_NO_THROW(r.Validate());
 }
 
+// Root-relative MPJPE: the robot is 2 m away and turned 90 degrees, its
+// keypoints placed exactly as the reference's relative to its own root:
+// world MPJPE is large, the root-relative one is 0. Then one keypoint is
+// 0.3 m off in the robot's own frame: root-relative 0.3 / 2 per frame.
+TEST(Metrics, RootRelativeMpjpeIgnoresWhereTheRootIsAndWhichWayItFaces) {
+  std::vector<Frame> f(3);
+  // Reference: root at the origin facing +x, keypoints at (1,0,0) and (0,1,0) from it.
+  // Robot: root at (2,0,0) facing +y, so its "x" is world +y.
+  for (int t = 0; t < 3; ++t) {
+    f[t] = {{2, 0, 0}, {kYaw90[0], 0, 0, kYaw90[3]}, {0, 0, 0}, {0, 0, 0}, {2, 1, 0, 1, 0, 0},
+            {0, 0, 0}, {1, 0, 0, 0}, {0, 0, 0}, {0, 0, 0}, {1, 0, 0, 0, 1, 0}};
+  }
+  // t=2: the robot's first keypoint 0.3 m further along its own x (world +y).
+  f[2].k[1] = 1.3;
+  const EvalMetrics m = ComputeMetrics({Make("turned", 2, true, f)});
+  // World: t=1 keypoints (2,1,0) vs (1,0,0) and (1,0,0) vs (0,1,0): sqrt2 each;
+  // t=2: |(1,0.3,0)-(... )| = |(2,1.3,0)-(1,0,0)| = sqrt(1+1.69), and sqrt2.
+  EXPECT_NEAR(m.mpjpe_m, (3 * std::sqrt(2.0) + std::sqrt(2.69)) / 4.0, 1e-9);
+  EXPECT_NEAR(m.mpjpe_local_m, 0.3 / 4.0, 1e-9);
+}
+
 }  // namespace
 }  // namespace heft
