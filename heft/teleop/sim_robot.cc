@@ -178,6 +178,14 @@ class SimRobot {
       invalid_log_.Log(fmt::format("dropped command seq {}: {}", cmd.seq, error), now_ns_);
       return;
     }
+    // An old or reordered command never replaces a newer one; after the
+    // watchdog's time-out a lower seq is a restarted sender.
+    const bool live = have_command_ && (now_ns_ - last_command_ns_) * 1e-6 <= options_.command_timeout_ms;
+    if (have_command_ && cmd.seq <= command_.seq && live) {
+      ++summary_.dropped_stale;
+      stale_log_.Log(fmt::format("dropped command seq {}: not after seq {}", cmd.seq, command_.seq), now_ns_);
+      return;
+    }
     ++summary_.commands_applied;
     command_ = cmd;
     have_command_ = true;
@@ -290,7 +298,7 @@ class SimRobot {
   int64_t last_command_ns_ = 0, now_ns_ = 0;
   heft_lcm::robot_state_t state_;
   heft_lcm::sim_truth_t truth_;
-  RateLimitedLog crc_log_, nj_log_, invalid_log_;
+  RateLimitedLog crc_log_, nj_log_, invalid_log_, stale_log_;
   SimRobotSummary summary_;
 };
 
@@ -300,10 +308,10 @@ std::string SimRobotSummary::Describe() const {
   return fmt::format(
       "steps={} sim_time_s={:.3f} wall_s={:.3f} late_steps={} max_late_ms={:.2f} resyncs={} states_published={} "
       "truth_published={} commands_received={} commands_applied={} dropped_crc={} dropped_num_joints={} "
-      "dropped_invalid={} dropped_undecodable={} watchdog_events={} damping_steps={} gantry_steps={} "
+      "dropped_invalid={} dropped_undecodable={} dropped_stale={} watchdog_events={} damping_steps={} gantry_steps={} "
       "final_base_height_m={:.4f}",
       steps, sim_time_s, wall_s, late_steps, max_late_ms, resyncs, states_published, truth_published,
-      commands_received, commands_applied, dropped_crc, dropped_num_joints, dropped_invalid, dropped_undecodable,
+      commands_received, commands_applied, dropped_crc, dropped_num_joints, dropped_invalid, dropped_undecodable, dropped_stale,
       watchdog_events, damping_steps, gantry_steps, final_base_height_m);
 }
 

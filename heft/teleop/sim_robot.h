@@ -48,6 +48,7 @@ struct SimRobotSummary {
   int64_t dropped_num_joints = 0;
   int64_t dropped_invalid = 0;
   int64_t dropped_undecodable = 0;
+  int64_t dropped_stale = 0;  // seq not after the applied command's, while it is live
   int64_t watchdog_events = 0;  // transitions into damping after a command timeout
   int64_t damping_steps = 0;    // steps without a live command (damping only)
   int64_t gantry_steps = 0;

@@ -155,6 +155,11 @@ TEST_F(TeleopNetns, RobotSimStreamsStateHoldsPoseUnderPdAndDropsBadCommands) {
         }
         SealCommand(short_cmd);
         lcm.Publish(lcm_channels::kRobotCommand, short_cmd);
+        // A sealed, valid command from the past (a reordered datagram).
+        heft_lcm::robot_command_t old_cmd = hold;
+        old_cmd.seq = hold.seq - 5;
+        SealCommand(old_cmd);
+        lcm.Publish(lcm_channels::kRobotCommand, old_cmd);
       }
     }
   }
@@ -188,6 +193,7 @@ TEST_F(TeleopNetns, RobotSimStreamsStateHoldsPoseUnderPdAndDropsBadCommands) {
   EXPECT_EQ(summary["steps"], "2000");
   EXPECT_EQ(summary["dropped_crc"], "1") << log;
   EXPECT_EQ(summary["dropped_num_joints"], "1") << log;
+  EXPECT_EQ(summary["dropped_stale"], "1") << log;
   EXPECT_EQ(summary["dropped_invalid"], "0");
   EXPECT_GT(std::stoll(summary["commands_applied"]), 500);
   EXPECT_NE(log.find("bad CRC"), std::string::npos);
