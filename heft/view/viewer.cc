@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "heft/common/error.h"
+#include "heft/common/text_proto.h"
 #include "heft/eval/recording.h"
 #include "heft/motion/motion_library.h"
 #include "heft/motion/npz.h"
@@ -19,14 +20,6 @@ namespace heft {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) ThrowError("{}: cannot read", path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // Up to `max` names, comma-separated, with "..." when there are more.
 std::string SomeNames(const std::vector<std::string>& names, size_t max = 8) {
@@ -114,13 +107,13 @@ ViewerScene BuildViewerScene(const ViewOptions& o,
     }
     case ViewSourceKind::kRun: {
       const std::string manifest_path = (fs::path(o.source) / "recording.txt").string();
-      const RecordingManifest manifest = ParseRecordingManifest(ReadText(manifest_path), manifest_path);
+      const RecordingManifest manifest = ParseRecordingManifest(ReadFileOrThrow(manifest_path), manifest_path);
       if (!o.robot.empty() && o.robot != manifest.robot) {
         ThrowError("--robot '{}': the run {} was recorded on '{}'", o.robot, o.source, manifest.robot);
       }
       robot = load_robot(manifest.robot);
       const std::string csv = (fs::path(o.source) / "recorded_rollouts.csv").string();
-      const std::vector<RolloutTrace> rollouts = ParseRecordedRollouts(ReadText(csv), csv);
+      const std::vector<RolloutTrace> rollouts = ParseRecordedRollouts(ReadFileOrThrow(csv), csv);
       if (rollouts.empty()) ThrowError("{}: no recorded rollouts", csv);
       int pick = o.rollout;
       if (pick < 0) {
@@ -176,8 +169,8 @@ void ServeViewer(const ViewerScene& scene, const ViewOptions& o, const std::atom
   for (const fs::path& p : {three_js, orbit_js}) {
     if (!fs::exists(p)) ThrowError("{}: missing: install Debian's libjs-three (scripts/setup)", p.string());
   }
-  const std::string three_text = ReadText(three_js.string());
-  const std::string orbit_text = ReadText(orbit_js.string());
+  const std::string three_text = ReadFileOrThrow(three_js.string());
+  const std::string orbit_text = ReadFileOrThrow(orbit_js.string());
   const std::string json = SceneJson(scene);
   LocalHttpServer server(o.port, [&](const std::string& path, const std::string&) -> HttpResponse {
     if (path == "/" || path == "/index.html") return {200, "text/html; charset=utf-8", ViewerPageHtml()};

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "heft/motion/builtin_clips.h"
+#include "heft/wpc/expert.h"
 #include "tests/sim/sim_test_util.h"
 
 namespace heft {
@@ -12,18 +13,11 @@ namespace {
 using testing::LoadRobot;
 using testing::QuietConfig;
 
-// PD targets on the clean reference's next frame (a torch-free tracker).
+// PD targets on the clean reference's next frame (a torch-free tracker):
+// the labeler's built-in reference expert.
 void TrackReference(const VectorEnv& env, float* actions) {
-  const RobotModel& robot = *env.shared().robot;
-  const int nq = env.num_joints();
-  for (int i = 0; i < env.num_envs(); ++i) {
-    const TrackingEnv& e = env.env(i);
-    const FrameView ref = ClipFrame(*env.shared().motions->motions()[e.motion()].clean, e.frame() + 1);
-    for (int j = 0; j < nq; ++j) {
-      actions[static_cast<size_t>(i) * nq + j] =
-          static_cast<float>((ref.joint_pos[j] - robot.default_pos()[j]) / robot.action_scale()[j]);
-    }
-  }
+  static ReferencePoseExpert expert;
+  expert.Act(env, actions);
 }
 
 std::shared_ptr<MotionSet> Clips(const RobotModel& robot) {
