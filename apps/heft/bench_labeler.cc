@@ -146,8 +146,8 @@ int BenchLabeler(const BenchLabelerOptions& o) {
     while (!job.empty() && (job.back() == '\n' || job.back() == '\r')) job.pop_back();
     if (job.rfind("job-", 0) != 0) ThrowError("bench labeler: submit failed: {}", job);
     auto store = labeler::JobStore::Open(db);
-    while (store->GetJob(job).state != labeler::JobState::kDone) {
-      if (store->GetJob(job).state == labeler::JobState::kFailed) {
+    for (labeler::JobState state; (state = store->GetJob(job).state) != labeler::JobState::kDone;) {
+      if (state == labeler::JobState::kFailed) {
         ThrowError("bench labeler: job {} failed; see the worker logs in {}", job, dir.string());
       }
       if (Since(t0) > 1800) ThrowError("bench labeler: the farm did not finish in 30 min");

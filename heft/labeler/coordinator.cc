@@ -13,6 +13,7 @@
 #include "heft/labeler/farm_topics.h"
 #include "heft/labeler/farm_worker.h"
 #include "heft/transport/topics.h"
+#include "heft/wpc/caps_file.h"
 #include "heft/wpc/window_search.h"
 
 namespace heft::labeler {
@@ -27,11 +28,7 @@ void ValidateSubmit(const ControlRequest& req) {
     ThrowError("submit: field expert_crc32: unset for checkpoint '{}' (workers check the checkpoint against it)",
                spec.expert());
   }
-  SearchSettings settings;
-  settings.window_s = spec.window_s();
-  settings.grid_kg = ParseLoadGrid(spec.load_grid());
-  settings.ramp_s = spec.ramp_s();
-  settings.method = ParseMethod(spec.method());
+  const SearchSettings settings = SearchSettingsOf(spec);
   // The experts' envs step at 50 Hz (CheckedJobSpec checks the expert's own rate).
   try {
     ValidateSearchSettings(settings, kSubmitControlDtS);
@@ -65,9 +62,10 @@ Coordinator::Coordinator(transport::Bus& bus, const CoordinatorConfig& config, c
   revocations_ = bus.CreateWriter(kLeaseRevocationTopic, FarmWorkerQos());
   status_ = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
   int unfinished = 0;
-  for (const auto& j : store_->ListJobs()) unfinished += j.state == JobState::kQueued || j.state == JobState::kRunning;
+  const auto jobs = store_->ListJobs();
+  for (const auto& j : jobs) unfinished += j.state == JobState::kQueued || j.state == JobState::kRunning;
   GetLogger("labeler")->info("{}: store {} ({} jobs, {} unfinished); lease {} s, {} attempts per task; bus {}", id,
-                             config.db(), store_->ListJobs().size(), unfinished, config.lease_s(),
+                             config.db(), jobs.size(), unfinished, config.lease_s(),
                              config.max_attempts(), bus.Describe());
 }
 
@@ -174,14 +172,7 @@ config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job
   }
   LabelJobSpec spec;
   spec.ParseFromString(j.spec);
-  config::PayloadCapsFile f;
-  f.set_format_version(1);
-  f.set_robot(spec.robot());
-  f.set_window_s(spec.window_s());
-  f.set_expert_checkpoint(spec.expert());
-  f.set_load_grid(spec.load_grid());
-  f.set_ramp_s(spec.ramp_s());
-  f.set_search_method(spec.method());
+  config::PayloadCapsFile f = MakeCapsFileHeader(SearchSettingsOf(spec), spec.robot(), spec.expert());
   f.set_expert_crc32(spec.expert_crc32());
   f.set_motion_library(spec.motions());
   // Motions in index order, windows in order.
@@ -294,7 +285,6 @@ void Coordinator::HandleLeaseRequest(const std::string& payload) {
   try {
     const auto leases =
         store_->LeaseTasks(req.worker_id(), std::clamp(req.max_tasks(), 1, 16), config_.lease_s(), JobStore::NowS());
-    std::map<std::string, LabelJobSpec> specs;
     for (const auto& l : leases) {
       auto* t = grant.add_leases();
       t->set_job_id(l.job_id);
@@ -304,8 +294,7 @@ void Coordinator::HandleLeaseRequest(const std::string& payload) {
       t->mutable_task()->set_window(l.window);
       t->set_lease_id(l.lease_id);
       t->set_expires_s(l.expires_s);
-      if (!specs.count(l.job_id)) specs[l.job_id].ParseFromString(store_->GetJob(l.job_id).spec);
-      *t->mutable_spec() = specs[l.job_id];
+      *t->mutable_spec() = SpecOf(l.job_id);
     }
   } catch (const std::exception& e) {
     GetLogger("labeler")->warn("{}: lease request from {}: {}", identity_.id(), req.worker_id(), e.what());
@@ -389,13 +378,19 @@ void Coordinator::BadMessage(const char* topic, size_t bytes) {
   }
 }
 
-const std::vector<double>& Coordinator::GridOf(const std::string& job_id) {
-  auto it = grids_.find(job_id);
-  if (it == grids_.end()) {
+const LabelJobSpec& Coordinator::SpecOf(const std::string& job_id) {
+  auto it = specs_.find(job_id);
+  if (it == specs_.end()) {
     LabelJobSpec spec;
     spec.ParseFromString(store_->GetJob(job_id).spec);  // throws on an unknown job
-    it = grids_.emplace(job_id, ParseLoadGrid(spec.load_grid())).first;
+    it = specs_.emplace(job_id, std::move(spec)).first;
   }
+  return it->second;
+}
+
+const std::vector<double>& Coordinator::GridOf(const std::string& job_id) {
+  auto it = grids_.find(job_id);
+  if (it == grids_.end()) it = grids_.emplace(job_id, ParseLoadGrid(SpecOf(job_id).load_grid())).first;
   return it->second;
 }
 

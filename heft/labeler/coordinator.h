@@ -41,7 +41,9 @@ class Coordinator {
   void HandleResult(const std::string& payload);
   void BadMessage(const char* topic, size_t bytes);
   void Revoke(const std::string& worker, const std::vector<int64_t>& lease_ids, const std::string& reason);
-  // The job's load grid (parsed once per job: specs never change).
+  // The job's spec and load grid, read and parsed once per job (specs
+  // never change).
+  const LabelJobSpec& SpecOf(const std::string& job_id);
   const std::vector<double>& GridOf(const std::string& job_id);
   JobStatus StatusOf(const JobInfo& job) const;
   ControlReply Results(const std::string& job_id) const;
@@ -52,6 +54,7 @@ class Coordinator {
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<transport::Reader> control_, lease_requests_, renewals_, results_;
   std::unique_ptr<transport::Writer> replies_, grants_, revocations_, status_;
+  std::map<std::string, LabelJobSpec> specs_;
   std::map<std::string, std::vector<double>> grids_;
   // Replies to the last control requests, by (requester, request_id).
   std::map<std::pair<std::string, uint64_t>, std::string> reply_cache_;

@@ -175,10 +175,7 @@ void WriteJobTracePlot(const LabelJobSpec& spec, const config::PayloadCapsFile& 
   const config::EnvConfig env =
       options.training_env.empty() ? job_expert.env_config : LoadEnvConfig(options.training_env);
   auto lib = MotionLibrary::Open(spec.motions());
-  int index = -1;
-  for (size_t i = 0; i < lib->size(); ++i) {
-    if (lib->entry(i).name == motion) index = static_cast<int>(i);
-  }
+  const int index = lib->Find(motion);
   if (index < 0) ThrowError("--motion: '{}' is not in {}", motion, spec.motions());
   auto set = lib->LoadSet({index});
   const std::vector<double> caps_kg(mc->cap_kg().begin(), mc->cap_kg().end());

@@ -31,8 +31,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// The search settings a job asks for (validated by the CLI; checked again).
-SearchSettings SettingsOf(const LabelJobSpec& spec) {
+}  // namespace
+
+SearchSettings SearchSettingsOf(const LabelJobSpec& spec) {
   SearchSettings s;
   s.window_s = spec.window_s();
   s.grid_kg = ParseLoadGrid(spec.load_grid());
@@ -40,8 +41,6 @@ SearchSettings SettingsOf(const LabelJobSpec& spec) {
   s.method = ParseMethod(spec.method());
   return s;
 }
-
-}  // namespace
 
 config::EnvConfig BuiltinExpertEnvConfig(const std::string& robot_name) {
   config::EnvConfig env = LoadEnvConfig(SourcePath("configs/env/" + robot_name + "_tracking.textproto"));
@@ -125,7 +124,7 @@ struct FarmWorker::Impl {
     lo.num_threads = options.num_threads;
     lo.stop_requested = [this] { return Revoked(current_lease.load()); };
     labeler = std::make_unique<WindowLabeler>(job_expert.env_config, job_robot, job_library->LoadSet({motion}),
-                                              job_expert.policy, SettingsOf(spec), lo);
+                                              job_expert.policy, SearchSettingsOf(spec), lo);
     labeler_key = key;
     labeler_motion = motion;
     return *labeler;

@@ -17,6 +17,7 @@
 #include "heft/env.pb.h"
 #include "heft/labeler.pb.h"
 #include "heft/transport/bus.h"
+#include "heft/wpc/window_search.h"
 
 namespace heft {
 class ExpertPolicy;
@@ -56,6 +57,10 @@ std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name);
 // gains (policy gains cannot hold a robot up without a policy; see
 // RobotSpec standby_kp_scale), so their caps depend on the load.
 config::EnvConfig BuiltinExpertEnvConfig(const std::string& robot_name);
+
+// The Algorithm 1 settings a job asks for. Throws heft::Error on a bad
+// grid or method (the CLI and the coordinator check them at submit).
+SearchSettings SearchSettingsOf(const LabelJobSpec& spec);
 
 // A job's expert and the env its rollouts run in: a built-in expert on
 // BuiltinExpertEnvConfig, or a checkpoint's teacher with the env it was
