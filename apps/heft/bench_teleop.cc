@@ -36,12 +36,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr const char* kInsideEnv = "HEFT_BENCH_TELEOP_NETNS";
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
-}
-
 double Us(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::micro>(b - a).count(); }
 
 // A paper-size student + adapter with the L7 layout, exported as the robot

@@ -487,12 +487,11 @@ void TeleopGateway::PushReference() {
   const bool fresh = vr_pending_;
   if (fresh) RetargetLatest();
   if (!fresh && window_->count() > 0) {
-    const RefFrame last = window_->Newest();
+    // The old newest slot stays valid after Push (the ring only advances);
+    // assignment reuses the slot's joint vector, so no allocation per tick.
+    const RefFrame& last = window_->Newest();
     RefFrame& f = window_->Push();
-    std::copy(last.root_pos, last.root_pos + 3, f.root_pos);
-    std::copy(last.root_quat, last.root_quat + 4, f.root_quat);
-    f.joint_pos = last.joint_pos;
-    f.seq = last.seq;
+    f = last;
     return;
   }
   RefFrame& f = window_->Push();

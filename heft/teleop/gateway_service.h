@@ -9,6 +9,7 @@
 #include <atomic>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "heft/teleop/gateway.h"
 
@@ -44,6 +45,9 @@ struct GatewayRunSummary {
   // key=value pairs on one line.
   std::string Describe() const;
 };
+
+// The q-quantile of `values` (nearest rank, rounding half up), 0 if empty.
+double Quantile(std::vector<double> values, double q);
 
 GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const GatewayRunOptions& options,
                              const std::atomic<bool>& stop);

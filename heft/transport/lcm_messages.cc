@@ -94,9 +94,11 @@ bool CommandArraysMatch(const heft_lcm::robot_command_t& cmd) {
 }
 
 uint32_t CommandCrc(const heft_lcm::robot_command_t& cmd) {
-  heft_lcm::robot_command_t zeroed = cmd;
-  zeroed.crc = 0;
-  const std::vector<uint8_t> bytes = EncodeLcm(zeroed);
+  // crc is the message's last field (lcm/robot_command_t.lcm): the encoding
+  // with it zeroed is the encoding with its last 8 bytes zeroed, so the
+  // command is not copied.
+  std::vector<uint8_t> bytes = EncodeLcm(cmd);
+  std::fill(bytes.end() - sizeof(cmd.crc), bytes.end(), uint8_t{0});
   return Crc32(bytes.data(), bytes.size());
 }
 }  // namespace

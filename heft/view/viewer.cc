@@ -69,7 +69,7 @@ ViewSourceKind ClassifyViewSource(const std::string& source) {
     return ViewSourceKind::kLibrary;
   }
   if (fs::is_regular_file(source) && fs::path(source).extension() == ".npz") return ViewSourceKind::kNpz;
-  if (fs::exists(fs::path(source) / "eval.csv") || fs::exists(fs::path(source).parent_path() / "eval.csv")) {
+  if (fs::exists(fs::path(source).parent_path() / "eval.csv")) {
     ThrowError("{}: an eval run without recorded rollouts: run `heft eval ... --record` to write them", source);
   }
   ThrowError("{}: expected a motion library directory, an .npz clip, or an eval run directory with "
