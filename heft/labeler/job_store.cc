@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <functional>
+#include <random>
 #include <set>
 #include <thread>
 #include <utility>
@@ -27,13 +29,31 @@ struct Db {
   const char* what;  // the operation, for error messages ("leasing tasks")
 };
 
-[[noreturn]] void ThrowSqlite(const Db& db, int rc) {
+using SteadyClock = std::chrono::steady_clock;
+
+// Milliseconds since `start`, for the busy hint.
+double MsSince(SteadyClock::time_point start) {
+  return std::chrono::duration<double, std::milli>(SteadyClock::now() - start).count();
+}
+
+// `waited_ms`: how long the failing call took. A lock error names the busy
+// timeout only when the call really waited that long: SQLite skips the busy
+// handler where waiting could deadlock (a read transaction upgrading to a
+// write one, as the switch to WAL does) and returns SQLITE_BUSY at once.
+[[noreturn]] void ThrowSqlite(const Db& db, int rc, double waited_ms = 0.0) {
   const int primary = rc & 0xff;
-  const char* hint = "";
+  std::string hint;
   if (primary == SQLITE_NOTADB || primary == SQLITE_CORRUPT) {
     hint = " (not an SQLite database, or a corrupt one)";
   } else if (primary == SQLITE_BUSY || primary == SQLITE_LOCKED) {
-    hint = " (another connection held the write lock for longer than the 10 s busy timeout)";
+    if (waited_ms >= 0.9 * kBusyTimeoutMs) {
+      hint = fmt::format(" (another connection held the lock for longer than the {} s busy timeout)",
+                         kBusyTimeoutMs / 1000);
+    } else {
+      hint = fmt::format(" (another connection held the lock; SQLite returned after {:.0f} ms without waiting "
+                         "for the {} s busy timeout, extended code {})",
+                         waited_ms, kBusyTimeoutMs / 1000, sqlite3_extended_errcode(db.db));
+    }
   }
   // sqlite3_errmsg describes the most recent failure on this connection,
   // which is `rc`'s: every call below checks its result at once.
@@ -41,16 +61,19 @@ struct Db {
 }
 
 void Exec(const Db& db, const char* sql) {
+  const auto start = SteadyClock::now();
   const int rc = sqlite3_exec(db.db, sql, nullptr, nullptr, nullptr);
-  if (rc != SQLITE_OK) ThrowSqlite(db, rc);
+  if (rc != SQLITE_OK) ThrowSqlite(db, rc, MsSince(start));
 }
 
 // A prepared statement; finalized by the destructor.
 class Statement {
  public:
+  // Preparing reads the schema, so it too may wait on the busy handler.
   Statement(const Db& db, const char* sql) : db_(db) {
+    const auto start = SteadyClock::now();
     const int rc = sqlite3_prepare_v2(db_.db, sql, -1, &stmt_, nullptr);
-    if (rc != SQLITE_OK) ThrowSqlite(db_, rc);
+    if (rc != SQLITE_OK) ThrowSqlite(db_, rc, MsSince(start));
   }
   ~Statement() { sqlite3_finalize(stmt_); }
   Statement(const Statement&) = delete;
@@ -68,10 +91,11 @@ class Statement {
 
   // True while it yields rows; false once done.
   bool Step() {
+    const auto start = SteadyClock::now();
     const int rc = sqlite3_step(stmt_);
     if (rc == SQLITE_ROW) return true;
     if (rc == SQLITE_DONE) return false;
-    ThrowSqlite(db_, rc);
+    ThrowSqlite(db_, rc, MsSince(start));
   }
   // Runs a statement that yields no rows.
   void Run() {
@@ -299,6 +323,50 @@ bool MigrateV1ToV2(const Db& db) {
   return migrated;
 }
 
+// Switches the file to WAL journaling (a no-op once it is). The switch from
+// a rollback journal writes the header's file-format bytes inside the
+// pragma's own read transaction: SQLite's OP_JournalMode begins a read
+// transaction, then upgrades it to a write one (sqlite3BtreeSetVersion), and
+// an upgrade never calls the busy handler, as waiting there could deadlock.
+// So when another process opens the store at the same moment (it holds a
+// shared lock while it reads the schema), the switch fails at once with
+// SQLITE_BUSY. It is retried here, after a short random sleep, until the
+// busy timeout has passed.
+void SwitchToWal(const Db& db) {
+  const auto start = SteadyClock::now();
+  std::minstd_rand jitter(static_cast<uint32_t>(std::hash<std::thread::id>()(std::this_thread::get_id()) ^
+                                                SteadyClock::now().time_since_epoch().count()));
+  for (int attempt = 1;; ++attempt) {
+    sqlite3_stmt* raw = nullptr;
+    int rc = sqlite3_prepare_v2(db.db, "PRAGMA journal_mode = WAL", -1, &raw, nullptr);
+    std::string mode;
+    if (rc == SQLITE_OK) {
+      rc = sqlite3_step(raw);
+      if (rc == SQLITE_ROW) {
+        const auto* text = reinterpret_cast<const char*>(sqlite3_column_text(raw, 0));
+        mode = text == nullptr ? "" : text;
+        rc = SQLITE_OK;
+      }
+    }
+    sqlite3_finalize(raw);
+    if (rc == SQLITE_OK) {
+      if (mode != "wal") ThrowError("{}: cannot switch the job store to WAL journaling (journal_mode is '{}')",
+                                    db.path, mode);
+      return;
+    }
+    const double waited_ms = MsSince(start);
+    if ((rc & 0xff) != SQLITE_BUSY || waited_ms >= kBusyTimeoutMs) {
+      if ((rc & 0xff) == SQLITE_BUSY) {
+        ThrowError("{}: {}: switching to WAL journaling: database is locked (still locked after {} attempts "
+                   "over the {} s busy timeout)",
+                   db.path, db.what, attempt, kBusyTimeoutMs / 1000);
+      }
+      ThrowSqlite(db, rc, waited_ms);
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(500 + jitter() % 4500));
+  }
+}
+
 // Brings job `id`'s state up to date after one of its tasks finished or
 // failed: with nothing queued or leased it is done, or failed if a task
 // failed. A cancelled job stays cancelled.
@@ -393,10 +461,7 @@ std::unique_ptr<JobStore> JobStore::Open(const std::string& path) {
   // Checked before anything writes (even the WAL switch rewrites the header):
   // a foreign or newer file is left exactly as it was.
   int64_t version = StoredSchemaVersion(db);
-  {
-    Statement s(db, "PRAGMA journal_mode = WAL");
-    if (!s.Step() || s.Text(0) != "wal") ThrowError("{}: cannot switch the job store to WAL journaling", path);
-  }
+  SwitchToWal(db);
   // FULL: the WAL is synced at every commit, so a returned call is on disk.
   Exec(db, "PRAGMA synchronous = FULL");
   Exec(db, "PRAGMA foreign_keys = ON");
@@ -417,11 +482,13 @@ std::unique_ptr<JobStore> JobStore::Open(const std::string& path) {
     txn.Commit();
     if (version == 0) {
       GetLogger(kLogger)->info("{}: created a job store (schema version {})", path, kSchemaVersion);
+      store->opened_as_ = OpenedAs::kCreated;
       return store;
     }
   }
   if (version == 1 && MigrateV1ToV2(db)) {
     GetLogger(kLogger)->info("{}: migrated the job store from schema version 1 to {}", path, kSchemaVersion);
+    store->opened_as_ = OpenedAs::kMigrated;
   }
   return store;
 }

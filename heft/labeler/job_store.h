@@ -158,7 +158,14 @@ class JobStore {
   // database of something else, or has a schema version other than
   // kSchemaVersion (a newer one comes from newer code: it is never touched).
   // A file that fails these checks is left as it was.
+  // Any number of processes may open one store at once, whether it is new,
+  // version 1 or current: it is created or migrated once, by one of them.
   static std::unique_ptr<JobStore> Open(const std::string& path);
+
+  // What Open did to the file: this connection created the schema, migrated
+  // it from an older version, or found it current.
+  enum class OpenedAs { kCreated, kMigrated, kExisting };
+  OpenedAs opened_as() const { return opened_as_; }
 
   ~JobStore();
   JobStore(const JobStore&) = delete;
@@ -253,6 +260,7 @@ class JobStore {
   // transactions at once, so every method holds mu_ while it uses db_.
   mutable std::mutex mu_;
   sqlite3* const db_;
+  OpenedAs opened_as_ = OpenedAs::kExisting;
 };
 
 }  // namespace heft::labeler

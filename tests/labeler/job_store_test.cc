@@ -87,6 +87,19 @@ int64_t RawInt(const std::string& path, const std::string& sql) {
   return value;
 }
 
+std::string RawText(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
+  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
+  const auto* text = reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0));
+  std::string value = text == nullptr ? "" : text;
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  return value;
+}
+
 std::string ReadBytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), {});
@@ -924,45 +937,112 @@ TEST(JobStore, AVersionOneStoreIsMigratedKeepingEveryJobLeaseAndResult) {
   EXPECT_EQ(store->GetJob("job-0001").failed, 1);
 }
 
-TEST(JobStore, TwoProcessesOpeningOneVersionOneStoreAtOnceMigrateItOnce) {
-  for (int round = 0; round < 5; ++round) {
-    testing::TempDir tmp;
-    const std::string path = tmp.File("jobs.db");
-    RawExec(path, kSchemaV1);
-    RawExec(path,
-            "INSERT INTO meta (key, value) VALUES ('schema_version', 1); PRAGMA application_id = 1214604916;"
-            "INSERT INTO jobs (id, seq, spec, state, created_at, total_tasks) VALUES ('job-0001', 1, x'01', "
-            "'running', 1.0, 1); UPDATE meta SET value = 2 WHERE key = 'next_job';"
-            "INSERT INTO tasks (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
-            "lease_worker, lease_expires_at, attempts) VALUES ('job-0001', 0, 0, 'walk', 0, 'leased', 1, 'w', "
-            "1000.0, 1); UPDATE meta SET value = 2 WHERE key = 'next_lease';");
-    // Both children read version 1 before either migrates: they wait at a
-    // pipe, then open together.
-    int go[2];
-    ASSERT_EQ(pipe(go), 0);
-    std::vector<std::unique_ptr<Child>> children;
-    for (int c = 0; c < 2; ++c) {
-      children.push_back(std::make_unique<Child>([&](int fd) {
-        close(go[1]);
-        char byte;
-        HEFT_CHECK(read(go[0], &byte, 1) == 0);
-        auto store = JobStore::Open(path);
-        Child::Send(fd, store->GetJob("job-0001").leased);
-      }));
-    }
-    close(go[0]);
-    close(go[1]);  // releases both
-    for (auto& child : children) {
-      EXPECT_EQ(child->ReceiveAll(), (std::vector<int32_t>{1})) << "round " << round;
-      const int status = child->Wait();
-      EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "round " << round;
-    }
-    auto store = JobStore::Open(path);
-    EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 2);
-    EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log"), 1);
-    EXPECT_EQ(store->GetJob("job-0001").leased, 1);
-    store->CheckIntegrity();
+// The store a concurrent-open round starts from.
+enum class StartingStore { kNew, kVersion1, kCurrent };
+
+// Writes `path` as `start` describes: nothing, a version 1 store in the
+// rollback journal (as v1 code left it) with one leased task, or a current
+// store with one job.
+void WriteStartingStore(const std::string& path, StartingStore start) {
+  if (start == StartingStore::kNew) return;
+  if (start == StartingStore::kCurrent) {
+    JobStore::Open(path)->CreateJob("s", Grid(1, 1), 1.0);
+    return;
   }
+  RawExec(path, kSchemaV1);
+  RawExec(path,
+          "INSERT INTO meta (key, value) VALUES ('schema_version', 1); PRAGMA application_id = 1214604916;"
+          "INSERT INTO jobs (id, seq, spec, state, created_at, total_tasks) VALUES ('job-0001', 1, x'01', "
+          "'running', 1.0, 1); UPDATE meta SET value = 2 WHERE key = 'next_job';"
+          "INSERT INTO tasks (job_id, task_index, motion_index, motion_name, window_index, state, lease_id, "
+          "lease_worker, lease_expires_at, attempts) VALUES ('job-0001', 0, 0, 'walk', 0, 'leased', 1, 'w', "
+          "1000.0, 1); UPDATE meta SET value = 2 WHERE key = 'next_lease';");
+}
+
+// kProcesses processes open one store at the same moment, kRounds times, for
+// each starting store. Every open succeeds; exactly one process creates (a
+// new file) or migrates (a v1 file) it, and the file ends current, in WAL,
+// with its job intact. The switch to WAL is the step that raced: SQLite
+// returns SQLITE_BUSY there at once, without the busy handler.
+TEST(JobStore, ManyProcessesOpeningOneStoreAtOnceAllSucceedAndCreateOrMigrateItOnce) {
+  constexpr int kProcesses = 8;
+  constexpr int kRounds = 50;
+  for (StartingStore start : {StartingStore::kNew, StartingStore::kVersion1, StartingStore::kCurrent}) {
+    const char* start_name = start == StartingStore::kNew ? "new" : start == StartingStore::kVersion1 ? "v1" : "current";
+    for (int round = 0; round < kRounds; ++round) {
+      SCOPED_TRACE(fmt::format("{} store, round {}", start_name, round));
+      testing::TempDir tmp;
+      const std::string path = tmp.File("jobs.db");
+      WriteStartingStore(path, start);
+      // Every child waits at a pipe, then all open together.
+      int go[2];
+      ASSERT_EQ(pipe(go), 0);
+      std::vector<std::unique_ptr<Child>> children;
+      for (int c = 0; c < kProcesses; ++c) {
+        children.push_back(std::make_unique<Child>([&](int fd) {
+          close(go[1]);
+          char byte;
+          HEFT_CHECK(read(go[0], &byte, 1) == 0);
+          auto store = JobStore::Open(path);
+          Child::Send(fd, static_cast<int32_t>(store->opened_as()));
+          Child::Send(fd, static_cast<int32_t>(store->ListJobs().size()));
+        }));
+      }
+      close(go[0]);
+      close(go[1]);  // releases them all
+      std::map<JobStore::OpenedAs, int> outcomes;
+      const int32_t jobs = start == StartingStore::kNew ? 0 : 1;
+      for (auto& child : children) {
+        const std::vector<int32_t> got = child->ReceiveAll();
+        const int status = child->Wait();
+        ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "a child failed to open: status " << status;
+        ASSERT_EQ(got.size(), 2u);
+        ++outcomes[static_cast<JobStore::OpenedAs>(got[0])];
+        EXPECT_EQ(got[1], jobs);
+      }
+      const int created = outcomes[JobStore::OpenedAs::kCreated];
+      const int migrated = outcomes[JobStore::OpenedAs::kMigrated];
+      EXPECT_EQ(created, start == StartingStore::kNew ? 1 : 0);
+      EXPECT_EQ(migrated, start == StartingStore::kVersion1 ? 1 : 0);
+      EXPECT_EQ(outcomes[JobStore::OpenedAs::kExisting], kProcesses - created - migrated);
+      EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), JobStore::kSchemaVersion);
+      EXPECT_EQ(RawText(path, "PRAGMA journal_mode"), "wal");
+      auto store = JobStore::Open(path);
+      EXPECT_EQ(store->opened_as(), JobStore::OpenedAs::kExisting);
+      if (start == StartingStore::kVersion1) {
+        EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log"), 1);
+        EXPECT_EQ(store->GetJob("job-0001").leased, 1);
+      }
+      store->CheckIntegrity();
+      if (HasFailure()) return;  // one failing round says it all
+    }
+  }
+}
+
+// The busy hint names the 10 s timeout only when the open really waited it
+// out: here another connection holds the exclusive lock throughout.
+TEST(JobStore, AStoreLockedForLongerThanTheBusyTimeoutFailsToOpenNamingTheWait) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  WriteStartingStore(path, StartingStore::kVersion1);
+  sqlite3* holder = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &holder), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(holder, "BEGIN EXCLUSIVE", nullptr, nullptr, nullptr), SQLITE_OK);
+  const auto start = std::chrono::steady_clock::now();
+  try {
+    JobStore::Open(path);
+    ADD_FAILURE() << "opened a store another connection holds exclusively";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(path), std::string::npos) << what;
+    EXPECT_NE(what.find("database is locked"), std::string::npos) << what;
+    EXPECT_NE(what.find("longer than the 10 s busy timeout"), std::string::npos) << what;
+  }
+  // A lower bound only: the open gave up no earlier than the timeout.
+  EXPECT_GE(std::chrono::steady_clock::now() - start, std::chrono::milliseconds(9000));
+  sqlite3_exec(holder, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(holder);
+  EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 1);  // left as it was
 }
 
 // A store with one job and two results, for the bad-input tests to check against.
