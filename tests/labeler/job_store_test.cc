@@ -274,6 +274,9 @@ TEST(JobStore, NoTaskIsLeasedTwiceByTwoThreadsOnTwoConnections) {
   auto store_b = JobStore::Open(path);
   LeasePause pause;
   std::atomic<bool> go{false};
+  // Each side takes its first lease, then waits for the other's, so both
+  // hold leases however a loaded machine schedules them; then they race.
+  std::atomic<int> first_leases{0};
   auto lease_all = [&](JobStore* store, const std::string& worker, std::vector<Lease>* out) {
     while (!go) std::this_thread::yield();
     for (int i = 0;; ++i) {
@@ -282,7 +285,12 @@ TEST(JobStore, NoTaskIsLeasedTwiceByTwoThreadsOnTwoConnections) {
         got = store->LeaseTasks(worker, 1 + i % 3, 60.0, 5.0);
       } catch (const Error& e) {
         ADD_FAILURE() << worker << ": " << e.what();
+        if (i == 0) ++first_leases;  // never leaves the other side waiting
         return;
+      }
+      if (i == 0) {
+        ++first_leases;
+        while (first_leases < 2) std::this_thread::yield();
       }
       if (got.empty()) return;
       out->insert(out->end(), got.begin(), got.end());
@@ -322,39 +330,61 @@ TEST(JobStore, NoTaskIsLeasedTwiceByTwoProcesses) {
   const int kTasks = 200;
   JobStore::Open(path)->CreateJob("s", Grid(10, kTasks / 10), 1.0);  // closed again before the fork
 
-  auto lease_all = [&path](const std::string& worker, const std::function<void(const Lease&)>& take) {
+  // Leases until the queue is empty; `after_first` runs once, after the
+  // first lease.
+  auto lease_all = [&path](const std::string& worker, const std::function<void(const Lease&)>& take,
+                           const std::function<void()>& after_first) {
     auto store = JobStore::Open(path);
     for (int i = 0;; ++i) {
       auto got = store->LeaseTasks(worker, 1 + i % 2, 60.0, 5.0);
       if (got.empty()) return;
       for (const auto& l : got) take(l);
+      if (i == 0) after_first();
       std::this_thread::sleep_for(std::chrono::milliseconds(1));  // the work (see the threads test)
     }
   };
   LeasePause pause;  // the child inherits it
-  int ready_pipe[2];
-  ASSERT_EQ(pipe(ready_pipe), 0);
+  // Each side takes its first lease, then they meet, so both hold leases
+  // however the scheduler orders them (on a loaded machine one side could
+  // otherwise drain the queue before the other starts); then they race.
+  int leased_pipe[2], go_pipe[2];
+  ASSERT_EQ(pipe(leased_pipe), 0);
+  ASSERT_EQ(pipe(go_pipe), 0);
   Child child([&](int fd) {
-    close(ready_pipe[0]);
-    // Both sides start leasing at once, so their transactions interleave.
-    Child::Send(ready_pipe[1], 1);
-    lease_all("child", [fd](const Lease& l) {
-      Child::Send(fd, l.task_index);
-      Child::Send(fd, l.attempt);
-    });
+    close(leased_pipe[0]);
+    close(go_pipe[1]);
+    lease_all(
+        "child",
+        [fd](const Lease& l) {
+          Child::Send(fd, l.task_index);
+          Child::Send(fd, l.attempt);
+        },
+        [&] {
+          Child::Send(leased_pipe[1], 1);
+          int32_t go = 0;
+          HEFT_CHECK(read(go_pipe[0], &go, sizeof(go)) == static_cast<ssize_t>(sizeof(go)));
+        });
   });
-  close(ready_pipe[1]);
-  int32_t ready = 0;
-  ASSERT_EQ(read(ready_pipe[0], &ready, sizeof(ready)), static_cast<ssize_t>(sizeof(ready)));
-  close(ready_pipe[0]);
+  close(leased_pipe[1]);
+  close(go_pipe[0]);
 
   std::map<int, int> times_leased;
   int parent_leases = 0;
-  lease_all("parent", [&](const Lease& l) {
-    ++times_leased[l.task_index];
-    ++parent_leases;
-    EXPECT_EQ(l.attempt, 1);
-  });
+  lease_all(
+      "parent",
+      [&](const Lease& l) {
+        ++times_leased[l.task_index];
+        ++parent_leases;
+        EXPECT_EQ(l.attempt, 1);
+      },
+      [&] {
+        int32_t leased = 0;
+        ASSERT_EQ(read(leased_pipe[0], &leased, sizeof(leased)), static_cast<ssize_t>(sizeof(leased)));
+        const int32_t go = 1;
+        ASSERT_EQ(write(go_pipe[1], &go, sizeof(go)), static_cast<ssize_t>(sizeof(go)));
+      });
+  close(leased_pipe[0]);
+  close(go_pipe[1]);
   const std::vector<int32_t> from_child = child.ReceiveAll();
   const int status = child.Wait();
   ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "child status " << status;

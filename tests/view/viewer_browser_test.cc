@@ -143,7 +143,11 @@ TEST(HeftViewInChromium, PlaysAGeneratedClipAndTheScreenshotShowsTheRobot) {
     text = ReadAll(log);
   }
   ASSERT_TRUE(std::regex_search(text, m, serving)) << text;
-  const std::string url = "http://127.0.0.1:" + m[1].str() + "/?play=1";
+  // loop=0: playback stops on the last frame instead of wrapping to frame 0.
+  // Chromium's virtual-time budget (5 s) is longer than the 4 s clip, so a
+  // looping page can be dumped just after it wrapped (seen on a loaded
+  // 2-core machine: frame=0, "playback did not advance").
+  const std::string url = "http://127.0.0.1:" + m[1].str() + "/?play=1&loop=0";
 
   // The page reports in its title how many frames it drew and where it is.
   const std::string dom = RunChromium(dir.File("profile_dom"), "--dump-dom", url);
