@@ -1,5 +1,7 @@
 // `heft bench learner` (PPO update throughput vs a raw libtorch loop) and
 // `heft bench learn` (does the G1 teacher learn on 2 cores?).
+#include <sys/resource.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +18,7 @@
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/trainer.h"
 #include "heft/sim/observation_layout.h"
+#include "heft/sim/vector_env.h"
 
 namespace heft::cli {
 namespace {
@@ -53,38 +56,111 @@ int BenchLearner(const BenchLearnerOptions& o) {
   return 0;
 }
 
+namespace {
+
+// Process CPU seconds (user + system, all threads) so far.
+double CpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+// Control steps per second of the env alone: the training config's envs and
+// threads, the training clips, zero actions (the action offset's target),
+// every observation group written as in training.
+double MeasureEnvFps(const config::EnvConfig& ec, std::shared_ptr<const RobotModel> robot,
+                     std::shared_ptr<const MotionSet> motions, double seconds) {
+  VectorEnv env(ec, robot, motions);
+  env.Reset();
+  std::vector<float> actions(static_cast<size_t>(env.num_envs()) * robot->num_joints(), 0.0f);
+  for (int i = 0; i < 10; ++i) env.Step(actions.data());  // warm up
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  long long steps = 0;
+  double elapsed = 0;
+  while (elapsed < seconds) {
+    for (int i = 0; i < 25; ++i) env.Step(actions.data());
+    steps += 25;
+    elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  }
+  return static_cast<double>(steps) * env.num_envs() / elapsed;
+}
+
+std::shared_ptr<MotionSet> Generate(const RobotModel& robot, const std::vector<ProceduralSpec>& specs) {
+  auto set = std::make_shared<MotionSet>();
+  for (const auto& s : specs) set->Add(std::make_shared<Clip>(GenerateMotion(robot, s)));
+  return set;
+}
+
+}  // namespace
+
 int BenchLearn(const BenchLearnOptions& o) {
-  if (!(o.minutes > 0)) ThrowError("--minutes {}: expected > 0", o.minutes);
-  config::TrainConfig tc = TeacherConfig(o.robot);
+  if (!(o.minutes > 0) && o.max_frames <= 0) ThrowError("--minutes {}: expected > 0 (or give --frames)", o.minutes);
+  if (o.walks < 1) ThrowError("--walks {}: expected >= 1", o.walks);
+  const std::string config_path =
+      o.config.empty() ? SourcePath("configs/train/" + o.robot + "_teacher.textproto") : o.config;
+  config::TrainConfig tc = LoadTrainConfig(config_path);
+  if (tc.phase() != config::TrainConfig::TEACHER) ThrowError("{}: field phase: bench learn trains a TEACHER", config_path);
   auto robot = RobotModel::Load(tc.env_config().robot());
-  const std::string run = (fs::temp_directory_path() / ("heft_bench_learn_" + robot->name())).string();
-  fs::remove_all(run);
+  const std::string run = o.run_dir.empty()
+                              ? (fs::temp_directory_path() / ("heft_bench_learn_" + robot->name())).string()
+                              : o.run_dir;
+  if (o.run_dir.empty()) fs::remove_all(run);
   tc.set_run_dir(run);
-  tc.set_max_minutes(o.minutes);
+  tc.set_max_minutes(o.minutes > 0 ? o.minutes : 0);
+  tc.set_max_frames(o.max_frames);
   tc.set_checkpoint_every(0);
   tc.set_checkpoint_every_minutes(o.report_minutes);
+  if (o.seed > 0) {
+    tc.set_seed(o.seed);
+    tc.mutable_env_config()->set_seed(o.seed);
+  }
   // WPC at full scale over the run: the training load reaches its cap.
   tc.mutable_env_config()->mutable_payload()->set_global_cap_kg(o.payload_kg);
 
-  // The standing clip plus slow procedural walks.
-  auto motions = std::make_shared<MotionSet>();
-  auto stand = std::make_shared<MotionSet>();
-  auto walks = std::make_shared<MotionSet>();
+  // Training: the standing clip, slow walks and slow walking turns (seeds 5
+  // and 6). Held out: the same kinds from seeds 1005 and 1006, never trained on.
+  auto motions = Generate(*robot, SlowWalkSpecs(o.walks, 5));
+  for (const auto& m : Generate(*robot, SlowTurnSpecs(o.walks / 2, 6))->motions()) motions->AddPair(m.clean, m.raw);
   const auto standing = std::make_shared<Clip>(MakeStandingClip(*robot, 10.0));
   motions->Add(standing);
-  stand->Add(standing);
-  for (const auto& s : SlowWalkSpecs(o.walks, 5)) {
-    auto clip = std::make_shared<Clip>(GenerateMotion(*robot, s));
-    motions->Add(clip);
-    walks->Add(clip);
-  }
-  std::printf("bench learn: %s teacher on standing + %d slow walks for %.0f min; every %.0f min: survival on standing "
-              "with %.0f kg, MPJPE on the slow walks\n",
-              robot->name().c_str(), o.walks, o.minutes, o.report_minutes, o.payload_kg);
-  std::printf("%8s %12s %10s %14s %12s\n", "minutes", "frames", "frames/s", "survival", "mpjpe_m");
-  double last_survival = 0, last_mpjpe = 0;
+  auto held_out = Generate(*robot, SlowWalkSpecs(o.walks, 1005));
+  for (const auto& m : Generate(*robot, SlowTurnSpecs(o.walks / 2, 1006))->motions()) held_out->AddPair(m.clean, m.raw);
+
+  // The evaluation's terminations are fixed (the paper's defaults, no
+  // horizontal term), whatever the training config sets, so success means
+  // the same for every config compared; e_XY reports the drift.
+  config::EnvConfig eval_config = tc.env_config();
+  eval_config.mutable_termination()->Clear();
+
+  std::printf("bench learn: %s teacher (%s), seed %llu, on standing + %d slow walks + %d slow turns for %s; every "
+              "%.0f min: survival on standing with %.0f kg, and on %zu held-out slow walks and turns: success, "
+              "e_XY, root-relative and world MPJPE\n",
+              robot->name().c_str(), config_path.c_str(), static_cast<unsigned long long>(tc.seed()), o.walks,
+              o.walks / 2,
+              o.max_frames > 0 ? fmt::format("{} frames", o.max_frames).c_str()
+                               : fmt::format("{:.0f} min", o.minutes).c_str(),
+              o.report_minutes, o.payload_kg, held_out->size());
+  const double env_fps = MeasureEnvFps(tc.env_config(), robot, motions, o.env_seconds);
+  std::printf("env alone (%d envs, %d threads, zero actions): %.0f frames/s\n", tc.env_config().num_envs(),
+              tc.env_config().num_threads(), env_fps);
+  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s\n", "minutes", "frames", "cpu_s", "frames/s", "survival",
+              "success", "exy_m", "mpjpe_loc_m", "mpjpe_m");
+  double last_survival = 0;
+  EvalMetrics last_walk;
+  const double cpu_start = CpuSeconds();
+  double eval_cpu = 0;
+  struct Threshold {
+    double success;
+    long long frames = -1;
+    double cpu_s = -1;
+  };
+  Threshold thresholds[] = {{0.5}, {0.8}};
   auto evaluate = [&](const IterationReport& r) {
     if (r.checkpoint.empty()) return;
+    const double eval_cpu_start = CpuSeconds();
+    // Training CPU so far: the process's, less the earlier evaluations'.
+    const double train_cpu = eval_cpu_start - cpu_start - eval_cpu;
     const Checkpoint c = ReadCheckpoint(r.checkpoint);
     const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
     auto make_learner = [&](int envs) {
@@ -93,7 +169,7 @@ int BenchLearn(const BenchLearnOptions& o) {
       l->ImportTensors(c.tensors, r.checkpoint);
       return l;
     };
-    // Survival: the standing clip under a fixed 10 kg load, 8 rollouts that
+    // Survival: the standing clip under a fixed load, 8 rollouts that
     // differ by their domain-randomization draw (friction, masses, COM,
     // gains, delay); success = the clip's end is reached.
     auto starts = std::make_shared<MotionSet>();
@@ -107,24 +183,47 @@ int BenchLearn(const BenchLearnOptions& o) {
     survival.randomize = true;
     survival.seed = 17;
     auto l8 = make_learner(8);
-    const EvalMetrics s = EvaluatePolicy(tc.env_config(), robot, starts, [&](const VectorEnv& env, float* a) {
+    const EvalMetrics s = EvaluatePolicy(eval_config, robot, starts, [&](const VectorEnv& env, float* a) {
       l8->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
     }, survival);
-    auto lw = make_learner(std::min<int>(32, static_cast<int>(walks->size())));
-    const EvalMetrics w = EvaluatePolicy(tc.env_config(), robot, walks, [&](const VectorEnv& env, float* a) {
+    auto lw = make_learner(std::min<int>(32, static_cast<int>(held_out->size())));
+    const EvalMetrics w = EvaluatePolicy(eval_config, robot, held_out, [&](const VectorEnv& env, float* a) {
       lw->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
     });
+    eval_cpu += CpuSeconds() - eval_cpu_start;
     last_survival = s.success;
-    last_mpjpe = w.mpjpe_m;
-    std::printf("%8.1f %12lld %10.0f %13.1f%% %12.4f\n", r.seconds / 60.0, static_cast<long long>(r.frames),
-                r.frames / std::max(1.0, r.seconds), 100.0 * s.success, w.mpjpe_m);
+    last_walk = w;
+    for (auto& t : thresholds) {
+      if (t.frames < 0 && w.success >= t.success) {
+        t.frames = r.frames;
+        t.cpu_s = train_cpu;
+      }
+    }
+    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f\n", r.seconds / 60.0,
+                static_cast<long long>(r.frames), train_cpu, r.frames / std::max(1.0, r.seconds), 100.0 * s.success,
+                w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
     std::fflush(stdout);
   };
   const TrainResult result = Train(tc, motions, evaluate);
-  std::printf("robot=%s minutes=%.0f frames=%lld frames_per_s=%.0f survival_standing_%.0fkg=%.3f mpjpe_slow_walk_m=%.4f "
-              "target_survival=0.95 target_mpjpe_m=0.05\n",
-              robot->name().c_str(), o.minutes, static_cast<long long>(result.frames), result.frames_per_second,
-              o.payload_kg, last_survival, last_mpjpe);
+  const double train_cpu = CpuSeconds() - cpu_start - eval_cpu;
+  const double train_fps = result.frames_per_second;
+  std::printf("training: %lld frames, %.0f frames/s, %.0f CPU-s (%.2f cores busy), env alone %.0f frames/s: "
+              "train/env %.3f\n",
+              static_cast<long long>(result.frames), train_fps, train_cpu,
+              train_cpu / std::max(1e-9, result.frames / std::max(1e-9, train_fps)), env_fps, train_fps / env_fps);
+  auto threshold_text = [](const Threshold& t) {
+    return t.frames < 0 ? std::string("frames_to_success_") + (t.success < 0.6 ? "0.5" : "0.8") + "=never cpu_s_to_success_" +
+                              (t.success < 0.6 ? "0.5" : "0.8") + "=never"
+                        : fmt::format("frames_to_success_{0}={1} cpu_s_to_success_{0}={2:.0f}",
+                                      t.success < 0.6 ? "0.5" : "0.8", t.frames, t.cpu_s);
+  };
+  std::printf("robot=%s seed=%llu minutes=%.1f frames=%lld cpu_s=%.0f train_fps=%.0f env_fps=%.0f train_over_env=%.3f "
+              "success_walk=%.3f mpjpe_local_walk_m=%.4f exy_walk_m=%.3f mpjpe_walk_m=%.4f survival_standing_%.0fkg=%.3f "
+              "%s %s\n",
+              robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), o.minutes,
+              static_cast<long long>(result.frames), train_cpu, train_fps, env_fps, train_fps / env_fps,
+              last_walk.success, last_walk.mpjpe_local_m, last_walk.final_xy_error_m, last_walk.mpjpe_m, o.payload_kg,
+              last_survival, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str());
   return 0;
 }
 

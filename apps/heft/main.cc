@@ -67,13 +67,23 @@ int main(int argc, char** argv) {
   bench_learner_cmd->add_option("--seconds", bench_learner.seconds, "Seconds per side")->capture_default_str();
   bench_learner_cmd->add_flag("--paper-networks", bench_learner.paper_networks, "Use the paper's network sizes");
   heft::cli::BenchLearnOptions bench_learn;
-  auto* bench_learn_cmd = bench->add_subcommand("learn", "Train the teacher and report survival and MPJPE");
+  auto* bench_learn_cmd = bench->add_subcommand("learn", "Train the teacher; held-out success, e_XY, MPJPE, survival; train vs env frames/s");
   bench_learn_cmd->add_option("--robot", bench_learn.robot, "g1 or l7")->capture_default_str();
   bench_learn_cmd->add_option("--minutes", bench_learn.minutes, "Training minutes")->capture_default_str();
   bench_learn_cmd->add_option("--report-minutes", bench_learn.report_minutes, "Evaluate every N minutes")
       ->capture_default_str();
   bench_learn_cmd->add_option("--payload-kg", bench_learn.payload_kg, "Payload for the survival check")
       ->capture_default_str();
+  bench_learn_cmd->add_option("--config", bench_learn.config, "Teacher config (default configs/train/ROBOT_teacher)");
+  bench_learn_cmd->add_option("--frames", bench_learn.max_frames, "Frame budget (0: by --minutes)")
+      ->capture_default_str();
+  bench_learn_cmd->add_option("--seed", bench_learn.seed, "Training and env seed (0: the config's)")
+      ->capture_default_str();
+  bench_learn_cmd->add_option("--walks", bench_learn.walks, "Slow walks trained on (and held out); turns: half")
+      ->capture_default_str();
+  bench_learn_cmd->add_option("--env-seconds", bench_learn.env_seconds, "Seconds of the env-alone measurement")
+      ->capture_default_str();
+  bench_learn_cmd->add_option("--run-dir", bench_learn.run_dir, "Run directory (a given one resumes)");
 
   heft::cli::BenchClusterOptions bench_cluster;
   auto* bench_cluster_cmd = bench->add_subcommand(

@@ -10,6 +10,7 @@
 #include "heft/common/paths.h"
 #include "heft/common/text_proto.h"
 #include "heft/common/thread_pool.h"
+#include "heft/sim/action_map.h"
 #include "heft/motion/builtin_clips.h"
 #include "heft/robot/pd_controller.h"
 #include "heft/robot/robot_state.h"
@@ -83,8 +84,9 @@ int SimDemo(const SimDemoOptions& options) {
       for (int t = 0; t < steps; ++t) {
         // Target the next reference frame's joints: a = (q_ref - default) / scale.
         const FrameView f = ClipFrame(clip, env.frame() + 1);
+        const double* q_now = ClipFrame(clip, env.frame()).joint_pos;
         for (int j = 0; j < nq; ++j) {
-          actions[j] = static_cast<float>((f.joint_pos[j] - robot->default_pos()[j]) / robot->action_scale()[j]);
+          actions[j] = static_cast<float>(ActionForJointTarget(config.action(), *robot, j, f.joint_pos[j], q_now));
         }
         env.Step(actions.data(), out);
         for (int k = 0; k < kNumRewardTerms; ++k) sums[k] += terms[k];

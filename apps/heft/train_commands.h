@@ -1,6 +1,7 @@
 // `heft train`, `heft export` and the embedded demo.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -39,10 +40,20 @@ int BenchLearner(const BenchLearnerOptions& options);
 
 struct BenchLearnOptions {
   std::string robot = "g1";
+  // The teacher config (default configs/train/<robot>_teacher.textproto).
+  std::string config;
   double minutes = 30;
+  // A frame budget instead of (or as well as) minutes, for A/B curves.
+  long long max_frames = 0;
   double report_minutes = 5;
   double payload_kg = 10;
   int walks = 8;
+  // Training and env seed (0: the config's).
+  uint64_t seed = 0;
+  // Seconds of the env-alone measurement.
+  double env_seconds = 15;
+  // Run directory (default: a fresh temp dir); a given one resumes.
+  std::string run_dir;
 };
 int BenchLearn(const BenchLearnOptions& options);
 

@@ -947,4 +947,23 @@ std::vector<ProceduralSpec> SlowWalkSpecs(int count, uint64_t seed) {
   return specs;
 }
 
+std::vector<ProceduralSpec> SlowTurnSpecs(int count, uint64_t seed) {
+  if (count < 0) ThrowError("SlowTurnSpecs: count: {} (expected >= 0)", count);
+  std::vector<ProceduralSpec> specs;
+  specs.reserve(count);
+  for (int i = 0; i < count; ++i) {
+    Rng rng(seed, static_cast<uint64_t>(i));
+    ProceduralSpec s;
+    s.kind = MotionKind::kTurn;
+    s.speed_mps = rng.Uniform(0.15, 0.3);
+    s.direction_rad = 0.0;
+    // Left and right turns alternate.
+    s.turn_rate_rps = (i % 2 == 0 ? 1.0 : -1.0) * rng.Uniform(0.15, 0.4);
+    s.duration_s = rng.Uniform(6.0, 12.0);
+    s.name = fmt::format("walk_turn_slow_{:.2f}_{:+.2f}_{:03d}", s.speed_mps, s.turn_rate_rps, i);
+    specs.push_back(s);
+  }
+  return specs;
+}
+
 }  // namespace heft

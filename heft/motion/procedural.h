@@ -54,4 +54,9 @@ std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed);
 // Throws heft::Error if count < 0.
 std::vector<ProceduralSpec> SlowWalkSpecs(int count, uint64_t seed);
 
+// Slow walking turns (0.15-0.3 m/s, 0.15-0.4 rad/s, left and right in
+// turn, 6-12 s), for the learning benchmark's held-out set.
+// Throws heft::Error if count < 0.
+std::vector<ProceduralSpec> SlowTurnSpecs(int count, uint64_t seed);
+
 }  // namespace heft

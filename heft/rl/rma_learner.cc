@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "heft/common/error.h"
+#include "heft/rl/blas_threads.h"
 #include "heft/rl/gae.h"
 
 namespace heft {
@@ -108,6 +109,7 @@ struct RmaLearner::Impl {
   LearnerDims dims;
   int num_envs = 0;
   int latent = 0;
+  int torch_threads = 1;
   TrainConfig::Phase phase = TrainConfig::TEACHER;
   double learning_rate = 1e-3;
 
@@ -296,6 +298,7 @@ RmaLearner::RmaLearner(const config::NetworkConfig& network, const config::PpoCo
                ppo.minibatches());
   }
   at::set_num_threads(std::max(1, torch_threads));
+  impl_->torch_threads = std::max(1, torch_threads);
   impl_->net = network;
   impl_->ppo = ppo;
   impl_->dims = dims;
@@ -335,6 +338,9 @@ void RmaLearner::Act(const ObsBatch& obs, float* actions) {
   auto& im = *impl_;
   HEFT_CHECK(im.step < im.ppo.rollout_length(), "Act past a full rollout; call Update");
   torch::NoGradGuard guard;
+  // Acting batches are small: one BLAS thread, whose pool then does not
+  // spin on the cores the env steps on next.
+  SetBlasThreads(1);
   const int64_t n = im.num_envs;
   auto teacher = FromHost(obs.teacher, n, im.dims.teacher_obs);
   auto critic = FromHost(obs.critic, n, im.dims.critic_obs);
@@ -351,7 +357,9 @@ void RmaLearner::Act(const ObsBatch& obs, float* actions) {
   if (im.has_student()) {
     student = FromHost(obs.student, n, im.dims.student_obs);
     im.student_norm->Update(student);
-    student = im.student_norm->Normalize(student);
+    // The teacher phase only gathers the student's statistics (for the
+    // adapter phase): its rows are neither normalized nor stored.
+    student = im.phase == TrainConfig::TEACHER ? torch::Tensor() : im.student_norm->Normalize(student);
   }
   torch::Tensor mu, log_std;
   if (im.acting_student()) {
@@ -420,6 +428,7 @@ UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
 
 UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_values) {
   auto& im = *impl_;
+  SetBlasThreads(im.torch_threads);
   const int64_t t_len = im.ppo.rollout_length(), n = im.num_envs, total = t_len * n;
   std::vector<float> advantages(total), returns(total);
   ComputeGae(static_cast<int>(t_len), static_cast<int>(n), im.rewards.data(), im.values.data(), im.dones.data(),
@@ -430,8 +439,10 @@ UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_valu
   adv = (adv - adv.mean()) / (adv.std() + 1e-8);
 
   auto flat = [&](const torch::Tensor& x) { return x.defined() ? x.reshape({total, -1}) : x; };
+  // The teacher phase's loss reads no student rows (none are stored).
   const auto teacher = flat(im.s_teacher), critic = flat(im.s_critic), privileged = flat(im.s_privileged),
-             student = flat(im.s_student), actions = flat(im.s_actions), old_mu = flat(im.s_mu);
+             student = im.phase == TrainConfig::TEACHER ? torch::Tensor() : flat(im.s_student),
+             actions = flat(im.s_actions), old_mu = flat(im.s_mu);
   const auto old_log_prob = im.s_log_prob.reshape({total});
   const auto old_values = im.s_values.reshape({total});
 
@@ -558,6 +569,7 @@ void RmaLearner::Sample(const ObsBatch& obs, int rows, float* actions, float* ac
                         float* values) {
   auto& im = *impl_;
   torch::NoGradGuard guard;
+  SetBlasThreads(1);
   const int64_t n = rows;
   torch::Tensor mu, log_std;
   if (im.acting_student()) {
@@ -695,6 +707,7 @@ UpdateStats RmaLearner::UpdateFromSegments() {
 void RmaLearner::ActDeterministic(const ObsBatch& obs, bool student, float* actions) {
   auto& im = *impl_;
   torch::NoGradGuard guard;
+  SetBlasThreads(1);
   const int64_t n = im.num_envs;
   torch::Tensor mu;
   if (student) {

@@ -102,6 +102,7 @@ void LogIterationScalars(TensorBoardWriter& tb, int64_t frames, const RolloutSta
   tb.Scalar("perf/env_seconds", r.env_seconds, frames);
   tb.Scalar("perf/act_seconds", r.act_seconds, frames);
   tb.Scalar("perf/update_seconds", update_s, frames);
+  tb.Scalar("perf/other_seconds", r.other_seconds, frames);
   tb.Scalar("curriculum/progress", progress, frames);
   tb.Flush();
 }
@@ -283,6 +284,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   TrainResult result;
   EpisodeMeans episodes;
   double next_timed_checkpoint_s = 60.0 * config.checkpoint_every_minutes();
+  double previous_bookkeeping_s = 0;
   while (true) {
     // Budget.
     const bool frames_done = config.max_frames() > 0 && frames >= config.max_frames();
@@ -290,6 +292,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     const bool time_done = config.max_minutes() > 0 && elapsed_s() >= 60.0 * config.max_minutes();
     if (frames_done || iterations_done || time_done) break;
 
+    const auto iteration_start = Clock::now();
     // WPC progress p (a resumed run continues from where it stopped).
     progress = TrainingProgress(config, frames, iteration - start_iteration, elapsed_s(), start_progress);
     env.SetProgress(progress);
@@ -310,7 +313,12 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     const ObsBatch last{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
     const auto update_start = Clock::now();
     const UpdateStats stats = learner.Update(last);
-    const double update_s = std::chrono::duration<double>(Clock::now() - update_start).count();
+    const auto update_end = Clock::now();
+    const double update_s = std::chrono::duration<double>(update_end - update_start).count();
+    // Other: the iteration so far less env, act and update, plus the previous
+    // iteration's logging and checkpointing.
+    rollout.other_seconds = std::chrono::duration<double>(update_end - iteration_start).count() - update_s -
+                            rollout.env_seconds - rollout.act_seconds + previous_bookkeeping_s;
     ++iteration;
     const int64_t steps = static_cast<int64_t>(config.ppo().rollout_length()) * n;
     frames += steps;
@@ -334,11 +342,11 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       }
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
       log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
-                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s{}",
+                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s other {:.2f}s{}",
                 PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate, stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
-                phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
+                rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }
     bool saved = false;
     if (config.checkpoint_every() > 0 && iteration % config.checkpoint_every() == 0) {
@@ -350,6 +358,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       saved = true;
       next_timed_checkpoint_s += 60.0 * config.checkpoint_every_minutes();
     }
+    previous_bookkeeping_s = std::chrono::duration<double>(Clock::now() - update_end).count();
     if (observer) {
       const auto observer_start = Clock::now();
       IterationReport r;

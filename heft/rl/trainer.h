@@ -74,6 +74,9 @@ struct RolloutStats {
   int finished = 0, terminated = 0;
   double return_sum = 0, length_sum = 0;
   double env_seconds = 0, act_seconds = 0;
+  // The rest of the iteration's time outside the update: recording,
+  // statistics, logging and checkpoints (the embedded trainer's profile).
+  double other_seconds = 0;
   RolloutStats();
   // Adds the rewards, reward terms and finished episodes of env's last Step().
   void AddStep(const VectorEnv& env);

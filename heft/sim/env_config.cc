@@ -142,6 +142,9 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
 
   const auto& t = c.termination();
   fail_if(!(t.max_episode_s() > 0), "termination.max_episode_s", t.max_episode_s(), "> 0");
+  fail_if(!(t.root_xy_error_m() >= 0), "termination.root_xy_error_m", t.root_xy_error_m(), ">= 0 (0 = off)");
+  fail_if(!(c.action().scale_multiplier() > 0) || !std::isfinite(c.action().scale_multiplier()),
+          "action.scale_multiplier", c.action().scale_multiplier(), "a finite number > 0");
 
   const auto& p = c.payload();
   fail_if(!(p.window_s() > 0), "payload.window_s", p.window_s(), "> 0");

@@ -7,6 +7,7 @@
 #include "heft/common/error.h"
 #include "heft/common/math.h"
 #include "heft/robot/pd_controller.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
 
 namespace heft {
@@ -234,16 +235,17 @@ void TrackingEnv::PushHistory() {
 
 void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
   const ReferenceMotion& ref = (*shared_->motions)[motion_];
-  const double clip_clip = robot_.spec().action_clip();
 
-  // Actions: q_target = default + scale * clip(a); the applied action is
-  // the newest of the observation's previous actions.
+  // Actions: q_target = offset + scale * clip(a), the offset being the
+  // default pose or the raw reference's current joints (heft/sim/action_map.h);
+  // the applied action is the newest of the observation's previous actions.
   std::copy(action_.begin(), action_.end(), previous_action_.begin());
   std::copy(target_.begin(), target_.end(), previous_target_.begin());
+  const double* q_ref_raw = ClipFrame(*ref.raw, start_frame_ + episode_step_).joint_pos;
   for (int j = 0; j < nq_; ++j) {
     const double a = std::isfinite(action[j]) ? static_cast<double>(action[j]) : 0.0;
     action_[j] = a;
-    target_[j] = ActionToTarget(a, robot_.default_pos()[j], robot_.action_scale()[j], clip_clip);
+    target_[j] = JointTargetForAction(config_.action(), robot_, j, a, q_ref_raw);
   }
   action_history_.Push(action_.data());
 
@@ -377,6 +379,11 @@ bool TrackingEnv::CheckTermination() {
   const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
   // |z - z_ref| > threshold
   if (std::abs(state_.root_pos[2] - r.root_pos[2]) > t.root_height_error_m()) return true;
+  // ||xy - xy_ref|| > threshold (0 = off)
+  if (t.root_xy_error_m() > 0 &&
+      std::hypot(state_.root_pos[0] - r.root_pos[0], state_.root_pos[1] - r.root_pos[1]) > t.root_xy_error_m()) {
+    return true;
+  }
   // ||g_body - g_body_ref|| > threshold
   const Vec3 g = ProjectedGravity(QuatFromWxyz(state_.root_quat.data()));
   const Vec3 gr = ProjectedGravity(QuatFromWxyz(r.root_quat));

@@ -13,6 +13,7 @@
 #include "heft/common/text_proto.h"
 #include "heft/robot/pd_controller.h"
 #include "heft/rl/deployable_policy.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
 
 namespace heft {
@@ -31,7 +32,8 @@ int MinStep(const google::protobuf::RepeatedField<int32_t>& steps) {
 }
 
 // The scripted reference follower: q_target = the reference's current
-// joints, so action = (q_ref - default) / scale (inside the action clip).
+// joints, so action = (q_ref - offset) / scale (inside the action clip;
+// heft/sim/action_map.h): zero for RAW_REFERENCE residual actions.
 class ReferenceFollower final : public TeleopPolicy {
  public:
   ReferenceFollower(const RobotModel& robot, const ObsLayout& layout)
@@ -41,12 +43,14 @@ class ReferenceFollower final : public TeleopPolicy {
     step0_ = -1;
   }
   void SetStepZeroIndex(int index) { step0_ = index; }
+  void SetActionConfig(const config::ActionConfig& action) { action_ = action; }
   int observation_dim() const override { return dim_; }
   void Act(const float* obs, float* action) override {
     const int nq = robot_.num_joints();
     const float* q_ref = obs + joint_pos_ + step0_ * nq;
+    q_ref_.assign(q_ref, q_ref + nq);
     for (int j = 0; j < nq; ++j) {
-      action[j] = static_cast<float>((q_ref[j] - robot_.default_pos()[j]) / robot_.action_scale()[j]);
+      action[j] = static_cast<float>(ActionForJointTarget(action_, robot_, j, q_ref_[j], q_ref_.data()));
     }
   }
   std::string Describe() const override {
@@ -57,6 +61,8 @@ class ReferenceFollower final : public TeleopPolicy {
  private:
   const RobotModel& robot_;
   int dim_, joint_pos_, step0_;
+  config::ActionConfig action_;
+  std::vector<double> q_ref_;
 };
 
 class DeployableTeleopPolicy final : public TeleopPolicy {
@@ -223,6 +229,7 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
     }
     if (index < 0) ThrowError("teleop: builtin:reference needs a step 0 in student_reference_steps");
     follower->SetStepZeroIndex(index);
+    follower->SetActionConfig(env_.action());
   }
   const int max_future = MaxStep(obs.student_reference_steps());
   future_ = config_.max_future_steps() < 0 ? max_future : std::min(config_.max_future_steps(), max_future);
@@ -556,11 +563,13 @@ void TeleopGateway::RunPolicy() {
                             history_.Frame(0) + 6, nq_, obs_.data());
   WriteProprioObservation(history_, actions_, env_.observation().proprio_history_steps(), offsets_, obs_.data());
   policy_->Act(obs_.data(), action_.data());
-  const double clip = robot_->spec().action_clip();
+  // The raw reference's current joints: the offset of RAW_REFERENCE actions,
+  // as in training (heft/sim/action_map.h).
+  const double* q_ref_raw = window_->Frame(0).joint_pos.data();
   for (int j = 0; j < nq_; ++j) {
     const double a = std::isfinite(action_[j]) ? static_cast<double>(action_[j]) : 0.0;
     applied_action_[j] = a;
-    q_des_[j] = ActionToTarget(a, robot_->default_pos()[j], robot_->action_scale()[j], clip);
+    q_des_[j] = JointTargetForAction(env_.action(), *robot_, j, a, q_ref_raw);
   }
   actions_.Push(applied_action_.data());
   ++counters_.policy_ticks;

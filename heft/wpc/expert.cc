@@ -6,6 +6,7 @@
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/trainer.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/observation_layout.h"
 
 namespace heft {
@@ -55,11 +56,13 @@ void ReferencePoseExpert::Act(const VectorEnv& env, float* actions) {
   const int nq = env.num_joints();
   for (int i = 0; i < env.num_envs(); ++i) {
     const TrackingEnv& e = env.env(i);
-    const FrameView ref = ClipFrame(*env.shared().motions->motions()[e.motion()].clean, e.frame() + 1);
-    // a = (q_ref - default) / scale, so that default + scale * a = q_ref.
+    const auto& motion = env.shared().motions->motions()[e.motion()];
+    const FrameView ref = ClipFrame(*motion.clean, e.frame() + 1);
+    const double* q_ref_raw = ClipFrame(*motion.raw, e.frame()).joint_pos;
+    // a = (q_ref - offset) / scale, so that the target is q_ref.
     for (int j = 0; j < nq; ++j) {
-      actions[static_cast<size_t>(i) * nq + j] =
-          static_cast<float>((ref.joint_pos[j] - robot.default_pos()[j]) / robot.action_scale()[j]);
+      actions[static_cast<size_t>(i) * nq + j] = static_cast<float>(
+          ActionForJointTarget(env.shared().config.action(), robot, j, ref.joint_pos[j], q_ref_raw));
     }
   }
 }
