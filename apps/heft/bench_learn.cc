@@ -115,6 +115,11 @@ int BenchLearn(const BenchLearnOptions& o) {
     tc.set_seed(o.seed);
     tc.mutable_env_config()->set_seed(o.seed);
   }
+  if (o.threads < 0) ThrowError("--threads {}: expected >= 0", o.threads);
+  if (o.threads > 0) {
+    tc.set_torch_threads(o.threads);
+    tc.mutable_env_config()->set_num_threads(o.threads);
+  }
   // WPC at full scale over the run: the training load reaches its cap.
   tc.mutable_env_config()->mutable_payload()->set_global_cap_kg(o.payload_kg);
 

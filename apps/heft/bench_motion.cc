@@ -28,7 +28,8 @@ int BenchMotion(const BenchMotionOptions& o) {
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
 
   // Retargeting, single core.
-  const std::string bvh = SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh";
+  const std::string bvh = o.bvh.empty() ? SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh" : o.bvh;
+  if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
   double retarget_fps = -1, keypoint_error = -1;
   if (std::filesystem::exists(bvh)) {
     const HumanMotion human = BvhToHumanMotion(LoadBvhFile(bvh), BvhImportOptions{});
@@ -41,7 +42,7 @@ int BenchMotion(const BenchMotionOptions& o) {
     std::printf("retarget 131_01.bvh -> %s: %d frames, %.0f frames/s on one core; %s\n", robot->name().c_str(),
                 human.num_frames, retarget_fps, q.Summary().c_str());
   } else {
-    std::printf("retarget: %s absent, skipped\n", bvh.c_str());
+    std::printf("retarget: %s absent, skipped (give a CMU-skeleton BVH with --bvh)\n", bvh.c_str());
   }
 
   // A generated library: 100 distinct procedural clips, written round-robin

@@ -60,6 +60,7 @@ int main(int argc, char** argv) {
   bench_motion_cmd->add_option("--clips", bench_motion.clips, "Clips in the generated library (>= 10000)")
       ->capture_default_str();
   bench_motion_cmd->add_option("--dir", bench_motion.dir, "Where to write the library (default: a temp dir)");
+  bench_motion_cmd->add_option("--bvh", bench_motion.bvh, "BVH file to retarget (CMU skeleton; default: 131_01 if present)");
 
   heft::cli::BenchLearnerOptions bench_learner;
   auto* bench_learner_cmd = bench->add_subcommand("learner", "PPO update samples/s vs a raw libtorch loop");
@@ -80,6 +81,8 @@ int main(int argc, char** argv) {
   bench_learn_cmd->add_option("--seed", bench_learn.seed, "Training and env seed (0: the config's)")
       ->capture_default_str();
   bench_learn_cmd->add_option("--walks", bench_learn.walks, "Slow walks trained on (and held out); turns: half")
+      ->capture_default_str();
+  bench_learn_cmd->add_option("--threads", bench_learn.threads, "Env and torch threads (0: the config's)")
       ->capture_default_str();
   bench_learn_cmd->add_option("--env-seconds", bench_learn.env_seconds, "Seconds of the env-alone measurement")
       ->capture_default_str();

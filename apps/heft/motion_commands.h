@@ -60,6 +60,9 @@ struct BenchMotionOptions {
   std::string robot = "g1";
   int clips = 10000;
   std::string dir;
+  // The BVH file to retarget (empty: the CMU clip 131_01 in the shared data
+  // beside a development checkout, if present).
+  std::string bvh;
 };
 int BenchMotion(const BenchMotionOptions& options);
 

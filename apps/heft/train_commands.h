@@ -50,6 +50,9 @@ struct BenchLearnOptions {
   int walks = 8;
   // Training and env seed (0: the config's).
   uint64_t seed = 0;
+  // Env and torch threads (0: the config's), e.g. 1 to run two arms of an
+  // A/B side by side on 2 cores.
+  int threads = 0;
   // Seconds of the env-alone measurement.
   double env_seconds = 15;
   // Run directory (default: a fresh temp dir); a given one resumes.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "heft/common/error.h"
 #include "heft/common/math.h"
 
 namespace heft {
@@ -124,6 +125,14 @@ const double* ActionHistory::Get(int i) const {
 void WriteProprioObservation(const ProprioHistory& history, const ActionHistory& actions,
                              const google::protobuf::RepeatedField<int32_t>& hist, const ActorOffsets& offsets,
                              float* out) {
+  WriteProprioObservation(history, actions, hist, actions.length(), offsets, out);
+}
+
+void WriteProprioObservation(const ProprioHistory& history, const ActionHistory& actions,
+                             const google::protobuf::RepeatedField<int32_t>& hist, int num_actions,
+                             const ActorOffsets& offsets, float* out) {
+  HEFT_CHECK(num_actions >= 0 && num_actions <= actions.length(), "{} previous actions of {} held", num_actions,
+             actions.length());
   const int nq = history.num_joints();
   float* gyro = out + offsets.gyro;
   float* grav = out + offsets.gravity;
@@ -141,7 +150,7 @@ void WriteProprioObservation(const ProprioHistory& history, const ActionHistory&
     }
   }
   float* prev = out + offsets.previous_actions;
-  for (int i = 0; i < actions.length(); ++i) {
+  for (int i = 0; i < num_actions; ++i) {
     const double* a = actions.Get(i);
     for (int j = 0; j < nq; ++j) prev[i * nq + j] = static_cast<float>(a[j]);
   }

@@ -107,6 +107,11 @@ class ActionHistory {
 void WriteProprioObservation(const ProprioHistory& history, const ActionHistory& actions,
                              const google::protobuf::RepeatedField<int32_t>& history_steps,
                              const ActorOffsets& offsets, float* out);
+// The same with only the newest `num_actions` previous actions
+// (<= actions.length()).
+void WriteProprioObservation(const ProprioHistory& history, const ActionHistory& actions,
+                             const google::protobuf::RepeatedField<int32_t>& history_steps, int num_actions,
+                             const ActorOffsets& offsets, float* out);
 
 // The largest entry of `steps` (0 if none is positive).
 int MaxStep(const google::protobuf::RepeatedField<int32_t>& steps);

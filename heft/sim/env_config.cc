@@ -111,6 +111,11 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   check_steps("observation.student_reference_steps", obs.student_reference_steps(), true, 0);
   check_steps("observation.teacher_reference_steps", obs.teacher_reference_steps(), true, 0);
   check_steps("observation.proprio_history_steps", obs.proprio_history_steps(), false, 1);
+  if (obs.teacher_proprio_history_steps_size() > 0) {
+    check_steps("observation.teacher_proprio_history_steps", obs.teacher_proprio_history_steps(), false, 1);
+  }
+  fail_if(obs.teacher_previous_actions() < -1 || obs.teacher_previous_actions() > 64,
+          "observation.teacher_previous_actions", obs.teacher_previous_actions(), "in [0, 64], or -1 (the student's)");
   fail_if(obs.previous_actions() < 0 || obs.previous_actions() > 64, "observation.previous_actions",
           obs.previous_actions(), "in [0, 64]");
 

@@ -63,26 +63,36 @@ void AddReferenceBlocks(const std::string& prefix, int h, int nq, ObsLayout* lay
 
 namespace {
 
-ObsLayout ActorLayout(const config::ObservationConfig& obs, int h, int nq) {
+ObsLayout ActorLayout(const config::ObservationConfig& obs, int h, int hp, int previous_actions, int nq) {
   ObsLayout layout;
   if (obs.boot_indicator()) layout.Add("boot_indicator", 1);
   AddReferenceBlocks("", h, nq, &layout);
-  const int hp = obs.proprio_history_steps_size();
   layout.Add("gyro_history", hp * 3);
   layout.Add("gravity_history", hp * 3);
   layout.Add("joint_pos_history", hp * nq);
   layout.Add("joint_vel_history", hp * nq);
-  layout.Add("previous_actions", obs.previous_actions() * nq);
+  layout.Add("previous_actions", previous_actions * nq);
   return layout;
 }
 
 }  // namespace
 
+const google::protobuf::RepeatedField<int32_t>& TeacherHistorySteps(const config::ObservationConfig& obs) {
+  return obs.teacher_proprio_history_steps_size() > 0 ? obs.teacher_proprio_history_steps()
+                                                      : obs.proprio_history_steps();
+}
+
+int TeacherPreviousActions(const config::ObservationConfig& obs) {
+  return obs.teacher_previous_actions() >= 0 ? obs.teacher_previous_actions() : obs.previous_actions();
+}
+
 EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int nq, int nk) {
   const auto& obs = config.observation();
   EnvObsLayouts out;
-  out.student = ActorLayout(obs, obs.student_reference_steps_size(), nq);
-  out.teacher = ActorLayout(obs, obs.teacher_reference_steps_size(), nq);
+  out.student = ActorLayout(obs, obs.student_reference_steps_size(), obs.proprio_history_steps_size(),
+                            obs.previous_actions(), nq);
+  out.teacher = ActorLayout(obs, obs.teacher_reference_steps_size(), TeacherHistorySteps(obs).size(),
+                            TeacherPreviousActions(obs), nq);
 
   // S_clean window on the teacher horizon, then S_priv.
   AddReferenceBlocks("clean_", obs.teacher_reference_steps_size(), nq, &out.privileged);

@@ -58,4 +58,10 @@ void AddReferenceBlocks(const std::string& prefix, int num_steps, int num_joints
 
 EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int num_joints, int num_keypoints);
 
+// The teacher's proprioceptive history steps and previous-action count:
+// its own (teacher_proprio_history_steps, teacher_previous_actions) where
+// set, else the student's.
+const google::protobuf::RepeatedField<int32_t>& TeacherHistorySteps(const config::ObservationConfig& obs);
+int TeacherPreviousActions(const config::ObservationConfig& obs);
+
 }  // namespace heft

@@ -105,16 +105,18 @@ TrackingEnv::TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t strea
   }
   action_.assign(nq_, 0.0);
   previous_action_.assign(nq_, 0.0);
-  action_history_.Init(config_.observation().previous_actions(), nq_);
+  const auto& obs = config_.observation();
+  action_history_.Init(std::max(obs.previous_actions(), TeacherPreviousActions(obs)), nq_);
   target_.assign(nq_, 0.0);
   previous_target_.assign(nq_, 0.0);
   kp_.assign(nq_, 0.0);
   kd_.assign(nq_, 0.0);
   torque_.assign(nq_, 0.0);
 
-  history_.Init(MaxStep(config_.observation().proprio_history_steps()), nq_);
+  history_.Init(std::max(MaxStep(obs.proprio_history_steps()), MaxStep(TeacherHistorySteps(obs))), nq_);
   history_frame_.assign(6 + 2 * nq_, 0.0);
-  boot_steps_ = history_.length() - 1;
+  // The boot indicator covers the student's padded history (as deployed).
+  boot_steps_ = MaxStep(obs.proprio_history_steps());
 }
 
 TrackingEnv::~TrackingEnv() {
@@ -394,14 +396,21 @@ bool TrackingEnv::CheckTermination() {
   return false;
 }
 
-void TrackingEnv::WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
-                             float* out) const {
+void TrackingEnv::WriteActor(const ActorOffsets& offsets, bool teacher, float* out) const {
+  const auto& obs = config_.observation();
+  const auto& steps = teacher ? obs.teacher_reference_steps() : obs.student_reference_steps();
   if (offsets.boot >= 0) out[offsets.boot] = episode_step_ < boot_steps_ ? 1.0f : 0.0f;
   // Measured (noisy) joint positions: the newest history frame.
   const double* q_meas = history_.Frame(0) + 6;
   const ClipReferenceFrames raw(*(*shared_->motions)[motion_].raw, start_frame_ + episode_step_);
   WriteReferenceObservation(raw, steps, offsets.ref, state_.root_quat.data(), q_meas, nq_, out);
-  WriteProprioObservation(history_, action_history_, config_.observation().proprio_history_steps(), offsets, out);
+  if (teacher) {
+    WriteProprioObservation(history_, action_history_, TeacherHistorySteps(obs), TeacherPreviousActions(obs), offsets,
+                            out);
+  } else {
+    WriteProprioObservation(history_, action_history_, obs.proprio_history_steps(), obs.previous_actions(), offsets,
+                            out);
+  }
 }
 
 void TrackingEnv::WritePrivileged(float* out) const {
@@ -458,11 +467,10 @@ void TrackingEnv::WritePrivileged(float* out) const {
 
 void TrackingEnv::WriteObservations(const EnvOutputs& out) {
   const auto& layouts = shared_->layouts;
-  const auto& obs = config_.observation();
-  if (out.student_obs) WriteActor(shared_->student_offsets, obs.student_reference_steps(), out.student_obs);
+  if (out.student_obs) WriteActor(shared_->student_offsets, /*teacher=*/false, out.student_obs);
   float* teacher = out.teacher_obs;
   float* privileged = out.privileged_obs;
-  if (teacher) WriteActor(shared_->teacher_offsets, obs.teacher_reference_steps(), teacher);
+  if (teacher) WriteActor(shared_->teacher_offsets, /*teacher=*/true, teacher);
   if (privileged) WritePrivileged(privileged);
   if (out.critic_obs) {
     float* c = out.critic_obs;
@@ -470,7 +478,7 @@ void TrackingEnv::WriteObservations(const EnvOutputs& out) {
     if (teacher) {
       std::memcpy(c, teacher, sizeof(float) * td);
     } else {
-      WriteActor(shared_->teacher_offsets, obs.teacher_reference_steps(), c);
+      WriteActor(shared_->teacher_offsets, /*teacher=*/true, c);
     }
     if (privileged) {
       std::memcpy(c + td, privileged, sizeof(float) * pd);

@@ -139,8 +139,8 @@ class TrackingEnv {
   void PushHistory();
   bool CheckTermination();
   void WriteObservations(const EnvOutputs& out);
-  void WriteActor(const ActorOffsets& offsets, const google::protobuf::RepeatedField<int32_t>& steps,
-                  float* out) const;
+  // The student's or the teacher's actor observation.
+  void WriteActor(const ActorOffsets& offsets, bool teacher, float* out) const;
   void WritePrivileged(float* out) const;
   void FillRewardInputs(int frame, RewardInputs* in) const;
 

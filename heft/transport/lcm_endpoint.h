@@ -6,7 +6,7 @@
 // ttl=0 keeps packets on this host (multicast loopback). UDP multicast also
 // joins the group on the interface the multicast route names, normally the
 // external interface: run tests in their own network namespace with a
-// 224.0.0.0/4 route on lo (shared/PLATFORM.md).
+// 224.0.0.0/4 route on lo (docs/teleop.md).
 #pragma once
 
 #include <cstdint>

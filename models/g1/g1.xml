@@ -1,6 +1,6 @@
 <!--
   Unitree G1 29-DoF, rev 1.0 variant (as used by HEFT), primitive geometry only.
-  Authored from the numbers in shared/robots/G1.md (kinematics/inertials: unitree_mujoco g1_29dof
+  Authored from the numbers in docs/robots.md (G1) (kinematics/inertials: unitree_mujoco g1_29dof
   with the rev-1.0 waist/torso differences; collision set, armature, options: HEFT's MJCF).
   Units SI, angles radian, quaternions w x y z. Written for MuJoCo 2.2.2 (no actuatorfrcrange).
   Total mass 33.341 kg. Collision geoms: group 3; visual-only primitives: group 1.

@@ -1,6 +1,6 @@
 <!--
   RobotEra L7 ("xbot_l7") 29-DoF, primitive geometry only.
-  Authored from the numbers in shared/robots/L7.md (HEFT motion_tracking sim2real l7 model).
+  Authored from the numbers in docs/robots.md (L7) (HEFT motion_tracking sim2real l7 model).
   Units SI, angles radian, quaternions w x y z. Written for MuJoCo 2.2.2 (no actuatorfrcrange).
   Total mass 64.5555 kg. Collision geoms: group 3; visual-only primitives: group 1.
   Note: the legs have a built-in bend (hip -30 deg, knee +60 deg, ankle -30 deg), q = 0 is a crouch.

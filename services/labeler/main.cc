@@ -50,9 +50,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   std::string worker_id;
   int threads = 1;
+  int tasks_per_lease = labeler::FarmWorkerOptions().tasks_per_lease;
   auto* worker = app.add_subcommand("worker", "Run a worker");
   worker->add_option("--id", worker_id, "Worker id (default labeler-<host>-<pid>)");
   worker->add_option("--threads", threads, "Env threads")->capture_default_str();
+  worker->add_option("--tasks-per-lease", tasks_per_lease, "Windows asked for per lease request (1-16)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 16));
   std::string motions, expert, robot = "g1", grid = "30:0:5", method = "linear";
   double window = 5, ramp = 1;
   auto* submit = app.add_subcommand("submit", "Submit a labeling job; prints its id");
@@ -99,6 +103,7 @@ int main(int argc, char** argv) {
     if (worker->parsed()) {
       labeler::FarmWorkerOptions o;
       o.num_threads = threads;
+      o.tasks_per_lease = tasks_per_lease;
       labeler::FarmWorker w(*bus, worker_id.empty() ? cluster::DefaultServiceId("labeler") : worker_id, o);
       w.Run(stop);
       return 0;

@@ -298,8 +298,13 @@ TEST_F(Farm, CancellingARunningJobRevokesItsLeasesAtOnceAndKeepsItsResults) {
   // A long lease: without the revocation the worker would go on for 60 s.
   auto coordinator = Coordinator(60.0);
   const std::string job = Submit();
-  auto w = Start({"worker", "--id", "w"}, "w.log");
-  ASSERT_TRUE(WaitFor([&] { return Job(job).done >= 1 && Job(job).leased > 0; }, 90)) << Cli({"status", job}).out;
+  // 16 windows per lease: when the cancel lands the worker holds leases it
+  // has not begun, so "revoked before it started" is logged however the
+  // revocation and the current window's end race (a revocation arriving as
+  // the last window of a 2-lease grant finished left neither line, seen on
+  // a loaded 2-core machine).
+  auto w = Start({"worker", "--id", "w", "--tasks-per-lease", "16"}, "w.log");
+  ASSERT_TRUE(WaitFor([&] { return Job(job).done >= 1 && Job(job).leased >= 3; }, 90)) << Cli({"status", job}).out;
   const CliRun cancel = Cli({"cancel", job});
   ASSERT_EQ(cancel.code, 0) << cancel.out;
   EXPECT_NE(cancel.out.find("cancelled"), std::string::npos) << cancel.out;

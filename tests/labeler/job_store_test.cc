@@ -344,6 +344,8 @@ TEST(JobStore, NoTaskIsLeasedTwiceByTwoProcesses) {
     }
   };
   LeasePause pause;  // the child inherits it
+  // A child that died before reading "go" must fail the test, not kill it.
+  signal(SIGPIPE, SIG_IGN);
   // Each side takes its first lease, then they meet, so both hold leases
   // however the scheduler orders them (on a loaded machine one side could
   // otherwise drain the queue before the other starts); then they race.
@@ -968,17 +970,33 @@ TEST(JobStore, AVersionOneStoreIsMigratedKeepingEveryJobLeaseAndResult) {
 }
 
 // The store a concurrent-open round starts from.
-enum class StartingStore { kNew, kVersion1, kCurrent };
+enum class StartingStore { kNew, kVersion1, kVersion1Wal, kCurrent };
 
-// Writes `path` as `start` describes: nothing, a version 1 store in the
-// rollback journal (as v1 code left it) with one leased task, or a current
-// store with one job.
+const char* StartingStoreName(StartingStore start) {
+  switch (start) {
+    case StartingStore::kNew:
+      return "new";
+    case StartingStore::kVersion1:
+      return "v1 (rollback journal)";
+    case StartingStore::kVersion1Wal:
+      return "v1 (WAL)";
+    case StartingStore::kCurrent:
+      return "current";
+  }
+  return "?";
+}
+
+// Writes `path` as `start` describes: nothing; a version 1 store with one
+// leased task, in the rollback journal (a file the switch to WAL has not
+// reached: the case that raced) or in WAL (as v1 code left its stores); or
+// a current store with one job.
 void WriteStartingStore(const std::string& path, StartingStore start) {
   if (start == StartingStore::kNew) return;
   if (start == StartingStore::kCurrent) {
     JobStore::Open(path)->CreateJob("s", Grid(1, 1), 1.0);
     return;
   }
+  if (start == StartingStore::kVersion1Wal) RawExec(path, "PRAGMA journal_mode = WAL");
   RawExec(path, kSchemaV1);
   RawExec(path,
           "INSERT INTO meta (key, value) VALUES ('schema_version', 1); PRAGMA application_id = 1214604916;"
@@ -997,10 +1015,11 @@ void WriteStartingStore(const std::string& path, StartingStore start) {
 TEST(JobStore, ManyProcessesOpeningOneStoreAtOnceAllSucceedAndCreateOrMigrateItOnce) {
   constexpr int kProcesses = 8;
   constexpr int kRounds = 50;
-  for (StartingStore start : {StartingStore::kNew, StartingStore::kVersion1, StartingStore::kCurrent}) {
-    const char* start_name = start == StartingStore::kNew ? "new" : start == StartingStore::kVersion1 ? "v1" : "current";
+  for (StartingStore start :
+       {StartingStore::kNew, StartingStore::kVersion1, StartingStore::kVersion1Wal, StartingStore::kCurrent}) {
+    const bool v1 = start == StartingStore::kVersion1 || start == StartingStore::kVersion1Wal;
     for (int round = 0; round < kRounds; ++round) {
-      SCOPED_TRACE(fmt::format("{} store, round {}", start_name, round));
+      SCOPED_TRACE(fmt::format("{} store, round {}", StartingStoreName(start), round));
       testing::TempDir tmp;
       const std::string path = tmp.File("jobs.db");
       WriteStartingStore(path, start);
@@ -1033,13 +1052,13 @@ TEST(JobStore, ManyProcessesOpeningOneStoreAtOnceAllSucceedAndCreateOrMigrateItO
       const int created = outcomes[JobStore::OpenedAs::kCreated];
       const int migrated = outcomes[JobStore::OpenedAs::kMigrated];
       EXPECT_EQ(created, start == StartingStore::kNew ? 1 : 0);
-      EXPECT_EQ(migrated, start == StartingStore::kVersion1 ? 1 : 0);
+      EXPECT_EQ(migrated, v1 ? 1 : 0);
       EXPECT_EQ(outcomes[JobStore::OpenedAs::kExisting], kProcesses - created - migrated);
       EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), JobStore::kSchemaVersion);
       EXPECT_EQ(RawText(path, "PRAGMA journal_mode"), "wal");
       auto store = JobStore::Open(path);
       EXPECT_EQ(store->opened_as(), JobStore::OpenedAs::kExisting);
-      if (start == StartingStore::kVersion1) {
+      if (v1) {
         EXPECT_EQ(RawInt(path, "SELECT count(*) FROM lease_log"), 1);
         EXPECT_EQ(store->GetJob("job-0001").leased, 1);
       }
@@ -1073,6 +1092,35 @@ TEST(JobStore, AStoreLockedForLongerThanTheBusyTimeoutFailsToOpenNamingTheWait) 
   sqlite3_exec(holder, "ROLLBACK", nullptr, nullptr, nullptr);
   sqlite3_close(holder);
   EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 1);  // left as it was
+}
+
+// The path that raced, waited out: another connection writes a v1 store in
+// the rollback journal (RESERVED held), so Open's reads succeed but its
+// switch to WAL fails at once each try, without SQLite's busy handler. Open
+// retries for the busy timeout, then fails naming the switch and the wait;
+// the file is left as it was. (Before the retry the open failed ~0 ms in.)
+TEST(JobStore, ASwitchToWalBlockedForLongerThanTheBusyTimeoutIsRetriedThenNamed) {
+  testing::TempDir tmp;
+  const std::string path = tmp.File("jobs.db");
+  WriteStartingStore(path, StartingStore::kVersion1);
+  sqlite3* holder = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &holder), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(holder, "BEGIN IMMEDIATE; UPDATE meta SET value = value WHERE key = 'next_job'", nullptr,
+                         nullptr, nullptr),
+            SQLITE_OK);
+  const auto start = std::chrono::steady_clock::now();
+  const std::string what = ErrorOf([&] { JobStore::Open(path); });
+  EXPECT_NE(what.find(path), std::string::npos) << what;
+  EXPECT_NE(what.find("switching to WAL journaling: database is locked"), std::string::npos) << what;
+  EXPECT_NE(what.find("longer than the 10 s busy timeout"), std::string::npos) << what;
+  // A lower bound only: it retried until the timeout.
+  EXPECT_GE(std::chrono::steady_clock::now() - start, std::chrono::milliseconds(9000));
+  sqlite3_exec(holder, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(holder);
+  EXPECT_EQ(RawInt(path, "SELECT value FROM meta WHERE key = 'schema_version'"), 1);  // left as it was
+  EXPECT_EQ(RawText(path, "PRAGMA journal_mode"), "delete");
+  // Once the writer is gone the same file opens and migrates.
+  EXPECT_EQ(JobStore::Open(path)->opened_as(), JobStore::OpenedAs::kMigrated);
 }
 
 // A store with one job and two results, for the bad-input tests to check against.

@@ -11,6 +11,7 @@
 #include "heft/common/paths.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/sim/env_config.h"
+#include "heft/sim/observation_layout.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -38,6 +39,35 @@ config::TrainConfig Tiny(const std::string& run_dir) {
   c.mutable_network()->set_latent_dim(4);
   FinishTrainConfig(&c, "test");
   return c;
+}
+
+// Every shipped train config loads (robot, env, overrides, budget).
+TEST(TrainConfig, EveryShippedConfigLoads) {
+  int loaded = 0;
+  for (const auto& e : std::filesystem::directory_iterator(SourcePath("configs/train"))) {
+    if (e.path().extension() != ".textproto") continue;
+    SCOPED_TRACE(e.path().string());
+    EXPECT_NO_THROW(LoadTrainConfig(e.path().string()));
+    ++loaded;
+  }
+  EXPECT_GE(loaded, 20);
+}
+
+// The compact teacher (teacher-only history and actions, a 6-step window)
+// shrinks the teacher, privileged and critic inputs and leaves the
+// deployed student's layout exactly as it was.
+TEST(TrainConfig, ACompactTeacherObservationLeavesTheStudentLayoutAlone) {
+  const auto base = LoadTrainConfig(SourcePath("configs/train/g1_teacher.textproto"));
+  const auto compact = LoadTrainConfig(SourcePath("configs/train/g1_teacher_compact.textproto"));
+  const auto lb = BuildObsLayouts(base.env_config(), 29, 13);
+  const auto lc = BuildObsLayouts(compact.env_config(), 29, 13);
+  EXPECT_EQ(lc.student.Describe(), lb.student.Describe());
+  EXPECT_EQ(lc.student.dim(), 1729);
+  // boot 1 + 6 reference steps x 71 - 3 + one proprio frame (64) + one action (29).
+  EXPECT_EQ(lc.teacher.dim(), 1 + 6 * 71 - 3 + 64 + 29);
+  EXPECT_EQ(lc.teacher.Get("previous_actions").dim, 29);
+  EXPECT_EQ(lc.teacher.Get("joint_pos_history").dim, 29);
+  EXPECT_LT(lc.critic.dim(), lb.critic.dim() / 2);
 }
 
 TEST(TrainConfig, UnknownFieldErrorNamesFileLineAndField) {

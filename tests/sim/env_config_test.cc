@@ -1,5 +1,6 @@
 #include "heft/sim/env_config.h"
 
+#include <cmath>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -94,6 +95,23 @@ TEST(EnvConfig, BadPayloadSplitAndConeAreRejected) {
   c = DefaultEnvConfig(testing::RobotSpec("g1"));
   c.mutable_payload()->set_cone_deg(95);
   EXPECT_NE(ErrorOf([&] { ValidateEnvConfig(c, "cfg"); }).find("payload.cone_deg"), std::string::npos);
+}
+
+TEST(EnvConfig, BadHorizontalTerminationAndActionScaleAreRejected) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  EXPECT_EQ(c.termination().root_xy_error_m(), 0.0);  // off: the paper has no horizontal term
+  EXPECT_EQ(c.action().offset(), config::ActionConfig::DEFAULT_POSE);
+  EXPECT_EQ(c.action().scale_multiplier(), 1.0);
+  c.mutable_termination()->set_root_xy_error_m(-0.5);
+  std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("termination.root_xy_error_m"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("-0.5"), std::string::npos) << msg;
+  c.mutable_termination()->set_root_xy_error_m(0.5);
+  for (double bad : {0.0, -1.0, std::nan("")}) {
+    c.mutable_action()->set_scale_multiplier(bad);
+    msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+    EXPECT_NE(msg.find("action.scale_multiplier"), std::string::npos) << msg;
+  }
 }
 
 TEST(EnvConfig, UnknownFieldInAFileNamesFileAndField) {

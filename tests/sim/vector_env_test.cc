@@ -7,6 +7,7 @@
 
 #include "heft/common/error.h"
 #include "heft/common/math.h"
+#include "heft/robot/pd_controller.h"
 #include "tests/sim/sim_test_util.h"
 
 namespace heft {
@@ -218,6 +219,107 @@ TEST(VectorEnv, TimeOutsAndTerminationsAreKeptApart) {
   EXPECT_GT(env.final_critic_obs()[h], env.critic_obs()[h] + 0.3f);
   // The env was reset in place: the next observation is a new episode's.
   EXPECT_EQ(env.env(0).episode_step(), 0);
+}
+
+// termination.root_xy_error_m: a robot moved 0.4 m sideways of its
+// reference terminates at 0.3 m and not at 0.5 m; 0 (the default) is off.
+TEST(VectorEnv, AHorizontalRootErrorTerminatesOnlyPastItsThreshold) {
+  auto robot = LoadRobot("g1");
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 4.0)));
+  const std::vector<float> a = ActionsFor(*robot, robot->init_pos().data());
+  for (double threshold : {0.0, 0.3, 0.5}) {
+    auto c = QuietConfig(*robot);
+    c.mutable_termination()->set_root_xy_error_m(threshold);
+    VectorEnv env(c, robot, motions);
+    env.Reset();
+    env.env(0).Reset(0, 0, {});
+    mjData* d = env.env(0).data();
+    d->qpos[robot->root_qpos_adr() + 0] += 0.4;
+    mj_forward(env.env(0).model(), d);
+    env.Step(a.data());
+    EXPECT_EQ(env.terminated()[0], threshold == 0.3 ? 1 : 0) << "threshold " << threshold;
+  }
+}
+
+// action.offset RAW_REFERENCE: q* = q_ref_raw(t) + scale * a, so a zero
+// action holds the raw reference's joints; DEFAULT_POSE's zero is the
+// default pose. The raw stream differs from the clean one here, and the
+// target follows the raw one. scale_multiplier scales the residual.
+TEST(VectorEnv, ResidualActionsTargetTheRawReferencesJoints) {
+  auto robot = LoadRobot("g1");
+  auto clean = std::make_shared<Clip>(MakeSquatSwayClip(*robot, 4.0));
+  auto raw = std::make_shared<Clip>(*clean);
+  for (double& q : raw->joint_pos) q += 0.05;  // a raw stream off the clean one
+  auto motions = std::make_shared<MotionSet>();
+  motions->AddPair(clean, raw);
+  auto c = QuietConfig(*robot);
+  c.set_physics_dt(c.control_dt());  // one substep: the torque is the first target's
+  c.mutable_pd()->set_implicit_damping(false);
+  c.mutable_action()->set_offset(config::ActionConfig::RAW_REFERENCE);
+  c.mutable_action()->set_scale_multiplier(0.5);
+  VectorEnv env(c, robot, motions);
+  env.Reset();
+  const int start = 60;
+  for (float action : {0.0f, 0.4f}) {
+    env.env(0).Reset(0, start, {});
+    const mjData* d = env.env(0).data();
+    std::vector<double> q(29), qd(29);
+    for (int j = 0; j < 29; ++j) {
+      q[j] = d->qpos[robot->joint_qpos_adr()[j]];
+      qd[j] = d->qvel[robot->joint_dof_adr()[j]];
+    }
+    std::vector<float> a(29, action);
+    // The env's own Step (VectorEnv would reset a terminated env, and with
+    // it the torques).
+    float reward = 0, terms[kNumRewardTerms];
+    uint8_t terminated = 0, truncated = 0;
+    EnvOutputs out;
+    out.reward = &reward;
+    out.reward_terms = terms;
+    out.terminated = &terminated;
+    out.truncated = &truncated;
+    env.env(0).Step(a.data(), out);
+    const FrameView r = ClipFrame(*raw, start);
+    const double kp_scale = robot->spec().standby_kp_scale(), kd_scale = robot->spec().standby_kd_scale();
+    for (int j = 0; j < 29; ++j) {
+      const double target = r.joint_pos[j] + 0.5 * robot->action_scale()[j] * action;
+      const double expected = PdTorque(target, q[j], qd[j], robot->kp()[j] * kp_scale, robot->kd()[j] * kd_scale,
+                                       robot->torque_limit()[j]);
+      EXPECT_NEAR(env.env(0).last_torque()[j], expected, 1e-9) << robot->joint_names()[j] << " a=" << action;
+    }
+  }
+}
+
+// A teacher-only history (teacher_proprio_history_steps [0],
+// teacher_previous_actions 1): the teacher's proprio blocks are the
+// student's newest frame and newest action, value for value.
+TEST(VectorEnv, ATeacherOnlyHistoryIsTheStudentsNewestFrameAndAction) {
+  auto robot = LoadRobot("g1");
+  auto c = QuietConfig(*robot);
+  c.mutable_observation()->add_teacher_proprio_history_steps(0);
+  c.mutable_observation()->set_teacher_previous_actions(1);
+  VectorEnv env(c, robot, testing::StandAndSway(*robot));
+  env.Reset();
+  const auto& ls = env.layouts().student;
+  const auto& lt = env.layouts().teacher;
+  ASSERT_EQ(lt.Get("previous_actions").dim, 29);
+  ASSERT_EQ(ls.Get("previous_actions").dim, 8 * 29);
+  Rng rng(5, 0);
+  std::vector<float> a(29);
+  for (int t = 0; t < 12; ++t) {
+    for (auto& x : a) x = static_cast<float>(rng.Uniform(-0.2, 0.2));
+    env.Step(a.data());
+    for (const char* block : {"gyro_history", "gravity_history", "joint_pos_history", "joint_vel_history",
+                              "previous_actions"}) {
+      const ObsBlock& bt = lt.Get(block);
+      const ObsBlock& bs = ls.Get(block);
+      for (int k = 0; k < bt.dim; ++k) {
+        ASSERT_EQ(env.teacher_obs()[bt.offset + k], env.student_obs()[bs.offset + k]) << block << " " << k;
+      }
+    }
+    for (int j = 0; j < 29; ++j) ASSERT_EQ(env.teacher_obs()[lt.Get("previous_actions").offset + j], a[j]);
+  }
 }
 
 TEST(VectorEnv, WithoutAutoResetAFinishedEnvKeepsItsLastFrame) {

@@ -3,6 +3,7 @@
 // leads to and when, to the tick.
 #include "heft/teleop/gateway.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -157,6 +158,52 @@ TEST_F(Gateway, StartsPassiveThenStandbyRampsToTheInitPoseThenPolicyTracks) {
   ASSERT_EQ(gw_->transitions().size(), 2u);
   EXPECT_EQ(gw_->transitions()[0].cause, "standby requested by test");
   EXPECT_EQ(gw_->transitions()[1].cause, "policy requested by test");
+}
+
+// A policy that always outputs one action on every joint.
+class ConstantPolicy final : public TeleopPolicy {
+ public:
+  ConstantPolicy(int dim, int nq, float value) : dim_(dim), nq_(nq), value_(value) {}
+  int observation_dim() const override { return dim_; }
+  void Act(const float*, float* action) override { std::fill(action, action + nq_, value_); }
+  std::string Describe() const override { return "constant"; }
+  bool uses_standby_gains() const override { return true; }
+
+ private:
+  int dim_, nq_;
+  float value_;
+};
+
+// action.offset RAW_REFERENCE in deployment, as in training: a zero action
+// targets the raw reference's current joints, which is what the scripted
+// follower targets under DEFAULT_POSE, so the two command the same q_des
+// tick for tick; the reference follower itself outputs zero there.
+TEST_F(Gateway, ResidualActionsTargetTheRawReferenceAsTheFollowerDoes) {
+  std::vector<heft_lcm::robot_command_t> follower;
+  for (int pass = 0; pass < 3; ++pass) {
+    now_ = kStart, state_tick_ = 0, vr_seq_ = 0, request_seq_ = 0;
+    env_ = LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto"));
+    if (pass > 0) env_.mutable_action()->set_offset(config::ActionConfig::RAW_REFERENCE);
+    const int dim = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints()).student.dim();
+    if (pass == 1) {
+      Make(std::make_unique<ConstantPolicy>(dim, robot_->num_joints(), 0.0f));
+    } else {
+      Make();  // builtin:reference
+    }
+    Engage();
+    for (int t = 0; t < 100; ++t) {
+      heft_lcm::robot_command_t cmd;
+      ASSERT_TRUE(Step(&cmd));
+      ASSERT_EQ(gw_->mode(), TeleopMode::kPolicy);
+      if (pass == 0) {
+        follower.push_back(cmd);
+        continue;
+      }
+      for (int j = 0; j < cmd.num_joints; ++j) {
+        EXPECT_NEAR(cmd.q_des[j], follower[t].q_des[j], 1e-5) << "pass " << pass << " tick " << t << " joint " << j;
+      }
+    }
+  }
 }
 
 TEST_F(Gateway, StaleVrHoldsTheLastReferenceThenRampsToStandby) {

@@ -183,7 +183,9 @@ TYPED_TEST(BusSemantics, ReliableKeepLastNeverBlocksOnAReaderThatDoesNotTake) {
   const std::string topic = UniqueTopic("keep_last_stalled");
   TopicQos qos;
   qos.history_depth = 4;
-  qos.max_blocking_s = 2.0;
+  // A write that waited for the reader would block this long; the bound on
+  // all 2000 writes below is half of it, a margin for a loaded machine.
+  qos.max_blocking_s = 10.0;
   auto reader = this->reader_bus().CreateReader(topic, qos);
   auto writer = this->writer_bus().CreateWriter(topic, qos);
   ASSERT_TRUE(this->Matched(*writer, *reader));
@@ -192,7 +194,7 @@ TYPED_TEST(BusSemantics, ReliableKeepLastNeverBlocksOnAReaderThatDoesNotTake) {
   for (int v = 0; v < 1000; ++v) {
     for (const char* key : {"a", "b"}) ASSERT_TRUE(writer->Write(key, std::to_string(v))) << v;
   }
-  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), qos.max_blocking_s);
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), qos.max_blocking_s / 2);
   std::map<std::string, std::vector<std::string>> got;
   for (const auto& s : this->Drain(*reader, 0.3)) got[s.key].push_back(s.payload);
   const std::vector<std::string> newest = {"996", "997", "998", "999"};

@@ -356,7 +356,10 @@ TEST_F(DdsAcrossProcesses, AStoppedRemoteKeepLastReaderNeverBlocksTheWriter) {
   Open(testing::kDomainProcKeepLastStalled, "proc_keep_last_stalled");
   TopicQos qos;
   qos.history_depth = 4;
-  qos.max_blocking_s = 2.0;
+  // A write that waited for the stopped reader would block this long (and
+  // be refused); the bound below is half of it, a margin that a loaded
+  // 2-core machine's stalls stay far inside.
+  qos.max_blocking_s = 10.0;
   auto ping = bus_->CreateWriter(prefix_ + "_ping", qos);
   Peer peer(Spec("listen_keep_last", "stalled", "depth=4"));
   ASSERT_TRUE(peer.started());
@@ -370,7 +373,7 @@ TEST_F(DdsAcrossProcesses, AStoppedRemoteKeepLastReaderNeverBlocksTheWriter) {
     ASSERT_TRUE(ping->Write(i % 2 ? "a" : "b", std::to_string(i) + ":" + filler)) << "write " << i << " refused";
     slowest_s = std::max(slowest_s, std::chrono::duration<double>(Clock::now() - t0).count());
   }
-  EXPECT_LT(slowest_s, 0.5) << "a write waited for the stopped reader";
+  EXPECT_LT(slowest_s, 5.0) << "a write waited for the stopped reader";
   ASSERT_EQ(peer.Signal(SIGCONT), 0);
   Finish(&peer, "stalled");
 }
