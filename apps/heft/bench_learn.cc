@@ -125,12 +125,14 @@ int BenchLearn(const BenchLearnOptions& o) {
 
   // Training: the standing clip, slow walks and slow walking turns (seeds 5
   // and 6). Held out: the same kinds from seeds 1005 and 1006, never trained on.
-  auto motions = Generate(*robot, SlowWalkSpecs(o.walks, 5));
-  for (const auto& m : Generate(*robot, SlowTurnSpecs(o.walks / 2, 6))->motions()) motions->AddPair(m.clean, m.raw);
+  std::vector<ProceduralSpec> train_specs = SlowWalkSpecs(o.walks, 5);
+  for (const auto& t : SlowTurnSpecs(o.walks / 2, 6)) train_specs.push_back(t);
+  auto motions = Generate(*robot, train_specs);
   const auto standing = std::make_shared<Clip>(MakeStandingClip(*robot, 10.0));
   motions->Add(standing);
-  auto held_out = Generate(*robot, SlowWalkSpecs(o.walks, 1005));
-  for (const auto& m : Generate(*robot, SlowTurnSpecs(o.walks / 2, 1006))->motions()) held_out->AddPair(m.clean, m.raw);
+  std::vector<ProceduralSpec> held_out_specs = SlowWalkSpecs(o.walks, 1005);
+  for (const auto& t : SlowTurnSpecs(o.walks / 2, 1006)) held_out_specs.push_back(t);
+  auto held_out = Generate(*robot, held_out_specs);
 
   // The evaluation's terminations are fixed (the paper's defaults, no
   // horizontal term), whatever the training config sets, so success means
