@@ -12,7 +12,7 @@ heft_test(NAME sim_allocation_tests SOURCES sim/no_allocation_test.cc DEPS heft:
 # GCC flags free() inside a replaced operator delete as a mismatch; it is not.
 target_compile_options(sim_allocation_tests PRIVATE -Wno-mismatched-new-delete)
 # Torch tests share one process each (libtorch costs ~1 s to load).
-heft_test(NAME rl_tests SOURCES rl/ppo_math_test.cc rl/checkpoint_test.cc rl/tensorboard_test.cc
+heft_test(NAME rl_tests SOURCES rl/ppo_math_test.cc rl/checkpoint_test.cc rl/tensorboard_test.cc rl/blas_threads_test.cc
   rl/deployable_test.cc rl/train_config_test.cc rl/segment_test.cc DEPS heft::rl)
 heft_test(NAME rl_learning_tests SOURCES rl/cartpole_learning_test.cc DEPS heft::rl TIMEOUT 900)
 # The distributed actor-learner's logic over the in-memory bus.

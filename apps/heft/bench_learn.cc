@@ -96,6 +96,7 @@ std::shared_ptr<MotionSet> Generate(const RobotModel& robot, const std::vector<P
 
 int BenchLearn(const BenchLearnOptions& o) {
   if (!(o.minutes > 0) && o.max_frames <= 0) ThrowError("--minutes {}: expected > 0 (or give --frames)", o.minutes);
+  if (o.max_frames < 0) ThrowError("--frames {}: expected >= 0", o.max_frames);
   if (o.walks < 1) ThrowError("--walks {}: expected >= 1", o.walks);
   const std::string config_path =
       o.config.empty() ? SourcePath("configs/train/" + o.robot + "_teacher.textproto") : o.config;
@@ -107,7 +108,10 @@ int BenchLearn(const BenchLearnOptions& o) {
                               : o.run_dir;
   if (o.run_dir.empty()) fs::remove_all(run);
   tc.set_run_dir(run);
-  tc.set_max_minutes(o.minutes > 0 ? o.minutes : 0);
+  // --frames alone is a frame budget (an A/B's): no time limit unless
+  // --minutes is given too.
+  const double minutes = o.max_frames > 0 && !o.minutes_given ? 0.0 : o.minutes;
+  tc.set_max_minutes(minutes > 0 ? minutes : 0);
   tc.set_max_frames(o.max_frames);
   tc.set_checkpoint_every(0);
   tc.set_checkpoint_every_minutes(o.report_minutes);
@@ -163,8 +167,10 @@ int BenchLearn(const BenchLearnOptions& o) {
     double cpu_s = -1;
   };
   Threshold thresholds[] = {{0.5}, {0.8}};
+  long long last_evaluated_frames = -1;
   auto evaluate = [&](const IterationReport& r) {
-    if (r.checkpoint.empty()) return;
+    if (r.checkpoint.empty() || r.frames == last_evaluated_frames) return;
+    last_evaluated_frames = r.frames;
     const double eval_cpu_start = CpuSeconds();
     // Training CPU so far: the process's, less the earlier evaluations'.
     const double train_cpu = eval_cpu_start - cpu_start - eval_cpu;
@@ -213,6 +219,15 @@ int BenchLearn(const BenchLearnOptions& o) {
   };
   const TrainResult result = Train(tc, motions, evaluate);
   const double train_cpu = CpuSeconds() - cpu_start - eval_cpu;
+  // The final checkpoint is evaluated too (the budget rarely ends on a report).
+  {
+    IterationReport last;
+    last.checkpoint = result.checkpoint;
+    last.iteration = result.iterations;
+    last.frames = result.frames;
+    last.seconds = result.frames_per_second > 0 ? result.frames / result.frames_per_second : 0.0;
+    evaluate(last);
+  }
   const double train_fps = result.frames_per_second;
   std::printf("training: %lld frames, %.0f frames/s, %.0f CPU-s (%.2f cores busy), env alone %.0f frames/s: "
               "train/env %.3f\n",

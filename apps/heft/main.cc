@@ -301,7 +301,10 @@ int main(int argc, char** argv) {
     if (export_policy_cmd->parsed()) return heft::cli::ExportCommand(export_opts);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
     if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);
-    if (bench_learn_cmd->parsed()) return heft::cli::BenchLearn(bench_learn);
+    if (bench_learn_cmd->parsed()) {
+      bench_learn.minutes_given = bench_learn_cmd->count("--minutes") > 0;
+      return heft::cli::BenchLearn(bench_learn);
+    }
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
     if (bench_labeler_cmd->parsed()) return heft::cli::BenchLabeler(bench_labeler);

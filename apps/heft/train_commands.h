@@ -43,6 +43,7 @@ struct BenchLearnOptions {
   // The teacher config (default configs/train/<robot>_teacher.textproto).
   std::string config;
   double minutes = 30;
+  bool minutes_given = false;  // --minutes was on the command line
   // A frame budget instead of (or as well as) minutes, for A/B curves.
   long long max_frames = 0;
   double report_minutes = 5;

@@ -77,7 +77,7 @@ struct LearnerService::Impl {
   }
 
   void ImportFrom(const Checkpoint& ckpt, const std::string& source) {
-    CheckCheckpointMatches(ckpt.manifest, *robot, layouts, source);
+    CheckCheckpointMatches(ckpt.manifest, *robot, layouts, source, &config.train.env_config());
     learner->SetPhase(ckpt.manifest.phase());
     learner->ImportTensors(ckpt.tensors, source);
   }

@@ -122,7 +122,7 @@ struct RolloutWorker::Impl {
     const std::string source = fmt::format("parameter version {}", ann->version());
     try {
       const Checkpoint ckpt = ParseCheckpoint(*blob, source);
-      CheckCheckpointMatches(ckpt.manifest, *robot, env->layouts(), source);
+      CheckCheckpointMatches(ckpt.manifest, *robot, env->layouts(), source, &config.train.env_config());
       policy->SetPhase(ckpt.manifest.phase());
       policy->ImportTensors(ckpt.tensors, source);
       progress = ckpt.manifest.progress();

@@ -2,6 +2,8 @@
 
 #include <dlfcn.h>
 
+#include "heft/common/logging.h"
+
 namespace heft {
 namespace {
 
@@ -12,7 +14,6 @@ using GetFn = int (*)();
 struct BlasSymbols {
   SetFn set = nullptr;
   GetFn get = nullptr;
-  int current = -1;
   BlasSymbols() {
     set = reinterpret_cast<SetFn>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
     get = reinterpret_cast<GetFn>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
@@ -28,13 +29,17 @@ BlasSymbols& Symbols() {
 
 bool SetBlasThreads(int threads) {
   BlasSymbols& s = Symbols();
-  if (s.set == nullptr) return false;
+  if (s.set == nullptr) {
+    static bool logged = false;
+    if (!logged) {
+      GetLogger("train")->info("no OpenBLAS loaded (openblas_set_num_threads not found): BLAS threads left as they are");
+      logged = true;
+    }
+    return false;
+  }
   if (threads < 1) threads = 1;
   // Skips the call when nothing changes (the learner sets it twice per step).
-  if (s.current != threads) {
-    s.set(threads);
-    s.current = threads;
-  }
+  if (s.get == nullptr || s.get() != threads) s.set(threads);
   return true;
 }
 

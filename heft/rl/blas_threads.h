@@ -9,8 +9,10 @@
 namespace heft {
 
 // Sets the BLAS pool's thread count if the loaded BLAS has one (OpenBLAS's
-// openblas_set_num_threads, found at run time); otherwise does nothing.
-// Returns false when no such BLAS is loaded.
+// openblas_set_num_threads, found at run time); otherwise does nothing and
+// logs that once. Returns false when no such BLAS is loaded. Not
+// thread-safe: call it from the thread that runs the BLAS calls, never while
+// another thread is inside BLAS.
 bool SetBlasThreads(int threads);
 
 // The loaded BLAS's thread count (openblas_get_num_threads), or 0 if none.

@@ -1,5 +1,6 @@
 #include "heft/rl/rma_learner.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
 #include <cmath>
@@ -112,6 +113,9 @@ struct RmaLearner::Impl {
   int torch_threads = 1;
   TrainConfig::Phase phase = TrainConfig::TEACHER;
   double learning_rate = 1e-3;
+  // This learner's own random stream (action noise, minibatch order), so
+  // that building another learner (an evaluation's) never moves it.
+  at::Generator generator;
 
   // Networks.
   torch::nn::Sequential teacher_actor{nullptr}, student_actor{nullptr}, critic{nullptr};
@@ -172,6 +176,12 @@ struct RmaLearner::Impl {
   bool has_latent() const { return dims.privileged_obs > 0 && latent > 0; }
 
   void Build(uint64_t seed) {
+    generator = at::detail::createCPUGenerator(seed);
+    // Weight initialization draws from torch's global stream: seed it for
+    // this build, then put it back as it was.
+    // (Not locked: torch's own calls below take the generator's mutex.)
+    at::Generator global = at::detail::getDefaultCPUGenerator();  // a handle on the same stream
+    const at::Tensor global_state = global.get_state();
     torch::manual_seed(seed);
     const int a = dims.actions;
     latent = dims.privileged_obs > 0 ? net.latent_dim() : 0;
@@ -208,6 +218,7 @@ struct RmaLearner::Impl {
     learning_rate = ppo.learning_rate();
     AllocateStorage();
     MakeOptimizer();
+    global.set_state(global_state);
   }
 
   void AllocateStorage() {
@@ -370,7 +381,7 @@ void RmaLearner::Act(const ObsBatch& obs, float* actions) {
     log_std = im.teacher_log_std;
   }
   // a ~ N(mu, std^2)
-  const auto a = mu + torch::exp(log_std) * torch::randn_like(mu);
+  const auto a = mu + torch::exp(log_std) * torch::randn(mu.sizes(), im.generator, mu.options());
   const auto value = im.critic->forward(critic).squeeze(-1);
   const int t = im.step;
   im.s_teacher[t].copy_(teacher);
@@ -456,7 +467,7 @@ UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_valu
   for (int epoch = 0; epoch < im.ppo.epochs(); ++epoch) {
     double epoch_kl = 0;
     int epoch_batches = 0;
-    const auto perm = torch::randperm(total, torch::kLong);
+    const auto perm = torch::randperm(total, im.generator, torch::TensorOptions().dtype(torch::kLong));
     for (int64_t start = 0; start + mb <= total; start += mb) {
       const auto idx = perm.slice(0, start, start + mb);
       auto take = [&](const torch::Tensor& x) { return x.defined() ? x.index_select(0, idx) : x; };
@@ -584,7 +595,7 @@ void RmaLearner::Sample(const ObsBatch& obs, int rows, float* actions, float* ac
     log_std = im.teacher_log_std;
   }
   // a ~ N(mu, std^2)
-  const auto a = (mu + torch::exp(log_std) * torch::randn_like(mu)).contiguous();
+  const auto a = (mu + torch::exp(log_std) * torch::randn(mu.sizes(), im.generator, mu.options())).contiguous();
   const size_t act_bytes = sizeof(float) * n * im.dims.actions;
   if (actions != nullptr) std::memcpy(actions, a.data_ptr<float>(), act_bytes);
   if (action_mean != nullptr) std::memcpy(action_mean, mu.contiguous().data_ptr<float>(), act_bytes);

@@ -14,6 +14,7 @@
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/tensorboard_writer.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
 #include "heft/sim/rewards.h"
 #include "heft/sim/vector_env.h"
@@ -29,7 +30,7 @@ using config::TrainConfig;
 
 // Throws naming the first observation group whose layout differs.
 void CheckCheckpointMatches(const config::CheckpointManifest& m, const RobotModel& robot, const EnvObsLayouts& l,
-                            const std::string& path) {
+                            const std::string& path, const config::EnvConfig* env) {
   if (m.robot() != robot.name()) {
     ThrowError("{}: checkpoint is for robot '{}', the config trains '{}'", path, m.robot(), robot.name());
   }
@@ -52,6 +53,7 @@ void CheckCheckpointMatches(const config::CheckpointManifest& m, const RobotMode
   if (m.num_joints() != num_joints) {
     ThrowError("{}: checkpoint is for {} joints, the config's robot has {}", path, m.num_joints(), num_joints);
   }
+  if (env != nullptr) CheckActionConfigMatches(m.config().env_config().action(), env->action(), path);
 }
 
 TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
@@ -250,7 +252,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   }
   if (!resume_from.empty()) {
     const Checkpoint ckpt = ReadCheckpoint(resume_from);
-    CheckCheckpointMatches(ckpt.manifest, *robot, layouts, resume_from);
+    CheckCheckpointMatches(ckpt.manifest, *robot, layouts, resume_from, &ec);
     learner.SetPhase(ckpt.manifest.phase());
     learner.ImportTensors(ckpt.tensors, resume_from);
     if (same_phase) {

@@ -100,8 +100,10 @@ Checkpoint MakeTrainingCheckpoint(const RobotModel& robot, const config::TrainCo
 
 // Throws naming `source` if the manifest's robot, layouts or joint count
 // differ from the env's.
+// With `env` (the config it is about to run in), also the action mapping.
 void CheckCheckpointMatches(const config::CheckpointManifest& manifest, const RobotModel& robot,
-                            const EnvObsLayouts& layouts, const std::string& source);
+                            const EnvObsLayouts& layouts, const std::string& source,
+                            const config::EnvConfig* env = nullptr);
 
 // TEACHER <- ADAPTER <- STUDENT.
 config::TrainConfig::Phase PreviousPhase(config::TrainConfig::Phase phase);

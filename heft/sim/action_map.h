@@ -3,6 +3,9 @@
 // and the built-in reference followers.
 #pragma once
 
+#include <string>
+
+#include "heft/common/error.h"
 #include "heft/env.pb.h"
 #include "heft/robot/pd_controller.h"
 #include "heft/robot/robot_model.h"
@@ -31,6 +34,20 @@ inline double JointTargetForAction(const config::ActionConfig& c, const RobotMod
 inline double ActionForJointTarget(const config::ActionConfig& c, const RobotModel& robot, int j, double q_target,
                                    const double* q_ref_raw) {
   return (q_target - ActionOffset(c, robot, j, q_ref_raw)) / ActionScale(c, robot, j);
+}
+
+// A policy runs only under the action mapping it was trained with: throws
+// heft::Error naming `source` and both mappings if `trained` and `used`
+// differ (a RAW_REFERENCE policy commanded as DEFAULT_POSE, or the reverse,
+// puts its targets on the wrong pose).
+inline void CheckActionConfigMatches(const config::ActionConfig& trained, const config::ActionConfig& used,
+                                     const std::string& source) {
+  if (trained.offset() != used.offset() || trained.scale_multiplier() != used.scale_multiplier()) {
+    ThrowError("{}: field action: trained with offset {} scale_multiplier {}, but this env uses offset {} "
+               "scale_multiplier {}",
+               source, config::ActionConfig::Offset_Name(trained.offset()), trained.scale_multiplier(),
+               config::ActionConfig::Offset_Name(used.offset()), used.scale_multiplier());
+  }
 }
 
 }  // namespace heft

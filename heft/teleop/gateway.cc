@@ -70,6 +70,9 @@ class DeployableTeleopPolicy final : public TeleopPolicy {
   DeployableTeleopPolicy(DeployablePolicy policy, std::string path) : policy_(std::move(policy)), path_(std::move(path)) {}
   int observation_dim() const override { return policy_.observation_dim(); }
   void Act(const float* obs, float* action) override { policy_.Act(obs, action); }
+  const config::EnvConfig* trained_env() const override {
+    return policy_.manifest().config().has_env_config() ? &policy_.manifest().config().env_config() : nullptr;
+  }
   std::string Describe() const override {
     return fmt::format("{} (student + adapter, {} inputs, latent {})", path_, policy_.observation_dim(),
                        policy_.latent_dim());
@@ -221,6 +224,9 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
   if (policy_->observation_dim() != layout_.dim()) {
     ThrowError("teleop: policy {} takes {} inputs, the student layout has {}", policy_->Describe(),
                policy_->observation_dim(), layout_.dim());
+  }
+  if (const config::EnvConfig* trained = policy_->trained_env()) {
+    CheckActionConfigMatches(trained->action(), env_.action(), "teleop: policy " + policy_->Describe());
   }
   if (auto* follower = dynamic_cast<ReferenceFollower*>(policy_.get())) {
     int index = -1;

@@ -79,6 +79,9 @@ class TeleopPolicy {
   // or its standby gains (a controller without balance needs the stiffer
   // gains to stand, as the labeler's built-in experts do).
   virtual bool uses_standby_gains() const { return false; }
+  // The env config the policy was trained in (its manifest's), if known:
+  // the gateway then checks it runs under the same action mapping.
+  virtual const config::EnvConfig* trained_env() const { return nullptr; }
 };
 
 // "builtin:reference" (the scripted reference follower: actions that put

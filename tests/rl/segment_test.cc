@@ -205,6 +205,53 @@ TEST(Segments, StudentStatisticsAloneFeedTheStudentNormalizerInTheTeacherPhase) 
   EXPECT_THROW(with_sums.AddSegment(0, stats_only), Error);
 }
 
+// The embedded trainer's teacher phase stores no student rows, but its
+// Act still gathers their statistics for the adapter phase: after a rollout
+// the student normalizer holds the rows' mean (from its zero prior).
+TEST(EmbeddedTeacher, ActGathersStudentStatisticsWithoutStoringRows) {
+  const config::NetworkConfig net;
+  RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  std::mt19937 rng(3);
+  std::vector<double> sum(kStudent, 0.0);
+  std::vector<float> actions(kEnvs * kActions);
+  for (int t = 0; t < kT; ++t) {
+    const auto teacher = Random(rng, kEnvs * kTeacher, 0.0f, 1.0f), priv = Random(rng, kEnvs * kPriv, 0.0f, 1.0f),
+               student = Random(rng, kEnvs * kStudent, 5.0f, 2.0f), critic = Random(rng, kEnvs * kCritic, 0.0f, 1.0f);
+    for (int r = 0; r < kEnvs; ++r) {
+      for (int j = 0; j < kStudent; ++j) sum[j] += student[r * kStudent + j];
+    }
+    learner.Act(ObsBatch{teacher.data(), student.data(), priv.data(), critic.data()}, actions.data());
+    const std::vector<float> rewards(kEnvs, 1.0f);
+    const std::vector<uint8_t> flags(kEnvs, 0);
+    learner.Record(rewards.data(), flags.data(), flags.data(), nullptr);
+  }
+  const auto mean = learner.ExportTensors().at("student_norm.mean").data;
+  for (int j = 0; j < kStudent; ++j) EXPECT_NEAR(mean[j], sum[j] / (kT * kEnvs), 1e-3) << j;
+  const std::vector<float> last_critic(kEnvs * kCritic, 0.0f);
+  EXPECT_NO_THROW(learner.Update(ObsBatch{nullptr, nullptr, nullptr, last_critic.data()}));
+}
+
+// Building another learner (an evaluation's, with its own seed) never moves
+// a training learner's random stream: its sampled actions are the same
+// whether or not one was built in between.
+TEST(EmbeddedTeacher, BuildingAnotherLearnerLeavesThisOnesRandomStreamAlone) {
+  const config::NetworkConfig net;
+  std::mt19937 rng(4);
+  const auto teacher = Random(rng, kEnvs * kTeacher, 0.0f, 1.0f), priv = Random(rng, kEnvs * kPriv, 0.0f, 1.0f),
+             student = Random(rng, kEnvs * kStudent, 0.0f, 1.0f), critic = Random(rng, kEnvs * kCritic, 0.0f, 1.0f);
+  const ObsBatch obs{teacher.data(), student.data(), priv.data(), critic.data()};
+  auto sample_twice = [&](bool build_another) {
+    RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 11, 1);
+    std::vector<float> a(kEnvs * kActions), b(kEnvs * kActions);
+    learner.Sample(obs, kEnvs, a.data(), nullptr, nullptr, nullptr);
+    if (build_another) RmaLearner other(net, Ppo(1, 1), Dims(), kEnvs, 1, 1);
+    learner.Sample(obs, kEnvs, b.data(), nullptr, nullptr, nullptr);
+    a.insert(a.end(), b.begin(), b.end());
+    return a;
+  };
+  EXPECT_EQ(sample_twice(false), sample_twice(true));
+}
+
 TEST(Segments, TimeOutsBootstrapWithTheCriticAndTerminationsDoNot) {
   const config::NetworkConfig net;
   RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);

@@ -90,6 +90,22 @@ TEST(TrainConfig, BadValuesAndMissingBudgetAreRejected) {
   EXPECT_NE(ErrorOf([&] { FinishTrainConfig(&c, "cfg"); }).find("no budget"), std::string::npos);
 }
 
+// A checkpoint trained under one action mapping is refused by a run under
+// another (resume, or the next RMA phase), naming both.
+TEST(Train, ACheckpointIsRefusedUnderAnotherActionMapping) {
+  testing::TempDir dir;
+  auto c = Tiny(dir.File("run"));
+  ASSERT_FALSE(Train(c).checkpoint.empty());
+  c.mutable_env_config()->mutable_action()->set_offset(config::ActionConfig::RAW_REFERENCE);
+  std::string msg = ErrorOf([&] { Train(c); });
+  EXPECT_NE(msg.find("field action"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("DEFAULT_POSE"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("RAW_REFERENCE"), std::string::npos) << msg;
+  c.set_phase(config::TrainConfig::ADAPTER);
+  msg = ErrorOf([&] { Train(c); });
+  EXPECT_NE(msg.find("field action"), std::string::npos) << msg;
+}
+
 TEST(Train, ResumesFromItsLatestCheckpointAndRejectsAChangedLayout) {
   testing::TempDir dir;
   auto c = Tiny(dir.File("run"));

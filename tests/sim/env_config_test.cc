@@ -114,6 +114,19 @@ TEST(EnvConfig, BadHorizontalTerminationAndActionScaleAreRejected) {
   }
 }
 
+TEST(EnvConfig, BadTeacherHistoryIsRejected) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_observation()->set_teacher_previous_actions(-2);
+  std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("observation.teacher_previous_actions"), std::string::npos) << msg;
+  c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_observation()->add_teacher_proprio_history_steps(0);
+  c.mutable_observation()->add_teacher_proprio_history_steps(-3);
+  msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("observation.teacher_proprio_history_steps[1]"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("-3"), std::string::npos) << msg;
+}
+
 TEST(EnvConfig, UnknownFieldInAFileNamesFileAndField) {
   testing::TempDir dir;
   const std::string path = dir.File("env.textproto");
