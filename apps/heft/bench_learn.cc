@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 
 #include "apps/heft/commands.h"
 #include "apps/heft/train_commands.h"
@@ -163,17 +164,55 @@ int BenchLearn(const BenchLearnOptions& o) {
   double eval_cpu = 0;
   struct Threshold {
     double success;
+    const char* label;
     long long frames = -1;
     double cpu_s = -1;
   };
-  Threshold thresholds[] = {{0.5}, {0.8}};
+  Threshold thresholds[] = {{0.5, "0.5"}, {0.8, "0.8"}};
+  // The learning curve, one row per evaluation, kept in the run directory so
+  // that a run resumed in a later sitting continues its frames, CPU-seconds
+  // and thresholds (frames are the run's; time and CPU restart per sitting).
+  const std::string curve_path = (fs::path(run) / "learning_curve.csv").string();
+  double cpu_offset = 0, minutes_offset = 0;
+  {
+    std::ifstream in(curve_path);
+    std::string line;
+    int rows = 0;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == 'f') continue;  // the header
+      long long frames = 0;
+      double cpu = 0, row_minutes = 0, survival = 0, success = 0;
+      if (std::sscanf(line.c_str(), "%lld,%lf,%lf,%lf,%lf", &frames, &cpu, &row_minutes, &survival, &success) != 5) {
+        ThrowError("{}: row {}: '{}' is not frames,train_cpu_s,train_minutes,survival,success,...", curve_path,
+                   rows + 1, line);
+      }
+      ++rows;
+      cpu_offset = cpu;
+      minutes_offset = row_minutes;
+      for (auto& t : thresholds) {
+        if (t.frames < 0 && success >= t.success) {
+          t.frames = frames;
+          t.cpu_s = cpu;
+        }
+      }
+    }
+    if (rows > 0) {
+      std::printf("resuming the learning curve of %s: %d rows, %.0f training CPU-s so far\n", curve_path.c_str(), rows,
+                  cpu_offset);
+    } else {
+      fs::create_directories(run);
+      std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m\n";
+    }
+  }
   long long last_evaluated_frames = -1;
   auto evaluate = [&](const IterationReport& r) {
     if (r.checkpoint.empty() || r.frames == last_evaluated_frames) return;
     last_evaluated_frames = r.frames;
     const double eval_cpu_start = CpuSeconds();
-    // Training CPU so far: the process's, less the earlier evaluations'.
-    const double train_cpu = eval_cpu_start - cpu_start - eval_cpu;
+    // Training CPU so far: the process's, less the earlier evaluations', plus
+    // the earlier sittings'.
+    const double train_cpu = cpu_offset + eval_cpu_start - cpu_start - eval_cpu;
+    const double train_minutes = minutes_offset + r.seconds / 60.0;
     const Checkpoint c = ReadCheckpoint(r.checkpoint);
     const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
     auto make_learner = [&](int envs) {
@@ -212,13 +251,16 @@ int BenchLearn(const BenchLearnOptions& o) {
         t.cpu_s = train_cpu;
       }
     }
-    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f\n", r.seconds / 60.0,
-                static_cast<long long>(r.frames), train_cpu, r.frames / std::max(1.0, r.seconds), 100.0 * s.success,
-                w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
+    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f\n", train_minutes,
+                static_cast<long long>(r.frames), train_cpu, r.frames / std::max(1.0, 60.0 * train_minutes),
+                100.0 * s.success, w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
+    std::ofstream(curve_path, std::ios::app) << fmt::format("{},{:.1f},{:.2f},{:.4f},{:.4f},{:.4f},{:.5f},{:.5f}\n",
+                                                            r.frames, train_cpu, train_minutes, s.success, w.success,
+                                                            w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
     std::fflush(stdout);
   };
   const TrainResult result = Train(tc, motions, evaluate);
-  const double train_cpu = CpuSeconds() - cpu_start - eval_cpu;
+  const double train_cpu = cpu_offset + CpuSeconds() - cpu_start - eval_cpu;
   // The final checkpoint is evaluated too (the budget rarely ends on a report).
   {
     IterationReport last;
@@ -229,20 +271,19 @@ int BenchLearn(const BenchLearnOptions& o) {
     evaluate(last);
   }
   const double train_fps = result.frames_per_second;
-  std::printf("training: %lld frames, %.0f frames/s, %.0f CPU-s (%.2f cores busy), env alone %.0f frames/s: "
-              "train/env %.3f\n",
-              static_cast<long long>(result.frames), train_fps, train_cpu,
-              train_cpu / std::max(1e-9, result.frames / std::max(1e-9, train_fps)), env_fps, train_fps / env_fps);
+  std::printf("training: %lld frames, %.0f frames/s (this sitting), %.0f training CPU-s (all sittings), env alone "
+              "%.0f frames/s: train/env %.3f; learning curve in %s\n",
+              static_cast<long long>(result.frames), train_fps, train_cpu, env_fps, train_fps / env_fps,
+              curve_path.c_str());
   auto threshold_text = [](const Threshold& t) {
-    return t.frames < 0 ? std::string("frames_to_success_") + (t.success < 0.6 ? "0.5" : "0.8") + "=never cpu_s_to_success_" +
-                              (t.success < 0.6 ? "0.5" : "0.8") + "=never"
-                        : fmt::format("frames_to_success_{0}={1} cpu_s_to_success_{0}={2:.0f}",
-                                      t.success < 0.6 ? "0.5" : "0.8", t.frames, t.cpu_s);
+    return t.frames < 0 ? fmt::format("frames_to_success_{0}=never cpu_s_to_success_{0}=never", t.label)
+                        : fmt::format("frames_to_success_{0}={1} cpu_s_to_success_{0}={2:.0f}", t.label, t.frames,
+                                      t.cpu_s);
   };
   std::printf("robot=%s seed=%llu minutes=%.1f frames=%lld cpu_s=%.0f train_fps=%.0f env_fps=%.0f train_over_env=%.3f "
               "success_walk=%.3f mpjpe_local_walk_m=%.4f exy_walk_m=%.3f mpjpe_walk_m=%.4f survival_standing_%.0fkg=%.3f "
               "%s %s\n",
-              robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), o.minutes,
+              robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), tc.max_minutes(),
               static_cast<long long>(result.frames), train_cpu, train_fps, env_fps, train_fps / env_fps,
               last_walk.success, last_walk.mpjpe_local_m, last_walk.final_xy_error_m, last_walk.mpjpe_m, o.payload_kg,
               last_survival, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str());
