@@ -82,7 +82,7 @@ int SimDemo(const SimDemoOptions& options) {
       std::vector<double> sums(kNumRewardTerms, 0.0);
       int falls = 0;
       for (int t = 0; t < steps; ++t) {
-        // Target the next reference frame's joints: a = (q_ref - default) / scale.
+        // Target the next reference frame's joints: a = (q_ref - offset) / scale.
         const FrameView f = ClipFrame(clip, env.frame() + 1);
         const double* q_now = ClipFrame(clip, env.frame()).joint_pos;
         for (int j = 0; j < nq; ++j) {

@@ -26,8 +26,10 @@ class ExpertPolicy {
   virtual void Act(const VectorEnv& env, float* actions) = 0;
 };
 
-// Holds the robot's default pose: all-zero residual actions (PD target =
-// default_pos). A torch-free expert for tests and farm smoke runs.
+// All-zero actions: the PD target is the action offset (the default pose
+// under the paper's mapping; the raw reference's joints under
+// action.offset RAW_REFERENCE). A torch-free expert for tests and farm
+// smoke runs.
 class HoldPoseExpert : public ExpertPolicy {
  public:
   void Act(const VectorEnv& env, float* actions) override;
