@@ -22,6 +22,7 @@
 #include "heft/robot/pd_controller.h"
 #include "heft/robot/robot_state.h"
 #include "heft/sim/env_config.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/vector_env.h"
 
 namespace heft::cli {
@@ -126,8 +127,8 @@ class EnvLoop {
     actions_.resize(static_cast<size_t>(env_.num_envs()) * nq);
     for (int i = 0; i < env_.num_envs(); ++i) {
       for (int j = 0; j < nq; ++j) {
-        actions_[i * nq + j] =
-            static_cast<float>((robot->init_pos()[j] - robot->default_pos()[j]) / robot->action_scale()[j]);
+        actions_[i * nq + j] = static_cast<float>(
+            ActionForJointTarget(env_.shared().config.action(), *robot, j, robot->init_pos()[j], robot->init_pos().data()));
       }
     }
   }

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "heft/motion/builtin_clips.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
 #include "heft/sim/vector_env.h"
 #include "tests/testing/test_paths.h"
@@ -36,12 +37,11 @@ inline std::shared_ptr<MotionSet> StandAndSway(const RobotModel& robot, double s
   return m;
 }
 
-// Actions whose PD target is q (a = (q - default) / scale).
+// Actions whose PD target is q under the paper's mapping (a = (q - default) / scale).
 inline std::vector<float> ActionsFor(const RobotModel& robot, const double* q) {
+  const config::ActionConfig paper;
   std::vector<float> a(robot.num_joints());
-  for (int j = 0; j < robot.num_joints(); ++j) {
-    a[j] = static_cast<float>((q[j] - robot.default_pos()[j]) / robot.action_scale()[j]);
-  }
+  for (int j = 0; j < robot.num_joints(); ++j) a[j] = static_cast<float>(ActionForJointTarget(paper, robot, j, q[j], q));
   return a;
 }
 
