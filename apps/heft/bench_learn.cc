@@ -114,8 +114,16 @@ int BenchLearn(const BenchLearnOptions& o) {
   const double minutes = o.max_frames > 0 && !o.minutes_given ? 0.0 : o.minutes;
   tc.set_max_minutes(minutes > 0 ? minutes : 0);
   tc.set_max_frames(o.max_frames);
-  tc.set_checkpoint_every(0);
-  tc.set_checkpoint_every_minutes(o.report_minutes);
+  if (o.report_frames < 0) ThrowError("--report-frames {}: expected >= 0", o.report_frames);
+  if (o.report_frames > 0) {
+    const long long per_iteration =
+        static_cast<long long>(tc.env_config().num_envs()) * std::max(1, tc.ppo().rollout_length());
+    tc.set_checkpoint_every(static_cast<int>((o.report_frames + per_iteration - 1) / per_iteration));
+    tc.set_checkpoint_every_minutes(0);
+  } else {
+    tc.set_checkpoint_every(0);
+    tc.set_checkpoint_every_minutes(o.report_minutes);
+  }
   if (o.seed > 0) {
     tc.set_seed(o.seed);
     tc.mutable_env_config()->set_seed(o.seed);
@@ -146,13 +154,15 @@ int BenchLearn(const BenchLearnOptions& o) {
   eval_config.mutable_termination()->Clear();
 
   std::printf("bench learn: %s teacher (%s), seed %llu, on standing + %d slow walks + %d slow turns for %s; every "
-              "%.0f min: survival on standing with %.0f kg, and on %zu held-out slow walks and turns: success, "
+              "%s: survival on standing with %.0f kg, and on %zu held-out slow walks and turns: success, "
               "e_XY, root-relative and world MPJPE\n",
               robot->name().c_str(), config_path.c_str(), static_cast<unsigned long long>(tc.seed()), o.walks,
               o.walks / 2,
               o.max_frames > 0 ? fmt::format("{} frames", o.max_frames).c_str()
                                : fmt::format("{:.0f} min", o.minutes).c_str(),
-              o.report_minutes, o.payload_kg, held_out->size());
+              o.report_frames > 0 ? fmt::format("{} frames", o.report_frames).c_str()
+                                  : fmt::format("{:.0f} min", o.report_minutes).c_str(),
+              o.payload_kg, held_out->size());
   const double env_fps = MeasureEnvFps(tc.env_config(), robot, motions, o.env_seconds);
   std::printf("env alone (%d envs, %d threads, zero actions): %.0f frames/s\n", tc.env_config().num_envs(),
               tc.env_config().num_threads(), env_fps);

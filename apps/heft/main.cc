@@ -73,6 +73,9 @@ int main(int argc, char** argv) {
   bench_learn_cmd->add_option("--minutes", bench_learn.minutes, "Training minutes")->capture_default_str();
   bench_learn_cmd->add_option("--report-minutes", bench_learn.report_minutes, "Evaluate every N minutes")
       ->capture_default_str();
+  bench_learn_cmd->add_option("--report-frames", bench_learn.report_frames,
+                              "Evaluate every N frames instead (rounded up to whole iterations; 0: by minutes)")
+      ->capture_default_str();
   bench_learn_cmd->add_option("--payload-kg", bench_learn.payload_kg, "Payload for the survival check")
       ->capture_default_str();
   bench_learn_cmd->add_option("--config", bench_learn.config, "Teacher config (default configs/train/ROBOT_teacher)");

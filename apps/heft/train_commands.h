@@ -47,6 +47,9 @@ struct BenchLearnOptions {
   // A frame budget instead of (or as well as) minutes, for A/B curves.
   long long max_frames = 0;
   double report_minutes = 5;
+  // Evaluate every N frames instead (A/B curves whose points line up at the
+  // same frames, whatever each arm's frames/s); 0: by --report-minutes.
+  long long report_frames = 0;
   double payload_kg = 10;
   int walks = 8;
   // Training and env seed (0: the config's).

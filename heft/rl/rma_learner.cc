@@ -382,7 +382,6 @@ void RmaLearner::Act(const ObsBatch& obs, float* actions) {
   }
   // a ~ N(mu, std^2)
   const auto a = mu + torch::exp(log_std) * torch::randn(mu.sizes(), im.generator, mu.options());
-  const auto value = im.critic->forward(critic).squeeze(-1);
   const int t = im.step;
   im.s_teacher[t].copy_(teacher);
   im.s_critic[t].copy_(critic);
@@ -391,9 +390,7 @@ void RmaLearner::Act(const ObsBatch& obs, float* actions) {
   im.s_actions[t].copy_(a);
   im.s_mu[t].copy_(mu);
   im.s_log_prob[t].copy_(LogProb(a, mu, log_std));
-  im.s_values[t].copy_(value);
   std::memcpy(actions, a.contiguous().data_ptr<float>(), sizeof(float) * n * im.dims.actions);
-  std::memcpy(&im.values[static_cast<size_t>(t) * n], value.contiguous().data_ptr<float>(), sizeof(float) * n);
 }
 
 void RmaLearner::Record(const float* rewards, const uint8_t* terminated, const uint8_t* truncated,
@@ -425,11 +422,17 @@ bool RmaLearner::RolloutFull() const { return impl_->step >= impl_->ppo.rollout_
 UpdateStats RmaLearner::Update(const ObsBatch& last_obs) {
   auto& im = *impl_;
   HEFT_CHECK(RolloutFull(), "Update before the rollout is full");
+  SetBlasThreads(im.torch_threads);
   const int64_t n = im.num_envs;
   // GAE with V(s_T) from the observation after the rollout.
   std::vector<float> last_values(n);
   {
     torch::NoGradGuard guard;
+    // V(s_t) of the rollout, one batch (Act does not evaluate the critic).
+    const int64_t total = im.ppo.rollout_length() * n;
+    const auto values = im.critic->forward(im.s_critic.reshape({total, -1})).reshape({im.ppo.rollout_length(), n});
+    im.s_values.copy_(values);
+    std::memcpy(im.values.data(), im.s_values.contiguous().data_ptr<float>(), sizeof(float) * total);
     const auto v = im.critic->forward(im.critic_norm->Normalize(FromHost(last_obs.critic, n, im.dims.critic_obs)))
                        .squeeze(-1).contiguous();
     std::memcpy(last_values.data(), v.data_ptr<float>(), sizeof(float) * n);

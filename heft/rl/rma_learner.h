@@ -95,8 +95,10 @@ class RmaLearner {
 
   // Samples actions [num_envs][actions] from the phase's acting policy
   // (teacher in TEACHER/ADAPTER, student in STUDENT) and records the step's
-  // inputs, log-probabilities and values. Updates the observation
-  // normalizers.
+  // inputs and log-probabilities. Updates the observation normalizers. The
+  // rollout's values V(s_t) are computed in Update, in one batch over the
+  // stored (already normalized) critic inputs: the critic does not change
+  // during a rollout, so they are the values at acting time.
   void Act(const ObsBatch& obs, float* actions);
   // The rewards and flags of the step Act() chose. Time-outs bootstrap:
   // r += gamma * V(final_critic_obs) on truncated rows.

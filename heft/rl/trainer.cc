@@ -60,7 +60,7 @@ TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
   return p == TrainConfig::STUDENT ? TrainConfig::ADAPTER : TrainConfig::TEACHER;
 }
 
-RolloutStats::RolloutStats() : term_sums(kNumRewardTerms, 0.0) {}
+RolloutStats::RolloutStats() : term_sums(kNumRewardTerms, 0.0), causes(kNumTerminationCauses, 0) {}
 
 void RolloutStats::AddStep(const VectorEnv& env) {
   for (int i = 0; i < env.num_envs(); ++i) {
@@ -69,6 +69,7 @@ void RolloutStats::AddStep(const VectorEnv& env) {
     if (env.terminated()[i] || env.truncated()[i]) {
       ++finished;
       terminated += env.terminated()[i];
+      if (env.terminated()[i]) ++causes[env.finished_cause()[i] % kNumTerminationCauses];
       return_sum += env.finished_return()[i];
       length_sum += env.finished_length()[i];
     }
@@ -80,6 +81,20 @@ void EpisodeMeans::Update(const RolloutStats& r) {
   mean_return = r.return_sum / r.finished;
   mean_length = r.length_sum / r.finished;
   termination_rate = static_cast<double>(r.terminated) / r.finished;
+  cause_rate.assign(kNumTerminationCauses, 0.0);
+  for (int c = 1; c < kNumTerminationCauses && c < static_cast<int>(r.causes.size()); ++c) {
+    cause_rate[c] = static_cast<double>(r.causes[c]) / r.finished;
+  }
+}
+
+std::string EpisodeMeans::DescribeCauses() const {
+  std::string out;
+  for (int c = 1; c < static_cast<int>(cause_rate.size()); ++c) {
+    if (cause_rate[c] <= 0) continue;
+    out += fmt::format("{}{} {:.2f}", out.empty() ? "" : " ", TerminationCauseName(static_cast<TerminationCause>(c)),
+                       cause_rate[c]);
+  }
+  return out;
 }
 
 void LogIterationScalars(TensorBoardWriter& tb, int64_t frames, const RolloutStats& r, const EpisodeMeans& e,
@@ -91,6 +106,10 @@ void LogIterationScalars(TensorBoardWriter& tb, int64_t frames, const RolloutSta
   tb.Scalar("episode/return", e.mean_return, frames);
   tb.Scalar("episode/length", e.mean_length, frames);
   tb.Scalar("episode/termination_rate", e.termination_rate, frames);
+  for (int c = 1; c < static_cast<int>(e.cause_rate.size()); ++c) {
+    tb.Scalar(std::string("termination/") + TerminationCauseName(static_cast<TerminationCause>(c)), e.cause_rate[c],
+              frames);
+  }
   tb.Scalar("loss/surrogate", stats.surrogate_loss, frames);
   tb.Scalar("loss/value", stats.value_loss, frames);
   tb.Scalar("loss/entropy", stats.entropy, frames);
@@ -343,10 +362,11 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
         eta = std::min(eta, (config.max_iterations() - (iteration - start_iteration)) * per_it);
       }
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
-      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} | "
+      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} ({}) | "
                 "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s other {:.2f}s{}",
                 PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
-                rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate, stats.value_loss,
+                rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate,
+                episodes.DescribeCauses(), stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
                 rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }

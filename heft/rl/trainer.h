@@ -72,6 +72,8 @@ struct RolloutStats {
   double reward_sum = 0;
   int64_t samples = 0;
   int finished = 0, terminated = 0;
+  // Terminated episodes by TerminationCause (index 0, kNone, stays 0).
+  std::vector<int> causes;
   double return_sum = 0, length_sum = 0;
   double env_seconds = 0, act_seconds = 0;
   // The rest of the iteration's time outside the update: recording,
@@ -86,6 +88,11 @@ struct RolloutStats {
 // an episode).
 struct EpisodeMeans {
   double mean_return = 0, mean_length = 0, termination_rate = 0;
+  // Per TerminationCause: the share of finished episodes it ended (they
+  // sum to termination_rate).
+  std::vector<double> cause_rate;
+  // "xy 0.41 height 0.10 ..." for the progress line: causes with a share.
+  std::string DescribeCauses() const;
   void Update(const RolloutStats& r);
 };
 

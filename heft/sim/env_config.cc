@@ -187,12 +187,24 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
           "randomization.max_action_delay_substeps", dr.max_action_delay_substeps(),
           "in [0, substeps per control step)");
 
+  const auto& dc = c.disturbance_curriculum();
+  fail_if(!(dc.start_progress() >= 0 && dc.start_progress() <= 1), "disturbance_curriculum.start_progress",
+          dc.start_progress(), "in [0, 1]");
+  fail_if(!(dc.full_progress() >= dc.start_progress() && dc.full_progress() <= 1),
+          "disturbance_curriculum.full_progress", dc.full_progress(), "in [start_progress, 1]");
+
   const auto& rs = c.reset();
   fail_if(rs.failure_weight_floor() < 0, "reset.failure_weight_floor", rs.failure_weight_floor(), ">= 0");
   fail_if(!(rs.failure_rate_decay() >= 0 && rs.failure_rate_decay() < 1), "reset.failure_rate_decay",
           rs.failure_rate_decay(), "in [0, 1)");
   fail_if(c.initial_progress() < 0 || c.initial_progress() > 1, "initial_progress", c.initial_progress(),
           "in [0, 1]");
+}
+
+double DisturbanceStrength(const config::DisturbanceCurriculum& c, double progress) {
+  if (progress >= c.full_progress()) return 1.0;
+  if (progress <= c.start_progress()) return 0.0;
+  return (progress - c.start_progress()) / (c.full_progress() - c.start_progress());
 }
 
 config::EnvConfig LoadEnvConfig(const std::string& path) {

@@ -21,6 +21,10 @@ void ValidateEnvConfig(const config::EnvConfig& config, const std::string& sourc
 // and validates. Throws heft::Error on any problem.
 config::EnvConfig LoadEnvConfig(const std::string& path);
 
+// The disturbance curriculum's strength s in [0, 1] at training progress p
+// (see DisturbanceCurriculum in env.proto).
+double DisturbanceStrength(const config::DisturbanceCurriculum& curriculum, double progress);
+
 // An EnvConfig with defaults applied for the robot spec at `robot_spec_path`.
 config::EnvConfig DefaultEnvConfig(const std::string& robot_spec_path);
 

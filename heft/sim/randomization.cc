@@ -24,7 +24,7 @@ DomainRandomizer::DomainRandomizer(const config::RandomizationConfig& config, co
   mass_scale_.assign(robot.model()->nbody, 1.0);
 }
 
-void DomainRandomizer::Sample(Rng& rng, RandomizationState* s) {
+void DomainRandomizer::Sample(Rng& rng, RandomizationState* s, double strength) {
   const int nq = robot_.num_joints();
   if (static_cast<int>(s->kp_scale.size()) != nq) s->Allocate(nq);
   const mjModel* base = robot_.model();
@@ -38,22 +38,30 @@ void DomainRandomizer::Sample(Rng& rng, RandomizationState* s) {
     std::fill(mass_scale_.begin(), mass_scale_.end(), 1.0);
     return;
   }
-  auto uniform = [&](const config::Range& r) { return rng.Uniform(r.min(), r.max()); };
-  s->friction_scale = uniform(config_.friction_scale());
+  // x = nominal + strength * (U(range) - nominal); at full strength the
+  // draw itself (bit for bit what it was before the curriculum).
+  auto toward = [&](double nominal, const config::Range& r) {
+    const double u = rng.Uniform(r.min(), r.max());
+    return strength >= 1.0 ? u : nominal + strength * (u - nominal);
+  };
+  auto scale = [&](const config::Range& r) { return toward(1.0, r); };
+  auto offset = [&](const config::Range& r) { return toward(0.0, r); };
+  s->friction_scale = scale(config_.friction_scale());
   double mass = 0, nominal = 0;
   for (int b = 0; b < base->nbody; ++b) {
-    mass_scale_[b] = uniform(config_.link_mass_scale());
+    mass_scale_[b] = scale(config_.link_mass_scale());
     mass += base->body_mass[b] * mass_scale_[b];
     nominal += base->body_mass[b];
   }
   s->mass_ratio = nominal > 0 ? mass / nominal : 1.0;
-  for (double& c : s->com_offset) c = uniform(config_.root_com_offset_m());
-  s->armature_scale = uniform(config_.armature_scale());
+  for (double& c : s->com_offset) c = offset(config_.root_com_offset_m());
+  s->armature_scale = scale(config_.armature_scale());
   for (int j = 0; j < nq; ++j) {
-    s->kp_scale[j] = uniform(config_.kp_scale());
-    s->kd_scale[j] = uniform(config_.kd_scale());
+    s->kp_scale[j] = scale(config_.kp_scale());
+    s->kd_scale[j] = scale(config_.kd_scale());
   }
-  s->action_delay_substeps = static_cast<int>(rng.UniformInt(config_.max_action_delay_substeps() + 1));
+  const int delay = static_cast<int>(rng.UniformInt(config_.max_action_delay_substeps() + 1));
+  s->action_delay_substeps = strength >= 1.0 ? delay : static_cast<int>(strength * delay);
 }
 
 void DomainRandomizer::Apply(const RandomizationState& s, const std::vector<double>& extra_damping,

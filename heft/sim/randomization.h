@@ -33,8 +33,11 @@ class DomainRandomizer {
   // Restores `m` from the robot's nominal model, then (when enabled) samples
   // and applies a new state. `extra_damping` (per joint, implicit-PD mode)
   // is added to the dof damping after scaling: pass kd * kd_scale.
-  // Allocation-free after the first call.
-  void Sample(Rng& rng, RandomizationState* state);
+  // Allocation-free after the first call. `strength` in [0, 1] (the
+  // disturbance curriculum) scales each draw about its nominal value: scales
+  // about 1, the COM offset and the action delay about 0. The same random
+  // numbers are drawn whatever the strength.
+  void Sample(Rng& rng, RandomizationState* state, double strength = 1.0);
   void Apply(const RandomizationState& state, const std::vector<double>& extra_damping, mjModel* m) const;
 
  private:

@@ -129,7 +129,7 @@ const double* TrackingEnv::applied_force(int side) const {
 }
 
 void TrackingEnv::ApplyModelRandomization() {
-  randomizer_.Sample(rng_, &dr_);
+  randomizer_.Sample(rng_, &dr_, disturbance_);
   std::vector<double>& extra = torque_;  // scratch before the episode starts
   const bool standby = config_.pd().gain_set() == config::PdConfig::STANDBY;
   const double kp_gain = standby ? robot_.spec().standby_kp_scale() : 1.0;
@@ -162,8 +162,10 @@ void TrackingEnv::Reset(int motion, int start_frame, const EnvOutputs& out) {
   start_frame_ = std::clamp(start_frame, 0, ref.clean->num_frames - 1);
   episode_step_ = 0;
   terminated_ = truncated_ = false;
+  cause_ = TerminationCause::kNone;
   episode_return_ = 0;
 
+  disturbance_ = DisturbanceStrength(config_.disturbance_curriculum(), shared_->progress);
   ApplyModelRandomization();
   mj_resetData(model_, data_);
   physics_warnings_seen_ = 0;
@@ -227,7 +229,8 @@ void TrackingEnv::PushHistory() {
   const Vec3 g = ProjectedGravity(q);
   const auto& noise = config_.observation_noise();
   const bool noisy = noise.enabled();
-  auto n = [&](double scale) { return noisy ? rng_.Uniform(-scale, scale) : 0.0; };
+  const double s = disturbance_;
+  auto n = [&](double scale) { return noisy ? rng_.Uniform(-scale, scale) * s : 0.0; };
   for (int i = 0; i < 3; ++i) f[i] = state_.root_ang_vel_local[i] + n(noise.gyro());
   for (int i = 0; i < 3; ++i) f[3 + i] = g[i] + n(noise.gravity());
   for (int j = 0; j < nq_; ++j) f[6 + j] = state_.joint_pos[j] + n(noise.joint_pos());
@@ -265,9 +268,10 @@ void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
   if (since_reset >= next_push_s_) {
     const auto& dr = config_.randomization();
     double* qvel = data_->qvel + robot_.root_dof_adr();
-    qvel[0] += rng_.Uniform(-dr.push_max_linear_mps(), dr.push_max_linear_mps());
-    qvel[1] += rng_.Uniform(-dr.push_max_linear_mps(), dr.push_max_linear_mps());
-    for (int i = 3; i < 6; ++i) qvel[i] += rng_.Uniform(-dr.push_max_angular_rps(), dr.push_max_angular_rps());
+    const double lin = disturbance_ * dr.push_max_linear_mps(), ang = disturbance_ * dr.push_max_angular_rps();
+    qvel[0] += rng_.Uniform(-lin, lin);
+    qvel[1] += rng_.Uniform(-lin, lin);
+    for (int i = 3; i < 6; ++i) qvel[i] += rng_.Uniform(-ang, ang);
     next_push_s_ = since_reset + rng_.Uniform(dr.push_interval_s().min(), dr.push_interval_s().max());
     mj_step1(model_, data_);
   }
@@ -313,7 +317,8 @@ void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
     }
   }
 
-  terminated_ = CheckTermination();
+  cause_ = CheckTermination();
+  terminated_ = cause_ != TerminationCause::kNone;
   const int frame = start_frame_ + episode_step_;
   truncated_ = !terminated_ && (frame >= ref.clean->num_frames - 1 || episode_step_ >= shared_->max_episode_steps);
 
@@ -368,32 +373,46 @@ double TrackingEnv::EvaluateRewards(int frame, double* terms) {
   return ComputeRewards(shared_->reward_params, in, terms);
 }
 
-bool TrackingEnv::CheckTermination() {
+const char* TerminationCauseName(TerminationCause cause) {
+  switch (cause) {
+    case TerminationCause::kNone: return "none";
+    case TerminationCause::kPhysics: return "physics";
+    case TerminationCause::kRootHeight: return "root_height";
+    case TerminationCause::kRootXy: return "root_xy";
+    case TerminationCause::kGravity: return "gravity";
+    case TerminationCause::kKeypointHeight: return "keypoint_height";
+  }
+  return "unknown";
+}
+
+TerminationCause TrackingEnv::CheckTermination() {
   // Physics failure: MuJoCo resets the state and counts a warning.
   int warnings = 0;
   for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC}) warnings += data_->warning[w].number;
   const bool physics_failed = warnings != physics_warnings_seen_ || !std::isfinite(state_.root_pos[2]);
   physics_warnings_seen_ = warnings;
-  if (physics_failed) return true;
-  if (episode_step_ * config_.control_dt() <= config_.termination().grace_period_s()) return false;
+  if (physics_failed) return TerminationCause::kPhysics;
+  if (episode_step_ * config_.control_dt() <= config_.termination().grace_period_s()) return TerminationCause::kNone;
 
   const auto& t = config_.termination();
   const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
   // |z - z_ref| > threshold
-  if (std::abs(state_.root_pos[2] - r.root_pos[2]) > t.root_height_error_m()) return true;
+  if (std::abs(state_.root_pos[2] - r.root_pos[2]) > t.root_height_error_m()) return TerminationCause::kRootHeight;
   // ||xy - xy_ref|| > threshold (0 = off)
   if (t.root_xy_error_m() > 0 &&
       std::hypot(state_.root_pos[0] - r.root_pos[0], state_.root_pos[1] - r.root_pos[1]) > t.root_xy_error_m()) {
-    return true;
+    return TerminationCause::kRootXy;
   }
   // ||g_body - g_body_ref|| > threshold
   const Vec3 g = ProjectedGravity(QuatFromWxyz(state_.root_quat.data()));
   const Vec3 gr = ProjectedGravity(QuatFromWxyz(r.root_quat));
-  if ((g - gr).norm() > t.gravity_error()) return true;
+  if ((g - gr).norm() > t.gravity_error()) return TerminationCause::kGravity;
   for (int k : robot_.termination_keypoints()) {
-    if (std::abs(state_.body_pos[3 * k + 2] - r.body_pos[3 * k + 2]) > t.keypoint_height_error_m()) return true;
+    if (std::abs(state_.body_pos[3 * k + 2] - r.body_pos[3 * k + 2]) > t.keypoint_height_error_m()) {
+      return TerminationCause::kKeypointHeight;
+    }
   }
-  return false;
+  return TerminationCause::kNone;
 }
 
 void TrackingEnv::WriteActor(const ActorOffsets& offsets, bool teacher, float* out) const {

@@ -75,6 +75,20 @@ struct EnvShared {
                                            std::shared_ptr<const WindowCaps> caps = nullptr);
 };
 
+// Why an episode ended early, in the order CheckTermination tests them
+// (the first that holds is reported).
+enum class TerminationCause : uint8_t {
+  kNone = 0,
+  kPhysics,         // MuJoCo warned (bad qpos/qvel/qacc) or the state is not finite
+  kRootHeight,      // |z - z_ref| > root_height_error_m
+  kRootXy,          // ||xy - xy_ref|| > root_xy_error_m
+  kGravity,         // ||g - g_ref|| > gravity_error
+  kKeypointHeight,  // a termination keypoint's height error > keypoint_height_error_m
+};
+constexpr int kNumTerminationCauses = 6;
+// "none", "physics", "root_height", "root_xy", "gravity", "keypoint_height".
+const char* TerminationCauseName(TerminationCause cause);
+
 // Where one env writes its results (slices of the vector env's buffers).
 struct EnvOutputs {
   float* student_obs = nullptr;
@@ -113,6 +127,8 @@ class TrackingEnv {
   int frame() const { return start_frame_ + episode_step_; }
   int episode_step() const { return episode_step_; }
   bool terminated() const { return terminated_; }
+  // Why the last Step() terminated (kNone when it did not).
+  TerminationCause termination_cause() const { return cause_; }
   bool truncated() const { return truncated_; }
   double episode_return() const { return episode_return_; }
 
@@ -137,7 +153,7 @@ class TrackingEnv {
   void ApplyModelRandomization();
   void ComputeFootContacts();
   void PushHistory();
-  bool CheckTermination();
+  TerminationCause CheckTermination();
   void WriteObservations(const EnvOutputs& out);
   // The student's or the teacher's actor observation.
   void WriteActor(const ActorOffsets& offsets, bool teacher, float* out) const;
@@ -158,8 +174,11 @@ class TrackingEnv {
 
   int motion_ = 0, start_frame_ = 0, episode_step_ = 0;
   bool terminated_ = false, truncated_ = false;
+  TerminationCause cause_ = TerminationCause::kNone;
   double episode_return_ = 0;
   double next_push_s_ = 0;
+  // The disturbance curriculum's strength for this episode (set at Reset).
+  double disturbance_ = 1.0;
   int physics_warnings_seen_ = 0;
 
   RobotStateBuffer state_;

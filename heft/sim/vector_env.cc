@@ -27,6 +27,7 @@ VectorEnv::VectorEnv(const config::EnvConfig& config, std::shared_ptr<const Robo
   truncated_.assign(n, 0);
   finished_return_.assign(n, 0.0);
   finished_length_.assign(n, 0);
+  finished_cause_.assign(n, 0);
 }
 
 VectorEnv::~VectorEnv() = default;
@@ -81,6 +82,7 @@ void VectorEnv::Step(const float* actions, const uint8_t* active) {
       any_done = true;
       finished_return_[i] = e.episode_return();
       finished_length_[i] = e.episode_step();
+      finished_cause_[i] = static_cast<uint8_t>(e.termination_cause());
       sampler_.Record(e.motion(), e.terminated());
     }
   }

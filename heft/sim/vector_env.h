@@ -75,6 +75,9 @@ class VectorEnv {
   // For envs whose episode ended in the last Step(): its return and length.
   const std::vector<double>& finished_return() const { return finished_return_; }
   const std::vector<int>& finished_length() const { return finished_length_; }
+  // For envs whose episode ended in the last Step(): why (a TerminationCause;
+  // kNone for a time-out).
+  const std::vector<uint8_t>& finished_cause() const { return finished_cause_; }
 
   TrackingEnv& env(int i) { return *envs_[i]; }
   const TrackingEnv& env(int i) const { return *envs_[i]; }
@@ -92,6 +95,7 @@ class VectorEnv {
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<double> finished_return_;
   std::vector<int> finished_length_;
+  std::vector<uint8_t> finished_cause_;
   bool auto_reset_ = true;
 };
 

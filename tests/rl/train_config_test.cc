@@ -12,6 +12,8 @@
 #include "heft/rl/checkpoint.h"
 #include "heft/sim/env_config.h"
 #include "heft/sim/observation_layout.h"
+#include "heft/sim/tracking_env.h"
+#include "tests/sim/sim_test_util.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -42,6 +44,40 @@ config::TrainConfig Tiny(const std::string& run_dir) {
 }
 
 // Every shipped train config loads (robot, env, overrides, budget).
+// The progress line and TensorBoard say why episodes ended: one env lifted
+// 0.5 m (root height), one moved 0.4 m sideways past a 0.3 m horizontal
+// threshold (root_xy), one left to stand (no termination).
+TEST(Train, EpisodeStatisticsCountTerminationsByCause) {
+  auto robot = testing::LoadRobot("g1");
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 4.0)));
+  auto c = testing::QuietConfig(*robot, 3);
+  c.mutable_termination()->set_root_xy_error_m(0.3);
+  VectorEnv env(c, robot, motions);
+  env.Reset();
+  for (int i = 0; i < 3; ++i) env.env(i).Reset(0, 0, {});
+  env.env(0).data()->qpos[robot->root_qpos_adr() + 2] += 0.5;
+  env.env(1).data()->qpos[robot->root_qpos_adr() + 0] += 0.4;
+  for (int i = 0; i < 2; ++i) mj_forward(env.env(i).model(), env.env(i).data());
+  std::vector<float> a;
+  for (int i = 0; i < 3; ++i) {
+    const auto row = testing::ActionsFor(*robot, robot->init_pos().data());
+    a.insert(a.end(), row.begin(), row.end());
+  }
+  env.Step(a.data());
+  RolloutStats rollout;
+  rollout.AddStep(env);
+  EXPECT_EQ(rollout.finished, 2);
+  EXPECT_EQ(rollout.terminated, 2);
+  EpisodeMeans means;
+  means.Update(rollout);
+  ASSERT_EQ(means.cause_rate.size(), static_cast<size_t>(kNumTerminationCauses));
+  EXPECT_DOUBLE_EQ(means.cause_rate[static_cast<int>(TerminationCause::kRootHeight)], 0.5);
+  EXPECT_DOUBLE_EQ(means.cause_rate[static_cast<int>(TerminationCause::kRootXy)], 0.5);
+  EXPECT_DOUBLE_EQ(means.cause_rate[static_cast<int>(TerminationCause::kGravity)], 0.0);
+  EXPECT_EQ(means.DescribeCauses(), "root_height 0.50 root_xy 0.50");
+}
+
 TEST(TrainConfig, EveryShippedConfigLoads) {
   int loaded = 0;
   for (const auto& e : std::filesystem::directory_iterator(SourcePath("configs/train"))) {

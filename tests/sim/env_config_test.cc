@@ -114,6 +114,30 @@ TEST(EnvConfig, BadHorizontalTerminationAndActionScaleAreRejected) {
   }
 }
 
+// disturbance_curriculum: the default is the paper's (full strength from the
+// start); a ramp gives 0 before its start, 1 from its end, linear between.
+TEST(EnvConfig, DisturbanceCurriculumRampsAndRejectsBadBounds) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  for (double p : {0.0, 0.5, 1.0}) EXPECT_EQ(DisturbanceStrength(c.disturbance_curriculum(), p), 1.0) << p;
+  auto* dc = c.mutable_disturbance_curriculum();
+  dc->set_start_progress(0.2);
+  dc->set_full_progress(0.6);
+  ValidateEnvConfig(c, "cfg");
+  EXPECT_EQ(DisturbanceStrength(*dc, 0.0), 0.0);
+  EXPECT_EQ(DisturbanceStrength(*dc, 0.2), 0.0);
+  EXPECT_NEAR(DisturbanceStrength(*dc, 0.4), 0.5, 1e-12);
+  EXPECT_EQ(DisturbanceStrength(*dc, 0.6), 1.0);
+  EXPECT_EQ(DisturbanceStrength(*dc, 1.0), 1.0);
+  dc->set_full_progress(0.1);  // before its start
+  std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("disturbance_curriculum.full_progress"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("0.1"), std::string::npos) << msg;
+  dc->set_start_progress(-0.5);
+  msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("disturbance_curriculum.start_progress"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("-0.5"), std::string::npos) << msg;
+}
+
 TEST(EnvConfig, BadTeacherHistoryIsRejected) {
   auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
   c.mutable_observation()->set_teacher_previous_actions(-2);

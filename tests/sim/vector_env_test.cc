@@ -203,6 +203,7 @@ TEST(VectorEnv, TimeOutsAndTerminationsAreKeptApart) {
   EXPECT_EQ(steps, 50);
   EXPECT_EQ(env.truncated()[0], 1);
   EXPECT_EQ(env.terminated()[0], 0);
+  EXPECT_EQ(env.finished_cause()[0], static_cast<uint8_t>(TerminationCause::kNone));
   EXPECT_GT(env.rewards()[0], 0.0f);
   // Now lift the robot 0.5 m above the reference: a termination.
   env.env(0).Reset(0, 0, {});
@@ -212,6 +213,9 @@ TEST(VectorEnv, TimeOutsAndTerminationsAreKeptApart) {
   env.Step(a.data());
   EXPECT_EQ(env.terminated()[0], 1);
   EXPECT_EQ(env.truncated()[0], 0);
+  // Why: the root's height error (kept past the in-place reset).
+  EXPECT_EQ(env.finished_cause()[0], static_cast<uint8_t>(TerminationCause::kRootHeight));
+  EXPECT_STREQ(TerminationCauseName(TerminationCause::kRootHeight), "root_height");
   EXPECT_EQ(env.reward_terms()[kSurvival], 0.0f);
   // The final critic observation shows the lifted state (root height), not
   // the new episode's.
@@ -239,6 +243,9 @@ TEST(VectorEnv, AHorizontalRootErrorTerminatesOnlyPastItsThreshold) {
     mj_forward(env.env(0).model(), d);
     env.Step(a.data());
     EXPECT_EQ(env.terminated()[0], threshold == 0.3 ? 1 : 0) << "threshold " << threshold;
+    if (threshold == 0.3) {
+      EXPECT_EQ(env.finished_cause()[0], static_cast<uint8_t>(TerminationCause::kRootXy));
+    }
   }
 }
 
@@ -294,6 +301,59 @@ TEST(VectorEnv, ResidualActionsTargetTheRawReferencesJoints) {
 // A teacher-only history (teacher_proprio_history_steps [0],
 // teacher_previous_actions 1): the teacher's proprio blocks are the
 // student's newest frame and newest action, value for value.
+// disturbance_curriculum: before its start an episode is drawn with the
+// nominal model (friction, gains, delay), no observation noise and no push;
+// at full progress the same config randomizes.
+TEST(VectorEnv, TheDisturbanceCurriculumHoldsDisturbancesOffUntilItsStart) {
+  auto robot = LoadRobot("g1");
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 4.0)));
+  auto c = BusyConfig(*robot, 1);
+  c.set_num_envs(1);
+  c.mutable_payload()->set_enabled(false);
+  c.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);  // holds the pose (BusyConfig's robots fall)
+  c.mutable_disturbance_curriculum()->set_start_progress(0.3);
+  c.mutable_disturbance_curriculum()->set_full_progress(0.6);
+  const std::vector<float> a = ActionsFor(*robot, robot->init_pos().data());
+  struct Seen {
+    bool nominal_model = true;
+    double max_obs_error = 0;  // measured joint positions vs the true ones
+    double max_root_speed = 0;
+  };
+  auto run = [&](double progress) {
+    VectorEnv env(c, robot, motions);
+    env.SetProgress(progress);
+    Seen seen;
+    const int jp = env.layouts().teacher.Get("joint_pos_history").offset;
+    for (int episode = 0; episode < 4; ++episode) {
+      env.ResetEnv(0, 0, 0);
+      const RandomizationState& dr = env.env(0).randomization();
+      seen.nominal_model &= dr.friction_scale == 1.0 && dr.action_delay_substeps == 0 && dr.kp_scale[3] == 1.0 &&
+                            dr.com_offset[0] == 0.0;
+      for (int t = 0; t < 40; ++t) {
+        env.Step(a.data());
+        if (env.terminated()[0] || env.truncated()[0]) break;
+        const auto& state = env.env(0).robot_state();
+        for (int j = 0; j < 29; ++j) {
+          seen.max_obs_error = std::max(seen.max_obs_error, std::abs(env.teacher_obs()[jp + j] - state.joint_pos[j]));
+        }
+        seen.max_root_speed = std::max(seen.max_root_speed, std::hypot(state.root_lin_vel[0], state.root_lin_vel[1]));
+      }
+    }
+    return seen;
+  };
+  const Seen off = run(0.2);
+  EXPECT_TRUE(off.nominal_model);
+  EXPECT_LT(off.max_obs_error, 1e-5);
+  const Seen on = run(1.0);
+  EXPECT_FALSE(on.nominal_model);
+  EXPECT_GT(on.max_obs_error, 1e-3);
+  // Pushes (every 0.1-0.3 s, up to 0.5 m/s) move the root; without them the
+  // standing robot barely moves.
+  EXPECT_LT(off.max_root_speed, 0.1);
+  EXPECT_GT(on.max_root_speed, 0.1);
+}
+
 TEST(VectorEnv, ATeacherOnlyHistoryIsTheStudentsNewestFrameAndAction) {
   auto robot = LoadRobot("g1");
   auto c = QuietConfig(*robot);
