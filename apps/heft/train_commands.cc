@@ -9,6 +9,8 @@
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
 #include "heft/common/text_proto.h"
+#include "heft/eval/metrics.h"
+#include "heft/eval/recording.h"
 #include "heft/eval/rollout.h"
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/motion_library.h"
@@ -59,13 +61,16 @@ std::unique_ptr<RmaLearner> LearnerFor(const Checkpoint& c, const EnvObsLayouts&
   return learner;
 }
 
-EvalMetrics EvaluateCheckpoint(const std::string& path, const TrainConfig& tc, std::shared_ptr<const RobotModel> robot,
-                              std::shared_ptr<const MotionSet> motions, bool student) {
+// The checkpoint's deterministic rollouts of every clip (no payload,
+// randomization or noise), with the playback arrays `heft view` reads.
+std::vector<RolloutTrace> RolloutCheckpoint(const std::string& path, const TrainConfig& tc,
+                                            std::shared_ptr<const RobotModel> robot,
+                                            std::shared_ptr<const MotionSet> motions, bool student) {
   const Checkpoint c = ReadCheckpoint(path);
   const int batch = std::min<int>(static_cast<int>(motions->size()), 32);
   auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
   auto learner = LearnerFor(c, layouts, robot->num_joints(), batch, path);
-  return EvaluatePolicy(tc.env_config(), robot, motions, [&](const VectorEnv& env, float* actions) {
+  return RunRollouts(tc.env_config(), robot, motions, [&](const VectorEnv& env, float* actions) {
     learner->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
                               student, actions);
   });
@@ -137,17 +142,25 @@ int TrainDemo(const DemoOptions& o) {
 
   // 4. Evaluate both, export the deployable student.
   auto motions = LoadTrainingMotions(teacher, *robot);
-  const EvalMetrics te = EvaluateCheckpoint(tr.checkpoint, teacher, robot, motions, false);
-  const EvalMetrics se = EvaluateCheckpoint(sr.checkpoint, student, robot, motions, true);
+  const EvalMetrics te = ComputeMetrics(RolloutCheckpoint(tr.checkpoint, teacher, robot, motions, false));
+  const std::vector<RolloutTrace> student_rollouts = RolloutCheckpoint(sr.checkpoint, student, robot, motions, true);
+  const EvalMetrics se = ComputeMetrics(student_rollouts);
   const Checkpoint d = DeployableSubset(ReadCheckpoint(sr.checkpoint), sr.checkpoint);
   ExportDeployablePolicy(run + "/student.policy", d.manifest, d.tensors);
-  std::printf("\nHEFT demo (%s, %zu clips, no payload):\n", robot->name().c_str(), motions->size());
-  std::printf("  teacher: %.2fM frames, success %.1f%% (%d/%d), MPJPE %.3f m\n", tr.frames / 1e6,
-              100.0 * te.success, te.successes, te.rollouts, te.mpjpe_m);
-  std::printf("  student: success %.1f%% (%d/%d), MPJPE %.3f m\n", 100.0 * se.success, se.successes, se.rollouts,
-              se.mpjpe_m);
+  // The student's rollouts, for `heft view` (reference and robot side by side).
+  const std::string recording = run + "/eval_student";
+  WriteRecording(recording, {robot->name(), fs::absolute(lib_dir).lexically_normal().string(), "all"},
+                 student_rollouts);
+  std::printf("\nHEFT demo (%s, %zu clips, no payload; MPJPE root-relative, world-frame in brackets):\n",
+              robot->name().c_str(), motions->size());
+  std::printf("  teacher: %.2fM frames, success %.1f%% (%d/%d), MPJPE %.3f m [%.3f m], e_XY %.2f m\n",
+              tr.frames / 1e6, 100.0 * te.success, te.successes, te.rollouts, te.mpjpe_local_m, te.mpjpe_m,
+              te.final_xy_error_m);
+  std::printf("  student: success %.1f%% (%d/%d), MPJPE %.3f m [%.3f m], e_XY %.2f m\n", 100.0 * se.success,
+              se.successes, se.rollouts, se.mpjpe_local_m, se.mpjpe_m, se.final_xy_error_m);
   std::printf("  deployable student + adapter: %s/student.policy\n  TensorBoard logs: %s/tensorboard\n", run.c_str(),
               run.c_str());
+  std::printf("  watch the student's rollouts: build/bin/heft view %s [--clip NAME]\n", recording.c_str());
   return 0;
 }
 

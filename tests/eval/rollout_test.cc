@@ -117,9 +117,13 @@ TEST(EvaluationEnvConfig, TurnsOffNoiseRandomizationAndPushesAndFixesAnEvenDownw
   training.mutable_observation_noise()->set_enabled(true);
   training.mutable_payload()->set_enabled(true);
   training.mutable_payload()->set_curriculum(config::PayloadConfig::EPISODE);
+  training.mutable_termination()->set_root_xy_error_m(0.5);  // a training aid (the CPU configs')
   RolloutOptions o;
   o.payload_kg = 20;
   const config::EnvConfig c = EvaluationEnvConfig(training, o);
+  // Success is the paper's: no horizontal termination.
+  EXPECT_EQ(c.termination().root_xy_error_m(), 0.0);
+  EXPECT_EQ(c.termination().root_height_error_m(), training.termination().root_height_error_m());
   EXPECT_FALSE(c.randomization().enabled());
   EXPECT_FALSE(c.observation_noise().enabled());
   EXPECT_EQ(c.randomization().push_max_linear_mps(), 0.0);

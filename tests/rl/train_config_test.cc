@@ -89,21 +89,50 @@ TEST(TrainConfig, EveryShippedConfigLoads) {
   EXPECT_GE(loaded, 20);
 }
 
-// The compact teacher (teacher-only history and actions, a 6-step window)
-// shrinks the teacher, privileged and critic inputs and leaves the
-// deployed student's layout exactly as it was.
-TEST(TrainConfig, ACompactTeacherObservationLeavesTheStudentLayoutAlone) {
-  const auto base = LoadTrainConfig(SourcePath("configs/train/g1_teacher.textproto"));
-  const auto compact = LoadTrainConfig(SourcePath("configs/train/g1_teacher_compact.textproto"));
-  const auto lb = BuildObsLayouts(base.env_config(), 29, 13);
-  const auto lc = BuildObsLayouts(compact.env_config(), 29, 13);
-  EXPECT_EQ(lc.student.Describe(), lb.student.Describe());
+// The CPU teacher's compact observation (teacher-only history and actions,
+// a 6-step window) shrinks the teacher, privileged and critic inputs and
+// leaves the deployed student's layout exactly the paper config's.
+TEST(TrainConfig, TheCpuTeachersCompactObservationLeavesTheStudentLayoutAlone) {
+  const auto paper = LoadTrainConfig(SourcePath("configs/train/g1_teacher_paper.textproto"));
+  const auto cpu = LoadTrainConfig(SourcePath("configs/train/g1_teacher.textproto"));
+  const auto lp = BuildObsLayouts(paper.env_config(), 29, 13);
+  const auto lc = BuildObsLayouts(cpu.env_config(), 29, 13);
+  EXPECT_EQ(lc.student.Describe(), lp.student.Describe());
   EXPECT_EQ(lc.student.dim(), 1729);
   // boot 1 + 6 reference steps x 71 - 3 + one proprio frame (64) + one action (29).
   EXPECT_EQ(lc.teacher.dim(), 1 + 6 * 71 - 3 + 64 + 29);
   EXPECT_EQ(lc.teacher.Get("previous_actions").dim, 29);
   EXPECT_EQ(lc.teacher.Get("joint_pos_history").dim, 29);
-  EXPECT_LT(lc.critic.dim(), lb.critic.dim() / 2);
+  EXPECT_LT(lc.critic.dim(), lp.critic.dim() / 2);
+  // The paper's action mapping and terminations stay in the paper config.
+  EXPECT_EQ(paper.env_config().action().offset(), config::ActionConfig::DEFAULT_POSE);
+  EXPECT_EQ(paper.env_config().termination().root_xy_error_m(), 0.0);
+  EXPECT_EQ(cpu.env_config().action().offset(), config::ActionConfig::RAW_REFERENCE);
+}
+
+// A checkpoint chains teacher -> adapter -> student only under one env
+// layout and action mapping: every CPU config of a robot (the RMA phases and
+// the ablations) builds the same layouts and action config as its teacher.
+TEST(TrainConfig, EveryCpuConfigOfARobotSharesItsTeachersLayoutsAndActions) {
+  for (const std::string robot : {"g1", "l7"}) {
+    const auto teacher = LoadTrainConfig(SourcePath("configs/train/" + robot + "_teacher.textproto"));
+    // Equal layouts for one robot: the joint and keypoint counts only size them.
+    const auto want = BuildObsLayouts(teacher.env_config(), 29, 13);
+    int checked = 0;
+    for (const auto& e : std::filesystem::directory_iterator(SourcePath("configs/train"))) {
+      const std::string name = e.path().filename().string();
+      if (name.rfind(robot + "_", 0) != 0 || name.find("_paper") != std::string::npos) continue;
+      SCOPED_TRACE(name);
+      const auto c = LoadTrainConfig(e.path().string());
+      const auto got = BuildObsLayouts(c.env_config(), 29, 13);
+      EXPECT_EQ(got.student.Describe(), want.student.Describe());
+      EXPECT_EQ(got.teacher.Describe(), want.teacher.Describe());
+      EXPECT_EQ(got.privileged.Describe(), want.privileged.Describe());
+      EXPECT_EQ(c.env_config().action().DebugString(), teacher.env_config().action().DebugString());
+      ++checked;
+    }
+    EXPECT_GE(checked, 3) << robot;
+  }
 }
 
 TEST(TrainConfig, UnknownFieldErrorNamesFileLineAndField) {
