@@ -72,6 +72,7 @@ double CpuSeconds() {
 double MeasureEnvFps(const config::EnvConfig& ec, std::shared_ptr<const RobotModel> robot,
                      std::shared_ptr<const MotionSet> motions, double seconds) {
   VectorEnv env(ec, robot, motions);
+  env.SetProgress(1.0);  // disturbances at full strength, as training ends
   env.Reset();
   std::vector<float> actions(static_cast<size_t>(env.num_envs()) * robot->num_joints(), 0.0f);
   for (int i = 0; i < 10; ++i) env.Step(actions.data());  // warm up
@@ -209,6 +210,16 @@ int BenchLearn(const BenchLearnOptions& o) {
     if (rows > 0) {
       std::printf("resuming the learning curve of %s: %d rows, %.0f training CPU-s so far\n", curve_path.c_str(), rows,
                   cpu_offset);
+      // A time budget is the whole run's: a resumed run trains what is left
+      // of it (the curve's last row is the last checkpoint's time).
+      if (tc.max_minutes() > 0) {
+        if (minutes_offset >= tc.max_minutes()) {
+          ThrowError("{}: the run already trained {:.1f} of its {:.1f} minutes (--minutes)", curve_path,
+                     minutes_offset, tc.max_minutes());
+        }
+        tc.set_max_minutes(tc.max_minutes() - minutes_offset);
+        std::printf("resuming at minute %.1f: %.1f minutes left of the budget\n", minutes_offset, tc.max_minutes());
+      }
     } else {
       fs::create_directories(run);
       std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m\n";
@@ -293,7 +304,7 @@ int BenchLearn(const BenchLearnOptions& o) {
   std::printf("robot=%s seed=%llu minutes=%.1f frames=%lld cpu_s=%.0f train_fps=%.0f env_fps=%.0f train_over_env=%.3f "
               "success_walk=%.3f mpjpe_local_walk_m=%.4f exy_walk_m=%.3f mpjpe_walk_m=%.4f survival_standing_%.0fkg=%.3f "
               "%s %s\n",
-              robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), tc.max_minutes(),
+              robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), minutes,
               static_cast<long long>(result.frames), train_cpu, train_fps, env_fps, train_fps / env_fps,
               last_walk.success, last_walk.mpjpe_local_m, last_walk.final_xy_error_m, last_walk.mpjpe_m, o.payload_kg,
               last_survival, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str());

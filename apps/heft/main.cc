@@ -61,6 +61,15 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_motion_cmd->add_option("--dir", bench_motion.dir, "Where to write the library (default: a temp dir)");
   bench_motion_cmd->add_option("--bvh", bench_motion.bvh, "BVH file to retarget (CMU skeleton; default: 131_01 if present)");
+  heft::cli::BenchReconstructOptions bench_reconstruct;
+  auto* bench_reconstruct_cmd = bench->add_subcommand(
+      "reconstruct", "VR artifacts then offline reconstruction: raw vs reconstructed drift and MPJPE per clip group");
+  bench_reconstruct_cmd->add_option("--seeds", bench_reconstruct.seeds, "Artifact simulator seeds per clip")
+      ->capture_default_str();
+  bench_reconstruct_cmd->add_option("--procedural", bench_reconstruct.procedural, "Procedural clips per robot")
+      ->capture_default_str();
+  bench_reconstruct_cmd->add_option("--bvh", bench_reconstruct.bvh,
+                                    "Real BVH (CMU skeleton; default: 131_01 if present)");
 
   heft::cli::BenchLearnerOptions bench_learner;
   auto* bench_learner_cmd = bench->add_subcommand("learner", "PPO update samples/s vs a raw libtorch loop");
@@ -309,6 +318,7 @@ int main(int argc, char** argv) {
       return heft::cli::BenchLearn(bench_learn);
     }
     if (bench_motion_cmd->parsed()) return heft::cli::BenchMotion(bench_motion);
+    if (bench_reconstruct_cmd->parsed()) return heft::cli::BenchReconstruct(bench_reconstruct);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
     if (bench_labeler_cmd->parsed()) return heft::cli::BenchLabeler(bench_labeler);
     if (bench_dds_peer_cmd->parsed()) return heft::cli::BenchDdsPeer(bench_dds_peer);

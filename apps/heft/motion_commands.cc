@@ -145,21 +145,36 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
   auto lib = MotionLibrary::Open(o.in);
   auto robot = RobotModel::Load(RobotSpecPath(lib->robot()));
   config::ReconstructionConfig rc;
-  if (!o.config.empty()) rc = LoadTextProto<config::ReconstructionConfig>(o.config);
+  if (!o.config.empty()) {
+    rc = LoadTextProto<config::ReconstructionConfig>(o.config);
+    try {
+      ValidateReconstructionConfig(rc);
+    } catch (const Error& e) {
+      ThrowError("{}: {}", o.config, e.what());
+    }
+  }
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   double drift_raw = 0, drift_rec = 0, mpjpe_raw = 0, mpjpe_rec = 0;
-  int compared = 0;
+  int compared = 0, worse = 0;
+  std::vector<std::string> untrusted;
   Progress progress("reconstruct", static_cast<long long>(lib->size()));
   for (size_t i = 0; i < lib->size(); ++i) {
     const ReferenceMotion m = lib->Load(i);
-    Clip clean = ReconstructClip(*robot, *m.raw, rc);
+    ReconstructionReport report;
+    Clip clean = ReconstructClipWithReport(*robot, *m.raw, rc, &report);
     clean.name = m.name;
+    // Clips whose drift correction failed the trust check got the
+    // conservative cleanup (smoothing and ground constraint only).
+    if (!report.trusted) untrusted.push_back(m.name + " (" + report.reason + ")");
     if (m.paired()) {
       // The library's clean stream is the known truth for simulated pairs.
-      drift_raw += FinalRootDrift(*m.raw, *m.clean);
-      drift_rec += FinalRootDrift(clean, *m.clean);
-      mpjpe_raw += Mpjpe(*m.raw, *m.clean);
-      mpjpe_rec += Mpjpe(clean, *m.clean);
+      const double a = FinalRootDrift(*m.raw, *m.clean), b = FinalRootDrift(clean, *m.clean);
+      const double m0 = Mpjpe(*m.raw, *m.clean), m1 = Mpjpe(clean, *m.clean);
+      drift_raw += a;
+      drift_rec += b;
+      mpjpe_raw += m0;
+      mpjpe_rec += m1;
+      worse += (b > a || m1 > m0) ? 1 : 0;
       ++compared;
     }
     writer.Add(clean, m.paired() ? m.raw.get() : nullptr, "reconstruct:" + lib->entry(i).source, lib->entry(i).split);
@@ -170,7 +185,11 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
     std::printf("against the input's clean streams (%d clips): final root drift raw %.3f m -> reconstructed %.3f m; "
                 "MPJPE raw %.3f m -> reconstructed %.3f m\n",
                 compared, drift_raw / compared, drift_rec / compared, mpjpe_raw / compared, mpjpe_rec / compared);
+    std::printf("%d of %d clips ended worse than their raw stream (drift or MPJPE)\n", worse, compared);
   }
+  std::printf("drift correction trusted on %zu of %zu clips", lib->size() - untrusted.size(), lib->size());
+  for (size_t k = 0; k < untrusted.size(); ++k) std::printf("%s%s", k == 0 ? "; conservative cleanup for " : ", ", untrusted[k].c_str());
+  std::printf("\n");
   return 0;
 }
 

@@ -66,4 +66,15 @@ struct BenchMotionOptions {
 };
 int BenchMotion(const BenchMotionOptions& options);
 
+struct BenchReconstructOptions {
+  // Simulator seeds per clip and strength.
+  int seeds = 3;
+  // Procedural clips per robot.
+  int procedural = 8;
+  // The real BVH (empty: CMU 131_01 in the shared data beside a
+  // development checkout; the mocap group is skipped when absent).
+  std::string bvh;
+};
+int BenchReconstruct(const BenchReconstructOptions& options);
+
 }  // namespace heft::cli

@@ -44,10 +44,8 @@ config::EnvConfig EvaluationEnvConfig(const config::EnvConfig& training, const R
   c.mutable_observation_noise()->set_enabled(o.observation_noise);
   // The segment, not a time limit, ends a rollout.
   c.mutable_termination()->set_max_episode_s(1e6);
-  // Success is the paper's: its terminations have no horizontal term (a
-  // training config's root_xy_error_m is a training aid); e_XY reports the
-  // drift.
-  c.mutable_termination()->set_root_xy_error_m(0.0);
+  // Success is the paper's (no horizontal termination; e_XY reports drift).
+  UsePaperTerminations(&c);
   c.set_seed(o.seed);
   if (o.num_threads > 0) c.set_num_threads(o.num_threads);
   auto* p = c.mutable_payload();

@@ -2,9 +2,14 @@
 
 #include "heft/robot/geometry.h"
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
+
+#include <fmt/format.h>
 
 #include "heft/common/error.h"
 #include "heft/common/math.h"
@@ -16,19 +21,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-double WrapAngle(double a) { return std::remainder(a, 2.0 * kPi); }
-
-void CheckConfig(const config::ReconstructionConfig& c) {
-  if (c.smoothing_window() < 1 || c.smoothing_window() % 2 == 0) {
-    ThrowError("ReconstructionConfig field smoothing_window: {} (must be odd and >= 1)", c.smoothing_window());
-  }
-  if (!(c.contact_height_m() > 0.0)) {
-    ThrowError("ReconstructionConfig field contact_height_m: {} (must be > 0)", c.contact_height_m());
-  }
-  if (!(c.contact_speed_mps() > 0.0)) {
-    ThrowError("ReconstructionConfig field contact_speed_mps: {} (must be > 0)", c.contact_speed_mps());
-  }
-}
 
 // Zero-phase moving average of `width` interleaved channels over frames,
 // with the window shrunk symmetrically at the ends (end frames are kept).
@@ -87,7 +79,7 @@ std::vector<uint8_t> StanceCandidates(const RobotModel& robot, const Clip& clip,
     for (int f = 0; f < t; ++f) {
       const double height = clip.body_pos[(f * nb + k) * 3 + 2] - lowest;
       const double vz = clip.body_lin_vel[(f * nb + k) * 3 + 2];
-      stance[2 * f + side] = height < config.contact_height_m() && std::abs(vz) < config.contact_speed_mps();
+      stance[2 * f + side] = height < config.stance_height_m() && std::abs(vz) < config.contact_speed_mps();
     }
   }
   // Erode each stance interval by `erode` frames at both ends: a lifting or
@@ -104,68 +96,350 @@ std::vector<uint8_t> StanceCandidates(const RobotModel& robot, const Clip& clip,
   return eroded;
 }
 
-// A planar rigid correction x' = R(yaw) x + c per frame.
-struct PlanarCorrection {
-  std::vector<double> yaw, cx, cy;
+// True where raw frame f repeats frame f - 1 exactly (a dropout hold).
+bool HeldFrame(const Clip& raw, int f) {
+  return f > 0 && std::equal(&raw.root_pos[3 * f], &raw.root_pos[3 * f + 3], &raw.root_pos[3 * (f - 1)]);
+}
+
+// Step (a) 2: the random-walk scale (m/sqrt(s)) of the drift in `raw`,
+// from its root's xy increments. They are the real motion (smooth over a
+// few frames), the drift's white increments and the root jitter's
+// differenced white noise. After removing a centred moving average of the
+// increments, the variance plus twice the lag-1 autocovariance is the white
+// (random-walk) part alone. Increments touching a dropout hold are skipped.
+// Returns 0 if fewer than 10 increments are usable.
+double EstimateDriftScale(const Clip& raw) {
+  const int t = raw.num_frames, half = 7;
+  std::vector<uint8_t> ok(t, 0);
+  for (int f = 2; f < t; ++f) ok[f] = !HeldFrame(raw, f) && !HeldFrame(raw, f - 1);
+  double var = 0.0, cov = 0.0;
+  int n_var = 0, n_cov = 0;
+  for (int axis = 0; axis < 2; ++axis) {
+    std::vector<double> e(t, 0.0);
+    for (int f = 0; f < t; ++f) {
+      if (!ok[f]) continue;
+      double sum = 0.0;
+      int n = 0;
+      for (int k = std::max(0, f - half); k <= std::min(t - 1, f + half); ++k) {
+        if (!ok[k]) continue;
+        sum += raw.root_pos[3 * k + axis] - raw.root_pos[3 * (k - 1) + axis];
+        ++n;
+      }
+      const double inc = raw.root_pos[3 * f + axis] - raw.root_pos[3 * (f - 1) + axis];
+      // Unbiased for white increments: the mean includes the frame itself.
+      e[f] = n > 1 ? (inc - sum / n) * std::sqrt(n / (n - 1.0)) : 0.0;
+      if (n > 1) {
+        var += e[f] * e[f];
+        ++n_var;
+        if (f > 0 && ok[f - 1]) {
+          cov += e[f] * e[f - 1];
+          ++n_cov;
+        }
+      }
+    }
+  }
+  if (n_var < 10 || n_cov < 10) return 0.0;
+  const double white = std::max(0.0, var / n_var + 2.0 * cov / n_cov);
+  return std::sqrt(white * raw.fps);
+}
+
+// Drift-prior quantities in the clip's units.
+struct DriftPrior {
+  double sigma = 0.0;  // random walk, m/sqrt(s)
+  double bias = 0.0;   // m/s
+  double dt = 0.0;     // s per frame
+  // Standard deviation of one axis of the drift over `frames` frames.
+  double AxisSigma(int frames) const { return sigma * std::sqrt(frames * dt); }
 };
 
-// Step (a): the drift correction anchored on stance feet. A planted foot
-// does not move in the clean motion, so its frame-to-frame motion in the raw
-// stream is drift: the correction keeps each anchor foot's corrected pose
-// fixed while it stays planted, C_f(x_f) = C_{f-1}(x_{f-1}), with the yaw
-// taken from the foot's yaw change. Within one stance phase this telescopes,
-// so per-frame noise does not accumulate. The anchor set keeps the previous
-// anchors while they stay planted (a landing foot may still slide); with no
-// planted foot the correction is held.
-PlanarCorrection EstimateDrift(const RobotModel& robot, const Clip& est, const std::vector<uint8_t>& stance) {
-  const int t = est.num_frames, nb = est.num_bodies();
-  PlanarCorrection c;
-  c.yaw.assign(t, 0.0);
-  c.cx.assign(t, 0.0);
-  c.cy.assign(t, 0.0);
-  bool anchored[2] = {false, false};
-  for (int f = 1; f < t; ++f) {
-    bool use[2];
-    for (int s = 0; s < 2; ++s) use[s] = stance[2 * (f - 1) + s] && stance[2 * f + s];
-    if ((use[0] && anchored[0]) || (use[1] && anchored[1])) {
-      for (int s = 0; s < 2; ++s) use[s] = use[s] && anchored[s];
-    }
-    const int n = use[0] + use[1];
-    if (n == 0) {
-      c.yaw[f] = c.yaw[f - 1];
-      c.cx[f] = c.cx[f - 1];
-      c.cy[f] = c.cy[f - 1];
-      anchored[0] = anchored[1] = false;
-      continue;
-    }
-    double dyaw = 0.0;
+double FootXy(const Clip& est, const RobotModel& robot, int side, int frame, int axis) {
+  return est.body_pos[(frame * est.num_bodies() + robot.foot_keypoints()[side]) * 3 + axis];
+}
+
+// Step (a) 3: double-support consistency. Returns the number of foot-frames
+// dropped from `stance`.
+int CheckDoubleSupport(const RobotModel& robot, const Clip& est, const DriftPrior& prior,
+                       const config::ReconstructionConfig& config, std::vector<uint8_t>* stance) {
+  const int t = est.num_frames, h = config.double_support_half_window();
+  const std::vector<uint8_t> in = *stance;
+  // A decisive likelihood ratio between "left planted" and "right planted"
+  // under the drift prior: exp(4.6) = 100.
+  constexpr double kDecisiveLogRatio = 4.6;
+  const double sigma_w = std::max(prior.AxisSigma(2 * h), 1e-6);
+  int dropped = 0;
+  for (int f = 0; f < t; ++f) {
+    if (!in[2 * f] || !in[2 * f + 1]) continue;
+    const int a = std::max(0, f - h), b = std::min(t - 1, f + h);
+    bool both = true;
+    for (int k = a; both && k <= b; ++k) both = in[2 * k] && in[2 * k + 1];
+    if (!both) continue;
+    double d[2][2];
     for (int s = 0; s < 2; ++s) {
-      if (!use[s]) continue;
-      const int k = robot.foot_keypoints()[s];
-      const double y1 = Yaw(QuatFromWxyz(&est.body_quat[(f * nb + k) * 4]));
-      const double y0 = Yaw(QuatFromWxyz(&est.body_quat[((f - 1) * nb + k) * 4]));
-      dyaw += WrapAngle(y1 - y0) / n;
+      for (int axis = 0; axis < 2; ++axis) d[s][axis] = FootXy(est, robot, s, b, axis) - FootXy(est, robot, s, a, axis);
     }
-    c.yaw[f] = c.yaw[f - 1] - dyaw;
-    const double c0 = std::cos(c.yaw[f - 1]), s0 = std::sin(c.yaw[f - 1]);
-    const double c1 = std::cos(c.yaw[f]), s1 = std::sin(c.yaw[f]);
-    double cx = 0.0, cy = 0.0;
-    for (int s = 0; s < 2; ++s) {
-      if (!use[s]) continue;
-      const int k = robot.foot_keypoints()[s];
-      const double* x0 = &est.body_pos[((f - 1) * nb + k) * 3];
-      const double* x1 = &est.body_pos[(f * nb + k) * 3];
-      // c_f = C_{f-1}(x_{f-1}) - R(yaw_f) x_f
-      cx += (c0 * x0[0] - s0 * x0[1] + c.cx[f - 1] - (c1 * x1[0] - s1 * x1[1])) / n;
-      cy += (s0 * x0[0] + c0 * x0[1] + c.cy[f - 1] - (s1 * x1[0] + c1 * x1[1])) / n;
+    const double rel = std::hypot(d[1][0] - d[0][0], d[1][1] - d[0][1]);
+    if (rel <= config.double_support_max_change_m()) continue;
+    // Under "foot s planted" the drift over the window is d[s].
+    const double n0 = d[0][0] * d[0][0] + d[0][1] * d[0][1], n1 = d[1][0] * d[1][0] + d[1][1] * d[1][1];
+    const double log_ratio = (n1 - n0) / (2.0 * sigma_w * sigma_w);  // > 0: left planted is likelier
+    if (log_ratio > kDecisiveLogRatio) {
+      (*stance)[2 * f + 1] = 0;
+      ++dropped;
+    } else if (log_ratio < -kDecisiveLogRatio) {
+      (*stance)[2 * f] = 0;
+      ++dropped;
+    } else {
+      (*stance)[2 * f] = (*stance)[2 * f + 1] = 0;
+      dropped += 2;
     }
-    c.cx[f] = cx;
-    c.cy[f] = cy;
-    anchored[0] = use[0];
-    anchored[1] = use[1];
   }
+  return dropped;
+}
+
+// Step (a) 4: drops stance frames whose foot moves more over the centred
+// window (within its stance interval) than the drift prior allows. Returns
+// the number of foot-frames dropped.
+int GateStance(const RobotModel& robot, const Clip& est, const DriftPrior& prior,
+               const config::ReconstructionConfig& config, std::vector<uint8_t>* stance) {
+  const int t = est.num_frames;
+  const int half = std::max(1, static_cast<int>(std::lround(0.5 * config.stance_gate_window_s() / prior.dt)));
+  const std::vector<uint8_t> in = *stance;
+  int gated = 0;
+  for (int s = 0; s < 2; ++s) {
+    for (int a = 0; a < t;) {
+      if (!in[2 * a + s]) {
+        ++a;
+        continue;
+      }
+      int b = a;
+      while (b + 1 < t && in[2 * (b + 1) + s]) ++b;
+      for (int f = a; f <= b; ++f) {
+        const int w0 = std::max(a, f - half), w1 = std::min(b, f + half);
+        if (w1 - w0 < 2) continue;
+        const double dx = FootXy(est, robot, s, w1, 0) - FootXy(est, robot, s, w0, 0);
+        const double dy = FootXy(est, robot, s, w1, 1) - FootXy(est, robot, s, w0, 1);
+        const double limit = config.stance_gate_sigmas() * prior.AxisSigma(w1 - w0) +
+                             prior.bias * (w1 - w0) * prior.dt + config.stance_gate_slack_m();
+        if (std::hypot(dx, dy) > limit) {
+          (*stance)[2 * f + s] = 0;
+          ++gated;
+        }
+      }
+      a = b + 1;
+    }
+  }
+  return gated;
+}
+
+// A per-frame correction of the root: root' = root + (cx, cy), rotated
+// about itself by yaw (heading) when the heading estimate is used.
+struct Correction {
+  std::vector<double> cx, cy, yaw;
+};
+
+// Stance intervals of `stance` (of at least two frames: one frame constrains
+// nothing), split into segments of at most kSegment frames; `continues`
+// marks a segment that goes on the previous one's interval. Segments tied
+// together keep the least-squares systems banded.
+struct Segment {
+  int side, a, b;
+  bool continues;
+};
+std::vector<Segment> StanceSegments(const std::vector<uint8_t>& stance, int t) {
+  constexpr int kSegment = 25;
+  std::vector<Segment> seg;
+  for (int s = 0; s < 2; ++s) {
+    for (int a = 0; a < t;) {
+      if (!stance[2 * a + s]) {
+        ++a;
+        continue;
+      }
+      int b = a;
+      while (b + 1 < t && stance[2 * (b + 1) + s]) ++b;
+      if (b > a) {
+        for (int k = a; k <= b; k += kSegment) seg.push_back({s, k, std::min(b, k + kSegment - 1), k > a});
+      }
+      a = b + 1;
+    }
+  }
+  return seg;
+}
+
+// Sparse linear least squares with one or two right-hand sides.
+class LeastSquares {
+ public:
+  explicit LeastSquares(int n) : n_(n), rhs_{Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n)} {}
+  // Adds w * (sum_i a_i u_i - r)^2 for each right-hand side (r0, r1).
+  void Add(std::initializer_list<std::pair<int, double>> row, double w, double r0, double r1 = 0.0) {
+    for (const auto& [i, ai] : row) {
+      for (const auto& [j, aj] : row) triplets_.emplace_back(i, j, w * ai * aj);
+      rhs_[0][i] += w * ai * r0;
+      rhs_[1][i] += w * ai * r1;
+    }
+  }
+  // Solves the normal equations; throws heft::Error naming `what` if they
+  // cannot be factorized.
+  void Solve(const std::string& what, Eigen::VectorXd* x0, Eigen::VectorXd* x1 = nullptr) const {
+    Eigen::SparseMatrix<double> normal(n_, n_);
+    normal.setFromTriplets(triplets_.begin(), triplets_.end());
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(normal);
+    if (solver.info() != Eigen::Success) ThrowError("{}: least squares failed to factorize", what);
+    *x0 = solver.solve(rhs_[0]);
+    if (x1) *x1 = solver.solve(rhs_[1]);
+  }
+
+ private:
+  int n_;
+  Eigen::VectorXd rhs_[2];
+  std::vector<Eigen::Triplet<double>> triplets_;
+};
+
+// Step (a) 5 (heading, if estimate_heading): a strongly regularized yaw
+// correction psi_t: each stance interval keeps its foot's yaw
+// (stance_yaw_sigma_rad), psi is a random walk with the prior
+// drift_prior_yaw_rad_per_sqrt_s, psi_0 = 0. Used only if it passes
+// CheckHeading (feet that swivel make it rough).
+std::vector<double> SolveHeading(const RobotModel& robot, const Clip& raw, const Clip& est,
+                                 const std::vector<Segment>& seg, const DriftPrior& prior,
+                                 const config::ReconstructionConfig& config) {
+  const int t = raw.num_frames, nb = est.num_bodies(), ns = static_cast<int>(seg.size());
+  const double step = std::max(config.drift_prior_yaw_rad_per_sqrt_s() * std::sqrt(prior.dt), 1e-9);
+  const double w_walk = 1.0 / (step * step);
+  const double w_stance = 1.0 / std::pow(config.stance_yaw_sigma_rad(), 2);
+  LeastSquares ls(t + ns);
+  ls.Add({{0, 1.0}}, 1e6 * w_walk, 0.0);  // psi_0 = 0
+  for (int f = 1; f < t; ++f) ls.Add({{f, 1.0}, {f - 1, -1.0}}, w_walk, 0.0);
+  double yaw = 0.0;  // foot yaw unwrapped along its stance interval
+  for (int k = 0; k < ns; ++k) {
+    const int body = robot.foot_keypoints()[seg[k].side];
+    auto foot_yaw = [&](int f) { return Yaw(QuatFromWxyz(&est.body_quat[(f * nb + body) * 4])); };
+    if (!seg[k].continues) yaw = foot_yaw(seg[k].a);
+    for (int f = seg[k].a; f <= seg[k].b; ++f) {
+      if (f > seg[k].a || seg[k].continues) yaw += std::remainder(foot_yaw(f) - foot_yaw(f - 1), 2.0 * kPi);
+      ls.Add({{f, 1.0}, {t + k, -1.0}}, w_stance, -yaw);  // foot yaw + psi_f = Y_k
+    }
+    if (seg[k].continues) ls.Add({{t + k, 1.0}, {t + k - 1, -1.0}}, w_stance, 0.0);
+  }
+  Eigen::VectorXd x;
+  ls.Solve(fmt::format("clip '{}' heading", raw.name), &x);
+  return std::vector<double>(x.data(), x.data() + t);
+}
+
+// The heading's trust check: roughness (as for the translation, against
+// drift_prior_yaw_rad_per_sqrt_s) at most trust_max_roughness and
+// |psi(t)| <= trust_envelope_sigmas * sigma_yaw * sqrt(t) +
+// trust_heading_slack_rad. Returns the reason for distrust, or "".
+std::string CheckHeading(const std::vector<double>& psi, const DriftPrior& prior,
+                         const config::ReconstructionConfig& config, ReconstructionReport* report) {
+  const int t = static_cast<int>(psi.size());
+  const int w = std::max(1, static_cast<int>(std::lround(config.trust_window_s() / prior.dt)));
+  const double sigma = config.drift_prior_yaw_rad_per_sqrt_s();
+  double sum = 0.0;
+  int windows = 0;
+  for (int a = 0; a + w < t; a += w) {
+    sum += std::pow(psi[a + w] - psi[a], 2);
+    ++windows;
+  }
+  report->heading_roughness = windows > 0 ? std::sqrt(sum / windows) / (sigma * std::sqrt(w * prior.dt)) : 0.0;
+  double envelope_ratio = 0.0;
+  for (int f = 0; f < t; ++f) {
+    const double envelope =
+        config.trust_envelope_sigmas() * sigma * std::sqrt(f * prior.dt) + config.trust_heading_slack_rad();
+    envelope_ratio = std::max(envelope_ratio, std::abs(psi[f]) / envelope);
+  }
+  if (report->heading_roughness > config.trust_max_roughness()) {
+    return fmt::format("heading roughness {:.3f} > {}", report->heading_roughness, config.trust_max_roughness());
+  }
+  if (envelope_ratio > 1.0) return fmt::format("heading leaves the drift envelope ({:.2f} x)", envelope_ratio);
+  return "";
+}
+
+// Step (a) 5: least squares for the xy correction. Unknowns per axis:
+// c_0..c_{T-1}, one foot position per stance segment, the bias velocity.
+// `heading` (may be all zero) rotates the feet about the root first.
+Correction SolveDrift(const RobotModel& robot, const Clip& raw, const Clip& est, const std::vector<Segment>& seg,
+                      const std::vector<double>& heading, const DriftPrior& prior,
+                      const config::ReconstructionConfig& config) {
+  const int t = raw.num_frames, nb = est.num_bodies();
+  const int ns = static_cast<int>(seg.size()), ib = t + ns;
+  const double step = std::max(prior.AxisSigma(1), 1e-6);
+  const double w_walk = 1.0 / (step * step);
+  const double w_bias = 1.0 / std::pow(std::max(prior.bias, 1e-4), 2);  // bias 0: pinned to 0
+  const double acc = config.root_accel_mps2() * prior.dt * prior.dt;
+  const double w_acc = acc > 0.0 ? 1.0 / (acc * acc) : 0.0;
+  const double w_stance = 1.0 / (config.stance_position_sigma_m() * config.stance_position_sigma_m());
+
+  LeastSquares ls(t + ns + 1);
+  ls.Add({{0, 1.0}}, 1e6 * w_walk, 0.0, 0.0);  // c_0 = 0
+  for (int f = 1; f < t; ++f) ls.Add({{f, 1.0}, {f - 1, -1.0}, {ib, prior.dt}}, w_walk, 0.0, 0.0);  // walk
+  ls.Add({{ib, 1.0}}, w_bias, 0.0, 0.0);
+  if (w_acc > 0.0) {
+    for (int f = 1; f + 1 < t; ++f) {
+      const double* r0 = &raw.root_pos[3 * (f - 1)];
+      const double* r1 = &raw.root_pos[3 * f];
+      const double* r2 = &raw.root_pos[3 * (f + 1)];
+      ls.Add({{f + 1, 1.0}, {f, -2.0}, {f - 1, 1.0}}, w_acc, -(r2[0] - 2.0 * r1[0] + r0[0]),
+             -(r2[1] - 2.0 * r1[1] + r0[1]));
+    }
+  }
+  for (int k = 0; k < ns; ++k) {
+    const int body = robot.foot_keypoints()[seg[k].side];
+    for (int f = seg[k].a; f <= seg[k].b; ++f) {
+      // raw root + c_f + R(heading_f) (foot - root on the smoothed copy) = X_k
+      const double lx = est.body_pos[(f * nb + body) * 3] - est.root_pos[3 * f];
+      const double ly = est.body_pos[(f * nb + body) * 3 + 1] - est.root_pos[3 * f + 1];
+      const double cs = std::cos(heading[f]), sn = std::sin(heading[f]);
+      ls.Add({{f, 1.0}, {t + k, -1.0}}, w_stance, -(cs * lx - sn * ly + raw.root_pos[3 * f]),
+             -(sn * lx + cs * ly + raw.root_pos[3 * f + 1]));
+    }
+    if (seg[k].continues) ls.Add({{t + k, 1.0}, {t + k - 1, -1.0}}, w_stance, 0.0, 0.0);
+  }
+  Eigen::VectorXd x, y;
+  ls.Solve(fmt::format("clip '{}' drift", raw.name), &x, &y);
+  Correction c;
+  c.cx.assign(x.data(), x.data() + t);
+  c.cy.assign(y.data(), y.data() + t);
+  c.yaw = heading;
   return c;
 }
+
+// Step (a) 6: the reference-free trust check. Fills the report's roughness,
+// envelope ratio and final shift; returns the reason for distrust, or "".
+std::string CheckTrust(const Correction& c, const DriftPrior& prior, const config::ReconstructionConfig& config,
+                       ReconstructionReport* report) {
+  const int t = static_cast<int>(c.cx.size());
+  const int w = std::max(1, static_cast<int>(std::lround(config.trust_window_s() / prior.dt)));
+  double sum = 0.0;
+  int windows = 0;
+  for (int a = 0; a + w < t; a += w) {
+    sum += std::pow(c.cx[a + w] - c.cx[a], 2) + std::pow(c.cy[a + w] - c.cy[a], 2);
+    ++windows;
+  }
+  const double span = w * prior.dt;
+  const double expected = std::sqrt(2.0 * prior.sigma * prior.sigma * span + std::pow(prior.bias * span, 2));
+  report->roughness = windows > 0 && expected > 0.0 ? std::sqrt(sum / windows) / expected : 0.0;
+  report->envelope_ratio = 0.0;
+  for (int f = 0; f < t; ++f) {
+    const double time = f * prior.dt;
+    const double envelope = config.trust_envelope_sigmas() * prior.sigma * std::sqrt(2.0 * time) + prior.bias * time +
+                            config.trust_envelope_slack_m();
+    report->envelope_ratio = std::max(report->envelope_ratio, std::hypot(c.cx[f], c.cy[f]) / envelope);
+  }
+  report->final_shift_m = t > 0 ? std::hypot(c.cx[t - 1], c.cy[t - 1]) : 0.0;
+  if (report->stance_frames > 0 &&
+      report->dropped_frames > config.trust_max_dropped_fraction() * report->stance_frames) {
+    return fmt::format("double-support check dropped {} of {} stance frames (> {})", report->dropped_frames,
+                       report->stance_frames, config.trust_max_dropped_fraction());
+  }
+  if (report->roughness > config.trust_max_roughness()) {
+    return fmt::format("roughness {:.3f} > {}", report->roughness, config.trust_max_roughness());
+  }
+  if (report->envelope_ratio > 1.0) {
+    return fmt::format("correction leaves the drift envelope ({:.2f} x)", report->envelope_ratio);
+  }
+  return "";
+}
+
 
 // Lowest point of a foot body's collision geoms at the current kinematics.
 double LowestFootPoint(const mjModel* m, const mjData* d, int body) { return LowestCollisionZ(m, d, body); }
@@ -205,41 +479,122 @@ void ApplyGroundConstraint(const RobotModel& robot, Clip* clip, int window) {
   for (int f = 0; f < t; ++f) clip->root_pos[3 * f + 2] += shift[f];
 }
 
+std::string ReconstructedName(const std::string& raw_name) {
+  const std::string suffix = "_raw";
+  if (raw_name.size() > suffix.size() &&
+      raw_name.compare(raw_name.size() - suffix.size(), suffix.size(), suffix) == 0) {
+    return raw_name.substr(0, raw_name.size() - suffix.size());
+  }
+  return raw_name + "_reconstructed";
+}
+
 }  // namespace
 
-Clip ReconstructClip(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config) {
-  CheckConfig(config);
+void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
+  if (c.smoothing_window() < 1 || c.smoothing_window() % 2 == 0) {
+    ThrowError("ReconstructionConfig field smoothing_window: {} (must be odd and >= 1)", c.smoothing_window());
+  }
+  auto positive = [](const char* field, double v) {
+    if (!(v > 0.0) || !std::isfinite(v)) ThrowError("ReconstructionConfig field {}: {} (must be > 0)", field, v);
+  };
+  auto nonnegative = [](const char* field, double v) {
+    if (!(v >= 0.0) || !std::isfinite(v)) ThrowError("ReconstructionConfig field {}: {} (must be >= 0)", field, v);
+  };
+  positive("contact_height_m", c.contact_height_m());
+  positive("contact_speed_mps", c.contact_speed_mps());
+  positive("stance_height_m", c.stance_height_m());
+  if (c.stance_erode_frames() < 0) {
+    ThrowError("ReconstructionConfig field stance_erode_frames: {} (must be >= 0)", c.stance_erode_frames());
+  }
+  positive("drift_prior_xy_m_per_sqrt_s", c.drift_prior_xy_m_per_sqrt_s());
+  nonnegative("drift_prior_bias_mps", c.drift_prior_bias_mps());
+  if (!(c.drift_prior_min_fraction() > 0.0 && c.drift_prior_min_fraction() <= 1.0)) {
+    ThrowError("ReconstructionConfig field drift_prior_min_fraction: {} (must be in (0, 1])",
+               c.drift_prior_min_fraction());
+  }
+  if (c.double_support_half_window() < 1) {
+    ThrowError("ReconstructionConfig field double_support_half_window: {} (must be >= 1)",
+               c.double_support_half_window());
+  }
+  positive("drift_prior_yaw_rad_per_sqrt_s", c.drift_prior_yaw_rad_per_sqrt_s());
+  positive("stance_yaw_sigma_rad", c.stance_yaw_sigma_rad());
+  nonnegative("trust_heading_slack_rad", c.trust_heading_slack_rad());
+  positive("double_support_max_change_m", c.double_support_max_change_m());
+  positive("stance_gate_window_s", c.stance_gate_window_s());
+  positive("stance_gate_sigmas", c.stance_gate_sigmas());
+  nonnegative("stance_gate_slack_m", c.stance_gate_slack_m());
+  positive("stance_position_sigma_m", c.stance_position_sigma_m());
+  nonnegative("root_accel_mps2", c.root_accel_mps2());
+  positive("trust_window_s", c.trust_window_s());
+  positive("trust_max_roughness", c.trust_max_roughness());
+  positive("trust_envelope_sigmas", c.trust_envelope_sigmas());
+  nonnegative("trust_envelope_slack_m", c.trust_envelope_slack_m());
+  if (!(c.trust_max_dropped_fraction() >= 0.0 && c.trust_max_dropped_fraction() <= 1.0)) {
+    ThrowError("ReconstructionConfig field trust_max_dropped_fraction: {} (must be in [0, 1])",
+               c.trust_max_dropped_fraction());
+  }
+}
+
+Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config,
+                               ReconstructionReport* report) {
+  ValidateReconstructionConfig(config);
   raw.Validate();
   if (raw.num_joints() != robot.num_joints()) {
     ThrowError("clip '{}': {} joints, robot {} has {}", raw.name, raw.num_joints(), robot.name(), robot.num_joints());
   }
+  ReconstructionReport local;
+  ReconstructionReport& rep = report ? *report : local;
+  rep = ReconstructionReport();
   const int t = raw.num_frames;
   ClipKinematicsOptions kinematics;
   kinematics.contact_height_m = config.contact_height_m();
   kinematics.contact_speed_mps = config.contact_speed_mps();
 
   Clip out = raw;
-  const std::string suffix = "_raw";
-  if (out.name.size() > suffix.size() && out.name.compare(out.name.size() - suffix.size(), suffix.size(), suffix) == 0) {
-    out.name.resize(out.name.size() - suffix.size());
-  } else {
-    out.name += "_reconstructed";
-  }
+  out.name = ReconstructedName(raw.name);
 
   // (a) Drift removal, estimated on a smoothed copy (less jitter in the
-  // feet) and applied to the raw root trajectory.
-  if (config.remove_drift()) {
+  // feet) and applied to the raw root trajectory if trusted.
+  if (config.remove_drift() && t >= 2) {
     Clip est = raw;
     SmoothClip(&est, config.smoothing_window());
     ComputeClipKinematics(robot, &est, kinematics);
-    const PlanarCorrection c = EstimateDrift(robot, est, StanceCandidates(robot, est, config, std::max(1, config.smoothing_window() / 2)));
-    for (int f = 0; f < t; ++f) {
-      double* p = &out.root_pos[3 * f];
-      const double cs = std::cos(c.yaw[f]), sn = std::sin(c.yaw[f]);
-      const double x = p[0], y = p[1];
-      p[0] = cs * x - sn * y + c.cx[f];
-      p[1] = sn * x + cs * y + c.cy[f];
-      QuatToWxyz((YawQuat(c.yaw[f]) * QuatFromWxyz(&out.root_quat[4 * f])).normalized(), &out.root_quat[4 * f]);
+    std::vector<uint8_t> stance = StanceCandidates(robot, est, config, config.stance_erode_frames());
+    rep.stance_frames = static_cast<int>(std::count(stance.begin(), stance.end(), 1));
+
+    DriftPrior prior;
+    prior.dt = 1.0 / raw.fps;
+    prior.bias = config.drift_prior_bias_mps();
+    prior.sigma = config.drift_prior_xy_m_per_sqrt_s();
+    if (config.estimate_drift_scale()) {
+      prior.sigma = std::max(EstimateDriftScale(raw), config.drift_prior_min_fraction() * prior.sigma);
+    }
+    rep.drift_scale = prior.sigma;
+
+    rep.dropped_frames = CheckDoubleSupport(robot, est, prior, config, &stance);
+    rep.gated_frames = GateStance(robot, est, prior, config, &stance);
+    rep.anchor_frames = static_cast<int>(std::count(stance.begin(), stance.end(), 1));
+    const std::vector<Segment> segments = StanceSegments(stance, t);
+    std::vector<double> heading(t, 0.0);
+    if (config.estimate_heading()) {
+      std::vector<double> psi = SolveHeading(robot, raw, est, segments, prior, config);
+      rep.heading_reason = CheckHeading(psi, prior, config, &rep);
+      rep.heading = rep.heading_reason.empty();
+      if (rep.heading) heading = std::move(psi);
+    }
+    const Correction c = SolveDrift(robot, raw, est, segments, heading, prior, config);
+    rep.reason = CheckTrust(c, prior, config, &rep);
+    rep.trusted = rep.reason.empty();
+    if (rep.trusted) {
+      for (int f = 0; f < t; ++f) {
+        out.root_pos[3 * f] += c.cx[f];
+        out.root_pos[3 * f + 1] += c.cy[f];
+        if (c.yaw[f] != 0.0) {
+          QuatToWxyz((YawQuat(c.yaw[f]) * QuatFromWxyz(&out.root_quat[4 * f])).normalized(), &out.root_quat[4 * f]);
+        }
+      }
+    } else {
+      rep.heading = false;
     }
   }
 
@@ -253,6 +608,10 @@ Clip ReconstructClip(const RobotModel& robot, const Clip& raw, const config::Rec
     ComputeClipKinematics(robot, &out, kinematics);
   }
   return out;
+}
+
+Clip ReconstructClip(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config) {
+  return ReconstructClipWithReport(robot, raw, config, nullptr);
 }
 
 double FinalRootDrift(const Clip& clip, const Clip& reference) {

@@ -1,7 +1,10 @@
 // Offline reconstruction of a raw VR-derived clip into a clean one (the
-// role RoHM plays in the paper): drift removal anchored on foot contacts,
-// smoothing, ground constraint, kinematics recomputed.
+// role RoHM plays in the paper): drift removal anchored on foot contacts
+// and checked against a drift prior, smoothing, ground constraint,
+// kinematics recomputed.
 #pragma once
+
+#include <string>
 
 #include "heft/motion.pb.h"
 #include "heft/motion/clip.h"
@@ -9,23 +12,92 @@
 
 namespace heft {
 
+// What ReconstructClipWithReport did to one clip.
+struct ReconstructionReport {
+  // False when the drift step ran but its correction failed the trust
+  // check, so the output is the conservative cleanup (steps b, c only).
+  bool trusted = true;
+  // Why the correction was not trusted (empty when trusted or when
+  // remove_drift is off), e.g. "roughness 2.6 > 2".
+  std::string reason;
+  // Foot-frames (both feet counted) that were stance candidates; of them,
+  // dropped by the double-support check, dropped by the stance gate, and
+  // left as anchors.
+  int stance_frames = 0, dropped_frames = 0, gated_frames = 0, anchor_frames = 0;
+  // Random-walk scale used (m/sqrt(s)) and, of the correction: its
+  // roughness, its largest |shift| / envelope, its final |shift| (m).
+  double drift_scale = 0.0, roughness = 0.0, envelope_ratio = 0.0, final_shift_m = 0.0;
+  // With estimate_heading: whether the heading (yaw) correction was used,
+  // its roughness, and why it was not (empty when used).
+  bool heading = false;
+  double heading_roughness = 0.0;
+  std::string heading_reason;
+};
+
 // Returns the reconstruction of `raw` (same length, fps and names; named
 // raw.name without its "_raw" suffix, else raw.name + "_reconstructed"):
-// (a) if remove_drift: stance feet are found on a smoothed copy from height
-//     and vertical speed (drift is horizontal, so horizontal foot speed is
-//     not trusted), stance intervals eroded by half the smoothing window;
-//     a planar correction (yaw about the world z axis plus xy translation)
-//     keeps each planted anchor foot fixed, and is applied to the root;
-//     with no planted foot the correction is held;
+// (a) if remove_drift, an xy correction c_t (and heading psi_t) of the
+//     root, estimated on a smoothed copy and applied to the raw root:
+//     1. stance candidates: a foot within stance_height_m of its lowest
+//        height and vertically slower than contact_speed_mps (drift is
+//        horizontal, so horizontal foot speed is not trusted), each
+//        interval eroded by stance_erode_frames at both ends;
+//     2. the drift prior: random-walk scale sigma (with
+//        estimate_drift_scale, the white part of the raw root's xy
+//        increments, at least drift_prior_min_fraction of
+//        drift_prior_xy_m_per_sqrt_s; else that prior) and velocity bias
+//        drift_prior_bias_mps;
+//     3. double-support consistency: where both feet are candidates over
+//        +-double_support_half_window frames and their relative xy changes
+//        by more than double_support_max_change_m, one of them moves; the
+//        foot whose displacement the prior explains far better stays,
+//        else neither;
+//     4. stance gate: a candidate frame is dropped where its foot moves,
+//        over the centred stance_gate_window_s window within its interval,
+//        by more than stance_gate_sigmas random-walk deviations + bias +
+//        stance_gate_slack_m;
+//     5. heading (if estimate_heading): a strongly regularized yaw
+//        correction psi_t (each remaining stance interval keeps its foot's
+//        yaw within stance_yaw_sigma_rad; psi a random walk of
+//        drift_prior_yaw_rad_per_sqrt_s, psi_0 = 0), used only if its
+//        roughness is <= trust_max_roughness and |psi_t| <=
+//        trust_envelope_sigmas * sigma_yaw * sqrt(t) +
+//        trust_heading_slack_rad (planted feet that swivel, as in real
+//        mocap, make it rough: then psi = 0, report.heading_reason says why);
+//     6. least squares for c_t: each remaining stance interval keeps its
+//        foot (rotated by psi about the root) at one xy position
+//        (stance_position_sigma_m), c is a random walk with the prior
+//        (c_0 = 0, one bias velocity), and the corrected root's
+//        acceleration is small (root_accel_mps2);
+//     7. trust check against the prior, without a reference: the
+//        correction's roughness (RMS change over trust_window_s windows /
+//        the prior's) <= trust_max_roughness, |c_t| <=
+//        trust_envelope_sigmas * sigma * sqrt(2 t) + bias * t +
+//        trust_envelope_slack_m, and step 3 dropped at most
+//        trust_max_dropped_fraction of the candidates. On failure neither c
+//        nor psi is applied (report.trusted = false, report.reason says
+//        why): the output is the conservative cleanup, steps (b), (c) only;
 // (b) zero-phase moving average (smoothing_window frames, shrunk at the
 //     ends) of root position, root orientation and joints;
 // (c) if ground_constraint: the root height is shifted so that the lowest
 //     collision-geom point of the feet in contact lies on z = 0 (shift
 //     interpolated across frames without contact, then smoothed);
-// then kinematics and contacts (config thresholds) are recomputed. Latency,
-// body-frame bias and end-effector offsets are not estimated. Throws
-// heft::Error naming the field on an even or non-positive smoothing_window
-// or non-positive thresholds, or if `raw` is invalid or does not match robot.
+// then kinematics and contacts (contact_height_m, contact_speed_mps) are
+// recomputed. Latency, body-frame bias and end-effector offsets are not
+// estimated. A foot that glides slower than the drift prior allows is
+// indistinguishable from drift and is anchored. `report`
+// (may be null) receives what was done. Throws heft::Error naming the
+// field and value on an invalid config field (an even or non-positive
+// smoothing_window, non-positive thresholds, fractions out of range), or if
+// `raw` is invalid or does not match robot.
+Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config,
+                               ReconstructionReport* report);
+
+// Throws heft::Error naming the field and value of the first invalid
+// ReconstructionConfig field (ReconstructClipWithReport checks this too).
+void ValidateReconstructionConfig(const config::ReconstructionConfig& config);
+
+// ReconstructClipWithReport without the report.
 Clip ReconstructClip(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config);
 
 // Final horizontal root drift of `clip` against `reference`: the xy

@@ -63,6 +63,7 @@ TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
 RolloutStats::RolloutStats() : term_sums(kNumRewardTerms, 0.0), causes(kNumTerminationCauses, 0) {}
 
 void RolloutStats::AddStep(const VectorEnv& env) {
+  causes_counted = true;
   for (int i = 0; i < env.num_envs(); ++i) {
     reward_sum += env.rewards()[i];
     for (int k = 0; k < kNumRewardTerms; ++k) term_sums[k] += env.reward_terms()[i * kNumRewardTerms + k];
@@ -81,6 +82,8 @@ void EpisodeMeans::Update(const RolloutStats& r) {
   mean_return = r.return_sum / r.finished;
   mean_length = r.length_sum / r.finished;
   termination_rate = static_cast<double>(r.terminated) / r.finished;
+  cause_rate.clear();
+  if (!r.causes_counted) return;
   cause_rate.assign(kNumTerminationCauses, 0.0);
   for (int c = 1; c < kNumTerminationCauses && c < static_cast<int>(r.causes.size()); ++c) {
     cause_rate[c] = static_cast<double>(r.causes[c]) / r.finished;
@@ -362,11 +365,11 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
         eta = std::min(eta, (config.max_iterations() - (iteration - start_iteration)) * per_it);
       }
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
-      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f} ({}) | "
+      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f}{} | "
                 "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s other {:.2f}s{}",
                 PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate,
-                episodes.DescribeCauses(), stats.value_loss,
+                episodes.DescribeCauses().empty() ? "" : " (" + episodes.DescribeCauses() + ")", stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
                 rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }

@@ -72,8 +72,11 @@ struct RolloutStats {
   double reward_sum = 0;
   int64_t samples = 0;
   int finished = 0, terminated = 0;
-  // Terminated episodes by TerminationCause (index 0, kNone, stays 0).
+  // Terminated episodes by TerminationCause (index 0, kNone, stays 0);
+  // causes_counted is false where the causes are not known (the cluster
+  // learner's chunks carry only the counts).
   std::vector<int> causes;
+  bool causes_counted = false;
   double return_sum = 0, length_sum = 0;
   double env_seconds = 0, act_seconds = 0;
   // The rest of the iteration's time outside the update: recording,
@@ -89,9 +92,10 @@ struct RolloutStats {
 struct EpisodeMeans {
   double mean_return = 0, mean_length = 0, termination_rate = 0;
   // Per TerminationCause: the share of finished episodes it ended (they
-  // sum to termination_rate).
+  // sum to termination_rate); empty when the causes were not counted.
   std::vector<double> cause_rate;
-  // "xy 0.41 height 0.10 ..." for the progress line: causes with a share.
+  // "root_xy 0.41 root_height 0.10 ..." for the progress line: causes with
+  // a share.
   std::string DescribeCauses() const;
   void Update(const RolloutStats& r);
 };

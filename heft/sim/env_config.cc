@@ -201,6 +201,8 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
           "in [0, 1]");
 }
 
+void UsePaperTerminations(config::EnvConfig* config) { config->mutable_termination()->set_root_xy_error_m(0.0); }
+
 double DisturbanceStrength(const config::DisturbanceCurriculum& c, double progress) {
   if (progress >= c.full_progress()) return 1.0;
   if (progress <= c.start_progress()) return 0.0;

@@ -21,6 +21,12 @@ void ValidateEnvConfig(const config::EnvConfig& config, const std::string& sourc
 // and validates. Throws heft::Error on any problem.
 config::EnvConfig LoadEnvConfig(const std::string& path);
 
+// Success under evaluation and WPC labeling is the paper's: "completes with
+// no termination" under its terminations, which have no horizontal term.
+// Clears the training aid termination.root_xy_error_m (the CPU configs');
+// e_XY reports the drift instead.
+void UsePaperTerminations(config::EnvConfig* config);
+
 // The disturbance curriculum's strength s in [0, 1] at training progress p
 // (see DisturbanceCurriculum in env.proto).
 double DisturbanceStrength(const config::DisturbanceCurriculum& curriculum, double progress);

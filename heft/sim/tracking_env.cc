@@ -129,7 +129,7 @@ const double* TrackingEnv::applied_force(int side) const {
 }
 
 void TrackingEnv::ApplyModelRandomization() {
-  randomizer_.Sample(rng_, &dr_, disturbance_);
+  randomizer_.Sample(rng_, &dr_, disturbance_strength_);
   std::vector<double>& extra = torque_;  // scratch before the episode starts
   const bool standby = config_.pd().gain_set() == config::PdConfig::STANDBY;
   const double kp_gain = standby ? robot_.spec().standby_kp_scale() : 1.0;
@@ -165,7 +165,7 @@ void TrackingEnv::Reset(int motion, int start_frame, const EnvOutputs& out) {
   cause_ = TerminationCause::kNone;
   episode_return_ = 0;
 
-  disturbance_ = DisturbanceStrength(config_.disturbance_curriculum(), shared_->progress);
+  disturbance_strength_ = DisturbanceStrength(config_.disturbance_curriculum(), shared_->progress);
   ApplyModelRandomization();
   mj_resetData(model_, data_);
   physics_warnings_seen_ = 0;
@@ -229,7 +229,7 @@ void TrackingEnv::PushHistory() {
   const Vec3 g = ProjectedGravity(q);
   const auto& noise = config_.observation_noise();
   const bool noisy = noise.enabled();
-  const double s = disturbance_;
+  const double s = disturbance_strength_;
   auto n = [&](double scale) { return noisy ? rng_.Uniform(-scale, scale) * s : 0.0; };
   for (int i = 0; i < 3; ++i) f[i] = state_.root_ang_vel_local[i] + n(noise.gyro());
   for (int i = 0; i < 3; ++i) f[3 + i] = g[i] + n(noise.gravity());
@@ -268,7 +268,7 @@ void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
   if (since_reset >= next_push_s_) {
     const auto& dr = config_.randomization();
     double* qvel = data_->qvel + robot_.root_dof_adr();
-    const double lin = disturbance_ * dr.push_max_linear_mps(), ang = disturbance_ * dr.push_max_angular_rps();
+    const double lin = disturbance_strength_ * dr.push_max_linear_mps(), ang = disturbance_strength_ * dr.push_max_angular_rps();
     qvel[0] += rng_.Uniform(-lin, lin);
     qvel[1] += rng_.Uniform(-lin, lin);
     for (int i = 3; i < 6; ++i) qvel[i] += rng_.Uniform(-ang, ang);

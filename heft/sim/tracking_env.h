@@ -85,7 +85,7 @@ enum class TerminationCause : uint8_t {
   kGravity,         // ||g - g_ref|| > gravity_error
   kKeypointHeight,  // a termination keypoint's height error > keypoint_height_error_m
 };
-constexpr int kNumTerminationCauses = 6;
+constexpr int kNumTerminationCauses = static_cast<int>(TerminationCause::kKeypointHeight) + 1;
 // "none", "physics", "root_height", "root_xy", "gravity", "keypoint_height".
 const char* TerminationCauseName(TerminationCause cause);
 
@@ -178,7 +178,7 @@ class TrackingEnv {
   double episode_return_ = 0;
   double next_push_s_ = 0;
   // The disturbance curriculum's strength for this episode (set at Reset).
-  double disturbance_ = 1.0;
+  double disturbance_strength_ = 1.0;
   int physics_warnings_seen_ = 0;
 
   RobotStateBuffer state_;

@@ -198,6 +198,10 @@ config::EnvConfig LabelingEnvConfig(const config::EnvConfig& expert_env_config, 
   c.mutable_randomization()->set_push_max_angular_rps(0.0);
   // A rollout ends at its window's end, never on the training time limit.
   c.mutable_termination()->set_max_episode_s(1e6);
+  // Algorithm 1's "completes with no termination" is under the paper's
+  // terminations (an expert trained with a horizontal-error term labels
+  // the same caps as one without).
+  UsePaperTerminations(&c);
   auto* p = c.mutable_payload();
   p->set_enabled(true);
   p->clear_caps_file();

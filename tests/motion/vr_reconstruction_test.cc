@@ -2,12 +2,16 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 
 #include <Eigen/Dense>
 
 #include "heft/common/error.h"
 #include "heft/common/math.h"
+#include "heft/common/paths.h"
+#include "heft/motion/bvh.h"
+#include "heft/motion/retarget.h"
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/clip_kinematics.h"
 #include "heft/motion/reconstruction.h"
@@ -329,6 +333,95 @@ TEST(Reconstruction, RejectsAnEvenSmoothingWindow) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("smoothing_window: 4 (must be odd and >= 1)"), std::string::npos) << e.what();
   }
+}
+
+std::string CmuPath() { return SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh"; }
+
+Clip Cmu131(const RobotModel& robot) {
+  const HumanMotion human = BvhToHumanMotion(LoadBvhFile(CmuPath()), BvhImportOptions{});
+  return Retarget(robot, human, LoadRetargetConfig(SourcePath("configs/retarget/cmu_to_" + robot.name() + ".textproto")),
+                  nullptr);
+}
+
+// Real mocap: CMU 131_01 (a Michael-Jackson-style walk whose planted feet
+// swivel and glide) paired by the VR artifact simulator at 3 seeds. The
+// drift step used to take a planted foot's yaw change as drift and made
+// the clip worse than raw (G1 MPJPE 0.309 -> 0.669 m at seed 1). Measured
+// when written (means of seeds 1-3, raw -> reconstructed): G1 drift 0.415 ->
+// 0.098 m, MPJPE 0.230 -> 0.112 m; L7 drift 0.413 -> 0.131 m, MPJPE 0.232 ->
+// 0.136 m (the L7 misses the 0.5 MPJPE ratio: its residual is feet
+// that glide while low and gaps with no planted foot).
+TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
+  if (!std::filesystem::exists(CmuPath())) GTEST_SKIP() << "CMU sample not found at " << CmuPath();
+  for (const std::string name : {"g1", "l7"}) {
+    const auto robot = RobotModel::Load(testing::RobotSpec(name));
+    const Clip clean = Cmu131(*robot);
+    double raw_drift = 0, rec_drift = 0, raw_mpjpe = 0, rec_mpjpe = 0;
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      const Clip raw = SimulateVrArtifacts(*robot, clean, config::VrArtifactConfig(), seed);
+      ReconstructionReport report;
+      const Clip rec = ReconstructClipWithReport(*robot, raw, {}, &report);
+      const double a = FinalRootDrift(raw, clean), b = FinalRootDrift(rec, clean);
+      const double m0 = Mpjpe(raw, clean), m1 = Mpjpe(rec, clean);
+      std::printf("[ reconstruction ] %s 131_01 seed %d: drift %.3f -> %.3f m, MPJPE %.3f -> %.3f m, %s\n",
+                  name.c_str(), static_cast<int>(seed), a, b, m0, m1,
+                  report.trusted ? "trusted" : ("untrusted: " + report.reason).c_str());
+      EXPECT_TRUE(report.trusted) << name << " seed " << seed << ": " << report.reason;
+      EXPECT_LT(m1, m0) << name << " seed " << seed;
+      EXPECT_LT(b, a) << name << " seed " << seed;
+      raw_drift += a;
+      rec_drift += b;
+      raw_mpjpe += m0;
+      rec_mpjpe += m1;
+    }
+    EXPECT_LE(rec_drift, 0.5 * raw_drift) << name;
+    EXPECT_LE(rec_mpjpe, (name == "g1" ? 0.5 : 0.7) * raw_mpjpe) << name;
+  }
+}
+
+// A clip built to fool the stance detector: a standing robot whose feet
+// glide with the root at 0.3 or 0.5 m/s (foot skate far beyond the drift
+// prior). The trust check rejects the correction, and the conservative
+// cleanup is no worse than raw.
+TEST(Reconstruction, FallsBackWhenGlidingFeetFoolTheStanceDetector) {
+  const auto robot = G1();
+  for (double speed : {0.3, 0.5}) {
+    Clip clean = MakeStandingClip(*robot, 8.0);
+    for (int f = 0; f < clean.num_frames; ++f) clean.root_pos[3 * f] += speed * f / clean.fps;
+    ComputeClipKinematics(*robot, &clean);
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      const Clip raw = SimulateVrArtifacts(*robot, clean, config::VrArtifactConfig(), seed);
+      ReconstructionReport report;
+      const Clip rec = ReconstructClipWithReport(*robot, raw, {}, &report);
+      EXPECT_FALSE(report.trusted) << speed << " m/s seed " << seed;
+      EXPECT_FALSE(report.reason.empty());
+      EXPECT_LE(Mpjpe(rec, clean), Mpjpe(raw, clean) + 1e-3) << speed << " m/s seed " << seed;
+      EXPECT_LE(FinalRootDrift(rec, clean), FinalRootDrift(raw, clean) + 1e-3) << speed << " m/s seed " << seed;
+      // ReconstructClip is the same without the report.
+      EXPECT_EQ(ReconstructClip(*robot, raw, {}).root_pos, rec.root_pos);
+    }
+  }
+}
+
+TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
+  const auto robot = G1();
+  auto message = [&](const config::ReconstructionConfig& cfg) {
+    try {
+      ReconstructClip(*robot, MakeStandingClip(*robot, 0.5), cfg);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  config::ReconstructionConfig c;
+  c.set_stance_gate_sigmas(0);
+  EXPECT_NE(message(c).find("stance_gate_sigmas: 0 (must be > 0)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_trust_max_dropped_fraction(1.5);
+  EXPECT_NE(message(c).find("trust_max_dropped_fraction: 1.5 (must be in [0, 1])"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_double_support_half_window(0);
+  EXPECT_NE(message(c).find("double_support_half_window: 0 (must be >= 1)"), std::string::npos) << message(c);
 }
 
 TEST(Reconstruction, MetricsMatchHandComputedValues) {

@@ -43,7 +43,6 @@ config::TrainConfig Tiny(const std::string& run_dir) {
   return c;
 }
 
-// Every shipped train config loads (robot, env, overrides, budget).
 // The progress line and TensorBoard say why episodes ended: one env lifted
 // 0.5 m (root height), one moved 0.4 m sideways past a 0.3 m horizontal
 // threshold (root_xy), one left to stand (no termination).
@@ -78,6 +77,7 @@ TEST(Train, EpisodeStatisticsCountTerminationsByCause) {
   EXPECT_EQ(means.DescribeCauses(), "root_height 0.50 root_xy 0.50");
 }
 
+// Every shipped train config loads (robot, env, overrides, budget).
 TEST(TrainConfig, EveryShippedConfigLoads) {
   int loaded = 0;
   for (const auto& e : std::filesystem::directory_iterator(SourcePath("configs/train"))) {

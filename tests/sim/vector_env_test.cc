@@ -298,9 +298,6 @@ TEST(VectorEnv, ResidualActionsTargetTheRawReferencesJoints) {
   }
 }
 
-// A teacher-only history (teacher_proprio_history_steps [0],
-// teacher_previous_actions 1): the teacher's proprio blocks are the
-// student's newest frame and newest action, value for value.
 // disturbance_curriculum: before its start an episode is drawn with the
 // nominal model (friction, gains, delay), no observation noise and no push;
 // at full progress the same config randomizes.
@@ -354,6 +351,9 @@ TEST(VectorEnv, TheDisturbanceCurriculumHoldsDisturbancesOffUntilItsStart) {
   EXPECT_GT(on.max_root_speed, 0.1);
 }
 
+// A teacher-only history (teacher_proprio_history_steps [0],
+// teacher_previous_actions 1): the teacher's proprio blocks are the
+// student's newest frame and newest action, value for value.
 TEST(VectorEnv, ATeacherOnlyHistoryIsTheStudentsNewestFrameAndAction) {
   auto robot = LoadRobot("g1");
   auto c = QuietConfig(*robot);

@@ -171,12 +171,15 @@ TEST(WindowSplit, RejectsWindowsOutOfRangeAndOffTheFrameGrid) {
 // ---- The labeling env ----
 
 TEST(LabelingEnv, TurnsObservationNoiseRandomizationAndPushesOff) {
-  const auto expert = testing::TestExpertEnvConfig();
+  auto expert = testing::TestExpertEnvConfig();
+  expert.mutable_termination()->set_root_xy_error_m(0.5);  // a CPU training aid
   ASSERT_TRUE(expert.observation_noise().enabled());
   ASSERT_TRUE(expert.randomization().enabled());
   SearchSettings s = testing::TestSettings();
   s.ramp_s = 0.5;
   const auto c = LabelingEnvConfig(expert, s, 7, 2);
+  // Algorithm 1's "no termination" is the paper's: no horizontal term.
+  EXPECT_EQ(c.termination().root_xy_error_m(), 0.0);
   EXPECT_FALSE(c.observation_noise().enabled());
   EXPECT_FALSE(c.randomization().enabled());
   EXPECT_EQ(c.randomization().push_max_linear_mps(), 0.0);
