@@ -10,6 +10,7 @@
 //   checkout; skipped with a message when absent) and two CMU-style clips
 //   made from it: time-reversed, and its middle 270 frames.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -148,7 +149,9 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
                 g.worst.empty() ? "" : fmt::format("{} {:.2f}", g.worst, g.worst_ratio).c_str());
   };
   for (const auto& g : groups) row(g);
-  auto ratio = [](double rec, double raw) { return raw > 0 ? rec / raw : 0.0; };
+  // nan where a group has no clips (no mocap without the BVH), so a parser
+  // cannot read a skipped group as a pass.
+  auto ratio = [](double rec, double raw) { return raw > 0 ? rec / raw : std::nan(""); };
   // The ratios are of sums over the group's clips (reconstructed / raw).
   std::printf("drift_ratio_mocap=%.3f mpjpe_ratio_mocap=%.3f drift_ratio_procedural=%.3f mpjpe_ratio_procedural=%.3f "
               "worse_clips=%d untrusted_clips=%d mocap_clips=%d procedural_clips=%d\n",

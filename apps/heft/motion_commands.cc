@@ -187,6 +187,7 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
                 compared, drift_raw / compared, drift_rec / compared, mpjpe_raw / compared, mpjpe_rec / compared);
     std::printf("%d of %d clips ended worse than their raw stream (drift or MPJPE)\n", worse, compared);
   }
+  if (!rc.remove_drift()) std::printf("drift step off (remove_drift: false): ");
   std::printf("drift correction trusted on %zu of %zu clips", lib->size() - untrusted.size(), lib->size());
   for (size_t k = 0; k < untrusted.size(); ++k) std::printf("%s%s", k == 0 ? "; conservative cleanup for " : ", ", untrusted[k].c_str());
   std::printf("\n");

@@ -426,6 +426,12 @@ std::string CheckTrust(const Correction& c, const DriftPrior& prior, const confi
     report->envelope_ratio = std::max(report->envelope_ratio, std::hypot(c.cx[f], c.cy[f]) / envelope);
   }
   report->final_shift_m = t > 0 ? std::hypot(c.cx[t - 1], c.cy[t - 1]) : 0.0;
+  // Too few planted-foot frames (a hop, a run, a clip in the air): the
+  // correction would be the priors alone.
+  const double anchor_s = report->anchor_frames * prior.dt;
+  if (anchor_s < config.trust_min_anchor_s()) {
+    return fmt::format("{:.2f} s of planted-foot anchors (< {} s)", anchor_s, config.trust_min_anchor_s());
+  }
   if (report->stance_frames > 0 &&
       report->dropped_frames > config.trust_max_dropped_fraction() * report->stance_frames) {
     return fmt::format("double-support check dropped {} of {} stance frames (> {})", report->dropped_frames,
@@ -518,7 +524,7 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
   }
   positive("drift_prior_yaw_rad_per_sqrt_s", c.drift_prior_yaw_rad_per_sqrt_s());
   positive("stance_yaw_sigma_rad", c.stance_yaw_sigma_rad());
-  nonnegative("trust_heading_slack_rad", c.trust_heading_slack_rad());
+  positive("trust_heading_slack_rad", c.trust_heading_slack_rad());  // the envelope at t = 0
   positive("double_support_max_change_m", c.double_support_max_change_m());
   positive("stance_gate_window_s", c.stance_gate_window_s());
   positive("stance_gate_sigmas", c.stance_gate_sigmas());
@@ -528,7 +534,8 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
   positive("trust_window_s", c.trust_window_s());
   positive("trust_max_roughness", c.trust_max_roughness());
   positive("trust_envelope_sigmas", c.trust_envelope_sigmas());
-  nonnegative("trust_envelope_slack_m", c.trust_envelope_slack_m());
+  positive("trust_envelope_slack_m", c.trust_envelope_slack_m());  // the envelope at t = 0
+  nonnegative("trust_min_anchor_s", c.trust_min_anchor_s());
   if (!(c.trust_max_dropped_fraction() >= 0.0 && c.trust_max_dropped_fraction() <= 1.0)) {
     ThrowError("ReconstructionConfig field trust_max_dropped_fraction: {} (must be in [0, 1])",
                c.trust_max_dropped_fraction());

@@ -64,17 +64,19 @@ struct ReconstructionReport {
 //        trust_envelope_sigmas * sigma_yaw * sqrt(t) +
 //        trust_heading_slack_rad (planted feet that swivel, as in real
 //        mocap, make it rough: then psi = 0, report.heading_reason says why);
-//     6. least squares for c_t: each remaining stance interval keeps its
-//        foot (rotated by psi about the root) at one xy position
-//        (stance_position_sigma_m), c is a random walk with the prior
+//     6. least squares for c_t: each remaining stance interval, cut into
+//        segments of at most 0.5 s (25 frames) softly tied end to end,
+//        keeps its foot (rotated by psi about the root) at one xy position
+//        per segment (stance_position_sigma_m), c is a random walk with the prior
 //        (c_0 = 0, one bias velocity), and the corrected root's
 //        acceleration is small (root_accel_mps2);
 //     7. trust check against the prior, without a reference: the
 //        correction's roughness (RMS change over trust_window_s windows /
 //        the prior's) <= trust_max_roughness, |c_t| <=
 //        trust_envelope_sigmas * sigma * sqrt(2 t) + bias * t +
-//        trust_envelope_slack_m, and step 3 dropped at most
-//        trust_max_dropped_fraction of the candidates. On failure neither c
+//        trust_envelope_slack_m, step 3 dropped at most
+//        trust_max_dropped_fraction of the candidates, and at least
+//        trust_min_anchor_s foot-seconds of anchors remain. On failure neither c
 //        nor psi is applied (report.trusted = false, report.reason says
 //        why): the output is the conservative cleanup, steps (b), (c) only;
 // (b) zero-phase moving average (smoothing_window frames, shrunk at the

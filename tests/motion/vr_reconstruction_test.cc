@@ -403,6 +403,27 @@ TEST(Reconstruction, FallsBackWhenGlidingFeetFoolTheStanceDetector) {
   }
 }
 
+// A clip with no planted foot to anchor on (both feet lifted 0.3 m above
+// their lowest height for all but its first 0.2 s, as in a long flight
+// phase): the correction would be the priors alone, so it is not trusted.
+TEST(Reconstruction, TooFewAnchorsFallBack) {
+  const auto robot = G1();
+  Clip clean = MakeStandingClip(*robot, 4.0);
+  for (int f = 10; f < clean.num_frames; ++f) clean.root_pos[3 * f + 2] += 0.3;
+  ComputeClipKinematics(*robot, &clean);
+  const Clip raw = SimulateVrArtifacts(*robot, clean, config::VrArtifactConfig(), 1);
+  ReconstructionReport report;
+  ReconstructClipWithReport(*robot, raw, {}, &report);
+  EXPECT_FALSE(report.trusted);
+  EXPECT_NE(report.reason.find("planted-foot anchors"), std::string::npos) << report.reason;
+  // It is this check that rejects it: without it the priors-only
+  // correction passes the other checks.
+  config::ReconstructionConfig no_minimum;
+  no_minimum.set_trust_min_anchor_s(0.0);
+  ReconstructClipWithReport(*robot, raw, no_minimum, &report);
+  EXPECT_TRUE(report.trusted) << report.reason;
+}
+
 TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
   const auto robot = G1();
   auto message = [&](const config::ReconstructionConfig& cfg) {
@@ -419,6 +440,9 @@ TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
   c = config::ReconstructionConfig();
   c.set_trust_max_dropped_fraction(1.5);
   EXPECT_NE(message(c).find("trust_max_dropped_fraction: 1.5 (must be in [0, 1])"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_trust_envelope_slack_m(0);  // the envelope at t = 0 would be 0
+  EXPECT_NE(message(c).find("trust_envelope_slack_m: 0"), std::string::npos) << message(c);
   c = config::ReconstructionConfig();
   c.set_double_support_half_window(0);
   EXPECT_NE(message(c).find("double_support_half_window: 0 (must be >= 1)"), std::string::npos) << message(c);
