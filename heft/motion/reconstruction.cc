@@ -196,6 +196,22 @@ int CheckDoubleSupport(const RobotModel& robot, const Clip& est, const DriftPrio
   return dropped;
 }
 
+// Calls fn(a, b) for each maximal run of frames [a, b] in which foot `side`
+// is in `stance` ([T][2] flags).
+template <typename Fn>
+void ForEachStanceInterval(const std::vector<uint8_t>& stance, int t, int side, Fn fn) {
+  for (int a = 0; a < t;) {
+    if (!stance[2 * a + side]) {
+      ++a;
+      continue;
+    }
+    int b = a;
+    while (b + 1 < t && stance[2 * (b + 1) + side]) ++b;
+    fn(a, b);
+    a = b + 1;
+  }
+}
+
 // Step (a) 4: drops stance frames whose foot moves more over the centred
 // window (within its stance interval) than the drift prior allows. Returns
 // the number of foot-frames dropped.
@@ -206,13 +222,7 @@ int GateStance(const RobotModel& robot, const Clip& est, const DriftPrior& prior
   const std::vector<uint8_t> in = *stance;
   int gated = 0;
   for (int s = 0; s < 2; ++s) {
-    for (int a = 0; a < t;) {
-      if (!in[2 * a + s]) {
-        ++a;
-        continue;
-      }
-      int b = a;
-      while (b + 1 < t && in[2 * (b + 1) + s]) ++b;
+    ForEachStanceInterval(in, t, s, [&](int a, int b) {
       for (int f = a; f <= b; ++f) {
         const int w0 = std::max(a, f - half), w1 = std::min(b, f + half);
         if (w1 - w0 < 2) continue;
@@ -225,8 +235,7 @@ int GateStance(const RobotModel& robot, const Clip& est, const DriftPrior& prior
           ++gated;
         }
       }
-      a = b + 1;
-    }
+    });
   }
   return gated;
 }
@@ -249,18 +258,10 @@ std::vector<Segment> StanceSegments(const std::vector<uint8_t>& stance, int t) {
   constexpr int kSegment = 25;
   std::vector<Segment> seg;
   for (int s = 0; s < 2; ++s) {
-    for (int a = 0; a < t;) {
-      if (!stance[2 * a + s]) {
-        ++a;
-        continue;
-      }
-      int b = a;
-      while (b + 1 < t && stance[2 * (b + 1) + s]) ++b;
-      if (b > a) {
-        for (int k = a; k <= b; k += kSegment) seg.push_back({s, k, std::min(b, k + kSegment - 1), k > a});
-      }
-      a = b + 1;
-    }
+    ForEachStanceInterval(stance, t, s, [&](int a, int b) {
+      if (b == a) return;
+      for (int k = a; k <= b; k += kSegment) seg.push_back({s, k, std::min(b, k + kSegment - 1), k > a});
+    });
   }
   return seg;
 }

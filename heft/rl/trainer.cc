@@ -365,11 +365,12 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
         eta = std::min(eta, (config.max_iterations() - (iteration - start_iteration)) * per_it);
       }
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
+      const std::string causes = episodes.DescribeCauses();
       log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f}{} | "
                 "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s other {:.2f}s{}",
                 PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate,
-                episodes.DescribeCauses().empty() ? "" : " (" + episodes.DescribeCauses() + ")", stats.value_loss,
+                causes.empty() ? "" : " (" + causes + ")", stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
                 rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }
