@@ -15,6 +15,6 @@ endif()
 
 # Training: torch stays private to heft_rl (its public headers are torch-free).
 heft_module(NAME rl
-  SOURCES blas_threads.cc gae.cc tensorboard_writer.cc rma_learner.cc trainer.cc learner_benchmark.cc
+  SOURCES blas_threads.cc gae.cc tensorboard_writer.cc rma_learner.cc rollout_buffer.cc trainer.cc learner_benchmark.cc
   PUBLIC_DEPS heft::rl_deploy heft::sim heft::common heft::proto
   PRIVATE_DEPS ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})

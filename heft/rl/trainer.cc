@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <filesystem>
+#include <thread>
 
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
@@ -13,6 +15,7 @@
 #include "heft/motion/motion_library.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/rma_learner.h"
+#include "heft/rl/rollout_buffer.h"
 #include "heft/rl/tensorboard_writer.h"
 #include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
@@ -25,6 +28,19 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using config::TrainConfig;
+
+// The overlapped mode's acting copy draws its action noise from its own
+// stream: the training seed mixed with this constant (the golden ratio's
+// bits), so it never repeats the learner's minibatch stream.
+constexpr uint64_t kActingSeedSalt = 0x9e3779b97f4a7c15ull;
+
+// Joins the thread it holds when the scope ends, however it ends.
+struct JoinOnExit {
+  std::thread thread;
+  ~JoinOnExit() {
+    if (thread.joinable()) thread.join();
+  }
+};
 
 }  // namespace
 
@@ -187,6 +203,13 @@ void FinishTrainConfig(TrainConfig* c, const std::string& source) {
   fail_if(c->torch_threads() < 1, "torch_threads", c->torch_threads(), ">= 1");
   fail_if(c->max_frames() < 0, "max_frames", static_cast<double>(c->max_frames()), ">= 0");
   fail_if(c->max_minutes() < 0, "max_minutes", c->max_minutes(), ">= 0");
+  // The BLAS pool is process-wide and acting sets it to one thread: an
+  // update on more threads would have its pool changed under it.
+  if (c->overlap_rollout_with_update() && c->torch_threads() != 1) {
+    ThrowError("{}: field torch_threads: value {}: overlap_rollout_with_update needs torch_threads 1 (the update and "
+               "the rollout thread share one BLAS pool)",
+               source, c->torch_threads());
+  }
   if (c->max_frames() == 0 && c->max_iterations() == 0 && c->max_minutes() == 0) {
     ThrowError("{}: no budget: set max_frames, max_iterations or max_minutes", source);
   }
@@ -309,6 +332,55 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   EpisodeMeans episodes;
   double next_timed_checkpoint_s = 60.0 * config.checkpoint_every_minutes();
   double previous_bookkeeping_s = 0;
+  const int64_t steps_per_iteration = static_cast<int64_t>(config.ppo().rollout_length()) * n;
+
+  // Overlapped mode: an acting copy of the learner (its own random stream,
+  // no rollout storage of its own) collects the next rollout into a buffer
+  // on a second thread while the learner updates on the last one.
+  const bool overlap = config.overlap_rollout_with_update();
+  if (overlap && config.torch_threads() != 1) {
+    ThrowError("{}: field torch_threads: value {}: overlap_rollout_with_update needs torch_threads 1",
+               config.run_dir(), config.torch_threads());
+  }
+  std::unique_ptr<RmaLearner> actor;
+  std::unique_ptr<RolloutBuffer> buffer;
+  RolloutStats buffered_stats;  // the buffered rollout's
+  bool have_buffered = false;
+  if (overlap) {
+    config::PpoConfig acting_ppo = config.ppo();
+    acting_ppo.set_rollout_length(1);
+    actor = std::make_unique<RmaLearner>(config.network(), acting_ppo, dims, n, config.seed() ^ kActingSeedSalt,
+                                         config.torch_threads());
+    actor->SetPhase(phase);
+    buffer = std::make_unique<RolloutBuffer>(dims, config.ppo().rollout_length(), n);
+  }
+  // One rollout with `policy`'s frozen parameters into `buffer`.
+  auto collect = [&](RmaLearner& policy, RolloutStats& stats) {
+    buffer->Begin(phase == TrainConfig::TEACHER);
+    for (int t = 0; t < buffer->steps(); ++t) {
+      const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+      const auto t0 = Clock::now();
+      buffer->RecordInputs(t, obs);
+      policy.Sample(obs, n, buffer->actions(t), buffer->action_mean(t), buffer->log_prob(t), nullptr);
+      const auto t1 = Clock::now();
+      env.Step(buffer->actions(t));
+      stats.env_seconds += std::chrono::duration<double>(Clock::now() - t1).count();
+      stats.act_seconds += std::chrono::duration<double>(t1 - t0).count();
+      buffer->RecordResults(t, env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
+      stats.AddStep(env);
+    }
+    buffer->RecordLast(env.critic_obs());
+  };
+  // Whether the budget ends with the next update, so that no rollout is
+  // collected for an iteration that will not run (a time budget: when the
+  // last iteration's time would cross it).
+  double last_iteration_s = 0;
+  auto ends_after_next_update = [&] {
+    return (config.max_frames() > 0 && frames + steps_per_iteration >= config.max_frames()) ||
+           (config.max_iterations() > 0 && iteration + 1 - start_iteration >= config.max_iterations()) ||
+           (config.max_minutes() > 0 && elapsed_s() + last_iteration_s >= 60.0 * config.max_minutes());
+  };
+
   while (true) {
     // Budget.
     const bool frames_done = config.max_frames() > 0 && frames >= config.max_frames();
@@ -319,32 +391,92 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     const auto iteration_start = Clock::now();
     // WPC progress p (a resumed run continues from where it stopped).
     progress = TrainingProgress(config, frames, iteration - start_iteration, elapsed_s(), start_progress);
-    env.SetProgress(progress);
 
-    // Rollout.
     RolloutStats rollout;
-    while (!learner.RolloutFull()) {
-      const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
-      const auto t0 = Clock::now();
-      learner.Act(obs, actions.data());
-      const auto t1 = Clock::now();
-      env.Step(actions.data());
-      rollout.env_seconds += std::chrono::duration<double>(Clock::now() - t1).count();
-      rollout.act_seconds += std::chrono::duration<double>(t1 - t0).count();
-      learner.Record(env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
-      rollout.AddStep(env);
+    UpdateStats stats;
+    double update_s = 0;
+    if (!overlap) {
+      env.SetProgress(progress);
+      while (!learner.RolloutFull()) {
+        const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+        const auto t0 = Clock::now();
+        learner.Act(obs, actions.data());
+        const auto t1 = Clock::now();
+        env.Step(actions.data());
+        rollout.env_seconds += std::chrono::duration<double>(Clock::now() - t1).count();
+        rollout.act_seconds += std::chrono::duration<double>(t1 - t0).count();
+        learner.Record(env.rewards(), env.terminated(), env.truncated(), env.final_critic_obs());
+        rollout.AddStep(env);
+      }
+      const ObsBatch last{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
+      const auto update_start = Clock::now();
+      stats = learner.Update(last);
+      update_s = std::chrono::duration<double>(Clock::now() - update_start).count();
+      // Other: the iteration so far less env, act and update, plus the
+      // previous iteration's logging and checkpointing.
+      rollout.other_seconds = std::chrono::duration<double>(Clock::now() - iteration_start).count() - update_s -
+                              rollout.env_seconds - rollout.act_seconds + previous_bookkeeping_s;
+    } else {
+      // The rollout trained on now: collected during the previous update,
+      // or (the first of a sitting) now, with the current parameters.
+      double serial_s = 0;
+      if (!have_buffered) {
+        actor->ImportTensors(learner.ExportTensors(), "learner");
+        env.SetProgress(progress);
+        buffered_stats = RolloutStats();
+        collect(*actor, buffered_stats);
+        serial_s = buffered_stats.env_seconds + buffered_stats.act_seconds;
+      }
+      learner.AddSegment(0, buffer->segment());  // copies what it keeps
+      rollout = buffered_stats;
+      // The next rollout acts with these parameters (from before this
+      // update) while the update runs.
+      const bool collect_next = !ends_after_next_update();
+      RolloutStats next_stats;
+      std::exception_ptr collect_error, update_error;
+      {
+        JoinOnExit collector;
+        if (collect_next) {
+          actor->ImportTensors(learner.ExportTensors(), "learner");
+          env.SetProgress(TrainingProgress(config, frames + steps_per_iteration, iteration + 1 - start_iteration,
+                                           elapsed_s(), start_progress));
+          collector.thread = std::thread([&] {
+            try {
+              collect(*actor, next_stats);
+            } catch (...) {
+              collect_error = std::current_exception();
+            }
+          });
+        }
+        const auto update_start = Clock::now();
+        try {
+          stats = learner.UpdateFromSegments();
+        } catch (...) {
+          update_error = std::current_exception();
+        }
+        update_s = std::chrono::duration<double>(Clock::now() - update_start).count();
+      }
+      if (update_error) std::rethrow_exception(update_error);
+      if (collect_error) std::rethrow_exception(collect_error);
+      buffered_stats = next_stats;
+      have_buffered = collect_next;
+      // The profile: env and act of the rollouts collected during this
+      // iteration (the first one's, if it was, and the one collected during
+      // the update); other = the iteration less those serial seconds and
+      // the longer of the update and the rollout it overlapped, plus the
+      // previous iteration's logging and checkpointing.
+      const double overlapped_s = std::max(update_s, next_stats.env_seconds + next_stats.act_seconds);
+      const double first_env_s = serial_s > 0 ? rollout.env_seconds : 0.0;
+      const double first_act_s = serial_s > 0 ? rollout.act_seconds : 0.0;
+      rollout.env_seconds = first_env_s + next_stats.env_seconds;
+      rollout.act_seconds = first_act_s + next_stats.act_seconds;
+      rollout.other_seconds = std::chrono::duration<double>(Clock::now() - iteration_start).count() - serial_s -
+                              overlapped_s + previous_bookkeeping_s;
     }
-    const ObsBatch last{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
-    const auto update_start = Clock::now();
-    const UpdateStats stats = learner.Update(last);
     const auto update_end = Clock::now();
-    const double update_s = std::chrono::duration<double>(update_end - update_start).count();
-    // Other: the iteration so far less env, act and update, plus the previous
-    // iteration's logging and checkpointing.
-    rollout.other_seconds = std::chrono::duration<double>(update_end - iteration_start).count() - update_s -
-                            rollout.env_seconds - rollout.act_seconds + previous_bookkeeping_s;
+    last_iteration_s = std::chrono::duration<double>(update_end - iteration_start).count() + previous_bookkeeping_s;
     ++iteration;
-    const int64_t steps = static_cast<int64_t>(config.ppo().rollout_length()) * n;
+    const int64_t steps = steps_per_iteration;
     frames += steps;
     rollout.samples = steps;
 
@@ -367,12 +499,12 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
       const std::string causes = episodes.DescribeCauses();
       log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f}{} | "
-                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s other {:.2f}s{}",
+                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s{} other {:.2f}s{}",
                 PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate,
                 causes.empty() ? "" : " (" + causes + ")", stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
-                rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
+                overlap ? " (overlapped)" : "", rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
     }
     bool saved = false;
     if (config.checkpoint_every() > 0 && iteration % config.checkpoint_every() == 0) {

@@ -7,7 +7,9 @@
 // it (best mean return 28.8), and so does inverting the clip's pessimism
 // (max instead of min: best 69.5). Removing the clip entirely still learns
 // this easy task; the hand-computed surrogate test (ppo_math_test.cc)
-// catches that.
+// catches that. The same budget holds for rollouts collected one parameter
+// version behind (the trainer's overlap_rollout_with_update).
+#include <algorithm>
 #include <cmath>
 #include <deque>
 #include <cstdio>
@@ -18,6 +20,7 @@
 
 #include "heft/common/rng.h"
 #include "heft/rl/rma_learner.h"
+#include "heft/rl/rollout_buffer.h"
 #include "heft/robot/robot_model.h"
 
 namespace heft {
@@ -123,8 +126,21 @@ class CartPoleEnvs {
   std::vector<uint8_t> terminated_, truncated_;
 };
 
-TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
-  constexpr int kEnvs = 32, kMaxIterations = 150;
+enum class Collection {
+  // Act -> Record -> Update with the learner's own policy (the paper's PPO).
+  kSynchronous,
+  // The embedded trainer's overlapped mode: each rollout is collected by an
+  // acting copy holding the parameters from before the last update (one
+  // version behind) into a RolloutBuffer, and trained on through
+  // AddSegment / UpdateFromSegments. Here the two run in turn; the trainer
+  // runs them on two threads, with the same arithmetic.
+  kOneVersionBehind,
+};
+
+// Iterations until the mean return of the last 32 finished episodes reaches
+// 200, or -1 within the budget.
+int IterationsToBalance(Collection mode) {
+  constexpr int kEnvs = 32, kMaxIterations = 150, kSteps = 32;
   constexpr double kThreshold = 200.0;
   config::NetworkConfig net;
   for (int h : {64, 64}) {
@@ -133,7 +149,7 @@ TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
   }
   net.add_init_noise_std(0.5);
   config::PpoConfig ppo;
-  ppo.set_rollout_length(32);
+  ppo.set_rollout_length(kSteps);
   // A fixed learning rate and many epochs per rollout: the trust region
   // comes from the ratio clip alone (an adaptive KL schedule would mask a
   // broken clip).
@@ -147,36 +163,76 @@ TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
   dims.critic_obs = 5;
   dims.actions = 1;
   RmaLearner learner(net, ppo, dims, kEnvs, /*seed=*/3, /*torch_threads=*/1);
+  RmaLearner actor(net, ppo, dims, kEnvs, /*seed=*/4, /*torch_threads=*/1);
+  RolloutBuffer ready(dims, kSteps, kEnvs), next(dims, kSteps, kEnvs);
   CartPoleEnvs envs(kEnvs, 11);
   std::vector<float> actions(kEnvs);
   // The mean return of the last 32 finished episodes.
   std::deque<double> recent;
-  double best = 0, last_mean = 0;
-  int crossed_at = -1;
-  for (int it = 0; it < kMaxIterations && crossed_at < 0; ++it) {
-    int count = 0;
-    while (!learner.RolloutFull()) {
-      learner.Act(ObsBatch{envs.obs(), nullptr, nullptr, envs.obs()}, actions.data());
-      envs.Step(actions.data());
-      learner.Record(envs.rewards(), envs.terminated(), envs.truncated(), envs.final_obs());
-      for (double r : envs.finished_returns()) {
-        recent.push_back(r);
-        if (recent.size() > 32) recent.pop_front();
-        ++count;
-      }
+  int count = 0;
+  auto count_finished = [&] {
+    for (double r : envs.finished_returns()) {
+      recent.push_back(r);
+      if (recent.size() > 32) recent.pop_front();
+      ++count;
     }
-    learner.Update(ObsBatch{envs.obs(), nullptr, nullptr, envs.obs()});
+  };
+  auto collect = [&](RolloutBuffer& buffer) {
+    buffer.Begin(false);
+    for (int t = 0; t < kSteps; ++t) {
+      const ObsBatch obs{envs.obs(), nullptr, nullptr, envs.obs()};
+      buffer.RecordInputs(t, obs);
+      actor.Sample(obs, kEnvs, buffer.actions(t), buffer.action_mean(t), buffer.log_prob(t), nullptr);
+      envs.Step(buffer.actions(t));
+      buffer.RecordResults(t, envs.rewards(), envs.terminated(), envs.truncated(), envs.final_obs());
+      count_finished();
+    }
+    buffer.RecordLast(envs.obs());
+  };
+  if (mode == Collection::kOneVersionBehind) {
+    actor.ImportTensors(learner.ExportTensors(), "learner");
+    collect(ready);
+  }
+  double best = 0, last_mean = 0;
+  for (int it = 0; it < kMaxIterations; ++it) {
+    count = 0;
+    if (mode == Collection::kSynchronous) {
+      while (!learner.RolloutFull()) {
+        learner.Act(ObsBatch{envs.obs(), nullptr, nullptr, envs.obs()}, actions.data());
+        envs.Step(actions.data());
+        learner.Record(envs.rewards(), envs.terminated(), envs.truncated(), envs.final_obs());
+        count_finished();
+      }
+      learner.Update(ObsBatch{envs.obs(), nullptr, nullptr, envs.obs()});
+    } else {
+      learner.AddSegment(0, ready.segment());
+      actor.ImportTensors(learner.ExportTensors(), "learner");
+      collect(next);  // acts with the parameters before this update
+      learner.UpdateFromSegments();
+      std::swap(ready, next);
+    }
     if (recent.size() == 32) {
       last_mean = 0;
       for (double r : recent) last_mean += r / 32.0;
       best = std::max(best, last_mean);
-      if (last_mean >= kThreshold) crossed_at = it;
+      if (last_mean >= kThreshold) {
+        std::printf("crossed %.0f at iteration %d\n", kThreshold, it);
+        return it;
+      }
     }
     if (it % 10 == 0) std::printf("iteration %3d: mean return of the last 32 episodes %.1f (%d finished now)\n", it, last_mean, count);
   }
-  std::printf("crossed %.0f at iteration %d (best mean return %.1f)\n", kThreshold, crossed_at, best);
-  EXPECT_GE(crossed_at, 0) << "PPO did not reach a mean return of " << kThreshold << " in " << kMaxIterations
-                           << " iterations (best " << best << ")";
+  std::printf("did not reach %.0f in %d iterations (best mean return %.1f)\n", kThreshold, kMaxIterations, best);
+  return -1;
+}
+
+TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
+  EXPECT_GE(IterationsToBalance(Collection::kSynchronous), 0) << "synchronous PPO did not balance the cart-pole";
+}
+
+TEST(PpoLearning, CartPoleAlsoLearnsWithRolloutsOneVersionBehind) {
+  EXPECT_GE(IterationsToBalance(Collection::kOneVersionBehind), 0)
+      << "PPO on rollouts one parameter version behind did not balance the cart-pole";
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 // AddSegment() / UpdateFromSegments() agree on normalization and
 // log-probabilities, merge observation statistics after the update, and
 // bootstrap time-outs like Record().
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -10,6 +11,7 @@
 
 #include "heft/common/error.h"
 #include "heft/rl/rma_learner.h"
+#include "heft/rl/rollout_buffer.h"
 
 namespace heft {
 namespace {
@@ -293,6 +295,70 @@ TEST(Segments, BadShapesThrow) {
   s.critic = nullptr;
   EXPECT_THROW(learner.AddSegment(0, s), Error);
   EXPECT_THROW(learner.UpdateFromSegments(), Error);  // no columns filled
+}
+
+// The embedded trainer's RolloutBuffer gives AddSegment what a hand-made
+// segment gives: the same rows, time-outs (a row both terminated and
+// truncated is a termination, not a time-out) and, in the TEACHER phase,
+// the student columns' sums instead of rows.
+TEST(RolloutBuffer, FillsTheSegmentAddSegmentTakes) {
+  const config::NetworkConfig net;
+  RmaLearner worker(net, Ppo(1, 1), Dims(), kEnvs, 8, 1);
+  std::mt19937 rng(9);
+  Data a = Rollout(worker, rng, kEnvs);
+  const int timeout_row = 1 * kEnvs + 2, both_row = 2 * kEnvs + 1;
+  a.truncated[timeout_row] = 1;
+  a.truncated[both_row] = 1;
+  a.terminated[both_row] = 1;
+  a.final_index = {timeout_row};
+  a.final_critic = Random(rng, kCritic, 2.0f, 3.0f);
+  std::vector<float> final_rows(static_cast<size_t>(kEnvs) * kCritic, -99.0f);
+  std::copy(a.final_critic.begin(), a.final_critic.end(), final_rows.begin() + 2 * kCritic);
+
+  for (const bool stats_only : {false, true}) {
+    RolloutBuffer buffer(Dims(), kT, kEnvs);
+    buffer.Begin(stats_only);
+    for (int t = 0; t < kT; ++t) {
+      const size_t r0 = static_cast<size_t>(t) * kEnvs;
+      buffer.RecordInputs(t, ObsBatch{&a.teacher[r0 * kTeacher], &a.student[r0 * kStudent],
+                                      &a.privileged[r0 * kPriv], &a.critic[r0 * kCritic]});
+      std::copy_n(&a.actions[r0 * kActions], kEnvs * kActions, buffer.actions(t));
+      std::copy_n(&a.mean[r0 * kActions], kEnvs * kActions, buffer.action_mean(t));
+      std::copy_n(&a.log_prob[r0], kEnvs, buffer.log_prob(t));
+      const std::vector<float> no_final(static_cast<size_t>(kEnvs) * kCritic, -99.0f);
+      buffer.RecordResults(t, &a.rewards[r0], &a.terminated[r0], &a.truncated[r0],
+                           t == 1 ? final_rows.data() : no_final.data());
+    }
+    buffer.RecordLast(a.last_critic.data());
+    const RolloutSegment seg = buffer.segment();
+    ASSERT_EQ(seg.num_final, 1);
+    EXPECT_EQ(seg.final_index[0], timeout_row);
+    EXPECT_EQ(std::vector<float>(seg.final_critic, seg.final_critic + kCritic), a.final_critic);
+    EXPECT_EQ(seg.student == nullptr, stats_only);
+    if (stats_only) {
+      ASSERT_NE(seg.student_sum, nullptr);
+      double sum0 = 0;
+      for (int r = 0; r < kT * kEnvs; ++r) sum0 += a.student[static_cast<size_t>(r) * kStudent];
+      EXPECT_NEAR(seg.student_sum[0], sum0, 1e-9);
+    }
+    // Two learners from one seed, one fed the buffer, one the hand-made
+    // segment: the same recorded rewards and the same update.
+    RmaLearner from_buffer(net, Ppo(1, 1), Dims(), kEnvs, 7, 1), by_hand(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+    from_buffer.AddSegment(0, seg);
+    RolloutSegment hand = SegmentOf(a, kEnvs);
+    if (stats_only) {
+      hand.student = nullptr;
+      hand.student_sum = seg.student_sum;
+      hand.student_sum_sq = seg.student_sum_sq;
+    }
+    by_hand.AddSegment(0, hand);
+    EXPECT_EQ(from_buffer.RecordedRewardsForTesting(), by_hand.RecordedRewardsForTesting());
+    const UpdateStats x = from_buffer.UpdateFromSegments(), y = by_hand.UpdateFromSegments();
+    EXPECT_EQ(x.surrogate_loss, y.surrogate_loss);
+    EXPECT_EQ(x.value_loss, y.value_loss);
+    const auto tx = from_buffer.ExportTensors(), ty = by_hand.ExportTensors();
+    for (const auto& [name, t] : tx) EXPECT_EQ(t.data, ty.at(name).data) << name;
+  }
 }
 
 }  // namespace

@@ -215,5 +215,62 @@ TEST(Train, ResumesFromItsLatestCheckpointAndRejectsAChangedLayout) {
   EXPECT_NE(ErrorOf([&] { Train(student); }).find("there is none"), std::string::npos);
 }
 
+// Overlapped rollout and update: the same budget and checkpoints, the same
+// result from the same seed (the rollout thread's timing changes nothing),
+// resumable, and refused with more than one torch thread.
+TEST(Train, OverlappedRolloutIsDeterministicAndResumes) {
+  testing::TempDir dir;
+  auto c = Tiny(dir.File("a"));
+  c.set_overlap_rollout_with_update(true);
+  c.set_max_iterations(3);
+  const TrainResult a = Train(c);
+  EXPECT_EQ(a.iterations, 3);
+  EXPECT_EQ(a.frames, 3 * 4 * 2);
+  auto c2 = c;
+  c2.set_run_dir(dir.File("b"));
+  const TrainResult b = Train(c2);
+  const Checkpoint ca = ReadCheckpoint(a.checkpoint), cb = ReadCheckpoint(b.checkpoint);
+  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
+  for (const auto& [name, t] : ca.tensors) EXPECT_EQ(t.data, cb.tensors.at(name).data) << name;
+  // Not the synchronous path under another name: from the same seed and
+  // initial parameters, updates on rollouts one version behind differ.
+  auto sync = Tiny(dir.File("sync"));
+  sync.set_max_iterations(3);
+  const Checkpoint cs = ReadCheckpoint(Train(sync).checkpoint);
+  bool differs = false;
+  for (const auto& [name, t] : cs.tensors) differs |= t.data != ca.tensors.at(name).data;
+  EXPECT_TRUE(differs) << "one version behind, the updates cannot equal the synchronous ones";
+
+  const TrainResult resumed = Train(c);
+  EXPECT_EQ(resumed.iterations, 6);
+  EXPECT_EQ(resumed.frames, 6 * 4 * 2);
+
+  auto adapter = c;
+  adapter.set_phase(config::TrainConfig::ADAPTER);
+  adapter.set_max_iterations(2);
+  EXPECT_EQ(ReadCheckpoint(Train(adapter).checkpoint).manifest.phase(), config::TrainConfig::ADAPTER);
+  auto student = c;
+  student.set_phase(config::TrainConfig::STUDENT);
+  student.set_max_iterations(2);
+  EXPECT_EQ(ReadCheckpoint(Train(student).checkpoint).manifest.phase(), config::TrainConfig::STUDENT);
+
+  auto threads = Tiny(dir.File("threads"));
+  threads.set_overlap_rollout_with_update(true);
+  threads.set_torch_threads(2);
+  std::string msg = ErrorOf([&] { FinishTrainConfig(&threads, "cfg.textproto"); });
+  EXPECT_NE(msg.find("cfg.textproto: field torch_threads: value 2"), std::string::npos) << msg;
+  // Train() refuses it too (bench learn sets threads after loading).
+  msg = ErrorOf([&] { Train(threads); });
+  EXPECT_NE(msg.find("field torch_threads: value 2"), std::string::npos) << msg;
+
+  // A frame budget that is not a whole number of iterations: the same
+  // rounding up as the synchronous path.
+  auto frames = Tiny(dir.File("frames"));
+  frames.set_overlap_rollout_with_update(true);
+  frames.clear_max_iterations();
+  frames.set_max_frames(20);
+  EXPECT_EQ(Train(frames).frames, 24);
+}
+
 }  // namespace
 }  // namespace heft
