@@ -157,6 +157,8 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
   double drift_raw = 0, drift_rec = 0, mpjpe_raw = 0, mpjpe_rec = 0;
   int compared = 0, worse = 0;
   std::vector<std::string> untrusted;
+  long long filled_frames = 0;
+  int body_bias_clips = 0;
   Progress progress("reconstruct", static_cast<long long>(lib->size()));
   for (size_t i = 0; i < lib->size(); ++i) {
     const ReferenceMotion m = lib->Load(i);
@@ -166,6 +168,8 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
     // Clips whose drift correction failed the trust check got the
     // conservative cleanup (smoothing and ground constraint only).
     if (!report.trusted) untrusted.push_back(m.name + " (" + report.reason + ")");
+    filled_frames += report.filled_frames;
+    body_bias_clips += report.body_bias ? 1 : 0;
     if (m.paired()) {
       // The library's clean stream is the known truth for simulated pairs.
       const double a = FinalRootDrift(*m.raw, *m.clean), b = FinalRootDrift(clean, *m.clean);
@@ -191,6 +195,8 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
   std::printf("drift correction trusted on %zu of %zu clips", lib->size() - untrusted.size(), lib->size());
   for (size_t k = 0; k < untrusted.size(); ++k) std::printf("%s%s", k == 0 ? "; conservative cleanup for " : ", ", untrusted[k].c_str());
   std::printf("\n");
+  std::printf("dropout holds: %lld frames interpolated; body bias estimated and removed on %d of %zu clips\n",
+              filled_frames, body_bias_clips, lib->size());
   return 0;
 }
 

@@ -79,7 +79,7 @@ std::vector<uint8_t> StanceCandidates(const RobotModel& robot, const Clip& clip,
     for (int f = 0; f < t; ++f) {
       const double height = clip.body_pos[(f * nb + k) * 3 + 2] - lowest;
       const double vz = clip.body_lin_vel[(f * nb + k) * 3 + 2];
-      stance[2 * f + side] = height < config.stance_height_m() && std::abs(vz) < config.contact_speed_mps();
+      stance[2 * f + side] = height < config.stance_height_m() && std::abs(vz) < config.stance_vertical_speed_mps();
     }
   }
   // Erode each stance interval by `erode` frames at both ends: a lifting or
@@ -101,15 +101,61 @@ bool HeldFrame(const Clip& raw, int f) {
   return f > 0 && std::equal(&raw.root_pos[3 * f], &raw.root_pos[3 * f + 3], &raw.root_pos[3 * (f - 1)]);
 }
 
+// True where frame f repeats frame f - 1 exactly in root position,
+// orientation and every joint.
+bool RepeatedFrame(const Clip& clip, int f) {
+  const int nj = clip.num_joints();
+  return f > 0 && HeldFrame(clip, f) &&
+         std::equal(&clip.root_quat[4 * f], &clip.root_quat[4 * f + 4], &clip.root_quat[4 * (f - 1)]) &&
+         std::equal(clip.joint_pos.begin() + f * nj, clip.joint_pos.begin() + (f + 1) * nj,
+                    clip.joint_pos.begin() + (f - 1) * nj);
+}
+
+// Step (a) 0: dropout holds. Each run of repeated frames [a, b] of at most
+// max_hold frames that has a frame after it is interpolated between frames
+// a - 1 and b + 1 (positions and joints linearly, the orientation by
+// slerp). Returns the number of frames filled. Kinematics are not
+// recomputed.
+int FillDropoutHolds(Clip* clip, int max_hold) {
+  const int t = clip->num_frames, nj = clip->num_joints();
+  int filled = 0;
+  for (int a = 1; a < t;) {
+    if (!RepeatedFrame(*clip, a)) {
+      ++a;
+      continue;
+    }
+    int b = a;
+    while (b + 1 < t && RepeatedFrame(*clip, b + 1)) ++b;
+    if (b + 1 < t && b - a + 1 <= max_hold) {
+      const int p = a - 1, n = b + 1;
+      const Quat q0 = QuatFromWxyz(&clip->root_quat[4 * p]), q1 = QuatFromWxyz(&clip->root_quat[4 * n]);
+      for (int f = a; f <= b; ++f) {
+        const double u = static_cast<double>(f - p) / (n - p);
+        for (int i = 0; i < 3; ++i) {
+          clip->root_pos[3 * f + i] = (1.0 - u) * clip->root_pos[3 * p + i] + u * clip->root_pos[3 * n + i];
+        }
+        QuatToWxyz(q0.slerp(u, q1).normalized(), &clip->root_quat[4 * f]);
+        for (int j = 0; j < nj; ++j) {
+          clip->joint_pos[f * nj + j] = (1.0 - u) * clip->joint_pos[p * nj + j] + u * clip->joint_pos[n * nj + j];
+        }
+      }
+      filled += b - a + 1;
+    }
+    a = b + 1;
+  }
+  return filled;
+}
+
 // Step (a) 2: the random-walk scale (m/sqrt(s)) of the drift in `raw`,
 // from its root's xy increments. They are the real motion (smooth over a
 // few frames), the drift's white increments and the root jitter's
 // differenced white noise. After removing a centred moving average of the
 // increments, the variance plus twice the lag-1 autocovariance is the white
-// (random-walk) part alone. Increments touching a dropout hold are skipped.
-// Returns 0 if fewer than 10 increments are usable.
-double EstimateDriftScale(const Clip& raw) {
-  const int t = raw.num_frames, half = 7;
+// (random-walk) part alone, over a moving average of +-half frames.
+// Increments touching a dropout hold are skipped. Returns 0 if fewer than 10
+// increments are usable.
+double EstimateDriftScale(const Clip& raw, int half) {
+  const int t = raw.num_frames;
   std::vector<uint8_t> ok(t, 0);
   for (int f = 2; f < t; ++f) ok[f] = !HeldFrame(raw, f) && !HeldFrame(raw, f - 1);
   double var = 0.0, cov = 0.0;
@@ -143,6 +189,51 @@ double EstimateDriftScale(const Clip& raw) {
   return std::sqrt(white * raw.fps);
 }
 
+// Median of `v` (which it reorders); 0 if empty.
+double Median(std::vector<double>* v) {
+  if (v->empty()) return 0.0;
+  const size_t mid = v->size() / 2;
+  std::nth_element(v->begin(), v->begin() + mid, v->end());
+  return (*v)[mid];
+}
+
+// Step (a) 1b: the body bias. For each stance-candidate foot-frame of
+// `est`, in the root's frame: u the world's up, v the sole's normal (the
+// foot's orientation relative to its init-pose orientation, times z). A
+// planted, flat foot has v = b u for the bias b; for small b = exp([beta])
+// with beta = (roll, pitch, 0), beta x u = v - u, so roll ~ -(v - u)_y / u_z
+// and pitch ~ (v - u)_x / u_z. Returns the per-axis medians; `frames`
+// receives the number of foot-frames used.
+Eigen::Vector2d EstimateBodyBias(const RobotModel& robot, const Clip& est, const std::vector<uint8_t>& stance,
+                                 int* frames) {
+  const mjModel* m = robot.model();
+  mjData* d = mj_makeData(m);
+  const double origin[3] = {0.0, 0.0, 1.0}, identity[4] = {1.0, 0.0, 0.0, 0.0};
+  WriteRobotQpos(robot, origin, identity, robot.init_pos().data(), d);
+  mj_kinematics(m, d);
+  Quat flat[2];
+  for (int s = 0; s < 2; ++s) {
+    flat[s] = QuatFromWxyz(&d->xquat[4 * robot.keypoint_body_ids()[robot.foot_keypoints()[s]]]);
+  }
+  mj_deleteData(d);
+  const int t = est.num_frames, nb = est.num_bodies();
+  std::vector<double> roll, pitch;
+  for (int f = 0; f < t; ++f) {
+    const Quat root_inv = QuatFromWxyz(&est.root_quat[4 * f]).conjugate();
+    const Vec3 u = root_inv * Vec3::UnitZ();
+    if (u.z() < 0.5) continue;  // the root far from upright: small angles do not hold
+    for (int s = 0; s < 2; ++s) {
+      if (!stance[2 * f + s]) continue;
+      const Quat foot = QuatFromWxyz(&est.body_quat[(f * nb + robot.foot_keypoints()[s]) * 4]);
+      const Vec3 v = root_inv * (foot * flat[s].conjugate()) * Vec3::UnitZ();
+      roll.push_back(-(v.y() - u.y()) / u.z());
+      pitch.push_back((v.x() - u.x()) / u.z());
+    }
+  }
+  *frames = static_cast<int>(roll.size());
+  return Eigen::Vector2d(Median(&roll), Median(&pitch));
+}
+
 // Drift-prior quantities in the clip's units.
 struct DriftPrior {
   double sigma = 0.0;  // random walk, m/sqrt(s)
@@ -163,8 +254,8 @@ int CheckDoubleSupport(const RobotModel& robot, const Clip& est, const DriftPrio
   const int t = est.num_frames, h = config.double_support_half_window();
   const std::vector<uint8_t> in = *stance;
   // A decisive likelihood ratio between "left planted" and "right planted"
-  // under the drift prior: exp(4.6) = 100.
-  constexpr double kDecisiveLogRatio = 4.6;
+  // under the drift prior (default exp(4.6) = 100).
+  const double kDecisiveLogRatio = config.double_support_decisive_log_ratio();
   const double sigma_w = std::max(prior.AxisSigma(2 * h), 1e-6);
   int dropped = 0;
   for (int f = 0; f < t; ++f) {
@@ -247,15 +338,15 @@ struct Correction {
 };
 
 // Stance intervals of `stance` (of at least two frames: one frame constrains
-// nothing), split into segments of at most kSegment frames; `continues`
+// nothing), split into segments of at most `segment` frames; `continues`
 // marks a segment that goes on the previous one's interval. Segments tied
 // together keep the least-squares systems banded.
 struct Segment {
   int side, a, b;
   bool continues;
 };
-std::vector<Segment> StanceSegments(const std::vector<uint8_t>& stance, int t) {
-  constexpr int kSegment = 25;
+std::vector<Segment> StanceSegments(const std::vector<uint8_t>& stance, int t, int segment) {
+  const int kSegment = std::max(1, segment);
   std::vector<Segment> seg;
   for (int s = 0; s < 2; ++s) {
     ForEachStanceInterval(stance, t, s, [&](int a, int b) {
@@ -370,19 +461,13 @@ Correction SolveDrift(const RobotModel& robot, const Clip& raw, const Clip& est,
   const double w_acc = acc > 0.0 ? 1.0 / (acc * acc) : 0.0;
   const double w_stance = 1.0 / (config.stance_position_sigma_m() * config.stance_position_sigma_m());
 
-  LeastSquares ls(t + ns + 1);
-  ls.Add({{0, 1.0}}, 1e6 * w_walk, 0.0, 0.0);  // c_0 = 0
-  for (int f = 1; f < t; ++f) ls.Add({{f, 1.0}, {f - 1, -1.0}, {ib, prior.dt}}, w_walk, 0.0, 0.0);  // walk
-  ls.Add({{ib, 1.0}}, w_bias, 0.0, 0.0);
-  if (w_acc > 0.0) {
-    for (int f = 1; f + 1 < t; ++f) {
-      const double* r0 = &raw.root_pos[3 * (f - 1)];
-      const double* r1 = &raw.root_pos[3 * f];
-      const double* r2 = &raw.root_pos[3 * (f + 1)];
-      ls.Add({{f + 1, 1.0}, {f, -2.0}, {f - 1, 1.0}}, w_acc, -(r2[0] - 2.0 * r1[0] + r0[0]),
-             -(r2[1] - 2.0 * r1[1] + r0[1]));
-    }
-  }
+  // Per stance row: the foot's offset (rotated) plus the raw root, so that
+  // the row reads c_f - X_k = -(offset + root).
+  struct Row {
+    int f, k;
+    double ox, oy;
+  };
+  std::vector<Row> rows;
   for (int k = 0; k < ns; ++k) {
     const int body = robot.foot_keypoints()[seg[k].side];
     for (int f = seg[k].a; f <= seg[k].b; ++f) {
@@ -390,13 +475,46 @@ Correction SolveDrift(const RobotModel& robot, const Clip& raw, const Clip& est,
       const double lx = est.body_pos[(f * nb + body) * 3] - est.root_pos[3 * f];
       const double ly = est.body_pos[(f * nb + body) * 3 + 1] - est.root_pos[3 * f + 1];
       const double cs = std::cos(heading[f]), sn = std::sin(heading[f]);
-      ls.Add({{f, 1.0}, {t + k, -1.0}}, w_stance, -(cs * lx - sn * ly + raw.root_pos[3 * f]),
-             -(sn * lx + cs * ly + raw.root_pos[3 * f + 1]));
+      rows.push_back({f, k, cs * lx - sn * ly + raw.root_pos[3 * f], sn * lx + cs * ly + raw.root_pos[3 * f + 1]});
     }
-    if (seg[k].continues) ls.Add({{t + k, 1.0}, {t + k - 1, -1.0}}, w_stance, 0.0, 0.0);
   }
+  // Robust fit (iteratively reweighted): a stance frame whose foot lies
+  // r from its segment's position gets the Tukey biweight
+  // (1 - (r / stance_outlier_m)^2)^2, 0 beyond (floored at kMinWeight so
+  // every segment stays determined). A lifting or landing foot at the
+  // interval's edges still passes the candidate tests but moves fast; its
+  // frames would pull the correction the same way at every step.
+  constexpr double kMinWeight = 1e-4;
+  std::vector<double> weight(rows.size(), 1.0);
+  const double outlier = config.stance_outlier_m();
   Eigen::VectorXd x, y;
-  ls.Solve(fmt::format("clip '{}' drift", raw.name), &x, &y);
+  for (int iter = 0; iter <= config.stance_robust_iterations(); ++iter) {
+    LeastSquares ls(t + ns + 1);
+    ls.Add({{0, 1.0}}, 1e6 * w_walk, 0.0, 0.0);  // c_0 = 0
+    for (int f = 1; f < t; ++f) ls.Add({{f, 1.0}, {f - 1, -1.0}, {ib, prior.dt}}, w_walk, 0.0, 0.0);  // walk
+    ls.Add({{ib, 1.0}}, w_bias, 0.0, 0.0);
+    if (w_acc > 0.0) {
+      for (int f = 1; f + 1 < t; ++f) {
+        const double* r0 = &raw.root_pos[3 * (f - 1)];
+        const double* r1 = &raw.root_pos[3 * f];
+        const double* r2 = &raw.root_pos[3 * (f + 1)];
+        ls.Add({{f + 1, 1.0}, {f, -2.0}, {f - 1, 1.0}}, w_acc, -(r2[0] - 2.0 * r1[0] + r0[0]),
+               -(r2[1] - 2.0 * r1[1] + r0[1]));
+      }
+    }
+    for (size_t i = 0; i < rows.size(); ++i) {
+      ls.Add({{rows[i].f, 1.0}, {t + rows[i].k, -1.0}}, w_stance * weight[i], -rows[i].ox, -rows[i].oy);
+    }
+    for (int k = 0; k < ns; ++k) {
+      if (seg[k].continues) ls.Add({{t + k, 1.0}, {t + k - 1, -1.0}}, w_stance, 0.0, 0.0);
+    }
+    ls.Solve(fmt::format("clip '{}' drift", raw.name), &x, &y);
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const Row& r = rows[i];
+      const double u = std::hypot(x[r.f] + r.ox - x[t + r.k], y[r.f] + r.oy - y[t + r.k]) / outlier;
+      weight[i] = std::max(kMinWeight, u < 1.0 ? std::pow(1.0 - u * u, 2) : 0.0);
+    }
+  }
   Correction c;
   c.cx.assign(x.data(), x.data() + t);
   c.cy.assign(y.data(), y.data() + t);
@@ -541,6 +659,28 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
     ThrowError("ReconstructionConfig field trust_max_dropped_fraction: {} (must be in [0, 1])",
                c.trust_max_dropped_fraction());
   }
+  if (c.max_hold_frames() < 1) {
+    ThrowError("ReconstructionConfig field max_hold_frames: {} (must be >= 1)", c.max_hold_frames());
+  }
+  if (c.estimate_smoothing_window() < 1 || c.estimate_smoothing_window() % 2 == 0) {
+    ThrowError("ReconstructionConfig field estimate_smoothing_window: {} (must be odd and >= 1)",
+               c.estimate_smoothing_window());
+  }
+  positive("double_support_decisive_log_ratio", c.double_support_decisive_log_ratio());
+  positive("stance_segment_s", c.stance_segment_s());
+  nonnegative("body_bias_min_stance_s", c.body_bias_min_stance_s());
+  positive("body_bias_max_rad", c.body_bias_max_rad());
+  positive("stance_vertical_speed_mps", c.stance_vertical_speed_mps());
+  if (c.stance_robust_iterations() < 0) {
+    ThrowError("ReconstructionConfig field stance_robust_iterations: {} (must be >= 0)", c.stance_robust_iterations());
+  }
+  positive("stance_outlier_m", c.stance_outlier_m());
+  if (c.drift_scale_half_window() < 1) {
+    ThrowError("ReconstructionConfig field drift_scale_half_window: {} (must be >= 1)", c.drift_scale_half_window());
+  }
+  if (!(c.drift_prior_max_multiple() >= 1.0) || !std::isfinite(c.drift_prior_max_multiple())) {
+    ThrowError("ReconstructionConfig field drift_prior_max_multiple: {} (must be >= 1)", c.drift_prior_max_multiple());
+  }
 }
 
 Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config,
@@ -558,14 +698,50 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
   kinematics.contact_height_m = config.contact_height_m();
   kinematics.contact_speed_mps = config.contact_speed_mps();
 
-  Clip out = raw;
+  // (a) 0. Dropout holds are interpolated before anything else: `in` is the
+  // raw stream without them.
+  Clip in = raw;
+  if (config.fill_dropout_holds()) rep.filled_frames = FillDropoutHolds(&in, config.max_hold_frames());
+  Clip out = in;
   out.name = ReconstructedName(raw.name);
 
   // (a) Drift removal, estimated on a smoothed copy (less jitter in the
   // feet) and applied to the raw root trajectory if trusted.
+  // (a) 1b. Body bias, from the stance candidates' sole orientations. The
+  // conservative cleanup (an untrusted drift step) keeps the biased root:
+  // the stance candidates it came from were not trusted either.
+  const std::vector<double> biased_root_quat = in.root_quat;
+  if (config.estimate_body_bias() && t >= 2) {
+    Clip est = in;
+    SmoothClip(&est, config.estimate_smoothing_window());
+    ComputeClipKinematics(robot, &est, kinematics);
+    const std::vector<uint8_t> stance = StanceCandidates(robot, est, config, config.stance_erode_frames());
+    int frames = 0;
+    const Eigen::Vector2d beta = EstimateBodyBias(robot, est, stance, &frames);
+    if (frames / raw.fps < config.body_bias_min_stance_s()) {
+      rep.body_bias_reason = fmt::format("{:.2f} s of stance candidates (< {} s)", frames / raw.fps,
+                                         config.body_bias_min_stance_s());
+    } else if (beta.cwiseAbs().maxCoeff() > config.body_bias_max_rad()) {
+      rep.body_bias_reason = fmt::format("estimate ({:.3f}, {:.3f}) rad exceeds {} rad", beta.x(), beta.y(),
+                                         config.body_bias_max_rad());
+    } else {
+      rep.body_bias = true;
+      rep.body_bias_roll = beta.x();
+      rep.body_bias_pitch = beta.y();
+      // raw root = root * b; the estimate of the root is raw root * b^-1.
+      const Quat b_inv(Eigen::AngleAxisd(beta.norm(), beta.norm() > 0 ? Vec3(beta.x(), beta.y(), 0.0).normalized()
+                                                                       : Vec3::UnitX())
+                           .inverse());
+      for (int f = 0; f < t; ++f) {
+        QuatToWxyz((QuatFromWxyz(&in.root_quat[4 * f]) * b_inv).normalized(), &in.root_quat[4 * f]);
+      }
+      for (int f = 0; f < t; ++f) std::copy_n(&in.root_quat[4 * f], 4, &out.root_quat[4 * f]);
+    }
+  }
+
   if (config.remove_drift() && t >= 2) {
-    Clip est = raw;
-    SmoothClip(&est, config.smoothing_window());
+    Clip est = in;
+    SmoothClip(&est, config.estimate_smoothing_window());
     ComputeClipKinematics(robot, &est, kinematics);
     std::vector<uint8_t> stance = StanceCandidates(robot, est, config, config.stance_erode_frames());
     rep.stance_frames = static_cast<int>(std::count(stance.begin(), stance.end(), 1));
@@ -575,22 +751,27 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
     prior.bias = config.drift_prior_bias_mps();
     prior.sigma = config.drift_prior_xy_m_per_sqrt_s();
     if (config.estimate_drift_scale()) {
-      prior.sigma = std::max(EstimateDriftScale(raw), config.drift_prior_min_fraction() * prior.sigma);
+      // The raw stream, whose holds the estimate skips (filled holds would
+      // read as motion without white increments).
+      prior.sigma = std::clamp(EstimateDriftScale(raw, config.drift_scale_half_window()),
+                               config.drift_prior_min_fraction() * prior.sigma,
+                               config.drift_prior_max_multiple() * prior.sigma);
     }
     rep.drift_scale = prior.sigma;
 
     rep.dropped_frames = CheckDoubleSupport(robot, est, prior, config, &stance);
     rep.gated_frames = GateStance(robot, est, prior, config, &stance);
     rep.anchor_frames = static_cast<int>(std::count(stance.begin(), stance.end(), 1));
-    const std::vector<Segment> segments = StanceSegments(stance, t);
+    const int segment = std::max(1, static_cast<int>(std::lround(config.stance_segment_s() * raw.fps)));
+    const std::vector<Segment> segments = StanceSegments(stance, t, segment);
     std::vector<double> heading(t, 0.0);
     if (config.estimate_heading()) {
-      std::vector<double> psi = SolveHeading(robot, raw, est, segments, prior, config);
+      std::vector<double> psi = SolveHeading(robot, in, est, segments, prior, config);
       rep.heading_reason = CheckHeading(psi, prior, config, &rep);
       rep.heading = rep.heading_reason.empty();
       if (rep.heading) heading = std::move(psi);
     }
-    const Correction c = SolveDrift(robot, raw, est, segments, heading, prior, config);
+    const Correction c = SolveDrift(robot, in, est, segments, heading, prior, config);
     rep.reason = CheckTrust(c, prior, config, &rep);
     rep.trusted = rep.reason.empty();
     if (rep.trusted) {
@@ -603,6 +784,12 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
       }
     } else {
       rep.heading = false;
+      if (rep.body_bias) {
+        out.root_quat = biased_root_quat;
+        rep.body_bias = false;
+        rep.body_bias_roll = rep.body_bias_pitch = 0.0;
+        rep.body_bias_reason = "the drift step was not trusted (conservative cleanup)";
+      }
     }
   }
 

@@ -15,8 +15,17 @@ namespace heft {
 // What ReconstructClipWithReport did to one clip.
 struct ReconstructionReport {
   // False when the drift step ran but its correction failed the trust
-  // check, so the output is the conservative cleanup (steps b, c only).
+  // check, so the output is the conservative cleanup (hold filling, step
+  // a 0, then b and c; the body bias estimate is not applied either).
   bool trusted = true;
+  // Raw frames interpolated as dropout holds (fill_dropout_holds).
+  int filled_frames = 0;
+  // With estimate_body_bias: whether the body bias was removed, the
+  // estimate (rad, roll about the root's x, pitch about its y; 0 when not
+  // removed) and why it was not (empty when removed).
+  bool body_bias = false;
+  double body_bias_roll = 0.0, body_bias_pitch = 0.0;
+  std::string body_bias_reason;
   // Why the correction was not trusted (empty when trusted or when
   // remove_drift is off), e.g. "roughness 2.6 > 2".
   std::string reason;
@@ -36,22 +45,37 @@ struct ReconstructionReport {
 
 // Returns the reconstruction of `raw` (same length, fps and names; named
 // raw.name without its "_raw" suffix, else raw.name + "_reconstructed"):
-// (a) if remove_drift, an xy correction c_t (and heading psi_t) of the
-//     root, estimated on a smoothed copy and applied to the raw root:
+// (a) 0. if fill_dropout_holds, runs of at most max_hold_frames frames that
+//     repeat the previous frame exactly (root and joints) are interpolated
+//     between their neighbours, before anything else (the output starts
+//     from this copy; runs reaching the clip's end are kept);
+//     1b. if estimate_body_bias, a constant roll/pitch of the root (the
+//     body bias) is estimated as the median tilt of the stance candidates'
+//     soles (relative to the init pose, in the root's frame) and removed
+//     from the root orientation, if there are at least
+//     body_bias_min_stance_s foot-seconds of candidates and the estimate is
+//     within body_bias_max_rad per axis (else report.body_bias_reason; an
+//     untrusted drift step restores it: the conservative cleanup keeps the
+//     raw orientation);
+//     if remove_drift, an xy correction c_t (and heading psi_t) of the
+//     root, estimated on a copy smoothed over estimate_smoothing_window
+//     frames and applied to the root:
 //     1. stance candidates: a foot within stance_height_m of its lowest
-//        height and vertically slower than contact_speed_mps (drift is
-//        horizontal, so horizontal foot speed is not trusted), each
+//        height and vertically slower than stance_vertical_speed_mps (drift
+//        is horizontal, so horizontal foot speed is not trusted), each
 //        interval eroded by stance_erode_frames at both ends;
 //     2. the drift prior: random-walk scale sigma (with
 //        estimate_drift_scale, the white part of the raw root's xy
-//        increments, at least drift_prior_min_fraction of
-//        drift_prior_xy_m_per_sqrt_s; else that prior) and velocity bias
-//        drift_prior_bias_mps;
+//        increments after a +-drift_scale_half_window moving average,
+//        clamped to [drift_prior_min_fraction, drift_prior_max_multiple]
+//        times drift_prior_xy_m_per_sqrt_s; else that prior) and velocity
+//        bias drift_prior_bias_mps;
 //     3. double-support consistency: where both feet are candidates over
 //        +-double_support_half_window frames and their relative xy changes
 //        by more than double_support_max_change_m, one of them moves; the
-//        foot whose displacement the prior explains far better stays,
-//        else neither;
+//        foot whose displacement the prior explains better by a log
+//        likelihood ratio of double_support_decisive_log_ratio stays, else
+//        neither;
 //     4. stance gate: a candidate frame is dropped where its foot moves,
 //        over the centred stance_gate_window_s window within its interval,
 //        by more than stance_gate_sigmas random-walk deviations + bias +
@@ -65,11 +89,14 @@ struct ReconstructionReport {
 //        trust_heading_slack_rad (planted feet that swivel, as in real
 //        mocap, make it rough: then psi = 0, report.heading_reason says why);
 //     6. least squares for c_t: each remaining stance interval, cut into
-//        segments of at most 0.5 s (25 frames) softly tied end to end,
+//        segments of at most stance_segment_s softly tied end to end,
 //        keeps its foot (rotated by psi about the root) at one xy position
 //        per segment (stance_position_sigma_m), c is a random walk with the prior
 //        (c_0 = 0, one bias velocity), and the corrected root's
-//        acceleration is small (root_accel_mps2);
+//        acceleration is small (root_accel_mps2); refitted
+//        stance_robust_iterations times with Tukey weights of scale
+//        stance_outlier_m on the stance frames (a lifting or landing foot
+//        at an interval's edge stops counting);
 //     7. trust check against the prior, without a reference: the
 //        correction's roughness (RMS change over trust_window_s windows /
 //        the prior's) <= trust_max_roughness, |c_t| <=
@@ -85,9 +112,9 @@ struct ReconstructionReport {
 //     collision-geom point of the feet in contact lies on z = 0 (shift
 //     interpolated across frames without contact, then smoothed);
 // then kinematics and contacts (contact_height_m, contact_speed_mps) are
-// recomputed. Latency, body-frame bias and end-effector offsets are not
-// estimated. A foot that glides slower than the drift prior allows is
-// indistinguishable from drift and is anchored. `report`
+// recomputed. Latency and end-effector offsets are not estimated (the raw
+// stream alone does not identify them). A foot that glides slower than the
+// drift prior allows is indistinguishable from drift and is anchored. `report`
 // (may be null) receives what was done. Throws heft::Error naming the
 // field and value on an invalid config field (an even or non-positive
 // smoothing_window, non-positive thresholds, fractions out of range), or if

@@ -314,6 +314,69 @@ TEST(Reconstruction, CutsFinalRootDriftAndMpjpeOnSimulatedPairs) {
   EXPECT_LE(rec_drift_sum, 0.5 * raw_drift_sum);
 }
 
+// Only the steps under test: no drift step, smoothing or ground constraint.
+config::ReconstructionConfig StepsOff() {
+  config::ReconstructionConfig c;
+  c.set_remove_drift(false);
+  c.set_smoothing_window(1);
+  c.set_ground_constraint(false);
+  c.set_fill_dropout_holds(false);
+  c.set_estimate_body_bias(false);
+  return c;
+}
+
+// Dropout holds (exactly repeated frames) are interpolated: no held frame
+// is left and the clip is closer to the clean one.
+TEST(Reconstruction, FillsDropoutHolds) {
+  const auto robot = G1();
+  const Clip clean = MakeSquatSwayClip(*robot, 4.0);
+  config::VrArtifactConfig drop = NoArtifacts();
+  drop.set_dropout_probability(0.2);
+  drop.set_dropout_max_frames(3);
+  const Clip raw = SimulateVrArtifacts(*robot, clean, drop, 3);
+  config::ReconstructionConfig cfg = StepsOff();
+  cfg.set_fill_dropout_holds(true);
+  ReconstructionReport report;
+  const Clip rec = ReconstructClipWithReport(*robot, raw, cfg, &report);
+  EXPECT_GT(report.filled_frames, 5);
+  int repeated = 0;  // a hold that reaches the clip's end is kept
+  for (int f = 1; f + drop.dropout_max_frames() < rec.num_frames; ++f) {
+    repeated += std::equal(&rec.root_quat[4 * f], &rec.root_quat[4 * f + 4], &rec.root_quat[4 * (f - 1)]) &&
+                std::equal(rec.joint_pos.begin() + f * 29, rec.joint_pos.begin() + (f + 1) * 29,
+                           rec.joint_pos.begin() + (f - 1) * 29);
+  }
+  EXPECT_EQ(repeated, 0);
+  EXPECT_LT(Mpjpe(rec, clean), 0.5 * Mpjpe(raw, clean));
+  // A clip that truly stands still (runs longer than max_hold_frames) is
+  // left alone.
+  const Clip still = MakeStandingClip(*robot, 2.0);
+  const Clip kept = ReconstructClipWithReport(*robot, still, cfg, &report);
+  EXPECT_EQ(report.filled_frames, 0);
+  EXPECT_EQ(kept.joint_pos, still.joint_pos);
+}
+
+// A constant root roll/pitch (the simulator's body bias) is estimated from
+// the planted feet and removed.
+TEST(Reconstruction, RemovesBodyBias) {
+  const auto robot = G1();
+  config::VrArtifactConfig bias = NoArtifacts();
+  bias.set_body_bias_rad(0.05);
+  config::ReconstructionConfig cfg = StepsOff();
+  cfg.set_estimate_body_bias(true);
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    const Clip raw = SimulateVrArtifacts(*robot, Walk(), bias, seed);
+    // The injected bias: raw root = clean root * b.
+    const Quat b = QuatFromWxyz(&Walk().root_quat[0]).conjugate() * QuatFromWxyz(&raw.root_quat[0]);
+    const Eigen::AngleAxisd aa(b);
+    ReconstructionReport report;
+    const Clip rec = ReconstructClipWithReport(*robot, raw, cfg, &report);
+    EXPECT_TRUE(report.body_bias) << report.body_bias_reason;
+    EXPECT_NEAR(report.body_bias_roll, aa.angle() * aa.axis().x(), 0.005) << seed;
+    EXPECT_NEAR(report.body_bias_pitch, aa.angle() * aa.axis().y(), 0.005) << seed;
+    EXPECT_LT(Mpjpe(rec, Walk()), 0.2 * Mpjpe(raw, Walk())) << seed;
+  }
+}
+
 TEST(Reconstruction, KeepsACleanClipNearlyUnchanged) {
   const auto robot = G1();
   const Clip rec = ReconstructClip(*robot, Walk(), {});
@@ -348,8 +411,9 @@ Clip Cmu131(const RobotModel& robot) {
 // drift step used to take a planted foot's yaw change as drift and made
 // the clip worse than raw (G1 MPJPE 0.309 -> 0.669 m at seed 1). Measured
 // when written (means of seeds 1-3, raw -> reconstructed): G1 drift 0.415 ->
-// 0.098 m, MPJPE 0.230 -> 0.112 m; L7 drift 0.413 -> 0.131 m, MPJPE 0.232 ->
-// 0.136 m (the L7 misses the 0.5 MPJPE ratio: its residual is feet
+// 0.112 m, MPJPE 0.230 -> 0.100 m; L7 drift 0.413 -> 0.112 m, MPJPE 0.232 ->
+// 0.130 m (the L7 misses the 0.5 MPJPE ratio, 0.56: its residual is
+// the yaw drift, which swivelling planted feet leave unobservable, feet
 // that glide while low and gaps with no planted foot).
 TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
   if (!std::filesystem::exists(CmuPath())) GTEST_SKIP() << "CMU sample not found at " << CmuPath();
@@ -446,6 +510,24 @@ TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
   c = config::ReconstructionConfig();
   c.set_double_support_half_window(0);
   EXPECT_NE(message(c).find("double_support_half_window: 0 (must be >= 1)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_max_hold_frames(0);
+  EXPECT_NE(message(c).find("max_hold_frames: 0 (must be >= 1)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_estimate_smoothing_window(4);
+  EXPECT_NE(message(c).find("estimate_smoothing_window: 4 (must be odd and >= 1)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_drift_prior_max_multiple(0.5);
+  EXPECT_NE(message(c).find("drift_prior_max_multiple: 0.5 (must be >= 1)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_body_bias_max_rad(0);
+  EXPECT_NE(message(c).find("body_bias_max_rad: 0 (must be > 0)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_stance_vertical_speed_mps(-1);
+  EXPECT_NE(message(c).find("stance_vertical_speed_mps: -1 (must be > 0)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_stance_segment_s(0);
+  EXPECT_NE(message(c).find("stance_segment_s: 0 (must be > 0)"), std::string::npos) << message(c);
 }
 
 TEST(Reconstruction, MetricsMatchHandComputedValues) {
