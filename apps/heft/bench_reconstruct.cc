@@ -81,6 +81,7 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
   const config::ReconstructionConfig rc;
 
   std::vector<GroupStats> groups;
+  std::vector<std::string> per_clip_lines;
   GroupStats mocap_all, procedural_all;
   for (const std::string robot_name : {"g1", "l7"}) {
     auto robot = RobotModel::Load(RobotSpecPath(robot_name));
@@ -119,6 +120,12 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
             ++g.clips;
             g.worse += (b > a || m1 > m0) ? 1 : 0;
             g.untrusted += report.trusted ? 0 : 1;
+            if (o.per_clip) {
+              per_clip_lines.push_back(fmt::format("{:<20} {:<24} {:4d} {:7.3f} -> {:5.3f} {:7.3f} -> {:5.3f} {:>7}{}",
+                                                   g.name, clean.name, seed, a, b, m0, m1,
+                                                   report.trusted ? "yes" : "no",
+                                                   (b > a || m1 > m0) ? "  worse" : ""));
+            }
             const double ratio = m0 > 0 ? m1 / m0 : 0.0;
             if (ratio > g.worst_ratio) {
               g.worst_ratio = ratio;
@@ -139,6 +146,11 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
     }
   }
 
+  if (o.per_clip) {
+    std::printf("%-20s %-24s %4s %18s %18s %7s\n", "group", "clip", "seed", "drift raw -> rec", "MPJPE raw -> rec",
+                "trusted");
+    for (const auto& line : per_clip_lines) std::printf("%s\n", line.c_str());
+  }
   std::printf("%-20s %5s %21s %21s %6s %9s  %s\n", "group", "clips", "drift raw -> rec (m)", "MPJPE raw -> rec (m)",
               "worse", "untrusted", "worst clip (MPJPE ratio)");
   auto row = [](const GroupStats& g) {

@@ -70,6 +70,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bench_reconstruct_cmd->add_option("--bvh", bench_reconstruct.bvh,
                                     "Real BVH (CMU skeleton; default: 131_01 if present)");
+  bench_reconstruct_cmd->add_flag("--per-clip", bench_reconstruct.per_clip,
+                                  "Also print every clip's raw and reconstructed drift and MPJPE");
 
   heft::cli::BenchLearnerOptions bench_learner;
   auto* bench_learner_cmd = bench->add_subcommand("learner", "PPO update samples/s vs a raw libtorch loop");

@@ -166,7 +166,7 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
     Clip clean = ReconstructClipWithReport(*robot, *m.raw, rc, &report);
     clean.name = m.name;
     // Clips whose drift correction failed the trust check got the
-    // conservative cleanup (smoothing and ground constraint only).
+    // conservative cleanup (hold filling, smoothing, ground constraint).
     if (!report.trusted) untrusted.push_back(m.name + " (" + report.reason + ")");
     filled_frames += report.filled_frames;
     body_bias_clips += report.body_bias ? 1 : 0;

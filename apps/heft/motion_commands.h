@@ -74,6 +74,9 @@ struct BenchReconstructOptions {
   // The real BVH (empty: CMU 131_01 in the shared data beside a
   // development checkout; the mocap group is skipped when absent).
   std::string bvh;
+  // Also print one line per clip (group, clip, seed, raw and reconstructed
+  // drift and MPJPE, trusted).
+  bool per_clip = false;
 };
 int BenchReconstruct(const BenchReconstructOptions& options);
 

@@ -197,7 +197,7 @@ double Median(std::vector<double>* v) {
   return (*v)[mid];
 }
 
-// Step (a) 1b: the body bias. For each stance-candidate foot-frame of
+// Step (a) 0b: the body bias. For each stance-candidate foot-frame of
 // `est`, in the root's frame: u the world's up, v the sole's normal (the
 // foot's orientation relative to its init-pose orientation, times z). A
 // planted, flat foot has v = b u for the bias b; for small b = exp([beta])
@@ -705,9 +705,7 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
   Clip out = in;
   out.name = ReconstructedName(raw.name);
 
-  // (a) Drift removal, estimated on a smoothed copy (less jitter in the
-  // feet) and applied to the raw root trajectory if trusted.
-  // (a) 1b. Body bias, from the stance candidates' sole orientations. The
+  // (a) 0b. Body bias, from the stance candidates' sole orientations. The
   // conservative cleanup (an untrusted drift step) keeps the biased root:
   // the stance candidates it came from were not trusted either.
   const std::vector<double> biased_root_quat = in.root_quat;
@@ -739,6 +737,8 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
     }
   }
 
+  // (a) Drift removal, estimated on a smoothed copy (less jitter in the
+  // feet) and applied to the root trajectory if trusted.
   if (config.remove_drift() && t >= 2) {
     Clip est = in;
     SmoothClip(&est, config.estimate_smoothing_window());

@@ -49,7 +49,7 @@ struct ReconstructionReport {
 //     repeat the previous frame exactly (root and joints) are interpolated
 //     between their neighbours, before anything else (the output starts
 //     from this copy; runs reaching the clip's end are kept);
-//     1b. if estimate_body_bias, a constant roll/pitch of the root (the
+//     0b. if estimate_body_bias, a constant roll/pitch of the root (the
 //     body bias) is estimated as the median tilt of the stance candidates'
 //     soles (relative to the init pose, in the root's frame) and removed
 //     from the root orientation, if there are at least
@@ -105,7 +105,8 @@ struct ReconstructionReport {
 //        trust_max_dropped_fraction of the candidates, and at least
 //        trust_min_anchor_s foot-seconds of anchors remain. On failure neither c
 //        nor psi is applied (report.trusted = false, report.reason says
-//        why): the output is the conservative cleanup, steps (b), (c) only;
+//        why): the output is the conservative cleanup, step (a) 0 (holds
+//        filled) then (b), (c), without the body-bias estimate;
 // (b) zero-phase moving average (smoothing_window frames, shrunk at the
 //     ends) of root position, root orientation and joints;
 // (c) if ground_constraint: the root height is shifted so that the lowest

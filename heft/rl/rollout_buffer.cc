@@ -19,14 +19,13 @@ RolloutBuffer::RolloutBuffer(const LearnerDims& dims, int steps, int envs) : dim
   terminated_.resize(rows);
   truncated_.resize(rows);
   last_critic_.resize(static_cast<size_t>(envs) * dims.critic_obs);
-  Begin(false);
 }
 
 void RolloutBuffer::Begin(bool student_stats_only) {
   student_stats_only_ = student_stats_only && dims_.student_obs > 0;
   const size_t rows = static_cast<size_t>(steps_) * envs_;
   if (student_stats_only_) {
-    student_.clear();
+    std::vector<float>().swap(student_);  // the rows are not kept: free them
     student_sum_.assign(dims_.student_obs, 0.0);
     student_sum_sq_.assign(dims_.student_obs, 0.0);
   } else {

@@ -16,7 +16,8 @@ class RolloutBuffer {
  public:
   RolloutBuffer(const LearnerDims& dims, int steps, int envs);
 
-  // Starts a rollout. `student_stats_only`: keep the student observation's
+  // Starts a rollout (call before the first RecordInputs; the student rows
+  // are allocated here, and only when kept). `student_stats_only`: keep the student observation's
   // column sums instead of its rows (the TEACHER phase needs only its
   // statistics).
   void Begin(bool student_stats_only);

@@ -29,9 +29,9 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using config::TrainConfig;
 
-// The overlapped mode's acting copy draws its action noise from its own
-// stream: the training seed mixed with this constant (the golden ratio's
-// bits), so it never repeats the learner's minibatch stream.
+// The overlapped mode's acting copy draws its action noise from a stream of
+// its own: a seed distinct from the learner's (the training seed mixed with
+// the golden ratio's bits).
 constexpr uint64_t kActingSeedSalt = 0x9e3779b97f4a7c15ull;
 
 // Joins the thread it holds when the scope ends, however it ends.
@@ -339,7 +339,8 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   // on a second thread while the learner updates on the last one.
   const bool overlap = config.overlap_rollout_with_update();
   if (overlap && config.torch_threads() != 1) {
-    ThrowError("{}: field torch_threads: value {}: overlap_rollout_with_update needs torch_threads 1",
+    ThrowError("train config (run_dir {}): field torch_threads: value {}: overlap_rollout_with_update needs "
+               "torch_threads 1",
                config.run_dir(), config.torch_threads());
   }
   std::unique_ptr<RmaLearner> actor;
@@ -498,13 +499,16 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       }
       if (config.max_minutes() > 0) eta = std::min(eta, 60.0 * config.max_minutes() - elapsed_s());
       const std::string causes = episodes.DescribeCauses();
-      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | term {:.2f}{} | "
-                "v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | env {:.2f}s act {:.2f}s update {:.2f}s{} other {:.2f}s{}",
+      const std::string adapter =
+          phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss);
+      log->info("[{}] it {} | {:.2f}M frames | {:.0f} f/s | ETA {:.0f}s | reward {:.3f} | ep len {:.1f} | "
+                "term {:.2f}{} | v_loss {:.3f} | kl {:.4f} | lr {:.1e} | std {:.3f} | "
+                "env {:.2f}s act {:.2f}s update {:.2f}s{} other {:.2f}s{}",
                 PhaseName(phase), iteration, frames / 1e6, fps, std::max(0.0, eta),
                 rollout.reward_sum / steps, result.mean_episode_length, result.termination_rate,
                 causes.empty() ? "" : " (" + causes + ")", stats.value_loss,
                 stats.kl, stats.learning_rate, stats.action_std, rollout.env_seconds, rollout.act_seconds, update_s,
-                overlap ? " (overlapped)" : "", rollout.other_seconds, phase == TrainConfig::TEACHER ? "" : fmt::format(" | adapt {:.4f}", stats.adapter_loss));
+                overlap ? " (overlapped)" : "", rollout.other_seconds, adapter);
     }
     bool saved = false;
     if (config.checkpoint_every() > 0 && iteration % config.checkpoint_every() == 0) {

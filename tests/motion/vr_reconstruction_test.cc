@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -339,20 +340,41 @@ TEST(Reconstruction, FillsDropoutHolds) {
   ReconstructionReport report;
   const Clip rec = ReconstructClipWithReport(*robot, raw, cfg, &report);
   EXPECT_GT(report.filled_frames, 5);
+  const int nj = rec.num_joints();
+  auto repeats = [nj](const Clip& c, int f) {
+    return std::equal(&c.root_quat[4 * f], &c.root_quat[4 * f + 4], &c.root_quat[4 * (f - 1)]) &&
+           std::equal(c.joint_pos.begin() + f * nj, c.joint_pos.begin() + (f + 1) * nj,
+                      c.joint_pos.begin() + (f - 1) * nj);
+  };
   int repeated = 0;  // a hold that reaches the clip's end is kept
-  for (int f = 1; f + drop.dropout_max_frames() < rec.num_frames; ++f) {
-    repeated += std::equal(&rec.root_quat[4 * f], &rec.root_quat[4 * f + 4], &rec.root_quat[4 * (f - 1)]) &&
-                std::equal(rec.joint_pos.begin() + f * 29, rec.joint_pos.begin() + (f + 1) * 29,
-                           rec.joint_pos.begin() + (f - 1) * 29);
-  }
+  for (int f = 1; f + drop.dropout_max_frames() < rec.num_frames; ++f) repeated += repeats(rec, f);
   EXPECT_EQ(repeated, 0);
   EXPECT_LT(Mpjpe(rec, clean), 0.5 * Mpjpe(raw, clean));
-  // A clip that truly stands still (runs longer than max_hold_frames) is
-  // left alone.
+  // A clip that truly stands still is left alone: a whole clip of one
+  // frame, and a pause longer than max_hold_frames (default 10) in the
+  // middle of a moving clip.
   const Clip still = MakeStandingClip(*robot, 2.0);
   const Clip kept = ReconstructClipWithReport(*robot, still, cfg, &report);
   EXPECT_EQ(report.filled_frames, 0);
   EXPECT_EQ(kept.joint_pos, still.joint_pos);
+  Clip pause = clean;
+  for (int f = 101; f <= 112; ++f) {  // frames 101..112 repeat frame 100: a 12-frame pause
+    std::copy_n(&pause.root_pos[3 * 100], 3, &pause.root_pos[3 * f]);
+    std::copy_n(&pause.root_quat[4 * 100], 4, &pause.root_quat[4 * f]);
+    std::copy_n(&pause.joint_pos[100 * nj], nj, &pause.joint_pos[f * nj]);
+  }
+  const Clip paused = ReconstructClipWithReport(*robot, pause, cfg, &report);
+  EXPECT_EQ(report.filled_frames, 0);
+  for (int f = 101; f <= 112; ++f) EXPECT_TRUE(repeats(paused, f)) << f;
+  // The same pause at 10 frames is taken for a hold and filled.
+  Clip short_pause = clean;
+  for (int f = 101; f <= 110; ++f) {
+    std::copy_n(&short_pause.root_pos[3 * 100], 3, &short_pause.root_pos[3 * f]);
+    std::copy_n(&short_pause.root_quat[4 * 100], 4, &short_pause.root_quat[4 * f]);
+    std::copy_n(&short_pause.joint_pos[100 * nj], nj, &short_pause.joint_pos[f * nj]);
+  }
+  ReconstructClipWithReport(*robot, short_pause, cfg, &report);
+  EXPECT_EQ(report.filled_frames, 10);
 }
 
 // A constant root roll/pitch (the simulator's body bias) is estimated from
@@ -375,6 +397,19 @@ TEST(Reconstruction, RemovesBodyBias) {
     EXPECT_NEAR(report.body_bias_pitch, aa.angle() * aa.axis().y(), 0.005) << seed;
     EXPECT_LT(Mpjpe(rec, Walk()), 0.2 * Mpjpe(raw, Walk())) << seed;
   }
+  // An estimate beyond body_bias_max_rad is not applied, and says why.
+  cfg.set_body_bias_max_rad(0.001);
+  const Clip raw = SimulateVrArtifacts(*robot, Walk(), bias, 1);
+  ReconstructionReport report;
+  const Clip rec = ReconstructClipWithReport(*robot, raw, cfg, &report);
+  EXPECT_FALSE(report.body_bias);
+  EXPECT_NE(report.body_bias_reason.find("exceeds 0.001 rad"), std::string::npos) << report.body_bias_reason;
+  EXPECT_EQ(rec.root_quat.size(), raw.root_quat.size());
+  double max_diff = 0;  // smoothing and ground constraint are off: the orientation is the raw one
+  for (size_t i = 0; i < raw.root_quat.size(); ++i) {
+    max_diff = std::max(max_diff, std::abs(rec.root_quat[i] - raw.root_quat[i]));
+  }
+  EXPECT_LT(max_diff, 1e-12);
 }
 
 TEST(Reconstruction, KeepsACleanClipNearlyUnchanged) {
@@ -439,7 +474,7 @@ TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
       rec_mpjpe += m1;
     }
     EXPECT_LE(rec_drift, 0.5 * raw_drift) << name;
-    EXPECT_LE(rec_mpjpe, (name == "g1" ? 0.5 : 0.7) * raw_mpjpe) << name;
+    EXPECT_LE(rec_mpjpe, (name == "g1" ? 0.5 : 0.6) * raw_mpjpe) << name;
   }
 }
 
@@ -449,6 +484,7 @@ TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
 // cleanup is no worse than raw.
 TEST(Reconstruction, FallsBackWhenGlidingFeetFoolTheStanceDetector) {
   const auto robot = G1();
+  int bias_reverted = 0;
   for (double speed : {0.3, 0.5}) {
     Clip clean = MakeStandingClip(*robot, 8.0);
     for (int f = 0; f < clean.num_frames; ++f) clean.root_pos[3 * f] += speed * f / clean.fps;
@@ -459,12 +495,17 @@ TEST(Reconstruction, FallsBackWhenGlidingFeetFoolTheStanceDetector) {
       const Clip rec = ReconstructClipWithReport(*robot, raw, {}, &report);
       EXPECT_FALSE(report.trusted) << speed << " m/s seed " << seed;
       EXPECT_FALSE(report.reason.empty());
+      // The body bias, estimated from the same untrusted stance candidates,
+      // is not applied either.
+      EXPECT_FALSE(report.body_bias);
+      bias_reverted += report.body_bias_reason.find("not trusted") != std::string::npos;
       EXPECT_LE(Mpjpe(rec, clean), Mpjpe(raw, clean) + 1e-3) << speed << " m/s seed " << seed;
       EXPECT_LE(FinalRootDrift(rec, clean), FinalRootDrift(raw, clean) + 1e-3) << speed << " m/s seed " << seed;
       // ReconstructClip is the same without the report.
       EXPECT_EQ(ReconstructClip(*robot, raw, {}).root_pos, rec.root_pos);
     }
   }
+  EXPECT_GT(bias_reverted, 0) << "no case estimated a body bias and reverted it";
 }
 
 // A clip with no planted foot to anchor on (both feet lifted 0.3 m above
