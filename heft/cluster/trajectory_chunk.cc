@@ -5,6 +5,7 @@
 
 #include "fmt/format.h"
 #include "heft/common/checksum.h"
+#include "heft/rl/rollout_buffer.h"
 #include "heft/sim/rewards.h"
 
 namespace heft::cluster {
@@ -114,14 +115,7 @@ void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions
   };
   copy(c.mutable_teacher_obs(), obs.teacher, d.teacher_obs);
   if (student_stats_only_) {
-    for (size_t i = 0; i < n; ++i) {
-      const float* row = obs.student + i * d.student_obs;
-      for (int j = 0; j < d.student_obs; ++j) {
-        const double x = row[j];
-        student_sum_[j] += x;
-        student_sum_sq_[j] += x * x;
-      }
-    }
+    AddColumnSums(obs.student, n, d.student_obs, student_sum_.data(), student_sum_sq_.data());
   } else {
     copy(c.mutable_student_obs(), obs.student, d.student_obs);
   }

@@ -616,9 +616,13 @@ std::string ReconstructedName(const std::string& raw_name) {
 }  // namespace
 
 void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
-  if (c.smoothing_window() < 1 || c.smoothing_window() % 2 == 0) {
-    ThrowError("ReconstructionConfig field smoothing_window: {} (must be odd and >= 1)", c.smoothing_window());
-  }
+  auto odd_window = [](const char* field, int v) {
+    if (v < 1 || v % 2 == 0) ThrowError("ReconstructionConfig field {}: {} (must be odd and >= 1)", field, v);
+  };
+  auto at_least = [](const char* field, int v, int least) {
+    if (v < least) ThrowError("ReconstructionConfig field {}: {} (must be >= {})", field, v, least);
+  };
+  odd_window("smoothing_window", c.smoothing_window());
   auto positive = [](const char* field, double v) {
     if (!(v > 0.0) || !std::isfinite(v)) ThrowError("ReconstructionConfig field {}: {} (must be > 0)", field, v);
   };
@@ -628,19 +632,14 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
   positive("contact_height_m", c.contact_height_m());
   positive("contact_speed_mps", c.contact_speed_mps());
   positive("stance_height_m", c.stance_height_m());
-  if (c.stance_erode_frames() < 0) {
-    ThrowError("ReconstructionConfig field stance_erode_frames: {} (must be >= 0)", c.stance_erode_frames());
-  }
+  at_least("stance_erode_frames", c.stance_erode_frames(), 0);
   positive("drift_prior_xy_m_per_sqrt_s", c.drift_prior_xy_m_per_sqrt_s());
   nonnegative("drift_prior_bias_mps", c.drift_prior_bias_mps());
   if (!(c.drift_prior_min_fraction() > 0.0 && c.drift_prior_min_fraction() <= 1.0)) {
     ThrowError("ReconstructionConfig field drift_prior_min_fraction: {} (must be in (0, 1])",
                c.drift_prior_min_fraction());
   }
-  if (c.double_support_half_window() < 1) {
-    ThrowError("ReconstructionConfig field double_support_half_window: {} (must be >= 1)",
-               c.double_support_half_window());
-  }
+  at_least("double_support_half_window", c.double_support_half_window(), 1);
   positive("drift_prior_yaw_rad_per_sqrt_s", c.drift_prior_yaw_rad_per_sqrt_s());
   positive("stance_yaw_sigma_rad", c.stance_yaw_sigma_rad());
   positive("trust_heading_slack_rad", c.trust_heading_slack_rad());  // the envelope at t = 0
@@ -659,25 +658,16 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
     ThrowError("ReconstructionConfig field trust_max_dropped_fraction: {} (must be in [0, 1])",
                c.trust_max_dropped_fraction());
   }
-  if (c.max_hold_frames() < 1) {
-    ThrowError("ReconstructionConfig field max_hold_frames: {} (must be >= 1)", c.max_hold_frames());
-  }
-  if (c.estimate_smoothing_window() < 1 || c.estimate_smoothing_window() % 2 == 0) {
-    ThrowError("ReconstructionConfig field estimate_smoothing_window: {} (must be odd and >= 1)",
-               c.estimate_smoothing_window());
-  }
+  at_least("max_hold_frames", c.max_hold_frames(), 1);
+  odd_window("estimate_smoothing_window", c.estimate_smoothing_window());
   positive("double_support_decisive_log_ratio", c.double_support_decisive_log_ratio());
   positive("stance_segment_s", c.stance_segment_s());
   nonnegative("body_bias_min_stance_s", c.body_bias_min_stance_s());
   positive("body_bias_max_rad", c.body_bias_max_rad());
   positive("stance_vertical_speed_mps", c.stance_vertical_speed_mps());
-  if (c.stance_robust_iterations() < 0) {
-    ThrowError("ReconstructionConfig field stance_robust_iterations: {} (must be >= 0)", c.stance_robust_iterations());
-  }
+  at_least("stance_robust_iterations", c.stance_robust_iterations(), 0);
   positive("stance_outlier_m", c.stance_outlier_m());
-  if (c.drift_scale_half_window() < 1) {
-    ThrowError("ReconstructionConfig field drift_scale_half_window: {} (must be >= 1)", c.drift_scale_half_window());
-  }
+  at_least("drift_scale_half_window", c.drift_scale_half_window(), 1);
   if (!(c.drift_prior_max_multiple() >= 1.0) || !std::isfinite(c.drift_prior_max_multiple())) {
     ThrowError("ReconstructionConfig field drift_prior_max_multiple: {} (must be >= 1)", c.drift_prior_max_multiple());
   }

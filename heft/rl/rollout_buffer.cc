@@ -6,6 +6,17 @@
 
 namespace heft {
 
+void AddColumnSums(const float* rows, size_t n, int dim, double* sum, double* sum_sq) {
+  for (size_t i = 0; i < n; ++i) {
+    const float* row = rows + i * dim;
+    for (int j = 0; j < dim; ++j) {
+      const double x = row[j];
+      sum[j] += x;
+      sum_sq[j] += x * x;
+    }
+  }
+}
+
 RolloutBuffer::RolloutBuffer(const LearnerDims& dims, int steps, int envs) : dims_(dims), steps_(steps), envs_(envs) {
   HEFT_CHECK(steps > 0 && envs > 0, "rollout buffer of {} steps x {} envs", steps, envs);
   const size_t rows = static_cast<size_t>(steps) * envs;
@@ -51,14 +62,7 @@ void RolloutBuffer::RecordInputs(int t, const ObsBatch& obs) {
     copy(student_, obs.student, dims_.student_obs);
     return;
   }
-  for (size_t i = 0; i < n; ++i) {
-    const float* row = obs.student + i * dims_.student_obs;
-    for (int j = 0; j < dims_.student_obs; ++j) {
-      const double x = row[j];
-      student_sum_[j] += x;
-      student_sum_sq_[j] += x * x;
-    }
-  }
+  AddColumnSums(obs.student, n, dims_.student_obs, student_sum_.data(), student_sum_sq_.data());
 }
 
 void RolloutBuffer::RecordResults(int t, const float* rewards, const uint8_t* terminated, const uint8_t* truncated,

@@ -5,12 +5,18 @@
 // the same path the cluster's workers and learner take, without the wire.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
 #include "heft/rl/rma_learner.h"
 
 namespace heft {
+
+// Adds `n` rows of `dim` floats, row-major, to per-column float64 sums and
+// sums of squares (a batch's observation statistics without keeping its
+// rows; the cluster's chunk builder uses it too).
+void AddColumnSums(const float* rows, size_t n, int dim, double* sum, double* sum_sq);
 
 class RolloutBuffer {
  public:

@@ -34,6 +34,17 @@ using config::TrainConfig;
 // the golden ratio's bits).
 constexpr uint64_t kActingSeedSalt = 0x9e3779b97f4a7c15ull;
 
+// overlap_rollout_with_update needs one torch thread: the BLAS pool is
+// process-wide and acting sets it to one thread, so an update on more
+// threads would have its pool changed under it. `source` names the config.
+void CheckOverlapThreads(const TrainConfig& c, const std::string& source) {
+  if (c.overlap_rollout_with_update() && c.torch_threads() != 1) {
+    ThrowError("{}: field torch_threads: value {}: overlap_rollout_with_update needs torch_threads 1 (the update and "
+               "the rollout thread share one BLAS pool)",
+               source, c.torch_threads());
+  }
+}
+
 // Joins the thread it holds when the scope ends, however it ends.
 struct JoinOnExit {
   std::thread thread;
@@ -203,13 +214,7 @@ void FinishTrainConfig(TrainConfig* c, const std::string& source) {
   fail_if(c->torch_threads() < 1, "torch_threads", c->torch_threads(), ">= 1");
   fail_if(c->max_frames() < 0, "max_frames", static_cast<double>(c->max_frames()), ">= 0");
   fail_if(c->max_minutes() < 0, "max_minutes", c->max_minutes(), ">= 0");
-  // The BLAS pool is process-wide and acting sets it to one thread: an
-  // update on more threads would have its pool changed under it.
-  if (c->overlap_rollout_with_update() && c->torch_threads() != 1) {
-    ThrowError("{}: field torch_threads: value {}: overlap_rollout_with_update needs torch_threads 1 (the update and "
-               "the rollout thread share one BLAS pool)",
-               source, c->torch_threads());
-  }
+  CheckOverlapThreads(*c, source);
   if (c->max_frames() == 0 && c->max_iterations() == 0 && c->max_minutes() == 0) {
     ThrowError("{}: no budget: set max_frames, max_iterations or max_minutes", source);
   }
@@ -338,11 +343,8 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   // no rollout storage of its own) collects the next rollout into a buffer
   // on a second thread while the learner updates on the last one.
   const bool overlap = config.overlap_rollout_with_update();
-  if (overlap && config.torch_threads() != 1) {
-    ThrowError("train config (run_dir {}): field torch_threads: value {}: overlap_rollout_with_update needs "
-               "torch_threads 1",
-               config.run_dir(), config.torch_threads());
-  }
+  // Again here: a caller may change threads after FinishTrainConfig.
+  CheckOverlapThreads(config, fmt::format("train config (run_dir {})", config.run_dir()));
   std::unique_ptr<RmaLearner> actor;
   std::unique_ptr<RolloutBuffer> buffer;
   RolloutStats buffered_stats;  // the buffered rollout's
@@ -372,22 +374,22 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     }
     buffer->RecordLast(env.critic_obs());
   };
+  // Whether a budget is spent at these frames, iterations and seconds.
+  auto budget_spent = [&](int64_t at_frames, int64_t iterations_done, double seconds) {
+    return (config.max_frames() > 0 && at_frames >= config.max_frames()) ||
+           (config.max_iterations() > 0 && iterations_done >= config.max_iterations()) ||
+           (config.max_minutes() > 0 && seconds >= 60.0 * config.max_minutes());
+  };
   // Whether the budget ends with the next update, so that no rollout is
   // collected for an iteration that will not run (a time budget: when the
   // last iteration's time would cross it).
   double last_iteration_s = 0;
   auto ends_after_next_update = [&] {
-    return (config.max_frames() > 0 && frames + steps_per_iteration >= config.max_frames()) ||
-           (config.max_iterations() > 0 && iteration + 1 - start_iteration >= config.max_iterations()) ||
-           (config.max_minutes() > 0 && elapsed_s() + last_iteration_s >= 60.0 * config.max_minutes());
+    return budget_spent(frames + steps_per_iteration, iteration + 1 - start_iteration, elapsed_s() + last_iteration_s);
   };
 
   while (true) {
-    // Budget.
-    const bool frames_done = config.max_frames() > 0 && frames >= config.max_frames();
-    const bool iterations_done = config.max_iterations() > 0 && iteration - start_iteration >= config.max_iterations();
-    const bool time_done = config.max_minutes() > 0 && elapsed_s() >= 60.0 * config.max_minutes();
-    if (frames_done || iterations_done || time_done) break;
+    if (budget_spent(frames, iteration - start_iteration, elapsed_s())) break;
 
     const auto iteration_start = Clock::now();
     // WPC progress p (a resumed run continues from where it stopped).
