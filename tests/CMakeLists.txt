@@ -76,3 +76,7 @@ add_dependencies(view_browser_tests heft)
 # end-to-end deploy/compose/smoke takes minutes and needs root: not in ctest.
 add_test(NAME compose_config COMMAND ${PROJECT_SOURCE_DIR}/deploy/compose/check-config)
 set_tests_properties(compose_config PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60 LABELS deploy)
+
+# scripts/reference-run's lock and bad-input refusals (seconds; no training).
+add_test(NAME reference_run_script COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/reference_run_test.sh)
+set_tests_properties(reference_run_script PROPERTIES TIMEOUT 120 LABELS scripts)

@@ -28,7 +28,7 @@ int BenchMotion(const BenchMotionOptions& o) {
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
 
   // Retargeting, single core.
-  const std::string bvh = o.bvh.empty() ? SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh" : o.bvh;
+  const std::string bvh = o.bvh.empty() ? SourceDir() + "/data/mocap/cmu/131_01.bvh" : o.bvh;
   if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
   double retarget_fps = -1, keypoint_error = -1;
   if (std::filesystem::exists(bvh)) {

@@ -6,8 +6,8 @@
 // Groups, each on G1 and L7, at 3 simulator seeds and at 1x and 2x the
 // simulator's default artifact strengths:
 // - procedural: walks, turns, squats and reaches from `heft motion generate`;
-// - mocap: CMU 131_01 (--bvh, default: the shared data beside a development
-//   checkout; skipped with a message when absent) and two CMU-style clips
+// - mocap: CMU 131_01 (--bvh, default: the copy heft ships in
+//   data/mocap/cmu; skipped with a message when absent) and two CMU-style clips
 //   made from it: time-reversed, and its middle 270 frames.
 #include <algorithm>
 #include <cmath>
@@ -74,7 +74,7 @@ struct GroupStats {
 int BenchReconstruct(const BenchReconstructOptions& o) {
   if (o.seeds < 1) ThrowError("--seeds {}: expected >= 1", o.seeds);
   if (o.procedural < 1) ThrowError("--procedural {}: expected >= 1", o.procedural);
-  const std::string bvh = o.bvh.empty() ? SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh" : o.bvh;
+  const std::string bvh = o.bvh.empty() ? SourceDir() + "/data/mocap/cmu/131_01.bvh" : o.bvh;
   if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
   const bool have_mocap = std::filesystem::exists(bvh);
   if (!have_mocap) std::printf("bench reconstruct: %s absent, the mocap group is skipped (give one with --bvh)\n", bvh.c_str());

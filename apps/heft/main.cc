@@ -185,7 +185,7 @@ int main(int argc, char** argv) {
   cluster_status_cmd->add_option("--wait", cluster_status.wait_s, "Seconds to listen")->capture_default_str();
 
   // heft motion ...
-  auto* motion = app.add_subcommand("motion", "Motion data: import, retarget, pair, reconstruct, generate, split");
+  auto* motion = app.add_subcommand("motion", "Motion data: import, retarget, pair, reconstruct, generate, split, merge");
   motion->require_subcommand(1);
   heft::cli::MotionImportOptions imp;
   auto* import_cmd = motion->add_subcommand("import", "Import .bvh (retargeted), .csv or .npz files into a library");
@@ -234,6 +234,11 @@ int main(int argc, char** argv) {
   split_cmd->add_option("--random-n", split.random_n, "Uniformly sampled held-out clips")->capture_default_str();
   split_cmd->add_option("--seed", split.seed, "Seed for D_random")->capture_default_str();
   split_cmd->add_flag("--overwrite", split.overwrite, "Replace existing libraries");
+  heft::cli::MotionMergeOptions merge;
+  auto* merge_cmd = motion->add_subcommand("merge", "Copy the clips of several libraries into one");
+  merge_cmd->add_option("libraries", merge.in, "Input libraries (same robot, fps, joints)")->required();
+  merge_cmd->add_option("--out", merge.out, "Library directory to write")->required();
+  merge_cmd->add_flag("--overwrite", merge.overwrite, "Replace an existing library");
   std::string stats_lib;
   auto* stats_cmd = motion->add_subcommand("stats", "Clip counts, hours, splits of a library");
   stats_cmd->add_option("library", stats_lib, "Library directory")->required();
@@ -332,6 +337,7 @@ int main(int argc, char** argv) {
     if (rec_cmd->parsed()) return heft::cli::MotionReconstruct(rec);
     if (gen_cmd->parsed()) return heft::cli::MotionGenerate(gen);
     if (split_cmd->parsed()) return heft::cli::MotionSplit(split);
+    if (merge_cmd->parsed()) return heft::cli::MotionMerge(merge);
     if (stats_cmd->parsed()) return heft::cli::MotionStats(stats_lib);
     if (inspect_cmd->parsed()) return heft::cli::MotionInspect(inspect_path, inspect_clip, inspect_robot);
     if (robot_sim_cmd->parsed()) return heft::cli::RobotSim(robot_sim);

@@ -262,6 +262,12 @@ int MotionSplit(const MotionSplitOptions& o) {
   return 0;
 }
 
+int MotionMerge(const MotionMergeOptions& o) {
+  const MergeSummary m = MergeMotionLibraries(o.in, o.out, o.overwrite);
+  std::printf("merged %zu libraries: %zu clips (%zu paired) -> %s\n", o.in.size(), m.clips, m.paired, o.out.c_str());
+  return 0;
+}
+
 int MotionStats(const std::string& dir) {
   auto lib = MotionLibrary::Open(dir);
   long long frames = 0;

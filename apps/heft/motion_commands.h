@@ -52,6 +52,17 @@ struct MotionSplitOptions {
 };
 int MotionSplit(const MotionSplitOptions& options);
 
+struct MotionMergeOptions {
+  std::vector<std::string> in;
+  std::string out;
+  bool overwrite = false;
+};
+// Copies every clip of the `in` libraries (same robot, fps, joints and
+// bodies; pairs stay pairs, sources and splits kept) into one library at
+// `out`. Throws heft::Error naming the library on a mismatch, and the clip
+// on a name that two inputs share; `out` may not be one of the inputs.
+int MotionMerge(const MotionMergeOptions& options);
+
 int MotionStats(const std::string& library);
 int MotionInspect(const std::string& path, const std::string& clip, const std::string& robot);
 int MotionExport(const std::string& library, const std::string& clip, const std::string& out);
@@ -60,8 +71,8 @@ struct BenchMotionOptions {
   std::string robot = "g1";
   int clips = 10000;
   std::string dir;
-  // The BVH file to retarget (empty: the CMU clip 131_01 in the shared data
-  // beside a development checkout, if present).
+  // The BVH file to retarget (empty: the CMU clip 131_01 heft ships in
+  // data/mocap/cmu, if present).
   std::string bvh;
 };
 int BenchMotion(const BenchMotionOptions& options);
@@ -71,8 +82,8 @@ struct BenchReconstructOptions {
   int seeds = 3;
   // Procedural clips per robot.
   int procedural = 8;
-  // The real BVH (empty: CMU 131_01 in the shared data beside a
-  // development checkout; the mocap group is skipped when absent).
+  // The real BVH (empty: CMU 131_01 as heft ships it in data/mocap/cmu;
+  // the mocap group is skipped when absent).
   std::string bvh;
   // Also print one line per clip (group, clip, seed, raw and reconstructed
   // drift and MPJPE, trusted).

@@ -397,4 +397,47 @@ std::shared_ptr<MotionSet> LoadPairedSet(const MotionLibrary& teacher, const Mot
   return set;
 }
 
+MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std::string& out, bool overwrite) {
+  if (in.empty()) ThrowError("motion merge: no input libraries");
+  const fs::path out_path = fs::weakly_canonical(out);
+  std::vector<std::shared_ptr<const MotionLibrary>> libs;
+  for (const auto& dir : in) {
+    if (fs::weakly_canonical(dir) == out_path) ThrowError("motion merge: the output {} is also an input", out);
+    libs.push_back(MotionLibrary::Open(dir));
+    const MotionLibrary& a = *libs.front();
+    const MotionLibrary& b = *libs.back();
+    auto mismatch = [&](const char* what, const std::string& first, const std::string& other) {
+      ThrowError("motion merge: library {} has {} {}, the first input {} has {}", dir, what, other, in.front(), first);
+    };
+    if (b.robot() != a.robot()) mismatch("robot", a.robot(), b.robot());
+    if (b.fps() != a.fps()) mismatch("fps", fmt::format("{}", a.fps()), fmt::format("{}", b.fps()));
+    if (b.joint_names() != a.joint_names()) {
+      mismatch("joints", fmt::format("{}", fmt::join(a.joint_names(), ",")), fmt::format("{}", fmt::join(b.joint_names(), ",")));
+    }
+    if (b.body_names() != a.body_names()) {
+      mismatch("bodies", fmt::format("{}", fmt::join(a.body_names(), ",")), fmt::format("{}", fmt::join(b.body_names(), ",")));
+    }
+  }
+  std::unordered_map<std::string, std::string> owner;  // clip name -> its library
+  for (size_t l = 0; l < libs.size(); ++l) {
+    for (size_t i = 0; i < libs[l]->size(); ++i) {
+      const auto [it, fresh] = owner.emplace(libs[l]->entry(i).name, in[l]);
+      if (!fresh) ThrowError("motion merge: clip '{}' is in both {} and {}", it->first, it->second, in[l]);
+    }
+  }
+  const MotionLibrary& first = *libs.front();
+  MotionLibraryWriter writer(out, first.robot(), first.joint_names(), first.body_names(), first.fps(), overwrite);
+  MergeSummary summary;
+  for (const auto& lib : libs) {
+    for (size_t i = 0; i < lib->size(); ++i) {
+      const ReferenceMotion m = lib->Load(i);
+      writer.Add(*m.clean, m.paired() ? m.raw.get() : nullptr, lib->entry(i).source, lib->entry(i).split);
+      ++summary.clips;
+      summary.paired += m.paired() ? 1 : 0;
+    }
+  }
+  writer.Finish();
+  return summary;
+}
+
 }  // namespace heft

@@ -83,4 +83,17 @@ class MotionLibrary {
 // lengths; throws heft::Error naming the first mismatch.
 std::shared_ptr<MotionSet> LoadPairedSet(const MotionLibrary& teacher, const MotionLibrary& student);
 
+// What MergeMotionLibraries wrote.
+struct MergeSummary {
+  size_t clips = 0, paired = 0;
+};
+
+// Copies every clip of the libraries `in` (in order) into a new library at
+// `out`: pairs stay pairs, sources and splits are kept. Throws heft::Error
+// naming the library if a robot, fps, joint or body list differs from the
+// first input's, naming the clip and both libraries if two inputs share a
+// clip name, and if `out` is one of the inputs or (without `overwrite`)
+// holds a library already. Nothing is written before the checks pass.
+MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std::string& out, bool overwrite);
+
 }  // namespace heft

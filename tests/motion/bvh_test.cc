@@ -65,7 +65,7 @@ std::string ErrorOf(F body) {
   return "";
 }
 
-std::string CmuPath() { return SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh"; }
+std::string CmuPath() { return SourceDir() + "/data/mocap/cmu/131_01.bvh"; }
 
 TEST(Bvh, ParsesJointsChannelsAndEndSitesInFileOrder) {
   const BvhMotion bvh = ParseBvh(kTwoJoints, "two.bvh");

@@ -125,6 +125,58 @@ TEST(MotionLibrary, WriterRejectsDuplicatesMismatchedPairsAndExistingLibraries) 
             std::string::npos);
 }
 
+TEST(MergeMotionLibraries, CopiesPairsSourcesAndSplitsInOrder) {
+  testing::TempDir dir;
+  const Clip stand = MakeStandingClip(*G1(), 2.0);
+  const Clip sway = MakeSquatSwayClip(*G1(), 3.0);
+  Clip raw = sway;
+  raw.name = "sway_raw";
+  for (size_t i = 0; i < raw.root_pos.size(); i += 3) raw.root_pos[i] += 0.2;
+  WriteLibrary(dir.File("a"), {stand});
+  {
+    const auto& robot = *G1();
+    MotionLibraryWriter w(dir.File("b"), robot.name(), robot.joint_names(), robot.keypoint_names(), 50.0);
+    w.Add(sway, &raw, "procedural:sway", "d_random");
+    w.Finish();
+  }
+  const MergeSummary m = MergeMotionLibraries({dir.File("a"), dir.File("b")}, dir.File("merged"), false);
+  EXPECT_EQ(m.clips, 2u);
+  EXPECT_EQ(m.paired, 1u);
+  auto lib = MotionLibrary::Open(dir.File("merged"));
+  ASSERT_EQ(lib->size(), 2u);
+  EXPECT_EQ(lib->entry(0).name, "standing");
+  EXPECT_FALSE(lib->entry(0).has_raw);
+  EXPECT_EQ(lib->entry(1).name, "squat_sway");
+  EXPECT_EQ(lib->entry(1).source, "procedural:sway");
+  EXPECT_EQ(lib->entry(1).split, "d_random");
+  const ReferenceMotion r = lib->Load(1);
+  ASSERT_TRUE(r.paired());
+  ExpectNear(r.raw->root_pos, raw.root_pos, "raw root_pos");
+  ExpectNear(r.clean->root_pos, sway.root_pos, "clean root_pos");
+}
+
+TEST(MergeMotionLibraries, RefusesSharedNamesOtherRobotsAndItsOwnInput) {
+  testing::TempDir dir;
+  WriteLibrary(dir.File("a"), {MakeStandingClip(*G1(), 1.0)});
+  WriteLibrary(dir.File("b"), {MakeStandingClip(*G1(), 2.0)});
+  const std::string shared = ErrorOf([&] { MergeMotionLibraries({dir.File("a"), dir.File("b")}, dir.File("m"), false); });
+  EXPECT_NE(shared.find("clip 'standing' is in both"), std::string::npos) << shared;
+  EXPECT_FALSE(std::filesystem::exists(dir.File("m") + "/index.pb")) << "nothing written before the checks";
+
+  auto l7 = RobotModel::Load(testing::RobotSpec("l7"));
+  {
+    MotionLibraryWriter w(dir.File("l7"), l7->name(), l7->joint_names(), l7->keypoint_names(), 50.0);
+    w.Add(MakeStandingClip(*l7, 1.0), nullptr, "t");
+    w.Finish();
+  }
+  const std::string robot = ErrorOf([&] { MergeMotionLibraries({dir.File("a"), dir.File("l7")}, dir.File("m"), false); });
+  EXPECT_NE(robot.find("has robot l7"), std::string::npos) << robot;
+  const std::string self = ErrorOf([&] { MergeMotionLibraries({dir.File("a")}, dir.File("a"), true); });
+  EXPECT_NE(self.find("is also an input"), std::string::npos) << self;
+  EXPECT_EQ(MotionLibrary::Open(dir.File("a"))->size(), 1u) << "the input is intact";
+  EXPECT_NE(ErrorOf([&] { MergeMotionLibraries({}, dir.File("m"), false); }).find("no input"), std::string::npos);
+}
+
 TEST(PairedLoader, RejectsMismatchesNamingTheFirstOne) {
   testing::TempDir dir;
   const auto& robot = *G1();

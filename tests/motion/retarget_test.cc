@@ -207,7 +207,7 @@ TEST(Retarget, FloatingOrSunkenSourceStillPutsTheFeetOnTheFloor) {
   }
 }
 
-std::string CmuPath() { return SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh"; }
+std::string CmuPath() { return SourceDir() + "/data/mocap/cmu/131_01.bvh"; }
 
 // 131_01 ("Start Walk Stop", Michael-Jackson style: wide stance, kicks, a
 // deep squat, leaning back) onto a robot. Thresholds, against measured

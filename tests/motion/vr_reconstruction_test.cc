@@ -433,7 +433,7 @@ TEST(Reconstruction, RejectsAnEvenSmoothingWindow) {
   }
 }
 
-std::string CmuPath() { return SourceDir() + "/../shared/data/mocap/cmu/131_01.bvh"; }
+std::string CmuPath() { return SourceDir() + "/data/mocap/cmu/131_01.bvh"; }
 
 Clip Cmu131(const RobotModel& robot) {
   const HumanMotion human = BvhToHumanMotion(LoadBvhFile(CmuPath()), BvhImportOptions{});

@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# scripts/reference-run's refusals, without training anything: a second run
+# on a held lock, a bad --until, a stage whose input is missing or corrupt,
+# and --status. Usage: reference_run_test.sh (from any directory; needs
+# build/bin/heft and build/bin/labeler).
+set -uo pipefail
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+RUN="$ROOT/scripts/reference-run"
+T=$(mktemp -d)
+trap 'kill $holder 2>/dev/null; rm -rf "$T"' EXIT
+failures=0
+check() {  # check NAME EXPECTED_RC PATTERN RC OUTPUT
+  if [ "$4" != "$2" ] || ! grep -q -- "$3" <<<"$5"; then
+    echo "FAIL $1: exit $4 (expected $2), output:"; echo "$5" | sed 's/^/    /'; echo "    (expected to contain: $3)"
+    failures=$((failures + 1))
+  else
+    echo "ok   $1"
+  fi
+}
+
+# 1. The lock: a holder keeps it (and its pid in the file); a run refuses.
+mkdir -p "$T/locked"
+( exec 9>>"$T/locked/reference-run.lock"; flock 9; echo $BASHPID >"$T/locked/reference-run.lock"; exec sleep 120 ) &
+holder=$!
+for _ in $(seq 100); do [ -s "$T/locked/reference-run.lock" ] && break; sleep 0.05; done
+out=$("$RUN" --dir "$T/locked" 2>&1); rc=$?
+check "second run refuses, naming the lock and the holder's pid" 1 "reference-run.lock is held by pid $holder" $rc "$out"
+kill $holder 2>/dev/null; wait $holder 2>/dev/null
+
+# 2. A bad --until names the stages.
+out=$("$RUN" --dir "$T/bad" --until nope 2>&1); rc=$?
+check "--until names the stages" 2 "expected one of data expert caps" $rc "$out"
+
+# 3. A stage whose input is missing: expert without the data stage's library.
+mkdir -p "$T/missing/stages"
+echo "wall 0 s, cpu 0 s (test)" >"$T/missing/stages/data.done"
+out=$("$RUN" --dir "$T/missing" --until expert 2>&1); rc=$?
+check "a missing input names the stage and the library" 1 "stage expert: input $T/missing/data/split/train is missing" $rc "$out"
+
+# 4. A corrupt input: an index that is not a library; heft names the file,
+# the script names the stage.
+mkdir -p "$T/corrupt/stages" "$T/corrupt/data/split/train"
+echo "wall 0 s, cpu 0 s (test)" >"$T/corrupt/stages/data.done"
+echo "not a protobuf" >"$T/corrupt/data/split/train/index.pb"
+out=$("$RUN" --dir "$T/corrupt" --until expert 2>&1); rc=$?
+if [ $rc -ne 0 ] && grep -q "index.pb" <<<"$out" && grep -q "stage expert failed" <<<"$out"; then
+  echo "ok   a corrupt input fails naming the file and the stage"
+else
+  echo "FAIL a corrupt input: exit $rc, output:"; echo "$out" | sed 's/^/    /'; failures=$((failures + 1))
+fi
+[ -f "$T/corrupt/stages/expert.done" ] && { echo "FAIL the failed stage was marked done"; failures=$((failures + 1)); }
+
+# 5. --status lists every stage.
+out=$("$RUN" --dir "$T/missing" --status 2>&1); rc=$?
+check "--status" 0 "data: done (wall 0 s" $rc "$out"
+grep -q "eval: not done" <<<"$out" || { echo "FAIL --status lacks eval"; failures=$((failures + 1)); }
+
+[ $failures -eq 0 ] && echo "reference_run_test: all passed" || echo "reference_run_test: $failures failed"
+exit $((failures > 0))
