@@ -9,6 +9,8 @@ RUN="$ROOT/scripts/reference-run"
 T=$(mktemp -d)
 trap 'kill $holder 2>/dev/null; rm -rf "$T"' EXIT
 failures=0
+# Never the repository's models/g1/policies/wip.
+export HEFT_REFERENCE_WIP="$T/nowip"
 check() {  # check NAME EXPECTED_RC PATTERN RC OUTPUT
   if [ "$4" != "$2" ] || ! grep -q -- "$3" <<<"$5"; then
     echo "FAIL $1: exit $4 (expected $2), output:"; echo "$5" | sed 's/^/    /'; echo "    (expected to contain: $3)"
@@ -54,6 +56,22 @@ fi
 out=$("$RUN" --dir "$T/missing" --status 2>&1); rc=$?
 check "--status" 0 "data: done (wall 0 s" $rc "$out"
 grep -q "eval: not done" <<<"$out" || { echo "FAIL --status lacks eval"; failures=$((failures + 1)); }
+
+# 6. --save-wip and the restore: a fresh DIR restores the saved files; a
+# saved file that no longer matches the manifest is refused, naming it.
+export HEFT_REFERENCE_WIP="$T/wip"
+mkdir -p "$T/saved/stages" "$T/saved/expert" "$T/saved/policy/checkpoints"
+echo "wall 1 s, cpu 1 s (test)" >"$T/saved/stages/expert.done"
+echo "expert bytes" >"$T/saved/expert/expert.ckpt"
+echo "teacher bytes" >"$T/saved/policy/checkpoints/teacher_00000250.ckpt"
+out=$("$RUN" --dir "$T/saved" --save-wip 2>&1); rc=$?
+check "--save-wip" 0 "saved 3 files to $T/wip" $rc "$out"
+grep -q "^policy/checkpoints/teacher_00000250.ckpt 14 " "$T/wip/manifest.txt" ||
+  { echo "FAIL manifest lacks the teacher checkpoint:"; cat "$T/wip/manifest.txt"; failures=$((failures + 1)); }
+echo "teacher bytez" >"$T/wip/policy/checkpoints/teacher_00000250.ckpt"
+out=$("$RUN" --dir "$T/fresh" --until data 2>&1); rc=$?
+check "a corrupt saved file is refused, naming it" 1 "$T/wip/policy/checkpoints/teacher_00000250.ckpt: size 14, CRC" $rc "$out"
+[ -f "$T/fresh/stages/data.done" ] && { echo "FAIL the data stage ran after a failed restore"; failures=$((failures + 1)); }
 
 [ $failures -eq 0 ] && echo "reference_run_test: all passed" || echo "reference_run_test: $failures failed"
 exit $((failures > 0))
