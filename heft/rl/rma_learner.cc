@@ -127,6 +127,9 @@ struct RmaLearner::Impl {
   // Rollout storage [T][N][...], normalized inputs.
   int step = 0;
   torch::Tensor s_teacher, s_student, s_privileged, s_critic, s_actions, s_log_prob, s_values, s_mu;
+  // Per-sample advantage weights pi_prox / pi_behaviour of the next update
+  // (decoupled_off_policy; undefined: 1).
+  torch::Tensor s_off_policy_weight;
   std::vector<float> rewards, values;
   std::vector<uint8_t> dones;
 
@@ -308,6 +311,9 @@ RmaLearner::RmaLearner(const config::NetworkConfig& network, const config::PpoCo
     ThrowError("ppo: rollout_length {}, epochs {}, minibatches {} must all be >= 1", ppo.rollout_length(), ppo.epochs(),
                ppo.minibatches());
   }
+  if (!(ppo.max_off_policy_weight() >= 1.0)) {
+    ThrowError("ppo: max_off_policy_weight {} must be >= 1 (it caps pi_prox / pi_behaviour)", ppo.max_off_policy_weight());
+  }
   at::set_num_threads(std::max(1, torch_threads));
   impl_->torch_threads = std::max(1, torch_threads);
   impl_->net = network;
@@ -451,6 +457,11 @@ UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_valu
   auto ret = torch::from_blob(returns.data(), {total}, torch::kFloat32).clone();
   // Advantage normalization over the batch.
   adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+  if (im.s_off_policy_weight.defined()) {
+    // Decoupled PPO: w * min(r A, clip(r) A) = min(r (w A), clip(r) (w A)) for w >= 0.
+    adv = adv * im.s_off_policy_weight.reshape({total});
+    im.s_off_policy_weight = torch::Tensor();
+  }
 
   auto flat = [&](const torch::Tensor& x) { return x.defined() ? x.reshape({total, -1}) : x; };
   // The teacher phase's loss reads no student rows (none are stored).
@@ -708,6 +719,14 @@ UpdateStats RmaLearner::UpdateFromSegments() {
                         ? im.StudentMean(flat(im.s_student), im.AdapterLatent(flat(im.s_student)))
                         : im.TeacherMean(flat(im.s_teacher), flat(im.s_privileged));
     im.s_mu.copy_(mu.reshape(im.s_mu.sizes()));
+    if (im.ppo.decoupled_off_policy()) {
+      // The proximal policy is the pre-update one, on the learner's own
+      // normalization: the ratio starts at 1 and the lag moves into weights.
+      const auto log_std = im.acting_student() ? im.student_log_std : im.teacher_log_std;
+      const auto prox = LogProb(flat(im.s_actions), mu, log_std).reshape(im.s_log_prob.sizes());
+      im.s_off_policy_weight = torch::exp(prox - im.s_log_prob).clamp_max(im.ppo.max_off_policy_weight());
+      im.s_log_prob.copy_(prox);
+    }
   }
   const UpdateStats stats = UpdateWithLastValues(im.segment_last_values);
   im.pending_teacher.MergeInto(im.teacher_norm);

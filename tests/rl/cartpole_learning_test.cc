@@ -136,6 +136,9 @@ enum class Collection {
   // AddSegment / UpdateFromSegments. Here the two run in turn; the trainer
   // runs them on two threads, with the same arithmetic.
   kOneVersionBehind,
+  // The same, with PpoConfig.decoupled_off_policy (the ratio clipped around
+  // the pre-update policy, advantages weighted by pi_prox / pi_behaviour).
+  kOneVersionBehindDecoupled,
 };
 
 // Iterations until the mean return of the last 32 finished episodes reaches
@@ -159,6 +162,7 @@ int IterationsToBalance(Collection mode) {
   ppo.set_minibatches(4);
   ppo.set_learning_rate(1e-3);
   ppo.set_entropy_coef(0.0);
+  ppo.set_decoupled_off_policy(mode == Collection::kOneVersionBehindDecoupled);
   LearnerDims dims;
   dims.teacher_obs = 5;
   dims.critic_obs = 5;
@@ -190,7 +194,7 @@ int IterationsToBalance(Collection mode) {
     }
     buffer.RecordLast(envs.obs());
   };
-  if (mode == Collection::kOneVersionBehind) {
+  if (mode != Collection::kSynchronous) {
     actor.ImportTensors(learner.ExportTensors(), "learner");
     collect(ready);
   }
@@ -236,6 +240,11 @@ TEST(PpoLearning, CartPoleReturnCrossesTwoHundredWithinTheBudget) {
 TEST(PpoLearning, CartPoleAlsoLearnsWithRolloutsOneVersionBehind) {
   EXPECT_GE(IterationsToBalance(Collection::kOneVersionBehind), 0)
       << "PPO on rollouts one parameter version behind did not balance the cart-pole";
+}
+
+TEST(PpoLearning, CartPoleLearnsWithDecoupledOffPolicyCorrection) {
+  EXPECT_GE(IterationsToBalance(Collection::kOneVersionBehindDecoupled), 0)
+      << "decoupled PPO on rollouts one parameter version behind did not balance the cart-pole";
 }
 
 }  // namespace

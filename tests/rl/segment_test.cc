@@ -157,6 +157,41 @@ TEST(Segments, ANormalizerMismatchShowsAsOffPolicy) {
   EXPECT_GT(stats.clip_fraction, 0.05);
 }
 
+TEST(Segments, DecoupledOffPolicyCentresTheRatioOnTheLearner) {
+  // The stale worker of the test above, with decoupled_off_policy: the ratio
+  // is taken against the learner's own pre-update policy, so the first
+  // minibatch is on-policy again (no clipping), and the lag goes into the
+  // advantage weights instead; an invalid weight cap is refused.
+  const config::NetworkConfig net;
+  config::PpoConfig ppo = Ppo(1, 1);
+  ppo.set_decoupled_off_policy(true);
+  RmaLearner learner(net, ppo, Dims(), kEnvs, 7, 1);
+  SharpenTeacher(learner);
+  RmaLearner stale(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
+  stale.ImportTensors(learner.ExportTensors(), "learner");
+  std::mt19937 rng(4);
+  {
+    const Data warm = Rollout(stale, rng, kEnvs);
+    std::vector<float> actions(kEnvs * kActions);
+    const ObsBatch obs{warm.teacher.data(), warm.student.data(), warm.privileged.data(), warm.critic.data()};
+    stale.Act(obs, actions.data());
+  }
+  const Data a = Rollout(stale, rng, kEnvs);
+  learner.AddSegment(0, SegmentOf(a, kEnvs));
+  const UpdateStats stats = learner.UpdateFromSegments();
+  EXPECT_EQ(stats.clip_fraction, 0.0);
+  EXPECT_NEAR(stats.kl, 0.0, 1e-6);
+
+  config::PpoConfig bad = Ppo(1, 1);
+  bad.set_max_off_policy_weight(0.5);
+  try {
+    RmaLearner rejected(net, bad, Dims(), kEnvs, 7, 1);
+    ADD_FAILURE() << "max_off_policy_weight 0.5 was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("max_off_policy_weight 0.5"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Segments, StatisticsMergeAfterTheUpdate) {
   const config::NetworkConfig net;
   RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
