@@ -239,6 +239,7 @@ int main(int argc, char** argv) {
   merge_cmd->add_option("libraries", merge.in, "Input libraries (same robot, fps, joints)")->required();
   merge_cmd->add_option("--out", merge.out, "Library directory to write")->required();
   merge_cmd->add_flag("--overwrite", merge.overwrite, "Replace an existing library");
+  merge_cmd->add_option("--split", merge.split, "Label every clip with this split (default: keep each clip's)");
   std::string stats_lib;
   auto* stats_cmd = motion->add_subcommand("stats", "Clip counts, hours, splits of a library");
   stats_cmd->add_option("library", stats_lib, "Library directory")->required();

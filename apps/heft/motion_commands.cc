@@ -263,7 +263,7 @@ int MotionSplit(const MotionSplitOptions& o) {
 }
 
 int MotionMerge(const MotionMergeOptions& o) {
-  const MergeSummary m = MergeMotionLibraries(o.in, o.out, o.overwrite);
+  const MergeSummary m = MergeMotionLibraries(o.in, o.out, o.overwrite, o.split);
   std::printf("merged %zu libraries: %zu clips (%zu paired) -> %s\n", o.in.size(), m.clips, m.paired, o.out.c_str());
   return 0;
 }

@@ -56,10 +56,11 @@ struct MotionMergeOptions {
   std::vector<std::string> in;
   std::string out;
   bool overwrite = false;
+  std::string split;  // empty: each clip keeps its split
 };
 // Copies every clip of the `in` libraries (same robot, fps, joints and
 // bodies; pairs stay pairs, sources and splits kept) into one library at
-// `out`. Throws heft::Error naming the library on a mismatch, and the clip
+// `out` (`split`: relabels every clip). Throws heft::Error naming the library on a mismatch, and the clip
 // on a name that two inputs share; `out` may not be one of the inputs.
 int MotionMerge(const MotionMergeOptions& options);
 

@@ -80,7 +80,7 @@ std::vector<RolloutTrace> RolloutCheckpoint(const std::string& path, const Train
 
 int TrainCommand(const TrainOptions& o) {
   TrainConfig c = LoadTrainConfig(o.config);
-  for (const auto& s : o.overrides) ApplyTextProtoOverride(s, &c);
+  ApplyTrainOverrides(o.overrides, o.config, &c);
   if (!o.phase.empty()) c.set_phase(ParsePhase(o.phase));
   if (o.minutes > 0) c.set_max_minutes(o.minutes);
   FinishTrainConfig(&c, o.config);

@@ -397,7 +397,8 @@ std::shared_ptr<MotionSet> LoadPairedSet(const MotionLibrary& teacher, const Mot
   return set;
 }
 
-MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std::string& out, bool overwrite) {
+MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std::string& out, bool overwrite,
+                                  const std::string& split) {
   if (in.empty()) ThrowError("motion merge: no input libraries");
   const fs::path out_path = fs::weakly_canonical(out);
   std::vector<std::shared_ptr<const MotionLibrary>> libs;
@@ -431,7 +432,8 @@ MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std:
   for (const auto& lib : libs) {
     for (size_t i = 0; i < lib->size(); ++i) {
       const ReferenceMotion m = lib->Load(i);
-      writer.Add(*m.clean, m.paired() ? m.raw.get() : nullptr, lib->entry(i).source, lib->entry(i).split);
+      writer.Add(*m.clean, m.paired() ? m.raw.get() : nullptr, lib->entry(i).source,
+                 split.empty() ? lib->entry(i).split : split);
       ++summary.clips;
       summary.paired += m.paired() ? 1 : 0;
     }

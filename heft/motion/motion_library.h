@@ -89,11 +89,13 @@ struct MergeSummary {
 };
 
 // Copies every clip of the libraries `in` (in order) into a new library at
-// `out`: pairs stay pairs, sources and splits are kept. Throws heft::Error
+// `out`: pairs stay pairs, sources are kept, and so are splits unless
+// `split` names one for every clip. Throws heft::Error
 // naming the library if a robot, fps, joint or body list differs from the
 // first input's, naming the clip and both libraries if two inputs share a
 // clip name, and if `out` is one of the inputs or (without `overwrite`)
 // holds a library already. Nothing is written before the checks pass.
-MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std::string& out, bool overwrite);
+MergeSummary MergeMotionLibraries(const std::vector<std::string>& in, const std::string& out, bool overwrite,
+                                  const std::string& split = "");
 
 }  // namespace heft

@@ -221,20 +221,38 @@ void FinishTrainConfig(TrainConfig* c, const std::string& source) {
   if (!c->has_run_dir() || c->run_dir().empty()) ThrowError("{}: field run_dir: must name an output directory", source);
 }
 
+namespace {
+
+// env_config from `env` and `env_overrides` (paths relative to `path`).
+void BuildEnvConfig(const std::string& path, TrainConfig* c) {
+  if (!c->has_env() || c->env().empty()) ThrowError("{}: field env: must name an EnvConfig file", path);
+  *c->mutable_env_config() = LoadEnvConfig(ResolveRelativeTo(path, c->env()));
+  for (const auto& o : c->env_overrides()) {
+    ApplyTextProtoOverride(o, c->mutable_env_config());
+    // A caps file named by an override is relative to this file, as the
+    // env config's own is relative to the env config.
+    auto* p = c->mutable_env_config()->mutable_payload();
+    if (o.rfind("payload.caps_file=", 0) == 0 && !p->caps_file().empty()) {
+      p->set_caps_file(ResolveRelativeTo(path, p->caps_file()));
+    }
+  }
+}
+
+}  // namespace
+
+void ApplyTrainOverrides(const std::vector<std::string>& overrides, const std::string& path, TrainConfig* c) {
+  bool env_changed = false;
+  for (const auto& o : overrides) {
+    ApplyTextProtoOverride(o, c);
+    env_changed = env_changed || o.rfind("env=", 0) == 0 || o.rfind("env_overrides=", 0) == 0;
+  }
+  if (env_changed) BuildEnvConfig(path, c);
+}
+
 TrainConfig LoadTrainConfig(const std::string& path) {
   auto c = LoadTextProto<TrainConfig>(path);
   if (!c.has_env_config()) {
-    if (!c.has_env() || c.env().empty()) ThrowError("{}: field env: must name an EnvConfig file", path);
-    *c.mutable_env_config() = LoadEnvConfig(ResolveRelativeTo(path, c.env()));
-    for (const auto& o : c.env_overrides()) {
-      ApplyTextProtoOverride(o, c.mutable_env_config());
-      // A caps file named by an override is relative to this file, as the
-      // env config's own is relative to the env config.
-      auto* p = c.mutable_env_config()->mutable_payload();
-      if (o.rfind("payload.caps_file=", 0) == 0 && !p->caps_file().empty()) {
-        p->set_caps_file(ResolveRelativeTo(path, p->caps_file()));
-      }
-    }
+    BuildEnvConfig(path, &c);
   } else if (c.env_config().has_robot()) {
     c.mutable_env_config()->set_robot(ResolveRelativeTo(path, c.env_config().robot()));
   }

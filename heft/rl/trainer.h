@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "heft/motion/motion_set.h"
 #include "heft/rl/checkpoint.h"
@@ -23,6 +24,15 @@ class VectorEnv;
 // relative to it, loads and defaults the env config. Throws heft::Error
 // naming the file and field on any problem (unknown fields included).
 config::TrainConfig LoadTrainConfig(const std::string& path);
+
+// Applies "field.path=value" overrides (heft train --set) to a loaded
+// config. An override of `env` or `env_overrides` rebuilds env_config from
+// them (as LoadTrainConfig does; a relative path resolves against `path`,
+// the config file), so that e.g. a caps file given as
+// env_overrides=["payload.caps_file=\"/abs/caps.pb\""] reaches the env.
+// Throws heft::Error naming the override on an unknown field or bad value.
+void ApplyTrainOverrides(const std::vector<std::string>& overrides, const std::string& path,
+                         config::TrainConfig* config);
 
 // Fills unset fields and validates. `source` names the config in messages.
 void FinishTrainConfig(config::TrainConfig* config, const std::string& source);

@@ -149,6 +149,8 @@ TEST(MergeMotionLibraries, CopiesPairsSourcesAndSplitsInOrder) {
   EXPECT_EQ(lib->entry(1).name, "squat_sway");
   EXPECT_EQ(lib->entry(1).source, "procedural:sway");
   EXPECT_EQ(lib->entry(1).split, "d_random");
+  MergeMotionLibraries({dir.File("a"), dir.File("b")}, dir.File("relabeled"), false, "train");
+  EXPECT_EQ(MotionLibrary::Open(dir.File("relabeled"))->entry(1).split, "train");
   const ReferenceMotion r = lib->Load(1);
   ASSERT_TRUE(r.paired());
   ExpectNear(r.raw->root_pos, raw.root_pos, "raw root_pos");

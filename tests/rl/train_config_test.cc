@@ -78,6 +78,32 @@ TEST(Train, EpisodeStatisticsCountTerminationsByCause) {
 }
 
 // Every shipped train config loads (robot, env, overrides, budget).
+// heft train --set: an override of env_overrides reaches the env config (a
+// caps file for the reference run's WPC stages), other overrides apply as
+// given, and a bad one names itself.
+TEST(TrainConfig, SetOverridesOfEnvOverridesRebuildTheEnvConfig) {
+  const std::string path = SourcePath("configs/train/g1_reference_teacher.textproto");
+  auto c = LoadTrainConfig(path);
+  EXPECT_TRUE(c.env_config().payload().caps_file().empty());
+  ApplyTrainOverrides({"env_overrides=[\"payload.caps_file=\\\"/abs/train.caps\\\"\", \"num_envs=8\"]",
+                       "run_dir=\"/abs/run\"", "motions=\"/abs/lib\""},
+                      path, &c);
+  EXPECT_EQ(c.env_config().payload().caps_file(), "/abs/train.caps");
+  EXPECT_EQ(c.env_config().num_envs(), 8);
+  EXPECT_EQ(c.run_dir(), "/abs/run");
+  EXPECT_EQ(c.motions(), "/abs/lib");
+  // A relative caps file resolves against the config file, as in the file.
+  ApplyTrainOverrides({"env_overrides=[\"payload.caps_file=\\\"caps/x.caps\\\"\"]"}, path, &c);
+  EXPECT_EQ(c.env_config().payload().caps_file(), SourcePath("configs/train/caps/x.caps"));
+  EXPECT_EQ(c.env_config().num_envs(), 64) << "the env config is rebuilt from the file and the new overrides";
+  try {
+    ApplyTrainOverrides({"env_overrides=[\"payload.nope=1\"]"}, path, &c);
+    ADD_FAILURE() << "an unknown env field was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("nope"), std::string::npos) << e.what();
+  }
+}
+
 TEST(TrainConfig, EveryShippedConfigLoads) {
   int loaded = 0;
   for (const auto& e : std::filesystem::directory_iterator(SourcePath("configs/train"))) {

@@ -68,6 +68,9 @@ out=$("$RUN" --dir "$T/saved" --save-wip 2>&1); rc=$?
 check "--save-wip" 0 "saved 3 files to $T/wip" $rc "$out"
 grep -q "^policy/checkpoints/teacher_00000250.ckpt 14 " "$T/wip/manifest.txt" ||
   { echo "FAIL manifest lacks the teacher checkpoint:"; cat "$T/wip/manifest.txt"; failures=$((failures + 1)); }
+out=$("$RUN" --dir "$T/empty" --save-wip 2>&1); rc=$?
+check "--save-wip without a finished stage refuses" 1 "has no finished stage: nothing to save" $rc "$out"
+[ -f "$T/wip/manifest.txt" ] || { echo "FAIL the refused save removed the saved copy"; failures=$((failures + 1)); }
 echo "teacher bytez" >"$T/wip/policy/checkpoints/teacher_00000250.ckpt"
 out=$("$RUN" --dir "$T/fresh" --until data 2>&1); rc=$?
 check "a corrupt saved file is refused, naming it" 1 "$T/wip/policy/checkpoints/teacher_00000250.ckpt: size 14, CRC" $rc "$out"
