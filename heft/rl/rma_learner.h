@@ -90,6 +90,9 @@ class RmaLearner {
   double learning_rate() const;
   // The rollout's rewards as recorded (scaled, time-outs bootstrapped).
   std::vector<float> RecordedRewardsForTesting() const;
+  // The advantage weights pi_prox / pi_behaviour the last UpdateFromSegments
+  // used (decoupled_off_policy; empty otherwise), time-major.
+  std::vector<float> OffPolicyWeightsForTesting() const;
   config::TrainConfig::Phase phase() const;
   const LearnerDims& dims() const;
 

@@ -210,6 +210,7 @@ void FinishTrainConfig(TrainConfig* c, const std::string& source) {
   fail_if(!(p.lambda() >= 0 && p.lambda() <= 1), "ppo.lambda", p.lambda(), "in [0, 1]");
   fail_if(!(p.clip() > 0), "ppo.clip", p.clip(), "> 0");
   fail_if(!(p.learning_rate() > 0), "ppo.learning_rate", p.learning_rate(), "> 0");
+  fail_if(!(p.max_off_policy_weight() >= 1), "ppo.max_off_policy_weight", p.max_off_policy_weight(), ">= 1");
   fail_if(c->network().latent_dim() < 1, "network.latent_dim", c->network().latent_dim(), ">= 1");
   fail_if(c->torch_threads() < 1, "torch_threads", c->torch_threads(), ">= 1");
   fail_if(c->max_frames() < 0, "max_frames", static_cast<double>(c->max_frames()), ">= 0");

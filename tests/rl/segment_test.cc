@@ -192,6 +192,32 @@ TEST(Segments, DecoupledOffPolicyCentresTheRatioOnTheLearner) {
   }
 }
 
+TEST(Segments, DecoupledWeightsAreTheProximalOverTheBehaviourProbabilityCapped) {
+  // A worker identical to the learner (behaviour = proximal), with two
+  // samples' behaviour log-probabilities lowered by log 1.5 and log 3: their
+  // weights are 1.5 and the cap 2; every other sample weighs 1.
+  const config::NetworkConfig net;
+  config::PpoConfig ppo = Ppo(1, 1);
+  ppo.set_decoupled_off_policy(true);
+  ppo.set_max_off_policy_weight(2.0);
+  RmaLearner learner(net, ppo, Dims(), kEnvs, 7, 1);
+  SharpenTeacher(learner);
+  RmaLearner worker(net, Ppo(1, 1), Dims(), kEnvs, 99, 1);
+  worker.ImportTensors(learner.ExportTensors(), "learner");
+  std::mt19937 rng(5);
+  Data a = Rollout(worker, rng, kEnvs);
+  a.log_prob[1] -= std::log(1.5f);
+  a.log_prob[4] -= std::log(3.0f);
+  learner.AddSegment(0, SegmentOf(a, kEnvs));
+  learner.UpdateFromSegments();
+  const std::vector<float> w = learner.OffPolicyWeightsForTesting();
+  ASSERT_EQ(w.size(), static_cast<size_t>(kT * kEnvs));
+  for (size_t i = 0; i < w.size(); ++i) {
+    const float want = i == 1 ? 1.5f : i == 4 ? 2.0f : 1.0f;
+    EXPECT_NEAR(w[i], want, 1e-4) << "sample " << i;
+  }
+}
+
 TEST(Segments, StatisticsMergeAfterTheUpdate) {
   const config::NetworkConfig net;
   RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);

@@ -1,0 +1,1 @@
+wall 4 s, cpu 3 s, 1 sitting1
