@@ -1,1 +1,0 @@
-wall 4 s, cpu 3 s, 1 sitting1
