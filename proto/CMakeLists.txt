@@ -9,6 +9,7 @@ add_library(heft_proto STATIC
   heft/cluster.proto
   heft/labeler.proto
   heft/teleop.proto
+  heft/shipped.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

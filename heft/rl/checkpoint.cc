@@ -15,6 +15,7 @@
 #include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
+#include "heft/rl/shipped_manifest.h"
 
 namespace heft {
 namespace {
@@ -208,6 +209,7 @@ Checkpoint ReadCheckpoint(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) ThrowError("{}: cannot open checkpoint", path);
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  CheckShippedFile(path, bytes);
   return ParseCheckpoint(bytes, path);
 }
 

@@ -5,8 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/rl/rma_learner.h"
+#include "heft/rl/shipped_manifest.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -58,6 +60,44 @@ TEST(Checkpoint, RoundTripsManifestAndTensors) {
   learner.ActDeterministic(obs, false, a1.data());
   other.ActDeterministic(obs, false, a2.data());
   EXPECT_EQ(a1, a2);
+}
+
+// A shipped file (listed in the manifest.textproto beside it) loads only as
+// the manifest records it; unlisted files and directories without a
+// manifest load as before; an invalid manifest is named.
+TEST(ShippedManifest, AShippedFileMustMatchItsSizeAndCrc) {
+  testing::TempDir dir;
+  Checkpoint c;
+  c.manifest.set_robot("g1");
+  c.tensors["w"] = HostTensor{{2, 2}, {1, 2, 3, 4}};
+  const std::string path = dir.File("student.policy"), other = dir.File("other.ckpt");
+  WriteCheckpoint(path, c);
+  WriteCheckpoint(other, c);
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  auto write_manifest = [&](int64_t size, uint32_t crc) {
+    std::ofstream out(dir.File(kShippedManifestName));
+    out << "robot: \"g1\"\nfiles { path: \"student.policy\" size: " << size << " crc32: " << crc
+        << " role: \"student\" }\n";
+  };
+  write_manifest(static_cast<int64_t>(bytes.size()), Crc32(bytes));
+  EXPECT_EQ(ReadCheckpoint(path).manifest.robot(), "g1");
+  EXPECT_EQ(ReadCheckpoint(other).manifest.robot(), "g1") << "a file the manifest does not list";
+
+  write_manifest(static_cast<int64_t>(bytes.size()), Crc32(bytes) ^ 1u);
+  const std::string crc = ErrorOf([&] { ReadCheckpoint(path); });
+  EXPECT_NE(crc.find(path + ": " + std::to_string(bytes.size()) + " bytes"), std::string::npos) << crc;
+  EXPECT_NE(crc.find("the file is not the one shipped"), std::string::npos) << crc;
+  write_manifest(static_cast<int64_t>(bytes.size()) + 1, Crc32(bytes));
+  EXPECT_NE(ErrorOf([&] { ReadCheckpoint(path); }).find("records " + std::to_string(bytes.size() + 1) + " bytes"),
+            std::string::npos);
+
+  {
+    std::ofstream out(dir.File(kShippedManifestName));
+    out << "files { path: \"student.policy\" size: 3 }\n";
+  }
+  const std::string bad = ErrorOf([&] { ReadCheckpoint(path); });
+  EXPECT_NE(bad.find("files[0]: needs path, size and crc32"), std::string::npos) << bad;
 }
 
 TEST(Checkpoint, ACorruptedCheckpointFailsItsChecksum) {

@@ -1,0 +1,47 @@
+#include "heft/rl/shipped_manifest.h"
+
+#include <filesystem>
+#include <set>
+
+#include "heft/common/checksum.h"
+#include "heft/common/error.h"
+#include "heft/common/text_proto.h"
+
+namespace heft {
+
+namespace fs = std::filesystem;
+
+config::ShippedManifest LoadShippedManifest(const std::string& path) {
+  const auto m = LoadTextProto<config::ShippedManifest>(path);
+  std::set<std::string> seen;
+  for (int i = 0; i < m.files_size(); ++i) {
+    const auto& f = m.files(i);
+    if (!f.has_path() || f.path().empty() || !f.has_size() || !f.has_crc32()) {
+      ThrowError("{}: field files[{}]: needs path, size and crc32", path, i);
+    }
+    if (!seen.insert(fs::path(f.path()).lexically_normal().string()).second) {
+      ThrowError("{}: field files[{}].path: '{}' is listed twice", path, i, f.path());
+    }
+  }
+  return m;
+}
+
+void CheckShippedFile(const std::string& path, const std::string& bytes) {
+  const fs::path file(path);
+  const fs::path manifest_path = file.parent_path() / kShippedManifestName;
+  if (!fs::exists(manifest_path)) return;
+  const config::ShippedManifest m = LoadShippedManifest(manifest_path.string());
+  const std::string name = file.filename().string();
+  for (const auto& f : m.files()) {
+    if (fs::path(f.path()).lexically_normal().string() != name) continue;
+    const uint32_t crc = Crc32(bytes);
+    if (static_cast<int64_t>(bytes.size()) != f.size() || crc != f.crc32()) {
+      ThrowError("{}: {} bytes, CRC-32 {:#010x}; {} records {} bytes, CRC-32 {:#010x}: the file is not the one "
+                 "shipped (restore it with git, or record the new file in the manifest)",
+                 path, bytes.size(), crc, manifest_path.string(), f.size(), f.crc32());
+    }
+    return;
+  }
+}
+
+}  // namespace heft
