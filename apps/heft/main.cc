@@ -40,6 +40,9 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--phase", train.phase, "Override the phase: teacher, adapter or student");
   train_cmd->add_option("--minutes", train.minutes, "Override max_minutes");
   train_cmd->add_option("--set", train.overrides, "TrainConfig override field.path=value (repeatable)");
+  std::vector<std::string> checksum_files;
+  auto* checksum_cmd = app.add_subcommand("checksum", "CRC-32 and size of files, as a shipped manifest records them");
+  checksum_cmd->add_option("files", checksum_files, "Files")->required()->check(CLI::ExistingFile);
   heft::cli::ExportOptions export_opts;
   auto* export_policy_cmd = app.add_subcommand("export", "Export the deployable student + adapter");
   export_policy_cmd->add_option("--checkpoint", export_opts.checkpoint, "ADAPTER or STUDENT checkpoint")->required();
@@ -319,6 +322,7 @@ int main(int argc, char** argv) {
     if (eval_compare_cmd->parsed()) return heft::cli::EvalCompare(eval_compare);
     if (eval_cmd->parsed()) return heft::cli::EvalCommand(eval);
     if (export_policy_cmd->parsed()) return heft::cli::ExportCommand(export_opts);
+    if (checksum_cmd->parsed()) return heft::cli::ChecksumCommand(checksum_files);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
     if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);
     if (bench_learn_cmd->parsed()) {

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "apps/heft/commands.h"
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
@@ -98,6 +99,14 @@ int ExportCommand(const ExportOptions& o) {
   const DeployablePolicy p = DeployablePolicy::Load(o.out);
   std::printf("exported %s: student %d inputs -> %d actions, adapter latent %d\n", o.out.c_str(), p.observation_dim(),
               p.action_dim(), p.latent_dim());
+  return 0;
+}
+
+int ChecksumCommand(const std::vector<std::string>& files) {
+  for (const auto& f : files) {
+    const std::string bytes = ReadFileBytes(f);
+    std::printf("%u %zu %s\n", Crc32(bytes), bytes.size(), f.c_str());
+  }
   return 0;
 }
 

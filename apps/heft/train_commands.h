@@ -21,6 +21,10 @@ struct ExportOptions {
 };
 int ExportCommand(const ExportOptions& options);
 
+// `heft checksum FILE...`: one line per file, "<crc32> <size> <path>", the
+// CRC-32 and size that a shipped manifest records (heft/rl/shipped_manifest.h).
+int ChecksumCommand(const std::vector<std::string>& files);
+
 struct DemoOptions {
   std::string robot = "g1";
   double teacher_minutes = 18;

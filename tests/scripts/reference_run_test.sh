@@ -76,5 +76,20 @@ out=$("$RUN" --dir "$T/fresh" --until data 2>&1); rc=$?
 check "a corrupt saved file is refused, naming it" 1 "$T/wip/policy/checkpoints/teacher_00000250.ckpt: size 14, CRC" $rc "$out"
 [ -f "$T/fresh/stages/data.done" ] && { echo "FAIL the data stage ran after a failed restore"; failures=$((failures + 1)); }
 
+# 7. The ship stage: the files, their sizes and CRC-32s as heft computes
+# them, each stage's seconds and frames, the eval tables.
+S="$T/shipping"
+mkdir -p "$S/stages" "$S/expert" "$S/caps"
+for st in data expert caps teacher adapter student eval; do echo "wall 10 s, cpu 20 s, 1 sitting, finished x, git y" >"$S/stages/$st.done"; done
+echo 1.50 >"$S/stages/teacher.mframes"
+echo "student bytes" >"$S/student.policy"; echo "expert bytes" >"$S/expert/expert.ckpt"; echo "caps" >"$S/caps/train.caps"
+for e in d_random d_dynamic d_vr; do mkdir -p "$S/eval/$e"; printf '| policy | "success" |\n|---|---|\n| student | 0.9 |\n' >"$S/eval/$e/table.md"; done
+out=$(HEFT_REFERENCE_SHIP_DIR="$T/ship" "$RUN" --dir "$S" 2>&1); rc=$?
+read -r crc size _ < <("$ROOT/build/bin/heft" checksum "$T/ship/student.policy")
+check "ship" 0 "stage ship: $T/ship" $rc "$out"
+for want in "files { path: \"student.policy\" size: $size crc32: $crc" 'stages { name: "teacher" wall_s: 10 cpu_s: 20 frames: 1500000 config: "configs/train/g1_reference_teacher.textproto" }' 'eval_tables: "## d_random\n| policy | \"success\" |'; do
+  grep -qF "$want" "$T/ship/manifest.textproto" || { echo "FAIL manifest lacks: $want"; cat "$T/ship/manifest.textproto"; failures=$((failures + 1)); }
+done
+
 [ $failures -eq 0 ] && echo "reference_run_test: all passed" || echo "reference_run_test: $failures failed"
 exit $((failures > 0))
