@@ -42,7 +42,10 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--set", train.overrides, "TrainConfig override field.path=value (repeatable)");
   std::vector<std::string> checksum_files;
   auto* checksum_cmd = app.add_subcommand("checksum", "CRC-32 and size of files, as a shipped manifest records them");
-  checksum_cmd->add_option("files", checksum_files, "Files")->required()->check(CLI::ExistingFile);
+  std::string checksum_manifest;
+  checksum_cmd->add_option("files", checksum_files, "Files")->check(CLI::ExistingFile);
+  checksum_cmd->add_option("--manifest", checksum_manifest, "Check every file a shipped manifest.textproto lists")
+      ->check(CLI::ExistingFile);
   heft::cli::ExportOptions export_opts;
   auto* export_policy_cmd = app.add_subcommand("export", "Export the deployable student + adapter");
   export_policy_cmd->add_option("--checkpoint", export_opts.checkpoint, "ADAPTER or STUDENT checkpoint")->required();
@@ -322,7 +325,7 @@ int main(int argc, char** argv) {
     if (eval_compare_cmd->parsed()) return heft::cli::EvalCompare(eval_compare);
     if (eval_cmd->parsed()) return heft::cli::EvalCommand(eval);
     if (export_policy_cmd->parsed()) return heft::cli::ExportCommand(export_opts);
-    if (checksum_cmd->parsed()) return heft::cli::ChecksumCommand(checksum_files);
+    if (checksum_cmd->parsed()) return heft::cli::ChecksumCommand(checksum_files, checksum_manifest);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
     if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);
     if (bench_learn_cmd->parsed()) {

@@ -19,6 +19,7 @@
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/deployable_policy.h"
 #include "heft/rl/rma_learner.h"
+#include "heft/rl/shipped_manifest.h"
 #include "heft/rl/trainer.h"
 
 namespace heft::cli {
@@ -102,7 +103,18 @@ int ExportCommand(const ExportOptions& o) {
   return 0;
 }
 
-int ChecksumCommand(const std::vector<std::string>& files) {
+int ChecksumCommand(const std::vector<std::string>& files, const std::string& manifest) {
+  if (manifest.empty() && files.empty()) ThrowError("heft checksum: give files, or --manifest");
+  if (!manifest.empty()) {
+    const config::ShippedManifest m = LoadShippedManifest(manifest);
+    const fs::path dir = fs::path(manifest).parent_path();
+    for (const auto& f : m.files()) {
+      const std::string path = (dir / f.path()).string();
+      CheckShippedFile(path, ReadFileBytes(path));
+      std::printf("ok %s (%lld bytes, CRC-32 %u)\n", path.c_str(), static_cast<long long>(f.size()), f.crc32());
+    }
+    return 0;
+  }
   for (const auto& f : files) {
     const std::string bytes = ReadFileBytes(f);
     std::printf("%u %zu %s\n", Crc32(bytes), bytes.size(), f.c_str());

@@ -19,7 +19,11 @@ config::ShippedManifest LoadShippedManifest(const std::string& path) {
     if (!f.has_path() || f.path().empty() || !f.has_size() || !f.has_crc32()) {
       ThrowError("{}: field files[{}]: needs path, size and crc32", path, i);
     }
-    if (!seen.insert(fs::path(f.path()).lexically_normal().string()).second) {
+    const fs::path rel = fs::path(f.path()).lexically_normal();
+    if (rel.is_absolute() || rel.has_parent_path()) {
+      ThrowError("{}: field files[{}].path: '{}' must name a file beside the manifest", path, i, f.path());
+    }
+    if (!seen.insert(rel.string()).second) {
       ThrowError("{}: field files[{}].path: '{}' is listed twice", path, i, f.path());
     }
   }
@@ -27,9 +31,12 @@ config::ShippedManifest LoadShippedManifest(const std::string& path) {
 }
 
 void CheckShippedFile(const std::string& path, const std::string& bytes) {
-  const fs::path file(path);
+  // A link into a policies directory is checked against that directory's manifest.
+  std::error_code ec;
+  fs::path file = fs::weakly_canonical(fs::path(path), ec);
+  if (ec) file = fs::path(path);
   const fs::path manifest_path = file.parent_path() / kShippedManifestName;
-  if (!fs::exists(manifest_path)) return;
+  if (!fs::exists(manifest_path, ec)) return;
   const config::ShippedManifest m = LoadShippedManifest(manifest_path.string());
   const std::string name = file.filename().string();
   for (const auto& f : m.files()) {

@@ -247,7 +247,12 @@ void ApplyTrainOverrides(const std::vector<std::string>& overrides, const std::s
     ApplyTextProtoOverride(o, c);
     env_changed = env_changed || o.rfind("env=", 0) == 0 || o.rfind("env_overrides=", 0) == 0;
   }
-  if (env_changed) BuildEnvConfig(path, c);
+  if (!env_changed) return;
+  BuildEnvConfig(path, c);
+  // An env_config.* override of the same call applies to the rebuilt one.
+  for (const auto& o : overrides) {
+    if (o.rfind("env_config.", 0) == 0) ApplyTextProtoOverride(o, c);
+  }
 }
 
 TrainConfig LoadTrainConfig(const std::string& path) {

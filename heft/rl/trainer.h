@@ -30,7 +30,9 @@ config::TrainConfig LoadTrainConfig(const std::string& path);
 // them (as LoadTrainConfig does; a relative path resolves against `path`,
 // the config file), so that e.g. a caps file given as
 // env_overrides=["payload.caps_file=\"/abs/caps.pb\""] reaches the env.
-// Throws heft::Error naming the override on an unknown field or bad value.
+// env_overrides=[...] replaces the file's list as a whole; env_config.*
+// overrides of the same call apply after the rebuild. Throws heft::Error
+// naming the override on an unknown field or bad value.
 void ApplyTrainOverrides(const std::vector<std::string>& overrides, const std::string& path,
                          config::TrainConfig* config);
 

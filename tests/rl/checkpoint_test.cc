@@ -98,6 +98,18 @@ TEST(ShippedManifest, AShippedFileMustMatchItsSizeAndCrc) {
   }
   const std::string bad = ErrorOf([&] { ReadCheckpoint(path); });
   EXPECT_NE(bad.find("files[0]: needs path, size and crc32"), std::string::npos) << bad;
+  {
+    std::ofstream out(dir.File(kShippedManifestName));
+    out << "files { path: \"sub/student.policy\" size: 3 crc32: 1 }\n";
+  }
+  const std::string sub = ErrorOf([&] { ReadCheckpoint(path); });
+  EXPECT_NE(sub.find("must name a file beside the manifest"), std::string::npos) << sub;
+  // A link elsewhere to a shipped file is checked against its manifest.
+  write_manifest(static_cast<int64_t>(bytes.size()), Crc32(bytes) ^ 1u);
+  testing::TempDir elsewhere;
+  std::filesystem::create_symlink(path, elsewhere.File("linked.policy"));
+  EXPECT_NE(ErrorOf([&] { ReadCheckpoint(elsewhere.File("linked.policy")); }).find("not the one shipped"),
+            std::string::npos);
 }
 
 TEST(Checkpoint, ACorruptedCheckpointFailsItsChecksum) {

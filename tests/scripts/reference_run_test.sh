@@ -45,7 +45,7 @@ mkdir -p "$T/corrupt/stages" "$T/corrupt/data/split/train"
 echo "wall 0 s, cpu 0 s (test)" >"$T/corrupt/stages/data.done"
 echo "not a protobuf" >"$T/corrupt/data/split/train/index.pb"
 out=$("$RUN" --dir "$T/corrupt" --until expert 2>&1); rc=$?
-if [ $rc -ne 0 ] && grep -q "index.pb" <<<"$out" && grep -q "stage expert failed" <<<"$out"; then
+if [ $rc -ne 0 ] && grep -q "index.pb" <<<"$out" && grep -q "stage expert: heft train exited with status" <<<"$out"; then
   echo "ok   a corrupt input fails naming the file and the stage"
 else
   echo "FAIL a corrupt input: exit $rc, output:"; echo "$out" | sed 's/^/    /'; failures=$((failures + 1))
