@@ -39,13 +39,19 @@ void ExpectNear(const std::vector<double>& a, const std::vector<double>& b, cons
   for (size_t i = 0; i < a.size(); ++i) ASSERT_NEAR(a[i], b[i], 1e-5 * (1.0 + std::abs(b[i]))) << what << "[" << i << "]";
 }
 
+// A raw stream for `clean`: its root shifted 0.2 m in x, named "<name>_raw".
+Clip ShiftedRaw(const Clip& clean) {
+  Clip raw = clean;
+  raw.name = clean.name + "_raw";
+  for (size_t i = 0; i < raw.root_pos.size(); i += 3) raw.root_pos[i] += 0.2;
+  return raw;
+}
+
 TEST(MotionLibrary, RoundTripsClipsAndRawStreams) {
   testing::TempDir dir;
   const Clip stand = MakeStandingClip(*G1(), 2.0);
   const Clip sway = MakeSquatSwayClip(*G1(), 3.0);
-  Clip raw = sway;
-  raw.name = "sway_raw";
-  for (size_t i = 0; i < raw.root_pos.size(); i += 3) raw.root_pos[i] += 0.2;
+  const Clip raw = ShiftedRaw(sway);
   WriteLibrary(dir.File("lib"), {stand, sway}, {nullptr, &raw});
 
   auto lib = MotionLibrary::Open(dir.File("lib"));
@@ -129,9 +135,7 @@ TEST(MergeMotionLibraries, CopiesPairsSourcesAndSplitsInOrder) {
   testing::TempDir dir;
   const Clip stand = MakeStandingClip(*G1(), 2.0);
   const Clip sway = MakeSquatSwayClip(*G1(), 3.0);
-  Clip raw = sway;
-  raw.name = "sway_raw";
-  for (size_t i = 0; i < raw.root_pos.size(); i += 3) raw.root_pos[i] += 0.2;
+  const Clip raw = ShiftedRaw(sway);
   WriteLibrary(dir.File("a"), {stand});
   {
     const auto& robot = *G1();

@@ -132,39 +132,11 @@ TEST(Segments, WorkerAndLearnerAgreeSoTheFirstMinibatchIsOnPolicy) {
   EXPECT_EQ(learner.segment_columns(), 0);
 }
 
-TEST(Segments, ANormalizerMismatchShowsAsOffPolicy) {
-  // Control for the test above: a worker acting with other statistics
-  // (a stale version) makes the first minibatch's ratio differ from 1.
+// One update of a learner (with `ppo`) on a segment from a worker that
+// started from the learner's parameters and then shifted its normalizers
+// with an embedded-mode step (a stale version).
+UpdateStats UpdateOnAStaleWorkersSegment(const config::PpoConfig& ppo) {
   const config::NetworkConfig net;
-  RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
-  SharpenTeacher(learner);
-  RmaLearner stale(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
-  stale.ImportTensors(learner.ExportTensors(), "learner");
-  std::mt19937 rng(4);
-  // Shift the stale worker's normalizers with an embedded-mode step.
-  {
-    const Data warm = Rollout(stale, rng, kEnvs);
-    std::vector<float> actions(kEnvs * kActions);
-    const ObsBatch obs{warm.teacher.data(), warm.student.data(), warm.privileged.data(), warm.critic.data()};
-    stale.Act(obs, actions.data());
-  }
-  const Data a = Rollout(stale, rng, kEnvs);
-  learner.AddSegment(0, SegmentOf(a, kEnvs));
-  const UpdateStats stats = learner.UpdateFromSegments();
-  // The ratio (behaviour log-probs vs the learner's view of the same
-  // actions) is off; the KL of the schedule compares pre- and post-step
-  // means of the learner itself, so it stays ~0 either way.
-  EXPECT_GT(stats.clip_fraction, 0.05);
-}
-
-TEST(Segments, DecoupledOffPolicyCentresTheRatioOnTheLearner) {
-  // The stale worker of the test above, with decoupled_off_policy: the ratio
-  // is taken against the learner's own pre-update policy, so the first
-  // minibatch is on-policy again (no clipping), and the lag goes into the
-  // advantage weights instead; an invalid weight cap is refused.
-  const config::NetworkConfig net;
-  config::PpoConfig ppo = Ppo(1, 1);
-  ppo.set_decoupled_off_policy(true);
   RmaLearner learner(net, ppo, Dims(), kEnvs, 7, 1);
   SharpenTeacher(learner);
   RmaLearner stale(net, Ppo(1, 1), Dims(), kEnvs, 7, 1);
@@ -178,14 +150,34 @@ TEST(Segments, DecoupledOffPolicyCentresTheRatioOnTheLearner) {
   }
   const Data a = Rollout(stale, rng, kEnvs);
   learner.AddSegment(0, SegmentOf(a, kEnvs));
-  const UpdateStats stats = learner.UpdateFromSegments();
+  return learner.UpdateFromSegments();
+}
+
+TEST(Segments, ANormalizerMismatchShowsAsOffPolicy) {
+  // Control for the test above: a worker acting with other statistics
+  // (a stale version) makes the first minibatch's ratio differ from 1.
+  const UpdateStats stats = UpdateOnAStaleWorkersSegment(Ppo(1, 1));
+  // The ratio (behaviour log-probs vs the learner's view of the same
+  // actions) is off; the KL of the schedule compares pre- and post-step
+  // means of the learner itself, so it stays ~0 either way.
+  EXPECT_GT(stats.clip_fraction, 0.05);
+}
+
+TEST(Segments, DecoupledOffPolicyCentresTheRatioOnTheLearner) {
+  // The stale worker of the test above, with decoupled_off_policy: the ratio
+  // is taken against the learner's own pre-update policy, so the first
+  // minibatch is on-policy again (no clipping), and the lag goes into the
+  // advantage weights instead; an invalid weight cap is refused.
+  config::PpoConfig ppo = Ppo(1, 1);
+  ppo.set_decoupled_off_policy(true);
+  const UpdateStats stats = UpdateOnAStaleWorkersSegment(ppo);
   EXPECT_EQ(stats.clip_fraction, 0.0);
   EXPECT_NEAR(stats.kl, 0.0, 1e-6);
 
   config::PpoConfig bad = Ppo(1, 1);
   bad.set_max_off_policy_weight(0.5);
   try {
-    RmaLearner rejected(net, bad, Dims(), kEnvs, 7, 1);
+    RmaLearner rejected(config::NetworkConfig(), bad, Dims(), kEnvs, 7, 1);
     ADD_FAILURE() << "max_off_policy_weight 0.5 was accepted";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("max_off_policy_weight 0.5"), std::string::npos) << e.what();
