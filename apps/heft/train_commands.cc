@@ -110,7 +110,7 @@ int ChecksumCommand(const std::vector<std::string>& files, const std::string& ma
     const fs::path dir = fs::path(manifest).parent_path();
     for (const auto& f : m.files()) {
       const std::string path = (dir / f.path()).string();
-      CheckShippedFile(path, ReadFileBytes(path));
+      CheckShippedEntry(f, path, ReadFileBytes(path), manifest);
       std::printf("ok %s (%lld bytes, CRC-32 %u)\n", path.c_str(), static_cast<long long>(f.size()), f.crc32());
     }
     return 0;

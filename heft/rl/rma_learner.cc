@@ -130,7 +130,7 @@ struct RmaLearner::Impl {
   // Per-sample advantage weights pi_prox / pi_behaviour of the next update
   // (decoupled_off_policy; undefined: 1).
   torch::Tensor s_off_policy_weight;
-  std::vector<float> last_off_policy_weights;  // for tests
+  torch::Tensor last_off_policy_weight;  // the last update's, for tests
   std::vector<float> rewards, values;
   std::vector<uint8_t> dones;
 
@@ -461,6 +461,7 @@ UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_valu
   if (im.s_off_policy_weight.defined()) {
     // Decoupled PPO: w * min(r A, clip(r) A) = min(r (w A), clip(r) (w A)) for w >= 0.
     adv = adv * im.s_off_policy_weight.reshape({total});
+    im.last_off_policy_weight = std::move(im.s_off_policy_weight);
     im.s_off_policy_weight = torch::Tensor();
   }
 
@@ -702,7 +703,12 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
 
 int RmaLearner::segment_columns() const { return impl_->segment_columns; }
 
-std::vector<float> RmaLearner::OffPolicyWeightsForTesting() const { return impl_->last_off_policy_weights; }
+std::vector<float> RmaLearner::OffPolicyWeightsForTesting() const {
+  const auto& w = impl_->last_off_policy_weight;
+  if (!w.defined()) return {};
+  const auto c = w.contiguous();
+  return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+}
 
 UpdateStats RmaLearner::UpdateFromSegments() {
   auto& im = *impl_;
@@ -727,9 +733,7 @@ UpdateStats RmaLearner::UpdateFromSegments() {
       // normalization: the ratio starts at 1 and the lag moves into weights.
       const auto log_std = im.acting_student() ? im.student_log_std : im.teacher_log_std;
       const auto prox = LogProb(flat(im.s_actions), mu, log_std).reshape(im.s_log_prob.sizes());
-      im.s_off_policy_weight = torch::exp(prox - im.s_log_prob).clamp_max(im.ppo.max_off_policy_weight()).contiguous();
-      const float* w = im.s_off_policy_weight.data_ptr<float>();
-      im.last_off_policy_weights.assign(w, w + im.s_off_policy_weight.numel());
+      im.s_off_policy_weight = torch::exp(prox - im.s_log_prob).clamp_max(im.ppo.max_off_policy_weight());
       im.s_log_prob.copy_(prox);
     }
   }

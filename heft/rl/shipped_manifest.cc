@@ -41,13 +41,18 @@ void CheckShippedFile(const std::string& path, const std::string& bytes) {
   const std::string name = file.filename().string();
   for (const auto& f : m.files()) {
     if (fs::path(f.path()).lexically_normal().string() != name) continue;
-    const uint32_t crc = Crc32(bytes);
-    if (static_cast<int64_t>(bytes.size()) != f.size() || crc != f.crc32()) {
-      ThrowError("{}: {} bytes, CRC-32 {:#010x}; {} records {} bytes, CRC-32 {:#010x}: the file is not the one "
-                 "shipped (restore it with git, or record the new file in the manifest)",
-                 path, bytes.size(), crc, manifest_path.string(), f.size(), f.crc32());
-    }
+    CheckShippedEntry(f, path, bytes, manifest_path.string());
     return;
+  }
+}
+
+void CheckShippedEntry(const config::ShippedManifest::File& entry, const std::string& path, const std::string& bytes,
+                       const std::string& manifest_path) {
+  const uint32_t crc = Crc32(bytes);
+  if (static_cast<int64_t>(bytes.size()) != entry.size() || crc != entry.crc32()) {
+    ThrowError("{}: {} bytes, CRC-32 {:#010x}; {} records {} bytes, CRC-32 {:#010x}: the file is not the one "
+               "shipped (restore it with git, or record the new file in the manifest)",
+               path, bytes.size(), crc, manifest_path, entry.size(), entry.crc32());
   }
 }
 

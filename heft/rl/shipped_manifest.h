@@ -27,4 +27,9 @@ config::ShippedManifest LoadShippedManifest(const std::string& path);
 // Files the manifest does not list, and directories without one, pass.
 void CheckShippedFile(const std::string& path, const std::string& bytes);
 
+// Checks `bytes` (the content of `path`) against one entry of the manifest
+// at `manifest_path`; throws as CheckShippedFile does.
+void CheckShippedEntry(const config::ShippedManifest::File& entry, const std::string& path, const std::string& bytes,
+                       const std::string& manifest_path);
+
 }  // namespace heft
