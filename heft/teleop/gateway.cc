@@ -597,6 +597,7 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
   for (auto* v : {&cmd->q_des, &cmd->dq_des, &cmd->kp, &cmd->kd, &cmd->tau_ff}) v->assign(nq_, 0.0f);
   const auto& spec = robot_->spec();
   const bool limited = mode_ == TeleopMode::kStandby || mode_ == TeleopMode::kPolicy;
+  bool reach_limited = false, step_limited = false;
   for (int j = 0; j < nq_; ++j) {
     double kp = 0, kd = 0, target = state_.q[j];
     switch (mode_) {
@@ -627,13 +628,17 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
       // and step always hold).
       if (kp > 0) {
         const double reach = robot_->torque_limit()[j] / kp;
-        target = std::clamp(target, state_.q[j] - reach, state_.q[j] + reach);
+        const double within = std::clamp(target, state_.q[j] - reach, state_.q[j] + reach);
+        reach_limited |= within != target;
+        target = within;
       }
       const double margin = config_.joint_limit_margin_rad();
       target = std::clamp(target, robot_->joint_lower()[j] + margin, robot_->joint_upper()[j] - margin);
       if (have_last_q_des_) {
         const double step = config_.max_joint_step_rad();
-        target = std::clamp(target, last_q_des_[j] - step, last_q_des_[j] + step);
+        const double within = std::clamp(target, last_q_des_[j] - step, last_q_des_[j] + step);
+        step_limited |= within != target;
+        target = within;
       }
     }
     cmd->q_des[j] = static_cast<float>(target);
@@ -642,6 +647,10 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
     last_q_des_[j] = target;
   }
   if (!limited) have_last_q_des_ = false;
+  if (mode_ == TeleopMode::kPolicy) {
+    counters_.reach_limited_ticks += reach_limited ? 1 : 0;
+    counters_.step_limited_ticks += step_limited ? 1 : 0;
+  }
   cmd->seq = ++seq_;
   cmd->timestamp_us = now_us;
   SealCommand(*cmd);

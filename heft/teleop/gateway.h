@@ -106,6 +106,11 @@ struct TeleopCounters {
   int64_t commands = 0, commands_refused = 0;
   int64_t stale_vr_events = 0, stale_state_events = 0, guard_trips = 0;
   int64_t policy_ticks = 0, held_reference_ticks = 0;
+  // Policy ticks on which a command limit moved some joint's target off the
+  // policy's: the torque reach (tau_limit / kp from the measured q), or the
+  // per-tick step (max_joint_step_rad). A policy that runs into them often
+  // is not running as it trained (TrackingEnv has neither).
+  int64_t reach_limited_ticks = 0, step_limited_ticks = 0;
   std::string last_rejection;  // the latest rejected message's reason
 };
 

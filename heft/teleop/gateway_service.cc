@@ -33,12 +33,13 @@ std::string GatewayRunSummary::Describe() const {
   return fmt::format(
       "ticks={} missed_ticks={} commands_published={} commands_refused_at_send={} emergency_commands={} mode={} vr_frames={} vr_rejected={} states={} "
       "state_rejected={} mode_requests={} mode_requests_rejected={} commands_refused={} stale_vr_events={} "
-      "stale_state_events={} guard_trips={} policy_ticks={} held_reference_ticks={} jitter_p50_us={:.0f} "
+      "stale_state_events={} guard_trips={} policy_ticks={} held_reference_ticks={} reach_limited_ticks={} step_limited_ticks={} jitter_p50_us={:.0f} "
       "jitter_p99_us={:.0f} jitter_max_us={:.0f} compute_p50_us={:.0f} compute_p99_us={:.0f} compute_max_us={:.0f}",
       ticks, missed_ticks, commands_published, commands_refused_at_send, emergency_commands, final_mode, counters.vr_frames, counters.vr_rejected,
       counters.states, counters.state_rejected, counters.mode_requests, counters.mode_requests_rejected,
       counters.commands_refused, counters.stale_vr_events, counters.stale_state_events, counters.guard_trips,
-      counters.policy_ticks, counters.held_reference_ticks, jitter_p50_us, jitter_p99_us, jitter_max_us,
+      counters.policy_ticks, counters.held_reference_ticks, counters.reach_limited_ticks,
+      counters.step_limited_ticks, jitter_p50_us, jitter_p99_us, jitter_max_us,
       compute_p50_us, compute_p99_us, compute_max_us);
 }
 

@@ -17,6 +17,7 @@
 #include "heft/common/math.h"
 #include "heft/common/paths.h"
 #include "heft/motion/procedural.h"
+#include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
 #include "heft/teleop/vr_stream.h"
 #include "tests/testing/test_paths.h"
@@ -174,6 +175,20 @@ class ConstantPolicy final : public TeleopPolicy {
  private:
   int dim_, nq_;
   float value_;
+};
+
+// A policy that always outputs one action vector.
+class PosePolicy final : public TeleopPolicy {
+ public:
+  PosePolicy(int dim, std::vector<float> action) : dim_(dim), action_(std::move(action)) {}
+  int observation_dim() const override { return dim_; }
+  void Act(const float*, float* action) override { std::copy(action_.begin(), action_.end(), action); }
+  std::string Describe() const override { return "pose"; }
+  bool uses_standby_gains() const override { return true; }
+
+ private:
+  int dim_;
+  std::vector<float> action_;
 };
 
 // action.offset RAW_REFERENCE in deployment, as in training: a zero action
@@ -437,9 +452,29 @@ TEST_F(Gateway, CommandsStayInsideJointTorqueAndRateLimits) {
     }
     prev = cmd;
   }
-  // The limits did the work (the policy asked for far more).
+  // The limits did the work (the policy asked for far more), and the
+  // counters say so: every policy tick had a step-limited joint.
   EXPECT_GT(step_bound, 100);
   EXPECT_GT(gw_->counters().policy_ticks, 100);
+  EXPECT_EQ(gw_->counters().step_limited_ticks, gw_->counters().policy_ticks);
+  EXPECT_GT(gw_->counters().reach_limited_ticks, 0);
+}
+
+TEST_F(Gateway, APolicyInsideTheCommandLimitsIsNotCountedAsLimited) {
+  // A policy that holds the init pose (the pose the standby ramp ends on and
+  // the synthetic measured one) under the L7 env's DEFAULT_POSE offset.
+  const auto layouts = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints());
+  std::vector<float> hold(robot_->num_joints());
+  for (int j = 0; j < robot_->num_joints(); ++j) {
+    hold[j] = static_cast<float>(ActionForJointTarget(env_.action(), *robot_, j, robot_->init_pos()[j], nullptr));
+  }
+  Make(std::make_unique<PosePolicy>(layouts.student.dim(), hold));
+  Engage();
+  heft_lcm::robot_command_t cmd;
+  for (int i = 0; i < 50; ++i) ASSERT_TRUE(Step(&cmd));
+  EXPECT_GE(gw_->counters().policy_ticks, 50);
+  EXPECT_EQ(gw_->counters().step_limited_ticks, 0);
+  EXPECT_EQ(gw_->counters().reach_limited_ticks, 0);
 }
 
 TEST_F(Gateway, ACommandWithACorruptedCrcIsNeverSendable) {
