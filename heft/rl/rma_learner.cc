@@ -331,7 +331,12 @@ struct RmaLearner::Impl {
   torch::Tensor StudentMean(const torch::Tensor& student, const torch::Tensor& z_hat) {
     return student_actor->forward(Cat(student, z_hat));
   }
-  bool acting_student() const { return phase == TrainConfig::STUDENT; }
+  // The policy that acts (Act, Sample) and whose std and means the
+  // rollout's samples carry.
+  bool acting_student() const {
+    return phase == TrainConfig::STUDENT ||
+           (phase == TrainConfig::ADAPTER && ppo.adapter_rollout() == config::PpoConfig::STUDENT_ACTS);
+  }
 };
 
 RmaLearner::RmaLearner(const config::NetworkConfig& network, const config::PpoConfig& ppo, const LearnerDims& dims,

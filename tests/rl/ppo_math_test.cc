@@ -166,6 +166,43 @@ TEST(RmaPhases, AdapterPhaseTrainsOnlyTheAdapterAndStudentAndReducesLAdapt) {
   }
 }
 
+// ppo.adapter_rollout picks who acts in the ADAPTER phase: the teacher
+// (behaviour cloning) or the student on the adapter's latent (DAgger); the
+// other policy's means differ, so the actions tell which one acted.
+TEST(RmaPhases, AdapterRolloutPicksWhichPolicyActs) {
+  const LearnerDims d = TinyDims();
+  config::NetworkConfig net = TinyNet();
+  net.add_init_noise_std(1e-6);
+  const int envs = 4;
+  std::vector<std::vector<float>> obs(4);
+  const int dims[4] = {d.teacher_obs, d.student_obs, d.privileged_obs, d.critic_obs};
+  for (int g = 0; g < 4; ++g) {
+    obs[g].resize(static_cast<size_t>(envs) * dims[g]);
+    for (size_t i = 0; i < obs[g].size(); ++i) obs[g][i] = static_cast<float>(std::cos(0.29 * i + g));
+  }
+  const ObsBatch batch{obs[0].data(), obs[1].data(), obs[2].data(), obs[3].data()};
+  for (const auto rollout : {config::PpoConfig::TEACHER_ACTS, config::PpoConfig::STUDENT_ACTS}) {
+    config::PpoConfig ppo = TinyPpo(1);
+    ppo.set_adapter_rollout(rollout);
+    RmaLearner learner(net, ppo, d, envs, 1, 1);
+    learner.SetPhase(config::TrainConfig::ADAPTER);
+    std::vector<float> acted(static_cast<size_t>(envs) * d.actions), teacher(acted.size()), student(acted.size());
+    learner.Act(batch, acted.data());
+    learner.ActDeterministic(batch, /*student=*/false, teacher.data());
+    learner.ActDeterministic(batch, /*student=*/true, student.data());
+    double to_teacher = 0, to_student = 0, apart = 0;
+    for (size_t i = 0; i < acted.size(); ++i) {
+      to_teacher = std::max(to_teacher, std::abs(double{acted[i]} - teacher[i]));
+      to_student = std::max(to_student, std::abs(double{acted[i]} - student[i]));
+      apart = std::max(apart, std::abs(double{teacher[i]} - student[i]));
+    }
+    ASSERT_GT(apart, 1e-4) << "the two actors must differ for this test to tell them apart";
+    const bool student_acts = rollout == config::PpoConfig::STUDENT_ACTS;
+    EXPECT_LT(student_acts ? to_student : to_teacher, 1e-4) << config::PpoConfig::AdapterRollout_Name(rollout);
+    EXPECT_GT(student_acts ? to_teacher : to_student, 1e-4) << config::PpoConfig::AdapterRollout_Name(rollout);
+  }
+}
+
 // A training checkpoint carries Adam's moments and step counts: a learner
 // that imports it in the same phase goes on with them (its next update
 // counts on from the stored steps); one from a checkpoint without them (an
