@@ -654,7 +654,9 @@ TEST_F(TeleopNetns, TheShippedG1StudentWalksWithARawVrStreamWithNoGantry) {
   auto replay = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib")},
                                              dir.File("vr.log"));
   ASSERT_TRUE(pump_until([&] { return !replay.running(); }, 30)) << ReadAll(replay.log_path());
-  pump_until([&] { return max_reference_seq >= clean.num_frames - 1; }, 3);
+  // Until a truth at the stream's last frame is in (the status that says
+  // so can be handled before it).
+  pump_until([&] { return !truth_seq.empty() && truth_seq.back() >= clean.num_frames - 1; }, 5);
   ASSERT_TRUE(gateway.Wait(40));
   ASSERT_TRUE(sim.Wait(40));
   EXPECT_EQ(gateway.exit_code(), 0) << ReadAll(gateway.log_path());
@@ -673,7 +675,10 @@ TEST_F(TeleopNetns, TheShippedG1StudentWalksWithARawVrStreamWithNoGantry) {
   ASSERT_GT(truths.size(), 300u) << "sim truth while in POLICY\n" << gateway_log;
   for (const auto& t : truths) ASSERT_GE(t.tick, kGantryTicks) << "the band was on while the policy ran";
   // One engagement that follows the stream from its start to its end.
-  EXPECT_LE(truth_seq.front(), 25) << "engaged late";
+  // Auto-engage asks every 25 ticks, and the window needs 23 fresh frames,
+  // so it engages by the stream's ~48th frame, 6 frames (the future steps)
+  // behind "now".
+  EXPECT_LE(truth_seq.front(), 50) << "engaged late";
   EXPECT_EQ(truth_seq.back(), clean.num_frames - 1);
   for (size_t i = 1; i < truth_seq.size(); ++i) ASSERT_GE(truth_seq[i], truth_seq[i - 1]) << "at sample " << i;
   EXPECT_GT(min_height, 0.5) << "the robot fell (after the band let go, in any mode)";
@@ -687,8 +692,10 @@ TEST_F(TeleopNetns, TheShippedG1StudentWalksWithARawVrStreamWithNoGantry) {
                                    clean.root_pos[last + 1] - clean.root_pos[first + 1]);
   std::printf("shipped G1 student, no gantry, raw VR walk of %.2f m over %lld frames: against clean e_xy_m=%.3f "
               "root_relative_mpjpe_m=%.4f mpjpe_m=%.4f; against the reconstruction e_xy_m=%.3f "
-              "root_relative_mpjpe_m=%.4f; min_base_height_m=%.3f jitter_p99_us=%s compute_p99_us=%s\n",
+              "root_relative_mpjpe_m=%.4f; min_base_height_m=%.3f policy_ticks=%s reach_limited_ticks=%s "
+              "step_limited_ticks=%s jitter_p99_us=%s compute_p99_us=%s\n",
               walked, m.frames, m.final_xy_error_m, rel_clean, m.mpjpe_m, mr.final_xy_error_m, rel_recon, min_height,
+              gw["policy_ticks"].c_str(), gw["reach_limited_ticks"].c_str(), gw["step_limited_ticks"].c_str(),
               gw["jitter_p99_us"].c_str(), gw["compute_p99_us"].c_str());
   EXPECT_LT(m.final_xy_error_m, 0.5 * walked) << "the robot did not walk with its reference";
   EXPECT_LT(rel_clean, 0.10);
