@@ -7,6 +7,7 @@
 
 #include "fmt/format.h"
 #include "heft/common/logging.h"
+#include "heft/common/monotonic_clock.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
 
@@ -14,11 +15,6 @@ namespace heft {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-// The gateway's timers run on the monotonic clock.
-int64_t MonotonicNowUs() {
-  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch()).count();
-}
 
 }  // namespace
 

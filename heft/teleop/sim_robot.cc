@@ -1,7 +1,5 @@
 #include "heft/teleop/sim_robot.h"
 
-#include <time.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -10,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "heft/common/error.h"
+#include "heft/common/monotonic_clock.h"
 #include "heft/common/logging.h"
 #include "heft/robot/robot_state.h"
 #include "heft/transport/lcm_channels.h"
@@ -25,20 +24,6 @@ constexpr double kBandKpPerKg = 150.0;   // N/m per kg
 constexpr double kBandKdPerKg = 20.0;    // N*s/m per kg
 constexpr double kBandKpRot = 2000.0;    // N*m/rad
 constexpr double kBandKdRot = 200.0;     // N*m*s/rad
-
-int64_t MonotonicNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
-}
-
-void SleepUntilNs(int64_t t_ns) {
-  timespec ts{};
-  ts.tv_sec = t_ns / 1000000000;
-  ts.tv_nsec = t_ns % 1000000000;
-  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-  }
-}
 
 // Logs at most once per second per message kind, with the count in between.
 class RateLimitedLog {
@@ -104,16 +89,16 @@ class SimRobot {
               "command timeout {:.0f} ms",
               robot_->name(), nq_, options_.physics_hz, lcm_channels::kRobotState, lcm_channels::kRobotCommand,
               lcm_.url(), options_.gantry_s, options_.command_timeout_ms);
-    const int64_t wall_start = MonotonicNs();
+    const int64_t wall_start = MonotonicNowNs();
     int64_t schedule_start = wall_start, schedule_step = 0;
     bool damping = true;
     for (int64_t k = 0; (max_steps < 0 || k < max_steps) && !stop.load(); ++k) {
       // Pace to the wall clock: step k starts at schedule_start + k dt.
       const int64_t due = schedule_start + (k - schedule_step) * dt_ns;
-      int64_t now = MonotonicNs();
+      int64_t now = MonotonicNowNs();
       if (now < due) {
-        SleepUntilNs(due);
-        now = MonotonicNs();
+        SleepUntilMonotonicNs(due);
+        now = MonotonicNowNs();
       } else {
         const double late_ms = (now - due) * 1e-6;
         summary_.max_late_ms = std::max(summary_.max_late_ms, late_ms);
@@ -151,7 +136,7 @@ class SimRobot {
       ++summary_.steps;
     }
     summary_.sim_time_s = summary_.steps * dt;
-    summary_.wall_s = (MonotonicNs() - wall_start) * 1e-9;
+    summary_.wall_s = (MonotonicNowNs() - wall_start) * 1e-9;
     summary_.final_base_height_m = data_->qpos[robot_->root_qpos_adr() + 2];
     const LcmEndpointCounters& c = lcm_.counters();
     summary_.dropped_undecodable = c.decode_failures;

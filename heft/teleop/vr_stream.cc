@@ -1,31 +1,16 @@
 #include "heft/teleop/vr_stream.h"
 
-#include <time.h>
-
 #include <algorithm>
 #include <cmath>
 
 #include <lcm/lcm-cpp.hpp>
 
 #include "heft/common/error.h"
+#include "heft/common/monotonic_clock.h"
 #include "heft/transport/lcm_endpoint.h"
 
 namespace heft {
 namespace {
-
-int64_t MonotonicUs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000 + ts.tv_nsec / 1000;
-}
-
-void SleepUntilUs(int64_t t_us) {
-  timespec ts{};
-  ts.tv_sec = t_us / 1000000;
-  ts.tv_nsec = (t_us % 1000000) * 1000;
-  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-  }
-}
 
 int BodyIndex(const Clip& clip, const std::string& name) {
   const auto it = std::find(clip.body_names.begin(), clip.body_names.end(), name);
@@ -37,7 +22,7 @@ void CheckRate(double rate) {
 }
 
 VrReplaySummary Finish(VrReplaySummary s, int64_t start_us) {
-  s.seconds = (MonotonicUs() - start_us) * 1e-6;
+  s.seconds = (MonotonicNowUs() - start_us) * 1e-6;
   // Frames per second over the spans between sends.
   s.rate_hz = s.frames_sent > 1 && s.seconds > 0 ? (s.frames_sent - 1) / s.seconds : 0;
   return s;
@@ -104,10 +89,10 @@ VrReplaySummary ReplayClip(LcmEndpoint& lcm, const Clip& clip, const VrTrackerMa
   if (clip.num_frames < 1) ThrowError("clip '{}': no frames", clip.name);
   const double period_us = 1e6 / (clip.fps * options.rate);
   VrReplaySummary s;
-  const int64_t start = MonotonicUs();
+  const int64_t start = MonotonicNowUs();
   for (int64_t k = 0; !stop.load(); ++k) {
     if (!options.loop && k >= clip.num_frames) break;
-    SleepUntilUs(start + static_cast<int64_t>(std::llround(k * period_us)));
+    SleepUntilMonotonicNs(1000 * (start + static_cast<int64_t>(std::llround(k * period_us))));
     const int frame = static_cast<int>(k % clip.num_frames);
     if (lcm.Publish(options.channel, ClipVrFrame(clip, trackers, frame, k, RealtimeNowUs()))) ++s.frames_sent;
   }
@@ -145,11 +130,11 @@ VrReplaySummary ReplayLcmLog(LcmEndpoint& lcm, const std::string& path, const Vr
   // One loop lasts the log's span plus one mean frame gap.
   const int64_t loop_us =
       span_us + (events.size() > 1 ? span_us / static_cast<int64_t>(events.size() - 1) : 20000);
-  const int64_t start = MonotonicUs();
+  const int64_t start = MonotonicNowUs();
   for (int64_t pass = 0; !stop.load() && (pass == 0 || options.loop); ++pass) {
     for (size_t i = 0; i < events.size() && !stop.load(); ++i) {
       const double t_us = (pass * loop_us + (events[i].utime - first_utime)) / options.rate;
-      SleepUntilUs(start + static_cast<int64_t>(std::llround(t_us)));
+      SleepUntilMonotonicNs(1000 * (start + static_cast<int64_t>(std::llround(t_us))));
       heft_lcm::vr_frame_t frame = events[i].frame;
       frame.timestamp_us = RealtimeNowUs();
       frame.seq += pass * std::max<int64_t>(seq_span, 1);
