@@ -10,6 +10,7 @@
 #include "heft/common/monotonic_clock.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
+#include "heft/transport/lcm_messages.h"
 
 namespace heft {
 namespace {
@@ -44,12 +45,14 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
   auto log = GetLogger("teleop");
   GatewayRunSummary summary;
   heft_lcm::robot_command_t command;
-  const int num_joints = gateway.num_joints();
+  // The gateway validated and sealed the command (CommandSendable in
+  // FillCommand); a change since then breaks its CRC, so that is all the
+  // send checks again.
   auto publish = [&](heft_lcm::robot_command_t& c) {
-    std::string why;
-    if (!CommandSendable(c, num_joints, &why)) {
+    if (!CommandCrcValid(c)) {
       ++summary.commands_refused_at_send;
-      log->error("not sent: {}", why);
+      log->error("not sent: command seq {}: CRC {:#010x} does not match its contents", c.seq,
+                 static_cast<uint32_t>(c.crc));
       return false;
     }
     return lcm.Publish(lcm_channels::kRobotCommand, c);
