@@ -46,7 +46,6 @@ struct RolloutWorker::Impl {
     policy = std::make_unique<RmaLearner>(config.train.network(), ppo, schema.dims, n, WorkerSeed(config, index),
                                           config.cluster.worker().torch_threads());
     actions.resize(static_cast<size_t>(n) * schema.dims.actions);
-    mean.resize(actions.size());
     log_prob.resize(n);
     values.resize(n);
     chunk_writer = data_bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
@@ -161,8 +160,8 @@ struct RolloutWorker::Impl {
     for (int t = 0; t < steps; ++t) {
       const ObsBatch obs{env->teacher_obs(), env->student_obs(), env->privileged_obs(), env->critic_obs()};
       const auto t0 = Clock::now();
-      policy->Sample(obs, n, actions.data(), mean.data(), log_prob.data(), values.data());
-      builder->RecordInputs(t, obs, actions.data(), mean.data(), log_prob.data(), values.data());
+      policy->Sample(obs, n, actions.data(), log_prob.data(), values.data());
+      builder->RecordInputs(t, obs, actions.data(), log_prob.data(), values.data());
       const auto t1 = Clock::now();
       env->Step(actions.data());
       stats.env_seconds += Seconds(t1, Clock::now());
@@ -239,7 +238,7 @@ struct RolloutWorker::Impl {
   ChunkSchema schema;
   std::unique_ptr<ChunkBuilder> builder;
   std::unique_ptr<RmaLearner> policy;
-  std::vector<float> actions, mean, log_prob, values;
+  std::vector<float> actions, log_prob, values;
   std::unique_ptr<transport::Writer> chunk_writer, status_writer;
   RolloutWorkerCounters counters;
   int64_t rejected_version = -1;

@@ -95,7 +95,6 @@ void ChunkBuilder::Begin(bool student_stats_only) {
   c.set_critic_extras_only(true);
   Resize(c.mutable_critic_obs(), rows * schema_.critic_extra_dim(), f);
   Resize(c.mutable_actions(), rows * d.actions, f);
-  Resize(c.mutable_action_mean(), rows * d.actions, f);
   Resize(c.mutable_log_prob(), rows, f);
   Resize(c.mutable_values(), rows, f);
   Resize(c.mutable_rewards(), rows, f);
@@ -105,8 +104,8 @@ void ChunkBuilder::Begin(bool student_stats_only) {
   for (int k = 0; k < kNumRewardTerms; ++k) c.add_reward_term_sums(0.0);
 }
 
-void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* action_mean,
-                                const float* log_prob, const float* values) {
+void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* log_prob,
+                                const float* values) {
   auto& c = chunk_;
   const auto& d = schema_.dims;
   const size_t n = schema_.envs, row0 = static_cast<size_t>(t) * n, f = sizeof(float);
@@ -126,7 +125,6 @@ void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions
     std::memcpy(At(c.mutable_critic_obs(), (row0 + i) * extra, f), obs.critic + i * d.critic_obs + skip, extra * f);
   }
   copy(c.mutable_actions(), actions, d.actions);
-  copy(c.mutable_action_mean(), action_mean, d.actions);
   copy(c.mutable_log_prob(), log_prob, 1);
   copy(c.mutable_values(), values, 1);
 }
@@ -201,7 +199,6 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
       !SizeIs(c.privileged_obs(), rows * d.privileged_obs, f, "privileged_obs", &why) ||
       !SizeIs(c.critic_obs(), rows * critic_cols, f, "critic_obs", &why) ||
       !SizeIs(c.actions(), rows * d.actions, f, "actions", &why) ||
-      !SizeIs(c.action_mean(), rows * d.actions, f, "action_mean", &why) ||
       !SizeIs(c.log_prob(), rows, f, "log_prob", &why) || !SizeIs(c.values(), rows, f, "values", &why) ||
       !SizeIs(c.rewards(), rows, f, "rewards", &why) || !SizeIs(c.terminated(), rows, 1, "terminated", &why) ||
       !SizeIs(c.truncated(), rows, 1, "truncated", &why) ||
@@ -244,7 +241,7 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
       !finite(c.critic_obs(), "critic_obs") || !finite(c.teacher_obs(), "teacher_obs") ||
       !finite(c.privileged_obs(), "privileged_obs") || !finite(c.student_obs(), "student_obs") ||
       !finite(c.last_critic_obs(), "last_critic_obs") || !finite(c.final_critic_obs(), "final_critic_obs") ||
-      !finite(c.action_mean(), "action_mean") || !finite(c.values(), "values")) {
+      !finite(c.values(), "values")) {
     return why;
   }
   const float* critic = Floats(c.critic_obs());
@@ -274,7 +271,6 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
   r.privileged = d.privileged_obs > 0 ? Floats(c.privileged_obs()) : nullptr;
   r.critic = critic;
   r.actions = Floats(c.actions());
-  r.action_mean = Floats(c.action_mean());
   r.log_prob = Floats(c.log_prob());
   r.rewards = Floats(c.rewards());
   r.terminated = reinterpret_cast<const uint8_t*>(c.terminated().data());

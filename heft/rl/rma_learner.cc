@@ -633,8 +633,7 @@ UpdateStats RmaLearner::UpdateWithLastValues(const std::vector<float>& last_valu
   return stats;
 }
 
-void RmaLearner::Sample(const ObsBatch& obs, int rows, float* actions, float* action_mean, float* log_prob,
-                        float* values) {
+void RmaLearner::Sample(const ObsBatch& obs, int rows, float* actions, float* log_prob, float* values) {
   auto& im = *impl_;
   torch::NoGradGuard guard;
   SetBlasThreads(1);
@@ -655,7 +654,6 @@ void RmaLearner::Sample(const ObsBatch& obs, int rows, float* actions, float* ac
   const auto a = (mu + torch::exp(log_std) * torch::randn(mu.sizes(), im.generator, mu.options())).contiguous();
   const size_t act_bytes = sizeof(float) * n * im.dims.actions;
   if (actions != nullptr) std::memcpy(actions, a.data_ptr<float>(), act_bytes);
-  if (action_mean != nullptr) std::memcpy(action_mean, mu.contiguous().data_ptr<float>(), act_bytes);
   if (log_prob != nullptr) std::memcpy(log_prob, LogProb(a, mu, log_std).contiguous().data_ptr<float>(), sizeof(float) * n);
   if (values != nullptr) {
     const auto c = im.critic_norm->Normalize(FromHost(obs.critic, n, im.dims.critic_obs));
@@ -670,7 +668,7 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
   if (seg.envs < 1 || column < 0 || column + seg.envs > n_all) {
     ThrowError("learner: segment of {} envs at column {} does not fit {} columns", seg.envs, column, n_all);
   }
-  if (seg.teacher == nullptr || seg.critic == nullptr || seg.actions == nullptr || seg.action_mean == nullptr ||
+  if (seg.teacher == nullptr || seg.critic == nullptr || seg.actions == nullptr ||
       seg.log_prob == nullptr || seg.rewards == nullptr || seg.terminated == nullptr || seg.truncated == nullptr ||
       seg.last_critic == nullptr || (im.dims.privileged_obs > 0 && seg.privileged == nullptr) ||
       (im.has_student() && seg.student == nullptr && seg.student_sum == nullptr) || (seg.num_final > 0 && (seg.final_index == nullptr || seg.final_critic == nullptr))) {
@@ -710,7 +708,6 @@ void RmaLearner::AddSegment(int column, const RolloutSegment& seg) {
   }
   const int a = im.dims.actions;
   im.s_actions.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.actions, rows, a).reshape({t, n, a}));
-  im.s_mu.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.action_mean, rows, a).reshape({t, n, a}));
   im.s_log_prob.index_put_({torch::indexing::Slice(), cols}, FromHost(seg.log_prob, rows, 1).reshape({t, n}));
   // Values under the current critic.
   const auto v = im.critic->forward(critic_n).squeeze(-1).reshape({t, n}).contiguous();

@@ -51,7 +51,6 @@ struct RolloutSegment {
   const float* privileged = nullptr;
   const float* critic = nullptr;
   const float* actions = nullptr;      // [steps][envs][actions]
-  const float* action_mean = nullptr;  // [steps][envs][actions]
   const float* log_prob = nullptr;     // [steps][envs]
   const float* rewards = nullptr;      // [steps][envs], unscaled
   const uint8_t* terminated = nullptr;
@@ -117,7 +116,7 @@ class RmaLearner {
   // with the current normalizers, which stay frozen (no recording, no
   // statistics update: a worker acts exactly as the parameter version it
   // holds). Outputs [rows][actions] and [rows]; any output may be null.
-  void Sample(const ObsBatch& obs, int rows, float* actions, float* action_mean, float* log_prob, float* values);
+  void Sample(const ObsBatch& obs, int rows, float* actions, float* log_prob, float* values);
 
   // Learner: writes a worker's segment into env columns [column, column +
   // envs) of the rollout storage (steps must equal rollout_length). Inputs

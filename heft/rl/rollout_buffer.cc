@@ -24,7 +24,6 @@ RolloutBuffer::RolloutBuffer(const LearnerDims& dims, int steps, int envs) : dim
   privileged_.resize(rows * dims.privileged_obs);
   critic_.resize(rows * dims.critic_obs);
   actions_.resize(rows * dims.actions);
-  action_mean_.resize(rows * dims.actions);
   log_prob_.resize(rows);
   rewards_.resize(rows);
   terminated_.resize(rows);
@@ -93,7 +92,6 @@ RolloutSegment RolloutBuffer::segment() const {
   s.privileged = dims_.privileged_obs > 0 ? privileged_.data() : nullptr;
   s.critic = critic_.data();
   s.actions = actions_.data();
-  s.action_mean = action_mean_.data();
   s.log_prob = log_prob_.data();
   s.rewards = rewards_.data();
   s.terminated = terminated_.data();

@@ -28,10 +28,9 @@ class RolloutBuffer {
   // statistics).
   void Begin(bool student_stats_only);
   // Step t's raw observations [envs][dim] before the step. The policy's
-  // outputs for them go to actions(t), action_mean(t) and log_prob(t).
+  // outputs for them go to actions(t) and log_prob(t).
   void RecordInputs(int t, const ObsBatch& obs);
   float* actions(int t) { return &actions_[Row(t) * dims_.actions]; }
-  float* action_mean(int t) { return &action_mean_[Row(t) * dims_.actions]; }
   float* log_prob(int t) { return &log_prob_[Row(t)]; }
   // Step t's results; final_critic rows are read for envs whose episode
   // timed out (truncated and not terminated).
@@ -52,7 +51,7 @@ class RolloutBuffer {
   LearnerDims dims_;
   int steps_, envs_;
   bool student_stats_only_ = false;
-  std::vector<float> teacher_, student_, privileged_, critic_, actions_, action_mean_, log_prob_, rewards_;
+  std::vector<float> teacher_, student_, privileged_, critic_, actions_, log_prob_, rewards_;
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<int32_t> final_index_;
   std::vector<float> final_critic_, last_critic_;

@@ -392,7 +392,7 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
       const ObsBatch obs{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()};
       const auto t0 = Clock::now();
       buffer->RecordInputs(t, obs);
-      policy.Sample(obs, n, buffer->actions(t), buffer->action_mean(t), buffer->log_prob(t), nullptr);
+      policy.Sample(obs, n, buffer->actions(t), buffer->log_prob(t), nullptr);
       const auto t1 = Clock::now();
       env.Step(buffer->actions(t));
       stats.env_seconds += std::chrono::duration<double>(Clock::now() - t1).count();

@@ -48,7 +48,7 @@ TrajectoryChunk ZeroChunk(const ChunkSchema& s, int64_t version, uint64_t sequen
   std::vector<uint8_t> term(s.envs), trunc(s.envs);
   for (int t = 0; t < s.steps; ++t) {
     b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, actions.data(),
-                   actions.data(), lp.data(), v.data());
+                   lp.data(), v.data());
     trunc[0] = t == 3;
     b.RecordResults(t, r.data(), term.data(), trunc.data(), critic.data());
   }
@@ -112,7 +112,7 @@ TEST(TrajectoryChunk, TheWireFormRebuildsCriticRowsAndCarriesStudentStatistics) 
     }
     critic_rows.push_back(critic);
     student_rows.push_back(student);
-    b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, a.data(), a.data(),
+    b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, a.data(),
                    lp.data(), v.data());
     b.RecordResults(t, r.data(), flags.data(), flags.data(), critic.data());
   }

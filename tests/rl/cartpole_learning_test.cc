@@ -187,7 +187,7 @@ int IterationsToBalance(Collection mode) {
     for (int t = 0; t < kSteps; ++t) {
       const ObsBatch obs{envs.obs(), nullptr, nullptr, envs.obs()};
       buffer.RecordInputs(t, obs);
-      actor.Sample(obs, kEnvs, buffer.actions(t), buffer.action_mean(t), buffer.log_prob(t), nullptr);
+      actor.Sample(obs, kEnvs, buffer.actions(t), buffer.log_prob(t), nullptr);
       envs.Step(buffer.actions(t));
       buffer.RecordResults(t, envs.rewards(), envs.terminated(), envs.truncated(), envs.final_obs());
       count_finished();

@@ -19,7 +19,7 @@ namespace {
 constexpr int kT = 4, kEnvs = 3, kTeacher = 7, kPriv = 5, kStudent = 6, kCritic = 9, kActions = 2;
 
 struct Data {
-  std::vector<float> teacher, privileged, student, critic, actions, mean, log_prob, values, rewards, last_critic;
+  std::vector<float> teacher, privileged, student, critic, actions, log_prob, values, rewards, last_critic;
   std::vector<uint8_t> terminated, truncated;
   std::vector<int32_t> final_index;
   std::vector<float> final_critic;
@@ -59,14 +59,13 @@ Data Rollout(RmaLearner& worker, std::mt19937& rng, int envs) {
   d.student = Random(rng, rows * kStudent, 0.5f, 4.0f);
   d.critic = Random(rng, rows * kCritic, 2.0f, 3.0f);
   d.actions.resize(rows * kActions);
-  d.mean.resize(rows * kActions);
   d.log_prob.resize(rows);
   d.values.resize(rows);
   for (int t = 0; t < kT; ++t) {
     const size_t r0 = static_cast<size_t>(t) * envs;
     const ObsBatch obs{&d.teacher[r0 * kTeacher], &d.student[r0 * kStudent], &d.privileged[r0 * kPriv],
                        &d.critic[r0 * kCritic]};
-    worker.Sample(obs, envs, &d.actions[r0 * kActions], &d.mean[r0 * kActions], &d.log_prob[r0], &d.values[r0]);
+    worker.Sample(obs, envs, &d.actions[r0 * kActions], &d.log_prob[r0], &d.values[r0]);
   }
   d.rewards = Random(rng, rows, 1.0f, 0.3f);
   d.terminated.assign(rows, 0);
@@ -84,7 +83,6 @@ RolloutSegment SegmentOf(const Data& d, int envs) {
   s.privileged = d.privileged.data();
   s.critic = d.critic.data();
   s.actions = d.actions.data();
-  s.action_mean = d.mean.data();
   s.log_prob = d.log_prob.data();
   s.rewards = d.rewards.data();
   s.terminated = d.terminated.data();
@@ -298,9 +296,9 @@ TEST(EmbeddedTeacher, BuildingAnotherLearnerLeavesThisOnesRandomStreamAlone) {
   auto sample_twice = [&](bool build_another) {
     RmaLearner learner(net, Ppo(1, 1), Dims(), kEnvs, 11, 1);
     std::vector<float> a(kEnvs * kActions), b(kEnvs * kActions);
-    learner.Sample(obs, kEnvs, a.data(), nullptr, nullptr, nullptr);
+    learner.Sample(obs, kEnvs, a.data(), nullptr, nullptr);
     if (build_another) RmaLearner other(net, Ppo(1, 1), Dims(), kEnvs, 1, 1);
-    learner.Sample(obs, kEnvs, b.data(), nullptr, nullptr, nullptr);
+    learner.Sample(obs, kEnvs, b.data(), nullptr, nullptr);
     a.insert(a.end(), b.begin(), b.end());
     return a;
   };
@@ -325,7 +323,7 @@ TEST(Segments, TimeOutsBootstrapWithTheCriticAndTerminationsDoNot) {
   {
     std::vector<float> dummy_t(kTeacher), dummy_s(kStudent), dummy_p(kPriv);
     const ObsBatch obs{dummy_t.data(), dummy_s.data(), dummy_p.data(), a.final_critic.data()};
-    worker.Sample(obs, 1, nullptr, nullptr, nullptr, v_final.data());
+    worker.Sample(obs, 1, nullptr, nullptr, v_final.data());
   }
   learner.AddSegment(0, SegmentOf(a, kEnvs));
   const auto recorded = learner.RecordedRewardsForTesting();
@@ -376,7 +374,6 @@ TEST(RolloutBuffer, FillsTheSegmentAddSegmentTakes) {
       buffer.RecordInputs(t, ObsBatch{&a.teacher[r0 * kTeacher], &a.student[r0 * kStudent],
                                       &a.privileged[r0 * kPriv], &a.critic[r0 * kCritic]});
       std::copy_n(&a.actions[r0 * kActions], kEnvs * kActions, buffer.actions(t));
-      std::copy_n(&a.mean[r0 * kActions], kEnvs * kActions, buffer.action_mean(t));
       std::copy_n(&a.log_prob[r0], kEnvs, buffer.log_prob(t));
       const std::vector<float> no_final(static_cast<size_t>(kEnvs) * kCritic, -99.0f);
       buffer.RecordResults(t, &a.rewards[r0], &a.terminated[r0], &a.truncated[r0],
