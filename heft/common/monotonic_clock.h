@@ -3,9 +3,10 @@
 // teleop gateway, the simulated robot and the VR replay.
 #pragma once
 
-#include <cerrno>
+#include <errno.h>
+#include <time.h>
+
 #include <cstdint>
-#include <ctime>
 
 namespace heft {
 

@@ -755,9 +755,9 @@ UpdateStats RmaLearner::UpdateFromSegments() {
   }
   // The KL of the adaptive schedule measures how far this update moves the
   // policy, as in the embedded trainer (where the rollout policy is the
-  // pre-update one): take the pre-update means, not the behaviour means of
-  // chunks acted some versions ago. (The ratio keeps the behaviour
-  // log-probabilities: that is the off-policy correction.)
+  // pre-update one): the pre-update means, not those of the policy version
+  // that acted the chunks (they do not carry them). (The ratio keeps the
+  // behaviour log-probabilities: that is the off-policy correction.)
   if (im.phase != TrainConfig::ADAPTER) {
     torch::NoGradGuard guard;
     const int64_t total = static_cast<int64_t>(im.ppo.rollout_length()) * im.num_envs;

@@ -7,8 +7,9 @@
 //   critic         V(o_critic)
 //
 // Phases: TEACHER trains pi_T, E_p and V with PPO; ADAPTER rolls out the
-// teacher and trains E_a with L_adapt = ||z_hat - z||^2 (weight 0.2) while
-// cloning pi_T's mean actions into pi_S; STUDENT fine-tunes pi_S and V with
+// teacher (or the student: ppo.adapter_rollout STUDENT_ACTS, DAgger) and
+// trains E_a with L_adapt = ||z_hat - z||^2 (weight 0.2) while cloning
+// pi_T's mean actions into pi_S; STUDENT fine-tunes pi_S and V with
 // PPO while rolling out z_hat (E_a keeps its L_adapt term). With no
 // privileged observation (dims.privileged_obs = 0) there is no latent and
 // the learner is plain PPO (used by the learning test).
@@ -96,7 +97,8 @@ class RmaLearner {
   const LearnerDims& dims() const;
 
   // Samples actions [num_envs][actions] from the phase's acting policy
-  // (teacher in TEACHER/ADAPTER, student in STUDENT) and records the step's
+  // (teacher in TEACHER; in ADAPTER the teacher, or the student with
+  // ppo.adapter_rollout STUDENT_ACTS; student in STUDENT) and records the step's
   // inputs and log-probabilities. Updates the observation normalizers. The
   // rollout's values V(s_t) are computed in Update, in one batch over the
   // stored (already normalized) critic inputs: the critic does not change

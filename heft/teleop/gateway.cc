@@ -327,7 +327,7 @@ void TeleopGateway::SetMode(TeleopMode to, const std::string& cause, int64_t now
     // first frame; the boot indicator marks the padding), no previous actions.
     history_fill_pending_ = true;
     actions_.Clear();
-    counters_.policy_ticks = 0;
+    counters_.policy_ticks = counters_.reach_limited_ticks = counters_.step_limited_ticks = 0;
   }
 }
 

@@ -105,6 +105,8 @@ struct TeleopCounters {
   int64_t mode_requests = 0, mode_requests_rejected = 0;
   int64_t commands = 0, commands_refused = 0;
   int64_t stale_vr_events = 0, stale_state_events = 0, guard_trips = 0;
+  // policy_ticks and the two limit counts: of the latest engagement (they
+  // restart when POLICY is entered).
   int64_t policy_ticks = 0, held_reference_ticks = 0;
   // Policy ticks on which a command limit moved some joint's target off the
   // policy's: the torque reach (tau_limit / kp from the measured q), or the

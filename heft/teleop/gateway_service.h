@@ -1,7 +1,7 @@
 // The teleop gateway over LCM: subscribes to VR frames, robot state and
 // mode requests, ticks a TeleopGateway at its rate on a steady schedule,
-// and publishes each tick's command (only if it passes CommandSendable)
-// and the gateway status. An e-stop request is answered with a damping
+// and publishes each tick's command (the gateway validated and sealed it;
+// the send checks its CRC again) and the gateway status. An e-stop request is answered with a damping
 // command at once, not at the next tick, and leaving the loop sends one
 // last damping command. Timers run on the monotonic clock.
 #pragma once

@@ -8,8 +8,8 @@
 #include <fmt/format.h>
 
 #include "heft/common/error.h"
-#include "heft/common/monotonic_clock.h"
 #include "heft/common/logging.h"
+#include "heft/common/monotonic_clock.h"
 #include "heft/robot/robot_state.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"

@@ -186,20 +186,27 @@ TEST(RmaPhases, AdapterRolloutPicksWhichPolicyActs) {
     ppo.set_adapter_rollout(rollout);
     RmaLearner learner(net, ppo, d, envs, 1, 1);
     learner.SetPhase(config::TrainConfig::ADAPTER);
-    std::vector<float> acted(static_cast<size_t>(envs) * d.actions), teacher(acted.size()), student(acted.size());
+    // Act (the embedded trainer) and Sample (rollout workers, the overlapped
+    // trainer) act alike. Act first: it updates the normalizers the others use.
+    std::vector<float> acted(static_cast<size_t>(envs) * d.actions), sampled(acted.size()), teacher(acted.size()),
+        student(acted.size());
     learner.Act(batch, acted.data());
+    learner.Sample(batch, envs, sampled.data(), nullptr, nullptr);
     learner.ActDeterministic(batch, /*student=*/false, teacher.data());
     learner.ActDeterministic(batch, /*student=*/true, student.data());
-    double to_teacher = 0, to_student = 0, apart = 0;
-    for (size_t i = 0; i < acted.size(); ++i) {
-      to_teacher = std::max(to_teacher, std::abs(double{acted[i]} - teacher[i]));
-      to_student = std::max(to_student, std::abs(double{acted[i]} - student[i]));
-      apart = std::max(apart, std::abs(double{teacher[i]} - student[i]));
+    for (const auto* out : {&acted, &sampled}) {
+      double to_teacher = 0, to_student = 0, apart = 0;
+      for (size_t i = 0; i < out->size(); ++i) {
+        to_teacher = std::max(to_teacher, std::abs(double{(*out)[i]} - teacher[i]));
+        to_student = std::max(to_student, std::abs(double{(*out)[i]} - student[i]));
+        apart = std::max(apart, std::abs(double{teacher[i]} - student[i]));
+      }
+      ASSERT_GT(apart, 1e-4) << "the two actors must differ for this test to tell them apart";
+      const std::string what = config::PpoConfig::AdapterRollout_Name(rollout) + (out == &acted ? " Act" : " Sample");
+      const bool student_acts = rollout == config::PpoConfig::STUDENT_ACTS;
+      EXPECT_LT(student_acts ? to_student : to_teacher, 1e-4) << what;
+      EXPECT_GT(student_acts ? to_teacher : to_student, 1e-4) << what;
     }
-    ASSERT_GT(apart, 1e-4) << "the two actors must differ for this test to tell them apart";
-    const bool student_acts = rollout == config::PpoConfig::STUDENT_ACTS;
-    EXPECT_LT(student_acts ? to_student : to_teacher, 1e-4) << config::PpoConfig::AdapterRollout_Name(rollout);
-    EXPECT_GT(student_acts ? to_teacher : to_student, 1e-4) << config::PpoConfig::AdapterRollout_Name(rollout);
   }
 }
 

@@ -458,6 +458,16 @@ TEST_F(Gateway, CommandsStayInsideJointTorqueAndRateLimits) {
   EXPECT_GT(gw_->counters().policy_ticks, 100);
   EXPECT_EQ(gw_->counters().step_limited_ticks, gw_->counters().policy_ticks);
   EXPECT_GT(gw_->counters().reach_limited_ticks, 0);
+  // They count the latest engagement, as policy_ticks does.
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::STANDBY), now_);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kStandby);
+  StepFor(config_.standby_ramp_s() + 0.04);
+  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
+  ASSERT_EQ(gw_->mode(), TeleopMode::kPolicy) << gw_->counters().last_rejection;
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE(Step(&cmd));
+  EXPECT_EQ(gw_->counters().policy_ticks, 10);
+  EXPECT_EQ(gw_->counters().step_limited_ticks, 10);
+  EXPECT_LE(gw_->counters().reach_limited_ticks, 10);
 }
 
 TEST_F(Gateway, APolicyInsideTheCommandLimitsIsNotCountedAsLimited) {

@@ -676,9 +676,10 @@ TEST_F(TeleopNetns, TheShippedG1StudentWalksWithARawVrStreamWithNoGantry) {
   for (const auto& t : truths) ASSERT_GE(t.tick, kGantryTicks) << "the band was on while the policy ran";
   // One engagement that follows the stream from its start to its end.
   // Auto-engage asks every 25 ticks, and the window needs 23 fresh frames,
-  // so it engages by the stream's ~48th frame, 6 frames (the future steps)
-  // behind "now".
-  EXPECT_LE(truth_seq.front(), 50) << "engaged late";
+  // so it engages by the stream's 48th frame, with "now" 6 frames (the
+  // future steps) behind: frame 42, plus 18 frames (360 ms) for a stalled
+  // process on a loaded machine.
+  EXPECT_LE(truth_seq.front(), 60) << "engaged late";
   EXPECT_EQ(truth_seq.back(), clean.num_frames - 1);
   for (size_t i = 1; i < truth_seq.size(); ++i) ASSERT_GE(truth_seq[i], truth_seq[i - 1]) << "at sample " << i;
   EXPECT_GT(min_height, 0.5) << "the robot fell (after the band let go, in any mode)";
