@@ -134,13 +134,14 @@ int ChecksumCommand(const std::vector<std::string>& files, const std::string& ma
     for (const auto& f : m.files()) {
       const std::string path = (dir / f.path()).string();
       CheckShippedEntry(f, path, ReadFileBytes(path), manifest);
-      std::printf("ok %s (%lld bytes, CRC-32 %u)\n", path.c_str(), static_cast<long long>(f.size()), f.crc32());
+      std::printf("ok %s (%lld bytes, CRC-64 %ju)\n", path.c_str(), static_cast<long long>(f.size()),
+                  static_cast<uintmax_t>(f.crc64()));
     }
     return 0;
   }
   for (const auto& f : files) {
     const std::string bytes = ReadFileBytes(f);
-    std::printf("%u %zu %s\n", Crc32(bytes), bytes.size(), f.c_str());
+    std::printf("%ju %zu %s\n", static_cast<uintmax_t>(Crc64(bytes)), bytes.size(), f.c_str());
   }
   return 0;
 }

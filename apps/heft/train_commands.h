@@ -21,8 +21,8 @@ struct ExportOptions {
 };
 int ExportCommand(const ExportOptions& options);
 
-// `heft checksum FILE...`: one line per file, "<crc32> <size> <path>", the
-// CRC-32 and size that a shipped manifest records (heft/rl/shipped_manifest.h).
+// `heft checksum FILE...`: one line per file, "<crc64> <size> <path>", the
+// CRC-64/XZ and size that a shipped manifest records (heft/rl/shipped_manifest.h).
 // With `manifest`: checks every file it lists instead (heft/rl/
 // shipped_manifest.h), printing one line per file; a mismatch exits 2.
 int ChecksumCommand(const std::vector<std::string>& files, const std::string& manifest);

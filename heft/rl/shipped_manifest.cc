@@ -16,8 +16,8 @@ config::ShippedManifest LoadShippedManifest(const std::string& path) {
   std::set<std::string> seen;
   for (int i = 0; i < m.files_size(); ++i) {
     const auto& f = m.files(i);
-    if (!f.has_path() || f.path().empty() || !f.has_size() || !f.has_crc32()) {
-      ThrowError("{}: field files[{}]: needs path, size and crc32", path, i);
+    if (!f.has_path() || f.path().empty() || !f.has_size() || !f.has_crc64()) {
+      ThrowError("{}: field files[{}]: needs path, size and crc64", path, i);
     }
     const fs::path rel = fs::path(f.path()).lexically_normal();
     if (rel.is_absolute() || rel.has_parent_path()) {
@@ -48,11 +48,11 @@ void CheckShippedFile(const std::string& path, const std::string& bytes) {
 
 void CheckShippedEntry(const config::ShippedManifest::File& entry, const std::string& path, const std::string& bytes,
                        const std::string& manifest_path) {
-  const uint32_t crc = Crc32(bytes);
-  if (static_cast<int64_t>(bytes.size()) != entry.size() || crc != entry.crc32()) {
-    ThrowError("{}: {} bytes, CRC-32 {:#010x}; {} records {} bytes, CRC-32 {:#010x}: the file is not the one "
+  const uint64_t crc = Crc64(bytes);
+  if (static_cast<int64_t>(bytes.size()) != entry.size() || crc != entry.crc64()) {
+    ThrowError("{}: {} bytes, CRC-64 {}; {} records {} bytes, CRC-64 {}: the file is not the one "
                "shipped (restore it with git, or record the new file in the manifest)",
-               path, bytes.size(), crc, manifest_path, entry.size(), entry.crc32());
+               path, bytes.size(), crc, manifest_path, entry.size(), entry.crc64());
   }
 }
 

@@ -47,5 +47,27 @@ TEST(Crc32, MatchesTheStandardCheckValue) {
   EXPECT_EQ(Crc32(std::string()), 0u);
 }
 
+TEST(Crc64, MatchesTheStandardCheckValueAndSeesThroughACrc32Trailer) {
+  // CRC-64/XZ check value of "123456789".
+  EXPECT_EQ(Crc64(std::string("123456789")), 0x995DC9BBDF1939FAull);
+  // In pieces, and across the 8-byte slices.
+  const std::string text = "The quick brown fox jumps over the lazy dog, twice over.";
+  for (size_t cut = 0; cut <= text.size(); ++cut) {
+    ASSERT_EQ(Crc64(text.data() + cut, text.size() - cut, Crc64(text.data(), cut)), Crc64(text)) << cut;
+  }
+  EXPECT_EQ(Crc64(std::string()), 0u);
+  // Two messages that each end in their own CRC-32 (as heft's checkpoints
+  // do): their whole CRC-32s are the same residue, their CRC-64s are not.
+  auto sealed = [](std::string m) {
+    const uint32_t c = Crc32(m);
+    for (int b = 0; b < 4; ++b) m.push_back(static_cast<char>((c >> (8 * b)) & 0xFF));
+    return m;
+  };
+  const std::string a = sealed("policy weights A"), b = sealed("policy weights B");
+  EXPECT_EQ(Crc32(a), Crc32(b));
+  EXPECT_EQ(Crc32(a), 0x2144DF1Cu);
+  EXPECT_NE(Crc64(a), Crc64(b));
+}
+
 }  // namespace
 }  // namespace heft

@@ -75,20 +75,34 @@ TEST(ShippedManifest, AShippedFileMustMatchItsSizeAndCrc) {
   WriteCheckpoint(other, c);
   std::ifstream in(path, std::ios::binary);
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  auto write_manifest = [&](int64_t size, uint32_t crc) {
+  auto write_manifest = [&](int64_t size, uint64_t crc) {
     std::ofstream out(dir.File(kShippedManifestName));
-    out << "robot: \"g1\"\nfiles { path: \"student.policy\" size: " << size << " crc32: " << crc
+    out << "robot: \"g1\"\nfiles { path: \"student.policy\" size: " << size << " crc64: " << crc
         << " role: \"student\" }\n";
   };
-  write_manifest(static_cast<int64_t>(bytes.size()), Crc32(bytes));
+  write_manifest(static_cast<int64_t>(bytes.size()), Crc64(bytes));
   EXPECT_EQ(ReadCheckpoint(path).manifest.robot(), "g1");
   EXPECT_EQ(ReadCheckpoint(other).manifest.robot(), "g1") << "a file the manifest does not list";
 
-  write_manifest(static_cast<int64_t>(bytes.size()), Crc32(bytes) ^ 1u);
+  write_manifest(static_cast<int64_t>(bytes.size()), Crc64(bytes) ^ 1u);
   const std::string crc = ErrorOf([&] { ReadCheckpoint(path); });
   EXPECT_NE(crc.find(path + ": " + std::to_string(bytes.size()) + " bytes"), std::string::npos) << crc;
   EXPECT_NE(crc.find("the file is not the one shipped"), std::string::npos) << crc;
-  write_manifest(static_cast<int64_t>(bytes.size()) + 1, Crc32(bytes));
+  // Another intact checkpoint of the same size (other weights) is not the
+  // shipped one either: the CRC-64 tells them apart (their CRC-32s do not).
+  {
+    Checkpoint retrained = c;
+    retrained.tensors["w"] = HostTensor{{2, 2}, {1, 2, 3, 5}};
+    WriteCheckpoint(path, retrained);
+    std::ifstream again(path, std::ios::binary);
+    const std::string other_bytes((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>());
+    ASSERT_EQ(other_bytes.size(), bytes.size());
+    EXPECT_EQ(Crc32(other_bytes), Crc32(bytes));
+    write_manifest(static_cast<int64_t>(bytes.size()), Crc64(bytes));
+    EXPECT_NE(ErrorOf([&] { ReadCheckpoint(path); }).find("the file is not the one shipped"), std::string::npos);
+    WriteCheckpoint(path, c);
+  }
+  write_manifest(static_cast<int64_t>(bytes.size()) + 1, Crc64(bytes));
   EXPECT_NE(ErrorOf([&] { ReadCheckpoint(path); }).find("records " + std::to_string(bytes.size() + 1) + " bytes"),
             std::string::npos);
 
@@ -97,15 +111,15 @@ TEST(ShippedManifest, AShippedFileMustMatchItsSizeAndCrc) {
     out << "files { path: \"student.policy\" size: 3 }\n";
   }
   const std::string bad = ErrorOf([&] { ReadCheckpoint(path); });
-  EXPECT_NE(bad.find("files[0]: needs path, size and crc32"), std::string::npos) << bad;
+  EXPECT_NE(bad.find("files[0]: needs path, size and crc64"), std::string::npos) << bad;
   {
     std::ofstream out(dir.File(kShippedManifestName));
-    out << "files { path: \"sub/student.policy\" size: 3 crc32: 1 }\n";
+    out << "files { path: \"sub/student.policy\" size: 3 crc64: 1 }\n";
   }
   const std::string sub = ErrorOf([&] { ReadCheckpoint(path); });
   EXPECT_NE(sub.find("must name a file beside the manifest"), std::string::npos) << sub;
   // A link elsewhere to a shipped file is checked against its manifest.
-  write_manifest(static_cast<int64_t>(bytes.size()), Crc32(bytes) ^ 1u);
+  write_manifest(static_cast<int64_t>(bytes.size()), Crc64(bytes) ^ 1u);
   testing::TempDir elsewhere;
   std::filesystem::create_symlink(path, elsewhere.File("linked.policy"));
   EXPECT_NE(ErrorOf([&] { ReadCheckpoint(elsewhere.File("linked.policy")); }).find("not the one shipped"),
