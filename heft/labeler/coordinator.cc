@@ -48,8 +48,8 @@ void ValidateSubmit(const ControlRequest& req) {
   if (spec.motions().empty() || spec.expert().empty() || spec.robot_spec().empty()) {
     ThrowError("submit: fields motions, expert and robot_spec must be set");
   }
-  if (!BuiltinExpert(spec.expert()) && !spec.has_expert_crc32()) {
-    ThrowError("submit: field expert_crc32: unset for checkpoint '{}' (workers check the checkpoint against it)",
+  if (!BuiltinExpert(spec.expert()) && !spec.has_expert_crc64()) {
+    ThrowError("submit: field expert_crc64: unset for checkpoint '{}' (workers check the checkpoint against it)",
                spec.expert());
   }
   const SearchSettings settings = SearchSettingsOf(spec);
@@ -197,7 +197,8 @@ config::PayloadCapsFile CapsFileOf(const JobStore& store, const std::string& job
   LabelJobSpec spec;
   spec.ParseFromString(j.spec);
   config::PayloadCapsFile f = MakeCapsFileHeader(SearchSettingsOf(spec), spec.robot(), spec.expert());
-  f.set_expert_crc32(spec.expert_crc32());
+  if (spec.has_expert_crc64()) f.set_expert_crc64(spec.expert_crc64());
+  if (spec.has_expert_crc32()) f.set_expert_crc32(spec.expert_crc32());
   f.set_motion_library(spec.motions());
   // Motions in index order, windows in order.
   std::map<int, std::pair<std::string, std::map<int, double>>> motions;

@@ -62,7 +62,19 @@ JobExpert LoadJobExpert(const std::string& expert, const RobotModel& robot) {
 
 void CheckJobExpertUnchanged(const LabelJobSpec& spec) {
   if (BuiltinExpert(spec.expert())) return;
-  const uint32_t now = Crc32(ReadFileBytes(spec.expert()));
+  const std::string bytes = ReadFileBytes(spec.expert());
+  if (spec.has_expert_crc64()) {
+    const uint64_t now = Crc64(bytes);
+    if (now != spec.expert_crc64()) {
+      ThrowError("expert checkpoint {}: CRC-64 {:#018x}, the job recorded {:#018x} at submit: the checkpoint changed "
+                 "since the job was submitted (resubmit the job to label with the new one)",
+                 spec.expert(), now, spec.expert_crc64());
+    }
+    return;
+  }
+  // A job an older heft stored: its whole-file CRC-32 catches a corrupt or
+  // foreign file, not another intact checkpoint.
+  const uint32_t now = Crc32(bytes);
   if (now != spec.expert_crc32()) {
     ThrowError("expert checkpoint {}: CRC-32 {:#010x}, the job recorded {:#010x} at submit: the checkpoint changed "
                "since the job was submitted (resubmit the job to label with the new one)",

@@ -72,9 +72,10 @@ struct JobExpert {
 JobExpert LoadJobExpert(const std::string& expert, const RobotModel& robot);
 
 // Throws heft::Error naming the file and both CRCs if the job's expert is a
-// checkpoint whose CRC-32 now differs from the one recorded at submit
-// (spec.expert_crc32): it changed since the job was submitted, and labels
-// from it would not be the job's. Built-in experts pass.
+// checkpoint whose CRC-64 now differs from the one recorded at submit
+// (spec.expert_crc64; a job stored without it: expert_crc32): it changed
+// since the job was submitted, and labels from it would not be the job's.
+// Built-in experts pass.
 void CheckJobExpertUnchanged(const LabelJobSpec& spec);
 
 class FarmWorker {

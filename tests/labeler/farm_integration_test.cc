@@ -123,22 +123,38 @@ class Farm : public ::testing::Test {
 TEST(FarmWorkerExpert, ACheckpointRewrittenAfterTheSubmitIsAnErrorNamingTheFileAndBothCrcs) {
   TempDir dir;
   const std::string path = dir.File("expert.ckpt");
-  WriteFileAtomically(path, "the checkpoint the job was submitted with");
+  // Real checkpoints of the same size (a retrained expert): they end in
+  // their own CRC-32, so their whole-file CRC-32s are equal.
+  Checkpoint submitted;
+  submitted.manifest.set_robot("g1");
+  submitted.tensors["w"] = HostTensor{{2}, {1, 2}};
+  Checkpoint retrained = submitted;
+  retrained.tensors["w"] = HostTensor{{2}, {1, 3}};
+  WriteCheckpoint(path, submitted);
+  const uint32_t submitted_crc32 = Crc32(ReadFileBytes(path));
   LabelJobSpec spec;
   spec.set_expert(path);
-  spec.set_expert_crc32(Crc32(ReadFileBytes(path)));
+  spec.set_expert_crc64(Crc64(ReadFileBytes(path)));
   CheckJobExpertUnchanged(spec);  // unchanged: passes
-  WriteFileAtomically(path, "a checkpoint trained further since");
+  WriteCheckpoint(path, retrained);
+  ASSERT_EQ(Crc32(ReadFileBytes(path)), submitted_crc32);
   const std::string error = testing::ErrorOf([&] { CheckJobExpertUnchanged(spec); });
   EXPECT_NE(error.find(path), std::string::npos) << error;
   EXPECT_NE(error.find("changed since the job was submitted"), std::string::npos) << error;
-  EXPECT_NE(error.find(fmt::format("{:#010x}", Crc32(ReadFileBytes(path)))), std::string::npos) << error;
-  EXPECT_NE(error.find(fmt::format("{:#010x}", spec.expert_crc32())), std::string::npos) << error;
+  EXPECT_NE(error.find(fmt::format("{:#018x}", Crc64(ReadFileBytes(path)))), std::string::npos) << error;
+  EXPECT_NE(error.find(fmt::format("{:#018x}", spec.expert_crc64())), std::string::npos) << error;
+  // A job an older heft stored (expert_crc32 only) still catches a foreign file.
+  LabelJobSpec old = spec;
+  old.clear_expert_crc64();
+  old.set_expert_crc32(submitted_crc32);
+  CheckJobExpertUnchanged(old);
+  WriteFileAtomically(path, "not a checkpoint");
+  EXPECT_NE(testing::ErrorOf([&] { CheckJobExpertUnchanged(old); }).find("CRC-32"), std::string::npos);
   // A missing checkpoint names it too; built-in experts have no file.
   fs::remove(path);
   EXPECT_NE(testing::ErrorOf([&] { CheckJobExpertUnchanged(spec); }).find(path), std::string::npos);
   spec.set_expert("builtin:hold");
-  spec.clear_expert_crc32();
+  spec.clear_expert_crc64();
   CheckJobExpertUnchanged(spec);
 }
 
@@ -148,7 +164,7 @@ TEST(CoordinatorSubmit, IsCheckedLikeTheCliAsFarAsItCanBeWithoutTheFiles) {
   auto* spec = ok.mutable_spec();
   spec->set_motions("/lib");
   spec->set_expert("/runs/expert.ckpt");
-  spec->set_expert_crc32(1234);
+  spec->set_expert_crc64(1234);
   spec->set_robot("g1");
   spec->set_robot_spec("/configs/robots/g1.textproto");
   for (int i = 0; i < 2; ++i) {
@@ -178,7 +194,7 @@ TEST(CoordinatorSubmit, IsCheckedLikeTheCliAsFarAsItCanBeWithoutTheFiles) {
   EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_load_grid("thirty"); }).find("thirty"),
             std::string::npos);
   EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_method("random"); }).find("random"), std::string::npos);
-  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_expert_crc32(); }).find("field expert_crc32"),
+  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_expert_crc64(); }).find("field expert_crc64"),
             std::string::npos);
   EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_motions(); }).find("motions"), std::string::npos);
   EXPECT_NE(error([](ControlRequest& r) { r.set_submit_key(""); }).find("field submit_key: '': expected 1 to 128"),
@@ -192,7 +208,7 @@ TEST(CoordinatorSubmit, IsCheckedLikeTheCliAsFarAsItCanBeWithoutTheFiles) {
   EXPECT_EQ(error([](ControlRequest& r) { r.set_submit_key("run-2026.12_24:a"); }), "");
   EXPECT_EQ(error([](ControlRequest& r) {
               r.mutable_spec()->set_expert("builtin:hold");
-              r.mutable_spec()->clear_expert_crc32();
+              r.mutable_spec()->clear_expert_crc64();
             }),
             "");
 }
