@@ -234,10 +234,17 @@ TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
   ASSERT_TRUE(mid_write) << "the param_server never started a write";
   cluster.param_server().Signal(SIGKILL);
   ASSERT_TRUE(cluster.param_server().Wait(10));
+  // The half-written files the kill left (the restarted server removes
+  // them; its own writes make .tmp files too, briefly, so only these count).
+  std::vector<fs::path> interrupted;
+  for (const auto& e : fs::directory_iterator(store)) {
+    if (e.path().extension() == ".tmp") interrupted.push_back(e.path());
+  }
+  ASSERT_FALSE(interrupted.empty());
   cluster.StartParamServer();
   const int64_t before = watch.Get("learner").version();
   ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return w.Get("param_server").version() > before; }, 120));
-  for (const auto& e : fs::directory_iterator(store)) EXPECT_NE(e.path().extension(), ".tmp") << e.path();
+  for (const auto& tmp : interrupted) EXPECT_FALSE(fs::exists(tmp)) << tmp << " outlived the restart";
   // Every version it announces can be fetched and verifies. (The learner is
   // paused so the server does not prune versions while we fetch them.)
   cluster.learner().Signal(SIGSTOP);
