@@ -107,7 +107,7 @@ for e in d_random d_dynamic d_vr; do mkdir -p "$S/eval/$e"; printf '| policy | "
 out=$(HEFT_REFERENCE_SHIP_DIR="$T/ship" "$RUN" --dir "$S" 2>&1); rc=$?
 read -r crc size _ < <("$ROOT/build/bin/heft" checksum "$T/ship/student.policy")
 check "ship" 0 "stage ship: $T/ship" $rc "$out"
-for want in "files { path: \"student.policy\" size: $size crc64: $crc" "files { path: \"expert.ckpt\" size: $slim_size " 'stages { name: "teacher" wall_s: 10 cpu_s: 20 frames: 1500000 config: "configs/train/g1_reference_teacher.textproto" }' 'eval_tables: "## d_random\n| policy | \"success\" |'; do
+for want in "files { path: \"student.policy\" size: $size crc64: $crc" "files { path: \"expert.ckpt\" size: $slim_size " 'stages { name: "teacher" wall_s: 10 cpu_s: 20 frames: 1500000 config: "configs/train/g1_reference_teacher.textproto" git_revision: "y" }' 'eval_tables: "## d_random\n| policy | \"success\" |'; do
   grep -qF "$want" "$T/ship/manifest.textproto" || { echo "FAIL manifest lacks: $want"; cat "$T/ship/manifest.textproto"; failures=$((failures + 1)); }
 done
 

@@ -576,10 +576,11 @@ TEST_F(TeleopNetns, AStandingStreamIsFollowedWithoutFallingAndEStopDampsWithinAT
 // configs/teleop/g1.textproto as shipped (models/g1/policies/student.policy),
 // which drives `heft robot sim --robot g1`. The band holds the robot only
 // until the standby ramp has it standing; the replay starts after the band
-// is gone. The robot must not fall, and it must follow the walk: e_XY and
-// root-relative MPJPE against the clean stream the raw one was made from
-// (and, reported, against the offline reconstruction of the raw stream,
-// the only reference a real VR session would have).
+// is gone. The robot must not fall, through the stream and while the
+// gateway holds its last frame after it; e_XY and root-relative MPJPE are
+// bounded against the clean stream the raw one was made from (and
+// reported against the offline reconstruction of the raw stream, the only
+// reference a real VR session would have).
 TEST_F(TeleopNetns, TheShippedG1StudentStaysUpOnARawVrWalkWithNoGantry) {
   auto robot = RobotModel::Load(testing::RobotSpec("g1"));
   testing::TempDir dir;
@@ -657,6 +658,8 @@ TEST_F(TeleopNetns, TheShippedG1StudentStaysUpOnARawVrWalkWithNoGantry) {
   // Until a truth at the stream's last frame is in (the status that says
   // so can be handled before it).
   pump_until([&] { return !truth_seq.empty() && truth_seq.back() >= clean.num_frames - 1; }, 5);
+  // The robot must stay up while the gateway holds the last reference too.
+  pump_until([&] { return !gateway.running(); }, 40);
   ASSERT_TRUE(gateway.Wait(40));
   ASSERT_TRUE(sim.Wait(40));
   EXPECT_EQ(gateway.exit_code(), 0) << ReadAll(gateway.log_path());
@@ -687,22 +690,29 @@ TEST_F(TeleopNetns, TheShippedG1StudentStaysUpOnARawVrWalkWithNoGantry) {
   double rel_clean = 0, rel_recon = 0;
   const EvalMetrics m = ScoreTruths(truths, truth_seq, clean, nk, &rel_clean);
   const EvalMetrics mr = ScoreTruths(truths, truth_seq, reconstructed, nk, &rel_recon);
+  // The control: a robot that stood still in the pose it engaged in.
+  double rel_still = 0;
+  ScoreTruths(std::vector<heft_lcm::sim_truth_t>(truths.size(), truths.front()), truth_seq, clean, nk, &rel_still);
   // The walk the policy followed: from the first sample's reference frame to the last's.
   const size_t first = 3 * static_cast<size_t>(truth_seq.front()), last = 3 * static_cast<size_t>(truth_seq.back());
   const double walked = std::hypot(clean.root_pos[last] - clean.root_pos[first],
                                    clean.root_pos[last + 1] - clean.root_pos[first + 1]);
   std::printf("shipped G1 student, no gantry, raw VR walk of %.2f m over %lld frames: against clean e_xy_m=%.3f "
               "root_relative_mpjpe_m=%.4f mpjpe_m=%.4f; against the reconstruction e_xy_m=%.3f "
-              "root_relative_mpjpe_m=%.4f; min_base_height_m=%.3f policy_ticks=%s reach_limited_ticks=%s "
+              "root_relative_mpjpe_m=%.4f; standing still root_relative_mpjpe_m=%.4f; min_base_height_m=%.3f policy_ticks=%s reach_limited_ticks=%s "
               "step_limited_ticks=%s jitter_p99_us=%s compute_p99_us=%s\n",
-              walked, m.frames, m.final_xy_error_m, rel_clean, m.mpjpe_m, mr.final_xy_error_m, rel_recon, min_height,
+              walked, m.frames, m.final_xy_error_m, rel_clean, m.mpjpe_m, mr.final_xy_error_m, rel_recon, rel_still,
+              min_height,
               gw["policy_ticks"].c_str(), gw["reach_limited_ticks"].c_str(), gw["step_limited_ticks"].c_str(),
               gw["jitter_p99_us"].c_str(), gw["compute_p99_us"].c_str());
-  // Bounds at what the shipped student does (docs/results.md): it stays up
-  // and its limbs follow (root-relative 0.093-0.107 m), but it does not yet
-  // walk with its reference (e_XY about the distance walked, 1.3 m). They
-  // catch a student that wanders off or flails; tighten them with the next
-  // student that walks (the paper's G1: e_XY 0.544 m on ~3 m VR walks).
+  // Bounds at what the shipped student does (docs/results.md): it stays up,
+  // but it does not yet walk with its reference (e_XY about the distance
+  // walked, 1.3 m), and its root-relative error (0.093-0.107 m) is about 4x
+  // that of standing still in the engage pose (0.023 m: this slow walk
+  // barely moves the limbs relative to the root, and standing keeps the
+  // engage heading). They catch a student that wanders off or flails more;
+  // tighten them with the next student that walks (the paper's G1: e_XY
+  // 0.544 m on ~3 m VR walks).
   EXPECT_LT(m.final_xy_error_m, walked + 0.5) << "the robot wandered off its reference";
   EXPECT_LT(rel_clean, 0.13);
 }
