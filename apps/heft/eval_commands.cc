@@ -44,7 +44,7 @@ int EvalCommand(const EvalOptions& o) {
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
   const std::string splits = o.splits.empty() ? SourcePath("runs/" + o.robot + "/splits") : o.splits;
   const EvalSplit split = ResolveEvalSplit(o.motions, splits);
-  auto policy = LoadEvalPolicy(o.policy, *robot, o.threads);
+  auto policy = LoadEvalPolicy(o.policy, *robot, o.threads, o.mask_privileged);
   auto motions = LoadEvalSplit(split, *robot);
   if (o.rollouts > 1 && !o.noise && !o.randomize) {
     log->warn("--rollouts {} without --noise or --randomize: the simulation is deterministic, so a segment's "

@@ -24,6 +24,8 @@ struct EvalOptions {
   // Also write recorded_rollouts.csv + recording.txt for `heft view RUN`.
   bool record = false;
   uint64_t seed = 1;
+  // Teacher checkpoints: privileged blocks held at their training mean.
+  std::vector<std::string> mask_privileged;
 };
 int EvalCommand(const EvalOptions& options);
 

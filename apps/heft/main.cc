@@ -176,6 +176,10 @@ int main(int argc, char** argv) {
   eval_cmd->add_flag("--randomize", eval.randomize, "Keep domain randomization on");
   eval_cmd->add_flag("--record", eval.record, "Record every rollout's qpos and wrist loads for `heft view RUN`");
   eval_cmd->add_option("--seed", eval.seed, "Seed")->capture_default_str();
+  eval_cmd->add_option("--mask-privileged", eval.mask_privileged,
+                       "Teacher checkpoints: privileged blocks (root_pos_error, root_lin_vel, ...) held at their "
+                       "training mean")
+      ->delimiter(',');
   heft::cli::EvalCompareOptions eval_compare;
   auto* eval_compare_cmd = eval_cmd->add_subcommand("compare", "Runs side by side: one table and one payload plot");
   eval_compare_cmd->add_option("runs", eval_compare.runs, "Run directories (or eval.csv files)")->required();

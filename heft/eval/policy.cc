@@ -14,8 +14,14 @@ namespace {
 // batch, so it is rebuilt when the env's batch changes.
 class CheckpointPolicy : public EvalPolicy {
  public:
-  CheckpointPolicy(Checkpoint checkpoint, std::string source, const LearnerDims& dims, int torch_threads)
-      : checkpoint_(std::move(checkpoint)), source_(std::move(source)), dims_(dims), torch_threads_(torch_threads) {
+  // `masked`: privileged columns and the values they are held at.
+  CheckpointPolicy(Checkpoint checkpoint, std::string source, const LearnerDims& dims, int torch_threads,
+                   std::vector<std::pair<int, float>> masked)
+      : checkpoint_(std::move(checkpoint)),
+        source_(std::move(source)),
+        dims_(dims),
+        torch_threads_(torch_threads),
+        masked_(std::move(masked)) {
     manifest_ = checkpoint_.manifest;
     student_ = manifest_.phase() != config::TrainConfig::TEACHER;
     kind_ = student_ ? "student" : "teacher";
@@ -24,8 +30,17 @@ class CheckpointPolicy : public EvalPolicy {
 
   void Act(const VectorEnv& env, float* actions) override {
     if (num_envs_ != env.num_envs()) Build(env.num_envs());
-    learner_->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
-                               student_, actions);
+    const float* privileged = env.privileged_obs();
+    if (!masked_.empty()) {
+      const size_t dim = static_cast<size_t>(dims_.privileged_obs);
+      masked_obs_.assign(privileged, privileged + dim * env.num_envs());
+      for (int i = 0; i < env.num_envs(); ++i) {
+        for (const auto& [column, value] : masked_) masked_obs_[i * dim + column] = value;
+      }
+      privileged = masked_obs_.data();
+    }
+    learner_->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), privileged, env.critic_obs()}, student_,
+                               actions);
   }
 
  private:
@@ -41,6 +56,8 @@ class CheckpointPolicy : public EvalPolicy {
   LearnerDims dims_;
   int torch_threads_ = 1;
   bool student_ = true;
+  std::vector<std::pair<int, float>> masked_;
+  std::vector<float> masked_obs_;
   std::unique_ptr<RmaLearner> learner_;
   int num_envs_ = 0;
 };
@@ -67,7 +84,8 @@ class DeployableEvalPolicy : public EvalPolicy {
 
 }  // namespace
 
-std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotModel& robot, int torch_threads) {
+std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotModel& robot, int torch_threads,
+                                           const std::vector<std::string>& mask_privileged) {
   Checkpoint c = ReadCheckpoint(path);
   const auto& m = c.manifest;
   if (m.robot() != robot.name()) {
@@ -80,6 +98,10 @@ std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotM
   const EnvObsLayouts layouts = BuildObsLayouts(m.config().env_config(), robot.num_joints(), robot.num_keypoints());
   bool has_teacher = false;
   for (const auto& [name, t] : c.tensors) has_teacher |= name.rfind("teacher_actor.", 0) == 0;
+  if (!mask_privileged.empty() && (!has_teacher || m.phase() != config::TrainConfig::TEACHER)) {
+    ThrowError("{}: --mask-privileged: only a teacher checkpoint sees privileged inputs (this is a {})", path,
+               has_teacher ? config::TrainConfig::Phase_Name(m.phase()) + " checkpoint" : "deployable export");
+  }
   if (!has_teacher) {
     // Exported: only the student's layout is carried over from training.
     if (m.student_layout() != layouts.student.Describe()) {
@@ -89,7 +111,26 @@ std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotM
   }
   CheckCheckpointMatches(m, robot, layouts, path);
   const LearnerDims dims = LearnerDimsFor(layouts, robot.num_joints());
-  return std::make_unique<CheckpointPolicy>(std::move(c), path, dims, std::max(1, torch_threads));
+  std::vector<std::pair<int, float>> masked;
+  if (!mask_privileged.empty()) {
+    const auto mean = c.tensors.find("privileged_norm.mean");
+    if (mean == c.tensors.end() || static_cast<int>(mean->second.data.size()) != layouts.privileged.dim()) {
+      ThrowError("{}: --mask-privileged: the checkpoint has no privileged normalizer to hold the inputs at", path);
+    }
+    for (const std::string& name : mask_privileged) {
+      const ObsBlock* block = nullptr;
+      std::string valid;
+      for (const ObsBlock& b : layouts.privileged.blocks()) {
+        if (b.name == name) block = &b;
+        valid += (valid.empty() ? "" : ", ") + b.name;
+      }
+      if (block == nullptr) ThrowError("--mask-privileged: '{}': not a privileged block (expected one of {})", name, valid);
+      for (int k = 0; k < block->dim; ++k) {
+        masked.emplace_back(block->offset + k, mean->second.data[block->offset + k]);
+      }
+    }
+  }
+  return std::make_unique<CheckpointPolicy>(std::move(c), path, dims, std::max(1, torch_threads), std::move(masked));
 }
 
 }  // namespace heft

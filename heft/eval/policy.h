@@ -7,6 +7,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "heft/env.pb.h"
 #include "heft/robot/robot_model.h"
@@ -40,6 +41,14 @@ class EvalPolicy {
 // ("... is a policy for robot 'g1', but --robot is 'l7'"), or its
 // observation layouts or joint count differ from what its own env config
 // gives on `robot`.
-std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotModel& robot, int torch_threads = 2);
+//
+// `mask_privileged`: privileged observation blocks (heft/sim/
+// observation_layout.cc: root_pos_error, root_lin_vel, ...) that a teacher
+// checkpoint sees at their training mean instead (zero after its
+// normalizer): what the teacher does without that information. An error,
+// naming the valid blocks, for an unknown block or a policy that is not a
+// teacher checkpoint.
+std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotModel& robot, int torch_threads = 2,
+                                           const std::vector<std::string>& mask_privileged = {});
 
 }  // namespace heft

@@ -11,6 +11,9 @@
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/motion_library.h"
 #include "heft/rl/checkpoint.h"
+#include "heft/rl/rma_learner.h"
+#include "heft/rl/trainer.h"
+#include "heft/sim/vector_env.h"
 #include "heft/sim/env_config.h"
 #include "tests/sim/sim_test_util.h"
 
@@ -95,6 +98,41 @@ TEST(LoadEvalPolicy, APolicyForTheOtherRobotIsAClearError) {
   EXPECT_TRUE(Contains(e, "policy for robot 'g1', but --robot is 'l7'")) << e;
   EXPECT_TRUE(Contains(e, path)) << e;
   EXPECT_FALSE(ErrorOf([&] { LoadEvalPolicy(dir.path() + "/missing.ckpt", *g1); }).empty());
+}
+
+// --mask-privileged holds a teacher's privileged blocks at their training
+// mean: the masked teacher acts differently, and bad names or policies that
+// are not teacher checkpoints are clear errors.
+TEST(LoadEvalPolicy, MaskedPrivilegedBlocksChangeATeachersActionsAndBadMasksAreClearErrors) {
+  auto g1 = LoadRobot("g1");
+  TempDir dir;
+  config::TrainConfig tc;
+  *tc.mutable_env_config() = QuietConfig(*g1);
+  const EnvObsLayouts layouts = BuildObsLayouts(tc.env_config(), g1->num_joints(), g1->num_keypoints());
+  RmaLearner learner(tc.network(), tc.ppo(), LearnerDimsFor(layouts, g1->num_joints()), 1, 1, 1);
+  auto c = MakeTrainingCheckpoint(*g1, tc, layouts, learner, config::TrainConfig::TEACHER, 1, 64, 0.0);
+  // A training mean far from what the env gives, so holding it shows.
+  for (float& v : c.tensors.at("privileged_norm.mean").data) v = 3.0f;
+  const std::string path = dir.path() + "/teacher.ckpt";
+  WriteCheckpoint(path, c);
+
+  VectorEnv env(QuietConfig(*g1), g1, testing::StandAndSway(*g1));
+  env.Reset();
+  std::vector<float> plain(g1->num_joints()), masked(g1->num_joints());
+  LoadEvalPolicy(path, *g1, 1)->Act(env, plain.data());
+  LoadEvalPolicy(path, *g1, 1, {"root_pos_error", "root_lin_vel"})->Act(env, masked.data());
+  double moved = 0;
+  for (int j = 0; j < g1->num_joints(); ++j) moved = std::max(moved, std::abs(double{plain[j]} - masked[j]));
+  EXPECT_GT(moved, 1e-6) << "the masked teacher acted as the plain one";
+
+  const std::string unknown = ErrorOf([&] { LoadEvalPolicy(path, *g1, 1, {"root_velocity"}); });
+  EXPECT_TRUE(Contains(unknown, "'root_velocity': not a privileged block")) << unknown;
+  EXPECT_TRUE(Contains(unknown, "root_lin_vel")) << unknown;
+  c.manifest.set_phase(config::TrainConfig::STUDENT);
+  WriteCheckpoint(path, c);
+  const std::string student = ErrorOf([&] { LoadEvalPolicy(path, *g1, 1, {"root_lin_vel"}); });
+  EXPECT_TRUE(Contains(student, "only a teacher checkpoint")) << student;
+  EXPECT_TRUE(Contains(student, path)) << student;
 }
 
 TEST(PayloadSweep, ASmallSweepWritesTheCsvTableAndPlot) {
