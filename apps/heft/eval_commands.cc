@@ -50,7 +50,12 @@ int EvalCommand(const EvalOptions& o) {
     log->warn("--rollouts {} without --noise or --randomize: the simulation is deterministic, so a segment's "
               "rollouts are identical", o.rollouts);
   }
-  const std::string label = o.label.empty() ? fs::path(o.policy).stem().string() : o.label;
+  std::string label = o.label;
+  if (label.empty()) {
+    // A masked teacher is another run than the plain one: its own label and directory.
+    label = fs::path(o.policy).stem().string();
+    for (const std::string& block : o.mask_privileged) label += "_no_" + block;
+  }
   const std::string out = o.out.empty() ? SourcePath("runs/eval/" + label + "_" + split.name) : o.out;
 
   RolloutOptions ro;

@@ -48,7 +48,7 @@ void ValidateSubmit(const ControlRequest& req) {
   if (spec.motions().empty() || spec.expert().empty() || spec.robot_spec().empty()) {
     ThrowError("submit: fields motions, expert and robot_spec must be set");
   }
-  if (!BuiltinExpert(spec.expert()) && !spec.has_expert_crc64()) {
+  if (!BuiltinExpert(spec.expert()) && !spec.has_expert_crc64() && !spec.has_expert_crc32()) {
     ThrowError("submit: field expert_crc64: unset for checkpoint '{}' (workers check the checkpoint against it)",
                spec.expert());
   }

@@ -49,7 +49,11 @@ LabelJobSpec CheckedJobSpec(const std::string& motions, const std::string& exper
   } else {
     if (!fs::exists(expert)) ThrowError("--expert: '{}': no such checkpoint", expert);
     spec.set_expert(fs::absolute(expert).string());
-    spec.set_expert_crc64(Crc64(ReadFileBytes(spec.expert())));
+    const std::string bytes = ReadFileBytes(spec.expert());
+    spec.set_expert_crc64(Crc64(bytes));
+    // Also the older field, which an older worker checks (a weaker check:
+    // the same value for every intact checkpoint).
+    spec.set_expert_crc32(Crc32(bytes));
   }
   // Robot, layouts, CRC: throws naming the file.
   const JobExpert job_expert = LoadJobExpert(spec.expert(), *model);

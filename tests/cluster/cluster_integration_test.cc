@@ -241,6 +241,11 @@ TEST_F(ClusterIntegration, SurvivesKilledWorkerLearnerAndParamServer) {
     if (e.path().extension() == ".tmp") interrupted.push_back(e.path());
   }
   ASSERT_FALSE(interrupted.empty());
+  // The interrupted version is usually the one the learner uploads again,
+  // whose write would replace its .tmp anyway; a leftover of version 0,
+  // which no upload writes again, is gone only if startup removes it.
+  interrupted.push_back(fs::path(store) / "v0000000000.ckpt.tmp");
+  std::ofstream(interrupted.back().string()) << "half a checkpoint";
   cluster.StartParamServer();
   const int64_t before = watch.Get("learner").version();
   ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return w.Get("param_server").version() > before; }, 120));

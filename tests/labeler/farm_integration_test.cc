@@ -194,7 +194,16 @@ TEST(CoordinatorSubmit, IsCheckedLikeTheCliAsFarAsItCanBeWithoutTheFiles) {
   EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_load_grid("thirty"); }).find("thirty"),
             std::string::npos);
   EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->set_method("random"); }).find("random"), std::string::npos);
-  EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_expert_crc64(); }).find("field expert_crc64"),
+  EXPECT_EQ(error([](ControlRequest& r) {
+              r.mutable_spec()->clear_expert_crc64();
+              r.mutable_spec()->set_expert_crc32(99);
+            }),
+            "")
+      << "an older client's submit (expert_crc32 only) is accepted";
+  EXPECT_NE(error([](ControlRequest& r) {
+              r.mutable_spec()->clear_expert_crc64();
+              r.mutable_spec()->clear_expert_crc32();
+            }).find("field expert_crc64"),
             std::string::npos);
   EXPECT_NE(error([](ControlRequest& r) { r.mutable_spec()->clear_motions(); }).find("motions"), std::string::npos);
   EXPECT_NE(error([](ControlRequest& r) { r.set_submit_key(""); }).find("field submit_key: '': expected 1 to 128"),

@@ -96,7 +96,7 @@ out=$("$RUN" --dir "$T/fresh" --until data 2>&1); rc=$?
 check "a corrupt saved file is refused, naming it" 1 "$T/wip/policy/checkpoints/teacher_00000250.ckpt: size 14, CRC" $rc "$out"
 [ -f "$T/fresh/stages/data.done" ] && { echo "FAIL the data stage ran after a failed restore"; failures=$((failures + 1)); }
 
-# 7. The ship stage: the files, their sizes and CRC-32s as heft computes
+# 7. The ship stage: the files, their sizes and CRC-64s as heft computes
 # them, each stage's seconds and frames, the eval tables.
 S="$T/shipping"
 mkdir -p "$S/stages" "$S/expert" "$S/caps"
