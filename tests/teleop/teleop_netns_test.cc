@@ -67,6 +67,14 @@ std::string ReadAll(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
+// Handles LCM messages, `slice_s` at a time, until `done` holds or
+// `seconds` have passed; returns done().
+bool PumpUntil(LcmEndpoint& lcm, const std::function<bool()>& done, double seconds, double slice_s = 0.005) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(slice_s);
+  return done();
+}
+
 double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
@@ -397,19 +405,14 @@ TEST_F(TeleopNetns, AVrWalkingStreamDrivesTheSimulatedRobotThroughTheGateway) {
                                               dir.File("gateway.log"));
   // Standby (2 s ramp) needs no VR; policy needs fresh frames: start the
   // stream once the gateway is in standby with its ramp done.
-  auto pump_until = [&](const std::function<bool()>& done, double seconds) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.005);
-    return done();
-  };
-  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
       << ReadAll(gateway.log_path());
-  pump_until([] { return false; }, 2.2);
+  PumpUntil(lcm, [] { return false; }, 2.2);
   auto replay = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib")},
                                              dir.File("vr.log"));
-  ASSERT_TRUE(pump_until([&] { return !replay.running(); }, 30)) << ReadAll(replay.log_path());
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return !replay.running(); }, 30)) << ReadAll(replay.log_path());
   // The last frames reach the reference's "now" 16 ticks (0.32 s) later.
-  pump_until([&] { return max_reference_seq >= clean.num_frames - 1; }, 3);
+  PumpUntil(lcm, [&] { return max_reference_seq >= clean.num_frames - 1; }, 3);
   ASSERT_TRUE(gateway.Wait(30));
   ASSERT_TRUE(sim.Wait(30));
   EXPECT_EQ(gateway.exit_code(), 0) << ReadAll(gateway.log_path());
@@ -495,11 +498,8 @@ TEST_F(TeleopNetns, AStandingStreamIsFollowedWithoutFallingAndEStopDampsWithinAT
                                            [&](const std::string&, const heft_lcm::robot_command_t& c) {
                                              commands.emplace_back(std::chrono::steady_clock::now(), c);
                                            });
-  auto pump_until = [&](const std::function<bool()>& done, double seconds) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.002);
-    return done();
-  };
+  // Commands are stamped as they are handled: pump in finer slices here.
+  constexpr double kEStopSliceS = 0.002;
   // The band holds the robot through the 2 s standby ramp only.
   auto sim = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "robot", "sim", "--robot", "l7",
                                            "--gantry-s", "2.5", "--duration", "20"},
@@ -508,14 +508,14 @@ TEST_F(TeleopNetns, AStandingStreamIsFollowedWithoutFallingAndEStopDampsWithinAT
       {cluster::ServiceBinary("teleop_gateway"), "--config", TolerantTeleopConfig(dir), "--auto-engage",
        "--duration", "18", "--fault-corrupt-crc-every", "25"},
       dir.File("gateway.log"));
-  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15, kEStopSliceS))
       << ReadAll(gateway.log_path());
   auto replay = cluster::ChildProcess::Spawn(
       {cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib"), "--clean"}, dir.File("vr.log"));
-  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::POLICY; }, 15))
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return status.mode == heft_lcm::gateway_status_t::POLICY; }, 15, kEStopSliceS))
       << ReadAll(gateway.log_path());
   // Six seconds of policy with the band gone.
-  pump_until([] { return false; }, 6.0);
+  PumpUntil(lcm, [] { return false; }, 6.0, kEStopSliceS);
   ASSERT_EQ(status.mode, heft_lcm::gateway_status_t::POLICY) << ReadAll(gateway.log_path());
   EXPECT_GT(policy_truths, 250);
   EXPECT_GT(min_height, 0.8) << "the robot fell while following";
@@ -538,7 +538,7 @@ TEST_F(TeleopNetns, AStandingStreamIsFollowedWithoutFallingAndEStopDampsWithinAT
     }
     return false;
   };
-  ASSERT_TRUE(pump_until(damping_seen, 1.0)) << ReadAll(gateway.log_path());
+  ASSERT_TRUE(PumpUntil(lcm, damping_seen, 1.0, kEStopSliceS)) << ReadAll(gateway.log_path());
   double first_damping_ms = -1;
   for (size_t i = before; i < commands.size() && first_damping_ms < 0; ++i) {
     const auto& c = commands[i].second;
@@ -636,30 +636,25 @@ TEST_F(TeleopNetns, TheShippedG1StudentStaysUpOnARawVrWalkWithNoGantry) {
       truth_seq.push_back(status.reference_seq);
     }
   });
-  auto pump_until = [&](const std::function<bool()>& done, double seconds) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(0.005);
-    return done();
-  };
   auto sim = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "robot", "sim", "--robot", "g1",
                                            "--gantry-s", "3", "--duration", "30"},
                                           dir.File("sim.log"));
   auto gateway = cluster::ChildProcess::Spawn({cluster::ServiceBinary("teleop_gateway"), "--config", teleop_path,
                                                "--auto-engage", "--duration", "27"},
                                               dir.File("gateway.log"));
-  ASSERT_TRUE(pump_until([&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return status.mode == heft_lcm::gateway_status_t::STANDBY; }, 15))
       << ReadAll(gateway.log_path());
   // The robot stands in standby on its own before the stream starts.
-  ASSERT_TRUE(pump_until([&] { return latest_tick >= kGantryTicks + 250; }, 15)) << ReadAll(sim.log_path());
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return latest_tick >= kGantryTicks + 250; }, 15)) << ReadAll(sim.log_path());
   ASSERT_EQ(status.mode, heft_lcm::gateway_status_t::STANDBY) << ReadAll(gateway.log_path());
   auto replay = cluster::ChildProcess::Spawn({cluster::ServiceBinary("heft"), "vr", "replay", dir.File("lib")},
                                              dir.File("vr.log"));
-  ASSERT_TRUE(pump_until([&] { return !replay.running(); }, 30)) << ReadAll(replay.log_path());
+  ASSERT_TRUE(PumpUntil(lcm, [&] { return !replay.running(); }, 30)) << ReadAll(replay.log_path());
   // Until a truth at the stream's last frame is in (the status that says
   // so can be handled before it).
-  pump_until([&] { return !truth_seq.empty() && truth_seq.back() >= clean.num_frames - 1; }, 5);
+  PumpUntil(lcm, [&] { return !truth_seq.empty() && truth_seq.back() >= clean.num_frames - 1; }, 5);
   // The robot must stay up while the gateway holds the last reference too.
-  pump_until([&] { return !gateway.running(); }, 40);
+  PumpUntil(lcm, [&] { return !gateway.running(); }, 40);
   ASSERT_TRUE(gateway.Wait(40));
   ASSERT_TRUE(sim.Wait(40));
   EXPECT_EQ(gateway.exit_code(), 0) << ReadAll(gateway.log_path());
