@@ -122,7 +122,7 @@ struct RmaLearner::Impl {
   torch::nn::Sequential encoder{nullptr}, adapter{nullptr};
   torch::Tensor teacher_log_std, student_log_std;
   Normalizer teacher_norm{nullptr}, student_norm{nullptr}, privileged_norm{nullptr}, critic_norm{nullptr};
-  // Adam over TrainableParameters(), each tensor with its checkpoint name
+  // Adam over NamedTrainableParameters(), each tensor with its checkpoint name
   // (its state is exported and restored by that name).
   std::unique_ptr<torch::optim::Adam> optimizer;
   std::vector<std::pair<std::string, torch::Tensor>> optimized;
@@ -277,11 +277,6 @@ struct RmaLearner::Impl {
       default:
         break;
     }
-    return p;
-  }
-  std::vector<torch::Tensor> TrainableParameters() const {
-    std::vector<torch::Tensor> p;
-    for (auto& [name, t] : NamedTrainableParameters()) p.push_back(t);
     return p;
   }
 
