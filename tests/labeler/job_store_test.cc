@@ -64,17 +64,7 @@ std::vector<int> TaskIndices(const std::vector<Lease>& leases) {
 }
 
 // Direct SQLite access, to plant files the store must refuse and to look
-// under it. Aborts the test on an SQLite error.
-void RawExec(const std::string& path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  char* error = nullptr;
-  const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error);
-  EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (error != nullptr ? error : "");
-  sqlite3_free(error);
-  sqlite3_close(db);
-}
-
+// under it.
 // The SQLite error of running `sql` on `path` ("" if it succeeds).
 std::string RawExecError(const std::string& path, const std::string& sql) {
   sqlite3* db = nullptr;
@@ -85,6 +75,12 @@ std::string RawExecError(const std::string& path, const std::string& sql) {
   sqlite3_free(error);
   sqlite3_close(db);
   return message;
+}
+
+// Runs `sql`; an SQLite error fails the test.
+void RawExec(const std::string& path, const std::string& sql) {
+  const std::string error = RawExecError(path, sql);
+  EXPECT_EQ(error, "") << sql;
 }
 
 int64_t RawInt(const std::string& path, const std::string& sql) {
