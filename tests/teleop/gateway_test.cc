@@ -163,27 +163,13 @@ TEST_F(Gateway, StartsPassiveThenStandbyRampsToTheInitPoseThenPolicyTracks) {
   EXPECT_EQ(gw_->transitions()[1].cause, "policy requested by test");
 }
 
-// A policy that always outputs one action on every joint.
-class ConstantPolicy final : public TeleopPolicy {
- public:
-  ConstantPolicy(int dim, int nq, float value) : dim_(dim), nq_(nq), value_(value) {}
-  int observation_dim() const override { return dim_; }
-  void Act(const float*, float* action) override { std::fill(action, action + nq_, value_); }
-  std::string Describe() const override { return "constant"; }
-  bool uses_standby_gains() const override { return true; }
-
- private:
-  int dim_, nq_;
-  float value_;
-};
-
 // A policy that always outputs one action vector.
-class PosePolicy final : public TeleopPolicy {
+class FixedActionPolicy final : public TeleopPolicy {
  public:
-  PosePolicy(int dim, std::vector<float> action) : dim_(dim), action_(std::move(action)) {}
+  FixedActionPolicy(int dim, std::vector<float> action) : dim_(dim), action_(std::move(action)) {}
   int observation_dim() const override { return dim_; }
   void Act(const float*, float* action) override { std::copy(action_.begin(), action_.end(), action); }
-  std::string Describe() const override { return "pose"; }
+  std::string Describe() const override { return "fixed action"; }
   bool uses_standby_gains() const override { return true; }
 
  private:
@@ -203,7 +189,7 @@ TEST_F(Gateway, ResidualActionsTargetTheRawReferenceAsTheFollowerDoes) {
     if (pass > 0) env_.mutable_action()->set_offset(config::ActionConfig::RAW_REFERENCE);
     const int dim = BuildObsLayouts(env_, robot_->num_joints(), robot_->num_keypoints()).student.dim();
     if (pass == 1) {
-      Make(std::make_unique<ConstantPolicy>(dim, robot_->num_joints(), 0.0f));
+      Make(std::make_unique<FixedActionPolicy>(dim, std::vector<float>(robot_->num_joints(), 0.0f)));
     } else {
       Make();  // builtin:reference
     }
@@ -459,11 +445,7 @@ TEST_F(Gateway, CommandsStayInsideJointTorqueAndRateLimits) {
   EXPECT_EQ(gw_->counters().step_limited_ticks, gw_->counters().policy_ticks);
   EXPECT_GT(gw_->counters().reach_limited_ticks, 0);
   // They count the latest engagement, as policy_ticks does.
-  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::STANDBY), now_);
-  ASSERT_EQ(gw_->mode(), TeleopMode::kStandby);
-  StepFor(config_.standby_ramp_s() + 0.04);
-  gw_->OnModeRequest(Request(heft_lcm::mode_request_t::POLICY), now_);
-  ASSERT_EQ(gw_->mode(), TeleopMode::kPolicy) << gw_->counters().last_rejection;
+  Engage();
   for (int i = 0; i < 10; ++i) ASSERT_TRUE(Step(&cmd));
   EXPECT_EQ(gw_->counters().policy_ticks, 10);
   EXPECT_EQ(gw_->counters().step_limited_ticks, 10);
@@ -478,7 +460,7 @@ TEST_F(Gateway, APolicyInsideTheCommandLimitsIsNotCountedAsLimited) {
   for (int j = 0; j < robot_->num_joints(); ++j) {
     hold[j] = static_cast<float>(ActionForJointTarget(env_.action(), *robot_, j, robot_->init_pos()[j], nullptr));
   }
-  Make(std::make_unique<PosePolicy>(layouts.student.dim(), hold));
+  Make(std::make_unique<FixedActionPolicy>(layouts.student.dim(), hold));
   Engage();
   heft_lcm::robot_command_t cmd;
   for (int i = 0; i < 50; ++i) ASSERT_TRUE(Step(&cmd));
