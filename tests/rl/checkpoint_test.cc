@@ -73,8 +73,7 @@ TEST(ShippedManifest, AShippedFileMustMatchItsSizeAndCrc) {
   const std::string path = dir.File("student.policy"), other = dir.File("other.ckpt");
   WriteCheckpoint(path, c);
   WriteCheckpoint(other, c);
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string bytes = ReadFileBytes(path);
   auto write_manifest = [&](int64_t size, uint64_t crc) {
     std::ofstream out(dir.File(kShippedManifestName));
     out << "robot: \"g1\"\nfiles { path: \"student.policy\" size: " << size << " crc64: " << crc
@@ -94,8 +93,7 @@ TEST(ShippedManifest, AShippedFileMustMatchItsSizeAndCrc) {
     Checkpoint retrained = c;
     retrained.tensors["w"] = HostTensor{{2, 2}, {1, 2, 3, 5}};
     WriteCheckpoint(path, retrained);
-    std::ifstream again(path, std::ios::binary);
-    const std::string other_bytes((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>());
+    const std::string other_bytes = ReadFileBytes(path);
     ASSERT_EQ(other_bytes.size(), bytes.size());
     EXPECT_EQ(Crc32(other_bytes), Crc32(bytes));
     write_manifest(static_cast<int64_t>(bytes.size()), Crc64(bytes));
