@@ -159,10 +159,15 @@ config::TeleopConfig LoadTeleopConfig(const std::string& path) {
   return c;
 }
 
+std::string CommandCrcMismatch(const heft_lcm::robot_command_t& command) {
+  if (CommandCrcValid(command)) return "";
+  return fmt::format("command seq {}: CRC {:#010x} does not match its contents", command.seq,
+                     static_cast<uint32_t>(command.crc));
+}
+
 bool CommandSendable(const heft_lcm::robot_command_t& command, int num_joints, std::string* why) {
-  if (!CommandCrcValid(command)) {
-    if (why) *why = fmt::format("command seq {}: CRC {:#010x} does not match its contents", command.seq,
-                                static_cast<uint32_t>(command.crc));
+  if (std::string crc = CommandCrcMismatch(command); !crc.empty()) {
+    if (why) *why = std::move(crc);
     return false;
   }
   const std::string error = ValidateRobotCommand(command, num_joints);

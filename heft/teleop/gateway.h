@@ -219,6 +219,9 @@ class TeleopGateway {
   double last_compute_s_ = 0, max_compute_s_ = 0;
 };
 
+// Why `command`'s CRC does not match its contents ("" if it does).
+std::string CommandCrcMismatch(const heft_lcm::robot_command_t& command);
+
 // A command that may go on the wire: its CRC checks out (SealCommand was
 // the last thing to touch it) and its values are valid for `num_joints`.
 bool CommandSendable(const heft_lcm::robot_command_t& command, int num_joints, std::string* why);

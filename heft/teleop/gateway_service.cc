@@ -49,10 +49,9 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
   // FillCommand); a change since then breaks its CRC, so that is all the
   // send checks again.
   auto publish = [&](heft_lcm::robot_command_t& c) {
-    if (!CommandCrcValid(c)) {
+    if (const std::string why = CommandCrcMismatch(c); !why.empty()) {
       ++summary.commands_refused_at_send;
-      log->error("not sent: command seq {}: CRC {:#010x} does not match its contents", c.seq,
-                 static_cast<uint32_t>(c.crc));
+      log->error("not sent: {}", why);
       return false;
     }
     return lcm.Publish(lcm_channels::kRobotCommand, c);
