@@ -2,10 +2,13 @@
 // `heft bench learn` (does the G1 teacher learn on 2 cores?).
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+
+#include <fmt/ranges.h>
 
 #include "apps/heft/commands.h"
 #include "apps/heft/train_commands.h"
@@ -153,6 +156,25 @@ int BenchLearn(const BenchLearnOptions& o) {
   // the same for every config compared; e_XY reports the drift.
   config::EnvConfig eval_config = tc.env_config();
   eval_config.mutable_termination()->Clear();
+  // --mask-privileged: the same teacher with those blocks hidden from its
+  // encoder as well as the config's own.
+  config::EnvConfig masked_config = tc.env_config();
+  {
+    const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
+    for (const std::string& name : o.mask_privileged) {
+      if (!layouts.privileged.Has(name)) {
+        std::string valid;
+        for (const ObsBlock& b : layouts.privileged.blocks()) valid += (valid.empty() ? "" : ", ") + b.name;
+        ThrowError("--mask-privileged: '{}': not a privileged block (expected one of {})", name, valid);
+      }
+      const auto& hidden = masked_config.observation().encoder_hidden_blocks();
+      if (std::find(hidden.begin(), hidden.end(), name) == hidden.end()) {
+        masked_config.mutable_observation()->add_encoder_hidden_blocks(name);
+      }
+    }
+  }
+  const bool masked_pass = !o.mask_privileged.empty();
+  const std::string masked_names = fmt::format("{}", fmt::join(o.mask_privileged, ","));
 
   std::printf("bench learn: %s teacher (%s), seed %llu, on standing + %d slow walks + %d slow turns for %s; every "
               "%s: survival on standing with %.0f kg, and on %zu held-out slow walks and turns: success, "
@@ -167,10 +189,12 @@ int BenchLearn(const BenchLearnOptions& o) {
   const double env_fps = MeasureEnvFps(tc.env_config(), robot, motions, o.env_seconds);
   std::printf("env alone (%d envs, %d threads, zero actions): %.0f frames/s\n", tc.env_config().num_envs(),
               tc.env_config().num_threads(), env_fps);
-  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s\n", "minutes", "frames", "cpu_s", "frames/s", "survival",
+  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s", "minutes", "frames", "cpu_s", "frames/s", "survival",
               "success", "exy_m", "mpjpe_loc_m", "mpjpe_m");
+  if (masked_pass) std::printf("   masked %s: %9s %9s %11s", masked_names.c_str(), "success", "exy_m", "mpjpe_loc_m");
+  std::printf("\n");
   double last_survival = 0;
-  EvalMetrics last_walk;
+  EvalMetrics last_walk, last_masked;
   const double cpu_start = CpuSeconds();
   double eval_cpu = 0;
   struct Threshold {
@@ -222,7 +246,8 @@ int BenchLearn(const BenchLearnOptions& o) {
       }
     } else {
       fs::create_directories(run);
-      std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m\n";
+      std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m"
+                                << (masked_pass ? ",masked_success,masked_exy_m,masked_mpjpe_local_m" : "") << "\n";
     }
   }
   long long last_evaluated_frames = -1;
@@ -236,8 +261,9 @@ int BenchLearn(const BenchLearnOptions& o) {
     const double train_minutes = minutes_offset + r.seconds / 60.0;
     const Checkpoint c = ReadCheckpoint(r.checkpoint);
     const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
-    auto make_learner = [&](int envs) {
-      const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
+    const auto masked_layouts = BuildObsLayouts(masked_config, robot->num_joints(), robot->num_keypoints());
+    auto make_learner = [&](int envs, bool masked = false) {
+      const LearnerDims dims = LearnerDimsFor(masked ? masked_layouts : layouts, robot->num_joints());
       auto l = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims, envs, 1, tc.torch_threads());
       l->ImportTensors(c.tensors, r.checkpoint);
       return l;
@@ -263,21 +289,36 @@ int BenchLearn(const BenchLearnOptions& o) {
     const EvalMetrics w = EvaluatePolicy(eval_config, robot, held_out, [&](const VectorEnv& env, float* a) {
       lw->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
     });
+    EvalMetrics m;
+    if (masked_pass) {
+      auto lm = make_learner(std::min<int>(32, static_cast<int>(held_out->size())), /*masked=*/true);
+      m = EvaluatePolicy(eval_config, robot, held_out, [&](const VectorEnv& env, float* a) {
+        lm->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
+      });
+    }
     eval_cpu += CpuSeconds() - eval_cpu_start;
     last_survival = s.success;
     last_walk = w;
+    last_masked = m;
     for (auto& t : thresholds) {
       if (t.frames < 0 && w.success >= t.success) {
         t.frames = r.frames;
         t.cpu_s = train_cpu;
       }
     }
-    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f\n", train_minutes,
+    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f", train_minutes,
                 static_cast<long long>(r.frames), train_cpu, r.frames / std::max(1.0, 60.0 * train_minutes),
                 100.0 * s.success, w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
-    std::ofstream(curve_path, std::ios::app) << fmt::format("{},{:.1f},{:.2f},{:.4f},{:.4f},{:.4f},{:.5f},{:.5f}\n",
-                                                            r.frames, train_cpu, train_minutes, s.success, w.success,
-                                                            w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
+    if (masked_pass) {
+      std::printf("   masked %s: %9.3f %9.3f %11.4f", masked_names.c_str(), m.success, m.final_xy_error_m,
+                  m.mpjpe_local_m);
+    }
+    std::printf("\n");
+    std::ofstream(curve_path, std::ios::app)
+        << fmt::format("{},{:.1f},{:.2f},{:.4f},{:.4f},{:.4f},{:.5f},{:.5f}", r.frames, train_cpu, train_minutes,
+                       s.success, w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m)
+        << (masked_pass ? fmt::format(",{:.4f},{:.4f},{:.5f}", m.success, m.final_xy_error_m, m.mpjpe_local_m) : "")
+        << "\n";
     std::fflush(stdout);
   };
   const TrainResult result = Train(tc, motions, evaluate);
@@ -303,11 +344,17 @@ int BenchLearn(const BenchLearnOptions& o) {
   };
   std::printf("robot=%s seed=%llu minutes=%.1f frames=%lld cpu_s=%.0f train_fps=%.0f env_fps=%.0f train_over_env=%.3f "
               "success_walk=%.3f mpjpe_local_walk_m=%.4f exy_walk_m=%.3f mpjpe_walk_m=%.4f survival_standing_%.0fkg=%.3f "
-              "%s %s\n",
+              "%s %s%s\n",
               robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), minutes,
               static_cast<long long>(result.frames), train_cpu, train_fps, env_fps, train_fps / env_fps,
               last_walk.success, last_walk.mpjpe_local_m, last_walk.final_xy_error_m, last_walk.mpjpe_m, o.payload_kg,
-              last_survival, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str());
+              last_survival, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str(),
+              masked_pass ? fmt::format(" masked={} success_walk_masked={:.3f} exy_walk_masked_m={:.3f} "
+                                        "mpjpe_local_walk_masked_m={:.4f}",
+                                        masked_names, last_masked.success, last_masked.final_xy_error_m,
+                                        last_masked.mpjpe_local_m)
+                                .c_str()
+                          : "");
   return 0;
 }
 

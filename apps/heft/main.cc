@@ -114,6 +114,10 @@ int main(int argc, char** argv) {
   bench_learn_cmd->add_option("--env-seconds", bench_learn.env_seconds, "Seconds of the env-alone measurement")
       ->capture_default_str();
   bench_learn_cmd->add_option("--run-dir", bench_learn.run_dir, "Run directory (a given one resumes)");
+  bench_learn_cmd->add_option("--mask-privileged", bench_learn.mask_privileged,
+                              "Also evaluate the held-out walks with these privileged blocks (root_pos_error, ...) "
+                              "hidden from the encoder")
+      ->delimiter(',');
 
   heft::cli::BenchClusterOptions bench_cluster;
   auto* bench_cluster_cmd = bench->add_subcommand(

@@ -71,6 +71,10 @@ struct BenchLearnOptions {
   int threads = 0;
   // Seconds of the env-alone measurement.
   double env_seconds = 15;
+  // Privileged blocks (root_pos_error, ...) that each report also hides from
+  // the encoder (held at their running mean, as a student's adapter cannot
+  // recover them) on a second pass over the held-out walks.
+  std::vector<std::string> mask_privileged;
   // Run directory (default: a fresh temp dir); a given one resumes.
   std::string run_dir;
 };

@@ -63,6 +63,7 @@ ChunkSchema MakeChunkSchema(const config::EnvConfig& env, const RobotModel& robo
   s.dims.privileged_obs = layouts.privileged.dim();
   s.dims.critic_obs = layouts.critic.dim();
   s.dims.actions = robot.num_joints();
+  s.dims.encoder_hidden_inputs = EncoderHiddenColumns(layouts);
   return s;
 }
 

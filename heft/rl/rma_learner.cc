@@ -120,6 +120,9 @@ struct RmaLearner::Impl {
   // Networks.
   torch::nn::Sequential teacher_actor{nullptr}, student_actor{nullptr}, critic{nullptr};
   torch::nn::Sequential encoder{nullptr}, adapter{nullptr};
+  // 1 for each privileged column the encoder sees, 0 for a hidden one;
+  // undefined when it sees them all.
+  torch::Tensor encoder_input_mask;
   torch::Tensor teacher_log_std, student_log_std;
   Normalizer teacher_norm{nullptr}, student_norm{nullptr}, privileged_norm{nullptr}, critic_norm{nullptr};
   // Adam over NamedTrainableParameters(), each tensor with its checkpoint name
@@ -202,6 +205,10 @@ struct RmaLearner::Impl {
     teacher_actor = Mlp(dims.teacher_obs + latent, actor_hidden, a, 0.01);
     critic = Mlp(dims.critic_obs, critic_hidden, 1);
     if (has_latent()) encoder = Mlp(dims.privileged_obs, encoder_hidden, latent);
+    if (!dims.encoder_hidden_inputs.empty()) {
+      encoder_input_mask = torch::ones({dims.privileged_obs});
+      for (int i : dims.encoder_hidden_inputs) encoder_input_mask[i] = 0.0f;
+    }
     if (has_student()) {
       student_actor = Mlp(dims.student_obs + latent, actor_hidden, a, 0.01);
       if (has_latent()) adapter = Mlp(dims.student_obs, adapter_hidden, latent);
@@ -312,7 +319,8 @@ struct RmaLearner::Impl {
 
   // z = E_p(priv) (or an empty tensor without a latent).
   torch::Tensor Latent(const torch::Tensor& privileged) {
-    return has_latent() ? encoder->forward(privileged) : torch::Tensor();
+    if (!has_latent()) return torch::Tensor();
+    return encoder->forward(encoder_input_mask.defined() ? privileged * encoder_input_mask : privileged);
   }
   torch::Tensor AdapterLatent(const torch::Tensor& student) {
     return has_latent() ? adapter->forward(student) : torch::Tensor();
@@ -344,6 +352,11 @@ RmaLearner::RmaLearner(const config::NetworkConfig& network, const config::PpoCo
   if (ppo.rollout_length() < 1 || ppo.epochs() < 1 || ppo.minibatches() < 1) {
     ThrowError("ppo: rollout_length {}, epochs {}, minibatches {} must all be >= 1", ppo.rollout_length(), ppo.epochs(),
                ppo.minibatches());
+  }
+  for (int i : dims.encoder_hidden_inputs) {
+    if (i < 0 || i >= dims.privileged_obs) {
+      ThrowError("learner: encoder hidden input {} is outside the {} privileged inputs", i, dims.privileged_obs);
+    }
   }
   if (!(ppo.max_off_policy_weight() >= 1.0)) {
     ThrowError("ppo: max_off_policy_weight {} must be >= 1 (it caps pi_prox / pi_behaviour)", ppo.max_off_policy_weight());

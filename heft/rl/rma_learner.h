@@ -33,6 +33,10 @@ struct LearnerDims {
   int privileged_obs = 0;  // 0: no encoder, no latent
   int critic_obs = 0;
   int actions = 0;
+  // Privileged columns the encoder sees as 0 after normalization (their
+  // running mean); the critic still reads them (observation.
+  // encoder_hidden_blocks). Empty: the encoder sees every column.
+  std::vector<int> encoder_hidden_inputs;
 };
 
 // Row-major [num_envs][dim] inputs of one step; unused groups may be null.

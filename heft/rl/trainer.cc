@@ -275,6 +275,7 @@ LearnerDims LearnerDimsFor(const EnvObsLayouts& layouts, int num_joints) {
   dims.privileged_obs = layouts.privileged.dim();
   dims.critic_obs = layouts.critic.dim();
   dims.actions = num_joints;
+  dims.encoder_hidden_inputs = EncoderHiddenColumns(layouts);
   return dims;
 }
 

@@ -86,6 +86,14 @@ int TeacherPreviousActions(const config::ObservationConfig& obs) {
   return obs.teacher_previous_actions() >= 0 ? obs.teacher_previous_actions() : obs.previous_actions();
 }
 
+std::vector<int> EncoderHiddenColumns(const EnvObsLayouts& layouts) {
+  std::vector<int> columns;
+  for (const ObsBlock& b : layouts.encoder_hidden) {
+    for (int k = 0; k < b.dim; ++k) columns.push_back(b.offset + k);
+  }
+  return columns;
+}
+
 EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int nq, int nk) {
   const auto& obs = config.observation();
   EnvObsLayouts out;
@@ -110,6 +118,18 @@ EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int nq, int nk) {
   out.critic.Add("critic/root_height", 1);
   out.critic.Add("critic/keypoint_height", nk);
   out.critic.Add("critic/keypoint_lin_vel_error", nk * 3);
+
+  for (const std::string& name : obs.encoder_hidden_blocks()) {
+    if (!out.privileged.Has(name)) {
+      std::string valid;
+      for (const ObsBlock& b : out.privileged.blocks()) valid += (valid.empty() ? "" : ", ") + b.name;
+      ThrowError("observation.encoder_hidden_blocks: '{}': not a privileged block (expected one of {})", name, valid);
+    }
+    for (const ObsBlock& b : out.encoder_hidden) {
+      if (b.name == name) ThrowError("observation.encoder_hidden_blocks: '{}' is listed twice", name);
+    }
+    out.encoder_hidden.push_back(out.privileged.Get(name));
+  }
   return out;
 }
 

@@ -50,7 +50,13 @@ struct EnvObsLayouts {
   // Critic input: teacher ("actor/"), privileged ("priv/") and
   // critic-only variables ("critic/").
   ObsLayout critic;
+  // observation.encoder_hidden_blocks: privileged blocks the encoder sees
+  // as 0 after normalization (the critic still reads them).
+  std::vector<ObsBlock> encoder_hidden;
 };
+
+// The privileged columns of layouts.encoder_hidden, in order.
+std::vector<int> EncoderHiddenColumns(const EnvObsLayouts& layouts);
 
 // Adds the reference blocks for `steps` (root position/orientation command,
 // target joints, joint difference, root height, gravity) with `prefix`.

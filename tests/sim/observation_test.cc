@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "heft/common/error.h"
+
 #include "tests/sim/sim_test_util.h"
 
 namespace heft {
@@ -60,6 +62,43 @@ TEST(ObservationLayout, TeacherPrivilegedAndCriticDimensionsFollowTheConfig) {
   EXPECT_EQ(l.critic.dim(), l.teacher.dim() + priv + 1 + nk + nk * 3);
   EXPECT_FALSE(l.student.Has("boot_indicator"));
   EXPECT_TRUE(l.critic.Has("priv/payload_force"));
+}
+
+TEST(ObservationLayout, EncoderHiddenBlocksNameTheirPrivilegedColumnsAndLeaveTheCriticWhole) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  const auto full = BuildObsLayouts(c, 29, 13);
+  EXPECT_TRUE(full.encoder_hidden.empty());
+  c.mutable_observation()->add_encoder_hidden_blocks("root_pos_error");
+  c.mutable_observation()->add_encoder_hidden_blocks("root_lin_vel");
+  const auto l = BuildObsLayouts(c, 29, 13);
+  const int pos = l.privileged.Get("root_pos_error").offset, vel = l.privileged.Get("root_lin_vel").offset;
+  EXPECT_EQ(EncoderHiddenColumns(l), (std::vector<int>{pos, pos + 1, pos + 2, vel, vel + 1, vel + 2}));
+  // The inputs are all still there: the encoder sees zeros, the critic the values.
+  EXPECT_TRUE(l.privileged == full.privileged);
+  EXPECT_TRUE(l.critic == full.critic);
+  EXPECT_TRUE(l.critic.Has("priv/root_pos_error"));
+}
+
+TEST(ObservationLayout, AnEncoderHiddenBlockThatIsNotPrivilegedOrListedTwiceIsRefusedByName) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  c.mutable_observation()->add_encoder_hidden_blocks("gyro_history");  // an actor block
+  try {
+    BuildObsLayouts(c, 29, 13);
+    FAIL() << "an actor block was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("observation.encoder_hidden_blocks: 'gyro_history': not a privileged block"),
+              std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("root_pos_error"), std::string::npos) << e.what();
+  }
+  c.mutable_observation()->clear_encoder_hidden_blocks();
+  c.mutable_observation()->add_encoder_hidden_blocks("root_pos_error");
+  c.mutable_observation()->add_encoder_hidden_blocks("root_pos_error");
+  try {
+    BuildObsLayouts(c, 29, 13);
+    FAIL() << "a block listed twice was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'root_pos_error' is listed twice"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Observations, StandingAtTheReferenceGivesIdentityCommandsAndZeroDifferences) {
