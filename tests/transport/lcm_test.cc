@@ -1,6 +1,7 @@
 // The LCM adapter and the heft_lcm messages over memq:// (in process, no
 // network).
 #include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -153,6 +154,46 @@ TEST(LcmMessages, ValidationNamesFieldIndexAndValue) {
   s.imu_quat[0] = 0.5f;
   EXPECT_NE(ValidateRobotState(s, 29).find("imu_quat = [0.5, 0, 0, 0]: norm 0.5"), std::string::npos);
   EXPECT_EQ(ValidateRobotState(MakeState(29), 23), "num_joints = 29: expected 23");
+}
+
+// Every kind of field name the checks build, each message in full (they are
+// formatted only when a check fails).
+TEST(LcmMessages, EveryFieldKindNamesItselfInFull) {
+  heft_lcm::vr_frame_t f = MakeVrFrame();
+  f.orientation[1][2] = 1.5f;
+  EXPECT_EQ(ValidateVrFrame(f), "orientation[1] ('left_hand')[2] = 1.5: |value| > 1.01 ");
+  f = MakeVrFrame();
+  f.orientation[0] = {1, 1, 0, 0};
+  EXPECT_EQ(ValidateVrFrame(f), "orientation[0] ('head') = [1, 1, 0, 0]: norm 1.414214, expected 1");
+  f = MakeVrFrame();
+  f.position[1].resize(2);
+  EXPECT_EQ(ValidateVrFrame(f), "position[1]: 2 elements, 3 = 3");
+  f = MakeVrFrame();
+  f.orientation[2].resize(5);
+  EXPECT_EQ(ValidateVrFrame(f), "orientation[2]: 5 elements, 4 = 4");
+  f = MakeVrFrame();
+  f.names[1] = "";
+  EXPECT_EQ(ValidateVrFrame(f), "names[1] is empty");
+
+  heft_lcm::robot_state_t s = MakeState(29);
+  s.imu_gyro[2] = 250.0f;
+  EXPECT_EQ(ValidateRobotState(s, 29), "imu_gyro[2] = 250: |value| > 100 rad/s");
+  s = MakeState(29);
+  s.imu_acc[0] = -std::numeric_limits<float>::infinity();
+  EXPECT_EQ(ValidateRobotState(s, 29), "imu_acc[0] = -inf: not finite");
+  s = MakeState(29);
+  s.imu_quat[3] = 2.0f;
+  EXPECT_EQ(ValidateRobotState(s, 29), "imu_quat[3] = 2: |value| > 1.01 ");
+  s = MakeState(29);
+  s.q[7] = 20.0f;
+  EXPECT_EQ(ValidateRobotState(s, 29), "q[7] = 20: |value| > 12.566370614359172 rad");
+
+  heft_lcm::robot_command_t cmd = MakeCommand(29);
+  cmd.kd[4] = 2e5f;
+  EXPECT_EQ(ValidateRobotCommand(cmd, 29), "kd[4] = 200000: |value| > 100000 ");
+  cmd = MakeCommand(29);
+  cmd.kp.resize(30);
+  EXPECT_EQ(ValidateRobotCommand(cmd, 29), "kp: 30 elements, num_joints = 29");
 }
 
 TEST(LcmMessages, DecodeRejectsTruncatedForeignAndOversizedBytes) {
