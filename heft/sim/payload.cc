@@ -26,6 +26,19 @@ double WindowCaps::CapKg(const std::string& motion, int window) const {
   return it->second[window];
 }
 
+void CheckCapsFileRobotAndMotions(const config::PayloadCapsFile& file, const std::string& source) {
+  if (file.robot().empty()) ThrowError("{}: field robot: empty: expected the robot the caps were labeled on", source);
+  std::unordered_map<std::string, int> seen;
+  for (int m = 0; m < file.motions_size(); ++m) {
+    const std::string& motion = file.motions(m).motion();
+    if (motion.empty()) ThrowError("{}: field motions[{}].motion: empty: expected a motion name", source, m);
+    if (const auto [it, added] = seen.emplace(motion, m); !added) {
+      ThrowError("{}: field motions[{}].motion: value '{}': the motion appears twice (also motions[{}])", source, m,
+                 motion, it->second);
+    }
+  }
+}
+
 std::shared_ptr<WindowCaps> LoadWindowCaps(const std::string& path, double global_cap_kg, double window_s,
                                            const std::string& robot) {
   std::ifstream in(path, std::ios::binary);
@@ -36,21 +49,13 @@ std::shared_ptr<WindowCaps> LoadWindowCaps(const std::string& path, double globa
   if (std::abs(file.window_s() - window_s) > 1e-9) {
     ThrowError("{}: field window_s: {} differs from the env's payload.window_s {}", path, file.window_s(), window_s);
   }
-  // The checks of ValidateCapsFile (heft/wpc/caps_file.h) that training
-  // depends on (sim cannot depend on wpc): a robot named, motions named once.
-  if (file.robot().empty()) ThrowError("{}: field robot: empty: expected the robot the caps were labeled on", path);
+  CheckCapsFileRobotAndMotions(file, path);
   if (!robot.empty() && file.robot() != robot) {
     ThrowError("{}: field robot: '{}' but the env trains '{}'", path, file.robot(), robot);
   }
   auto caps = std::make_shared<WindowCaps>(global_cap_kg);
-  std::unordered_map<std::string, int> seen;
   for (int m = 0; m < file.motions_size(); ++m) {
     const auto& mc = file.motions(m);
-    if (mc.motion().empty()) ThrowError("{}: field motions[{}].motion: empty: expected a motion name", path, m);
-    if (const auto [it, added] = seen.emplace(mc.motion(), m); !added) {
-      ThrowError("{}: field motions[{}].motion: value '{}': the motion appears twice (also motions[{}])", path, m,
-                 mc.motion(), it->second);
-    }
     for (int w = 0; w < mc.cap_kg_size(); ++w) {
       if (!(mc.cap_kg(w) >= 0.0 && mc.cap_kg(w) <= 200.0)) {
         ThrowError("{}: field motions[{}].cap_kg[{}]: {} kg (motion '{}'): expected [0, 200]", path, m, w, mc.cap_kg(w),

@@ -1,10 +1,10 @@
 #include "heft/wpc/caps_file.h"
 
 #include <cmath>
-#include <unordered_set>
 
 #include "heft/common/error.h"
 #include "heft/rl/checkpoint.h"
+#include "heft/sim/payload.h"
 
 namespace heft {
 
@@ -38,7 +38,7 @@ void ValidateCapsFile(const config::PayloadCapsFile& file, const std::string& so
     ThrowError("{}: field format_version: value {}: expected {}", source, file.format_version(),
                kCapsFileFormatVersion);
   }
-  if (file.robot().empty()) ThrowError("{}: field robot: empty: expected the robot the caps were labeled on", source);
+  CheckCapsFileRobotAndMotions(file, source);
   if (file.expert_checkpoint().empty()) {
     ThrowError("{}: field expert_checkpoint: empty: expected the expert that labeled the caps", source);
   }
@@ -49,13 +49,8 @@ void ValidateCapsFile(const config::PayloadCapsFile& file, const std::string& so
     ThrowError("{}: field ramp_s: value {}: expected >= 0 s", source, file.ramp_s());
   }
   const SearchSettings s = CapsFileSettings(file, source);
-  std::unordered_set<std::string> seen;
   for (int m = 0; m < file.motions_size(); ++m) {
     const auto& mc = file.motions(m);
-    if (mc.motion().empty()) ThrowError("{}: field motions[{}].motion: empty: expected a motion name", source, m);
-    if (!seen.insert(mc.motion()).second) {
-      ThrowError("{}: field motions[{}].motion: value '{}': the motion appears twice", source, m, mc.motion());
-    }
     for (int w = 0; w < mc.cap_kg_size(); ++w) {
       const double cap = mc.cap_kg(w);
       bool on_grid = cap == 0.0;

@@ -120,7 +120,7 @@ TEST(CapsFile, RejectsInvalidFilesNamingTheField) {
   EXPECT_NE(error([](F& f) { f.set_load_grid("30:0"); }).find("caps.pb: field load_grid: load grid '30:0'"),
             std::string::npos);
   EXPECT_EQ(error([](F& f) { f.mutable_motions(1)->set_motion("walk"); }),
-            "caps.pb: field motions[1].motion: value 'walk': the motion appears twice");
+            "caps.pb: field motions[1].motion: value 'walk': the motion appears twice (also motions[0])");
   EXPECT_EQ(error([](F& f) { f.mutable_motions(0)->clear_motion(); }),
             "caps.pb: field motions[0].motion: empty: expected a motion name");
   EXPECT_EQ(error([](F& f) { f.mutable_motions(0)->set_cap_kg(2, 12.5); }),
