@@ -235,10 +235,7 @@ std::string PayloadSweepSvg(const std::vector<SweepRow>& rows, const std::string
   // Legend: one swatch per policy.
   for (size_t p = 0; p < policies.size(); ++p) {
     const double lx = 64 + 170.0 * static_cast<double>(p % 4), ly = 42 + 16.0 * static_cast<double>(p / 4);
-    out += fmt::format("<line x1=\"{0}\" x2=\"{1}\" y1=\"{2}\" y2=\"{2}\" stroke=\"{3}\" stroke-width=\"2.5\"/>"
-                       "<text x=\"{4}\" y=\"{5}\">{6}</text>\n",
-                       svg::Num(lx), svg::Num(lx + 20), svg::Num(ly), kColors[p % 8], svg::Num(lx + 26),
-                       svg::Num(ly + 4), svg::EscapeXml(policies[p]));
+    out += svg::LegendEntry(lx, lx + 20, ly, kColors[p % 8], "stroke-width=\"2.5\"", lx + 26, policies[p]);
   }
   const auto& cols = PaperColumns();
   for (size_t c = 0; c < cols.size(); ++c) {
@@ -260,22 +257,14 @@ std::string PayloadSweepSvg(const std::vector<SweepRow>& rows, const std::string
                        "fill=\"none\" stroke=\"#444\"/>\n",
                        col.key, svg::Num(ox + kLeft), svg::Num(oy + kTop), svg::Num(pw), svg::Num(ph));
     for (double v = 0; v <= y_max + 1e-9; v += svg::TickStep(y_max, 5)) {
-      out += fmt::format("<line x1=\"{0}\" x2=\"{1}\" y1=\"{2}\" y2=\"{2}\" stroke=\"#ddd\"/><text x=\"{3}\" "
-                         "y=\"{4}\" text-anchor=\"end\">{5}</text>\n",
-                         svg::Num(ox + kLeft), svg::Num(ox + kLeft + pw), svg::Num(y_px(v)), svg::Num(ox + kLeft - 6),
-                         svg::Num(y_px(v) + 4), svg::Num(v));
+      out += svg::HorizontalGridLine(ox + kLeft, ox + kLeft + pw, y_px(v), v);
     }
     const double x_tick = svg::TickStep(x_max - x_min, 7);
     for (double kg = std::ceil(x_min / x_tick) * x_tick; kg <= x_max + 1e-9; kg += x_tick) {
-      out += fmt::format("<line x1=\"{0}\" x2=\"{0}\" y1=\"{1}\" y2=\"{2}\" stroke=\"#ddd\"/><text x=\"{0}\" "
-                         "y=\"{3}\" text-anchor=\"middle\">{4}</text>\n",
-                         svg::Num(x_px(kg)), svg::Num(oy + kTop), svg::Num(oy + kTop + ph),
-                         svg::Num(oy + kTop + ph + 16), svg::Num(kg));
+      out += svg::VerticalGridLine(x_px(kg), oy + kTop, oy + kTop + ph, kg);
     }
-    out += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">total load (kg)</text>\n",
-                       svg::Num(ox + kLeft + pw / 2), svg::Num(oy + kPanelH - 8));
-    out += fmt::format("<text transform=\"translate({} {}) rotate(-90)\" text-anchor=\"middle\">{}</text>\n",
-                       svg::Num(ox + 16), svg::Num(oy + kTop + ph / 2), svg::EscapeXml(col.axis));
+    out += svg::XAxisTitle(ox + kLeft + pw / 2, oy + kPanelH - 8, "total load (kg)");
+    out += svg::YAxisTitle(ox + 16, oy + kTop + ph / 2, col.axis);
     for (size_t p = 0; p < policies.size(); ++p) {
       std::vector<const SweepRow*> series;
       for (const auto& r : rows) {

@@ -89,35 +89,29 @@ std::string CapTraceSvg(const std::string& motion_name, const std::vector<double
   auto x_px = [&](double t) { return kLeft + plot_w * t / x_max; };
   auto y_px = [&](double kg) { return kTop + plot_h * (1.0 - kg / y_max); };
 
-  std::string svg = fmt::format(
+  std::string out = fmt::format(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
       "data-x-max=\"{2}\" data-y-max=\"{3}\" font-family=\"sans-serif\" font-size=\"12\">\n",
       Num(kWidth), Num(kHeight), x_max, y_max);
-  svg += fmt::format("<title>WPC cap trace: {}</title>\n", EscapeXml(motion_name));
-  svg += fmt::format("<rect width=\"{}\" height=\"{}\" fill=\"white\"/>\n", Num(kWidth), Num(kHeight));
-  svg += fmt::format("<rect class=\"plot-area\" x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" "
+  out += fmt::format("<title>WPC cap trace: {}</title>\n", EscapeXml(motion_name));
+  out += fmt::format("<rect width=\"{}\" height=\"{}\" fill=\"white\"/>\n", Num(kWidth), Num(kHeight));
+  out += fmt::format("<rect class=\"plot-area\" x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" "
                      "stroke=\"#444\"/>\n",
                      Num(kLeft), Num(kTop), Num(plot_w), Num(plot_h));
-  svg += fmt::format("<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-size=\"14\">{}</text>\n",
+  out += fmt::format("<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-size=\"14\">{}</text>\n",
                      Num(kLeft + plot_w / 2), EscapeXml(motion_name));
 
   // Grid and tick labels: y every y_tick kg, x at window boundaries (or
   // every few windows on long clips).
   for (double kg = 0; kg <= y_max + 1e-9; kg += y_tick) {
-    svg += fmt::format("<line x1=\"{0}\" x2=\"{1}\" y1=\"{2}\" y2=\"{2}\" stroke=\"#ddd\"/>"
-                       "<text x=\"{3}\" y=\"{4}\" text-anchor=\"end\">{5}</text>\n",
-                       Num(kLeft), Num(kLeft + plot_w), Num(y_px(kg)), Num(kLeft - 6), Num(y_px(kg) + 4), Num(kg));
+    out += svg::HorizontalGridLine(kLeft, kLeft + plot_w, y_px(kg), kg);
   }
   const double x_tick = window_s * std::max(1.0, std::ceil(x_max / window_s / 12.0));
   for (double t = 0; t <= x_max + 1e-9; t += x_tick) {
-    svg += fmt::format("<line x1=\"{0}\" x2=\"{0}\" y1=\"{1}\" y2=\"{2}\" stroke=\"#ddd\"/>"
-                       "<text x=\"{0}\" y=\"{3}\" text-anchor=\"middle\">{4}</text>\n",
-                       Num(x_px(t)), Num(kTop), Num(kTop + plot_h), Num(kTop + plot_h + 16), Num(t));
+    out += svg::VerticalGridLine(x_px(t), kTop, kTop + plot_h, t);
   }
-  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">clip time (s)</text>\n",
-                     Num(kLeft + plot_w / 2), Num(kHeight - 10));
-  svg += fmt::format("<text transform=\"translate(16 {}) rotate(-90)\" text-anchor=\"middle\">load (kg)</text>\n",
-                     Num(kTop + plot_h / 2));
+  out += svg::XAxisTitle(kLeft + plot_w / 2, kHeight - 10, "clip time (s)");
+  out += svg::YAxisTitle(16, kTop + plot_h / 2, "load (kg)");
 
   // Series 1: the cap, a step curve over the windows.
   std::string d;
@@ -126,26 +120,23 @@ std::string CapTraceSvg(const std::string& motion_name, const std::vector<double
     d += k == 0 ? fmt::format("M{} {}", Num(x_px(0)), Num(y)) : fmt::format(" V{}", Num(y));
     d += fmt::format(" H{}", Num(x_px((k + 1) * window_s)));
   }
-  svg += fmt::format("<path class=\"cap\" d=\"{}\" fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"2.5\"/>\n", d);
+  out += fmt::format("<path class=\"cap\" d=\"{}\" fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"2.5\"/>\n", d);
   // Series 2: the sampled loads, one round dot (a tiny segment) each.
   d.clear();
   for (const LoadSample& s : samples) {
     if (!d.empty()) d += ' ';
     d += fmt::format("M{} {}h0.1", Num(x_px(s.t_s)), Num(y_px(s.load_kg)));
   }
-  svg += fmt::format("<path class=\"load\" d=\"{}\" fill=\"none\" stroke=\"#d62728\" stroke-opacity=\"0.5\" "
+  out += fmt::format("<path class=\"load\" d=\"{}\" fill=\"none\" stroke=\"#d62728\" stroke-opacity=\"0.5\" "
                      "stroke-width=\"3\" stroke-linecap=\"round\"/>\n", d);
 
   // Legend.
   const double lx = kLeft + plot_w - 170, ly = kTop + 14;
-  svg += fmt::format("<line x1=\"{0}\" x2=\"{1}\" y1=\"{2}\" y2=\"{2}\" stroke=\"#1f77b4\" stroke-width=\"2.5\"/>"
-                     "<text x=\"{3}\" y=\"{4}\">window cap (expert)</text>\n",
-                     Num(lx), Num(lx + 20), Num(ly), Num(lx + 26), Num(ly + 4));
-  svg += fmt::format("<line x1=\"{0}\" x2=\"{1}\" y1=\"{2}\" y2=\"{2}\" stroke=\"#d62728\" stroke-width=\"3\" "
-                     "stroke-linecap=\"round\"/><text x=\"{3}\" y=\"{4}\">sampled training load</text>\n",
-                     Num(lx + 8), Num(lx + 12), Num(ly + 18), Num(lx + 26), Num(ly + 22));
-  svg += "</svg>\n";
-  return svg;
+  out += svg::LegendEntry(lx, lx + 20, ly, "#1f77b4", "stroke-width=\"2.5\"", lx + 26, "window cap (expert)");
+  out += svg::LegendEntry(lx + 8, lx + 12, ly + 18, "#d62728", "stroke-width=\"3\" stroke-linecap=\"round\"", lx + 26,
+                          "sampled training load");
+  out += "</svg>\n";
+  return out;
 }
 
 void WriteCapTraceSvg(const std::string& path, const std::string& motion_name, const std::vector<double>& caps_kg,
