@@ -16,6 +16,7 @@
 #include "heft/rl/deployable_policy.h"
 #include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
+#include "heft/teleop/vr_trackers.h"
 
 namespace heft {
 namespace {
@@ -275,19 +276,19 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
   ro.damping = config_.ik_damping();
   ro.posture_weight = config_.ik_posture_weight();
   retargeter_ = std::make_unique<OnlineRetargeter>(robot_, ro);
-  // VR tracker names -> robot bodies (as heft/teleop/vr_stream.h maps clip bodies).
+  // VR tracker names -> robot bodies (the rule clips follow too).
   const mjModel* m = robot_->model();
-  auto body = [&](const std::string& name) { return name.empty() ? -1 : mj_name2id(m, mjOBJ_BODY, name.c_str()); };
-  auto hand = [&](const std::string& mimic, int payload_index) {
-    const int b = body(mimic);
-    return b >= 0 ? b : robot_->payload_body_ids()[payload_index];
-  };
-  tracker_bodies_ = {{"head", robot_->head_body_id()},
-                     {"left_hand", hand("left_hand_mimic", 0)},
-                     {"right_hand", hand("right_hand_mimic", 1)},
-                     {"pelvis", robot_->root_body_id()},
-                     {"left_foot", robot_->foot_body_ids()[0]},
-                     {"right_foot", robot_->foot_body_ids()[1]}};
+  for (const VrTrackerRule& rule : VrTrackerRules(*robot_)) {
+    int id = rule.bodies.empty() ? robot_->root_body_id() : -1;
+    for (const auto& name : rule.bodies) {
+      if (id < 0) id = mj_name2id(m, mjOBJ_BODY, name.c_str());
+    }
+    if (id < 0) {
+      ThrowError("robot '{}': no body for VR tracker '{}' (looked for {})", robot_->name(), rule.tracker,
+                 fmt::join(rule.bodies, ", "));
+    }
+    tracker_bodies_.emplace_back(rule.tracker, id);
+  }
   GetLogger(kLogger)->info("{}", Describe());
 }
 
@@ -376,7 +377,7 @@ void TeleopGateway::OnVrFrame(const heft_lcm::vr_frame_t& frame, int64_t now_us,
     GetLogger(kLogger)->info("VR stream restarted: seq {} after seq {}", frame.seq, vr_.seq);
   }
   bool has_head_and_hands = true;
-  for (const char* needed : {"head", "left_hand", "right_hand"}) {
+  for (const char* needed : {kVrHead, kVrLeftHand, kVrRightHand}) {
     has_head_and_hands &= std::find(frame.names.begin(), frame.names.end(), needed) != frame.names.end();
   }
   if (!has_head_and_hands) {
@@ -478,8 +479,8 @@ void TeleopGateway::RetargetLatest() {
   const int n = vr_.num_points;
   int anchor = -1, head = -1;
   for (int i = 0; i < n; ++i) {
-    if (vr_.names[i] == "pelvis") anchor = i;
-    if (vr_.names[i] == "head") head = i;
+    if (vr_.names[i] == kVrPelvis) anchor = i;
+    if (vr_.names[i] == kVrHead) head = i;
   }
   double origin[3] = {0, 0, 0};
   if (anchor >= 0) {

@@ -32,27 +32,17 @@ VrReplaySummary Finish(VrReplaySummary s, int64_t start_us) {
 
 VrTrackerMap MakeVrTrackerMap(const RobotModel& robot, const Clip& clip, bool full) {
   VrTrackerMap map;
-  auto add = [&](const char* tracker, const std::vector<std::string>& candidates) {
-    for (const auto& body : candidates) {
-      const int i = body.empty() ? -2 : BodyIndex(clip, body);
-      if (i >= -1) {
-        map.names.push_back(tracker);
-        map.clip_body.push_back(i);
-        return;
-      }
+  for (const VrTrackerRule& rule : VrTrackerRules(robot, full)) {
+    int index = rule.bodies.empty() ? -1 : -2;
+    for (const auto& body : rule.bodies) {
+      if (index == -2) index = BodyIndex(clip, body);
     }
-    ThrowError("clip '{}': no body for VR tracker '{}' (looked for {})", clip.name, tracker,
-               fmt::join(candidates, ", "));
-  };
-  const auto& spec = robot.spec();
-  add(kVrHead, {spec.head_body()});
-  add(kVrLeftHand, {"left_hand_mimic", spec.payload_bodies_size() > 0 ? spec.payload_bodies(0) : ""});
-  add(kVrRightHand, {"right_hand_mimic", spec.payload_bodies_size() > 1 ? spec.payload_bodies(1) : ""});
-  if (full) {
-    map.names.push_back(kVrPelvis);
-    map.clip_body.push_back(-1);
-    add(kVrLeftFoot, {spec.foot_bodies_size() > 0 ? spec.foot_bodies(0) : ""});
-    add(kVrRightFoot, {spec.foot_bodies_size() > 1 ? spec.foot_bodies(1) : ""});
+    if (index == -2) {
+      ThrowError("clip '{}': no body for VR tracker '{}' (looked for {})", clip.name, rule.tracker,
+                 fmt::join(rule.bodies, ", "));
+    }
+    map.names.push_back(rule.tracker);
+    map.clip_body.push_back(index);
   }
   return map;
 }

@@ -9,20 +9,13 @@
 
 #include "heft/motion/clip.h"
 #include "heft/robot/robot_model.h"
+#include "heft/teleop/vr_trackers.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_messages.h"
 
 namespace heft {
 
 class LcmEndpoint;
-
-// Tracker point names (vr_frame_t SOURCE_TRACKERS).
-inline constexpr const char* kVrHead = "head";
-inline constexpr const char* kVrLeftHand = "left_hand";
-inline constexpr const char* kVrRightHand = "right_hand";
-inline constexpr const char* kVrPelvis = "pelvis";
-inline constexpr const char* kVrLeftFoot = "left_foot";
-inline constexpr const char* kVrRightFoot = "right_foot";
 
 // Which clip body each tracker reads (indices into clip.body_names; -1 =
 // the clip's root, i.e. the pelvis).
@@ -31,10 +24,8 @@ struct VrTrackerMap {
   std::vector<int> clip_body;
 };
 
-// head = RobotSpec head_body; hands = "<side>_hand_mimic" if the clip has
-// it, else the payload (wrist-roll) body; pelvis = the root; feet = the
-// RobotSpec foot bodies. `full` adds pelvis and feet to the three points.
-// Throws heft::Error naming the clip and the missing body.
+// VrTrackerRules on a clip's bodies. Throws heft::Error naming the clip and
+// the missing body.
 VrTrackerMap MakeVrTrackerMap(const RobotModel& robot, const Clip& clip, bool full = true);
 
 // The vr_frame_t of clip frame `frame` (clamped): world positions and
