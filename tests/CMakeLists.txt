@@ -22,9 +22,11 @@ heft_test(NAME cluster_tests SOURCES cluster/cluster_logic_test.cc DEPS heft::cl
 heft_test(NAME cluster_integration_tests SOURCES cluster/cluster_integration_test.cc cluster/cluster_netns_test.cc
   DEPS heft::cluster heft::transport TIMEOUT 1200)
 add_dependencies(cluster_integration_tests param_server learner rollout_worker heft)
-# The parameter store, server and client over the in-memory bus; torch-free.
+# The parameter store, server and client over the in-memory bus, and the
+# server over DDS against a SIGSTOPped requester process (this binary
+# again); torch-free.
 heft_test(NAME cluster_param_tests SOURCES cluster/param_store_test.cc cluster/param_server_test.cc
-  DEPS heft::cluster_params)
+  cluster/param_server_process_test.cc DEPS heft::cluster_params heft::transport)
 # Memory and DDS buses. DDS tests pin Cyclone to lo and start peer processes
 # of this same binary (dds_process_test.cc).
 heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_test.cc

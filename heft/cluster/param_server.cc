@@ -1,6 +1,7 @@
 #include "heft/cluster/param_server.h"
 
 #include <algorithm>
+#include <thread>
 #include <vector>
 
 #include "heft/common/checksum.h"
@@ -17,9 +18,11 @@ constexpr const char* kLogger = "param_server";
 constexpr const char* kAnnounceKey = "latest";
 // Messages one Poll handles at most, so a burst cannot hold off timeouts and heartbeats.
 constexpr int kMaxMessagesPerPoll = 256;
-// While idle, Poll waits on the upload topic in slices this long, then checks requests.
+// The receive thread waits on each topic in turn for slices this long.
 constexpr double kWaitSliceS = 0.005;
 constexpr double kRunPollS = 0.1;
+// Requests the receive thread queues at most (each is a few bytes; past this the thread waits).
+constexpr size_t kMaxQueuedRequests = 1024;
 // Rejected uploads remembered (to drop the rest of their chunks quietly); older ones are forgotten.
 constexpr int kMaxRejectedRemembered = 64;
 
@@ -68,9 +71,85 @@ ParamServer::ParamServer(transport::Bus& bus, const ParamServerConfig& config, c
   AnnounceLatest();
   next_heartbeat_ = Clock::now();
   MaybeHeartbeat();
+  receiver_ = std::thread([this] { ReceiveLoop(); });
 }
 
-ParamServer::~ParamServer() = default;
+ParamServer::~ParamServer() {
+  {
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    stop_receiving_ = true;
+  }
+  queue_cv_.notify_all();
+  receiver_.join();
+}
+
+void ParamServer::ReceiveLoop() {
+  // Room for one whole upload of the largest size accepted (and at least one chunk).
+  const uint64_t max_queued_bytes = std::max<uint64_t>(config_.max_upload_bytes(), config_.chunk_bytes());
+  // Queues one sample, waiting while its queue is full (back-pressure then reaches the writer).
+  auto push = [&](bool is_upload, transport::Sample&& sample) {
+    std::unique_lock<std::mutex> lock(queue_mu_);
+    const uint64_t bytes = sample.payload.size();
+    queue_cv_.wait(lock, [&] {
+      return stop_receiving_ || (is_upload ? upload_queue_.empty() || upload_queue_bytes_ + bytes <= max_queued_bytes
+                                           : request_queue_.size() < kMaxQueuedRequests);
+    });
+    if (stop_receiving_) return false;
+    if (is_upload) {
+      upload_queue_bytes_ += bytes;
+      upload_queue_.push_back(std::move(sample));
+    } else {
+      request_queue_.push_back(std::move(sample));
+    }
+    queue_cv_.notify_all();
+    return true;
+  };
+  transport::Sample sample;
+  while (true) {
+    {
+      std::lock_guard<std::mutex> lock(queue_mu_);
+      if (stop_receiving_) return;
+    }
+    try {
+      bool took = false;
+      if (upload_reader_->Take(&sample, 0)) {
+        if (!push(/*is_upload=*/true, std::move(sample))) return;
+        took = true;
+      }
+      if (request_reader_->Take(&sample, 0)) {
+        if (!push(/*is_upload=*/false, std::move(sample))) return;
+        took = true;
+      }
+      if (!took && upload_reader_->Take(&sample, kWaitSliceS)) {
+        if (!push(/*is_upload=*/true, std::move(sample))) return;
+      }
+    } catch (const Error& e) {
+      // A middleware failure: logged, and the loop goes on (Poll keeps serving what was queued).
+      GetLogger(kLogger)->error("{}: receive thread: {}", id(), e.what());
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  }
+}
+
+bool ParamServer::NextQueued(double timeout_s, std::optional<transport::Sample>* upload,
+                             std::optional<transport::Sample>* request) {
+  std::unique_lock<std::mutex> lock(queue_mu_);
+  if (!queue_cv_.wait_for(lock, std::chrono::duration<double>(std::max(0.0, timeout_s)),
+                          [&] { return !upload_queue_.empty() || !request_queue_.empty(); })) {
+    return false;
+  }
+  if (!upload_queue_.empty()) {
+    upload_queue_bytes_ -= upload_queue_.front().payload.size();
+    *upload = std::move(upload_queue_.front());
+    upload_queue_.pop_front();
+  }
+  if (!request_queue_.empty()) {
+    *request = std::move(request_queue_.front());
+    request_queue_.pop_front();
+  }
+  queue_cv_.notify_all();
+  return true;
+}
 
 ParamServerStats ParamServer::stats() const {
   std::lock_guard<std::mutex> lock(stats_mu_);
@@ -80,30 +159,27 @@ ParamServerStats ParamServer::stats() const {
 int ParamServer::Poll(double timeout_s) {
   const auto deadline = Clock::now() + Seconds(std::max(0.0, timeout_s));
   int handled = 0;
-  transport::Sample sample;
   while (handled < kMaxMessagesPerPoll) {
-    // One from each topic in turn: a long upload does not starve requests, nor the reverse.
-    bool took = false;
-    if (upload_reader_->Take(&sample, 0)) {
-      HandleUploadChunk(sample);
+    // One from each queue in turn: a long upload does not starve requests, nor the reverse.
+    const double left_s = handled > 0 ? 0.0 : std::chrono::duration<double>(deadline - Clock::now()).count();
+    std::optional<transport::Sample> upload, request;
+    if (!NextQueued(left_s, &upload, &request)) break;
+    if (upload) {
+      HandleUploadChunk(*upload);
       ++handled;
-      took = true;
     }
-    if (request_reader_->Take(&sample, 0)) {
-      HandleRequest(sample);
-      ++handled;
-      took = true;
-    }
-    if (took) continue;
-    if (handled > 0) break;
-    const double left_s = std::chrono::duration<double>(deadline - Clock::now()).count();
-    if (left_s <= 0) break;
-    if (upload_reader_->Take(&sample, std::min(left_s, kWaitSliceS))) {
-      HandleUploadChunk(sample);
+    if (request) {
+      HandleRequest(*request);
       ++handled;
     }
   }
-  ExpireUploads();
+  // An upload whose next chunks already wait in the queue (behind a held-up reply) is not idle.
+  bool uploads_queued = false;
+  {
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    uploads_queued = !upload_queue_.empty();
+  }
+  if (!uploads_queued) ExpireUploads();
   {
     std::lock_guard<std::mutex> lock(stats_mu_);
     stats_.uploads_pending =

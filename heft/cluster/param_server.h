@@ -21,11 +21,15 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
+#include <thread>
 #include <utility>
 
 #include "heft/cluster.pb.h"
@@ -72,6 +76,13 @@ class ParamServer {
   // drops uploads idle past upload_timeout_s and heartbeats when due.
   // Returns the messages handled. Bad input never throws; a middleware
   // failure does. Poll and Run belong to one thread at a time.
+  //
+  // The topics are read by the server's own receive thread (started here,
+  // stopped by the destructor), which never writes: it moves uploads and
+  // requests into memory queues that Poll handles. A reply held up by a
+  // requester that does not read (back-pressure, up to the blob writer's
+  // max_blocking_s) therefore never leaves the learner's uploads undrained:
+  // up to max_upload_bytes of upload chunks wait in memory meanwhile.
   int Poll(double timeout_s);
   // Polls until `stop` is set (checked at least every 0.1 s between messages).
   void Run(const std::atomic<bool>& stop);
@@ -98,6 +109,12 @@ class ParamServer {
     Clock::time_point last_chunk;
   };
 
+  // The receive thread: Take from both readers into the queues.
+  void ReceiveLoop();
+  // Waits up to timeout_s for a queued message; pops one upload chunk and/or
+  // one request (either may be left empty). False if none came in time.
+  bool NextQueued(double timeout_s, std::optional<transport::Sample>* upload,
+                  std::optional<transport::Sample>* request);
   void HandleUploadChunk(const transport::Sample& sample);
   void CompleteUpload(const UploadKey& key, PendingUpload* upload);
   void RejectUpload(const UploadKey& key, PendingUpload* upload, const std::string& reason);
@@ -123,6 +140,14 @@ class ParamServer {
   std::map<UploadKey, PendingUpload> uploads_;
   int64_t announced_version_ = 0;
   Clock::time_point next_heartbeat_;
+
+  // Filled by receiver_, drained by Poll; guarded by queue_mu_.
+  std::mutex queue_mu_;
+  std::condition_variable queue_cv_;
+  std::deque<transport::Sample> upload_queue_, request_queue_;
+  uint64_t upload_queue_bytes_ = 0;
+  bool stop_receiving_ = false;
+  std::thread receiver_;
 
   mutable std::mutex stats_mu_;
   ParamServerStats stats_;  // guarded by stats_mu_ (written by the polling thread, read by anyone)

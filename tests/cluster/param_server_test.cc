@@ -47,6 +47,16 @@ bool PollUntil(ParamServer& server, const std::function<bool()>& done) {
   return true;
 }
 
+// Waits (without polling: a RunningServer polls itself) until `done` holds; false after timeout_s.
+bool PollUntilTrue(const std::function<bool()>& done, double timeout_s = kPatienceS) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while (!done()) {
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
 // A server polled by its own thread, as services/param_server runs it.
 class RunningServer {
  public:
@@ -277,7 +287,7 @@ TEST(ParamServer, IncompleteUploadsHoldBoundedMemory) {
     c.set_crc32(Crc32(blob));
     c.set_data(blob.substr(0, kChunkBytes));
     ASSERT_TRUE(uploads->Write("learner", c.SerializeAsString()));
-    server.Poll(0);
+    ASSERT_EQ(server.Poll(kPatienceS), 1);  // the chunk, once the receive thread has queued it
   }
   ParamServerStats s = server.stats();
   EXPECT_EQ(s.uploads_pending, 2);
@@ -469,13 +479,57 @@ TEST(ParamClient, FetchAsksAgainWhenARequestGoesUnansweredOrTheReplyIsCorrupt) {
 TEST(ParamClient, UploadReturnsFalseWhenBackPressureOutlastsTheWriter) {
   testing::TempDir tmp;
   auto bus = transport::MakeMemoryBus();
-  // Never polled: its upload queue (ParamTransferQos: 64 samples) fills.
-  ParamServer stalled(*bus, TestConfig(), tmp.File("params"), "ps");
+  // A reader of the upload topic that never takes: its queue (ParamTransferQos: 64 samples) fills. (A
+  // server drains the topic into memory on its receive thread, polled or not: the next test.)
+  auto stalled = bus->CreateReader(transport::kParamUploadTopic, transport::ParamTransferQos());
   ParamClient learner(*bus, "learner");
   const std::string blob = MakeCheckpointBlob(1, 70 * 1024, 1);  // ~70 chunks of 4 KiB
   EXPECT_FALSE(learner.Upload(1, blob, 4096));
   EXPECT_NE(learner.last_error().find("back-pressure"), std::string::npos) << learner.last_error();
   EXPECT_THROW(learner.Upload(1, blob, 0), Error);
+}
+
+// A requester that does not read its replies holds the server in a blob
+// write for up to max_blocking_s (2 s) per request. Its receive thread
+// keeps draining the upload topic meanwhile: a learner whose writer gives
+// up after 0.5 s of back-pressure still uploads a version of 200 chunks,
+// which is stored once the held-up replies end.
+TEST(ParamServer, ARequesterThatDoesNotReadDoesNotHoldOffTheLearnersUpload) {
+  testing::TempDir tmp;
+  auto bus = transport::MakeMemoryBus();
+  ParamServerConfig config = TestConfig();
+  config.set_chunk_bytes(1024);
+  config.set_upload_timeout_s(30.0);  // the held-up replies must not time the upload out either
+  RunningServer running(*bus, tmp.File("params"), config);
+  ParamClient learner(*bus, "learner");
+  const std::string v1 = MakeCheckpointBlob(1, 50 * 1024, 1);  // ~200 reply chunks of 1 KiB
+  ASSERT_TRUE(learner.Upload(1, v1, 64 * 1024)) << learner.last_error();
+  ASSERT_TRUE(PollUntilTrue([&] { return running.server().stats().uploads_accepted == 1; }));
+
+  // The stalled requester: asks three times for version 1, takes nothing.
+  auto stalled_replies = bus->CreateReader(transport::kParamBlobTopic, transport::ParamTransferQos());
+  auto requests = bus->CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
+  for (uint64_t nonce = 1; nonce <= 3; ++nonce) {
+    ParamRequest r;
+    r.set_requester("stalled-worker");
+    r.set_version(1);
+    r.set_nonce(nonce);
+    ASSERT_TRUE(requests->Write("stalled-worker", r.SerializeAsString()));
+  }
+  // Let the server start the first reply (if it has not yet, the upload below only gets easier).
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+
+  transport::TopicQos impatient = transport::ParamTransferQos();
+  impatient.max_blocking_s = 0.5;
+  auto upload = bus->CreateWriter(transport::kParamUploadTopic, impatient);
+  const std::string v2 = MakeCheckpointBlob(2, 50 * 1024, 2);
+  RawUpload u(2, 99);
+  u.chunk_bytes = 1024;
+  WriteUpload(*upload, v2, u);  // asserts that every chunk's write succeeds
+  // (The count goes up after the version is stored: wait for the count.)
+  EXPECT_TRUE(PollUntilTrue([&] { return running.server().stats().uploads_accepted == 2; }, 20.0));
+  EXPECT_EQ(running.server().latest_version(), 2);
+  EXPECT_GE(running.server().stats().replies_abandoned, 1);
 }
 
 }  // namespace
