@@ -47,7 +47,6 @@ struct RolloutWorker::Impl {
                                           config.cluster.worker().torch_threads());
     actions.resize(static_cast<size_t>(n) * schema.dims.actions);
     log_prob.resize(n);
-    values.resize(n);
     chunk_writer = data_bus.CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
     status_writer = bus.CreateWriter(transport::kStatusTopic, transport::StatusQos());
     env->Reset();
@@ -160,8 +159,9 @@ struct RolloutWorker::Impl {
     for (int t = 0; t < steps; ++t) {
       const ObsBatch obs{env->teacher_obs(), env->student_obs(), env->privileged_obs(), env->critic_obs()};
       const auto t0 = Clock::now();
-      policy->Sample(obs, n, actions.data(), log_prob.data(), values.data());
-      builder->RecordInputs(t, obs, actions.data(), log_prob.data(), values.data());
+      // No values: the learner computes them with its current critic.
+      policy->Sample(obs, n, actions.data(), log_prob.data(), /*values=*/nullptr);
+      builder->RecordInputs(t, obs, actions.data(), log_prob.data());
       const auto t1 = Clock::now();
       env->Step(actions.data());
       stats.env_seconds += Seconds(t1, Clock::now());
@@ -238,7 +238,7 @@ struct RolloutWorker::Impl {
   ChunkSchema schema;
   std::unique_ptr<ChunkBuilder> builder;
   std::unique_ptr<RmaLearner> policy;
-  std::vector<float> actions, log_prob, values;
+  std::vector<float> actions, log_prob;
   std::unique_ptr<transport::Writer> chunk_writer, status_writer;
   RolloutWorkerCounters counters;
   int64_t rejected_version = -1;

@@ -97,7 +97,6 @@ void ChunkBuilder::Begin(bool student_stats_only) {
   Resize(c.mutable_critic_obs(), rows * schema_.critic_extra_dim(), f);
   Resize(c.mutable_actions(), rows * d.actions, f);
   Resize(c.mutable_log_prob(), rows, f);
-  Resize(c.mutable_values(), rows, f);
   Resize(c.mutable_rewards(), rows, f);
   Resize(c.mutable_terminated(), rows, 1);
   Resize(c.mutable_truncated(), rows, 1);
@@ -105,8 +104,7 @@ void ChunkBuilder::Begin(bool student_stats_only) {
   for (int k = 0; k < kNumRewardTerms; ++k) c.add_reward_term_sums(0.0);
 }
 
-void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* log_prob,
-                                const float* values) {
+void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* log_prob) {
   auto& c = chunk_;
   const auto& d = schema_.dims;
   const size_t n = schema_.envs, row0 = static_cast<size_t>(t) * n, f = sizeof(float);
@@ -127,7 +125,6 @@ void ChunkBuilder::RecordInputs(int t, const ObsBatch& obs, const float* actions
   }
   copy(c.mutable_actions(), actions, d.actions);
   copy(c.mutable_log_prob(), log_prob, 1);
-  copy(c.mutable_values(), values, 1);
 }
 
 void ChunkBuilder::RecordResults(int t, const float* rewards, const uint8_t* terminated, const uint8_t* truncated,
@@ -200,7 +197,7 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
       !SizeIs(c.privileged_obs(), rows * d.privileged_obs, f, "privileged_obs", &why) ||
       !SizeIs(c.critic_obs(), rows * critic_cols, f, "critic_obs", &why) ||
       !SizeIs(c.actions(), rows * d.actions, f, "actions", &why) ||
-      !SizeIs(c.log_prob(), rows, f, "log_prob", &why) || !SizeIs(c.values(), rows, f, "values", &why) ||
+      !SizeIs(c.log_prob(), rows, f, "log_prob", &why) ||
       !SizeIs(c.rewards(), rows, f, "rewards", &why) || !SizeIs(c.terminated(), rows, 1, "terminated", &why) ||
       !SizeIs(c.truncated(), rows, 1, "truncated", &why) ||
       !SizeIs(c.final_critic_obs(), static_cast<int64_t>(c.final_index_size()) * d.critic_obs, f, "final_critic_obs",
@@ -241,8 +238,7 @@ std::string ValidateChunk(const TrajectoryChunk& c, const ChunkSchema& s, Rollou
   if (!finite(c.rewards(), "rewards") || !finite(c.actions(), "actions") || !finite(c.log_prob(), "log_prob") ||
       !finite(c.critic_obs(), "critic_obs") || !finite(c.teacher_obs(), "teacher_obs") ||
       !finite(c.privileged_obs(), "privileged_obs") || !finite(c.student_obs(), "student_obs") ||
-      !finite(c.last_critic_obs(), "last_critic_obs") || !finite(c.final_critic_obs(), "final_critic_obs") ||
-      !finite(c.values(), "values")) {
+      !finite(c.last_critic_obs(), "last_critic_obs") || !finite(c.final_critic_obs(), "final_critic_obs")) {
     return why;
   }
   const float* critic = Floats(c.critic_obs());

@@ -46,8 +46,7 @@ class ChunkBuilder {
   void Begin(bool student_stats_only = false);
   // Step t's inputs (raw observations [envs][dim] before the step) and the
   // policy's outputs for them.
-  void RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* log_prob,
-                    const float* values);
+  void RecordInputs(int t, const ObsBatch& obs, const float* actions, const float* log_prob);
   // Step t's results. final_critic: rows valid for envs whose episode ended.
   void RecordResults(int t, const float* rewards, const uint8_t* terminated, const uint8_t* truncated,
                      const float* final_critic);

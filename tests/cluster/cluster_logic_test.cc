@@ -44,11 +44,11 @@ TrajectoryChunk ZeroChunk(const ChunkSchema& s, int64_t version, uint64_t sequen
   const auto& d = s.dims;
   std::vector<float> teacher(s.envs * d.teacher_obs), student(s.envs * d.student_obs),
       privileged(s.envs * d.privileged_obs), critic(s.envs * d.critic_obs, 0.5f), actions(s.envs * d.actions),
-      lp(s.envs, -1.0f), v(s.envs), r(s.envs, 1.0f);
+      lp(s.envs, -1.0f), r(s.envs, 1.0f);
   std::vector<uint8_t> term(s.envs), trunc(s.envs);
   for (int t = 0; t < s.steps; ++t) {
     b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, actions.data(),
-                   lp.data(), v.data());
+                   lp.data());
     trunc[0] = t == 3;
     b.RecordResults(t, r.data(), term.data(), trunc.data(), critic.data());
   }
@@ -96,7 +96,7 @@ TEST(TrajectoryChunk, TheWireFormRebuildsCriticRowsAndCarriesStudentStatistics) 
   std::vector<std::vector<float>> critic_rows, student_rows;
   ChunkBuilder b(schema);
   b.Begin(/*student_stats_only=*/true);
-  std::vector<float> a(n * d.actions), lp(n), v(n), r(n);
+  std::vector<float> a(n * d.actions), lp(n), r(n);
   std::vector<uint8_t> flags(n);
   for (int t = 0; t < schema.steps; ++t) {
     auto teacher = random(n * d.teacher_obs), privileged = random(n * d.privileged_obs), student = random(n * d.student_obs),
@@ -113,7 +113,7 @@ TEST(TrajectoryChunk, TheWireFormRebuildsCriticRowsAndCarriesStudentStatistics) 
     critic_rows.push_back(critic);
     student_rows.push_back(student);
     b.RecordInputs(t, ObsBatch{teacher.data(), student.data(), privileged.data(), critic.data()}, a.data(),
-                   lp.data(), v.data());
+                   lp.data());
     b.RecordResults(t, r.data(), flags.data(), flags.data(), critic.data());
   }
   b.RecordLast(critic_rows.back().data());
