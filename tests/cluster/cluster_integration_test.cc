@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <thread>
 
@@ -23,6 +24,7 @@
 #include "heft/robot/robot_model.h"
 #include "heft/sim/observation_layout.h"
 #include "heft/transport/dds_bus.h"
+#include "heft/tensorboard.pb.h"
 #include "heft/transport/topics.h"
 #include "tests/cluster/cluster_test_util.h"
 #include "tests/cluster/status_watcher.h"
@@ -167,6 +169,89 @@ TEST_F(ClusterIntegration, TrainsOnLoopbackAccountsForEveryChunkAndRejectsBadOne
   EXPECT_EQ(cluster.learner().exit_code(), 0);
   EXPECT_TRUE(fs::exists(dir_.File("run/learner_result.txt")));
   EXPECT_FALSE(fs::is_empty(dir_.File("run/tensorboard/teacher")));
+  cluster.StopAll();
+}
+
+// key=value lines of learner_result.txt.
+std::map<std::string, std::string> ReadResult(const std::string& path) {
+  std::map<std::string, std::string> kv;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto eq = line.find('=');
+    if (eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
+  }
+  return kv;
+}
+
+// The largest step of any event in the TensorBoard files under `dir` (their
+// TFRecord framing walked; -1 if none parse).
+int64_t LastTensorBoardStep(const std::string& dir) {
+  int64_t last = -1;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    std::ifstream in(e.path(), std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    size_t pos = 0;
+    while (pos + 12 <= bytes.size()) {
+      uint64_t len = 0;
+      for (int i = 0; i < 8; ++i) len |= static_cast<uint64_t>(static_cast<uint8_t>(bytes[pos + i])) << (8 * i);
+      if (pos + 12 + len + 4 > bytes.size()) break;  // a record cut short: not written out
+      tensorboard::Event event;
+      if (event.ParseFromArray(bytes.data() + pos + 12, static_cast<int>(len))) last = std::max(last, event.step());
+      pos += 12 + len + 4;
+    }
+  }
+  return last;
+}
+
+// The learner leaves without deleting its DDS entities (std::_Exit in
+// services/learner/main.cc: Cyclone 0.10.2 can deadlock deleting its full
+// trajectory reader while workers still write). Stopped three times while
+// the workers stream, it must still leave its final checkpoint, its last
+// heartbeat, its TensorBoard scalars and its result, all of the same last
+// update, and the param_server must hold that version.
+TEST_F(ClusterIntegration, ALearnerStoppedWhileWorkersStreamLosesNoCheckpointHeartbeatOrTensorBoardWrite) {
+  const int domain = 78;
+  const std::string path = WriteConfig(domain, 1000);
+  auto bus = transport::MakeDdsBus(domain);
+  StatusWatcher watch(*bus);
+  LocalCluster cluster(Options(path));
+  cluster.StartAll();
+  int64_t resume_from = 0;
+  for (int round = 0; round < 3; ++round) {
+    SCOPED_TRACE("round " + std::to_string(round));
+    ASSERT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return Iteration(w) >= resume_from + 2; }, 180))
+        << "learner log: " << cluster.learner().log_path();
+    const uint64_t incarnation = watch.Get("learner").incarnation();
+    const std::string result_path = dir_.File("run/learner_result.txt");
+    fs::remove(result_path);
+    cluster.learner().Signal(SIGTERM);  // the workers keep writing
+    ASSERT_TRUE(cluster.learner().Wait(60)) << "the learner did not exit: " << cluster.learner().log_path();
+    EXPECT_EQ(cluster.learner().exit_code(), 0);
+
+    auto result = ReadResult(result_path);
+    ASSERT_TRUE(result.count("version") && result.count("iterations") && result.count("frames")) << result_path;
+    const int64_t version = std::stoll(result["version"]), iterations = std::stoll(result["iterations"]),
+                  frames = std::stoll(result["frames"]);
+    // The last heartbeat of that incarnation: stopped, at the result's version.
+    EXPECT_TRUE(watch.WaitFor([&](StatusWatcher& w) {
+      const auto l = w.Get("learner");
+      return l.incarnation() == incarnation && l.state() == "stopped" && l.version() == version;
+    }, 20)) << "last learner beat: " << watch.Get("learner").DebugString();
+    // The local checkpoint of the last update, whole.
+    const std::string ckpt = CheckpointPath(dir_.File("run/checkpoints"), config::TrainConfig::TEACHER, iterations);
+    ASSERT_TRUE(fs::exists(ckpt)) << ckpt;
+    const Checkpoint c = ReadCheckpoint(ckpt);
+    EXPECT_EQ(c.manifest.version(), version);
+    EXPECT_EQ(c.manifest.frames(), frames);
+    // TensorBoard has the last update's scalars (step = frames).
+    EXPECT_EQ(LastTensorBoardStep(dir_.File("run/tensorboard/teacher")), frames);
+    // The param_server stores it.
+    EXPECT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return w.Get("param_server").version() == version; }, 20));
+
+    resume_from = iterations;
+    cluster.StartLearner();
+  }
   cluster.StopAll();
 }
 
