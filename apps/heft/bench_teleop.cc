@@ -44,13 +44,7 @@ std::string ExportPaperStudent(const RobotModel& robot, const config::EnvConfig&
                                const std::string& out) {
   const config::TrainConfig train = LoadTrainConfig(train_path);
   const auto layouts = BuildObsLayouts(env, robot.num_joints(), robot.num_keypoints());
-  LearnerDims dims;
-  dims.teacher_obs = layouts.teacher.dim();
-  dims.student_obs = layouts.student.dim();
-  dims.privileged_obs = layouts.privileged.dim();
-  dims.critic_obs = layouts.critic.dim();
-  dims.actions = robot.num_joints();
-  RmaLearner learner(train.network(), train.ppo(), dims, 1, 1, 1);
+  RmaLearner learner(train.network(), train.ppo(), LearnerDimsFor(layouts, robot.num_joints()), 1, 1, 1);
   learner.SetPhase(config::TrainConfig::ADAPTER);
   config::CheckpointManifest manifest;
   manifest.set_robot(robot.name());
