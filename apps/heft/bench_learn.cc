@@ -214,7 +214,15 @@ int BenchLearn(const BenchLearnOptions& o) {
     std::string line;
     int rows = 0;
     while (std::getline(in, line)) {
-      if (line.empty() || line[0] == 'f') continue;  // the header
+      if (!line.empty() && line[0] == 'f') {  // the header
+        const bool masked_columns = line.find(",masked_success") != std::string::npos;
+        if (masked_columns != masked_pass) {
+          ThrowError("{}: header '{}': the curve was written {} --mask-privileged; resume it the same way", curve_path,
+                     line, masked_columns ? "with" : "without");
+        }
+        continue;
+      }
+      if (line.empty()) continue;
       long long frames = 0;
       double cpu = 0, row_minutes = 0, survival = 0, success = 0;
       if (std::sscanf(line.c_str(), "%lld,%lf,%lf,%lf,%lf", &frames, &cpu, &row_minutes, &survival, &success) != 5) {

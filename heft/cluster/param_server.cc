@@ -83,11 +83,17 @@ ParamServer::~ParamServer() {
   receiver_.join();
 }
 
+ParamServerStats ParamServer::stats() const {
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  return stats_;
+}
+
 void ParamServer::ReceiveLoop() {
   // Room for one whole upload of the largest size accepted (and at least one chunk).
   const uint64_t max_queued_bytes = std::max<uint64_t>(config_.max_upload_bytes(), config_.chunk_bytes());
   // Queues one sample, waiting while its queue is full (back-pressure then reaches the writer).
   auto push = [&](bool is_upload, transport::Sample&& sample) {
+    const auto arrived = Clock::now();
     std::unique_lock<std::mutex> lock(queue_mu_);
     const uint64_t bytes = sample.payload.size();
     queue_cv_.wait(lock, [&] {
@@ -97,20 +103,20 @@ void ParamServer::ReceiveLoop() {
     if (stop_receiving_) return false;
     if (is_upload) {
       upload_queue_bytes_ += bytes;
-      upload_queue_.push_back(std::move(sample));
+      upload_queue_.push_back({std::move(sample), arrived});
     } else {
-      request_queue_.push_back(std::move(sample));
+      request_queue_.push_back({std::move(sample), arrived});
     }
     queue_cv_.notify_all();
     return true;
   };
-  transport::Sample sample;
-  while (true) {
-    {
-      std::lock_guard<std::mutex> lock(queue_mu_);
-      if (stop_receiving_) return;
-    }
-    try {
+  try {
+    transport::Sample sample;
+    while (true) {
+      {
+        std::lock_guard<std::mutex> lock(queue_mu_);
+        if (stop_receiving_) return;
+      }
       bool took = false;
       if (upload_reader_->Take(&sample, 0)) {
         if (!push(/*is_upload=*/true, std::move(sample))) return;
@@ -123,24 +129,26 @@ void ParamServer::ReceiveLoop() {
       if (!took && upload_reader_->Take(&sample, kWaitSliceS)) {
         if (!push(/*is_upload=*/true, std::move(sample))) return;
       }
-    } catch (const Error& e) {
-      // A middleware failure: logged, and the loop goes on (Poll keeps serving what was queued).
-      GetLogger(kLogger)->error("{}: receive thread: {}", id(), e.what());
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
+  } catch (...) {
+    // A middleware failure: Poll rethrows it (the service then exits and is restarted).
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    receive_error_ = std::current_exception();
+    queue_cv_.notify_all();
   }
 }
 
-bool ParamServer::NextQueued(double timeout_s, std::optional<transport::Sample>* upload,
-                             std::optional<transport::Sample>* request) {
+bool ParamServer::NextQueued(double timeout_s, int max_uploads, std::vector<Queued>* uploads,
+                             std::optional<Queued>* request) {
   std::unique_lock<std::mutex> lock(queue_mu_);
-  if (!queue_cv_.wait_for(lock, std::chrono::duration<double>(std::max(0.0, timeout_s)),
-                          [&] { return !upload_queue_.empty() || !request_queue_.empty(); })) {
-    return false;
-  }
-  if (!upload_queue_.empty()) {
-    upload_queue_bytes_ -= upload_queue_.front().payload.size();
-    *upload = std::move(upload_queue_.front());
+  const bool any = queue_cv_.wait_for(lock, std::chrono::duration<double>(std::max(0.0, timeout_s)), [&] {
+    return !upload_queue_.empty() || !request_queue_.empty() || receive_error_ != nullptr;
+  });
+  if (receive_error_ != nullptr) std::rethrow_exception(receive_error_);
+  if (!any) return false;
+  while (!upload_queue_.empty() && static_cast<int>(uploads->size()) < max_uploads) {
+    upload_queue_bytes_ -= upload_queue_.front().sample.payload.size();
+    uploads->push_back(std::move(upload_queue_.front()));
     upload_queue_.pop_front();
   }
   if (!request_queue_.empty()) {
@@ -151,35 +159,33 @@ bool ParamServer::NextQueued(double timeout_s, std::optional<transport::Sample>*
   return true;
 }
 
-ParamServerStats ParamServer::stats() const {
-  std::lock_guard<std::mutex> lock(stats_mu_);
-  return stats_;
-}
-
 int ParamServer::Poll(double timeout_s) {
   const auto deadline = Clock::now() + Seconds(std::max(0.0, timeout_s));
   int handled = 0;
   while (handled < kMaxMessagesPerPoll) {
-    // One from each queue in turn: a long upload does not starve requests, nor the reverse.
+    // Every queued upload chunk, then one request: uploads never wait behind a queue of requests
+    // (each reply may be held up to max_blocking_s), and requests are still served in turn.
     const double left_s = handled > 0 ? 0.0 : std::chrono::duration<double>(deadline - Clock::now()).count();
-    std::optional<transport::Sample> upload, request;
-    if (!NextQueued(left_s, &upload, &request)) break;
-    if (upload) {
-      HandleUploadChunk(*upload);
+    std::vector<Queued> uploads;
+    std::optional<Queued> request;
+    if (!NextQueued(left_s, kMaxMessagesPerPoll - handled, &uploads, &request)) break;
+    for (const Queued& u : uploads) {
+      HandleUploadChunk(u.sample, u.arrived);
       ++handled;
     }
     if (request) {
-      HandleRequest(*request);
+      HandleRequest(request->sample);
       ++handled;
     }
   }
-  // An upload whose next chunks already wait in the queue (behind a held-up reply) is not idle.
-  bool uploads_queued = false;
+  // Everything that arrived before the oldest queued chunk has been handled: an upload idle
+  // past the timeout before then is idle, whatever waits in the queue.
+  Clock::time_point seen_until = Clock::now();
   {
     std::lock_guard<std::mutex> lock(queue_mu_);
-    uploads_queued = !upload_queue_.empty();
+    if (!upload_queue_.empty()) seen_until = upload_queue_.front().arrived;
   }
-  if (!uploads_queued) ExpireUploads();
+  ExpireUploads(seen_until);
   {
     std::lock_guard<std::mutex> lock(stats_mu_);
     stats_.uploads_pending =
@@ -193,7 +199,7 @@ void ParamServer::Run(const std::atomic<bool>& stop) {
   while (!stop.load()) Poll(kRunPollS);
 }
 
-void ParamServer::HandleUploadChunk(const transport::Sample& sample) {
+void ParamServer::HandleUploadChunk(const transport::Sample& sample, Clock::time_point arrived) {
   ParamChunk chunk;
   if (!chunk.ParseFromString(sample.payload)) {
     std::lock_guard<std::mutex> lock(stats_mu_);
@@ -203,7 +209,7 @@ void ParamServer::HandleUploadChunk(const transport::Sample& sample) {
     return;
   }
   const UploadKey key{chunk.version(), chunk.nonce()};
-  const auto now = Clock::now();
+  const auto now = arrived;
   auto it = uploads_.find(key);
   if (it != uploads_.end() && it->second.rejected) {
     // The rest of an upload already refused: drop quietly; forget it once all its chunks passed.
@@ -327,8 +333,7 @@ void ParamServer::ForgetOldestRejected() {
   uploads_.erase(*oldest);
 }
 
-void ParamServer::ExpireUploads() {
-  const auto now = Clock::now();
+void ParamServer::ExpireUploads(Clock::time_point now) {
   const auto timeout = Seconds(config_.upload_timeout_s());
   for (auto it = uploads_.begin(); it != uploads_.end();) {
     PendingUpload& u = it->second;

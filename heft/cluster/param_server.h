@@ -24,6 +24,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <exception>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -31,6 +32,7 @@
 #include <string>
 #include <thread>
 #include <utility>
+#include <vector>
 
 #include "heft/cluster.pb.h"
 #include "heft/cluster/param_store.h"
@@ -75,14 +77,18 @@ class ParamServer {
   // arrived (uploads and requests, interleaved, at most a bounded number),
   // drops uploads idle past upload_timeout_s and heartbeats when due.
   // Returns the messages handled. Bad input never throws; a middleware
-  // failure does. Poll and Run belong to one thread at a time.
+  // failure does (the receive thread's too: Poll rethrows it). Poll and Run
+  // belong to one thread at a time.
   //
   // The topics are read by the server's own receive thread (started here,
   // stopped by the destructor), which never writes: it moves uploads and
-  // requests into memory queues that Poll handles. A reply held up by a
-  // requester that does not read (back-pressure, up to the blob writer's
-  // max_blocking_s) therefore never leaves the learner's uploads undrained:
-  // up to max_upload_bytes of upload chunks wait in memory meanwhile.
+  // requests into memory queues that Poll handles, each stamped with its
+  // arrival. A reply held up by a requester that does not read
+  // (back-pressure, up to the blob writer's max_blocking_s) therefore does
+  // not leave the learner's uploads undrained: up to max_upload_bytes of
+  // upload chunks wait in memory meanwhile (past that, the learner meets
+  // back-pressure again). Idle uploads expire by arrival times, so a chunk
+  // that waited in the queue does not make its upload look idle.
   int Poll(double timeout_s);
   // Polls until `stop` is set (checked at least every 0.1 s between messages).
   void Run(const std::atomic<bool>& stop);
@@ -111,16 +117,21 @@ class ParamServer {
 
   // The receive thread: Take from both readers into the queues.
   void ReceiveLoop();
-  // Waits up to timeout_s for a queued message; pops one upload chunk and/or
-  // one request (either may be left empty). False if none came in time.
-  bool NextQueued(double timeout_s, std::optional<transport::Sample>* upload,
-                  std::optional<transport::Sample>* request);
-  void HandleUploadChunk(const transport::Sample& sample);
+  struct Queued {
+    transport::Sample sample;
+    std::chrono::steady_clock::time_point arrived;
+  };
+  // Waits up to timeout_s for a queued message; pops every queued upload
+  // chunk (up to `max_uploads`) and one request. False if none came in time.
+  // Rethrows a failure of the receive thread.
+  bool NextQueued(double timeout_s, int max_uploads, std::vector<Queued>* uploads, std::optional<Queued>* request);
+  void HandleUploadChunk(const transport::Sample& sample, std::chrono::steady_clock::time_point arrived);
   void CompleteUpload(const UploadKey& key, PendingUpload* upload);
   void RejectUpload(const UploadKey& key, PendingUpload* upload, const std::string& reason);
   // Forgets the oldest rejected upload once a fixed number (64) are remembered.
   void ForgetOldestRejected();
-  void ExpireUploads();
+  // Drops uploads with no chunk arrived in the upload_timeout_s before `now`.
+  void ExpireUploads(std::chrono::steady_clock::time_point now);
   void HandleRequest(const transport::Sample& sample);
   void SendError(const ParamRequest& request, const std::string& error);
   void Announce(int64_t version, uint64_t size_bytes, uint32_t crc32, const config::CheckpointManifest& manifest);
@@ -144,9 +155,10 @@ class ParamServer {
   // Filled by receiver_, drained by Poll; guarded by queue_mu_.
   std::mutex queue_mu_;
   std::condition_variable queue_cv_;
-  std::deque<transport::Sample> upload_queue_, request_queue_;
+  std::deque<Queued> upload_queue_, request_queue_;
   uint64_t upload_queue_bytes_ = 0;
   bool stop_receiving_ = false;
+  std::exception_ptr receive_error_;  // the receive thread's failure, for Poll to rethrow
   std::thread receiver_;
 
   mutable std::mutex stats_mu_;

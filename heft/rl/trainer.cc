@@ -80,7 +80,18 @@ void CheckCheckpointMatches(const config::CheckpointManifest& m, const RobotMode
   if (m.num_joints() != num_joints) {
     ThrowError("{}: checkpoint is for {} joints, the config's robot has {}", path, m.num_joints(), num_joints);
   }
-  if (env != nullptr) CheckActionConfigMatches(m.config().env_config().action(), env->action(), path);
+  if (env != nullptr) {
+    CheckActionConfigMatches(m.config().env_config().action(), env->action(), path);
+    // The latent a later phase regresses, or a resumed phase goes on with, is
+    // the checkpoint encoder's: it must see the same inputs.
+    const auto& trained = m.config().env_config().observation().encoder_hidden_blocks();
+    const auto& now = env->observation().encoder_hidden_blocks();
+    if (!std::equal(trained.begin(), trained.end(), now.begin(), now.end())) {
+      ThrowError("{}: field config.env_config.observation.encoder_hidden_blocks: the checkpoint's encoder was trained "
+                 "with [{}] hidden, the config hides [{}]",
+                 path, fmt::join(trained, ", "), fmt::join(now, ", "));
+    }
+  }
 }
 
 TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {

@@ -40,16 +40,16 @@ class WindowCaps {
   std::unordered_map<std::string, std::vector<double>> caps_;
 };
 
-// Reads a PayloadCapsFile. Throws heft::Error naming the file, field and
-// value on a missing or corrupt file, a window length other than
-// `window_s`, no robot, a robot other than `robot` (when set), a motion
-// without a name or listed twice, or a cap outside [0, 200] kg.
 // The caps file's checks that both training (LoadWindowCaps) and the
 // labeler's ValidateCapsFile (heft/wpc/caps_file.h) make: a robot named,
 // each motion named and named once. Throws heft::Error naming `source` and
 // the field.
 void CheckCapsFileRobotAndMotions(const config::PayloadCapsFile& file, const std::string& source);
 
+// Reads a PayloadCapsFile. Throws heft::Error naming the file, field and
+// value on a missing or corrupt file, a window length other than
+// `window_s`, no robot, a robot other than `robot` (when set), a motion
+// without a name or listed twice, or a cap outside [0, 200] kg.
 std::shared_ptr<WindowCaps> LoadWindowCaps(const std::string& path, double global_cap_kg, double window_s,
                                            const std::string& robot);
 

@@ -5,6 +5,7 @@
 #include <signal.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -185,9 +186,11 @@ std::map<std::string, std::string> ReadResult(const std::string& path) {
 }
 
 // The largest step of any event in the TensorBoard files under `dir` (their
-// TFRecord framing walked; -1 if none parse).
-int64_t LastTensorBoardStep(const std::string& dir) {
+// TFRecord framing walked; -1 if none parse), and the value of scalar `tag`
+// at that step (NaN if it has none there).
+std::pair<int64_t, double> LastTensorBoardStep(const std::string& dir, const std::string& tag) {
   int64_t last = -1;
+  std::map<int64_t, double> tagged;
   for (const auto& e : fs::directory_iterator(dir)) {
     std::ifstream in(e.path(), std::ios::binary);
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -197,11 +200,16 @@ int64_t LastTensorBoardStep(const std::string& dir) {
       for (int i = 0; i < 8; ++i) len |= static_cast<uint64_t>(static_cast<uint8_t>(bytes[pos + i])) << (8 * i);
       if (pos + 12 + len + 4 > bytes.size()) break;  // a record cut short: not written out
       tensorboard::Event event;
-      if (event.ParseFromArray(bytes.data() + pos + 12, static_cast<int>(len))) last = std::max(last, event.step());
+      if (event.ParseFromArray(bytes.data() + pos + 12, static_cast<int>(len))) {
+        last = std::max(last, event.step());
+        for (const auto& v : event.summary().value()) {
+          if (v.tag() == tag) tagged[event.step()] = v.simple_value();
+        }
+      }
       pos += 12 + len + 4;
     }
   }
-  return last;
+  return {last, tagged.count(last) ? tagged[last] : std::nan("")};
 }
 
 // The learner leaves without deleting its DDS entities (std::_Exit in
@@ -244,8 +252,10 @@ TEST_F(ClusterIntegration, ALearnerStoppedWhileWorkersStreamLosesNoCheckpointHea
     const Checkpoint c = ReadCheckpoint(ckpt);
     EXPECT_EQ(c.manifest.version(), version);
     EXPECT_EQ(c.manifest.frames(), frames);
-    // TensorBoard has the last update's scalars (step = frames).
-    EXPECT_EQ(LastTensorBoardStep(dir_.File("run/tensorboard/teacher")), frames);
+    // TensorBoard has the last update's scalars (step = frames), its version among them.
+    const auto [step, tb_version] = LastTensorBoardStep(dir_.File("run/tensorboard/teacher"), "cluster/version");
+    EXPECT_EQ(step, frames);
+    EXPECT_EQ(tb_version, static_cast<double>(version));
     // The param_server stores it.
     EXPECT_TRUE(watch.WaitFor([&](StatusWatcher& w) { return w.Get("param_server").version() == version; }, 20));
 

@@ -185,6 +185,23 @@ TEST(TrajectoryChunk, ConfigFingerprintIgnoresPerWorkerFieldsOnly) {
   EXPECT_NE(ConfigFingerprint(ec, *robot), base);
 }
 
+// Workers and the learner build their learners from the chunk schema's dims:
+// the encoder's hidden inputs travel with them, and the config fingerprint
+// tells a worker of another mask apart.
+TEST(TrajectoryChunk, TheSchemaCarriesTheEncodersHiddenInputs) {
+  TempDir dir;
+  const auto config = testing::TinyCluster(dir.path(), 1);
+  auto ec = config.train.env_config();
+  auto robot = RobotModel::Load(ec.robot());
+  const std::string base = ConfigFingerprint(ec, *robot);
+  ec.mutable_observation()->add_encoder_hidden_blocks("root_lin_vel");
+  const auto layouts = BuildObsLayouts(ec, robot->num_joints(), robot->num_keypoints());
+  const int offset = layouts.privileged.Get("root_lin_vel").offset;
+  EXPECT_EQ(MakeChunkSchema(ec, *robot, layouts, 8, 4).dims.encoder_hidden_inputs,
+            (std::vector<int>{offset, offset + 1, offset + 2}));
+  EXPECT_NE(ConfigFingerprint(ec, *robot), base);
+}
+
 // param_server and learner on threads, chunks sent by hand.
 class LearnerOverMemoryBus : public ::testing::Test {
  protected:

@@ -1,8 +1,9 @@
 // The param_server over Cyclone DDS on loopback, against a requester that
 // is a real, SIGSTOPped process: this test binary again with
 // HEFT_STALLED_REQUESTER=<domain>, running ParamServerPeer only. It asks for
-// the latest version three times and stops itself before it reads a byte,
-// so it acknowledges nothing and each reply holds the server's blob writer
+// the latest version three times, takes the first reply chunk (so the
+// server is replying) and stops itself with the rest unread: it
+// acknowledges nothing more, and each reply holds the server's blob writer
 // for its max_blocking_s.
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -51,10 +52,11 @@ TEST(ParamServerPeer, AsksThreeTimesThenStopsItself) {
     r.set_nonce(nonce);
     ASSERT_TRUE(requests->Write("stalled-worker", r.SerializeAsString()));
   }
-  // Time for the requests to reach the server (Cyclone sends them from its own threads).
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  // The server has started replying once a first chunk is here; then stop, with the rest unread.
+  transport::Sample first;
+  ASSERT_TRUE(replies->Take(&first, 15.0)) << "no reply from the param_server";
   ::raise(SIGSTOP);
-  // Continued only to be killed; exits by itself if its parent is gone.
+  // Only a SIGCONT (never sent: the parent kills it) would get here.
   std::this_thread::sleep_for(std::chrono::seconds(30));
 }
 
@@ -118,8 +120,6 @@ TEST(ParamServerOverDds, ASigstoppedRequesterDoesNotHoldOffTheLearnersUpload) {
 
   StalledRequester stalled;
   ASSERT_TRUE(stalled.WaitStopped(30.0)) << "the requester did not send its requests and stop";
-  // Let the server start the first held-up reply (had it not, the upload below would only be easier).
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
 
   // The learner's upload of version 2 in 200 chunks, from a writer that gives up after 0.5 s of back-pressure.
   transport::TopicQos impatient = transport::ParamTransferQos();

@@ -197,6 +197,27 @@ TEST(Train, ACheckpointIsRefusedUnderAnotherActionMapping) {
   EXPECT_NE(msg.find("field action"), std::string::npos) << msg;
 }
 
+// The mask is in the learner's dims (and so in every learner built from a
+// config), and a phase refuses a checkpoint whose encoder saw other inputs.
+TEST(Train, EncoderHiddenBlocksReachTheLearnerAndACheckpointIsRefusedUnderOthers) {
+  auto env = DefaultEnvConfig(testing::RobotSpec("g1"));
+  env.mutable_observation()->add_encoder_hidden_blocks("root_pos_error");
+  const auto layouts = BuildObsLayouts(env, 29, 13);
+  const int offset = layouts.privileged.Get("root_pos_error").offset;
+  EXPECT_EQ(LearnerDimsFor(layouts, 29).encoder_hidden_inputs, (std::vector<int>{offset, offset + 1, offset + 2}));
+
+  testing::TempDir dir;
+  auto c = Tiny(dir.File("run"));
+  ASSERT_FALSE(Train(c).checkpoint.empty());
+  c.mutable_env_config()->mutable_observation()->add_encoder_hidden_blocks("root_pos_error");
+  std::string msg = ErrorOf([&] { Train(c); });
+  EXPECT_NE(msg.find("field config.env_config.observation.encoder_hidden_blocks"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("trained with [] hidden, the config hides [root_pos_error]"), std::string::npos) << msg;
+  c.set_phase(config::TrainConfig::ADAPTER);
+  msg = ErrorOf([&] { Train(c); });
+  EXPECT_NE(msg.find("encoder_hidden_blocks"), std::string::npos) << msg;
+}
+
 TEST(Train, ResumesFromItsLatestCheckpointAndRejectsAChangedLayout) {
   testing::TempDir dir;
   auto c = Tiny(dir.File("run"));
