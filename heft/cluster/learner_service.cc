@@ -159,6 +159,7 @@ struct LearnerService::Impl {
     progress = TrainingProgress(config.train, frames, 0, 0.0, start_progress);
     // The first version of this run: the same weights, this run's phase.
     Publish();
+    first_version = version;
     state = "training";
     return true;
   }
@@ -363,6 +364,24 @@ struct LearnerService::Impl {
                  config.cluster.learner().max_policy_lag());
       return true;
     }
+    if (chunk.student_acted() != learner->acting_student() && chunk.policy_version() < first_version) {
+      // Acted with a version from before this run (another phase's actor): stale, not bad input.
+      count_lag();
+      ++counters.chunks_dropped_lag;
+      log->debug("dropped chunk {} of {}: acted by the previous phase's actor (version {} < {})", chunk.sequence(),
+                 chunk.worker_id(), chunk.policy_version(), first_version);
+      return true;
+    }
+    if (chunk.student_acted() != learner->acting_student()) {
+      auto actor = [](bool student) { return student ? "student" : "teacher"; };
+      Reject(fmt::format("field student_acted: {}: the {} acted, but this learner's {} phase (ppo.adapter_rollout {}) "
+                         "trains on the {}'s actions",
+                         chunk.student_acted(), actor(chunk.student_acted()), PhaseName(config.train.phase()),
+                         config::PpoConfig::AdapterRollout_Name(config.train.ppo().adapter_rollout()),
+                         actor(learner->acting_student())),
+             chunk.worker_id());
+      return true;
+    }
     try {
       learner->AddSegment(learner->segment_columns(), seg);
     } catch (const Error& e) {
@@ -528,6 +547,7 @@ struct LearnerService::Impl {
   double lag_sum = 0;
   int64_t lag_count = 0;
   int64_t version = 0, iteration = 0, frames = 0, start_iteration = 0, start_frames = 0;
+  int64_t first_version = 0;  // the first version this run published
   double progress = 0, start_progress = 0;
   std::string latest_blob;
   bool param_server_seen = false;

@@ -174,6 +174,7 @@ struct RolloutWorker::Impl {
     c.set_incarnation(identity.incarnation());
     c.set_sequence(static_cast<uint64_t>(counters.chunks_sent));
     c.set_policy_version(counters.version);
+    c.set_student_acted(policy->acting_student());
     c.set_finished_episodes(stats.finished);
     c.set_terminated_episodes(stats.terminated);
     c.set_finished_return_sum(stats.return_sum);

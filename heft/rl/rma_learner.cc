@@ -374,6 +374,7 @@ RmaLearner::~RmaLearner() = default;
 
 const LearnerDims& RmaLearner::dims() const { return impl_->dims; }
 config::TrainConfig::Phase RmaLearner::phase() const { return impl_->phase; }
+bool RmaLearner::acting_student() const { return impl_->acting_student(); }
 
 void RmaLearner::SetPhase(config::TrainConfig::Phase phase) {
   auto& im = *impl_;

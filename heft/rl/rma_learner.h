@@ -98,6 +98,9 @@ class RmaLearner {
   // used (decoupled_off_policy; empty otherwise), time-major.
   std::vector<float> OffPolicyWeightsForTesting() const;
   config::TrainConfig::Phase phase() const;
+  // True when the student actor acts (Act, Sample): STUDENT, or ADAPTER with
+  // ppo.adapter_rollout STUDENT_ACTS; else the teacher.
+  bool acting_student() const;
   const LearnerDims& dims() const;
 
   // Samples actions [num_envs][actions] from the phase's acting policy

@@ -297,6 +297,23 @@ TEST_F(LearnerOverMemoryBus, BadChunksAreRejectedCountedAndTheLearnerKeepsServin
   EXPECT_EQ(c.chunks_accepted, 2);
 }
 
+// A worker whose ppo.adapter_rollout differs from the learner's acts with
+// the other actor: its chunks' log-probabilities are not the ones this
+// learner's PPO ratio needs.
+TEST_F(LearnerOverMemoryBus, AChunkActedByTheOtherActorIsRejectedNamingTheField) {
+  auto student_acted = ZeroChunk(schema_, 1);
+  student_acted.set_student_acted(true);  // this learner is a TEACHER-phase one
+  Send(student_acted.SerializeAsString());
+  const auto& c = learner_->counters();
+  EXPECT_EQ(c.chunks_rejected, 1);
+  EXPECT_EQ(c.chunks_accepted, 0);
+  ASSERT_EQ(c.rejected_by_reason.size(), 1u);
+  EXPECT_NE(c.rejected_by_reason.begin()->first.find("student_acted"), std::string::npos)
+      << c.rejected_by_reason.begin()->first;
+  Send(ZeroChunk(schema_, 1).SerializeAsString());  // teacher-acted: used
+  EXPECT_EQ(c.chunks_accepted, 1);
+}
+
 TEST(ClusterOverMemoryBus, WorkersAndLearnerTrainAndEveryChunkIsAccountedFor) {
   TempDir dir;
   auto config = testing::TinyCluster(dir.path(), 3);
