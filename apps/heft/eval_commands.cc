@@ -43,7 +43,14 @@ int EvalCommand(const EvalOptions& o) {
   const std::vector<double> loads = ParsePayloadGrid(o.payload);
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
   const std::string splits = o.splits.empty() ? SourcePath("runs/" + o.robot + "/splits") : o.splits;
-  const EvalSplit split = ResolveEvalSplit(o.motions, splits);
+  EvalSplit split = ResolveEvalSplit(o.motions, splits);
+  if (!o.split_name.empty()) {
+    if (o.split_name.find_first_of(" \t\n/,|") != std::string::npos) {
+      ThrowError("--split-name '{}': expected a name without spaces, '/', ',' or '|' (it names CSV rows and "
+                 "directories)", o.split_name);
+    }
+    split.name = o.split_name;
+  }
   auto policy = LoadEvalPolicy(o.policy, *robot, o.threads, o.mask_privileged);
   auto motions = LoadEvalSplit(split, *robot);
   if (o.rollouts > 1 && !o.noise && !o.randomize) {

@@ -18,6 +18,7 @@ struct EvalOptions {
   double segment_s = 0;
   std::string out;          // default runs/eval/<label>_<split>
   std::string label;        // default: the policy file's stem
+  std::string split_name;   // the split's name in tables (default: --motions's name or the library's folder)
   int threads = 2;
   bool noise = false;
   bool randomize = false;

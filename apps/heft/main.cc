@@ -175,6 +175,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   eval_cmd->add_option("--out", eval.out, "Output directory (default runs/eval/<label>_<split>)");
   eval_cmd->add_option("--label", eval.label, "Policy name in tables and plots (default: the file's stem)");
+  eval_cmd->add_option("--split-name", eval.split_name,
+                       "The split's name in tables and plots (default: --motions's name or the library's folder)");
   eval_cmd->add_option("--threads", eval.threads, "Simulation (and torch) threads")->capture_default_str();
   eval_cmd->add_flag("--noise", eval.noise, "Keep observation noise on");
   eval_cmd->add_flag("--randomize", eval.randomize, "Keep domain randomization on");
