@@ -44,15 +44,14 @@ int EvalCommand(const EvalOptions& o) {
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
   const std::string splits = o.splits.empty() ? SourcePath("runs/" + o.robot + "/splits") : o.splits;
   EvalSplit split = ResolveEvalSplit(o.motions, splits);
-  if (!o.split_name.empty()) {
-    if (o.split_name.find_first_of(" \t\n/,|") != std::string::npos) {
-      ThrowError("--split-name '{}': expected a name without spaces, '/', ',' or '|' (it names CSV rows and "
-                 "directories)", o.split_name);
-    }
-    split.name = o.split_name;
+  if (!o.split_name.empty() && o.split_name.find_first_of(" \t\r\n/,|\"") != std::string::npos) {
+    ThrowError("--split-name '{}': expected a name without spaces, quotes, '/', ',' or '|' (it names CSV rows and "
+               "directories)", o.split_name);
   }
   auto policy = LoadEvalPolicy(o.policy, *robot, o.threads, o.mask_privileged);
+  // The split's checks go by what --motions names; --split-name only renames it in the reports.
   auto motions = LoadEvalSplit(split, *robot);
+  if (!o.split_name.empty()) split.name = o.split_name;
   if (o.rollouts > 1 && !o.noise && !o.randomize) {
     log->warn("--rollouts {} without --noise or --randomize: the simulation is deterministic, so a segment's "
               "rollouts are identical", o.rollouts);

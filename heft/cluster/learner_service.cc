@@ -364,6 +364,11 @@ struct LearnerService::Impl {
                  config.cluster.learner().max_policy_lag());
       return true;
     }
+    if (!chunk.has_student_acted()) {
+      Reject("field student_acted: missing (a worker older than this learner: a cluster upgrades together)",
+             chunk.worker_id());
+      return true;
+    }
     if (chunk.student_acted() != learner->acting_student() && chunk.policy_version() < first_version) {
       // Acted with a version from before this run (another phase's actor): stale, not bad input.
       count_lag();

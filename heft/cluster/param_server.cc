@@ -151,7 +151,7 @@ bool ParamServer::NextQueued(double timeout_s, int max_uploads, std::vector<Queu
     uploads->push_back(std::move(upload_queue_.front()));
     upload_queue_.pop_front();
   }
-  if (!request_queue_.empty()) {
+  if (!request_queue_.empty() && static_cast<int>(uploads->size()) < max_uploads) {
     *request = std::move(request_queue_.front());
     request_queue_.pop_front();
   }

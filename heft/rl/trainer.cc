@@ -84,9 +84,14 @@ void CheckCheckpointMatches(const config::CheckpointManifest& m, const RobotMode
     CheckActionConfigMatches(m.config().env_config().action(), env->action(), path);
     // The latent a later phase regresses, or a resumed phase goes on with, is
     // the checkpoint encoder's: it must see the same inputs.
-    const auto& trained = m.config().env_config().observation().encoder_hidden_blocks();
-    const auto& now = env->observation().encoder_hidden_blocks();
-    if (!std::equal(trained.begin(), trained.end(), now.begin(), now.end())) {
+    // (A set of blocks: the order they are listed in does not matter.)
+    std::vector<std::string> trained(m.config().env_config().observation().encoder_hidden_blocks().begin(),
+                                     m.config().env_config().observation().encoder_hidden_blocks().end());
+    std::vector<std::string> now(env->observation().encoder_hidden_blocks().begin(),
+                                 env->observation().encoder_hidden_blocks().end());
+    std::sort(trained.begin(), trained.end());
+    std::sort(now.begin(), now.end());
+    if (trained != now) {
       ThrowError("{}: field config.env_config.observation.encoder_hidden_blocks: the checkpoint's encoder was trained "
                  "with [{}] hidden, the config hides [{}]",
                  path, fmt::join(trained, ", "), fmt::join(now, ", "));

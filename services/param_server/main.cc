@@ -1,7 +1,8 @@
 // param_server: keeps the learner's parameter versions on disk and serves
 // them to the cluster (heft/cluster/param_server.h).
 //   param_server --config CLUSTER.textproto [--id ID] [--store DIR] [--domain N]
-// Exits 0 on SIGINT/SIGTERM, 2 on a bad config or argument.
+// Exits 0 on SIGINT/SIGTERM, 2 on a bad config or argument or a middleware
+// failure (the server's receive thread's too; compose restarts it).
 #include <atomic>
 #include <csignal>
 #include <filesystem>

@@ -55,6 +55,7 @@ TrajectoryChunk ZeroChunk(const ChunkSchema& s, int64_t version, uint64_t sequen
   b.RecordLast(critic.data());
   auto c = b.chunk();
   c.set_worker_id("hand");
+  c.set_student_acted(false);  // a teacher-phase worker's
   c.set_incarnation(7);
   c.set_sequence(sequence);
   c.set_policy_version(version);
@@ -308,8 +309,12 @@ TEST_F(LearnerOverMemoryBus, AChunkActedByTheOtherActorIsRejectedNamingTheField)
   EXPECT_EQ(c.chunks_rejected, 1);
   EXPECT_EQ(c.chunks_accepted, 0);
   ASSERT_EQ(c.rejected_by_reason.size(), 1u);
-  EXPECT_NE(c.rejected_by_reason.begin()->first.find("student_acted"), std::string::npos)
-      << c.rejected_by_reason.begin()->first;
+  EXPECT_EQ(c.rejected_by_reason.begin()->first, "student_acted");
+  auto unsaid = ZeroChunk(schema_, 1);
+  unsaid.clear_student_acted();  // a worker from before the field
+  Send(unsaid.SerializeAsString());
+  EXPECT_EQ(c.chunks_rejected, 2);
+  EXPECT_EQ(c.rejected_by_reason.count("student_acted"), 1u);
   Send(ZeroChunk(schema_, 1).SerializeAsString());  // teacher-acted: used
   EXPECT_EQ(c.chunks_accepted, 1);
 }
