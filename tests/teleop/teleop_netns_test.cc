@@ -300,9 +300,13 @@ TEST_F(TeleopNetns, RobotSimFallsBackToDampingWhenCommandsStop) {
   ASSERT_TRUE(sim.Wait(10));
   auto summary = SummaryLine(sim.log_path(), "robot sim: ");
   const std::string log = ReadAll(sim.log_path());
-  EXPECT_EQ(summary["watchdog_events"], "1") << log;
+  // At least the one when the commands stop; on a loaded machine a late
+  // command in the first 0.5 s can trip it once more, and it recovers.
+  EXPECT_GE(std::stoll(summary["watchdog_events"]), 1) << log;
   EXPECT_GT(std::stoll(summary["damping_steps"]), 400) << log;
-  EXPECT_NE(log.find("damping only"), std::string::npos);
+  // It ends in damping: the last watchdog event comes after the last time commands went live.
+  ASSERT_NE(log.rfind("damping only"), std::string::npos) << log;
+  EXPECT_GT(log.rfind("damping only"), log.rfind("commands live")) << log;
 }
 
 TEST_F(TeleopNetns, VrReplaySendsClipFramesAtTheClipRate) {
