@@ -118,6 +118,10 @@ struct RolloutWorker::Impl {
       return counters.version > 0;
     }
     const std::string source = fmt::format("parameter version {}", ann->version());
+    // What the worker acts with now, put back if the new version fails half-way through its import.
+    const config::TrainConfig::Phase held_phase = policy->phase();
+    std::map<std::string, HostTensor> held;
+    if (counters.version > 0) held = policy->ExportTensors();
     try {
       const Checkpoint ckpt = ParseCheckpoint(*blob, source);
       CheckCheckpointMatches(ckpt.manifest, *robot, env->layouts(), source, &config.train.env_config());
@@ -127,6 +131,8 @@ struct RolloutWorker::Impl {
       env->SetProgress(progress);
     } catch (const Error& e) {
       // Another config's parameters: never act with them.
+      policy->SetPhase(held_phase);
+      if (!held.empty()) policy->ImportTensors(held, fmt::format("version {} (kept)", counters.version));
       log->error("{}: {}", identity.id(), e.what());
       rejected_version = ann->version();
       state = "incompatible parameters";
