@@ -105,7 +105,18 @@ void ParamServer::ReceiveLoop() {
       upload_queue_bytes_ += bytes;
       upload_queue_.push_back({std::move(sample), arrived});
     } else {
-      request_queue_.push_back({std::move(sample), arrived});
+      // A requester only reads the reply to its newest request (ParamClient matches the nonce):
+      // a newer one from the same requester takes the queued one's place.
+      auto same = std::find_if(request_queue_.begin(), request_queue_.end(),
+                               [&](const Queued& q) { return q.sample.key == sample.key; });
+      if (same != request_queue_.end()) {
+        same->sample = std::move(sample);
+        same->arrived = arrived;
+        std::lock_guard<std::mutex> stats_lock(stats_mu_);
+        ++stats_.requests_superseded;
+      } else {
+        request_queue_.push_back({std::move(sample), arrived});
+      }
     }
     queue_cv_.notify_all();
     return true;
@@ -466,9 +477,11 @@ void ParamServer::MaybeHeartbeat() {
   beat.set_version(store_.Latest());
   beat.set_message(fmt::format(
       "stored={} uploads_accepted={} uploads_rejected={} uploads_timed_out={} uploads_pending={} "
-      "requests_served={} requests_failed={} replies_abandoned={} bad_messages={} corrupt_files={}",
+      "requests_served={} requests_failed={} requests_superseded={} replies_abandoned={} bad_messages={} "
+      "corrupt_files={}",
       Describe(store_.Versions()), s.uploads_accepted, s.uploads_rejected, s.uploads_timed_out, s.uploads_pending,
-      s.requests_served, s.requests_failed, s.replies_abandoned, s.bad_messages, store_.corrupt_files()));
+      s.requests_served, s.requests_failed, s.requests_superseded, s.replies_abandoned, s.bad_messages,
+      store_.corrupt_files()));
   if (!status_writer_->Write(identity_.id(), beat.SerializeAsString())) {
     GetLogger(kLogger)->warn("{}: heartbeat not sent", id());
   }

@@ -54,6 +54,9 @@ struct ParamServerStats {
   int64_t uploads_timed_out = 0;  // the part of uploads_rejected that timed out
   int64_t requests_served = 0;
   int64_t requests_failed = 0;    // answered with an error chunk
+  // Dropped while queued: the same requester asked again before it was served
+  // (it reads only the reply to its newest request).
+  int64_t requests_superseded = 0;
   int64_t replies_abandoned = 0;  // back-pressure outlasted the blob writer mid-reply
   int64_t bad_messages = 0;       // payloads that are not the topic's message
   int64_t uploads_pending = 0;    // uploads being assembled now (as of the last Poll)

@@ -530,6 +530,15 @@ TEST(ParamServer, ARequesterThatDoesNotReadDoesNotHoldOffTheLearnersUpload) {
   EXPECT_TRUE(PollUntilTrue([&] { return running.server().stats().uploads_accepted == 2; }, 20.0));
   EXPECT_EQ(running.server().latest_version(), 2);
   EXPECT_GE(running.server().stats().replies_abandoned, 1);
+  // The stalled requester's three asks: one served (held up, abandoned) at a time; of those that waited
+  // behind it, a newer ask replaced an older one, so no more than two replies were ever held up.
+  auto accounted = [&] {
+    const ParamServerStats s = running.server().stats();
+    return s.replies_abandoned + s.requests_superseded + s.requests_served;
+  };
+  EXPECT_TRUE(PollUntilTrue([&] { return accounted() == 3; }, 20.0)) << accounted();
+  EXPECT_LE(running.server().stats().replies_abandoned, 2);
+  EXPECT_GE(running.server().stats().requests_superseded, 1);
 }
 
 }  // namespace
