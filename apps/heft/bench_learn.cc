@@ -239,6 +239,17 @@ int BenchLearn(const BenchLearnOptions& o) {
         }
       }
     }
+    // Which blocks the masked columns hid (a side file: the CSV keeps its columns).
+    const std::string mask_path = (fs::path(run) / "mask_privileged.txt").string();
+    if (rows > 0 && fs::exists(mask_path)) {
+      std::ifstream mask_in(mask_path);
+      std::string written;
+      std::getline(mask_in, written);
+      if (written != masked_names) {
+        ThrowError("{}: the curve's masked columns hid '{}'; --mask-privileged gives '{}'", mask_path, written,
+                   masked_names);
+      }
+    }
     if (rows > 0) {
       std::printf("resuming the learning curve of %s: %d rows, %.0f training CPU-s so far\n", curve_path.c_str(), rows,
                   cpu_offset);
@@ -256,6 +267,7 @@ int BenchLearn(const BenchLearnOptions& o) {
       fs::create_directories(run);
       std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m"
                                 << (masked_pass ? ",masked_success,masked_exy_m,masked_mpjpe_local_m" : "") << "\n";
+      std::ofstream(mask_path) << masked_names << "\n";
     }
   }
   long long last_evaluated_frames = -1;
