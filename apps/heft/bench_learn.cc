@@ -174,7 +174,11 @@ int BenchLearn(const BenchLearnOptions& o) {
     }
   }
   const bool masked_pass = !o.mask_privileged.empty();
-  const std::string masked_names = fmt::format("{}", fmt::join(o.mask_privileged, ","));
+  // A set of blocks: sorted, once each, whatever order the command line gave.
+  std::vector<std::string> mask_list(o.mask_privileged.begin(), o.mask_privileged.end());
+  std::sort(mask_list.begin(), mask_list.end());
+  mask_list.erase(std::unique(mask_list.begin(), mask_list.end()), mask_list.end());
+  const std::string masked_names = fmt::format("{}", fmt::join(mask_list, ","));
 
   std::printf("bench learn: %s teacher (%s), seed %llu, on standing + %d slow walks + %d slow turns for %s; every "
               "%s: survival on standing with %.0f kg, and on %zu held-out slow walks and turns: success, "
@@ -241,7 +245,9 @@ int BenchLearn(const BenchLearnOptions& o) {
     }
     // Which blocks the masked columns hid (a side file: the CSV keeps its columns).
     const std::string mask_path = (fs::path(run) / "mask_privileged.txt").string();
-    if (rows > 0 && fs::exists(mask_path)) {
+    if (rows > 0 && !fs::exists(mask_path)) {
+      std::ofstream(mask_path) << masked_names << "\n";  // a curve from before the side file: from now on
+    } else if (rows > 0) {
       std::ifstream mask_in(mask_path);
       std::string written;
       std::getline(mask_in, written);

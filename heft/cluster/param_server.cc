@@ -106,7 +106,8 @@ void ParamServer::ReceiveLoop() {
       upload_queue_.push_back({std::move(sample), arrived});
     } else {
       // A requester only reads the reply to its newest request (ParamClient matches the nonce):
-      // a newer one from the same requester takes the queued one's place.
+      // a newer one from the same requester takes the queued one's place. (Requesters write their
+      // requests keyed by their own id, as ParamClient does; the key is what is compared.)
       auto same = std::find_if(request_queue_.begin(), request_queue_.end(),
                                [&](const Queued& q) { return q.sample.key == sample.key; });
       if (same != request_queue_.end()) {

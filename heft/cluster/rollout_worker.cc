@@ -127,13 +127,18 @@ struct RolloutWorker::Impl {
       CheckCheckpointMatches(ckpt.manifest, *robot, env->layouts(), source, &config.train.env_config());
       policy->SetPhase(ckpt.manifest.phase());
       policy->ImportTensors(ckpt.tensors, source);
+      env->SetProgress(ckpt.manifest.progress());
       progress = ckpt.manifest.progress();
-      env->SetProgress(progress);
     } catch (const Error& e) {
       // Another config's parameters: never act with them.
-      policy->SetPhase(held_phase);
-      if (!held.empty()) policy->ImportTensors(held, fmt::format("version {} (kept)", counters.version));
       log->error("{}: {}", identity.id(), e.what());
+      try {
+        policy->SetPhase(held_phase);
+        if (!held.empty()) policy->ImportTensors(held, fmt::format("version {} (kept)", counters.version));
+      } catch (const Error& restore) {
+        log->error("{}: could not put back version {}: {}", identity.id(), counters.version, restore.what());
+        throw;
+      }
       rejected_version = ann->version();
       state = "incompatible parameters";
       return counters.version > 0;

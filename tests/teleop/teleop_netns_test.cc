@@ -303,7 +303,9 @@ TEST_F(TeleopNetns, RobotSimFallsBackToDampingWhenCommandsStop) {
   // At least the one when the commands stop; on a loaded machine a late
   // command in the first 0.5 s can trip it once more, and it recovers.
   EXPECT_GE(std::stoll(summary["watchdog_events"]), 1) << log;
+  EXPECT_LE(std::stoll(summary["watchdog_events"]), 3) << log;  // not flapping
   EXPECT_GT(std::stoll(summary["damping_steps"]), 400) << log;
+  EXPECT_GE(std::stoll(summary["commands_applied"]), 25) << log;  // PD while the commands came (~50 sent)
   // It ends in damping: the last watchdog event comes after the last time commands went live.
   ASSERT_NE(log.rfind("damping only"), std::string::npos) << log;
   EXPECT_GT(log.rfind("damping only"), log.rfind("commands live")) << log;
