@@ -190,16 +190,8 @@ int BenchLearn(const BenchLearnOptions& o) {
               o.report_frames > 0 ? fmt::format("{} frames", o.report_frames).c_str()
                                   : fmt::format("{:.0f} min", o.report_minutes).c_str(),
               o.payload_kg, held_out->size());
-  const double env_fps = MeasureEnvFps(tc.env_config(), robot, motions, o.env_seconds);
-  std::printf("env alone (%d envs, %d threads, zero actions): %.0f frames/s\n", tc.env_config().num_envs(),
-              tc.env_config().num_threads(), env_fps);
-  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s", "minutes", "frames", "cpu_s", "frames/s", "survival",
-              "success", "exy_m", "mpjpe_loc_m", "mpjpe_m");
-  if (masked_pass) std::printf("   masked %s: %9s %9s %11s", masked_names.c_str(), "success", "exy_m", "mpjpe_loc_m");
-  std::printf("\n");
   double last_survival = 0;
   EvalMetrics last_walk, last_masked;
-  const double cpu_start = CpuSeconds();
   double eval_cpu = 0;
   struct Threshold {
     double success;
@@ -276,6 +268,15 @@ int BenchLearn(const BenchLearnOptions& o) {
       std::ofstream(mask_path) << masked_names << "\n";
     }
   }
+  // After the curve's checks, so that a refused resume costs no env measurement.
+  const double env_fps = MeasureEnvFps(tc.env_config(), robot, motions, o.env_seconds);
+  std::printf("env alone (%d envs, %d threads, zero actions): %.0f frames/s\n", tc.env_config().num_envs(),
+              tc.env_config().num_threads(), env_fps);
+  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s", "minutes", "frames", "cpu_s", "frames/s", "survival",
+              "success", "exy_m", "mpjpe_loc_m", "mpjpe_m");
+  if (masked_pass) std::printf("   masked %s: %9s %9s %11s", masked_names.c_str(), "success", "exy_m", "mpjpe_loc_m");
+  std::printf("\n");
+  const double cpu_start = CpuSeconds();
   long long last_evaluated_frames = -1;
   auto evaluate = [&](const IterationReport& r) {
     if (r.checkpoint.empty() || r.frames == last_evaluated_frames) return;
