@@ -173,18 +173,6 @@ TEST_F(ClusterIntegration, TrainsOnLoopbackAccountsForEveryChunkAndRejectsBadOne
   cluster.StopAll();
 }
 
-// key=value lines of learner_result.txt.
-std::map<std::string, std::string> ReadResult(const std::string& path) {
-  std::map<std::string, std::string> kv;
-  std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto eq = line.find('=');
-    if (eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
-  }
-  return kv;
-}
-
 // The largest step of any event in the TensorBoard files under `dir` (their
 // TFRecord framing walked; -1 if none parse), and the value of scalar `tag`
 // at that step (NaN if it has none there).
@@ -237,7 +225,7 @@ TEST_F(ClusterIntegration, ALearnerStoppedWhileWorkersStreamLosesNoCheckpointHea
     ASSERT_TRUE(cluster.learner().Wait(60)) << "the learner did not exit: " << cluster.learner().log_path();
     EXPECT_EQ(cluster.learner().exit_code(), 0);
 
-    auto result = ReadResult(result_path);
+    auto result = testing::ReadResult(result_path);
     ASSERT_TRUE(result.count("version") && result.count("iterations") && result.count("frames")) << result_path;
     const int64_t version = std::stoll(result["version"]), iterations = std::stoll(result["iterations"]),
                   frames = std::stoll(result["frames"]);

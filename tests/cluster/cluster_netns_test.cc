@@ -69,17 +69,6 @@ class Namespaces {
   bool ok_ = false;
 };
 
-std::map<std::string, std::string> ReadResult(const std::string& path) {
-  std::map<std::string, std::string> kv;
-  std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto eq = line.find('=');
-    if (eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
-  }
-  return kv;
-}
-
 TEST(ClusterMultiHost, ThreeNamespacesTrainTogetherOverUnicastPeers) {
   if (::geteuid() != 0) GTEST_SKIP() << "needs root to create network namespaces";
   const std::string ip = IpBinary();
@@ -123,7 +112,7 @@ TEST(ClusterMultiHost, ThreeNamespacesTrainTogetherOverUnicastPeers) {
   // The learner exits when its budget is spent.
   ASSERT_TRUE(learner.Wait(300)) << "learner did not finish; see " << logs;
   EXPECT_EQ(learner.exit_code(), 0) << learner.Describe() << "; see " << logs;
-  const auto result = ReadResult(dir.File("run/learner_result.txt"));
+  const auto result = testing::ReadResult(dir.File("run/learner_result.txt"));
   ASSERT_FALSE(result.empty()) << "no learner_result.txt; see " << logs;
   EXPECT_EQ(result.at("iterations"), std::to_string(iterations));
   EXPECT_EQ(result.at("chunks_rejected"), "0");

@@ -3,6 +3,8 @@
 // cores, the real env, robot and learner.
 #pragma once
 
+#include <fstream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -30,6 +32,18 @@ inline std::vector<std::string> TinyTrainOverrides(const std::string& run_dir, i
           "network.latent_dim=8",
           "env_config.num_envs=8",
           "env_config.num_threads=1"};
+}
+
+// The key=value lines of a learner's learner_result.txt.
+inline std::map<std::string, std::string> ReadResult(const std::string& path) {
+  std::map<std::string, std::string> kv;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto eq = line.find('=');
+    if (eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
+  }
+  return kv;
 }
 
 // The cluster config (proto) for a run in `run_dir` on DDS domain `domain`.

@@ -7,7 +7,6 @@
 // for its max_blocking_s.
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -23,10 +22,10 @@
 #include "heft/transport/dds_bus.h"
 #include "heft/transport/topics.h"
 #include "tests/cluster/param_test_util.h"
+#include "tests/testing/spawn_self.h"
 #include "tests/testing/test_paths.h"
 #include "tests/transport/dds_test_util.h"
 
-extern char** environ;
 
 namespace heft::cluster {
 namespace {
@@ -46,11 +45,7 @@ TEST(ParamServerPeer, AsksThreeTimesThenStopsItself) {
   auto requests = bus->CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
   ASSERT_TRUE(WaitFor([&] { return requests->matched_readers() > 0 && replies->matched_writers() > 0; }, 15.0));
   for (uint64_t nonce = 1; nonce <= 3; ++nonce) {
-    ParamRequest r;
-    r.set_requester("stalled-worker");
-    r.set_version(0);
-    r.set_nonce(nonce);
-    ASSERT_TRUE(requests->Write("stalled-worker", r.SerializeAsString()));
+    ASSERT_TRUE(requests->Write("stalled-worker", testing::RequestBytes("stalled-worker", 0, nonce)));
   }
   // The server has started replying once a first chunk is here; then stop, with the rest unread.
   transport::Sample first;
@@ -63,17 +58,7 @@ TEST(ParamServerPeer, AsksThreeTimesThenStopsItself) {
 // Spawns the stalled requester and waits until it has stopped itself.
 class StalledRequester {
  public:
-  StalledRequester() {
-    std::vector<std::string> env;
-    for (char** e = environ; *e != nullptr; ++e) env.emplace_back(*e);
-    env.push_back(std::string(kPeerVariable) + "=" + std::to_string(kDomain));
-    std::vector<char*> envp;
-    for (auto& e : env) envp.push_back(e.data());
-    envp.push_back(nullptr);
-    std::string exe = "/proc/self/exe", filter = "--gtest_filter=ParamServerPeer.*", brief = "--gtest_brief=1";
-    char* argv[] = {exe.data(), filter.data(), brief.data(), nullptr};
-    if (posix_spawn(&pid_, exe.c_str(), nullptr, nullptr, argv, envp.data()) != 0) pid_ = -1;
-  }
+  StalledRequester() : pid_(testing::SpawnThisTestBinary("ParamServerPeer.*", kPeerVariable, std::to_string(kDomain))) {}
   ~StalledRequester() {
     if (pid_ > 0) {
       ::kill(pid_, SIGKILL);

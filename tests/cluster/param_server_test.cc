@@ -115,11 +115,7 @@ void WriteUpload(transport::Writer& writer, const std::string& blob, const RawUp
 std::vector<ParamChunk> RawRequest(transport::Bus& bus, ParamServer& server, int64_t version, uint64_t nonce) {
   auto requests = bus.CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
   auto replies = bus.CreateReader(transport::kParamBlobTopic, transport::ParamTransferQos());
-  ParamRequest r;
-  r.set_requester("worker-7");
-  r.set_version(version);
-  r.set_nonce(nonce);
-  EXPECT_TRUE(requests->Write("worker-7", r.SerializeAsString()));
+  EXPECT_TRUE(requests->Write("worker-7", testing::RequestBytes("worker-7", version, nonce)));
   std::vector<ParamChunk> chunks;
   PollUntil(server, [&] {
     transport::Sample s;
@@ -510,11 +506,7 @@ TEST(ParamServer, ARequesterThatDoesNotReadDoesNotHoldOffTheLearnersUpload) {
   auto stalled_replies = bus->CreateReader(transport::kParamBlobTopic, transport::ParamTransferQos());
   auto requests = bus->CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
   for (uint64_t nonce = 1; nonce <= 3; ++nonce) {
-    ParamRequest r;
-    r.set_requester("stalled-worker");
-    r.set_version(1);
-    r.set_nonce(nonce);
-    ASSERT_TRUE(requests->Write("stalled-worker", r.SerializeAsString()));
+    ASSERT_TRUE(requests->Write("stalled-worker", testing::RequestBytes("stalled-worker", 1, nonce)));
   }
   // Let the server start the first reply (if it has not yet, the upload below only gets easier).
   std::this_thread::sleep_for(std::chrono::milliseconds(200));

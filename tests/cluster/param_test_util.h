@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "heft/cluster.pb.h"
 #include "heft/common/rng.h"
 #include "heft/rl/checkpoint.h"
 
@@ -30,6 +31,15 @@ inline std::string MakeCheckpointBlob(int64_t iteration, size_t floats, uint64_t
   c.tensors["student_actor.0.weight"] = std::move(w);
   c.tensors["student_actor.0.bias"] = std::move(b);
   return SerializeCheckpoint(c);
+}
+
+// A request for `version` (0: the latest) as ParamClient writes it; write it keyed by `requester`.
+inline std::string RequestBytes(const std::string& requester, int64_t version, uint64_t nonce) {
+  cluster::ParamRequest r;
+  r.set_requester(requester);
+  r.set_version(version);
+  r.set_nonce(nonce);
+  return r.SerializeAsString();
 }
 
 // Flips every bit of the byte at `offset` of the file at `path`.

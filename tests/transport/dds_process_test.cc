@@ -8,7 +8,6 @@
 // transient-local and keyed by peer id, so a late peer still sees its own).
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -28,10 +27,10 @@
 
 #include "heft/transport/bus.h"
 #include "heft/transport/dds_bus.h"
+#include "tests/testing/spawn_self.h"
 #include "tests/testing/test_paths.h"
 #include "tests/transport/dds_test_util.h"
 
-extern char** environ;
 
 namespace heft::transport {
 namespace {
@@ -196,19 +195,7 @@ TEST(DdsPeerProcess, ServesTheRoleItsParentTestGaveIt) {
 // it is still running after 5 s) by the destructor.
 class Peer {
  public:
-  explicit Peer(const std::string& spec) {
-    std::vector<std::string> env;
-    for (char** e = environ; *e != nullptr; ++e) {
-      if (std::string(*e).rfind("HEFT_DDS_PEER=", 0) != 0) env.emplace_back(*e);
-    }
-    env.push_back("HEFT_DDS_PEER=" + spec);
-    std::vector<char*> envp;
-    for (auto& e : env) envp.push_back(e.data());
-    envp.push_back(nullptr);
-    std::string exe = "/proc/self/exe", filter = "--gtest_filter=DdsPeerProcess.*", brief = "--gtest_brief=1";
-    char* argv[] = {exe.data(), filter.data(), brief.data(), nullptr};
-    if (posix_spawn(&pid_, exe.c_str(), nullptr, nullptr, argv, envp.data()) != 0) pid_ = -1;
-  }
+  explicit Peer(const std::string& spec) : pid_(heft::testing::SpawnThisTestBinary("DdsPeerProcess.*", "HEFT_DDS_PEER", spec)) {}
   ~Peer() {
     if (pid_ > 0 && !Exited(5.0)) {
       ::kill(pid_, SIGKILL);
