@@ -163,9 +163,8 @@ int BenchLearn(const BenchLearnOptions& o) {
     const auto layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
     for (const std::string& name : o.mask_privileged) {
       if (!layouts.privileged.Has(name)) {
-        std::string valid;
-        for (const ObsBlock& b : layouts.privileged.blocks()) valid += (valid.empty() ? "" : ", ") + b.name;
-        ThrowError("--mask-privileged: '{}': not a privileged block (expected one of {})", name, valid);
+        ThrowError("--mask-privileged: '{}': not a privileged block (expected one of {})", name,
+                   layouts.privileged.Names());
       }
       const auto& hidden = masked_config.observation().encoder_hidden_blocks();
       if (std::find(hidden.begin(), hidden.end(), name) == hidden.end()) {
@@ -312,17 +311,15 @@ int BenchLearn(const BenchLearnOptions& o) {
     const EvalMetrics s = EvaluatePolicy(eval_config, robot, starts, [&](const VectorEnv& env, float* a) {
       l8->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
     }, survival);
-    auto lw = make_learner(std::min<int>(32, static_cast<int>(held_out->size())));
-    const EvalMetrics w = EvaluatePolicy(eval_config, robot, held_out, [&](const VectorEnv& env, float* a) {
-      lw->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
-    });
-    EvalMetrics m;
-    if (masked_pass) {
-      auto lm = make_learner(std::min<int>(32, static_cast<int>(held_out->size())), /*masked=*/true);
-      m = EvaluatePolicy(eval_config, robot, held_out, [&](const VectorEnv& env, float* a) {
-        lm->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
+    // The held-out walks, with the encoder as trained or with --mask-privileged's blocks hidden too.
+    auto walks = [&](bool masked) {
+      auto l = make_learner(std::min<int>(32, static_cast<int>(held_out->size())), masked);
+      return EvaluatePolicy(eval_config, robot, held_out, [&](const VectorEnv& env, float* a) {
+        l->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()}, false, a);
       });
-    }
+    };
+    const EvalMetrics w = walks(false);
+    const EvalMetrics m = masked_pass ? walks(true) : EvalMetrics();
     eval_cpu += CpuSeconds() - eval_cpu_start;
     last_survival = s.success;
     last_walk = w;

@@ -118,15 +118,13 @@ std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotM
       ThrowError("{}: --mask-privileged: the checkpoint has no privileged normalizer to hold the inputs at", path);
     }
     for (const std::string& name : mask_privileged) {
-      const ObsBlock* block = nullptr;
-      std::string valid;
-      for (const ObsBlock& b : layouts.privileged.blocks()) {
-        if (b.name == name) block = &b;
-        valid += (valid.empty() ? "" : ", ") + b.name;
+      if (!layouts.privileged.Has(name)) {
+        ThrowError("--mask-privileged: '{}': not a privileged block (expected one of {})", name,
+                   layouts.privileged.Names());
       }
-      if (block == nullptr) ThrowError("--mask-privileged: '{}': not a privileged block (expected one of {})", name, valid);
-      for (int k = 0; k < block->dim; ++k) {
-        masked.emplace_back(block->offset + k, mean->second.data[block->offset + k]);
+      const ObsBlock& block = layouts.privileged.Get(name);
+      for (int k = 0; k < block.dim; ++k) {
+        masked.emplace_back(block.offset + k, mean->second.data[block.offset + k]);
       }
     }
   }

@@ -41,6 +41,12 @@ std::string ObsLayout::Describe() const {
   return out;
 }
 
+std::string ObsLayout::Names() const {
+  std::string out;
+  for (const auto& b : blocks_) out += (out.empty() ? "" : ", ") + b.name;
+  return out;
+}
+
 bool ObsLayout::operator==(const ObsLayout& other) const {
   if (dim_ != other.dim_ || blocks_.size() != other.blocks_.size()) return false;
   for (size_t i = 0; i < blocks_.size(); ++i) {
@@ -121,9 +127,8 @@ EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int nq, int nk) {
 
   for (const std::string& name : obs.encoder_hidden_blocks()) {
     if (!out.privileged.Has(name)) {
-      std::string valid;
-      for (const ObsBlock& b : out.privileged.blocks()) valid += (valid.empty() ? "" : ", ") + b.name;
-      ThrowError("observation.encoder_hidden_blocks: '{}': not a privileged block (expected one of {})", name, valid);
+      ThrowError("observation.encoder_hidden_blocks: '{}': not a privileged block (expected one of {})", name,
+                 out.privileged.Names());
     }
     for (const ObsBlock& b : out.encoder_hidden) {
       if (b.name == name) ThrowError("observation.encoder_hidden_blocks: '{}' is listed twice", name);

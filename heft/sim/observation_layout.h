@@ -31,6 +31,8 @@ class ObsLayout {
   bool Has(const std::string& name) const;
   // "name[dim]@offset, ..." for logs and checkpoint manifests.
   std::string Describe() const;
+  // "name, name, ...": the valid names, for an error about a name that is not one.
+  std::string Names() const;
   bool operator==(const ObsLayout& other) const;
 
  private:
