@@ -73,12 +73,15 @@ struct GroupStats {
 
 int BenchReconstruct(const BenchReconstructOptions& o) {
   if (o.seeds < 1) ThrowError("--seeds {}: expected >= 1", o.seeds);
+  if (o.first_seed < 0) ThrowError("--first-seed {}: expected >= 0", o.first_seed);
   if (o.procedural < 1) ThrowError("--procedural {}: expected >= 1", o.procedural);
   const std::string bvh = o.bvh.empty() ? SourceDir() + "/data/mocap/cmu/131_01.bvh" : o.bvh;
   if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
   const bool have_mocap = std::filesystem::exists(bvh);
   if (!have_mocap) std::printf("bench reconstruct: %s absent, the mocap group is skipped (give one with --bvh)\n", bvh.c_str());
-  const config::ReconstructionConfig rc;
+  const config::ReconstructionConfig rc = LoadReconstructionConfigOrDefault(o.config);
+  std::printf("bench reconstruct: seeds %d-%d, %s\n", o.first_seed, o.first_seed + o.seeds - 1,
+              o.config.empty() ? "default ReconstructionConfig" : o.config.c_str());
 
   std::vector<GroupStats> groups;
   std::vector<std::string> per_clip_lines;
@@ -107,7 +110,7 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
         g.name = fmt::format("{} {} {:.0f}x", robot_name, kind, strength);
         const config::VrArtifactConfig artifacts = ScaledArtifacts(strength);
         for (const Clip& clean : clips) {
-          for (int seed = 1; seed <= o.seeds; ++seed) {
+          for (int seed = o.first_seed; seed < o.first_seed + o.seeds; ++seed) {
             const Clip raw = SimulateVrArtifacts(*robot, clean, artifacts, static_cast<uint64_t>(seed));
             ReconstructionReport report;
             const Clip rec = ReconstructClipWithReport(*robot, raw, rc, &report);

@@ -79,6 +79,10 @@ int main(int argc, char** argv) {
       "reconstruct", "VR artifacts then offline reconstruction: raw vs reconstructed drift and MPJPE per clip group");
   bench_reconstruct_cmd->add_option("--seeds", bench_reconstruct.seeds, "Artifact simulator seeds per clip")
       ->capture_default_str();
+  bench_reconstruct_cmd->add_option("--first-seed", bench_reconstruct.first_seed,
+                                    "First artifact simulator seed (report on 1-3; the defaults were tuned on 101-110)")
+      ->capture_default_str();
+  bench_reconstruct_cmd->add_option("--config", bench_reconstruct.config, "ReconstructionConfig text proto");
   bench_reconstruct_cmd->add_option("--procedural", bench_reconstruct.procedural, "Procedural clips per robot")
       ->capture_default_str();
   bench_reconstruct_cmd->add_option("--bvh", bench_reconstruct.bvh,

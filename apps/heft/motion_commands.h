@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "heft/motion.pb.h"
+
 namespace heft::cli {
 
 struct MotionImportOptions {
@@ -81,6 +83,11 @@ int BenchMotion(const BenchMotionOptions& options);
 struct BenchReconstructOptions {
   // Simulator seeds per clip and strength.
   int seeds = 3;
+  // The first simulator seed (seeds first_seed .. first_seed + seeds - 1):
+  // the figures are reported on 1-3, the estimator was tuned on 101-110.
+  int first_seed = 1;
+  // ReconstructionConfig text proto (empty: the defaults).
+  std::string config;
   // Procedural clips per robot.
   int procedural = 8;
   // The real BVH (empty: CMU 131_01 as heft ships it in data/mocap/cmu;
@@ -91,5 +98,9 @@ struct BenchReconstructOptions {
   bool per_clip = false;
 };
 int BenchReconstruct(const BenchReconstructOptions& options);
+
+// The ReconstructionConfig text proto at `path`, validated (an error names
+// the file and the field); the defaults when `path` is empty.
+config::ReconstructionConfig LoadReconstructionConfigOrDefault(const std::string& path);
 
 }  // namespace heft::cli
