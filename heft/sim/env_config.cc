@@ -118,6 +118,8 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
           "observation.teacher_previous_actions", obs.teacher_previous_actions(), "in [0, 64], or -1 (the student's)");
   fail_if(obs.previous_actions() < 0 || obs.previous_actions() > 64, "observation.previous_actions",
           obs.previous_actions(), "in [0, 64]");
+  fail_if(obs.displacement_error_steps() < 0 || obs.displacement_error_steps() > 500,
+          "observation.displacement_error_steps", obs.displacement_error_steps(), "in [0, 500] (0 = absent)");
 
   auto check_tracking = [&](const char* name, const config::TrackingTerm& t) {
     if (!(t.sigma() > 0.0)) {

@@ -111,6 +111,9 @@ EnvObsLayouts BuildObsLayouts(const config::EnvConfig& config, int nq, int nk) {
   // S_clean window on the teacher horizon, then S_priv.
   AddReferenceBlocks("clean_", obs.teacher_reference_steps_size(), nq, &out.privileged);
   out.privileged.Add("root_pos_error", 3);          // robot frame, clean ref - robot
+  if (obs.displacement_error_steps() > 0) {
+    out.privileged.Add("root_displacement_error", 3);  // robot frame, change of the above over N steps
+  }
   out.privileged.Add("root_rot_error", 6);          // rot6d(q_robot^-1 q_clean)
   out.privileged.Add("keypoint_pos_error", nk * 3); // body-frame keypoints
   out.privileged.Add("root_lin_vel", 3);            // body frame (not measured on hardware)

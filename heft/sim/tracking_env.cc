@@ -16,6 +16,7 @@ PrivilegedOffsets PrivilegedOffsets::From(const ObsLayout& l) {
   PrivilegedOffsets o;
   o.ref = ReferenceOffsets::From(l, "clean_");
   o.root_pos_error = l.Get("root_pos_error").offset;
+  if (l.Has("root_displacement_error")) o.root_displacement_error = l.Get("root_displacement_error").offset;
   o.root_rot_error = l.Get("root_rot_error").offset;
   o.keypoint_pos_error = l.Get("keypoint_pos_error").offset;
   o.root_lin_vel = l.Get("root_lin_vel").offset;
@@ -202,6 +203,7 @@ void TrackingEnv::Reset(int motion, int start_frame, const EnvOutputs& out) {
   // Fill the whole history with the first frame (the boot indicator marks
   // these padded steps).
   for (int i = 0; i < history_.length(); ++i) PushHistory();
+  RecordRootError();
 
   WriteObservations(out);
   if (out.reward) *out.reward = 0.0f;
@@ -236,6 +238,15 @@ void TrackingEnv::PushHistory() {
   for (int j = 0; j < nq_; ++j) f[6 + j] = state_.joint_pos[j] + n(noise.joint_pos());
   for (int j = 0; j < nq_; ++j) f[6 + nq_ + j] = state_.joint_vel[j] + n(noise.joint_vel());
   history_.Push(f, f + 3, f + 6, f + 6 + nq_);
+}
+
+void TrackingEnv::RecordRootError() {
+  const int n = config_.observation().displacement_error_steps();
+  if (n <= 0) return;
+  root_error_trace_.resize(3 * static_cast<size_t>(n + 1));
+  const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
+  double* e = &root_error_trace_[3 * static_cast<size_t>(episode_step_ % (n + 1))];
+  for (int c = 0; c < 3; ++c) e[c] = r.root_pos[c] - state_.root_pos[c];
 }
 
 void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
@@ -329,6 +340,7 @@ void TrackingEnv::Step(const float* action, const EnvOutputs& out) {
   episode_return_ += reward;
 
   PushHistory();
+  RecordRootError();
   WriteObservations(out);
   *out.reward = static_cast<float>(reward);
   for (int k = 0; k < kNumRewardTerms; ++k) out.reward_terms[k] = static_cast<float>(terms[k]);
@@ -449,6 +461,15 @@ void TrackingEnv::WritePrivileged(float* out) const {
   const Vec3 dp = q_inv * (pr - p);
   float* o = out + po.root_pos_error;
   for (int c = 0; c < 3; ++c) o[c] = static_cast<float>(dp[c]);
+  if (po.root_displacement_error >= 0) {
+    // (p_ref - p)(t) - (p_ref - p)(t0), t0 = max(0, t - N), robot frame.
+    const int n = config_.observation().displacement_error_steps();
+    const int t0 = std::max(0, episode_step_ - n);
+    const Vec3 e0 = Vec3From(&root_error_trace_[3 * static_cast<size_t>(t0 % (n + 1))]);
+    const Vec3 d = q_inv * ((pr - p) - e0);
+    o = out + po.root_displacement_error;
+    for (int c = 0; c < 3; ++c) o[c] = static_cast<float>(d[c]);
+  }
   Rot6d(q_inv * qr, out + po.root_rot_error);
   o = out + po.keypoint_pos_error;
   for (int k = 0; k < nk_; ++k) {

@@ -42,6 +42,7 @@ struct PrivilegedOffsets {
   ReferenceOffsets ref;
   int root_pos_error = 0, root_rot_error = 0, keypoint_pos_error = 0, root_lin_vel = 0;
   int foot_contact = 0, payload_force = 0, payload_load = 0, randomization = 0;
+  int root_displacement_error = -1;  // -1: absent (displacement_error_steps 0)
   static PrivilegedOffsets From(const ObsLayout& layout);
 };
 
@@ -153,6 +154,9 @@ class TrackingEnv {
   void ApplyModelRandomization();
   void ComputeFootContacts();
   void PushHistory();
+  // Records this step's world-frame root error (clean reference - robot)
+  // for the root_displacement_error block.
+  void RecordRootError();
   TerminationCause CheckTermination();
   void WriteObservations(const EnvOutputs& out);
   // The student's or the teacher's actor observation.
@@ -198,6 +202,9 @@ class TrackingEnv {
   // is recorded; history_frame_ is the frame being recorded.
   ProprioHistory history_;
   std::vector<double> history_frame_;
+  // With observation.displacement_error_steps N > 0: the world-frame root
+  // error of the last N + 1 episode steps, 3 per step, at step % (N + 1).
+  std::vector<double> root_error_trace_;
   int boot_steps_ = 0;
 };
 

@@ -197,5 +197,65 @@ TEST(Observations, ActorSeesTheRawStreamWhileRewardsAndPrivilegedSeeClean) {
   EXPECT_GT(env.reward_terms()[kRootPosition], 0.45f);
 }
 
+TEST(ObservationLayout, RootDisplacementErrorIsAbsentByDefaultAndAPrivilegedBlockWithSteps) {
+  auto c = DefaultEnvConfig(testing::RobotSpec("g1"));
+  const auto paper = BuildObsLayouts(c, 29, 13);
+  EXPECT_FALSE(paper.privileged.Has("root_displacement_error"));
+  c.mutable_observation()->set_displacement_error_steps(20);
+  const auto l = BuildObsLayouts(c, 29, 13);
+  EXPECT_EQ(l.privileged.Get("root_displacement_error").dim, 3);
+  EXPECT_EQ(l.privileged.dim(), paper.privileged.dim() + 3);
+  EXPECT_TRUE(l.critic.Has("priv/root_displacement_error"));
+  EXPECT_EQ(l.student.dim(), paper.student.dim());  // never the deployed layout
+  c.mutable_observation()->set_displacement_error_steps(-1);
+  try {
+    ValidateEnvConfig(c, "env.textproto");
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("observation.displacement_error_steps"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("-1"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Observations, RootDisplacementErrorIsTheRootErrorsChangeOverTheLastNStepsInTheRobotFrame) {
+  auto robot = LoadRobot("g1");
+  // The clean reference walks away along x at 0.5 m/s while the robot
+  // holds its pose: the root error grows every step.
+  auto clip = std::make_shared<Clip>(MakeStandingClip(*robot, 4.0));
+  for (int f = 0; f < clip->num_frames; ++f) clip->root_pos[3 * f] += 0.5 * f / clip->fps;
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(clip);
+  auto c = QuietConfig(*robot);
+  constexpr int kN = 5;
+  c.mutable_observation()->set_displacement_error_steps(kN);
+  VectorEnv env(c, robot, motions);
+  env.Reset();
+  const auto& lp = env.layouts().privileged;
+  const int pos = lp.Get("root_pos_error").offset, disp = lp.Get("root_displacement_error").offset;
+  std::vector<float> first(lp.dim());
+  EnvOutputs out;
+  out.privileged_obs = first.data();
+  env.env(0).Reset(0, 0, out);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(first[disp + k], 0.0f, 1e-6);  // no change yet
+  // Per step, the world-frame error from the root_pos_error block and the robot's orientation.
+  const Quat q0 = QuatFromWxyz(env.env(0).robot_state().root_quat.data());
+  std::vector<Vec3> world_error = {q0 * Vec3(first[pos], first[pos + 1], first[pos + 2])};
+  const std::vector<float> a = testing::ActionsFor(*robot, robot->init_pos().data());
+  for (int t = 1; t <= 12; ++t) {
+    env.Step(a.data());
+    ASSERT_EQ(env.terminated()[0], 0) << "step " << t;
+    const float* o = env.privileged_obs();
+    const Quat q = QuatFromWxyz(env.env(0).robot_state().root_quat.data());
+    world_error.push_back(q * Vec3(o[pos], o[pos + 1], o[pos + 2]));
+    const Vec3 expected = q.conjugate() * (world_error[t] - world_error[std::max(0, t - kN)]);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(o[disp + k], expected[k], 2e-4) << "step " << t << " axis " << k;
+  }
+  // Once the window is full, the change is N steps of the reference's
+  // 0.01 m per step (the standing robot barely moves), not the whole error.
+  const float* o = env.privileged_obs();
+  EXPECT_NEAR(o[disp], kN * 0.5 / clip->fps, 0.01);
+  EXPECT_GT(o[pos], 0.1f);
+}
+
 }  // namespace
 }  // namespace heft
