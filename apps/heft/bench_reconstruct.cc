@@ -3,8 +3,10 @@
 // raw against reconstructed final root drift and MPJPE (the raw stream is
 // the baseline, measured in the same run), with its worst clip.
 //
-// Groups, each on G1 and L7, at 3 simulator seeds and at 1x and 2x the
-// simulator's default artifact strengths:
+// Groups, each on G1 and L7, at --seeds simulator seeds from --first-seed
+// (default 3 from 1; the defaults were tuned on 101-110) and at 1x and 2x
+// the simulator's default artifact strengths, with the ReconstructionConfig
+// of --config (default: the defaults):
 // - procedural: walks, turns, squats and reaches from `heft motion generate`;
 // - mocap: CMU 131_01 (--bvh, default: the copy heft ships in
 //   data/mocap/cmu; skipped with a message when absent) and two CMU-style clips
@@ -73,13 +75,14 @@ struct GroupStats {
 
 int BenchReconstruct(const BenchReconstructOptions& o) {
   if (o.seeds < 1) ThrowError("--seeds {}: expected >= 1", o.seeds);
-  if (o.first_seed < 0) ThrowError("--first-seed {}: expected >= 0", o.first_seed);
+  if (o.first_seed < 0 || o.first_seed > 1000000) ThrowError("--first-seed {}: expected in [0, 1000000]", o.first_seed);
+  if (o.seeds > 1000) ThrowError("--seeds {}: expected <= 1000", o.seeds);
   if (o.procedural < 1) ThrowError("--procedural {}: expected >= 1", o.procedural);
   const std::string bvh = o.bvh.empty() ? SourceDir() + "/data/mocap/cmu/131_01.bvh" : o.bvh;
   if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
   const bool have_mocap = std::filesystem::exists(bvh);
   if (!have_mocap) std::printf("bench reconstruct: %s absent, the mocap group is skipped (give one with --bvh)\n", bvh.c_str());
-  const config::ReconstructionConfig rc = LoadReconstructionConfigOrDefault(o.config);
+  const config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
   std::printf("bench reconstruct: seeds %d-%d, %s\n", o.first_seed, o.first_seed + o.seeds - 1,
               o.config.empty() ? "default ReconstructionConfig" : o.config.c_str());
 

@@ -91,18 +91,6 @@ Clip ImportFile(const std::string& file, const RobotModel& robot, const MotionIm
 
 }  // namespace
 
-config::ReconstructionConfig LoadReconstructionConfigOrDefault(const std::string& path) {
-  config::ReconstructionConfig rc;
-  if (path.empty()) return rc;
-  rc = LoadTextProto<config::ReconstructionConfig>(path);
-  try {
-    ValidateReconstructionConfig(rc);
-  } catch (const Error& e) {
-    ThrowError("{}: {}", path, e.what());
-  }
-  return rc;
-}
-
 int MotionImport(const MotionImportOptions& o) {
   if (o.files.empty()) ThrowError("motion import: give at least one file");
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
@@ -156,7 +144,7 @@ int MotionPair(const MotionPairOptions& o) {
 int MotionReconstruct(const MotionReconstructOptions& o) {
   auto lib = MotionLibrary::Open(o.in);
   auto robot = RobotModel::Load(RobotSpecPath(lib->robot()));
-  const config::ReconstructionConfig rc = LoadReconstructionConfigOrDefault(o.config);
+  const config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   double drift_raw = 0, drift_rec = 0, mpjpe_raw = 0, mpjpe_rec = 0;
   int compared = 0, worse = 0;

@@ -5,8 +5,6 @@
 #include <string>
 #include <vector>
 
-#include "heft/motion.pb.h"
-
 namespace heft::cli {
 
 struct MotionImportOptions {
@@ -98,9 +96,5 @@ struct BenchReconstructOptions {
   bool per_clip = false;
 };
 int BenchReconstruct(const BenchReconstructOptions& options);
-
-// The ReconstructionConfig text proto at `path`, validated (an error names
-// the file and the field); the defaults when `path` is empty.
-config::ReconstructionConfig LoadReconstructionConfigOrDefault(const std::string& path);
 
 }  // namespace heft::cli

@@ -13,6 +13,7 @@
 
 #include "heft/common/error.h"
 #include "heft/common/math.h"
+#include "heft/common/text_proto.h"
 #include "heft/motion/clip_kinematics.h"
 #include "heft/robot/robot_state.h"
 
@@ -671,6 +672,16 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
   if (!(c.drift_prior_max_multiple() >= 1.0) || !std::isfinite(c.drift_prior_max_multiple())) {
     ThrowError("ReconstructionConfig field drift_prior_max_multiple: {} (must be >= 1)", c.drift_prior_max_multiple());
   }
+}
+
+config::ReconstructionConfig LoadReconstructionConfig(const std::string& path) {
+  const auto config = LoadTextProto<config::ReconstructionConfig>(path);
+  try {
+    ValidateReconstructionConfig(config);
+  } catch (const Error& e) {
+    ThrowError("{}: {}", path, e.what());
+  }
+  return config;
 }
 
 Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config,

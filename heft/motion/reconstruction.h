@@ -127,6 +127,11 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
 // ReconstructionConfig field (ReconstructClipWithReport checks this too).
 void ValidateReconstructionConfig(const config::ReconstructionConfig& config);
 
+// The ReconstructionConfig text proto at `path`, validated: a parse error
+// names the file, line and column, an invalid field the file, field and
+// value.
+config::ReconstructionConfig LoadReconstructionConfig(const std::string& path);
+
 // ReconstructClipWithReport without the report.
 Clip ReconstructClip(const RobotModel& robot, const Clip& raw, const config::ReconstructionConfig& config);
 

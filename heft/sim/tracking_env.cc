@@ -116,6 +116,7 @@ TrackingEnv::TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t strea
 
   history_.Init(std::max(MaxStep(obs.proprio_history_steps()), MaxStep(TeacherHistorySteps(obs))), nq_);
   history_frame_.assign(6 + 2 * nq_, 0.0);
+  root_error_trace_.assign(3 * static_cast<size_t>(std::max(0, obs.displacement_error_steps()) + 1), 0.0);
   // The boot indicator covers the student's padded history (as deployed).
   boot_steps_ = MaxStep(obs.proprio_history_steps());
 }
@@ -243,7 +244,6 @@ void TrackingEnv::PushHistory() {
 void TrackingEnv::RecordRootError() {
   const int n = config_.observation().displacement_error_steps();
   if (n <= 0) return;
-  root_error_trace_.resize(3 * static_cast<size_t>(n + 1));
   const FrameView r = ClipFrame(*(*shared_->motions)[motion_].clean, start_frame_ + episode_step_);
   double* e = &root_error_trace_[3 * static_cast<size_t>(episode_step_ % (n + 1))];
   for (int c = 0; c < 3; ++c) e[c] = r.root_pos[c] - state_.root_pos[c];

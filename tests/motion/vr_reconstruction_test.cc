@@ -571,6 +571,35 @@ TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
   EXPECT_NE(message(c).find("stance_segment_s: 0 (must be > 0)"), std::string::npos) << message(c);
 }
 
+TEST(Reconstruction, ALoadedConfigFileWithABadFieldNamesTheFileTheFieldAndTheValue) {
+  const testing::TempDir dir;
+  auto write = [&](const std::string& name, const std::string& text) {
+    const std::string path = dir.File(name);
+    std::FILE* f = std::fopen(path.c_str(), "w");
+    std::fputs(text.c_str(), f);
+    std::fclose(f);
+    return path;
+  };
+  auto message = [](const std::string& path) {
+    try {
+      LoadReconstructionConfig(path);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string bad_value = write("bad_value.textproto", "stance_height_m: -0.5\n");
+  EXPECT_NE(message(bad_value).find(bad_value + ": ReconstructionConfig field stance_height_m: -0.5 (must be > 0)"),
+            std::string::npos)
+      << message(bad_value);
+  const std::string bad_field = write("bad_field.textproto", "stance_hieght_m: 0.05\n");
+  EXPECT_NE(message(bad_field).find(bad_field), std::string::npos) << message(bad_field);
+  EXPECT_NE(message(bad_field).find("stance_hieght_m"), std::string::npos) << message(bad_field);
+  EXPECT_NE(message(dir.File("missing.textproto")).find("missing.textproto"), std::string::npos);
+  const std::string good = write("good.textproto", "stance_erode_frames: 1\n");
+  EXPECT_EQ(LoadReconstructionConfig(good).stance_erode_frames(), 1);
+}
+
 TEST(Reconstruction, MetricsMatchHandComputedValues) {
   const auto robot = G1();
   const Clip a = MakeStandingClip(*robot, 1.0);

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include "heft/common/error.h"
+#include "heft/common/math.h"
+#include "heft/motion/clip_kinematics.h"
 
 #include "tests/sim/sim_test_util.h"
 
@@ -212,17 +214,28 @@ TEST(ObservationLayout, RootDisplacementErrorIsAbsentByDefaultAndAPrivilegedBloc
     ValidateEnvConfig(c, "env.textproto");
     FAIL() << "expected an error";
   } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("env.textproto"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("observation.displacement_error_steps"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("-1"), std::string::npos) << e.what();
   }
+  c.mutable_observation()->set_displacement_error_steps(501);
+  EXPECT_THROW(ValidateEnvConfig(c, "env.textproto"), Error);
+  c.mutable_observation()->set_displacement_error_steps(500);
+  EXPECT_NO_THROW(ValidateEnvConfig(c, "env.textproto"));
 }
 
 TEST(Observations, RootDisplacementErrorIsTheRootErrorsChangeOverTheLastNStepsInTheRobotFrame) {
   auto robot = LoadRobot("g1");
-  // The clean reference walks away along x at 0.5 m/s while the robot
-  // holds its pose: the root error grows every step.
+  // The clean reference, turned 90 degrees (facing world +y), walks away
+  // along world y at 0.5 m/s while the robot holds its pose: the root error
+  // grows every step, along the robot's own x.
   auto clip = std::make_shared<Clip>(MakeStandingClip(*robot, 4.0));
-  for (int f = 0; f < clip->num_frames; ++f) clip->root_pos[3 * f] += 0.5 * f / clip->fps;
+  const Quat yaw(Eigen::AngleAxisd(M_PI / 2, Vec3::UnitZ()));
+  for (int f = 0; f < clip->num_frames; ++f) {
+    clip->root_pos[3 * f + 1] += 0.5 * f / clip->fps;
+    QuatToWxyz(yaw * QuatFromWxyz(&clip->root_quat[4 * f]), &clip->root_quat[4 * f]);
+  }
+  ComputeClipKinematics(*robot, clip.get());
   auto motions = std::make_shared<MotionSet>();
   motions->Add(clip);
   auto c = QuietConfig(*robot);
@@ -250,11 +263,14 @@ TEST(Observations, RootDisplacementErrorIsTheRootErrorsChangeOverTheLastNStepsIn
     const Vec3 expected = q.conjugate() * (world_error[t] - world_error[std::max(0, t - kN)]);
     for (int k = 0; k < 3; ++k) EXPECT_NEAR(o[disp + k], expected[k], 2e-4) << "step " << t << " axis " << k;
   }
-  // Once the window is full, the change is N steps of the reference's
-  // 0.01 m per step (the standing robot barely moves), not the whole error.
+  // Once the window is full, the change covers the last N steps only (less
+  // than the whole error; the robot, reset at the reference's velocity,
+  // slows down while the reference goes on) and lies along the robot's x,
+  // world y (in the world frame it would lie along y).
   const float* o = env.privileged_obs();
-  EXPECT_NEAR(o[disp], kN * 0.5 / clip->fps, 0.01);
-  EXPECT_GT(o[pos], 0.1f);
+  EXPECT_GT(o[disp], 0.005f);
+  EXPECT_LT(std::abs(o[disp + 1]), 0.2f * o[disp]);
+  EXPECT_GT(o[pos], o[disp] + 0.005f);
 }
 
 }  // namespace
