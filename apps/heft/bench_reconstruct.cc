@@ -74,9 +74,8 @@ struct GroupStats {
 }  // namespace
 
 int BenchReconstruct(const BenchReconstructOptions& o) {
-  if (o.seeds < 1) ThrowError("--seeds {}: expected >= 1", o.seeds);
+  if (o.seeds < 1 || o.seeds > 1000) ThrowError("--seeds {}: expected in [1, 1000]", o.seeds);
   if (o.first_seed < 0 || o.first_seed > 1000000) ThrowError("--first-seed {}: expected in [0, 1000000]", o.first_seed);
-  if (o.seeds > 1000) ThrowError("--seeds {}: expected <= 1000", o.seeds);
   if (o.procedural < 1) ThrowError("--procedural {}: expected >= 1", o.procedural);
   const std::string bvh = o.bvh.empty() ? SourceDir() + "/data/mocap/cmu/131_01.bvh" : o.bvh;
   if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
