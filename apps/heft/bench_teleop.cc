@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <random>
 #include <string>
@@ -19,8 +20,10 @@
 #include "heft/common/netns.h"
 #include "heft/common/paths.h"
 #include "heft/common/rng.h"
+#include "heft/eval/precision_check.h"
 #include "heft/motion/procedural.h"
 #include "heft/rl/deployable_policy.h"
+#include "heft/rl/gemv.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/trainer.h"
 #include "heft/sim/env_config.h"
@@ -82,6 +85,42 @@ heft_lcm::mode_request_t Request(int8_t mode, int64_t seq, int64_t now_us) {
 
 bool InsideOwnNetns() { return std::getenv(kInsideEnv) != nullptr; }
 
+// Read bandwidth over `bytes` (GB/s): the best of `repeats` passes, each a
+// sum of every 64-bit word (resident when the buffer fits a cache).
+__attribute__((noinline)) uint64_t SumWords(const uint64_t* w, size_t n) {
+  uint64_t a = 0, b = 0, c = 0, d = 0;
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    a += w[i];
+    b += w[i + 1];
+    c += w[i + 2];
+    d += w[i + 3];
+  }
+  for (; i < n; ++i) a += w[i];
+  return a + b + c + d;
+}
+double ReadBandwidthGBps(size_t bytes, int repeats) {
+  std::vector<uint64_t> buffer(std::max<size_t>(1, bytes / 8));
+  for (size_t i = 0; i < buffer.size(); ++i) buffer[i] = i * 2654435761u;
+  volatile uint64_t sink = SumWords(buffer.data(), buffer.size());  // warm
+  double best = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = Clock::now();
+    sink = sink + SumWords(buffer.data(), buffer.size());
+    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
+  }
+  return buffer.size() * 8 / best / 1e9;
+}
+
+// A copy of the export at `path` with its weights at `encoding`.
+std::string ExportAt(const std::string& path, config::TensorEncoding encoding) {
+  Checkpoint c = ReadCheckpoint(path);
+  QuantizeDeployable(encoding, &c.manifest, &c.tensors);
+  const std::string out = path + "." + PrecisionName(encoding);
+  ExportDeployablePolicy(out, c.manifest, c.tensors);
+  return out;
+}
+
 }  // namespace
 
 int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
@@ -99,10 +138,16 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   const std::string policy_path = (std::filesystem::temp_directory_path() /
                                    ("heft_bench_teleop_" + std::to_string(getpid()) + ".policy"))
                                       .string();
+  const config::TensorEncoding precision = ParsePrecision(o.precision, "--precision");
+  const GemvKernel kernel = SelectGemvKernel();
   ExportPaperStudent(*robot, env, train_path, policy_path);
-  DeployablePolicy bare = DeployablePolicy::Load(policy_path);
-  std::printf("bench teleop: %s, student %d inputs -> latent %d -> %d actions (%s)\n", o.robot.c_str(),
-              bare.observation_dim(), bare.latent_dim(), bare.action_dim(), train_path.c_str());
+  std::map<config::TensorEncoding, std::string> exports;
+  for (auto e : {config::FLOAT32, config::FLOAT16, config::INT8_ROW_SCALED}) exports[e] = ExportAt(policy_path, e);
+  DeployablePolicy bare = DeployablePolicy::Load(exports[precision], kernel);
+  std::printf("bench teleop: %s, student %d inputs -> latent %d -> %d actions (%s); the gateway's kernel %s, %s "
+              "weights (%.1f MB)\n",
+              o.robot.c_str(), bare.observation_dim(), bare.latent_dim(), bare.action_dim(), train_path.c_str(),
+              GemvKernelName(kernel), PrecisionName(precision), bare.weight_bytes() / 1e6);
 
   auto specs = SlowWalkSpecs(1, 3);
   specs[0].duration_s = 8.0;
@@ -117,16 +162,76 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   CPU_SET(0, &one);
   const bool pinned = sched_setaffinity(0, sizeof(one), &one) == 0;
   std::vector<double> act_us, tick_us, follower_us;
+  std::vector<float> bench_obs(bare.observation_dim());
   {
-    std::vector<float> obs(bare.observation_dim()), action(bare.action_dim());
     Rng rng(7, 0);
-    for (auto& x : obs) x = static_cast<float>(rng.Uniform(-1, 1));
-    for (int i = 0; i < 50; ++i) bare.Act(obs.data(), action.data());
+    for (auto& x : bench_obs) x = static_cast<float>(rng.Uniform(-1, 1));
+  }
+  auto time_act = [&](DeployablePolicy& p, std::vector<double>* out) {
+    std::vector<float> action(p.action_dim());
+    for (int i = 0; i < 50; ++i) p.Act(bench_obs.data(), action.data());
     for (int i = 0; i < o.ticks; ++i) {
       const auto t0 = Clock::now();
-      bare.Act(obs.data(), action.data());
-      act_us.push_back(Us(t0, Clock::now()));
+      p.Act(bench_obs.data(), action.data());
+      out->push_back(Us(t0, Clock::now()));
     }
+  };
+  // Part 0: every kernel and precision, bare inference.
+  std::printf("bare inference on one core (%d ticks each), p50 / p99 us, weight MB read per tick:\n", o.ticks);
+  double baseline_p50 = 0, baseline_p99 = 0;
+  for (GemvKernel k : {GemvKernel::kBaseline, GemvKernel::kAvx2, GemvKernel::kAvx512}) {
+    if (!CpuSupports(k)) {
+      std::printf("  %-8s not supported by this CPU\n", GemvKernelName(k));
+      continue;
+    }
+    for (auto e : {config::FLOAT32, config::FLOAT16, config::INT8_ROW_SCALED}) {
+      DeployablePolicy p = DeployablePolicy::Load(exports[e], k);
+      std::vector<double> us;
+      time_act(p, &us);
+      if (k == GemvKernel::kBaseline && e == config::FLOAT32) {
+        baseline_p50 = Quantile(us, 0.5);
+        baseline_p99 = Quantile(us, 0.99);
+      }
+      std::printf("  %-8s %s  p50 %6.0f  p99 %6.0f  %5.1f MB%s\n", GemvKernelName(k), PrecisionName(e),
+                  Quantile(us, 0.5), Quantile(us, 0.99), p.weight_bytes() / 1e6,
+                  k == kernel && e == precision ? "  <- the gateway's" : "");
+    }
+  }
+  time_act(bare, &act_us);
+  const double weight_mb = bare.weight_bytes() / 1e6;
+  const double resident_gbps = ReadBandwidthGBps(bare.weight_bytes(), 20);
+  const double dram_gbps = ReadBandwidthGBps(size_t{512} << 20, 3);
+  std::printf("read bandwidth: %.1f GB/s over %.1f MB (the weights' size, resident), %.1f GB/s over 512 MB (DRAM); "
+              "floor for %.1f MB: %.0f us resident, %.0f us from DRAM\n",
+              resident_gbps, weight_mb, dram_gbps, weight_mb, weight_mb * 1e-3 / resident_gbps * 1e6,
+              weight_mb * 1e-3 / dram_gbps * 1e6);
+  // Part 0's error figures: a trained student on its own rollouts.
+  double max_action_error = -1, max_action_error_fp16 = -1, max_action_error_int8 = -1;
+  const std::string error_policy =
+      o.error_policy.empty() ? SourcePath("models/g1/policies/student.policy") : o.error_policy;
+  if (std::filesystem::exists(error_policy)) {
+    const Checkpoint trained = ReadCheckpoint(error_policy);
+    auto trained_robot = RobotModel::Load(SourcePath("configs/robots/" + trained.manifest.robot() + ".textproto"));
+    auto clips = std::make_shared<MotionSet>();
+    for (auto spec : ProceduralSpecs((o.error_observations + 399) / 400, 4242)) {
+      spec.duration_s = 8.0;
+      clips->Add(std::make_shared<Clip>(GenerateMotion(*trained_robot, spec)));
+    }
+    const auto recorded =
+        RecordStudentObservations(trained, error_policy, trained_robot, clips, o.error_observations);
+    const PrecisionError e16 = MeasurePrecisionError(trained, error_policy, config::FLOAT16, recorded, kernel);
+    const PrecisionError e8 = MeasurePrecisionError(trained, error_policy, config::INT8_ROW_SCALED, recorded, kernel);
+    max_action_error_fp16 = e16.max_action_error;
+    max_action_error_int8 = e8.max_action_error;
+    max_action_error = precision == config::FLOAT16          ? e16.max_action_error
+                       : precision == config::INT8_ROW_SCALED ? e8.max_action_error
+                                                              : 0.0;
+    std::printf("action error against fp32 (%s, %d observations from its own rollouts, %s kernel): fp16 max %.2e "
+                "mean %.2e; int8 max %.2e mean %.2e (budget: max <= 1e-3)\n",
+                error_policy.c_str(), e16.observations, GemvKernelName(kernel), e16.max_action_error,
+                e16.mean_action_error, e8.max_action_error, e8.mean_action_error);
+  } else {
+    std::printf("action error: skipped (%s not found); max_action_error=-1 below\n", error_policy.c_str());
   }
   auto run_ticks = [&](const std::string& policy, std::vector<double>* out) {
     TeleopGateway gw(tc, robot, env, LoadTeleopPolicy(policy, *robot, layouts.student));
@@ -151,7 +256,7 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
     }
     if (gw.mode() != TeleopMode::kPolicy) ThrowError("bench teleop: the gateway left the policy mode");
   };
-  run_ticks(policy_path, &tick_us);
+  run_ticks(exports[precision], &tick_us);
   run_ticks("builtin:reference", &follower_us);
   if (pinned) {
     cpu_set_t all;
@@ -256,6 +361,7 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
                 no_netns.c_str());
   }
   std::filesystem::remove(policy_path);
+  for (const auto& [e, path] : exports) std::filesystem::remove(path);
   const double tick_p99 = Quantile(tick_us, 0.99);
   // The student's future steps: the reference's "now" lags the newest VR
   // frame by this much on top of vr_to_command (docs/teleop.md).
@@ -268,11 +374,16 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       "compute_over_inference_p50=%.3f compute_p99_over_1ms_goal=%.3f compute_p99_over_20ms_tick=%.4f "
       "follower_p50_us=%.1f vr_to_command_p50_us=%.0f vr_to_command_p99_us=%.0f lcm_one_way_p50_us=%.0f "
       "lcm_one_way_p99_us=%.0f jitter_p50_us=%.0f jitter_p99_us=%.0f reference_delay_ms=%.0f pinned_one_core=%d "
-      "netns=%d deploy_march=%s\n",
+      "netns=%d deploy_march=%s kernel=%s precision=%s weight_mb=%.2f baseline_inference_p50_us=%.1f "
+      "baseline_inference_p99_us=%.1f inference_p99_over_baseline=%.3f compute_p99_over_500us_goal=%.3f "
+      "resident_gbps=%.1f dram_gbps=%.1f max_action_error=%.2e max_action_error_fp16=%.2e max_action_error_int8=%.2e\n",
       o.robot.c_str(), Quantile(tick_us, 0.5), tick_p99, Quantile(act_us, 0.5), Quantile(act_us, 0.99),
       Quantile(tick_us, 0.5) / std::max(1e-9, Quantile(act_us, 0.5)), tick_p99 / 1000.0, tick_p99 / 20000.0,
       Quantile(follower_us, 0.5), vr_p50, vr_p99, wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
-      reference_delay_ms, pinned ? 1 : 0, netns ? 1 : 0, DeployablePolicyMarch());
+      reference_delay_ms, pinned ? 1 : 0, netns ? 1 : 0, DeployablePolicyMarch(), GemvKernelName(kernel),
+      PrecisionName(precision), weight_mb, baseline_p50, baseline_p99,
+      Quantile(act_us, 0.99) / std::max(1e-9, baseline_p99), tick_p99 / 500.0, resident_gbps, dram_gbps,
+      max_action_error, max_action_error_fp16, max_action_error_int8);
   return 0;
 }
 

@@ -55,8 +55,11 @@ int main(int argc, char** argv) {
   slim_cmd->add_option("--out", slim_out, "Output checkpoint")->required();
   heft::cli::ExportOptions export_opts;
   auto* export_policy_cmd = app.add_subcommand("export", "Export the deployable student + adapter");
-  export_policy_cmd->add_option("--checkpoint", export_opts.checkpoint, "ADAPTER or STUDENT checkpoint")->required();
+  export_policy_cmd->add_option("--checkpoint", export_opts.checkpoint, "ADAPTER or STUDENT checkpoint, or an export")->required();
   export_policy_cmd->add_option("--out", export_opts.out, "Output .policy file")->required();
+  export_policy_cmd->add_option("--precision", export_opts.precision,
+                                "Weight matrices: fp32, fp16 or int8 (per-row scales); biases and the normalizer stay fp32")
+      ->capture_default_str();
 
   auto* bench = app.add_subcommand("bench", "Benchmarks (each prints key=value as its last line)");
   bench->require_subcommand(1);
@@ -148,6 +151,13 @@ int main(int argc, char** argv) {
                                "Network sizes (default configs/train/<robot>_student_paper.textproto)");
   bench_teleop_cmd->add_option("--ticks", bench_teleop.ticks, "Ticks timed for the compute part")->capture_default_str();
   bench_teleop_cmd->add_option("--seconds", bench_teleop.seconds, "Seconds of the LCM part")->capture_default_str();
+  bench_teleop_cmd->add_option("--precision", bench_teleop.precision, "The gateway's weights: fp32, fp16 or int8")
+      ->capture_default_str();
+  bench_teleop_cmd->add_option("--error-policy", bench_teleop.error_policy,
+                               "Trained export for the action-error figures (default models/g1/policies/student.policy)");
+  bench_teleop_cmd->add_option("--error-observations", bench_teleop.error_observations,
+                               "Observations recorded from its rollouts")
+      ->capture_default_str();
   // Hidden: BenchCluster runs it as its transport loop's other process.
   heft::cli::BenchDdsPeerOptions bench_dds_peer;
   auto* bench_dds_peer_cmd = bench->add_subcommand("dds-peer", "One side of bench cluster's DDS transport loop");

@@ -94,12 +94,23 @@ int TrainCommand(const TrainOptions& o) {
 }
 
 int ExportCommand(const ExportOptions& o) {
+  const config::TensorEncoding precision = ParsePrecision(o.precision, "--precision");
   const Checkpoint c = ReadCheckpoint(o.checkpoint);
-  const Checkpoint d = DeployableSubset(c, o.checkpoint);
+  Checkpoint d = DeployableSubset(c, o.checkpoint);
+  const config::TensorEncoding source = c.manifest.deploy_weights();
+  if (source != config::FLOAT32 && source != precision) {
+    std::fprintf(stderr,
+                 "heft export: %s's weights were already rounded to %s at its export; this %s export starts from "
+                 "those values, not from the training checkpoint's float32 weights\n",
+                 o.checkpoint.c_str(), PrecisionName(source), PrecisionName(precision));
+  }
+  QuantizeDeployable(precision, &d.manifest, &d.tensors);
   ExportDeployablePolicy(o.out, d.manifest, d.tensors);
   const DeployablePolicy p = DeployablePolicy::Load(o.out);
-  std::printf("exported %s: student %d inputs -> %d actions, adapter latent %d\n", o.out.c_str(), p.observation_dim(),
-              p.action_dim(), p.latent_dim());
+  std::printf("exported %s: student %d inputs -> %d actions, adapter latent %d, %s weights (%.2f MB as read per tick "
+              "by the %s kernel)\n",
+              o.out.c_str(), p.observation_dim(), p.action_dim(), p.latent_dim(), PrecisionName(p.precision()),
+              p.weight_bytes() / 1e6, GemvKernelName(p.kernel()));
   return 0;
 }
 

@@ -18,6 +18,7 @@ int TrainCommand(const TrainOptions& options);
 struct ExportOptions {
   std::string checkpoint;
   std::string out;
+  std::string precision = "fp32";
 };
 int ExportCommand(const ExportOptions& options);
 

@@ -1,15 +1,16 @@
 # The deployable runtime (checkpoint files + the Eigen batch-1 student and
 # adapter) is its own torch-free target, so a robot binary links no libtorch.
 heft_module(NAME rl_deploy
-  SOURCES checkpoint.cc deployable_policy.cc shipped_manifest.cc
+  SOURCES checkpoint.cc deployable_policy.cc gemv.cc shipped_manifest.cc
   PUBLIC_DEPS heft::common heft::proto Eigen3::Eigen)
 # The student's matrix-vector products are the gateway's main cost per tick.
-# A build for one robot PC may compile them for its CPU, e.g.
-# -DHEFT_DEPLOY_MARCH=native or x86-64-v3 (AVX2 + FMA); the default stays
-# portable (baseline x86-64), like every other target.
+# gemv.cc carries AVX2 and AVX-512 kernels in every build and picks one at
+# run time; a build for one robot PC may also compile the rest (and the
+# baseline kernel) for its CPU, e.g. -DHEFT_DEPLOY_MARCH=native or x86-64-v3;
+# the default stays portable (baseline x86-64), like every other target.
 set(HEFT_DEPLOY_MARCH "" CACHE STRING "-march for the deployable policy's inference (empty: portable)")
 if(HEFT_DEPLOY_MARCH)
-  set_source_files_properties(deployable_policy.cc PROPERTIES COMPILE_OPTIONS "-march=${HEFT_DEPLOY_MARCH};-O3"
+  set_source_files_properties(deployable_policy.cc gemv.cc PROPERTIES COMPILE_OPTIONS "-march=${HEFT_DEPLOY_MARCH};-O3"
     COMPILE_DEFINITIONS "HEFT_DEPLOY_MARCH_NAME=\"${HEFT_DEPLOY_MARCH}\"")
 endif()
 

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -76,6 +77,119 @@ const HostTensor& Checkpoint::Get(const std::string& name, const std::string& so
   return it->second;
 }
 
+uint16_t FloatToHalf(float value) {
+  uint32_t f;
+  std::memcpy(&f, &value, 4);
+  const uint32_t sign = (f >> 16) & 0x8000u;
+  const uint32_t abs = f & 0x7FFFFFFFu;
+  if (abs >= 0x7F800000u) return static_cast<uint16_t>(sign | 0x7C00u | (abs > 0x7F800000u ? 0x200u : 0u));
+  if (abs >= 0x477FF000u) return static_cast<uint16_t>(sign | 0x7C00u);  // rounds past 65504: infinity
+  if (abs < 0x38800000u) {
+    // Subnormal half (or zero): value = m * 2^-24.
+    if (abs < 0x33000000u) return static_cast<uint16_t>(sign);  // below half the smallest subnormal
+    const uint32_t e = abs >> 23, m = (abs & 0x7FFFFFu) | 0x800000u;
+    const uint32_t shift = 126 - e;  // 14..24
+    uint32_t h = m >> shift;
+    const uint32_t rest = m & ((1u << shift) - 1), half = 1u << (shift - 1);
+    if (rest > half || (rest == half && (h & 1u))) ++h;
+    return static_cast<uint16_t>(sign | h);
+  }
+  uint32_t h = ((abs >> 13) - (112u << 10));
+  const uint32_t rest = abs & 0x1FFFu;
+  if (rest > 0x1000u || (rest == 0x1000u && (h & 1u))) ++h;
+  return static_cast<uint16_t>(sign | h);
+}
+
+float HalfToFloat(uint16_t half) {
+  const uint32_t sign = static_cast<uint32_t>(half & 0x8000u) << 16;
+  const uint32_t e = (half >> 10) & 0x1Fu, m = half & 0x3FFu;
+  uint32_t f;
+  if (e == 0x1F) {
+    f = sign | 0x7F800000u | (m << 13);
+  } else if (e != 0) {
+    f = sign | ((e + 112u) << 23) | (m << 13);
+  } else if (m == 0) {
+    f = sign;
+  } else {
+    const float v = static_cast<float>(m) * (1.0f / 16777216.0f);  // m * 2^-24
+    std::memcpy(&f, &v, 4);
+    f |= sign;
+  }
+  float out;
+  std::memcpy(&out, &f, 4);
+  return out;
+}
+
+void QuantizeTensor(const std::string& name, config::TensorEncoding encoding, HostTensor* t) {
+  for (float v : t->data) {
+    if (!std::isfinite(v)) ThrowError("tensor '{}': a non-finite value cannot be quantized", name);
+  }
+  t->row_scale.clear();
+  t->encoding = encoding;
+  if (encoding == config::FLOAT16) {
+    for (float& v : t->data) {
+      if (std::abs(v) > 65504.0f) ThrowError("tensor '{}': value {} is outside binary16's range", name, v);
+      v = HalfToFloat(FloatToHalf(v));
+    }
+  } else if (encoding == config::INT8_ROW_SCALED) {
+    if (t->shape.empty() || t->shape[0] <= 0) ThrowError("tensor '{}': INT8_ROW_SCALED needs rows", name);
+    const int64_t rows = t->shape[0], cols = t->numel() / rows;
+    t->row_scale.resize(rows);
+    for (int64_t r = 0; r < rows; ++r) {
+      float* row = t->data.data() + r * cols;
+      float peak = 0;
+      for (int64_t c = 0; c < cols; ++c) peak = std::max(peak, std::abs(row[c]));
+      const float scale = peak > 0 ? peak / 127.0f : 1.0f;
+      t->row_scale[r] = scale;
+      for (int64_t c = 0; c < cols; ++c) row[c] = std::clamp(std::nearbyint(row[c] / scale), -127.0f, 127.0f) * scale;
+    }
+  } else if (encoding != config::FLOAT32) {
+    ThrowError("tensor '{}': unknown encoding {}", name, static_cast<int>(encoding));
+  }
+}
+
+namespace {
+
+// The tensor's values in its encoding; throws if a value is off its grid.
+std::string EncodeTensor(const std::string& name, const HostTensor& t) {
+  std::string bytes;
+  if (t.encoding == config::FLOAT32) {
+    return std::string(reinterpret_cast<const char*>(t.data.data()), t.data.size() * sizeof(float));
+  }
+  if (t.encoding == config::FLOAT16) {
+    bytes.resize(t.data.size() * 2);
+    for (size_t i = 0; i < t.data.size(); ++i) {
+      const uint16_t h = FloatToHalf(t.data[i]);
+      if (HalfToFloat(h) != t.data[i]) ThrowError("tensor '{}' is marked FLOAT16 but value {} is not a binary16 value", name, t.data[i]);
+      bytes[2 * i] = static_cast<char>(h & 0xFF);
+      bytes[2 * i + 1] = static_cast<char>(h >> 8);
+    }
+    return bytes;
+  }
+  if (t.encoding == config::INT8_ROW_SCALED) {
+    const int64_t rows = t.shape.empty() ? 0 : t.shape[0];
+    if (rows <= 0 || static_cast<int64_t>(t.row_scale.size()) != rows) {
+      ThrowError("tensor '{}' is marked INT8_ROW_SCALED with {} row scales for {} rows", name, t.row_scale.size(), rows);
+    }
+    const int64_t cols = t.numel() / rows;
+    bytes.resize(t.data.size());
+    for (int64_t r = 0; r < rows; ++r) {
+      for (int64_t c = 0; c < cols; ++c) {
+        const float v = t.data[r * cols + c];
+        const float q = std::nearbyint(v / t.row_scale[r]);
+        if (q < -127 || q > 127 || q * t.row_scale[r] != v) {
+          ThrowError("tensor '{}' is marked INT8_ROW_SCALED but value {} (row {}) is not on its grid", name, v, r);
+        }
+        bytes[r * cols + c] = static_cast<char>(static_cast<int8_t>(q));
+      }
+    }
+    return bytes;
+  }
+  ThrowError("tensor '{}': unknown encoding {}", name, static_cast<int>(t.encoding));
+}
+
+}  // namespace
+
 std::string SerializeCheckpoint(const Checkpoint& checkpoint) {
   config::CheckpointFile file;
   *file.mutable_manifest() = checkpoint.manifest;
@@ -83,7 +197,9 @@ std::string SerializeCheckpoint(const Checkpoint& checkpoint) {
     auto* nt = file.mutable_tensors()->add_tensors();
     nt->set_name(name);
     for (auto s : t.shape) nt->add_shape(s);
-    nt->set_data(std::string(reinterpret_cast<const char*>(t.data.data()), t.data.size() * sizeof(float)));
+    nt->set_data(EncodeTensor(name, t));
+    if (t.encoding != config::FLOAT32) nt->set_encoding(t.encoding);
+    for (float s : t.row_scale) nt->add_row_scale(s);
   }
   std::string bytes(kMagic, sizeof(kMagic));
   Put(kVersion, 4, &bytes);
@@ -116,11 +232,32 @@ Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source) {
   for (const auto& nt : file.tensors().tensors()) {
     HostTensor t;
     t.shape.assign(nt.shape().begin(), nt.shape().end());
-    if (nt.data().size() != static_cast<size_t>(t.numel()) * sizeof(float)) {
-      ThrowError("{}: tensor '{}' holds {} bytes for {} values", source, nt.name(), nt.data().size(), t.numel());
+    t.encoding = nt.encoding();
+    const size_t width = t.encoding == config::FLOAT16 ? 2 : t.encoding == config::INT8_ROW_SCALED ? 1 : 4;
+    if (nt.data().size() != static_cast<size_t>(t.numel()) * width) {
+      ThrowError("{}: tensor '{}' holds {} bytes for {} values of {}", source, nt.name(), nt.data().size(), t.numel(),
+                 config::TensorEncoding_Name(t.encoding));
     }
     t.data.resize(t.numel());
-    std::memcpy(t.data.data(), nt.data().data(), nt.data().size());
+    const auto* raw = reinterpret_cast<const uint8_t*>(nt.data().data());
+    if (t.encoding == config::FLOAT32) {
+      std::memcpy(t.data.data(), raw, nt.data().size());
+    } else if (t.encoding == config::FLOAT16) {
+      for (int64_t i = 0; i < t.numel(); ++i) t.data[i] = HalfToFloat(static_cast<uint16_t>(raw[2 * i] | raw[2 * i + 1] << 8));
+    } else {
+      const int64_t rows = t.shape.empty() ? 0 : t.shape[0];
+      if (rows <= 0 || nt.row_scale_size() != rows) {
+        ThrowError("{}: tensor '{}' is INT8_ROW_SCALED with {} row scales for {} rows", source, nt.name(),
+                   nt.row_scale_size(), rows);
+      }
+      t.row_scale.assign(nt.row_scale().begin(), nt.row_scale().end());
+      const int64_t cols = t.numel() / rows;
+      for (int64_t i = 0; i < t.numel(); ++i) {
+        const int8_t q = static_cast<int8_t>(raw[i]);
+        if (q == -128) ThrowError("{}: tensor '{}' holds int8 -128 at {} (the grid is -127..127)", source, nt.name(), i);
+        t.data[i] = static_cast<float>(q) * t.row_scale[i / cols];
+      }
+    }
     c.tensors[nt.name()] = std::move(t);
   }
   return c;

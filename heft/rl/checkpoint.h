@@ -19,9 +19,28 @@ namespace heft {
 
 struct HostTensor {
   std::vector<int64_t> shape;
+  // The values, decoded to float32 whatever the file's encoding.
   std::vector<float> data;
+  // How the file stores them (heft export --precision). FLOAT16 and
+  // INT8_ROW_SCALED tensors must hold values on their grid
+  // (QuantizeTensor); SerializeCheckpoint refuses any other.
+  config::TensorEncoding encoding = config::FLOAT32;
+  // INT8_ROW_SCALED: one scale per row (shape[0] values).
+  std::vector<float> row_scale = {};
   int64_t numel() const;
 };
+
+// IEEE 754 binary16 <-> float32 (round to nearest even; overflow to
+// infinity). Portable code: F16C kernels convert with the hardware.
+uint16_t FloatToHalf(float value);
+float HalfToFloat(uint16_t half);
+
+// Rounds `tensor` onto `encoding`'s grid and marks it so: FLOAT16 rounds
+// each value to binary16; INT8_ROW_SCALED takes scale = max|row| / 127 for
+// each row (rows along the first dimension) and rounds to the nearest
+// multiple. Throws heft::Error naming `name` on a non-finite value or a
+// value outside binary16's range.
+void QuantizeTensor(const std::string& name, config::TensorEncoding encoding, HostTensor* tensor);
 
 struct Checkpoint {
   config::CheckpointManifest manifest;

@@ -3,19 +3,43 @@
 #include <algorithm>
 #include <cmath>
 
-#include <Eigen/Core>
-
 #include "heft/common/error.h"
 
 namespace heft {
 namespace {
 
-using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+constexpr int kPad = 32;  // PackedMatrix's column padding
+int Padded(int n) { return (n + kPad - 1) / kPad * kPad; }
+
+// "student_actor." or "adapter." for a deployed weight matrix, else "".
+std::string DeployedNetwork(const std::string& name) {
+  if (name.size() <= 7 || name.compare(name.size() - 7, 7, ".weight") != 0) return "";
+  for (const char* prefix : {"student_actor.", "adapter."}) {
+    if (name.rfind(prefix, 0) == 0) return prefix;
+  }
+  return "";
+}
+
+}  // namespace
+
+config::TensorEncoding DeployedEncoding(const std::map<std::string, HostTensor>& tensors, const std::string& name,
+                                        config::TensorEncoding precision) {
+  const std::string network = DeployedNetwork(name);
+  const auto it = tensors.find(name);
+  if (network.empty() || it == tensors.end()) return config::FLOAT32;
+  int64_t largest = 0;
+  for (const auto& [other, t] : tensors) {
+    if (DeployedNetwork(other) == network) largest = std::max(largest, t.numel());
+  }
+  return it->second.numel() * kSmallMatrixFraction < largest ? config::FLOAT32 : precision;
+}
+
+namespace {
 
 }  // namespace
 
 std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint& c, const std::string& prefix,
-                                                               const std::string& source) {
+                                                               const std::string& source, GemvKernel kernel) {
   // torch Sequential: Linear at even indices, ELU between.
   std::vector<Layer> layers;
   for (int index = 0;; index += 2) {
@@ -26,7 +50,13 @@ std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint&
     Layer l;
     l.out = static_cast<int>(wt.shape[0]);
     l.in = static_cast<int>(wt.shape[1]);
-    l.weight = wt.data;
+    const config::TensorEncoding want = DeployedEncoding(c.tensors, w, c.manifest.deploy_weights());
+    if (wt.encoding != want) {
+      ThrowError("{}: tensor '{}' is stored as {}, but the header's deploy_weights {} says {} for it", source, w,
+                 config::TensorEncoding_Name(wt.encoding),
+                 config::TensorEncoding_Name(c.manifest.deploy_weights()), config::TensorEncoding_Name(want));
+    }
+    l.weight = PackedMatrix(source + ": " + w, kernel, want, l.out, l.in, wt.data.data(), wt.row_scale);
     l.bias = c.Get(prefix + std::to_string(index) + ".bias", source, {wt.shape[0]}).data;
     if (!layers.empty() && layers.back().out != l.in) {
       ThrowError("{}: layer '{}' takes {} inputs but the previous layer gives {}", source, w, l.in, layers.back().out);
@@ -37,14 +67,23 @@ std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint&
   return layers;
 }
 
-DeployablePolicy DeployablePolicy::Load(const std::string& path) { return FromCheckpoint(ReadCheckpoint(path), path); }
+DeployablePolicy DeployablePolicy::Load(const std::string& path) { return Load(path, SelectGemvKernel()); }
+
+DeployablePolicy DeployablePolicy::Load(const std::string& path, GemvKernel kernel) {
+  return FromCheckpoint(ReadCheckpoint(path), path, kernel);
+}
 
 DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std::string& source) {
+  return FromCheckpoint(c, source, SelectGemvKernel());
+}
+
+DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std::string& source, GemvKernel kernel) {
   DeployablePolicy p;
   p.manifest_ = c.manifest;
-  p.actor_ = LoadMlp(c, "student_actor.", source);
+  p.kernel_ = kernel;
+  p.actor_ = LoadMlp(c, "student_actor.", source, kernel);
   const bool has_adapter = c.tensors.count("adapter.0.weight") > 0;
-  if (has_adapter) p.adapter_ = LoadMlp(c, "adapter.", source);
+  if (has_adapter) p.adapter_ = LoadMlp(c, "adapter.", source, kernel);
   p.obs_dim_ = has_adapter ? p.adapter_.front().in : p.actor_.front().in;
   p.latent_dim_ = has_adapter ? p.adapter_.back().out : 0;
   if (p.actor_.front().in != p.obs_dim_ + p.latent_dim_) {
@@ -59,15 +98,25 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
   // The training normalizer: (x - mu) / (sqrt(var) + 0.01).
   for (int i = 0; i < p.obs_dim_; ++i) p.inv_std_[i] = 1.0f / (std::sqrt(var[i]) + 0.01f);
   p.clip_ = c.manifest.config().network().observation_clip();
-  size_t widest = 0;
+  // Every input buffer is padded to the kernels' column stride with zeros
+  // (RunMlp keeps the pads zero).
+  int widest = 0;
   for (const auto* mlp : {&p.adapter_, &p.actor_}) {
-    for (const auto& l : *mlp) widest = std::max(widest, static_cast<size_t>(std::max(l.in, l.out)));
+    for (const auto& l : *mlp) widest = std::max(widest, Padded(std::max(l.in, l.out)));
   }
-  p.normalized_.resize(p.obs_dim_);
-  p.actor_in_.resize(p.obs_dim_ + p.latent_dim_);
-  p.scratch_a_.resize(widest);
-  p.scratch_b_.resize(widest);
+  p.normalized_.assign(Padded(p.obs_dim_), 0.0f);
+  p.actor_in_.assign(Padded(p.obs_dim_ + p.latent_dim_), 0.0f);
+  p.scratch_a_.assign(widest, 0.0f);
+  p.scratch_b_.assign(widest, 0.0f);
   return p;
+}
+
+size_t DeployablePolicy::weight_bytes() const {
+  size_t bytes = 0;
+  for (const auto* mlp : {&adapter_, &actor_}) {
+    for (const auto& l : *mlp) bytes += l.weight.weight_bytes();
+  }
+  return bytes;
 }
 
 void DeployablePolicy::RunMlp(const std::vector<Layer>& mlp, const float* in, float* out) {
@@ -77,14 +126,12 @@ void DeployablePolicy::RunMlp(const std::vector<Layer>& mlp, const float* in, fl
     const bool last = k + 1 == mlp.size();
     float* y = last ? out : (x == scratch_a_.data() ? scratch_b_.data() : scratch_a_.data());
     // y = W x + b (matrix-vector, the batch-1 fast path)
-    Eigen::Map<const RowMatrix> w(l.weight.data(), l.out, l.in);
-    Eigen::Map<const Eigen::VectorXf> xv(x, l.in);
-    Eigen::Map<Eigen::VectorXf> yv(y, l.out);
-    yv.noalias() = w * xv;
-    yv += Eigen::Map<const Eigen::VectorXf>(l.bias.data(), l.out);
+    l.weight.Multiply(x, l.bias.data(), y);
     if (!last) {
       // ELU: x > 0 ? x : exp(x) - 1
       for (int i = 0; i < l.out; ++i) y[i] = y[i] > 0 ? y[i] : std::expm1(y[i]);
+      // The next layer reads a padded row: zeros past this layer's outputs.
+      std::fill(y + l.out, y + Padded(l.out), 0.0f);
     }
     x = y;
   }
@@ -95,7 +142,7 @@ void DeployablePolicy::Act(const float* observation, float* action) {
   for (int i = 0; i < obs_dim_; ++i) {
     normalized_[i] = std::clamp((observation[i] - mean_[i]) * inv_std_[i], -c, c);
   }
-  std::copy(normalized_.begin(), normalized_.end(), actor_in_.begin());
+  std::copy(normalized_.begin(), normalized_.begin() + obs_dim_, actor_in_.begin());
   if (latent_dim_ > 0) RunMlp(adapter_, normalized_.data(), actor_in_.data() + obs_dim_);
   RunMlp(actor_, actor_in_.data(), action);
 }
@@ -106,6 +153,32 @@ const char* DeployablePolicyMarch() {
 #else
   return "portable";
 #endif
+}
+
+void QuantizeDeployable(config::TensorEncoding encoding, config::CheckpointManifest* manifest,
+                        std::map<std::string, HostTensor>* tensors) {
+  std::map<std::string, config::TensorEncoding> target;
+  for (const auto& [name, t] : *tensors) {
+    if (!DeployedNetwork(name).empty()) target[name] = DeployedEncoding(*tensors, name, encoding);
+  }
+  for (const auto& [name, e] : target) QuantizeTensor(name, e, &(*tensors)[name]);
+  manifest->set_deploy_weights(encoding);
+}
+
+config::TensorEncoding ParsePrecision(const std::string& value, const std::string& field) {
+  if (value == "fp32") return config::FLOAT32;
+  if (value == "fp16") return config::FLOAT16;
+  if (value == "int8") return config::INT8_ROW_SCALED;
+  ThrowError("{} '{}': expected fp32, fp16 or int8", field, value);
+}
+
+const char* PrecisionName(config::TensorEncoding encoding) {
+  switch (encoding) {
+    case config::FLOAT32: return "fp32";
+    case config::FLOAT16: return "fp16";
+    case config::INT8_ROW_SCALED: return "int8";
+  }
+  return "unknown";
 }
 
 void ExportDeployablePolicy(const std::string& path, const config::CheckpointManifest& manifest,

@@ -1,28 +1,41 @@
 // The deployable controller: student actor + adapter (+ the student's
 // observation normalizer), exported from a training checkpoint and run at
-// batch 1 with Eigen matrix-vector products. No libtorch: this is what the
-// robot PC loads. Its output matches the training-time forward pass within
-// 1e-5.
+// batch 1 with matrix-vector products whose kernel is picked at run time
+// (heft/rl/gemv.h). No libtorch: this is what the robot PC loads. With
+// float32 weights its output matches the training-time forward pass within
+// 1e-5; with float16 or int8 weights (heft export --precision) it computes
+// the rounded weights' products exactly, in float32.
 #pragma once
 
+#include <map>
 #include <string>
 #include <vector>
 
 #include "heft/rl/checkpoint.h"
+#include "heft/rl/gemv.h"
 
 namespace heft {
 
 class DeployablePolicy {
  public:
-  // Loads an export (see ExportDeployablePolicy). Throws heft::Error naming
-  // the file and tensor on anything missing or inconsistent.
+  // Loads an export (see ExportDeployablePolicy) for `kernel` (default:
+  // SelectGemvKernel()). Throws heft::Error naming the file and tensor on
+  // anything missing or inconsistent, and on a weight matrix not stored in
+  // the encoding its manifest's deploy_weights gives it (DeployedEncoding).
   static DeployablePolicy Load(const std::string& path);
+  static DeployablePolicy Load(const std::string& path, GemvKernel kernel);
   static DeployablePolicy FromCheckpoint(const Checkpoint& checkpoint, const std::string& source);
+  static DeployablePolicy FromCheckpoint(const Checkpoint& checkpoint, const std::string& source, GemvKernel kernel);
 
   int observation_dim() const { return obs_dim_; }
   int action_dim() const { return action_dim_; }
   int latent_dim() const { return latent_dim_; }
   const config::CheckpointManifest& manifest() const { return manifest_; }
+  GemvKernel kernel() const { return kernel_; }
+  // The weight matrices' encoding (the manifest's deploy_weights).
+  config::TensorEncoding precision() const { return manifest_.deploy_weights(); }
+  // Weight bytes one Act reads (the matrices as packed for the kernel).
+  size_t weight_bytes() const;
 
   // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / (sqrt(var) + 0.01)).
   // Allocation-free; not thread-safe (scratch buffers).
@@ -31,13 +44,15 @@ class DeployablePolicy {
  private:
   struct Layer {
     int in = 0, out = 0;
-    std::vector<float> weight;  // [out][in] row-major
+    PackedMatrix weight;
     std::vector<float> bias;
   };
-  static std::vector<Layer> LoadMlp(const Checkpoint& c, const std::string& prefix, const std::string& source);
+  static std::vector<Layer> LoadMlp(const Checkpoint& c, const std::string& prefix, const std::string& source,
+                                    GemvKernel kernel);
   void RunMlp(const std::vector<Layer>& mlp, const float* in, float* out);
 
   config::CheckpointManifest manifest_;
+  GemvKernel kernel_ = GemvKernel::kBaseline;
   int obs_dim_ = 0, action_dim_ = 0, latent_dim_ = 0;
   double clip_ = 10.0;
   std::vector<float> mean_, inv_std_;
@@ -48,6 +63,32 @@ class DeployablePolicy {
 // The -march the inference was compiled for (HEFT_DEPLOY_MARCH), or
 // "portable".
 const char* DeployablePolicyMarch();
+
+// A weight matrix holding fewer than 1/kSmallMatrixFraction of the weights
+// of its network's (student actor's or adapter's) largest one stays
+// float32 at any precision: the output layers and the small late layers of
+// a funnel network cost few of the bytes, and per weight they move the
+// action most. On the shipped G1 student, fp16 everywhere moved an action
+// by up to 1.7e-3 on recorded observations; with these layers float32,
+// 7.9e-4 (docs/teleop.md).
+constexpr int64_t kSmallMatrixFraction = 8;
+
+// The encoding the weight matrix `name` of a deployable subset is stored
+// in at `precision` (FLOAT32 for what is not a deployed weight matrix).
+config::TensorEncoding DeployedEncoding(const std::map<std::string, HostTensor>& tensors, const std::string& name,
+                                        config::TensorEncoding precision);
+
+// Rounds every weight matrix of a deployable subset (the student actor's
+// and the adapter's "*.weight" tensors) onto the grid DeployedEncoding
+// gives it (QuantizeTensor) and records `encoding` as the manifest's
+// deploy_weights. Biases and the normalizer stay float32.
+void QuantizeDeployable(config::TensorEncoding encoding, config::CheckpointManifest* manifest,
+                        std::map<std::string, HostTensor>* tensors);
+
+// "fp32", "fp16", "int8" <-> FLOAT32, FLOAT16, INT8_ROW_SCALED. The parser
+// throws heft::Error naming `field` and the value.
+config::TensorEncoding ParsePrecision(const std::string& value, const std::string& field);
+const char* PrecisionName(config::TensorEncoding encoding);
 
 // Writes the student, adapter and normalizer of `tensors` (from
 // RmaLearner::ExportDeployable) with `manifest` as a checkpoint-format file.

@@ -76,8 +76,9 @@ class DeployableTeleopPolicy final : public TeleopPolicy {
     return policy_.manifest().config().has_env_config() ? &policy_.manifest().config().env_config() : nullptr;
   }
   std::string Describe() const override {
-    return fmt::format("{} (student + adapter, {} inputs, latent {})", path_, policy_.observation_dim(),
-                       policy_.latent_dim());
+    return fmt::format("{} (student + adapter, {} inputs, latent {}, {} weights, {} kernel)", path_,
+                       policy_.observation_dim(), policy_.latent_dim(), PrecisionName(policy_.precision()),
+                       GemvKernelName(policy_.kernel()));
   }
 
  private:

@@ -1,0 +1,67 @@
+#include "heft/eval/precision_check.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "heft/common/error.h"
+#include "heft/eval/rollout.h"
+#include "heft/rl/deployable_policy.h"
+#include "heft/sim/observation_layout.h"
+
+namespace heft {
+
+std::vector<float> RecordStudentObservations(const Checkpoint& policy, const std::string& source,
+                                             std::shared_ptr<const RobotModel> robot,
+                                             std::shared_ptr<const MotionSet> motions, int count) {
+  const auto& m = policy.manifest;
+  if (!m.config().has_env_config()) ThrowError("{}: field config.env_config: missing", source);
+  const EnvObsLayouts layouts = BuildObsLayouts(m.config().env_config(), robot->num_joints(), robot->num_keypoints());
+  if (!m.student_layout().empty() && m.student_layout() != layouts.student.Describe()) {
+    ThrowError("{}: student observation layout differs from its env config's on robot '{}'", source, robot->name());
+  }
+  Checkpoint fp32 = policy;
+  QuantizeDeployable(config::FLOAT32, &fp32.manifest, &fp32.tensors);
+  DeployablePolicy student = DeployablePolicy::FromCheckpoint(fp32, source);
+  const int dim = student.observation_dim();
+  std::vector<float> recorded;
+  recorded.reserve(static_cast<size_t>(count) * dim);
+  RunRollouts(m.config().env_config(), robot, motions, [&](const VectorEnv& env, float* actions) {
+    for (int i = 0; i < env.num_envs(); ++i) {
+      const float* o = env.student_obs() + static_cast<size_t>(i) * dim;
+      if (recorded.size() < static_cast<size_t>(count) * dim) recorded.insert(recorded.end(), o, o + dim);
+      student.Act(o, actions + static_cast<size_t>(i) * robot->num_joints());
+    }
+  });
+  return recorded;
+}
+
+PrecisionError MeasurePrecisionError(const Checkpoint& policy, const std::string& source,
+                                     config::TensorEncoding encoding, const std::vector<float>& observations,
+                                     GemvKernel kernel) {
+  Checkpoint fp32 = policy, reduced = policy;
+  QuantizeDeployable(config::FLOAT32, &fp32.manifest, &fp32.tensors);
+  QuantizeDeployable(encoding, &reduced.manifest, &reduced.tensors);
+  DeployablePolicy a = DeployablePolicy::FromCheckpoint(fp32, source, kernel);
+  DeployablePolicy b = DeployablePolicy::FromCheckpoint(reduced, source, kernel);
+  const int dim = a.observation_dim(), na = a.action_dim();
+  if (observations.size() % dim != 0) {
+    ThrowError("{}: {} observation values are not rows of {}", source, observations.size(), dim);
+  }
+  PrecisionError e;
+  e.observations = static_cast<int>(observations.size() / dim);
+  std::vector<float> ya(na), yb(na);
+  double sum = 0;
+  for (int r = 0; r < e.observations; ++r) {
+    a.Act(observations.data() + static_cast<size_t>(r) * dim, ya.data());
+    b.Act(observations.data() + static_cast<size_t>(r) * dim, yb.data());
+    for (int j = 0; j < na; ++j) {
+      const double d = std::abs(static_cast<double>(ya[j]) - yb[j]);
+      e.max_action_error = std::max(e.max_action_error, d);
+      sum += d;
+    }
+  }
+  if (e.observations > 0) e.mean_action_error = sum / (static_cast<double>(e.observations) * na);
+  return e;
+}
+
+}  // namespace heft
