@@ -271,6 +271,7 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
 
   // Part 2: over LCM, in this namespace.
   double wire_p50 = 0, wire_p99 = 0, vr_p50 = 0, vr_p99 = 0;
+  double live_no_prefetch_p50 = 0, live_no_prefetch_p99 = 0, live_no_prefetch_max = 0;
   GatewayRunSummary run;
   if (netns) {
     LcmEndpoint gw_lcm, pub, sub;
@@ -306,35 +307,55 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
         std::this_thread::sleep_for(std::chrono::milliseconds(2));
       }
     }
-    TeleopGateway gw(tc, robot, env, LoadTeleopPolicy(policy_path, *robot, layouts.student));
-    GatewayRunOptions ro;
-    ro.duration_s = o.seconds + 3.0;
-    ro.auto_engage = true;
-    std::thread gateway([&] { run = RunGateway(gw, gw_lcm, ro, stop); });
-    // The robot at 500 Hz, VR frames at random phases (15-25 ms apart) so
-    // their latencies sample the whole tick.
-    std::mt19937 rng(11);
-    std::uniform_int_distribution<int> gap_us(15000, 25000);
-    SyntheticRobot sr{*robot};
-    const auto end = Clock::now() + std::chrono::duration<double>(o.seconds + 3.0);
-    auto next_vr = Clock::now();
-    int64_t frame = 0;
-    while (Clock::now() < end) {
-      pub.Publish(lcm_channels::kRobotState, sr.State(RealtimeNowUs()));
-      if (Clock::now() >= next_vr) {
-        const auto f = ClipVrFrame(clip, trackers, static_cast<int>(frame % clip.num_frames), frame, RealtimeNowUs());
-        const auto t = Clock::now();
-        pub.Publish(lcm_channels::kVrFrame, f);
-        if (policy_on) {
-          std::lock_guard<std::mutex> lock(mu);
-          vr_sent.push_back(t);
-        }
-        ++frame;
-        next_vr += std::chrono::microseconds(gap_us(rng));
+    // The live loop, twice: without the policy's prefetch before each tick
+    // (prefetch_lead_us 0), then as the gateway runs (the default lead),
+    // whose VR-to-command figures are reported.
+    std::atomic<bool> gateway_stop{false};
+    auto run_live = [&](double prefetch_lead_us) {
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        vr_sent.clear();
+        cmd_arrived.clear();
       }
-      std::this_thread::sleep_for(std::chrono::microseconds(2000));
-    }
-    gateway.join();
+      policy_on = false;
+      TeleopGateway gw(tc, robot, env, LoadTeleopPolicy(exports[precision], *robot, layouts.student));
+      GatewayRunOptions ro;
+      ro.duration_s = o.seconds + 3.0;
+      ro.auto_engage = true;
+      ro.prefetch_lead_us = prefetch_lead_us;
+      GatewayRunSummary summary;
+      std::thread gateway([&] { summary = RunGateway(gw, gw_lcm, ro, gateway_stop); });
+      // The robot at 500 Hz, VR frames at random phases (15-25 ms apart) so
+      // their latencies sample the whole tick.
+      std::mt19937 rng(11);
+      std::uniform_int_distribution<int> gap_us(15000, 25000);
+      SyntheticRobot sr{*robot};
+      const auto end = Clock::now() + std::chrono::duration<double>(o.seconds + 3.0);
+      auto next_vr = Clock::now();
+      int64_t frame = 0;
+      while (Clock::now() < end) {
+        pub.Publish(lcm_channels::kRobotState, sr.State(RealtimeNowUs()));
+        if (Clock::now() >= next_vr) {
+          const auto f = ClipVrFrame(clip, trackers, static_cast<int>(frame % clip.num_frames), frame, RealtimeNowUs());
+          const auto t = Clock::now();
+          pub.Publish(lcm_channels::kVrFrame, f);
+          if (policy_on) {
+            std::lock_guard<std::mutex> lock(mu);
+            vr_sent.push_back(t);
+          }
+          ++frame;
+          next_vr += std::chrono::microseconds(gap_us(rng));
+        }
+        std::this_thread::sleep_for(std::chrono::microseconds(2000));
+      }
+      gateway.join();
+      return summary;
+    };
+    const GatewayRunSummary no_prefetch = run_live(0.0);
+    run = run_live(GatewayRunOptions().prefetch_lead_us);
+    live_no_prefetch_p50 = no_prefetch.compute_p50_us;
+    live_no_prefetch_p99 = no_prefetch.compute_p99_us;
+    live_no_prefetch_max = no_prefetch.compute_max_us;
     stop = true;
     receiver.join();
     // Each VR frame to the first command on the wire after it.
@@ -355,6 +376,14 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
                 "%.0f us; tick jitter p50 %.0f us p99 %.0f us; %s\n",
                 vr_p50, vr_p99, vr_us.size(), wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
                 run.final_mode.c_str());
+    // The same tick in the live 50 Hz loop, with the robot's 500 Hz state
+    // and the VR frames arriving between ticks (the weights may leave the
+    // caches between ticks; the standby ticks before engaging are in too).
+    std::printf("compute per tick in the live loop (%lld ticks each, unpinned, with LCM traffic): weights prefetched "
+                "%.0f us before each tick p50 %.0f us p99 %.0f us max %.0f us; without the prefetch p50 %.0f us p99 "
+                "%.0f us max %.0f us\n",
+                static_cast<long long>(run.ticks), GatewayRunOptions().prefetch_lead_us, run.compute_p50_us,
+                run.compute_p99_us, run.compute_max_us, live_no_prefetch_p50, live_no_prefetch_p99, live_no_prefetch_max);
   } else {
     std::printf("over LCM: skipped (%s; LCM multicast is never sent on the external interface); its keys below "
                 "read 0, netns=0\n",
@@ -376,14 +405,15 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       "lcm_one_way_p99_us=%.0f jitter_p50_us=%.0f jitter_p99_us=%.0f reference_delay_ms=%.0f pinned_one_core=%d "
       "netns=%d deploy_march=%s kernel=%s precision=%s weight_mb=%.2f baseline_inference_p50_us=%.1f "
       "baseline_inference_p99_us=%.1f inference_p99_over_baseline=%.3f compute_p99_over_500us_goal=%.3f "
-      "resident_gbps=%.1f dram_gbps=%.1f max_action_error=%.2e max_action_error_fp16=%.2e max_action_error_int8=%.2e\n",
+      "resident_gbps=%.1f dram_gbps=%.1f max_action_error=%.2e max_action_error_fp16=%.2e max_action_error_int8=%.2e "
+      "live_compute_p50_us=%.1f live_compute_p99_us=%.1f live_no_prefetch_p50_us=%.1f live_no_prefetch_p99_us=%.1f\n",
       o.robot.c_str(), Quantile(tick_us, 0.5), tick_p99, Quantile(act_us, 0.5), Quantile(act_us, 0.99),
       Quantile(tick_us, 0.5) / std::max(1e-9, Quantile(act_us, 0.5)), tick_p99 / 1000.0, tick_p99 / 20000.0,
       Quantile(follower_us, 0.5), vr_p50, vr_p99, wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
       reference_delay_ms, pinned ? 1 : 0, netns ? 1 : 0, DeployablePolicyMarch(), GemvKernelName(kernel),
       PrecisionName(precision), weight_mb, baseline_p50, baseline_p99,
       Quantile(act_us, 0.99) / std::max(1e-9, baseline_p99), tick_p99 / 500.0, resident_gbps, dram_gbps,
-      max_action_error, max_action_error_fp16, max_action_error_int8);
+      max_action_error, max_action_error_fp16, max_action_error_int8, run.compute_p50_us, run.compute_p99_us, live_no_prefetch_p50, live_no_prefetch_p99);
   return 0;
 }
 

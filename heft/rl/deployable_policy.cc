@@ -137,6 +137,14 @@ void DeployablePolicy::RunMlp(const std::vector<Layer>& mlp, const float* in, fl
   }
 }
 
+void DeployablePolicy::Prefetch() {
+  float sum = 0;
+  for (const auto* mlp : {&adapter_, &actor_}) {
+    for (const auto& l : *mlp) sum += l.weight.Touch();
+  }
+  prefetch_sink_ = sum;
+}
+
 void DeployablePolicy::Act(const float* observation, float* action) {
   const float c = static_cast<float>(clip_);
   for (int i = 0; i < obs_dim_; ++i) {

@@ -40,6 +40,10 @@ class DeployablePolicy {
   // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / (sqrt(var) + 0.01)).
   // Allocation-free; not thread-safe (scratch buffers).
   void Act(const float* observation, float* action);
+  // Reads every cache line of the weights, so that an Act soon after finds
+  // them in cache (the gateway calls it shortly before each tick; between
+  // 50 Hz ticks other traffic can evict them). Allocation-free.
+  void Prefetch();
 
  private:
   struct Layer {
@@ -58,6 +62,7 @@ class DeployablePolicy {
   std::vector<float> mean_, inv_std_;
   std::vector<Layer> adapter_, actor_;
   std::vector<float> normalized_, actor_in_, scratch_a_, scratch_b_;
+  volatile float prefetch_sink_ = 0;
 };
 
 // The -march the inference was compiled for (HEFT_DEPLOY_MARCH), or

@@ -213,6 +213,17 @@ PackedMatrix::PackedMatrix(const std::string& name, GemvKernel kernel, config::T
   }
 }
 
+float PackedMatrix::Touch() const {
+  float sum = 0;
+  auto touch = [&](const auto& v, size_t per_line) {
+    for (size_t i = 0; i < v.size(); i += per_line) sum += static_cast<float>(v[i]);
+  };
+  touch(f32_, 16);
+  touch(f16_, 32);
+  touch(i8_, 64);
+  return sum;
+}
+
 size_t PackedMatrix::weight_bytes() const {
   return f32_.size() * sizeof(float) + f16_.size() * sizeof(uint16_t) + i8_.size() + scale_.size() * sizeof(float);
 }

@@ -58,6 +58,9 @@ class PackedMatrix {
 
   // y = W x + b; x holds stride() values (zeros past cols()), y rows().
   void Multiply(const float* x, const float* bias, float* y) const;
+  // Reads one value of every cache line of the weights (so the next
+  // Multiply finds them in cache); returns their sum so the reads stay.
+  float Touch() const;
 
  private:
   GemvKernel kernel_ = GemvKernel::kBaseline;

@@ -72,6 +72,7 @@ class DeployableTeleopPolicy final : public TeleopPolicy {
   DeployableTeleopPolicy(DeployablePolicy policy, std::string path) : policy_(std::move(policy)), path_(std::move(path)) {}
   int observation_dim() const override { return policy_.observation_dim(); }
   void Act(const float* obs, float* action) override { policy_.Act(obs, action); }
+  void Prefetch() override { policy_.Prefetch(); }
   const config::EnvConfig* trained_env() const override {
     return policy_.manifest().config().has_env_config() ? &policy_.manifest().config().env_config() : nullptr;
   }
@@ -668,6 +669,10 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
   }
   ++counters_.commands;
   return true;
+}
+
+void TeleopGateway::PrefetchPolicy() {
+  if (mode_ == TeleopMode::kPolicy) policy_->Prefetch();
 }
 
 bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd, int64_t wall_us) {

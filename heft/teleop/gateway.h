@@ -75,6 +75,8 @@ class TeleopPolicy {
   virtual int observation_dim() const = 0;
   virtual void Act(const float* observation, float* action) = 0;
   virtual std::string Describe() const = 0;
+  // Brings the weights into cache before a tick (no-op by default).
+  virtual void Prefetch() {}
   // PD gains in POLICY: the RobotSpec's (what a student is trained with),
   // or its standby gains (a controller without balance needs the stiffer
   // gains to stand, as the labeler's built-in experts do).
@@ -157,6 +159,9 @@ class TeleopGateway {
   std::string Describe() const;
   // Seconds of compute in the last tick, and the most so far.
   double last_tick_compute_s() const { return last_compute_s_; }
+  // The policy's Prefetch, in POLICY mode only (RunGateway calls it
+  // GatewayRunOptions::prefetch_lead_us before each tick).
+  void PrefetchPolicy();
 
  private:
   struct RefFrame;

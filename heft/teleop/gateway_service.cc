@@ -85,9 +85,19 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
   auto next = start + tick;
   int64_t auto_seq = 1'000'000'000;  // auto-engage requests: their own seq range
   while (!stop.load() && Clock::now() < end) {
-    // Handle messages until the tick is due.
+    // Handle messages until the tick is due, with the policy's weights
+    // brought into cache prefetch_lead_us before it.
+    const auto lead = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double, std::micro>(std::max(0.0, options.prefetch_lead_us)));
+    bool prefetched = options.prefetch_lead_us <= 0;
     for (auto now = Clock::now(); now < next; now = Clock::now()) {
-      lcm.HandleFor(std::chrono::duration<double>(next - now).count());
+      if (!prefetched && now >= next - lead) {
+        gateway.PrefetchPolicy();
+        prefetched = true;
+        continue;
+      }
+      const auto until = prefetched ? next : next - lead;
+      lcm.HandleFor(std::chrono::duration<double>(until - now).count());
     }
     // Bounded, so a message flood cannot starve the tick.
     for (int i = 0; i < 256 && lcm.HandleFor(0.0) > 0; ++i) {

@@ -29,6 +29,9 @@ struct GatewayRunOptions {
   int corrupt_crc_every = 0;
   // gateway_status_t publications per second (TeleopConfig.status_hz).
   double status_hz = 50.0;
+  // The policy's weights are read into cache this long before each tick
+  // (TeleopGateway::PrefetchPolicy), off the tick's deadline; 0 = never.
+  double prefetch_lead_us = 2000;
 };
 
 struct GatewayRunSummary {
