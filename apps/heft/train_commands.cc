@@ -104,6 +104,12 @@ int ExportCommand(const ExportOptions& o) {
                  "those values, not from the training checkpoint's float32 weights\n",
                  o.checkpoint.c_str(), PrecisionName(source), PrecisionName(precision));
   }
+  if (precision == config::INT8_ROW_SCALED) {
+    std::fprintf(stderr,
+                 "heft export: int8 weights (per-row scales) moved the shipped G1 student's actions by up to 5.7e-2 "
+                 "against float32, over the 1e-3 budget (docs/teleop.md); measure this policy with heft bench teleop "
+                 "--error-policy on its float32 export before deploying it\n");
+  }
   QuantizeDeployable(precision, &d.manifest, &d.tensors);
   ExportDeployablePolicy(o.out, d.manifest, d.tensors);
   const DeployablePolicy p = DeployablePolicy::Load(o.out);

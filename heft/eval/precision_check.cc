@@ -19,25 +19,35 @@ std::vector<float> RecordStudentObservations(const Checkpoint& policy, const std
   if (!m.student_layout().empty() && m.student_layout() != layouts.student.Describe()) {
     ThrowError("{}: student observation layout differs from its env config's on robot '{}'", source, robot->name());
   }
-  Checkpoint fp32 = policy;
-  QuantizeDeployable(config::FLOAT32, &fp32.manifest, &fp32.tensors);
-  DeployablePolicy student = DeployablePolicy::FromCheckpoint(fp32, source);
+  DeployablePolicy student = DeployablePolicy::FromCheckpoint(policy, source);
   const int dim = student.observation_dim();
   std::vector<float> recorded;
   recorded.reserve(static_cast<size_t>(count) * dim);
-  RunRollouts(m.config().env_config(), robot, motions, [&](const VectorEnv& env, float* actions) {
-    for (int i = 0; i < env.num_envs(); ++i) {
-      const float* o = env.student_obs() + static_cast<size_t>(i) * dim;
-      if (recorded.size() < static_cast<size_t>(count) * dim) recorded.insert(recorded.end(), o, o + dim);
-      student.Act(o, actions + static_cast<size_t>(i) * robot->num_joints());
-    }
-  });
+  // As in training: observation noise and domain randomization on (the
+  // inputs spread wider than in a clean evaluation).
+  RolloutOptions options;
+  options.observation_noise = true;
+  options.randomize = true;
+  RunRollouts(
+      m.config().env_config(), robot, motions,
+      [&](const VectorEnv& env, float* actions) {
+        for (int i = 0; i < env.num_envs(); ++i) {
+          const float* o = env.student_obs() + static_cast<size_t>(i) * dim;
+          if (recorded.size() < static_cast<size_t>(count) * dim) recorded.insert(recorded.end(), o, o + dim);
+          student.Act(o, actions + static_cast<size_t>(i) * robot->num_joints());
+        }
+      },
+      options);
   return recorded;
 }
 
 PrecisionError MeasurePrecisionError(const Checkpoint& policy, const std::string& source,
                                      config::TensorEncoding encoding, const std::vector<float>& observations,
                                      GemvKernel kernel) {
+  if (policy.manifest.deploy_weights() != config::FLOAT32) {
+    ThrowError("{}: field deploy_weights: {}: the error is measured against float32 weights; give the float32 export",
+               source, config::TensorEncoding_Name(policy.manifest.deploy_weights()));
+  }
   Checkpoint fp32 = policy, reduced = policy;
   QuantizeDeployable(config::FLOAT32, &fp32.manifest, &fp32.tensors);
   QuantizeDeployable(encoding, &reduced.manifest, &reduced.tensors);

@@ -14,10 +14,10 @@
 
 namespace heft {
 
-// Student observations [count][dim] recorded from `policy`'s (an export's
-// float32 weights) deterministic rollouts of `motions` in the env config it
-// was trained in (eval settings: no noise, randomization or payload), in
-// step order, at most `count` rows. Throws heft::Error naming `source` if
+// Student observations [count][dim] recorded from `policy`'s (an export)
+// deterministic-action rollouts of `motions` in the env config it was
+// trained in, with its observation noise and domain randomization on as in
+// training (no pushes or payload), in step order, at most `count` rows. Throws heft::Error naming `source` if
 // the export carries no env config or its layout differs.
 std::vector<float> RecordStudentObservations(const Checkpoint& policy, const std::string& source,
                                              std::shared_ptr<const RobotModel> robot,
@@ -29,9 +29,10 @@ struct PrecisionError {
   double mean_action_error = 0;  // mean |a - a_fp32| over observations and joints
 };
 
-// `policy` with its weights rounded to `encoding` (QuantizeDeployable)
-// against the float32 weights, both on `kernel`, over `observations`
-// [n][policy's observation dim].
+// `policy` (a float32 export; an error otherwise, naming deploy_weights)
+// with its weights rounded to `encoding` (QuantizeDeployable) against its
+// float32 weights, both on `kernel`, over `observations` [n][policy's
+// observation dim].
 PrecisionError MeasurePrecisionError(const Checkpoint& policy, const std::string& source,
                                      config::TensorEncoding encoding, const std::vector<float>& observations,
                                      GemvKernel kernel);

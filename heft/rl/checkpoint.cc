@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -139,7 +140,10 @@ void QuantizeTensor(const std::string& name, config::TensorEncoding encoding, Ho
       float* row = t->data.data() + r * cols;
       float peak = 0;
       for (int64_t c = 0; c < cols; ++c) peak = std::max(peak, std::abs(row[c]));
-      const float scale = peak > 0 ? peak / 127.0f : 1.0f;
+      // A row whose peak / 127 would not be a normal float (all zeros, or
+      // below about 1.5e-36) is flushed to zero with scale 1.
+      const float scale = peak >= FLT_MIN * 127.0f ? peak / 127.0f : 1.0f;
+      if (scale == 1.0f && peak < FLT_MIN * 127.0f) std::fill(row, row + cols, 0.0f);
       t->row_scale[r] = scale;
       for (int64_t c = 0; c < cols; ++c) row[c] = std::clamp(std::nearbyint(row[c] / scale), -127.0f, 127.0f) * scale;
     }
@@ -233,6 +237,10 @@ Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source) {
     HostTensor t;
     t.shape.assign(nt.shape().begin(), nt.shape().end());
     t.encoding = nt.encoding();
+    if (t.encoding != config::INT8_ROW_SCALED && nt.row_scale_size() > 0) {
+      ThrowError("{}: tensor '{}' is {} but has {} row_scale values (only INT8_ROW_SCALED has them)", source,
+                 nt.name(), config::TensorEncoding_Name(t.encoding), nt.row_scale_size());
+    }
     const size_t width = t.encoding == config::FLOAT16 ? 2 : t.encoding == config::INT8_ROW_SCALED ? 1 : 4;
     if (nt.data().size() != static_cast<size_t>(t.numel()) * width) {
       ThrowError("{}: tensor '{}' holds {} bytes for {} values of {}", source, nt.name(), nt.data().size(), t.numel(),
@@ -251,6 +259,12 @@ Checkpoint ParseCheckpoint(std::string_view bytes, const std::string& source) {
                    nt.row_scale_size(), rows);
       }
       t.row_scale.assign(nt.row_scale().begin(), nt.row_scale().end());
+      for (int64_t r = 0; r < rows; ++r) {
+        if (!(t.row_scale[r] > 0) || !std::isfinite(t.row_scale[r])) {
+          ThrowError("{}: tensor '{}' field row_scale[{}]: {} (expected a finite scale > 0)", source, nt.name(), r,
+                     t.row_scale[r]);
+        }
+      }
       const int64_t cols = t.numel() / rows;
       for (int64_t i = 0; i < t.numel(); ++i) {
         const int8_t q = static_cast<int8_t>(raw[i]);

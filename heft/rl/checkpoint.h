@@ -38,7 +38,7 @@ float HalfToFloat(uint16_t half);
 // Rounds `tensor` onto `encoding`'s grid and marks it so: FLOAT16 rounds
 // each value to binary16; INT8_ROW_SCALED takes scale = max|row| / 127 for
 // each row (rows along the first dimension) and rounds to the nearest
-// multiple. Throws heft::Error naming `name` on a non-finite value or a
+// multiple (a row too small for a normal scale becomes zeros, scale 1). Throws heft::Error naming `name` on a non-finite value or a
 // value outside binary16's range.
 void QuantizeTensor(const std::string& name, config::TensorEncoding encoding, HostTensor* tensor);
 

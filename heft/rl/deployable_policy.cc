@@ -8,9 +8,6 @@
 namespace heft {
 namespace {
 
-constexpr int kPad = 32;  // PackedMatrix's column padding
-int Padded(int n) { return (n + kPad - 1) / kPad * kPad; }
-
 // "student_actor." or "adapter." for a deployed weight matrix, else "".
 std::string DeployedNetwork(const std::string& name) {
   if (name.size() <= 7 || name.compare(name.size() - 7, 7, ".weight") != 0) return "";
@@ -20,6 +17,15 @@ std::string DeployedNetwork(const std::string& name) {
   return "";
 }
 
+// The most weights a matrix of `network` holds.
+int64_t LargestOf(const std::map<std::string, HostTensor>& tensors, const std::string& network) {
+  int64_t largest = 0;
+  for (const auto& [name, t] : tensors) {
+    if (DeployedNetwork(name) == network) largest = std::max(largest, t.numel());
+  }
+  return largest;
+}
+
 }  // namespace
 
 config::TensorEncoding DeployedEncoding(const std::map<std::string, HostTensor>& tensors, const std::string& name,
@@ -27,16 +33,8 @@ config::TensorEncoding DeployedEncoding(const std::map<std::string, HostTensor>&
   const std::string network = DeployedNetwork(name);
   const auto it = tensors.find(name);
   if (network.empty() || it == tensors.end()) return config::FLOAT32;
-  int64_t largest = 0;
-  for (const auto& [other, t] : tensors) {
-    if (DeployedNetwork(other) == network) largest = std::max(largest, t.numel());
-  }
-  return it->second.numel() * kSmallMatrixFraction < largest ? config::FLOAT32 : precision;
+  return it->second.numel() * kSmallMatrixFraction < LargestOf(tensors, network) ? config::FLOAT32 : precision;
 }
-
-namespace {
-
-}  // namespace
 
 std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint& c, const std::string& prefix,
                                                                const std::string& source, GemvKernel kernel) {
@@ -50,13 +48,24 @@ std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint&
     Layer l;
     l.out = static_cast<int>(wt.shape[0]);
     l.in = static_cast<int>(wt.shape[1]);
-    const config::TensorEncoding want = DeployedEncoding(c.tensors, w, c.manifest.deploy_weights());
-    if (wt.encoding != want) {
-      ThrowError("{}: tensor '{}' is stored as {}, but the header's deploy_weights {} says {} for it", source, w,
-                 config::TensorEncoding_Name(wt.encoding),
-                 config::TensorEncoding_Name(c.manifest.deploy_weights()), config::TensorEncoding_Name(want));
+    // Each matrix is stored as the header's deploy_weights or as FLOAT32
+    // (DeployedEncoding keeps small ones wide; the file's per-tensor
+    // encoding is the record), and a network's largest matrix as
+    // deploy_weights.
+    const config::TensorEncoding header = c.manifest.deploy_weights();
+    const bool largest = wt.numel() == LargestOf(c.tensors, prefix);
+    if (wt.encoding != header && (wt.encoding != config::FLOAT32 || largest)) {
+      ThrowError("{}: tensor '{}' is stored as {}, but the header's deploy_weights is {}{}", source, w,
+                 config::TensorEncoding_Name(wt.encoding), config::TensorEncoding_Name(header),
+                 c.manifest.has_deploy_weights() ? "" : " (absent: FLOAT32)");
     }
+    const config::TensorEncoding want = wt.encoding;
     l.weight = PackedMatrix(source + ": " + w, kernel, want, l.out, l.in, wt.data.data(), wt.row_scale);
+    const std::string b = prefix + std::to_string(index) + ".bias";
+    if (c.tensors.count(b) && c.tensors.at(b).encoding != config::FLOAT32) {
+      ThrowError("{}: tensor '{}' is stored as {}; biases stay FLOAT32", source, b,
+                 config::TensorEncoding_Name(c.tensors.at(b).encoding));
+    }
     l.bias = c.Get(prefix + std::to_string(index) + ".bias", source, {wt.shape[0]}).data;
     if (!layers.empty() && layers.back().out != l.in) {
       ThrowError("{}: layer '{}' takes {} inputs but the previous layer gives {}", source, w, l.in, layers.back().out);
@@ -91,6 +100,12 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
                p.obs_dim_, p.latent_dim_);
   }
   p.action_dim_ = p.actor_.back().out;
+  for (const char* name : {"student_norm.mean", "student_norm.var"}) {
+    if (c.tensors.count(name) && c.tensors.at(name).encoding != config::FLOAT32) {
+      ThrowError("{}: tensor '{}' is stored as {}; the normalizer stays FLOAT32", source, name,
+                 config::TensorEncoding_Name(c.tensors.at(name).encoding));
+    }
+  }
   const auto& mean = c.Get("student_norm.mean", source, {p.obs_dim_}).data;
   const auto& var = c.Get("student_norm.var", source, {p.obs_dim_}).data;
   p.mean_ = mean;
@@ -102,10 +117,10 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
   // (RunMlp keeps the pads zero).
   int widest = 0;
   for (const auto* mlp : {&p.adapter_, &p.actor_}) {
-    for (const auto& l : *mlp) widest = std::max(widest, Padded(std::max(l.in, l.out)));
+    for (const auto& l : *mlp) widest = std::max(widest, GemvStride(std::max(l.in, l.out)));
   }
-  p.normalized_.assign(Padded(p.obs_dim_), 0.0f);
-  p.actor_in_.assign(Padded(p.obs_dim_ + p.latent_dim_), 0.0f);
+  p.normalized_.assign(GemvStride(p.obs_dim_), 0.0f);
+  p.actor_in_.assign(GemvStride(p.obs_dim_ + p.latent_dim_), 0.0f);
   p.scratch_a_.assign(widest, 0.0f);
   p.scratch_b_.assign(widest, 0.0f);
   return p;
@@ -130,8 +145,10 @@ void DeployablePolicy::RunMlp(const std::vector<Layer>& mlp, const float* in, fl
     if (!last) {
       // ELU: x > 0 ? x : exp(x) - 1
       for (int i = 0; i < l.out; ++i) y[i] = y[i] > 0 ? y[i] : std::expm1(y[i]);
-      // The next layer reads a padded row: zeros past this layer's outputs.
-      std::fill(y + l.out, y + Padded(l.out), 0.0f);
+      // The next layer reads a padded row. Its weights are zero past this
+      // layer's outputs, so a stale finite value there adds nothing; the
+      // fill keeps a stale non-finite one from making NaN.
+      std::fill(y + l.out, y + GemvStride(l.out), 0.0f);
     }
     x = y;
   }

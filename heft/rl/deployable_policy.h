@@ -4,7 +4,8 @@
 // (heft/rl/gemv.h). No libtorch: this is what the robot PC loads. With
 // float32 weights its output matches the training-time forward pass within
 // 1e-5; with float16 or int8 weights (heft export --precision) it computes
-// the rounded weights' products exactly, in float32.
+// the rounded weights' products in float32 (to float32 rounding, in the
+// kernel's accumulation order).
 #pragma once
 
 #include <map>
@@ -20,8 +21,9 @@ class DeployablePolicy {
  public:
   // Loads an export (see ExportDeployablePolicy) for `kernel` (default:
   // SelectGemvKernel()). Throws heft::Error naming the file and tensor on
-  // anything missing or inconsistent, and on a weight matrix not stored in
-  // the encoding its manifest's deploy_weights gives it (DeployedEncoding).
+  // anything missing or inconsistent: a weight matrix stored neither as the
+  // manifest's deploy_weights nor as FLOAT32, a network's largest matrix not
+  // stored as deploy_weights, a bias or normalizer tensor not FLOAT32.
   static DeployablePolicy Load(const std::string& path);
   static DeployablePolicy Load(const std::string& path, GemvKernel kernel);
   static DeployablePolicy FromCheckpoint(const Checkpoint& checkpoint, const std::string& source);
@@ -75,7 +77,7 @@ const char* DeployablePolicyMarch();
 // a funnel network cost few of the bytes, and per weight they move the
 // action most. On the shipped G1 student, fp16 everywhere moved an action
 // by up to 1.7e-3 on recorded observations; with these layers float32,
-// 7.9e-4 (docs/teleop.md).
+// 7.9e-4 (8.9e-4 with training's noise and randomization; docs/teleop.md).
 constexpr int64_t kSmallMatrixFraction = 8;
 
 // The encoding the weight matrix `name` of a deployable subset is stored

@@ -17,8 +17,6 @@
 namespace heft {
 namespace {
 
-constexpr int kColumnPad = 32;
-
 using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 #ifdef HEFT_GEMV_X86
@@ -170,7 +168,7 @@ PackedMatrix::PackedMatrix(const std::string& name, GemvKernel kernel, config::T
     : kernel_(kernel), encoding_(encoding), rows_(rows), cols_(cols) {
   if (rows <= 0 || cols <= 0) ThrowError("matrix '{}': {} x {} is empty", name, rows, cols);
   if (!CpuSupports(kernel)) ThrowError("matrix '{}': this CPU cannot run the {} kernel", name, GemvKernelName(kernel));
-  stride_ = (cols + kColumnPad - 1) / kColumnPad * kColumnPad;
+  stride_ = GemvStride(cols);
   const size_t n = static_cast<size_t>(rows) * stride_;
   if (encoding == config::INT8_ROW_SCALED && static_cast<int>(row_scale.size()) != rows) {
     ThrowError("matrix '{}': {} row scales for {} rows", name, row_scale.size(), rows);
@@ -196,7 +194,10 @@ PackedMatrix::PackedMatrix(const std::string& name, GemvKernel kernel, config::T
   auto at = [&](int r, int c) { return weights[static_cast<size_t>(r) * cols + c]; };
   if (stored_ == config::FLOAT32) {
     f32_.assign(n, 0.0f);
-    for (int r = 0; r < rows; ++r) std::memcpy(f32_.data() + static_cast<size_t>(r) * stride_, weights + static_cast<size_t>(r) * cols, cols * 4);
+    for (int r = 0; r < rows; ++r) {
+      std::memcpy(f32_.data() + static_cast<size_t>(r) * stride_, weights + static_cast<size_t>(r) * cols,
+                  cols * sizeof(float));
+    }
   } else if (stored_ == config::FLOAT16) {
     f16_.assign(n, 0);
     for (int r = 0; r < rows; ++r) {

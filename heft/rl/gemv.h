@@ -36,9 +36,15 @@ bool CpuSupports(GemvKernel kernel);
 // naming the variable and value if it is unknown or this CPU lacks it.
 GemvKernel SelectGemvKernel();
 
-// A weight matrix [rows][cols] packed for one kernel. Rows are padded to a
-// multiple of 32 columns with zeros (`stride`), so kernels have no tails;
-// the input vector must hold `stride` values, the padding zero.
+// Rows of a PackedMatrix are padded with zeros to a multiple of this many
+// columns, so kernels have no tails.
+constexpr int kGemvColumnPad = 32;
+// `n` rounded up to kGemvColumnPad: a PackedMatrix's stride for n columns.
+constexpr int GemvStride(int n) { return (n + kGemvColumnPad - 1) / kGemvColumnPad * kGemvColumnPad; }
+
+// A weight matrix [rows][cols] packed for one kernel, rows padded to
+// GemvStride(cols) (`stride`); the input vector must hold `stride` values,
+// the padding zero.
 class PackedMatrix {
  public:
   PackedMatrix() = default;

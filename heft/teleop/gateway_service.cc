@@ -84,11 +84,14 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
   compute_us.reserve(1 << 16);
   auto next = start + tick;
   int64_t auto_seq = 1'000'000'000;  // auto-engage requests: their own seq range
+  // The prefetch's lead, at most half a tick (a longer one would read the
+  // weights right after the previous tick, while they are still in cache).
+  const auto lead = std::min<Clock::duration>(
+      tick / 2, std::chrono::duration_cast<Clock::duration>(
+                    std::chrono::duration<double, std::micro>(std::max(0.0, options.prefetch_lead_us))));
   while (!stop.load() && Clock::now() < end) {
     // Handle messages until the tick is due, with the policy's weights
-    // brought into cache prefetch_lead_us before it.
-    const auto lead = std::chrono::duration_cast<Clock::duration>(
-        std::chrono::duration<double, std::micro>(std::max(0.0, options.prefetch_lead_us)));
+    // brought into cache `lead` before it.
     bool prefetched = options.prefetch_lead_us <= 0;
     for (auto now = Clock::now(); now < next; now = Clock::now()) {
       if (!prefetched && now >= next - lead) {

@@ -30,7 +30,8 @@ struct GatewayRunOptions {
   // gateway_status_t publications per second (TeleopConfig.status_hz).
   double status_hz = 50.0;
   // The policy's weights are read into cache this long before each tick
-  // (TeleopGateway::PrefetchPolicy), off the tick's deadline; 0 = never.
+  // (TeleopGateway::PrefetchPolicy), off the tick's deadline; 0 = never; at
+  // most half a tick. Not in TeleopConfig: a tuning constant of the loop.
   double prefetch_lead_us = 2000;
 };
 

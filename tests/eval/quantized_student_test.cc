@@ -38,6 +38,12 @@ TEST(QuantizedStudent, Fp16StaysWithinTheActionBudgetOnRecordedObservationsAndTr
   const int dim = DeployablePolicy::FromCheckpoint(policy, path).observation_dim();
   ASSERT_EQ(obs.size(), 10000u * dim);
 
+  // Every kernel this CPU has stays within the budget.
+  for (GemvKernel k : {GemvKernel::kBaseline, GemvKernel::kAvx2, GemvKernel::kAvx512}) {
+    if (!CpuSupports(k)) continue;
+    const PrecisionError e = MeasurePrecisionError(policy, path, config::FLOAT16, obs, k);
+    EXPECT_LE(e.max_action_error, 1e-3) << GemvKernelName(k);
+  }
   const GemvKernel kernel = SelectGemvKernel();
   const PrecisionError fp16 = MeasurePrecisionError(policy, path, config::FLOAT16, obs, kernel);
   EXPECT_EQ(fp16.observations, 10000);

@@ -3,9 +3,11 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 
 #include <gtest/gtest.h>
 
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/common/rng.h"
 #include "heft/rl/checkpoint.h"
@@ -63,13 +65,14 @@ TEST(Half, EveryHalfRoundTripsAndAgreesWithTheHardwareConversion) {
   }
 #if defined(__x86_64__)
   if (!CpuSupports(GemvKernel::kAvx2)) GTEST_SKIP() << "no F16C on this CPU: hardware cross-check skipped";
-  Rng rng(11, 0);
-  for (int i = 0; i < 200000; ++i) {
-    // Random bit patterns over the whole float range, NaN excluded.
-    const uint32_t b = static_cast<uint32_t>(rng.Uniform(0, 4294967295.0));
-    const float f = FromBits(b);
-    if (std::isnan(f)) continue;
-    ASSERT_EQ(FloatToHalf(f), HardwareHalf(f)) << std::hex << b;
+  // Every third float pattern from 2^-26 (under half the smallest subnormal)
+  // to 2^17 (past the largest finite half), both signs: every rounding case
+  // (subnormal, tie, carry into the exponent, overflow) many times over.
+  for (uint32_t b = 0x32800000u; b < 0x48000000u; b += 3) {
+    for (uint32_t sign : {0u, 0x80000000u}) {
+      const float f = FromBits(b | sign);
+      ASSERT_EQ(FloatToHalf(f), HardwareHalf(f)) << std::hex << (b | sign);
+    }
   }
 #endif
 }
@@ -98,7 +101,7 @@ TEST(Gemv, SelectionHonoursTheVariableAndRefusesWhatTheCpuLacks) {
 // of 4 rows and 32 columns: y = W x + b of the rounded weights, in float32.
 TEST(Gemv, EveryKernelAndEncodingComputesTheRoundedWeightsProduct) {
   Rng rng(5, 0);
-  int checked = 0;
+  std::map<GemvKernel, int> checked;
   for (GemvKernel kernel : {GemvKernel::kBaseline, GemvKernel::kAvx2, GemvKernel::kAvx512}) {
     if (!CpuSupports(kernel)) continue;
     for (config::TensorEncoding enc : {config::FLOAT32, config::FLOAT16, config::INT8_ROW_SCALED}) {
@@ -108,12 +111,17 @@ TEST(Gemv, EveryKernelAndEncodingComputesTheRoundedWeightsProduct) {
           w.shape = {rows, cols};
           for (int i = 0; i < rows * cols; ++i) w.data.push_back(static_cast<float>(rng.Uniform(-0.5, 0.5)));
           QuantizeTensor("w", enc, &w);
-          std::vector<float> b(rows), x(((cols + 31) / 32) * 32, 0.0f), y(rows);
+          // NaN canaries past x's stride and y's rows: a kernel that reads or
+          // writes past them shows.
+          const int stride = GemvStride(cols);
+          std::vector<float> b(rows), x(stride + 16, NAN), y(rows + 16, NAN);
+          std::fill(x.begin(), x.begin() + stride, 0.0f);
           for (auto& v : b) v = static_cast<float>(rng.Uniform(-1, 1));
           for (int c = 0; c < cols; ++c) x[c] = static_cast<float>(rng.Uniform(-2, 2));
           const PackedMatrix m("w", kernel, enc, rows, cols, w.data.data(), w.row_scale);
-          ASSERT_EQ(m.stride(), static_cast<int>(x.size()));
+          ASSERT_EQ(m.stride(), stride);
           m.Multiply(x.data(), b.data(), y.data());
+          for (int r = rows; r < rows + 16; ++r) ASSERT_TRUE(std::isnan(y[r])) << "wrote past row " << rows;
           for (int r = 0; r < rows; ++r) {
             double want = b[r], mag = std::abs(b[r]);
             for (int c = 0; c < cols; ++c) {
@@ -124,12 +132,19 @@ TEST(Gemv, EveryKernelAndEncodingComputesTheRoundedWeightsProduct) {
                 << GemvKernelName(kernel) << " " << config::TensorEncoding_Name(enc) << " " << rows << "x" << cols
                 << " row " << r;
           }
-          ++checked;
+          ++checked[kernel];
         }
       }
     }
   }
-  EXPECT_GE(checked, 90);  // at least baseline's 3 x 30
+  // 3 encodings x 5 x 6 shapes on every kernel this CPU has.
+  EXPECT_EQ(checked[GemvKernel::kBaseline], 90);
+  if (CpuSupports(GemvKernel::kAvx2)) {
+    EXPECT_EQ(checked[GemvKernel::kAvx2], 90);
+  }
+  if (CpuSupports(GemvKernel::kAvx512)) {
+    EXPECT_EQ(checked[GemvKernel::kAvx512], 90);
+  }
 }
 
 TEST(Gemv, WeightsOffTheirEncodingsGridAreRefusedByName) {
@@ -257,9 +272,24 @@ TEST(DeployablePolicy, ReducedPrecisionExportsLoadOnEveryKernelAndTheHeaderIsChe
   WriteCheckpoint(dir.File("lie.policy"), lie);
   const std::string err = testing::ErrorOf([&] { DeployablePolicy::Load(dir.File("lie.policy")); });
   EXPECT_NE(err.find("lie.policy: tensor 'student_actor.0.weight' is stored as FLOAT32, but the header's deploy_weights "
-                     "FLOAT16 says FLOAT16 for it"),
+                     "is FLOAT16"),
             std::string::npos)
       << err;
+  // fp16 weights under a header without deploy_weights are refused too.
+  Checkpoint unmarked = ReadCheckpoint(files[config::FLOAT16]);
+  unmarked.manifest.clear_deploy_weights();
+  WriteCheckpoint(dir.File("unmarked.policy"), unmarked);
+  const std::string err2 = testing::ErrorOf([&] { DeployablePolicy::Load(dir.File("unmarked.policy")); });
+  EXPECT_NE(err2.find("is stored as FLOAT16, but the header's deploy_weights is FLOAT32 (absent: FLOAT32)"),
+            std::string::npos)
+      << err2;
+  // A float16 bias is refused by name.
+  Checkpoint bias = ReadCheckpoint(files[config::FLOAT32]);
+  QuantizeTensor("student_actor.0.bias", config::FLOAT16, &bias.tensors["student_actor.0.bias"]);
+  WriteCheckpoint(dir.File("bias.policy"), bias);
+  EXPECT_NE(testing::ErrorOf([&] { DeployablePolicy::Load(dir.File("bias.policy")); })
+                .find("tensor 'student_actor.0.bias' is stored as FLOAT16; biases stay FLOAT32"),
+            std::string::npos);
   EXPECT_NE(testing::ErrorOf([] { ParsePrecision("bf16", "--precision"); }).find("--precision 'bf16': expected fp32, fp16 or int8"),
             std::string::npos);
 }
@@ -315,13 +345,56 @@ TEST(DeployablePolicy, SmallMatricesStayFloat32AndTheLoaderChecksTheRule) {
   testing::TempDir dir;
   ExportDeployablePolicy(dir.File("ok.policy"), manifest, tensors);
   EXPECT_EQ(DeployablePolicy::Load(dir.File("ok.policy")).precision(), config::FLOAT16);
+  // The largest matrix of a network must carry the header's encoding; the
+  // others may be that or FLOAT32 (the file's per-tensor encoding is the
+  // record, so a later change of the 1/8 rule keeps old exports loading).
   QuantizeTensor("student_actor.4.weight", config::FLOAT16, &tensors["student_actor.4.weight"]);
   ExportDeployablePolicy(dir.File("rounded.policy"), manifest, tensors);
-  const std::string err = testing::ErrorOf([&] { DeployablePolicy::Load(dir.File("rounded.policy")); });
-  EXPECT_NE(err.find("tensor 'student_actor.4.weight' is stored as FLOAT16, but the header's deploy_weights FLOAT16 says "
-                     "FLOAT32 for it"),
+  EXPECT_EQ(DeployablePolicy::Load(dir.File("rounded.policy")).precision(), config::FLOAT16);
+  QuantizeTensor("student_actor.0.weight", config::FLOAT32, &tensors["student_actor.0.weight"]);
+  ExportDeployablePolicy(dir.File("wide.policy"), manifest, tensors);
+  const std::string err = testing::ErrorOf([&] { DeployablePolicy::Load(dir.File("wide.policy")); });
+  EXPECT_NE(err.find("tensor 'student_actor.0.weight' is stored as FLOAT32, but the header's deploy_weights is FLOAT16"),
             std::string::npos)
       << err;
+}
+
+// Stored row scales must be finite and positive; a row_scale on a tensor of
+// another encoding is refused; a row too small for a normal scale is zeros.
+TEST(Checkpoint, BadRowScalesAreRefusedByField) {
+  Checkpoint c;
+  c.tensors["q"].shape = {2, 3};
+  c.tensors["q"].data = {1, -2, 3, 0.5f, 0.25f, -0.5f};
+  QuantizeTensor("q", config::INT8_ROW_SCALED, &c.tensors["q"]);
+  std::string bytes = SerializeCheckpoint(c);
+  ASSERT_NO_THROW(ParseCheckpoint(bytes, "mem"));
+  // Patch row 1's scale (0.5 / 127) to 0 and re-seal the CRC.
+  const float scale = 0.5f / 127.0f, zero = 0.0f;
+  const std::string pattern(reinterpret_cast<const char*>(&scale), 4);
+  const size_t at = bytes.find(pattern);
+  ASSERT_NE(at, std::string::npos);
+  bytes.replace(at, 4, std::string(reinterpret_cast<const char*>(&zero), 4));
+  const uint32_t crc = Crc32(bytes.data(), bytes.size() - 4);
+  for (int i = 0; i < 4; ++i) bytes[bytes.size() - 4 + i] = static_cast<char>((crc >> (8 * i)) & 0xFF);
+  EXPECT_NE(testing::ErrorOf([&] { ParseCheckpoint(bytes, "mem"); })
+                .find("mem: tensor 'q' field row_scale[1]: 0 (expected a finite scale > 0)"),
+            std::string::npos);
+  Checkpoint stray;
+  stray.tensors["f"].shape = {1};
+  stray.tensors["f"].data = {1.0f};
+  stray.tensors["f"].row_scale = {2.0f};
+  EXPECT_NE(testing::ErrorOf([&] { ParseCheckpoint(SerializeCheckpoint(stray), "mem"); })
+                .find("tensor 'f' is FLOAT32 but has 1 row_scale values"),
+            std::string::npos);
+  HostTensor tiny;
+  tiny.shape = {2, 2};
+  tiny.data = {1e-40f, 0.0f, 0.5f, 0.25f};
+  QuantizeTensor("tiny", config::INT8_ROW_SCALED, &tiny);
+  EXPECT_EQ(tiny.data[0], 0.0f);
+  EXPECT_EQ(tiny.row_scale[0], 1.0f);
+  Checkpoint t;
+  t.tensors["tiny"] = tiny;
+  EXPECT_EQ(ParseCheckpoint(SerializeCheckpoint(t), "mem").Get("tiny", "mem").data, tiny.data);
 }
 
 }  // namespace
