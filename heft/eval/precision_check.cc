@@ -19,7 +19,10 @@ std::vector<float> RecordStudentObservations(const Checkpoint& policy, const std
   if (!m.student_layout().empty() && m.student_layout() != layouts.student.Describe()) {
     ThrowError("{}: student observation layout differs from its env config's on robot '{}'", source, robot->name());
   }
-  DeployablePolicy student = DeployablePolicy::FromCheckpoint(policy, source);
+  // The baseline kernel acts, so the recorded set is the same on every CPU
+  // (another kernel's float32 sums differ in the last bits, and the closed
+  // loop carries that into other trajectories).
+  DeployablePolicy student = DeployablePolicy::FromCheckpoint(policy, source, GemvKernel::kBaseline);
   const int dim = student.observation_dim();
   std::vector<float> recorded;
   recorded.reserve(static_cast<size_t>(count) * dim);

@@ -17,7 +17,8 @@ namespace heft {
 // Student observations [count][dim] recorded from `policy`'s (an export)
 // deterministic-action rollouts of `motions` in the env config it was
 // trained in, with its observation noise and domain randomization on as in
-// training (no pushes or payload), in step order, at most `count` rows. Throws heft::Error naming `source` if
+// training (no pushes or payload), in step order, at most `count` rows. The
+// baseline kernel acts, so the set is the same on every CPU. Throws heft::Error naming `source` if
 // the export carries no env config or its layout differs.
 std::vector<float> RecordStudentObservations(const Checkpoint& policy, const std::string& source,
                                              std::shared_ptr<const RobotModel> robot,

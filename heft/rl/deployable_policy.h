@@ -75,10 +75,11 @@ const char* DeployablePolicyMarch();
 // of its network's (student actor's or adapter's) largest one stays
 // float32 at any precision: the output layers and the small late layers of
 // a funnel network cost few of the bytes, and per weight they move the
-// action most. On the shipped G1 student, fp16 everywhere moved an action
-// by up to 1.7e-3 on recorded observations; with these layers float32,
-// 7.9e-4 (8.9e-4 with training's noise and randomization; docs/teleop.md).
-constexpr int64_t kSmallMatrixFraction = 8;
+// action most. On the shipped G1 student (observations recorded on three
+// clip seeds), fp16 everywhere moved an action by up to 1.7e-3; with
+// matrices under 1/8 of the largest kept float32, 8.3e-4 to 1.16e-3; under
+// 1/4 (its first layers alone reduced), 4.9e-4 to 7.6e-4 (docs/teleop.md).
+constexpr int64_t kSmallMatrixFraction = 4;
 
 // The encoding the weight matrix `name` of a deployable subset is stored
 // in at `precision` (FLOAT32 for what is not a deployed weight matrix).

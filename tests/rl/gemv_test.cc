@@ -294,7 +294,7 @@ TEST(DeployablePolicy, ReducedPrecisionExportsLoadOnEveryKernelAndTheHeaderIsChe
             std::string::npos);
 }
 
-// Small matrices (under 1/8 of their network's largest) stay float32 at any
+// Small matrices (under 1/4 of their network's largest) stay float32 at any
 // precision, and the loader holds an export to that rule.
 TEST(DeployablePolicy, SmallMatricesStayFloat32AndTheLoaderChecksTheRule) {
   std::map<std::string, HostTensor> t;
@@ -303,8 +303,8 @@ TEST(DeployablePolicy, SmallMatricesStayFloat32AndTheLoaderChecksTheRule) {
     t[name].data.assign(rows * cols, 0.25f);
   };
   add("student_actor.0.weight", 100, 100);  // 10,000: the largest
-  add("student_actor.2.weight", 12, 100);   // 1,200: 9,600 < 10,000, float32
-  add("student_actor.4.weight", 13, 100);   // 1,300: 10,400 >= 10,000, quantized
+  add("student_actor.2.weight", 24, 100);   // 2,400: x 4 = 9,600 < 10,000, float32
+  add("student_actor.4.weight", 26, 100);   // 2,600: x 4 = 10,400 >= 10,000, quantized
   add("adapter.0.weight", 10, 10);          // the adapter's own largest
   add("student_norm.mean", 100, 1);
   EXPECT_EQ(DeployedEncoding(t, "student_actor.0.weight", config::FLOAT16), config::FLOAT16);
@@ -340,14 +340,14 @@ TEST(DeployablePolicy, SmallMatricesStayFloat32AndTheLoaderChecksTheRule) {
   manifest.mutable_config()->mutable_network()->CopyFrom(net);
   QuantizeDeployable(config::FLOAT16, &manifest, &tensors);
   EXPECT_EQ(tensors["student_actor.0.weight"].encoding, config::FLOAT16);  // 128 x 204: 26,112
-  EXPECT_EQ(tensors["student_actor.2.weight"].encoding, config::FLOAT32);  // 16 x 128: 2,048 x 8 < 26,112
+  EXPECT_EQ(tensors["student_actor.2.weight"].encoding, config::FLOAT32);  // 16 x 128: 2,048 x 4 < 26,112
   EXPECT_EQ(tensors["student_actor.4.weight"].encoding, config::FLOAT32);  // 7 x 16
   testing::TempDir dir;
   ExportDeployablePolicy(dir.File("ok.policy"), manifest, tensors);
   EXPECT_EQ(DeployablePolicy::Load(dir.File("ok.policy")).precision(), config::FLOAT16);
   // The largest matrix of a network must carry the header's encoding; the
   // others may be that or FLOAT32 (the file's per-tensor encoding is the
-  // record, so a later change of the 1/8 rule keeps old exports loading).
+  // record, so a later change of the size rule keeps old exports loading).
   QuantizeTensor("student_actor.4.weight", config::FLOAT16, &tensors["student_actor.4.weight"]);
   ExportDeployablePolicy(dir.File("rounded.policy"), manifest, tensors);
   EXPECT_EQ(DeployablePolicy::Load(dir.File("rounded.policy")).precision(), config::FLOAT16);
