@@ -56,6 +56,7 @@ class BareLoop {
     implicit_ = config.pd().implicit_damping();
     model_ = mj_copyModel(nullptr, robot.model());
     model_->opt.timestep = config.physics_dt();
+    ApplyPhysicsConfig(config.physics(), model_);
     for (int j = 0; j < nq; ++j) {
       kp_.push_back(robot.kp()[j] * (standby ? robot.spec().standby_kp_scale() : 1.0));
       kd_.push_back(robot.kd()[j] * (standby ? robot.spec().standby_kd_scale() : 1.0));

@@ -16,6 +16,13 @@ struct BenchSimOptions {
 };
 int BenchSim(const BenchSimOptions& options);
 
+struct BenchSolverOptions {
+  std::string robot = "l7";
+  double seconds = 4.0;     // per clip
+  double payload_kg = 20.0;  // the loaded cases' total two-hand load
+};
+int BenchSolver(const BenchSolverOptions& options);
+
 struct SimDemoOptions {
   std::string robots = "g1,l7";
   double seconds = 4.0;

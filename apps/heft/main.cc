@@ -69,6 +69,13 @@ int main(int argc, char** argv) {
   bench_sim_cmd->add_option("--envs-per-thread", bench_sim.envs_per_thread, "Envs per thread")->capture_default_str();
   bench_sim_cmd->add_option("--seconds", bench_sim.seconds, "Seconds per measurement")->capture_default_str();
   bench_sim_cmd->add_option("--set", bench_sim.overrides, "EnvConfig override field.path=value (repeatable)");
+  heft::cli::BenchSolverOptions bench_solver;
+  auto* bench_solver_cmd = bench->add_subcommand(
+      "solver", "MuJoCo solvers on the same actions against a converged reference: errors and cost per step");
+  bench_solver_cmd->add_option("--robot", bench_solver.robot, "g1, l7 or a RobotSpec path")->capture_default_str();
+  bench_solver_cmd->add_option("--seconds", bench_solver.seconds, "Seconds of each clip")->capture_default_str();
+  bench_solver_cmd->add_option("--payload-kg", bench_solver.payload_kg, "Total two-hand load of the loaded cases")
+      ->capture_default_str();
 
   heft::cli::BenchMotionOptions bench_motion;
   auto* bench_motion_cmd = bench->add_subcommand("motion", "Retargeting frames/s and library load time");
@@ -359,6 +366,7 @@ int main(int argc, char** argv) {
     if (checksum_cmd->parsed()) return heft::cli::ChecksumCommand(checksum_files, checksum_manifest);
     if (slim_cmd->parsed()) return heft::cli::CheckpointSlimCommand(slim_in, slim_out);
     if (bench_sim_cmd->parsed()) return heft::cli::BenchSim(bench_sim);
+    if (bench_solver_cmd->parsed()) return heft::cli::BenchSolver(bench_solver);
     if (bench_learner_cmd->parsed()) return heft::cli::BenchLearner(bench_learner);
     if (bench_learn_cmd->parsed()) {
       bench_learn.minutes_given = bench_learn_cmd->count("--minutes") > 0;

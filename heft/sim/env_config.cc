@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <mujoco/mujoco.h>
+
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
 #include "heft/common/text_proto.h"
@@ -78,10 +80,25 @@ void ApplyEnvDefaults(config::EnvConfig* c) {
   DefaultRange(dr->mutable_push_interval_s(), 3.0, 8.0);
 }
 
+void ApplyPhysicsConfig(const config::PhysicsConfig& physics, mjModel* model) {
+  switch (physics.solver()) {
+    case config::PhysicsConfig::MODEL: break;
+    case config::PhysicsConfig::PGS: model->opt.solver = mjSOL_PGS; break;
+    case config::PhysicsConfig::CG: model->opt.solver = mjSOL_CG; break;
+    case config::PhysicsConfig::NEWTON: model->opt.solver = mjSOL_NEWTON; break;
+  }
+  if (physics.has_iterations()) model->opt.iterations = physics.iterations();
+  if (physics.has_tolerance()) model->opt.tolerance = physics.tolerance();
+}
+
 void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   auto fail_if = [&](bool bad, const char* field, double value, const char* expected) {
     if (bad) ThrowError("{}: field {}: value {}: expected {}", src, field, value, expected);
   };
+  fail_if(c.physics().has_iterations() && c.physics().iterations() < 1, "physics.iterations",
+          c.physics().iterations(), ">= 1");
+  fail_if(c.physics().has_tolerance() && !(c.physics().tolerance() >= 0.0), "physics.tolerance",
+          c.physics().tolerance(), ">= 0");
   fail_if(!(c.physics_dt() > 0.0), "physics_dt", c.physics_dt(), "> 0");
   fail_if(!(c.control_dt() >= c.physics_dt()), "control_dt", c.control_dt(), ">= physics_dt");
   const double ratio = c.control_dt() / c.physics_dt();

@@ -6,7 +6,13 @@
 
 #include "heft/env.pb.h"
 
+struct mjModel_;
+
 namespace heft {
+
+// Sets `model`'s solver, iterations and tolerance from `physics` (unset
+// fields keep the model file's).
+void ApplyPhysicsConfig(const config::PhysicsConfig& physics, mjModel_* model);
 
 // Fills every unset field with its paper value (reward weights and sigmas,
 // reference/history steps, randomization ranges). Fields already set are

@@ -94,6 +94,7 @@ TrackingEnv::TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t strea
       randomizer_(shared_->config.randomization(), robot_) {
   model_ = mj_copyModel(nullptr, robot_.model());
   model_->opt.timestep = config_.physics_dt();
+  ApplyPhysicsConfig(config_.physics(), model_);
   data_ = mj_makeData(model_);
   state_.Allocate(nq_, nk_);
   dr_.Allocate(nq_);

@@ -115,6 +115,19 @@ TEST(TrainConfig, EveryShippedConfigLoads) {
   EXPECT_GE(loaded, 20);
 }
 
+// The paper's L7 solves contacts with PGS, 50 iterations; heft's L7 model
+// uses Newton, and the _paper configs restore PGS-50 for parity.
+TEST(TrainConfig, TheL7PaperConfigsKeepThePapersSolverAndTheCpuOnesTheModels) {
+  for (const char* phase : {"teacher", "adapter", "student"}) {
+    SCOPED_TRACE(phase);
+    const auto paper = LoadTrainConfig(SourcePath(std::string("configs/train/l7_") + phase + "_paper.textproto"));
+    EXPECT_EQ(paper.env_config().physics().solver(), config::PhysicsConfig::PGS);
+    EXPECT_EQ(paper.env_config().physics().iterations(), 50);
+    const auto cpu = LoadTrainConfig(SourcePath(std::string("configs/train/l7_") + phase + ".textproto"));
+    EXPECT_EQ(cpu.env_config().physics().solver(), config::PhysicsConfig::MODEL);
+  }
+}
+
 // The CPU teacher's compact observation (teacher-only history and actions,
 // a 6-step window) shrinks the teacher, privileged and critic inputs and
 // leaves the deployed student's layout exactly the paper config's.

@@ -7,6 +7,7 @@
 
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
+#include "heft/robot/robot_model.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -112,6 +113,35 @@ TEST(EnvConfig, BadHorizontalTerminationAndActionScaleAreRejected) {
     msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
     EXPECT_NE(msg.find("action.scale_multiplier"), std::string::npos) << msg;
   }
+}
+
+// physics: unset keeps the model file's solver; set fields reach the env's
+// model copy; bad iterations and tolerances are rejected by field.
+TEST(EnvConfig, PhysicsSolverOverridesTheModelsAndBadValuesAreRejected) {
+  auto robot = RobotModel::Load(testing::RobotSpec("l7"));
+  EXPECT_EQ(robot->model()->opt.solver, mjSOL_NEWTON);  // models/l7/l7.xml (heft bench solver)
+  mjModel* m = mj_copyModel(nullptr, robot->model());
+  ApplyPhysicsConfig(config::PhysicsConfig(), m);
+  EXPECT_EQ(m->opt.solver, mjSOL_NEWTON);
+  EXPECT_EQ(m->opt.iterations, robot->model()->opt.iterations);
+  config::PhysicsConfig pgs;
+  pgs.set_solver(config::PhysicsConfig::PGS);
+  pgs.set_iterations(50);
+  pgs.set_tolerance(1e-9);
+  ApplyPhysicsConfig(pgs, m);
+  EXPECT_EQ(m->opt.solver, mjSOL_PGS);
+  EXPECT_EQ(m->opt.iterations, 50);
+  EXPECT_EQ(m->opt.tolerance, 1e-9);
+  mj_deleteModel(m);
+
+  auto c = DefaultEnvConfig(testing::RobotSpec("l7"));
+  c.mutable_physics()->set_iterations(0);
+  std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("cfg: field physics.iterations: value 0: expected >= 1"), std::string::npos) << msg;
+  c.mutable_physics()->set_iterations(10);
+  c.mutable_physics()->set_tolerance(-1);
+  msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
+  EXPECT_NE(msg.find("cfg: field physics.tolerance: value -1: expected >= 0"), std::string::npos) << msg;
 }
 
 // disturbance_curriculum: the default is the paper's (full strength from the

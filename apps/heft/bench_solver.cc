@@ -1,0 +1,301 @@
+// `heft bench solver`: MuJoCo's constraint solvers compared on the same
+// action sequences, against a converged reference.
+//
+// The actions: the reference follower under the standby gains (PD to each
+// clip's joints at every control step, the env's implicit damping), on a
+// standing, a walking and a squatting clip, each with no load and with
+// --payload-kg split between the wrists (straight down, as the env applies
+// it). The solvers: the model file's (L7: PGS, 50 iterations), Newton at
+// MuJoCo's default tolerance (1e-8, 100 iterations), and the reference:
+// Newton at tolerance 1e-10, 100 iterations.
+//
+// Two comparisons per solver and case:
+//   one step: from every state of the reference's rollout, one control step
+//     with the solver (same warm start), against the reference's next
+//     state: root and mean keypoint position error, and the feet's total
+//     contact normal force against the reference's (the solver's own
+//     output, so the only figure that does not go through integration);
+//   rollout: the whole sequence from the same start, keypoint error against
+//     the reference's rollout over the first second and over the horizon.
+// Cost: microseconds of mj_step per physics step in the solver's rollout,
+// the best of three passes.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "apps/heft/commands.h"
+#include "heft/common/error.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/procedural.h"
+#include "heft/robot/pd_controller.h"
+#include "heft/robot/robot_state.h"
+#include "heft/sim/env_config.h"
+
+namespace heft::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct SolverSpec {
+  std::string name;
+  config::PhysicsConfig physics;
+};
+
+// One physics state, enough to restart a step from it exactly.
+struct State {
+  std::vector<double> qpos, qvel, qacc_warmstart;
+};
+
+class Sim {
+ public:
+  Sim(const RobotModel& robot, const config::PhysicsConfig& physics, double physics_dt, int substeps, double payload_kg)
+      : robot_(robot), substeps_(substeps), payload_kg_(payload_kg) {
+    model_ = mj_copyModel(nullptr, robot.model());
+    model_->opt.timestep = physics_dt;
+    ApplyPhysicsConfig(physics, model_);
+    const int nq = robot.num_joints();
+    for (int j = 0; j < nq; ++j) {
+      kp_.push_back(robot.kp()[j] * robot.spec().standby_kp_scale());
+      kd_.push_back(robot.kd()[j] * robot.spec().standby_kd_scale());
+      model_->dof_damping[robot.joint_dof_adr()[j]] += kd_[j];
+    }
+    data_ = mj_makeData(model_);
+  }
+  ~Sim() {
+    mj_deleteData(data_);
+    mj_deleteModel(model_);
+  }
+  Sim(const Sim&) = delete;
+  Sim& operator=(const Sim&) = delete;
+
+  void Start(const Clip& clip) {
+    mj_resetData(model_, data_);
+    const FrameView f = ClipFrame(clip, 0);
+    WriteRobotQpos(robot_, f.root_pos, f.root_quat, f.joint_pos, data_);
+    mj_forward(model_, data_);
+  }
+  State Save() const {
+    State s;
+    s.qpos.assign(data_->qpos, data_->qpos + model_->nq);
+    s.qvel.assign(data_->qvel, data_->qvel + model_->nv);
+    s.qacc_warmstart.assign(data_->qacc_warmstart, data_->qacc_warmstart + model_->nv);
+    return s;
+  }
+  void Load(const State& s) {
+    std::copy(s.qpos.begin(), s.qpos.end(), data_->qpos);
+    std::copy(s.qvel.begin(), s.qvel.end(), data_->qvel);
+    std::copy(s.qacc_warmstart.begin(), s.qacc_warmstart.end(), data_->qacc_warmstart);
+    mj_forward(model_, data_);
+  }
+  // One control step toward `target` joints; returns seconds in mj_step.
+  double ControlStep(const double* target) {
+    const int nq = robot_.num_joints();
+    double stepping = 0;
+    for (int t = 0; t < substeps_; ++t) {
+      for (int j = 0; j < nq; ++j) {
+        const double qd = data_->qvel[robot_.joint_dof_adr()[j]];
+        data_->ctrl[robot_.actuator_ids()[j]] = PdTorque(target[j], data_->qpos[robot_.joint_qpos_adr()[j]], qd,
+                                                         kp_[j], kd_[j], robot_.torque_limit()[j]);
+        data_->qfrc_applied[robot_.joint_dof_adr()[j]] = kd_[j] * qd;
+      }
+      for (int side = 0; side < 2; ++side) {
+        double* xf = data_->xfrc_applied + 6 * robot_.payload_body_ids()[side];
+        std::fill(xf, xf + 6, 0.0);
+        xf[2] = -0.5 * payload_kg_ * 9.81;
+      }
+      const auto t0 = Clock::now();
+      mj_step(model_, data_);
+      stepping += std::chrono::duration<double>(Clock::now() - t0).count();
+      iterations_ += data_->solver_iter;
+      ++steps_;
+    }
+    // The feet's contact normal force of the last step's solve, then the
+    // body positions of the new state.
+    foot_force_ = 0;
+    for (int i = 0; i < data_->ncon; ++i) {
+      const mjContact& c = data_->contact[i];
+      const int b1 = model_->geom_bodyid[c.geom1], b2 = model_->geom_bodyid[c.geom2];
+      const auto& feet = robot_.foot_body_ids();
+      if (std::find(feet.begin(), feet.end(), b1) == feet.end() && std::find(feet.begin(), feet.end(), b2) == feet.end()) {
+        continue;
+      }
+      mjtNum f[6];
+      mj_contactForce(model_, data_, i, f);
+      foot_force_ += f[0];
+    }
+    mj_kinematics(model_, data_);
+    return stepping;
+  }
+  double RootError(const Sim& o) const { return Distance(robot_.root_body_id(), o); }
+  double KeypointError(const Sim& o) const {
+    double e = 0;
+    for (int b : robot_.keypoint_body_ids()) e += Distance(b, o);
+    return e / robot_.keypoint_body_ids().size();
+  }
+  double root_height() const { return data_->xpos[3 * robot_.root_body_id() + 2]; }
+  double foot_force() const { return foot_force_; }
+  // Mean solver iterations per physics step so far.
+  double mean_iterations() const { return steps_ > 0 ? static_cast<double>(iterations_) / steps_ : 0.0; }
+  const mjModel* model() const { return model_; }
+
+ private:
+  double Distance(int body, const Sim& o) const {
+    double s = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double d = data_->xpos[3 * body + k] - o.data_->xpos[3 * body + k];
+      s += d * d;
+    }
+    return std::sqrt(s);
+  }
+  const RobotModel& robot_;
+  const int substeps_;
+  const double payload_kg_;
+  mjModel* model_ = nullptr;
+  mjData* data_ = nullptr;
+  std::vector<double> kp_, kd_;
+  double foot_force_ = 0;
+  long long iterations_ = 0, steps_ = 0;
+};
+
+struct CaseResult {
+  double onestep_root_mm = 0, onestep_keypoint_mm = 0, onestep_keypoint_max_mm = 0, onestep_force_n = 0;
+  double rollout_1s_mm = 0, rollout_mm = 0, us_per_step = 0, iterations = 0;
+};
+
+std::vector<double> Targets(const Clip& clip, int step) {
+  const FrameView f = ClipFrame(clip, std::min(step, clip.num_frames - 1));
+  return std::vector<double>(f.joint_pos, f.joint_pos + clip.num_joints());
+}
+
+}  // namespace
+
+int BenchSolver(const BenchSolverOptions& o) {
+  auto robot = RobotModel::Load(RobotSpecPath(o.robot));
+  const config::EnvConfig env = EnvConfigFor(o.robot, *robot);
+  const int substeps = SubstepsPerControlStep(env);
+  if (!(o.seconds > 0) || !(o.payload_kg >= 0) || o.payload_kg > 200) {
+    ThrowError("bench solver: --seconds {} must be > 0 and --payload-kg {} in [0, 200]", o.seconds, o.payload_kg);
+  }
+  const mjOption& file = robot->model()->opt;
+  const char* file_solver = file.solver == mjSOL_PGS ? "PGS" : file.solver == mjSOL_CG ? "CG" : "Newton";
+  std::vector<SolverSpec> solvers(3);
+  solvers[0].name = std::string("model (") + file_solver + ", " + std::to_string(file.iterations) + " it)";
+  solvers[1].name = "Newton (tol 1e-8, 100 it)";
+  solvers[1].physics.set_solver(config::PhysicsConfig::NEWTON);
+  solvers[1].physics.set_iterations(100);
+  solvers[1].physics.set_tolerance(1e-8);
+  solvers[2].name = "PGS (tol 1e-8, 50 it)";
+  solvers[2].physics.set_solver(config::PhysicsConfig::PGS);
+  solvers[2].physics.set_iterations(50);
+  solvers[2].physics.set_tolerance(1e-8);
+  config::PhysicsConfig reference;
+  reference.set_solver(config::PhysicsConfig::NEWTON);
+  reference.set_iterations(100);
+  reference.set_tolerance(1e-10);
+
+  struct Case {
+    std::string name;
+    Clip clip;
+  };
+  const double secs = o.seconds;
+  std::vector<Case> clips;
+  clips.push_back({"standing", MakeStandingClip(*robot, secs)});
+  auto walk = SlowWalkSpecs(1, 3)[0];
+  walk.duration_s = secs;
+  clips.push_back({"walk", GenerateMotion(*robot, walk)});
+  clips.push_back({"squat", MakeSquatSwayClip(*robot, secs)});
+  const int steps = static_cast<int>(std::lround(secs / env.control_dt()));
+  const int steps_1s = static_cast<int>(std::lround(1.0 / env.control_dt()));
+
+  std::printf("bench solver: %s, %d control steps of %.3f s (%d physics steps each), standby-gain PD to each clip's "
+              "joints; against Newton at tolerance 1e-10, 100 iterations\n",
+              robot->name().c_str(), steps, env.control_dt(), substeps);
+  std::printf("%-9s %5s  %-26s %10s %12s %10s %12s %11s %10s %8s %6s\n", "clip", "kg", "solver", "1-step root",
+              "1-step keypt", "(max) mm", "1-step force", "rollout 1 s", "rollout", "us/step", "iters");
+  std::vector<std::vector<CaseResult>> all(solvers.size());
+  for (const auto& c : clips) {
+    for (double kg : {0.0, o.payload_kg}) {
+      // The reference rollout: its states and its outputs at each step.
+      Sim ref(*robot, reference, env.physics_dt(), substeps, kg);
+      ref.Start(c.clip);
+      std::vector<State> states{ref.Save()};
+      std::vector<double> ref_force;
+      int fell_at = -1;
+      for (int k = 0; k < steps; ++k) {
+        ref.ControlStep(Targets(c.clip, k + 1).data());
+        states.push_back(ref.Save());
+        ref_force.push_back(ref.foot_force());
+        if (fell_at < 0 && ref.root_height() < 0.5 * ClipFrame(c.clip, 0).root_pos[2]) fell_at = k;
+      }
+      for (size_t s = 0; s < solvers.size(); ++s) {
+        CaseResult r;
+        Sim sim(*robot, solvers[s].physics, env.physics_dt(), substeps, kg), truth(*robot, reference, env.physics_dt(),
+                                                                                    substeps, kg);
+        sim.Start(c.clip);
+        truth.Start(c.clip);
+        for (int k = 0; k < steps; ++k) {
+          sim.Load(states[k]);
+          truth.Load(states[k + 1]);
+          sim.ControlStep(Targets(c.clip, k + 1).data());
+          r.onestep_root_mm += 1e3 * sim.RootError(truth) / steps;
+          const double kpe = 1e3 * sim.KeypointError(truth);
+          r.onestep_keypoint_mm += kpe / steps;
+          r.onestep_keypoint_max_mm = std::max(r.onestep_keypoint_max_mm, kpe);
+          r.onestep_force_n += std::abs(sim.foot_force() - ref_force[k]) / steps;
+        }
+        // Rollouts: three passes for the cost, the first for the errors.
+        double best = 1e30;
+        for (int pass = 0; pass < 3; ++pass) {
+          sim.Start(c.clip);
+          truth.Start(c.clip);
+          double stepping = 0, err = 0, err_1s = 0;
+          for (int k = 0; k < steps; ++k) {
+            stepping += sim.ControlStep(Targets(c.clip, k + 1).data());
+            if (pass == 0) {
+              truth.ControlStep(Targets(c.clip, k + 1).data());
+              const double e = 1e3 * sim.KeypointError(truth);
+              err += e / steps;
+              if (k < steps_1s) err_1s += e / steps_1s;
+            }
+          }
+          if (pass == 0) {
+            r.rollout_mm = err;
+            r.rollout_1s_mm = err_1s;
+          }
+          best = std::min(best, stepping);
+        }
+        r.us_per_step = 1e6 * best / (static_cast<double>(steps) * substeps);
+        r.iterations = sim.mean_iterations();
+        all[s].push_back(r);
+        std::printf("%-9s %5.0f  %-26s %10.4f %12.4f %10.3f %10.2f N %11.3f %10.2f %8.1f %6.1f%s\n", c.name.c_str(),
+                    kg, solvers[s].name.c_str(), r.onestep_root_mm, r.onestep_keypoint_mm, r.onestep_keypoint_max_mm,
+                    r.onestep_force_n, r.rollout_1s_mm, r.rollout_mm, r.us_per_step, r.iterations,
+                    s == 0 && fell_at >= 0 ? fmt::format("  (the reference falls at {:.2f} s)", (fell_at + 1) *
+                                                          env.control_dt()).c_str()
+                                           : "");
+      }
+    }
+  }
+  auto mean = [&](size_t s, double CaseResult::*field) {
+    double m = 0;
+    for (const auto& r : all[s]) m += r.*field;
+    return m / all[s].size();
+  };
+  std::printf(
+      "robot=%s model_solver=%s model_iterations=%d model_onestep_keypoint_mm=%.4f newton_onestep_keypoint_mm=%.4f "
+      "pgs50_onestep_keypoint_mm=%.4f model_onestep_force_n=%.3f newton_onestep_force_n=%.3f "
+      "pgs50_onestep_force_n=%.3f model_rollout_mm=%.3f newton_rollout_mm=%.3f pgs50_rollout_mm=%.3f "
+      "model_us_per_step=%.1f newton_us_per_step=%.1f pgs50_us_per_step=%.1f newton_cost_over_model=%.3f\n",
+      robot->name().c_str(), file_solver, file.iterations, mean(0, &CaseResult::onestep_keypoint_mm),
+      mean(1, &CaseResult::onestep_keypoint_mm), mean(2, &CaseResult::onestep_keypoint_mm),
+      mean(0, &CaseResult::onestep_force_n), mean(1, &CaseResult::onestep_force_n),
+      mean(2, &CaseResult::onestep_force_n), mean(0, &CaseResult::rollout_mm), mean(1, &CaseResult::rollout_mm),
+      mean(2, &CaseResult::rollout_mm), mean(0, &CaseResult::us_per_step), mean(1, &CaseResult::us_per_step),
+      mean(2, &CaseResult::us_per_step), mean(1, &CaseResult::us_per_step) / mean(0, &CaseResult::us_per_step));
+  return 0;
+}
+
+}  // namespace heft::cli
