@@ -9,16 +9,21 @@
 // MuJoCo's default tolerance (1e-8, 100 iterations), and the reference:
 // Newton at tolerance 1e-10, 100 iterations.
 //
-// Two comparisons per solver and case:
+// Two comparisons per solver and case, up to the reference's fall (a PD
+// follower does not balance a walk; after a fall the rollouts compare a
+// robot on the floor):
 //   one step: from every state of the reference's rollout, one control step
-//     with the solver (same warm start), against the reference's next
-//     state: root and mean keypoint position error, and the feet's total
-//     contact normal force against the reference's (the solver's own
-//     output, so the only figure that does not go through integration);
+//     with the solver (the same warm start, qacc_warmstart, as the
+//     reference had there), against the reference's next state: root and
+//     mean keypoint position error; and the feet's total contact normal
+//     force of the first physics step's solve, at exactly the reference's
+//     state, against the reference's own (the solvers' outputs before any
+//     integration);
 //   rollout: the whole sequence from the same start, keypoint error against
 //     the reference's rollout over the first second and over the horizon.
 // Cost: microseconds of mj_step per physics step in the solver's rollout,
-// the best of three passes.
+// the best of three passes, and its mean solver iterations per step (the
+// reference's too, to show it converged).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -84,11 +89,13 @@ class Sim {
     s.qacc_warmstart.assign(data_->qacc_warmstart, data_->qacc_warmstart + model_->nv);
     return s;
   }
+  // The state `s` with its warm start (positions computed; mj_step runs
+  // the rest, so nothing here solves the constraints or moves the warm start).
   void Load(const State& s) {
     std::copy(s.qpos.begin(), s.qpos.end(), data_->qpos);
     std::copy(s.qvel.begin(), s.qvel.end(), data_->qvel);
     std::copy(s.qacc_warmstart.begin(), s.qacc_warmstart.end(), data_->qacc_warmstart);
-    mj_forward(model_, data_);
+    mj_kinematics(model_, data_);
   }
   // One control step toward `target` joints; returns seconds in mj_step.
   double ControlStep(const double* target) {
@@ -111,22 +118,9 @@ class Sim {
       stepping += std::chrono::duration<double>(Clock::now() - t0).count();
       iterations_ += data_->solver_iter;
       ++steps_;
+      if (t == 0) foot_force_ = FootForce();  // the solve at the control step's own state
     }
-    // The feet's contact normal force of the last step's solve, then the
-    // body positions of the new state.
-    foot_force_ = 0;
-    for (int i = 0; i < data_->ncon; ++i) {
-      const mjContact& c = data_->contact[i];
-      const int b1 = model_->geom_bodyid[c.geom1], b2 = model_->geom_bodyid[c.geom2];
-      const auto& feet = robot_.foot_body_ids();
-      if (std::find(feet.begin(), feet.end(), b1) == feet.end() && std::find(feet.begin(), feet.end(), b2) == feet.end()) {
-        continue;
-      }
-      mjtNum f[6];
-      mj_contactForce(model_, data_, i, f);
-      foot_force_ += f[0];
-    }
-    mj_kinematics(model_, data_);
+    mj_kinematics(model_, data_);  // body positions of the new state
     return stepping;
   }
   double RootError(const Sim& o) const { return Distance(robot_.root_body_id(), o); }
@@ -142,6 +136,22 @@ class Sim {
   const mjModel* model() const { return model_; }
 
  private:
+  // The feet's total contact normal force of the last solve.
+  double FootForce() const {
+    double total = 0;
+    const auto& feet = robot_.foot_body_ids();
+    for (int i = 0; i < data_->ncon; ++i) {
+      const mjContact& c = data_->contact[i];
+      const int b1 = model_->geom_bodyid[c.geom1], b2 = model_->geom_bodyid[c.geom2];
+      if (std::find(feet.begin(), feet.end(), b1) == feet.end() && std::find(feet.begin(), feet.end(), b2) == feet.end()) {
+        continue;
+      }
+      mjtNum f[6];
+      mj_contactForce(model_, data_, i, f);
+      total += f[0];
+    }
+    return total;
+  }
   double Distance(int body, const Sim& o) const {
     double s = 0;
     for (int k = 0; k < 3; ++k) {
@@ -181,16 +191,15 @@ int BenchSolver(const BenchSolverOptions& o) {
   }
   const mjOption& file = robot->model()->opt;
   const char* file_solver = file.solver == mjSOL_PGS ? "PGS" : file.solver == mjSOL_CG ? "CG" : "Newton";
-  std::vector<SolverSpec> solvers(3);
-  solvers[0].name = std::string("model (") + file_solver + ", " + std::to_string(file.iterations) + " it)";
-  solvers[1].name = "Newton (tol 1e-8, 100 it)";
+  std::vector<SolverSpec> solvers(2);
+  solvers[0].name = "PGS (50 it, tol 1e-8)";
+  solvers[0].physics.set_solver(config::PhysicsConfig::PGS);
+  solvers[0].physics.set_iterations(50);
+  solvers[0].physics.set_tolerance(1e-8);
+  solvers[1].name = "Newton (100 it, tol 1e-8)";
   solvers[1].physics.set_solver(config::PhysicsConfig::NEWTON);
   solvers[1].physics.set_iterations(100);
   solvers[1].physics.set_tolerance(1e-8);
-  solvers[2].name = "PGS (tol 1e-8, 50 it)";
-  solvers[2].physics.set_solver(config::PhysicsConfig::PGS);
-  solvers[2].physics.set_iterations(50);
-  solvers[2].physics.set_tolerance(1e-8);
   config::PhysicsConfig reference;
   reference.set_solver(config::PhysicsConfig::NEWTON);
   reference.set_iterations(100);
@@ -209,42 +218,54 @@ int BenchSolver(const BenchSolverOptions& o) {
   clips.push_back({"squat", MakeSquatSwayClip(*robot, secs)});
   const int steps = static_cast<int>(std::lround(secs / env.control_dt()));
   const int steps_1s = static_cast<int>(std::lround(1.0 / env.control_dt()));
+  std::vector<double> loads{0.0};
+  if (o.payload_kg > 0) loads.push_back(o.payload_kg);
 
-  std::printf("bench solver: %s, %d control steps of %.3f s (%d physics steps each), standby-gain PD to each clip's "
-              "joints; against Newton at tolerance 1e-10, 100 iterations\n",
-              robot->name().c_str(), steps, env.control_dt(), substeps);
-  std::printf("%-9s %5s  %-26s %10s %12s %10s %12s %11s %10s %8s %6s\n", "clip", "kg", "solver", "1-step root",
-              "1-step keypt", "(max) mm", "1-step force", "rollout 1 s", "rollout", "us/step", "iters");
+  std::printf("bench solver: %s (its model file: %s, %d iterations), %d control steps of %.3f s (%d physics steps "
+              "each), standby-gain PD to each clip's joints, up to the reference's fall; against Newton at "
+              "tolerance 1e-10, 100 iterations. Errors in mm.\n",
+              robot->name().c_str(), file_solver, file.iterations, steps, env.control_dt(), substeps);
+  std::printf("%-9s %4s %-26s %12s %12s %12s %12s %12s %12s %8s %6s\n", "clip", "kg", "solver", "1-step root",
+              "1-step keypt", "(max)", "1-step force", "rollout 1 s", "rollout", "us/step", "iters");
   std::vector<std::vector<CaseResult>> all(solvers.size());
   for (const auto& c : clips) {
-    for (double kg : {0.0, o.payload_kg}) {
-      // The reference rollout: its states and its outputs at each step.
+    for (double kg : loads) {
+      // The reference rollout: its states and its first solve's foot force
+      // at each control step, up to its fall.
       Sim ref(*robot, reference, env.physics_dt(), substeps, kg);
       ref.Start(c.clip);
       std::vector<State> states{ref.Save()};
       std::vector<double> ref_force;
-      int fell_at = -1;
+      int horizon = steps;
       for (int k = 0; k < steps; ++k) {
         ref.ControlStep(Targets(c.clip, k + 1).data());
         states.push_back(ref.Save());
         ref_force.push_back(ref.foot_force());
-        if (fell_at < 0 && ref.root_height() < 0.5 * ClipFrame(c.clip, 0).root_pos[2]) fell_at = k;
+        if (ref.root_height() < 0.5 * ClipFrame(c.clip, 0).root_pos[2]) {
+          horizon = k + 1;
+          break;
+        }
       }
+      const int first_second = std::min(steps_1s, horizon);
+      std::printf("%-9s %4.0f reference: %.1f iterations per step%s\n", c.name.c_str(), kg, ref.mean_iterations(),
+                  horizon < steps ? fmt::format("; falls at {:.2f} s, compared up to there", horizon * env.control_dt())
+                                        .c_str()
+                                  : "");
       for (size_t s = 0; s < solvers.size(); ++s) {
         CaseResult r;
-        Sim sim(*robot, solvers[s].physics, env.physics_dt(), substeps, kg), truth(*robot, reference, env.physics_dt(),
-                                                                                    substeps, kg);
+        Sim sim(*robot, solvers[s].physics, env.physics_dt(), substeps, kg);
+        Sim truth(*robot, reference, env.physics_dt(), substeps, kg);
         sim.Start(c.clip);
         truth.Start(c.clip);
-        for (int k = 0; k < steps; ++k) {
+        for (int k = 0; k < horizon; ++k) {
           sim.Load(states[k]);
           truth.Load(states[k + 1]);
           sim.ControlStep(Targets(c.clip, k + 1).data());
-          r.onestep_root_mm += 1e3 * sim.RootError(truth) / steps;
+          r.onestep_root_mm += 1e3 * sim.RootError(truth) / horizon;
           const double kpe = 1e3 * sim.KeypointError(truth);
-          r.onestep_keypoint_mm += kpe / steps;
+          r.onestep_keypoint_mm += kpe / horizon;
           r.onestep_keypoint_max_mm = std::max(r.onestep_keypoint_max_mm, kpe);
-          r.onestep_force_n += std::abs(sim.foot_force() - ref_force[k]) / steps;
+          r.onestep_force_n += std::abs(sim.foot_force() - ref_force[k]) / horizon;
         }
         // Rollouts: three passes for the cost, the first for the errors.
         double best = 1e30;
@@ -252,30 +273,27 @@ int BenchSolver(const BenchSolverOptions& o) {
           sim.Start(c.clip);
           truth.Start(c.clip);
           double stepping = 0, err = 0, err_1s = 0;
-          for (int k = 0; k < steps; ++k) {
+          for (int k = 0; k < horizon; ++k) {
             stepping += sim.ControlStep(Targets(c.clip, k + 1).data());
             if (pass == 0) {
               truth.ControlStep(Targets(c.clip, k + 1).data());
               const double e = 1e3 * sim.KeypointError(truth);
-              err += e / steps;
-              if (k < steps_1s) err_1s += e / steps_1s;
+              err += e / horizon;
+              if (k < first_second) err_1s += e / first_second;
             }
           }
           if (pass == 0) {
             r.rollout_mm = err;
             r.rollout_1s_mm = err_1s;
+            r.iterations = sim.mean_iterations();
           }
           best = std::min(best, stepping);
         }
-        r.us_per_step = 1e6 * best / (static_cast<double>(steps) * substeps);
-        r.iterations = sim.mean_iterations();
+        r.us_per_step = 1e6 * best / (static_cast<double>(horizon) * substeps);
         all[s].push_back(r);
-        std::printf("%-9s %5.0f  %-26s %10.4f %12.4f %10.3f %10.2f N %11.3f %10.2f %8.1f %6.1f%s\n", c.name.c_str(),
-                    kg, solvers[s].name.c_str(), r.onestep_root_mm, r.onestep_keypoint_mm, r.onestep_keypoint_max_mm,
-                    r.onestep_force_n, r.rollout_1s_mm, r.rollout_mm, r.us_per_step, r.iterations,
-                    s == 0 && fell_at >= 0 ? fmt::format("  (the reference falls at {:.2f} s)", (fell_at + 1) *
-                                                          env.control_dt()).c_str()
-                                           : "");
+        std::printf("%-9s %4.0f %-26s %12.2e %12.2e %12.2e %10.2e N %12.2e %12.2e %8.1f %6.1f\n", c.name.c_str(), kg,
+                    solvers[s].name.c_str(), r.onestep_root_mm, r.onestep_keypoint_mm, r.onestep_keypoint_max_mm,
+                    r.onestep_force_n, r.rollout_1s_mm, r.rollout_mm, r.us_per_step, r.iterations);
       }
     }
   }
@@ -285,16 +303,15 @@ int BenchSolver(const BenchSolverOptions& o) {
     return m / all[s].size();
   };
   std::printf(
-      "robot=%s model_solver=%s model_iterations=%d model_onestep_keypoint_mm=%.4f newton_onestep_keypoint_mm=%.4f "
-      "pgs50_onestep_keypoint_mm=%.4f model_onestep_force_n=%.3f newton_onestep_force_n=%.3f "
-      "pgs50_onestep_force_n=%.3f model_rollout_mm=%.3f newton_rollout_mm=%.3f pgs50_rollout_mm=%.3f "
-      "model_us_per_step=%.1f newton_us_per_step=%.1f pgs50_us_per_step=%.1f newton_cost_over_model=%.3f\n",
+      "robot=%s model_solver=%s model_iterations=%d pgs50_onestep_keypoint_mm=%.3e newton_onestep_keypoint_mm=%.3e "
+      "pgs50_onestep_force_n=%.3e newton_onestep_force_n=%.3e pgs50_rollout_mm=%.3e newton_rollout_mm=%.3e "
+      "pgs50_iterations=%.1f newton_iterations=%.1f pgs50_us_per_step=%.1f newton_us_per_step=%.1f "
+      "newton_cost_over_pgs50=%.3f\n",
       robot->name().c_str(), file_solver, file.iterations, mean(0, &CaseResult::onestep_keypoint_mm),
-      mean(1, &CaseResult::onestep_keypoint_mm), mean(2, &CaseResult::onestep_keypoint_mm),
-      mean(0, &CaseResult::onestep_force_n), mean(1, &CaseResult::onestep_force_n),
-      mean(2, &CaseResult::onestep_force_n), mean(0, &CaseResult::rollout_mm), mean(1, &CaseResult::rollout_mm),
-      mean(2, &CaseResult::rollout_mm), mean(0, &CaseResult::us_per_step), mean(1, &CaseResult::us_per_step),
-      mean(2, &CaseResult::us_per_step), mean(1, &CaseResult::us_per_step) / mean(0, &CaseResult::us_per_step));
+      mean(1, &CaseResult::onestep_keypoint_mm), mean(0, &CaseResult::onestep_force_n),
+      mean(1, &CaseResult::onestep_force_n), mean(0, &CaseResult::rollout_mm), mean(1, &CaseResult::rollout_mm),
+      mean(0, &CaseResult::iterations), mean(1, &CaseResult::iterations), mean(0, &CaseResult::us_per_step),
+      mean(1, &CaseResult::us_per_step), mean(1, &CaseResult::us_per_step) / mean(0, &CaseResult::us_per_step));
   return 0;
 }
 

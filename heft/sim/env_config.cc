@@ -95,8 +95,8 @@ void ValidateEnvConfig(const config::EnvConfig& c, const std::string& src) {
   auto fail_if = [&](bool bad, const char* field, double value, const char* expected) {
     if (bad) ThrowError("{}: field {}: value {}: expected {}", src, field, value, expected);
   };
-  fail_if(c.physics().has_iterations() && c.physics().iterations() < 1, "physics.iterations",
-          c.physics().iterations(), ">= 1");
+  fail_if(c.physics().has_iterations() && (c.physics().iterations() < 1 || c.physics().iterations() > 10000),
+          "physics.iterations", c.physics().iterations(), "1..10000");
   fail_if(c.physics().has_tolerance() && !(c.physics().tolerance() >= 0.0), "physics.tolerance",
           c.physics().tolerance(), ">= 0");
   fail_if(!(c.physics_dt() > 0.0), "physics_dt", c.physics_dt(), "> 0");

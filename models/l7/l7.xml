@@ -7,10 +7,11 @@
 -->
 <mujoco model="xbot_l7">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
-  <!-- Newton, not the vendor's PGS x 50 iterations: on the same action sequences (heft bench solver) it matches a
-       converged reference (Newton, tolerance 1e-10) where PGS-50 does not converge (49 of 50 iterations used, 4-5 N
-       of foot force off per step), at about a third of the cost per step. The *_paper train configs restore PGS-50
-       through physics.solver / physics.iterations. -->
+  <!-- Newton, not the vendor's PGS x 50 iterations: on the same action sequences (heft bench solver, docs/simulation.md)
+       it matches a converged reference (Newton, tolerance 1e-10) to float rounding in 1.4-2.5 iterations a step, where
+       PGS uses 43-50 of its 50 without converging (the first solve's foot force off by 0.4-2.1 N, keypoints by 7 um a
+       step), at about a third of the cost per step. The *_paper train configs restore PGS-50 through physics.solver
+       and physics.iterations. -->
   <option timestep="0.005" solver="Newton" gravity="0 0 -9.81">
     <flag frictionloss="enable"/>
   </option>

@@ -7,7 +7,9 @@
 
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
+#include "heft/motion/builtin_clips.h"
 #include "heft/robot/robot_model.h"
+#include "heft/sim/vector_env.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -134,10 +136,24 @@ TEST(EnvConfig, PhysicsSolverOverridesTheModelsAndBadValuesAreRejected) {
   EXPECT_EQ(m->opt.tolerance, 1e-9);
   mj_deleteModel(m);
 
+  // The env's own model copy takes the override.
+  auto ec = DefaultEnvConfig(testing::RobotSpec("l7"));
+  ec.set_num_envs(1);
+  *ec.mutable_physics() = pgs;
+  auto motions = std::make_shared<MotionSet>();
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(*robot, 1.0)));
+  VectorEnv env(ec, robot, motions);
+  EXPECT_EQ(env.env(0).model()->opt.solver, mjSOL_PGS);
+  EXPECT_EQ(env.env(0).model()->opt.iterations, 50);
+  EXPECT_EQ(env.env(0).model()->opt.tolerance, 1e-9);
+
   auto c = DefaultEnvConfig(testing::RobotSpec("l7"));
+  c.mutable_physics()->set_iterations(100000);
+  EXPECT_NE(ErrorOf([&] { ValidateEnvConfig(c, "cfg"); }).find("cfg: field physics.iterations: value 100000: expected 1..10000"),
+            std::string::npos);
   c.mutable_physics()->set_iterations(0);
   std::string msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
-  EXPECT_NE(msg.find("cfg: field physics.iterations: value 0: expected >= 1"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("cfg: field physics.iterations: value 0: expected 1..10000"), std::string::npos) << msg;
   c.mutable_physics()->set_iterations(10);
   c.mutable_physics()->set_tolerance(-1);
   msg = ErrorOf([&] { ValidateEnvConfig(c, "cfg"); });
