@@ -186,8 +186,9 @@ int BenchSolver(const BenchSolverOptions& o) {
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
   const config::EnvConfig env = EnvConfigFor(o.robot, *robot);
   const int substeps = SubstepsPerControlStep(env);
-  if (!(o.seconds > 0) || !(o.payload_kg >= 0) || o.payload_kg > 200) {
-    ThrowError("bench solver: --seconds {} must be > 0 and --payload-kg {} in [0, 200]", o.seconds, o.payload_kg);
+  if (!(o.seconds > 0) || o.seconds > 600) ThrowError("bench solver: --seconds {}: expected (0, 600]", o.seconds);
+  if (!(o.payload_kg >= 0) || o.payload_kg > 200) {
+    ThrowError("bench solver: --payload-kg {}: expected 0..200 (total, split between the wrists)", o.payload_kg);
   }
   const mjOption& file = robot->model()->opt;
   const char* file_solver = file.solver == mjSOL_PGS ? "PGS" : file.solver == mjSOL_CG ? "CG" : "Newton";
