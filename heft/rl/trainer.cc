@@ -7,6 +7,9 @@
 #include <filesystem>
 #include <thread>
 
+#include <fmt/ranges.h>
+#include <google/protobuf/util/message_differencer.h>
+
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
@@ -97,6 +100,22 @@ void CheckCheckpointMatches(const config::CheckpointManifest& m, const RobotMode
                  path, fmt::join(trained, ", "), fmt::join(now, ", "));
     }
   }
+}
+
+std::vector<std::string> TrainingEnvDifferences(const config::EnvConfig& trained, const config::EnvConfig& env) {
+  std::vector<std::string> differ;
+  auto check = [&](const char* name, const google::protobuf::Message& a, const google::protobuf::Message& b) {
+    if (!google::protobuf::util::MessageDifferencer::Equals(a, b)) differ.push_back(name);
+  };
+  check("payload", trained.payload(), env.payload());
+  check("randomization", trained.randomization(), env.randomization());
+  check("observation_noise", trained.observation_noise(), env.observation_noise());
+  check("disturbance_curriculum", trained.disturbance_curriculum(), env.disturbance_curriculum());
+  check("reward", trained.reward(), env.reward());
+  check("termination", trained.termination(), env.termination());
+  check("pd", trained.pd(), env.pd());
+  check("physics", trained.physics(), env.physics());
+  return differ;
 }
 
 TrainConfig::Phase PreviousPhase(TrainConfig::Phase p) {
@@ -357,6 +376,19 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
     }
     log->info("{} from {} (iteration {}, {} frames)", same_phase ? "resuming" : "starting", resume_from,
               ckpt.manifest.iteration(), ckpt.manifest.frames());
+    if (ckpt.manifest.config().has_env_config()) {
+      const auto differ = TrainingEnvDifferences(ckpt.manifest.config().env_config(), ec);
+      if (!differ.empty()) {
+        const auto& was = ckpt.manifest.config().env_config().payload();
+        const std::string caps =
+            was.global_cap_kg() != ec.payload().global_cap_kg()
+                ? fmt::format(" (payload cap: {} kg there, {} kg here)", was.global_cap_kg(), ec.payload().global_cap_kg())
+                : "";
+        log->warn("{}: this phase's env differs from the one the checkpoint was trained in: {}{}; env_overrides "
+                  "can set them to the checkpoint's",
+                  resume_from, fmt::join(differ, ", "), caps);
+      }
+    }
   }
   learner.SetPhase(phase);
   if (!same_phase) learner.ResetLearningRate();

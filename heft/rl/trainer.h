@@ -131,6 +131,16 @@ void CheckCheckpointMatches(const config::CheckpointManifest& manifest, const Ro
 // TEACHER <- ADAPTER <- STUDENT.
 config::TrainConfig::Phase PreviousPhase(config::TrainConfig::Phase phase);
 
+// The env settings that shape what a policy learns (payload, domain
+// randomization and pushes, observation noise, the disturbance curriculum,
+// rewards, terminations, PD gains, physics) that differ between the env a
+// checkpoint was trained in and `env`, by field name ("payload", ...). A
+// phase chained from a checkpoint runs in its own config's env; `heft
+// train` warns with this list, since a student cloned under another load
+// or disturbance than its teacher's learns from a teacher outside its
+// training.
+std::vector<std::string> TrainingEnvDifferences(const config::EnvConfig& trained, const config::EnvConfig& env);
+
 // WPC progress p of a teacher run: by frames when progress_frames (or
 // max_frames) is set, else by the session's budget fraction, continuing
 // from start_progress. Other phases: 1 (the full load distribution).

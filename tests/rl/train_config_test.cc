@@ -115,6 +115,22 @@ TEST(TrainConfig, EveryShippedConfigLoads) {
   EXPECT_GE(loaded, 20);
 }
 
+// A chained phase is told which learning-relevant env settings differ from
+// its checkpoint's (a 10 kg teacher cloned under a 30 kg cap, say).
+TEST(Train, TrainingEnvDifferencesNameTheSettingsThatShapeLearning) {
+  const auto base = LoadTrainConfig(SourcePath("configs/train/g1_teacher.textproto")).env_config();
+  EXPECT_TRUE(TrainingEnvDifferences(base, base).empty());
+  auto other = base;
+  other.set_num_envs(base.num_envs() + 1);  // not a training setting
+  other.set_seed(base.seed() + 1);
+  EXPECT_TRUE(TrainingEnvDifferences(base, other).empty());
+  other.mutable_payload()->set_global_cap_kg(10);
+  other.mutable_observation_noise()->set_enabled(false);
+  other.mutable_physics()->set_solver(config::PhysicsConfig::PGS);
+  EXPECT_EQ(TrainingEnvDifferences(base, other),
+            (std::vector<std::string>{"payload", "observation_noise", "physics"}));
+}
+
 // The paper's L7 solves contacts with PGS, 50 iterations; heft's L7 model
 // uses Newton, and the _paper configs restore PGS-50 for parity.
 TEST(TrainConfig, TheL7PaperConfigsKeepThePapersSolverAndTheCpuOnesTheModels) {
