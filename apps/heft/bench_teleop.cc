@@ -212,11 +212,7 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   if (std::filesystem::exists(error_policy)) {
     const Checkpoint trained = ReadCheckpoint(error_policy);
     auto trained_robot = RobotModel::Load(SourcePath("configs/robots/" + trained.manifest.robot() + ".textproto"));
-    auto clips = std::make_shared<MotionSet>();
-    for (auto spec : ProceduralSpecs((o.error_observations + 399) / 400, 4242)) {
-      spec.duration_s = 8.0;
-      clips->Add(std::make_shared<Clip>(GenerateMotion(*trained_robot, spec)));
-    }
+    auto clips = PrecisionCheckClips(*trained_robot, (o.error_observations + 399) / 400);
     const auto recorded =
         RecordStudentObservations(trained, error_policy, trained_robot, clips, o.error_observations);
     const PrecisionError e16 = MeasurePrecisionError(trained, error_policy, config::FLOAT16, recorded, kernel);

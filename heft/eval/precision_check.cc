@@ -5,10 +5,20 @@
 
 #include "heft/common/error.h"
 #include "heft/eval/rollout.h"
+#include "heft/motion/procedural.h"
 #include "heft/rl/deployable_policy.h"
 #include "heft/sim/observation_layout.h"
 
 namespace heft {
+
+std::shared_ptr<MotionSet> PrecisionCheckClips(const RobotModel& robot, int count) {
+  auto set = std::make_shared<MotionSet>();
+  for (auto spec : ProceduralSpecs(count, 4242)) {
+    spec.duration_s = 8.0;
+    set->Add(std::make_shared<Clip>(GenerateMotion(robot, spec)));
+  }
+  return set;
+}
 
 std::vector<float> RecordStudentObservations(const Checkpoint& policy, const std::string& source,
                                              std::shared_ptr<const RobotModel> robot,
@@ -51,10 +61,9 @@ PrecisionError MeasurePrecisionError(const Checkpoint& policy, const std::string
     ThrowError("{}: field deploy_weights: {}: the error is measured against float32 weights; give the float32 export",
                source, config::TensorEncoding_Name(policy.manifest.deploy_weights()));
   }
-  Checkpoint fp32 = policy, reduced = policy;
-  QuantizeDeployable(config::FLOAT32, &fp32.manifest, &fp32.tensors);
+  Checkpoint reduced = policy;
   QuantizeDeployable(encoding, &reduced.manifest, &reduced.tensors);
-  DeployablePolicy a = DeployablePolicy::FromCheckpoint(fp32, source, kernel);
+  DeployablePolicy a = DeployablePolicy::FromCheckpoint(policy, source, kernel);
   DeployablePolicy b = DeployablePolicy::FromCheckpoint(reduced, source, kernel);
   const int dim = a.observation_dim(), na = a.action_dim();
   if (observations.size() % dim != 0) {

@@ -14,6 +14,11 @@
 
 namespace heft {
 
+// The clips the error is measured on: `count` procedural walks, turns,
+// squats, reaches and lifts of a seed no shipped policy was trained on
+// (4242), 8 s (400 control steps) each.
+std::shared_ptr<MotionSet> PrecisionCheckClips(const RobotModel& robot, int count);
+
 // Student observations [count][dim] recorded from `policy`'s (an export)
 // deterministic-action rollouts of `motions` in the env config it was
 // trained in, with its observation noise and domain randomization on as in

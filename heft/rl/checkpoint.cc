@@ -152,6 +152,15 @@ void QuantizeTensor(const std::string& name, config::TensorEncoding encoding, Ho
   }
 }
 
+bool OnEncodingGrid(config::TensorEncoding encoding, float v, float row_scale) {
+  if (encoding == config::FLOAT16) return HalfToFloat(FloatToHalf(v)) == v;
+  if (encoding == config::INT8_ROW_SCALED) {
+    const float q = std::nearbyint(v / row_scale);
+    return q >= -127 && q <= 127 && q * row_scale == v;
+  }
+  return true;
+}
+
 namespace {
 
 // The tensor's values in its encoding; throws if a value is off its grid.
@@ -163,8 +172,10 @@ std::string EncodeTensor(const std::string& name, const HostTensor& t) {
   if (t.encoding == config::FLOAT16) {
     bytes.resize(t.data.size() * 2);
     for (size_t i = 0; i < t.data.size(); ++i) {
+      if (!OnEncodingGrid(config::FLOAT16, t.data[i], 1.0f)) {
+        ThrowError("tensor '{}' is marked FLOAT16 but value {} is not a binary16 value", name, t.data[i]);
+      }
       const uint16_t h = FloatToHalf(t.data[i]);
-      if (HalfToFloat(h) != t.data[i]) ThrowError("tensor '{}' is marked FLOAT16 but value {} is not a binary16 value", name, t.data[i]);
       bytes[2 * i] = static_cast<char>(h & 0xFF);
       bytes[2 * i + 1] = static_cast<char>(h >> 8);
     }
@@ -180,11 +191,10 @@ std::string EncodeTensor(const std::string& name, const HostTensor& t) {
     for (int64_t r = 0; r < rows; ++r) {
       for (int64_t c = 0; c < cols; ++c) {
         const float v = t.data[r * cols + c];
-        const float q = std::nearbyint(v / t.row_scale[r]);
-        if (q < -127 || q > 127 || q * t.row_scale[r] != v) {
+        if (!OnEncodingGrid(config::INT8_ROW_SCALED, v, t.row_scale[r])) {
           ThrowError("tensor '{}' is marked INT8_ROW_SCALED but value {} (row {}) is not on its grid", name, v, r);
         }
-        bytes[r * cols + c] = static_cast<char>(static_cast<int8_t>(q));
+        bytes[r * cols + c] = static_cast<char>(static_cast<int8_t>(std::nearbyint(v / t.row_scale[r])));
       }
     }
     return bytes;

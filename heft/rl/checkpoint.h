@@ -42,6 +42,11 @@ float HalfToFloat(uint16_t half);
 // value outside binary16's range.
 void QuantizeTensor(const std::string& name, config::TensorEncoding encoding, HostTensor* tensor);
 
+// Whether `value` lies on `encoding`'s grid (a value QuantizeTensor could
+// have produced): FLOAT32 always; FLOAT16 a binary16 value; INT8_ROW_SCALED
+// q * row_scale with q an integer in [-127, 127].
+bool OnEncodingGrid(config::TensorEncoding encoding, float value, float row_scale);
+
 struct Checkpoint {
   config::CheckpointManifest manifest;
   std::map<std::string, HostTensor> tensors;

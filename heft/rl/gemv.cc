@@ -177,13 +177,8 @@ PackedMatrix::PackedMatrix(const std::string& name, GemvKernel kernel, config::T
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < cols; ++c) {
       const float v = weights[static_cast<size_t>(r) * cols + c];
-      bool on_grid = std::isfinite(v);
-      if (encoding == config::FLOAT16) on_grid = on_grid && HalfToFloat(FloatToHalf(v)) == v;
-      if (encoding == config::INT8_ROW_SCALED) {
-        const float q = std::nearbyint(v / row_scale[r]);
-        on_grid = on_grid && q >= -127 && q <= 127 && q * row_scale[r] == v;
-      }
-      if (!on_grid) {
+      const float scale = encoding == config::INT8_ROW_SCALED ? row_scale[r] : 1.0f;
+      if (!std::isfinite(v) || !OnEncodingGrid(encoding, v, scale)) {
         ThrowError("matrix '{}': value {} at [{}, {}] is not a {} value", name, v, r, c,
                    config::TensorEncoding_Name(encoding));
       }

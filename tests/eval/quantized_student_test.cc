@@ -8,7 +8,6 @@
 #include "heft/common/paths.h"
 #include "heft/eval/precision_check.h"
 #include "heft/eval/rollout.h"
-#include "heft/motion/procedural.h"
 #include "heft/rl/deployable_policy.h"
 #include "tests/sim/sim_test_util.h"
 
@@ -17,23 +16,12 @@ namespace {
 
 using testing::LoadRobot;
 
-// Walks, turns, squats, reaches and lifts of a seed no shipped policy was
-// trained on, 8 s each.
-std::shared_ptr<MotionSet> Clips(const RobotModel& robot, int count) {
-  auto set = std::make_shared<MotionSet>();
-  for (auto spec : ProceduralSpecs(count, 4242)) {
-    spec.duration_s = 8.0;
-    set->Add(std::make_shared<Clip>(GenerateMotion(robot, spec)));
-  }
-  return set;
-}
-
 TEST(QuantizedStudent, Fp16StaysWithinTheActionBudgetOnRecordedObservationsAndTracksLikeFp32) {
   const std::string path = SourcePath("models/g1/policies/student.policy");
   ASSERT_TRUE(std::filesystem::exists(path)) << path;
   auto robot = LoadRobot("g1");
   const Checkpoint policy = ReadCheckpoint(path);
-  auto motions = Clips(*robot, 26);  // 26 x 400 steps
+  auto motions = PrecisionCheckClips(*robot, 26);  // 26 x 400 steps
   const std::vector<float> obs = RecordStudentObservations(policy, path, robot, motions, 10000);
   const int dim = DeployablePolicy::FromCheckpoint(policy, path).observation_dim();
   ASSERT_EQ(obs.size(), 10000u * dim);
