@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <memory>
 #include <sstream>
 
 #include "apps/heft/commands.h"
@@ -19,7 +20,7 @@
 #include "heft/common/text_proto.h"
 #include "heft/common/thread_pool.h"
 #include "heft/motion/builtin_clips.h"
-#include "heft/robot/pd_controller.h"
+#include "apps/heft/joint_pd.h"
 #include "heft/robot/robot_state.h"
 #include "heft/sim/env_config.h"
 #include "heft/sim/action_map.h"
@@ -51,17 +52,11 @@ class BareLoop {
  public:
   BareLoop(const RobotModel& robot, const config::EnvConfig& config, int threads, int envs_per_thread)
       : robot_(robot), n_(threads * envs_per_thread), substeps_(SubstepsPerControlStep(config)), pool_(threads) {
-    const int nq = robot.num_joints();
-    const bool standby = config.pd().gain_set() == config::PdConfig::STANDBY;
-    implicit_ = config.pd().implicit_damping();
     model_ = mj_copyModel(nullptr, robot.model());
     model_->opt.timestep = config.physics_dt();
     ApplyPhysicsConfig(config.physics(), model_);
-    for (int j = 0; j < nq; ++j) {
-      kp_.push_back(robot.kp()[j] * (standby ? robot.spec().standby_kp_scale() : 1.0));
-      kd_.push_back(robot.kd()[j] * (standby ? robot.spec().standby_kd_scale() : 1.0));
-      if (implicit_) model_->dof_damping[robot.joint_dof_adr()[j]] += kd_[j];
-    }
+    pd_ = std::make_unique<JointPd>(robot, config.pd().gain_set() == config::PdConfig::STANDBY,
+                                    config.pd().implicit_damping(), model_);
     const Clip stand = MakeStandingClip(robot, 1.0);
     const FrameView f = ClipFrame(stand, 0);
     for (int i = 0; i < n_; ++i) {
@@ -85,17 +80,11 @@ class BareLoop {
 
  private:
   void ControlStep() {
-    const int nq = robot_.num_joints();
     pool_.ParallelFor(n_, [&](size_t begin, size_t end, int) {
       for (size_t i = begin; i < end; ++i) {
         mjData* d = datas_[i];
         for (int t = 0; t < substeps_; ++t) {
-          for (int j = 0; j < nq; ++j) {
-            const double qd = d->qvel[robot_.joint_dof_adr()[j]];
-            d->ctrl[robot_.actuator_ids()[j]] = PdTorque(robot_.init_pos()[j], d->qpos[robot_.joint_qpos_adr()[j]],
-                                                         qd, kp_[j], kd_[j], robot_.torque_limit()[j]);
-            if (implicit_) d->qfrc_applied[robot_.joint_dof_adr()[j]] = kd_[j] * qd;
-          }
+          pd_->Apply(robot_.init_pos().data(), d);
           mj_step(model_, d);
         }
       }
@@ -104,11 +93,10 @@ class BareLoop {
 
   const RobotModel& robot_;
   const int n_, substeps_;
-  bool implicit_ = true;
   ThreadPool pool_;
   mjModel* model_ = nullptr;
+  std::unique_ptr<JointPd> pd_;
   std::vector<mjData*> datas_;
-  std::vector<double> kp_, kd_;
 };
 
 std::shared_ptr<MotionSet> StandingOnly(const RobotModel& robot) {

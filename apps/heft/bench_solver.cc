@@ -28,6 +28,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -35,7 +36,7 @@
 #include "heft/common/error.h"
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/procedural.h"
-#include "heft/robot/pd_controller.h"
+#include "apps/heft/joint_pd.h"
 #include "heft/robot/robot_state.h"
 #include "heft/sim/env_config.h"
 
@@ -61,12 +62,7 @@ class Sim {
     model_ = mj_copyModel(nullptr, robot.model());
     model_->opt.timestep = physics_dt;
     ApplyPhysicsConfig(physics, model_);
-    const int nq = robot.num_joints();
-    for (int j = 0; j < nq; ++j) {
-      kp_.push_back(robot.kp()[j] * robot.spec().standby_kp_scale());
-      kd_.push_back(robot.kd()[j] * robot.spec().standby_kd_scale());
-      model_->dof_damping[robot.joint_dof_adr()[j]] += kd_[j];
-    }
+    pd_ = std::make_unique<JointPd>(robot, /*standby=*/true, /*implicit=*/true, model_);
     data_ = mj_makeData(model_);
   }
   ~Sim() {
@@ -99,15 +95,9 @@ class Sim {
   }
   // One control step toward `target` joints; returns seconds in mj_step.
   double ControlStep(const double* target) {
-    const int nq = robot_.num_joints();
     double stepping = 0;
     for (int t = 0; t < substeps_; ++t) {
-      for (int j = 0; j < nq; ++j) {
-        const double qd = data_->qvel[robot_.joint_dof_adr()[j]];
-        data_->ctrl[robot_.actuator_ids()[j]] = PdTorque(target[j], data_->qpos[robot_.joint_qpos_adr()[j]], qd,
-                                                         kp_[j], kd_[j], robot_.torque_limit()[j]);
-        data_->qfrc_applied[robot_.joint_dof_adr()[j]] = kd_[j] * qd;
-      }
+      pd_->Apply(target, data_);
       for (int side = 0; side < 2; ++side) {
         double* xf = data_->xfrc_applied + 6 * robot_.payload_body_ids()[side];
         std::fill(xf, xf + 6, 0.0);
@@ -165,7 +155,7 @@ class Sim {
   const double payload_kg_;
   mjModel* model_ = nullptr;
   mjData* data_ = nullptr;
-  std::vector<double> kp_, kd_;
+  std::unique_ptr<JointPd> pd_;
   double foot_force_ = 0;
   long long iterations_ = 0, steps_ = 0;
 };
