@@ -43,7 +43,7 @@ heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc
 # Evaluation: metrics on synthetic rollouts, the rollout runner and a small
 # payload sweep in the G1 simulator, reports and bad input.
 heft_test(NAME eval_tests SOURCES eval/metrics_test.cc eval/rollout_test.cc eval/report_test.cc
-  eval/ablation_configs_test.cc eval/quantized_student_test.cc
+  eval/ablation_configs_test.cc eval/quantized_student_test.cc eval/validation_test.cc
   DEPS heft::eval heft::rl heft::wpc heft::motion)
 # The labeler farm as processes over DDS (coordinator, workers, CLI).
 heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc

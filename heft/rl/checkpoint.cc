@@ -385,6 +385,10 @@ std::string LatestCheckpoint(const std::string& dir, config::TrainConfig::Phase 
   return found.empty() ? "" : found.back().second;
 }
 
+std::string BestCheckpointPath(const std::string& run_dir, config::TrainConfig::Phase phase) {
+  return (fs::path(run_dir) / "best" / (PhaseName(phase) + ".ckpt")).string();
+}
+
 void PruneCheckpoints(const std::string& dir, config::TrainConfig::Phase phase, int keep) {
   auto found = ListCheckpoints(dir, phase);
   for (size_t i = 0; i + static_cast<size_t>(std::max(keep, 1)) < found.size(); ++i) fs::remove(found[i].second);

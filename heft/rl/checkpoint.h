@@ -92,6 +92,10 @@ std::string CheckpointPath(const std::string& dir, config::TrainConfig::Phase ph
 // The highest-iteration checkpoint of `phase` in `dir`, or "" if none.
 std::string LatestCheckpoint(const std::string& dir, config::TrainConfig::Phase phase);
 
+// "<run_dir>/best/<phase>.ckpt": the phase's best checkpoint on its
+// validation clips (TrainConfig.validation), kept by `heft train`.
+std::string BestCheckpointPath(const std::string& run_dir, config::TrainConfig::Phase phase);
+
 // Removes all but the newest `keep` checkpoints of `phase` in `dir`.
 void PruneCheckpoints(const std::string& dir, config::TrainConfig::Phase phase, int keep);
 

@@ -255,6 +255,13 @@ void FinishTrainConfig(TrainConfig* c, const std::string& source) {
     ThrowError("{}: no budget: set max_frames, max_iterations or max_minutes", source);
   }
   if (!c->has_run_dir() || c->run_dir().empty()) ThrowError("{}: field run_dir: must name an output directory", source);
+  if (c->has_validation()) {
+    if (c->validation().motions().empty()) {
+      ThrowError("{}: field validation.motions: must name a motion library of held-out clips", source);
+    }
+    const double kg = c->validation().payload_kg();
+    fail_if(!(kg >= 0 && kg <= 200), "validation.payload_kg", kg, "in [0, 200] kg");
+  }
 }
 
 namespace {
@@ -299,8 +306,36 @@ TrainConfig LoadTrainConfig(const std::string& path) {
   }
   if (c.has_motions() && !c.motions().empty()) c.set_motions(ResolveRelativeTo(path, c.motions()));
   if (c.has_run_dir() && !c.run_dir().empty()) c.set_run_dir(ResolveRelativeTo(path, c.run_dir()));
+  if (c.has_validation() && !c.validation().motions().empty()) {
+    c.mutable_validation()->set_motions(ResolveRelativeTo(path, c.validation().motions()));
+  }
   FinishTrainConfig(&c, path);
   return c;
+}
+
+std::string PhaseStartCheckpoint(const TrainConfig& config, bool* same_phase) {
+  const std::string ckpt_dir = (fs::path(config.run_dir()) / "checkpoints").string();
+  const TrainConfig::Phase phase = config.phase();
+  std::string from = config.resume() ? LatestCheckpoint(ckpt_dir, phase) : "";
+  *same_phase = !from.empty();
+  if (!from.empty() || phase == TrainConfig::TEACHER) return from;
+  const TrainConfig::Phase previous = PreviousPhase(phase);
+  if (config.start_from_best()) {
+    from = BestCheckpointPath(config.run_dir(), previous);
+    if (!fs::exists(from)) {
+      ThrowError("{}: phase {} starts from the best {} checkpoint (start_from_best), and there is none: train {} "
+                 "with a validation set first, or set start_from_best: false",
+                 from, TrainConfig::Phase_Name(phase), TrainConfig::Phase_Name(previous),
+                 TrainConfig::Phase_Name(previous));
+    }
+    return from;
+  }
+  from = LatestCheckpoint(ckpt_dir, previous);
+  if (from.empty()) {
+    ThrowError("{}: phase {} starts from a {} checkpoint, and there is none", ckpt_dir, TrainConfig::Phase_Name(phase),
+               TrainConfig::Phase_Name(previous));
+  }
+  return from;
 }
 
 LearnerDims LearnerDimsFor(const EnvObsLayouts& layouts, int num_joints) {
@@ -351,15 +386,8 @@ TrainResult Train(const TrainConfig& config, std::shared_ptr<const MotionSet> mo
   const std::string ckpt_dir = (fs::path(config.run_dir()) / "checkpoints").string();
   int64_t iteration = 0, frames = 0;
   double start_progress = 0.0;
-  std::string resume_from = config.resume() ? LatestCheckpoint(ckpt_dir, phase) : "";
-  bool same_phase = !resume_from.empty();
-  if (resume_from.empty() && phase != TrainConfig::TEACHER) {
-    resume_from = LatestCheckpoint(ckpt_dir, PreviousPhase(phase));
-    if (resume_from.empty()) {
-      ThrowError("{}: phase {} starts from a {} checkpoint, and there is none", ckpt_dir,
-                 TrainConfig::Phase_Name(phase), TrainConfig::Phase_Name(PreviousPhase(phase)));
-    }
-  }
+  bool same_phase = false;
+  const std::string resume_from = PhaseStartCheckpoint(config, &same_phase);
   if (!resume_from.empty()) {
     const Checkpoint ckpt = ReadCheckpoint(resume_from);
     CheckCheckpointMatches(ckpt.manifest, *robot, layouts, resume_from, &ec);

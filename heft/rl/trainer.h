@@ -69,6 +69,13 @@ struct IterationReport {
 TrainResult Train(const config::TrainConfig& config, std::shared_ptr<const MotionSet> motions = nullptr,
                   const std::function<void(const IterationReport&)>& observer = {});
 
+// The checkpoint a phase's training starts from: its own latest (a resume,
+// *same_phase true) when config.resume(); else, after TEACHER, the previous
+// phase's latest, or its best (BestCheckpointPath) with start_from_best;
+// "" for a fresh teacher. Throws heft::Error naming the file or folder when
+// the previous phase's checkpoint is missing.
+std::string PhaseStartCheckpoint(const config::TrainConfig& config, bool* same_phase);
+
 // The learner's input and output sizes for an env's observation layouts.
 LearnerDims LearnerDimsFor(const EnvObsLayouts& layouts, int num_joints);
 

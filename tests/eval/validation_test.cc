@@ -1,0 +1,192 @@
+// Checkpoint selection (TrainConfig.validation): each validated checkpoint
+// is a CSV row, the best so far an atomic copy; a resumed run keeps its
+// best; bad rows and libraries get errors naming the file; a phase can start
+// from its predecessor's best.
+#include "heft/eval/validation.h"
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "heft/common/error.h"
+#include "heft/motion/builtin_clips.h"
+#include "heft/motion/motion_library.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/rl/trainer.h"
+#include "heft/sim/env_config.h"
+#include "tests/sim/sim_test_util.h"
+#include "tests/testing/test_paths.h"
+
+namespace heft {
+namespace {
+
+namespace fs = std::filesystem;
+using config::TrainConfig;
+using testing::ErrorOf;
+
+bool Contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A tiny teacher-then-adapter run (as train_config_test's) validated on a
+// 1 s standing clip.
+class Validation : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto robot = testing::LoadRobot("g1");
+    library_ = dir_.File("validation_clips");
+    MotionLibraryWriter w(library_, robot->name(), robot->joint_names(), robot->keypoint_names(), 50.0, false);
+    w.Add(MakeStandingClip(*robot, 1.0), nullptr, "builtin:standing");
+    w.Finish();
+
+    c_.mutable_env_config()->CopyFrom(DefaultEnvConfig(testing::RobotSpec("g1")));
+    c_.mutable_env_config()->set_num_envs(2);
+    c_.set_run_dir(dir_.File("run"));
+    c_.set_max_iterations(2);
+    c_.set_torch_threads(1);
+    c_.set_log_every(0);
+    c_.mutable_ppo()->set_rollout_length(4);
+    c_.mutable_ppo()->set_minibatches(2);
+    c_.mutable_network()->add_actor_hidden(16);
+    c_.mutable_network()->add_critic_hidden(16);
+    c_.mutable_network()->add_encoder_hidden(16);
+    c_.mutable_network()->add_adapter_hidden(16);
+    c_.mutable_network()->set_latent_dim(4);
+    FinishTrainConfig(&c_, "test");
+    Train(c_);  // the teacher
+    c_.set_phase(TrainConfig::ADAPTER);
+    c_.mutable_validation()->set_motions(library_);
+    FinishTrainConfig(&c_, "test");
+  }
+
+  testing::TempDir dir_;
+  std::string library_;
+  TrainConfig c_;
+};
+
+TEST(ValidationRanking, MoreCompletedClipsFirstThenTheLowerScore) {
+  ValidationRow a, b;
+  a.metrics.successes = 8;
+  a.score = 1.2;
+  b.metrics.successes = 7;
+  b.score = 0.4;
+  EXPECT_TRUE(RanksAbove(a, b));  // a fall outranks any drift
+  EXPECT_FALSE(RanksAbove(b, a));
+  b.metrics.successes = 8;
+  EXPECT_TRUE(RanksAbove(b, a));
+  EXPECT_FALSE(RanksAbove(a, a));  // a tie keeps the earlier best
+
+  EvalMetrics m;
+  m.final_xy_error_m = 0.5;
+  m.mpjpe_m = 0.3;
+  m.mpjpe_local_m = 0.06;
+  EXPECT_EQ(ValidationScore(m, config::ValidationConfig::FINAL_XY_ERROR), 0.5);
+  EXPECT_EQ(ValidationScore(m, config::ValidationConfig::MPJPE), 0.3);
+  EXPECT_EQ(ValidationScore(m, config::ValidationConfig::MPJPE_LOCAL), 0.06);
+}
+
+TEST_F(Validation, EachCheckpointIsARowAndTheBestIsACopy) {
+  const TrainResult r = Train(c_);
+  CheckpointSelector selector(c_);
+  EXPECT_FALSE(selector.best().has_value());
+  const ValidationRow row = selector.Validate(r.checkpoint);
+  EXPECT_EQ(row.phase, "adapter");
+  EXPECT_EQ(row.iteration, 2);
+  EXPECT_EQ(row.metrics.rollouts, 1);
+  EXPECT_GT(row.metrics.mpjpe_m, 0.0);
+  EXPECT_EQ(row.score, row.metrics.final_xy_error_m);
+  EXPECT_TRUE(row.best);
+  EXPECT_EQ(selector.best_path(), BestCheckpointPath(c_.run_dir(), TrainConfig::ADAPTER));
+  EXPECT_EQ(ReadAll(selector.best_path()), ReadAll(r.checkpoint));
+  EXPECT_FALSE(fs::exists(selector.best_path() + ".tmp"));
+  EXPECT_TRUE(selector.Covers("adapter", 2));
+  EXPECT_FALSE(selector.Covers("adapter", 4));
+
+  // The same checkpoint again: a tie, so the best stays the first row.
+  EXPECT_FALSE(selector.Validate(r.checkpoint).best);
+
+  // Deterministic: a resumed run's selector reads the rows and keeps the best.
+  CheckpointSelector resumed(c_);
+  ASSERT_TRUE(resumed.best().has_value());
+  EXPECT_EQ(resumed.best()->iteration, 2);
+  EXPECT_DOUBLE_EQ(resumed.best()->score, row.score);
+  EXPECT_TRUE(resumed.Covers("adapter", 2));
+  const std::string csv = ReadAll(selector.csv_path());
+  EXPECT_TRUE(Contains(csv, "phase,iteration,frames,clips,successes,exy_m,mpjpe_m,mpjpe_local_m,score,best\n")) << csv;
+  EXPECT_TRUE(Contains(csv, "adapter,2,")) << csv;
+
+  // Its best file gone: the next checkpoint validated becomes the best.
+  fs::remove(selector.best_path());
+  CheckpointSelector lost(c_);
+  EXPECT_FALSE(lost.best().has_value());
+  EXPECT_TRUE(lost.Validate(r.checkpoint).best);
+  EXPECT_TRUE(fs::exists(lost.best_path()));
+}
+
+TEST_F(Validation, ABadRowOrLibraryIsAClearErrorAndNothingIsOverwritten) {
+  const TrainResult r = Train(c_);
+  CheckpointSelector(c_).Validate(r.checkpoint);
+  const std::string csv = CheckpointSelector(c_).csv_path();
+  std::ofstream(csv, std::ios::app) << "adapter,4,32,1,1,oops,0.1,0.01,0.2,0\n";
+  const std::string before = ReadAll(csv);
+  const std::string bad = ErrorOf([&] { CheckpointSelector s(c_); });
+  EXPECT_TRUE(Contains(bad, csv)) << bad;
+  EXPECT_TRUE(Contains(bad, "line 3")) << bad;
+  EXPECT_TRUE(Contains(bad, "field exy_m: value 'oops'")) << bad;
+  EXPECT_EQ(ReadAll(csv), before);
+
+  // A library for another robot.
+  auto l7 = testing::LoadRobot("l7");
+  const std::string other = dir_.File("l7_clips");
+  {
+    MotionLibraryWriter w(other, l7->name(), l7->joint_names(), l7->keypoint_names(), 50.0, false);
+    w.Add(MakeStandingClip(*l7, 1.0), nullptr, "builtin:standing");
+    w.Finish();
+  }
+  auto c = c_;
+  c.mutable_validation()->set_motions(other);
+  const std::string robot = ErrorOf([&] { CheckpointSelector s(c); });
+  EXPECT_TRUE(Contains(robot, "validation.motions")) << robot;
+  EXPECT_TRUE(Contains(robot, "'l7'")) << robot;
+
+  // A validation without clips, or a load out of range.
+  c = c_;
+  c.mutable_validation()->clear_motions();
+  EXPECT_TRUE(Contains(ErrorOf([&] { FinishTrainConfig(&c, "cfg"); }), "field validation.motions"));
+  c = c_;
+  c.mutable_validation()->set_payload_kg(-1);
+  EXPECT_TRUE(Contains(ErrorOf([&] { FinishTrainConfig(&c, "cfg"); }), "validation.payload_kg"));
+}
+
+TEST_F(Validation, APhaseCanStartFromItsPredecessorsBest) {
+  const TrainResult adapter = Train(c_);
+  auto student = c_;
+  student.set_phase(TrainConfig::STUDENT);
+  student.set_start_from_best(true);
+  // No best adapter yet: an error that says what to do.
+  bool same_phase = true;
+  const std::string none = ErrorOf([&] { PhaseStartCheckpoint(student, &same_phase); });
+  EXPECT_TRUE(Contains(none, "best/adapter.ckpt")) << none;
+  EXPECT_TRUE(Contains(none, "start_from_best")) << none;
+
+  CheckpointSelector(c_).Validate(adapter.checkpoint);
+  EXPECT_EQ(PhaseStartCheckpoint(student, &same_phase), BestCheckpointPath(c_.run_dir(), TrainConfig::ADAPTER));
+  EXPECT_FALSE(same_phase);
+  student.set_start_from_best(false);
+  EXPECT_EQ(PhaseStartCheckpoint(student, &same_phase), adapter.checkpoint);
+  // Once the phase has checkpoints of its own, it resumes them either way.
+  student.set_start_from_best(true);
+  const TrainResult s = Train(student);
+  EXPECT_EQ(PhaseStartCheckpoint(student, &same_phase), s.checkpoint);
+  EXPECT_TRUE(same_phase);
+}
+
+}  // namespace
+}  // namespace heft
