@@ -11,6 +11,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <map>
 #include <thread>
 
@@ -35,6 +37,157 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
+void Generate(const std::string& heft_bin, const std::string& lib, int clips, int seed) {
+  const std::string gen = "'" + heft_bin + "' motion generate --out '" + lib + "' --count " + std::to_string(clips) +
+                          " --seed " + std::to_string(seed) + " > /dev/null 2>&1";
+  if (std::system(gen.c_str()) != 0) ThrowError("bench labeler: could not generate the motion library {}", lib);
+}
+
+// A process's CPU seconds so far (user + system), from /proc; 0 if gone.
+double ProcessCpuSeconds(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t close = stat.rfind(')');  // the command name may hold spaces
+  if (close == std::string::npos) return 0;
+  std::istringstream fields(stat.substr(close + 2));
+  std::string f;
+  double ticks = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14 || i == 15) ticks += std::stod(f);  // utime, stime
+  }
+  return ticks / static_cast<double>(::sysconf(_SC_CLK_TCK));
+}
+
+// The worker's last "stats:" line (FarmWorker::Run logs it at exit) as
+// key -> value.
+std::map<std::string, double> WorkerStats(const std::string& log_path) {
+  std::ifstream in(log_path);
+  std::string line, last;
+  while (std::getline(in, line)) {
+    if (line.find(": stats: ") != std::string::npos) last = line;
+  }
+  std::map<std::string, double> out;
+  const size_t at = last.find(": stats: ");
+  if (at == std::string::npos) return out;
+  std::istringstream kv(last.substr(at + 9));
+  for (std::string pair; kv >> pair;) {
+    const size_t eq = pair.find('=');
+    if (eq != std::string::npos) out[pair.substr(0, eq)] = std::stod(pair.substr(eq + 1));
+  }
+  return out;
+}
+
+// A farm run's CPU. Cold: every process of the farm from its start to its
+// exit (a farm started for this job). Warm: what the job itself cost a farm
+// that was already running (long-lived workers and coordinator): their CPU
+// from the submit to the job's end, and the submit CLI.
+struct FarmRun {
+  int64_t windows = 0;
+  int64_t steps_simulated = 0;  // the in-process linear search's (same plan, same steps)
+  double wall_s = 0;
+  double cpu_s = 0;  // every farm process, the submit CLI included
+  double coordinator_start_cpu_s = 0, coordinator_job_cpu_s = 0, submit_cpu_s = 0;
+  double worker_start_cpu_s = 0;  // the workers' CPU before the submit: process start, DDS discovery, idle polls
+  double worker_job_cpu_s = 0;    // after it
+  // Summed over the workers (wall seconds inside them).
+  double label_s = 0, load_s = 0, lease_wait_s = 0, send_s = 0, lease_requests = 0;
+  double warm_cpu_s() const { return worker_job_cpu_s + coordinator_job_cpu_s + submit_cpu_s; }
+};
+
+FarmRun RunFarm(const BenchLabelerOptions& o, const std::string& labeler_bin, const fs::path& dir, const std::string& lib,
+                const LabelStats& in_process) {
+  FarmRun run;
+  run.windows = in_process.windows;
+  run.steps_simulated = in_process.steps_simulated;
+  fs::create_directories(dir);
+  const std::vector<std::string> base = {labeler_bin, "--domain", std::to_string(o.domain_id), "--timeout", "20"};
+  auto with = [&](std::vector<std::string> args) {
+    auto v = base;
+    v.insert(v.end(), args.begin(), args.end());
+    return v;
+  };
+  const std::string db = (dir / "jobs.db").string();
+  // CPU time of the farm's processes (coordinator, workers, the submit
+  // CLI), measured when they are reaped.
+  auto children_cpu_s = [] {
+    rusage u{};
+    getrusage(RUSAGE_CHILDREN, &u);
+    return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+  };
+  const double cpu_before = children_cpu_s();
+  auto coordinator = cluster::ChildProcess::Spawn(with({"coordinator", "--db", db, "--lease", "60"}),
+                                                  (dir / "coordinator.log").string());
+  std::vector<cluster::ChildProcess> workers;
+  for (int k = 0; k < o.workers; ++k) {
+    workers.push_back(cluster::ChildProcess::Spawn(with({"worker", "--id", "bench-" + std::to_string(k)}),
+                                                   (dir / ("worker" + std::to_string(k) + ".log")).string()));
+  }
+  std::this_thread::sleep_for(std::chrono::seconds(2));  // workers start (their CPU so far: worker_start_cpu_s)
+  run.coordinator_start_cpu_s = ProcessCpuSeconds(coordinator.pid());
+  for (auto& w : workers) run.worker_start_cpu_s += ProcessCpuSeconds(w.pid());
+  std::string cmd;
+  for (const auto& a : with({"submit", "--motions", lib, "--expert", "builtin:reference", "--robot", "g1"})) {
+    cmd += "'" + a + "' ";
+  }
+  const auto t0 = Clock::now();
+  const double before_submit = children_cpu_s();
+  FILE* p = ::popen((cmd + "2>&1").c_str(), "r");
+  char buf[256] = "";
+  const bool got = std::fgets(buf, sizeof(buf), p) != nullptr;
+  ::pclose(p);
+  run.submit_cpu_s = children_cpu_s() - before_submit;
+  std::string job = got ? buf : "";
+  while (!job.empty() && (job.back() == '\n' || job.back() == '\r')) job.pop_back();
+  if (job.rfind("job-", 0) != 0) ThrowError("bench labeler: submit failed: {}", job);
+  auto store = labeler::JobStore::Open(db);
+  for (labeler::JobState state; (state = store->GetJob(job).state) != labeler::JobState::kDone;) {
+    if (state == labeler::JobState::kFailed) {
+      ThrowError("bench labeler: job {} failed; see the worker logs in {}", job, dir.string());
+    }
+    if (Since(t0) > 1800) ThrowError("bench labeler: the farm did not finish in 30 min");
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  run.wall_s = Since(t0);
+  run.coordinator_job_cpu_s = ProcessCpuSeconds(coordinator.pid()) - run.coordinator_start_cpu_s;
+  double worker_end = 0;
+  for (auto& w : workers) worker_end += ProcessCpuSeconds(w.pid());
+  run.worker_job_cpu_s = worker_end - run.worker_start_cpu_s;
+  for (auto& w : workers) w.Stop(5);
+  coordinator.Stop(5);
+  run.cpu_s = children_cpu_s() - cpu_before;
+  for (int k = 0; k < o.workers; ++k) {
+    const auto st = WorkerStats((dir / ("worker" + std::to_string(k) + ".log")).string());
+    auto get = [&](const char* key) { return st.count(key) ? st.at(key) : 0.0; };
+    run.label_s += get("label_s");
+    run.load_s += get("load_s");
+    run.lease_wait_s += get("lease_wait_s");
+    run.send_s += get("send_s");
+    run.lease_requests += get("lease_requests");
+  }
+  return run;
+}
+
+// One farm run's lines: cold and warm, and the CPU by cause.
+void PrintFarmRun(const std::string& name, const FarmRun& r, double raw_steps_per_s) {
+  const double rollouts_cpu = r.steps_simulated / raw_steps_per_s;  // the same steps at the raw rate
+  std::printf("farm, %s: %lld windows in %.1f s wall; cold (the farm's processes started for it) %.1f CPU-s, %.3f of "
+              "raw rollouts; warm (a running farm: from the submit to the end, and the submit CLI) %.1f CPU-s, %.3f "
+              "of raw\n",
+              name.c_str(), static_cast<long long>(r.windows), r.wall_s, r.cpu_s, rollouts_cpu / r.cpu_s,
+              r.warm_cpu_s(), rollouts_cpu / r.warm_cpu_s());
+  const double exits = r.cpu_s - r.worker_start_cpu_s - r.worker_job_cpu_s - r.coordinator_start_cpu_s -
+                       r.coordinator_job_cpu_s - r.submit_cpu_s;
+  std::printf("  CPU-s by cause: the rollouts at the raw rate %.2f; workers' labeling beyond it %.2f; the submit CLI "
+              "%.2f; the coordinator during the job %.2f; process starts (workers %.2f, coordinator %.2f) and exits "
+              "%.2f\n",
+              rollouts_cpu, r.worker_job_cpu_s - rollouts_cpu, r.submit_cpu_s, r.coordinator_job_cpu_s,
+              r.worker_start_cpu_s, r.coordinator_start_cpu_s, exits);
+  std::printf("  inside the workers (wall s, summed): labeling %.2f (of it job and motion loads %.2f), lease waits %.2f "
+              "over %.0f requests (%.1f ms each), result sends %.2f\n",
+              r.label_s, r.load_s, r.lease_wait_s, r.lease_requests,
+              r.lease_requests > 0 ? 1e3 * r.lease_wait_s / r.lease_requests : 0.0, r.send_s);
+}
+
 }  // namespace
 
 int BenchLabeler(const BenchLabelerOptions& o) {
@@ -43,9 +196,7 @@ int BenchLabeler(const BenchLabelerOptions& o) {
   const fs::path dir = tmpl;
   const std::string heft_bin = cluster::ServiceBinary("heft"), labeler_bin = cluster::ServiceBinary("labeler");
   const std::string lib = (dir / "lib").string();
-  const std::string gen = "'" + heft_bin + "' motion generate --out '" + lib + "' --count " + std::to_string(o.clips) +
-                          " --seed 3 > /dev/null 2>&1";
-  if (std::system(gen.c_str()) != 0) ThrowError("bench labeler: could not generate the motion library");
+  Generate(heft_bin, lib, o.clips, 3);
   auto robot = RobotModel::Load(SourcePath("configs/robots/g1.textproto"));
   const config::EnvConfig expert_env = labeler::BuiltinExpertEnvConfig("g1");
   auto motions = MotionLibrary::Open(lib)->LoadSet();
@@ -106,75 +257,41 @@ int BenchLabeler(const BenchLabelerOptions& o) {
               bisect_stats.rollouts / windows, 100.0 * (1.0 - static_cast<double>(bisect_stats.rollouts) / linear_stats.rollouts),
               differ, windows);
 
-  // 3. The farm: coordinator + workers as processes over DDS (loopback).
-  double farm_windows_per_core_s = 0, farm_steps_per_core_s = 0;
-  {
-    ::setenv("CYCLONEDDS_URI", ("file://" + SourcePath("configs/dds/loopback.xml")).c_str(), 0);
-    const std::vector<std::string> base = {labeler_bin, "--domain", std::to_string(o.domain_id), "--timeout", "20"};
-    auto with = [&](std::vector<std::string> args) {
-      auto v = base;
-      v.insert(v.end(), args.begin(), args.end());
-      return v;
-    };
-    const std::string db = (dir / "jobs.db").string();
-    // CPU time of the farm's processes (coordinator, workers, the submit
-    // CLI), measured when they are reaped.
-    auto children_cpu_s = [] {
-      rusage u{};
-      getrusage(RUSAGE_CHILDREN, &u);
-      return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-    };
-    const double cpu_before = children_cpu_s();
-    auto coordinator = cluster::ChildProcess::Spawn(with({"coordinator", "--db", db, "--lease", "60"}),
-                                                    (dir / "coordinator.log").string());
-    std::vector<cluster::ChildProcess> workers;
-    for (int k = 0; k < o.workers; ++k) {
-      workers.push_back(cluster::ChildProcess::Spawn(with({"worker", "--id", "bench-" + std::to_string(k)}),
-                                                     (dir / ("worker" + std::to_string(k) + ".log")).string()));
+  // 3. The farm: coordinator + workers as processes over DDS (loopback), on
+  // this job and on a larger one (a farm's fixed costs, process start and
+  // the first loads, weigh less on a long job).
+  ::setenv("CYCLONEDDS_URI", ("file://" + SourcePath("configs/dds/loopback.xml")).c_str(), 0);
+  const FarmRun small = RunFarm(o, labeler_bin, dir / "small", lib, linear_stats);
+  PrintFarmRun(fmt::format("{} clips", o.clips), small, raw_steps_per_s);
+  FarmRun large;
+  if (o.large_clips > 0) {
+    const std::string large_lib = (dir / "lib_large").string();
+    Generate(heft_bin, large_lib, o.large_clips, 4);
+    LabelStats large_stats;
+    {
+      LabelerOptions lo;
+      lo.num_threads = 1;
+      lo.candidates_per_round = 1;
+      WindowLabeler l(expert_env, robot, MotionLibrary::Open(large_lib)->LoadSet(), expert, settings, lo);
+      LabelAllInProcess(l, "builtin:reference", &large_stats);
     }
-    std::this_thread::sleep_for(std::chrono::seconds(2));  // workers load (their first job load is in the timing)
-    std::string cmd;
-    for (const auto& a : with({"submit", "--motions", lib, "--expert", "builtin:reference", "--robot", "g1"})) {
-      cmd += "'" + a + "' ";
-    }
-    const auto t0 = Clock::now();
-    FILE* p = ::popen((cmd + "2>&1").c_str(), "r");
-    char buf[256] = "";
-    const bool got = std::fgets(buf, sizeof(buf), p) != nullptr;
-    ::pclose(p);
-    std::string job = got ? buf : "";
-    while (!job.empty() && (job.back() == '\n' || job.back() == '\r')) job.pop_back();
-    if (job.rfind("job-", 0) != 0) ThrowError("bench labeler: submit failed: {}", job);
-    auto store = labeler::JobStore::Open(db);
-    for (labeler::JobState state; (state = store->GetJob(job).state) != labeler::JobState::kDone;) {
-      if (state == labeler::JobState::kFailed) {
-        ThrowError("bench labeler: job {} failed; see the worker logs in {}", job, dir.string());
-      }
-      if (Since(t0) > 1800) ThrowError("bench labeler: the farm did not finish in 30 min");
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-    const double wall = Since(t0);
-    for (auto& w : workers) w.Stop(5);
-    coordinator.Stop(5);
-    const double cpu_s = children_cpu_s() - cpu_before;
-    // The farm labels the same windows as the in-process linear search
-    // (same plan: one candidate at a time), so it simulates the same steps.
-    // Core-seconds are the CPU time its processes used (from their start,
-    // so each worker's first job load is in it).
-    const int cores = std::min<int>(o.workers, static_cast<int>(std::thread::hardware_concurrency()));
-    farm_windows_per_core_s = windows / cpu_s;
-    farm_steps_per_core_s = linear_stats.steps_simulated / cpu_s;
-    std::printf("farm:                 %.0f windows in %.1f s wall on %d workers, %.1f CPU-s measured (%.1f core-s of "
-                "wall): %.3f windows/CPU-s, %.0f steps/CPU-s (%.3f of raw rollouts; includes job load, leasing, DDS, "
-                "SQLite and the coordinator)\n",
-                windows, wall, o.workers, cpu_s, wall * cores, farm_windows_per_core_s, farm_steps_per_core_s,
-                farm_steps_per_core_s / raw_steps_per_s);
+    std::printf("larger job:           %d clips, %lld windows, %.2f windows/s in process\n", o.large_clips,
+                static_cast<long long>(large_stats.windows), large_stats.windows / large_stats.seconds);
+    large = RunFarm(o, labeler_bin, dir / "large", large_lib, large_stats);
+    PrintFarmRun(fmt::format("{} clips", o.large_clips), large, raw_steps_per_s);
   }
   fs::remove_all(dir);
+  // farm_ratio: the cold figure on the first job (what the bench has always
+  // printed); large_*: the larger job, cold and warm.
+  auto ratio = [&](const FarmRun& r, double cpu_s) { return cpu_s > 0 ? r.steps_simulated / cpu_s / raw_steps_per_s : 0.0; };
   std::printf("raw_steps_per_s=%.0f farm_windows_per_core_s=%.3f farm_steps_per_core_s=%.0f farm_ratio=%.3f "
-              "linear_rollouts_per_window=%.3f bisection_rollouts_per_window=%.3f bisection_differ_windows=%d windows=%.0f\n",
-              raw_steps_per_s, farm_windows_per_core_s, farm_steps_per_core_s, farm_steps_per_core_s / raw_steps_per_s,
-              linear_stats.rollouts / windows, bisect_stats.rollouts / windows, differ, windows);
+              "farm_ratio_warm=%.3f linear_rollouts_per_window=%.3f bisection_rollouts_per_window=%.3f "
+              "bisection_differ_windows=%d windows=%.0f large_windows=%lld large_farm_ratio=%.3f "
+              "large_farm_ratio_warm=%.3f\n",
+              raw_steps_per_s, small.windows / small.cpu_s, small.steps_simulated / small.cpu_s,
+              ratio(small, small.cpu_s), ratio(small, small.warm_cpu_s()), linear_stats.rollouts / windows,
+              bisect_stats.rollouts / windows, differ, windows, static_cast<long long>(large.windows),
+              ratio(large, large.cpu_s), ratio(large, large.warm_cpu_s()));
   return 0;
 }
 

@@ -148,6 +148,8 @@ int main(int argc, char** argv) {
   auto* bench_labeler_cmd = bench->add_subcommand(
       "labeler", "WPC farm windows per core-second vs raw expert rollouts; linear vs bisection rollouts");
   bench_labeler_cmd->add_option("--clips", bench_labeler.clips, "Procedural clips to label")->capture_default_str();
+  bench_labeler_cmd->add_option("--large-clips", bench_labeler.large_clips, "Clips of the second, larger farm job (0 = none)")
+      ->capture_default_str();
   bench_labeler_cmd->add_option("--workers", bench_labeler.workers, "Farm workers")->capture_default_str();
   bench_labeler_cmd->add_option("--domain", bench_labeler.domain_id, "DDS domain")->capture_default_str();
   heft::cli::BenchTeleopOptions bench_teleop;

@@ -1,5 +1,7 @@
 #include "heft/labeler/farm_worker.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -105,14 +107,32 @@ struct FarmWorker::Impl {
     ignore_revocations = ignore != nullptr && std::string(ignore) == "1";
   }
 
-  // The labeler of one motion of `job`. The job's robot, library index and
-  // expert load once per job; a motion's clip and rollout env once per
+  // The labeler of one motion of `job`. The job's robot, library index,
+  // expert and rollout env load once per job; a motion's clip once per
   // motion (leases come in task order, so a motion's windows follow each
   // other): a worker never holds a whole library in memory. Cached by job
   // id and spec: a coordinator on a fresh store hands out job-0001 again.
   WindowLabeler& LabelerFor(const std::string& job, const LabelJobSpec& spec, int motion) {
     const std::string key = job + '\0' + spec.SerializeAsString();
     if (labeler && labeler_key == key && labeler_motion == motion) return *labeler;
+    const auto t0 = Clock::now();
+    struct AddTime {
+      double& total;
+      Clock::time_point t0;
+      ~AddTime() { total += std::chrono::duration<double>(Clock::now() - t0).count(); }
+    } add_time{counters.load_seconds, t0};
+    if (labeler && labeler_key == key) {
+      // The same job, another motion: the rollout env stays (building one
+      // per motion, its MuJoCo data for every grid load, cost the farm
+      // about 6% of its CPU).
+      labeler_motion = -1;  // until the swap succeeds
+      if (motion < 0 || motion >= static_cast<int>(job_library->size())) {
+        ThrowError("motion index {} outside {} ({} clips)", motion, spec.motions(), job_library->size());
+      }
+      labeler->ReplaceMotions(job_library->LoadSet({motion}));
+      labeler_motion = motion;
+      return *labeler;
+    }
     labeler.reset();
     if (job_key != key) {
       // Loaded into locals and kept only when all of it loaded: a throw
@@ -203,6 +223,13 @@ struct FarmWorker::Impl {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no coordinator (yet)
       return std::nullopt;
     }
+    ++counters.lease_requests;
+    const auto t0 = Clock::now();
+    struct AddTime {
+      double& total;
+      Clock::time_point t0;
+      ~AddTime() { total += std::chrono::duration<double>(Clock::now() - t0).count(); }
+    } add_time{counters.lease_wait_seconds, t0};
     requests->Write(identity.id(), req.SerializeAsString());
     const auto deadline = Clock::now() + std::chrono::duration<double>(options.request_timeout_s);
     transport::Sample s;
@@ -320,6 +347,7 @@ struct FarmWorker::Impl {
       current_lease = 0;
       r.set_seconds(std::chrono::duration<double>(Clock::now() - t0).count());
       counters.label_seconds += r.seconds();
+      const auto send_start = Clock::now();
       // A volatile write with no coordinator matched would be lost: wait
       // (bounded) for one. A result lost anyway only costs a re-label when
       // the lease expires.
@@ -329,6 +357,7 @@ struct FarmWorker::Impl {
       bool sent = false;
       for (int attempt = 0; attempt < 5 && !(sent = results->Write(identity.id(), r.SerializeAsString())); ++attempt) {
       }
+      counters.send_seconds += std::chrono::duration<double>(Clock::now() - send_start).count();
       if (sent && r.error().empty()) ++counters.windows;
       consecutive_errors = r.error().empty() ? 0 : consecutive_errors + 1;
       std::lock_guard<std::mutex> lock(mu);
@@ -405,6 +434,15 @@ void FarmWorker::Run(const std::atomic<bool>& stop) {
   while (!stop.load()) {
     if (!Step()) std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
+  const FarmWorkerCounters& c = impl_->counters;
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  const double cpu_s = u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+  GetLogger("labeler")->info(
+      "{}: stats: windows={} errors={} revoked={} lease_requests={} label_s={:.3f} load_s={:.3f} lease_wait_s={:.3f} "
+      "send_s={:.3f} cpu_s={:.3f}",
+      impl_->identity.id(), c.windows, c.errors, c.revoked, c.lease_requests, c.label_seconds, c.load_seconds,
+      c.lease_wait_seconds, c.send_seconds, cpu_s);
 }
 
 }  // namespace heft::labeler

@@ -45,6 +45,14 @@ struct FarmWorkerCounters {
   int64_t rollouts = 0;  // Algorithm 1's count, summed
   int64_t steps_simulated = 0;
   double label_seconds = 0;
+  // Where the rest of a worker's time goes (heft bench labeler splits the
+  // farm's CPU by cause with them): loading a job's robot, library and
+  // expert and each motion's rollout env; waiting for lease grants (a DDS
+  // round trip and the coordinator's commit); sending results.
+  double load_seconds = 0;
+  double lease_wait_seconds = 0;
+  double send_seconds = 0;
+  int64_t lease_requests = 0;
   int64_t errors = 0;
   int64_t revoked = 0;  // leases the coordinator revoked (cancelled job, taken over): stopped, no result sent
 };
@@ -86,6 +94,8 @@ class FarmWorker {
   // Leases, labels and reports the tasks of one grant. False if no task was
   // granted (or it is backing off after errors: it then waits at most 0.2 s).
   bool Step();
+  // Steps until `stop`; then logs its counters as one "stats:" line of
+  // key=value pairs, with the process's CPU seconds (cpu_s).
   void Run(const std::atomic<bool>& stop);
   const FarmWorkerCounters& counters() const;
 

@@ -40,7 +40,7 @@ std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
                                              std::shared_ptr<const MotionSet> motions,
                                              std::shared_ptr<const WindowCaps> caps) {
   HEFT_CHECK(robot != nullptr && motions != nullptr);
-  if (motions->empty()) ThrowError("env: the motion set is empty; give at least one clip");
+  CheckMotions(*motions, *robot, config.control_dt());
   auto shared = std::make_shared<EnvShared>();
   shared->config = config;
   shared->robot = robot;
@@ -63,8 +63,14 @@ std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
   shared->max_episode_steps =
       std::max(1, static_cast<int>(std::lround(config.termination().max_episode_s() / config.control_dt())));
   shared->progress = config.initial_progress();
-  const double control_hz = 1.0 / config.control_dt();
-  for (const auto& m : motions->motions()) {
+  return shared;
+}
+
+void EnvShared::CheckMotions(const MotionSet& motions, const RobotModel& robot_model, double control_dt) {
+  if (motions.empty()) ThrowError("env: the motion set is empty; give at least one clip");
+  const RobotModel* robot = &robot_model;
+  const double control_hz = 1.0 / control_dt;
+  for (const auto& m : motions.motions()) {
     for (const Clip* clip : {m.clean.get(), m.raw.get()}) {
       if (std::abs(clip->fps - control_hz) > 1e-6) {
         ThrowError("motion '{}': fps {} differs from the control rate {} Hz (resample the clip)", clip->name,
@@ -80,7 +86,6 @@ std::shared_ptr<EnvShared> EnvShared::Create(const config::EnvConfig& config,
       }
     }
   }
-  return shared;
 }
 
 TrackingEnv::TrackingEnv(std::shared_ptr<const EnvShared> shared, uint64_t stream)

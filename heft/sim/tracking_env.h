@@ -74,6 +74,9 @@ struct EnvShared {
                                            std::shared_ptr<const RobotModel> robot,
                                            std::shared_ptr<const MotionSet> motions,
                                            std::shared_ptr<const WindowCaps> caps = nullptr);
+  // Throws heft::Error as Create does if `motions` is empty or a motion does
+  // not fit the robot and control rate.
+  static void CheckMotions(const MotionSet& motions, const RobotModel& robot, double control_dt);
 };
 
 // Why an episode ended early, in the order CheckTermination tests them

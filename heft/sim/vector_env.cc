@@ -28,6 +28,15 @@ VectorEnv::VectorEnv(const config::EnvConfig& config, std::shared_ptr<const Robo
   finished_return_.assign(n, 0.0);
   finished_length_.assign(n, 0);
   finished_cause_.assign(n, 0);
+  stale_.assign(n, 0);
+}
+
+void VectorEnv::ReplaceMotions(std::shared_ptr<const MotionSet> motions) {
+  HEFT_CHECK(motions != nullptr);
+  EnvShared::CheckMotions(*motions, *shared_->robot, shared_->config.control_dt());
+  sampler_ = ClipSampler(shared_->config.reset(), static_cast<int>(motions->size()));
+  shared_->motions = std::move(motions);
+  std::fill(stale_.begin(), stale_.end(), 1);
 }
 
 VectorEnv::~VectorEnv() = default;
@@ -51,16 +60,23 @@ void VectorEnv::Reset() {
   pool_.ParallelFor(envs_.size(), [&](size_t begin, size_t end, int) {
     for (size_t i = begin; i < end; ++i) envs_[i]->ResetSampled(sampler_, Outputs(static_cast<int>(i)));
   });
+  std::fill(stale_.begin(), stale_.end(), 0);
 }
 
 void VectorEnv::ResetEnv(int i, int motion, int start_frame) {
   HEFT_CHECK(i >= 0 && i < num_envs());
   envs_[i]->Reset(motion, start_frame, Outputs(i));
+  stale_[i] = 0;
 }
 
 void VectorEnv::SetProgress(double progress) { shared_->progress = progress < 0 ? 0 : (progress > 1 ? 1 : progress); }
 
 void VectorEnv::Step(const float* actions, const uint8_t* active) {
+  for (int i = 0; i < num_envs(); ++i) {
+    if (stale_[i] && !(active && !active[i])) {
+      ThrowError("env {}: stepped after ReplaceMotions without a reset (Reset or ResetEnv it first)", i);
+    }
+  }
   // Phase 1: step every (active) env (parallel).
   pool_.ParallelFor(envs_.size(), [&](size_t begin, size_t end, int) {
     for (size_t i = begin; i < end; ++i) {

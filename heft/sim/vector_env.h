@@ -42,6 +42,15 @@ class VectorEnv {
   // (evaluation, labeling). Flags and reward of the row are cleared.
   void ResetEnv(int i, int motion, int start_frame);
 
+  // Swaps the motion set the envs track, keeping their MuJoCo models, data
+  // and buffers (a labeler worker moves from clip to clip without building
+  // an env per clip). Every env must then be reset (Reset, or ResetEnv for
+  // each env stepped) before it is stepped again. The failure-weighted clip
+  // sampler starts over. Throws heft::Error as the constructor does on
+  // motions that do not fit the robot or control rate; the envs keep the
+  // old set then.
+  void ReplaceMotions(std::shared_ptr<const MotionSet> motions);
+
   // Steps all envs with actions [num_envs][num_joints].
   void Step(const float* actions) { Step(actions, nullptr); }
   // Steps only envs with active[i] != 0 (all when `active` is null): rows of
@@ -91,6 +100,8 @@ class VectorEnv {
   std::vector<std::unique_ptr<TrackingEnv>> envs_;
   ThreadPool pool_;
   ClipSampler sampler_;
+  // 1 for envs not reset since ReplaceMotions (stepping one is a bug).
+  std::vector<uint8_t> stale_;
   std::vector<float> student_, teacher_, privileged_, critic_, final_critic_, reward_, reward_terms_;
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<double> finished_return_;

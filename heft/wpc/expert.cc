@@ -1,6 +1,8 @@
 #include "heft/wpc/expert.h"
 
 #include <algorithm>
+#include <map>
+#include <vector>
 
 #include "heft/common/error.h"
 #include "heft/rl/checkpoint.h"
@@ -25,24 +27,59 @@ class CheckpointExpert : public ExpertPolicy {
 
   void Act(const VectorEnv& env, float* actions) override {
     HEFT_CHECK(env.num_joints() == dims_.actions && env.layouts().teacher.dim() == dims_.teacher_obs);
-    if (num_envs_ != env.num_envs()) Build(env.num_envs());
-    learner_->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
-                               /*student=*/false, actions);
+    LearnerFor(env.num_envs())
+        .ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
+                          /*student=*/false, actions);
+  }
+
+  // The live rows gathered into a batch of their own and scattered back.
+  void Act(const VectorEnv& env, float* actions, const uint8_t* active) override {
+    HEFT_CHECK(env.num_joints() == dims_.actions && env.layouts().teacher.dim() == dims_.teacher_obs);
+    rows_.clear();
+    for (int i = 0; i < env.num_envs(); ++i) {
+      if (active[i]) rows_.push_back(i);
+    }
+    if (rows_.empty()) return;
+    if (static_cast<int>(rows_.size()) == env.num_envs()) return Act(env, actions);
+    const int k = static_cast<int>(rows_.size());
+    auto gather = [&](const float* all, int dim, std::vector<float>* out) {
+      out->resize(static_cast<size_t>(k) * dim);
+      for (int r = 0; r < k; ++r) {
+        std::copy_n(all + static_cast<size_t>(rows_[r]) * dim, dim, out->data() + static_cast<size_t>(r) * dim);
+      }
+      return out->data();
+    };
+    const auto& l = env.layouts();
+    const ObsBatch batch{gather(env.teacher_obs(), l.teacher.dim(), &teacher_), gather(env.student_obs(), l.student.dim(), &student_),
+                         gather(env.privileged_obs(), l.privileged.dim(), &privileged_),
+                         gather(env.critic_obs(), l.critic.dim(), &critic_)};
+    const int nq = env.num_joints();
+    out_.resize(static_cast<size_t>(k) * nq);
+    LearnerFor(k).ActDeterministic(batch, /*student=*/false, out_.data());
+    for (int r = 0; r < k; ++r) {
+      std::copy_n(out_.data() + static_cast<size_t>(r) * nq, nq, actions + static_cast<size_t>(rows_[r]) * nq);
+    }
   }
 
  private:
-  void Build(int num_envs) {
-    const auto& tc = checkpoint_.manifest.config();
-    learner_ = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims_, num_envs, tc.seed(), /*torch_threads=*/1);
-    learner_->ImportTensors(checkpoint_.tensors, source_);
-    num_envs_ = num_envs;
+  // A learner per batch size (RmaLearner is sized for one), kept.
+  RmaLearner& LearnerFor(int num_envs) {
+    auto& learner = learners_[num_envs];
+    if (!learner) {
+      const auto& tc = checkpoint_.manifest.config();
+      learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims_, num_envs, tc.seed(), /*torch_threads=*/1);
+      learner->ImportTensors(checkpoint_.tensors, source_);
+    }
+    return *learner;
   }
+  void Build(int num_envs) { LearnerFor(num_envs); }
 
   Checkpoint checkpoint_;
   std::string source_;
   LearnerDims dims_;
-  std::unique_ptr<RmaLearner> learner_;
-  int num_envs_ = 0;
+  std::map<int, std::unique_ptr<RmaLearner>> learners_;
+  std::vector<int> rows_;
+  std::vector<float> teacher_, student_, privileged_, critic_, out_;
 };
 
 }  // namespace
@@ -51,10 +88,23 @@ void HoldPoseExpert::Act(const VectorEnv& env, float* actions) {
   std::fill_n(actions, static_cast<size_t>(env.num_envs()) * env.num_joints(), 0.0f);
 }
 
+void HoldPoseExpert::Act(const VectorEnv& env, float* actions, const uint8_t* active) {
+  const int nq = env.num_joints();
+  for (int i = 0; i < env.num_envs(); ++i) {
+    if (active[i]) std::fill_n(actions + static_cast<size_t>(i) * nq, nq, 0.0f);
+  }
+}
+
 void ReferencePoseExpert::Act(const VectorEnv& env, float* actions) {
+  const std::vector<uint8_t> all(env.num_envs(), 1);
+  Act(env, actions, all.data());
+}
+
+void ReferencePoseExpert::Act(const VectorEnv& env, float* actions, const uint8_t* active) {
   const RobotModel& robot = *env.shared().robot;
   const int nq = env.num_joints();
   for (int i = 0; i < env.num_envs(); ++i) {
+    if (!active[i]) continue;
     const TrackingEnv& e = env.env(i);
     const auto& motion = env.shared().motions->motions()[e.motion()];
     const FrameView ref = ClipFrame(*motion.clean, e.frame() + 1);

@@ -24,6 +24,11 @@ class ExpertPolicy {
  public:
   virtual ~ExpertPolicy() = default;
   virtual void Act(const VectorEnv& env, float* actions) = 0;
+  // Only the rows with active[i] != 0 (the labeler's live rollouts; a
+  // linear search runs one candidate of the grid's seven at a time); the
+  // other rows of `actions` are left as they are. The actions of an active
+  // row are Act's. The default computes every row.
+  virtual void Act(const VectorEnv& env, float* actions, const uint8_t* active) { Act(env, actions); }
 };
 
 // All-zero actions: the PD target is the action offset (the default pose
@@ -33,6 +38,7 @@ class ExpertPolicy {
 class HoldPoseExpert : public ExpertPolicy {
  public:
   void Act(const VectorEnv& env, float* actions) override;
+  void Act(const VectorEnv& env, float* actions, const uint8_t* active) override;
 };
 
 // Tracks the clean reference joint by joint: the PD target of each env is
@@ -42,6 +48,7 @@ class HoldPoseExpert : public ExpertPolicy {
 class ReferencePoseExpert : public ExpertPolicy {
  public:
   void Act(const VectorEnv& env, float* actions) override;
+  void Act(const VectorEnv& env, float* actions, const uint8_t* active) override;
 };
 
 // An expert checkpoint: its teacher's mean actions and the env config it

@@ -230,16 +230,7 @@ WindowLabeler::WindowLabeler(const config::EnvConfig& expert_env_config, std::sh
   if (options_.candidates_per_round < 0) {
     ThrowError("labeler: candidates_per_round {}: expected >= 0 (0 = one per thread)", options_.candidates_per_round);
   }
-  // The expert tracks the clean stream: both reference streams are clean.
-  auto clean = std::make_shared<MotionSet>();
-  std::unordered_set<std::string> seen;
-  for (const auto& m : motions->motions()) {
-    if (!seen.insert(m.name).second) {
-      ThrowError("labeler: motion '{}' appears twice in the motion set; caps are keyed by motion name", m.name);
-    }
-    names_.push_back(m.name);
-    clean->Add(m.clean);
-  }
+  auto clean = CleanSet(*motions, &names_);
   const int n = static_cast<int>(settings_.grid_kg.size());
   const config::EnvConfig c = LabelingEnvConfig(expert_env_config, settings_, n, options_.num_threads);
   ValidateEnvConfig(c, "labeling env config");
@@ -251,6 +242,29 @@ WindowLabeler::WindowLabeler(const config::EnvConfig& expert_env_config, std::sh
 }
 
 WindowLabeler::~WindowLabeler() = default;
+
+std::shared_ptr<MotionSet> WindowLabeler::CleanSet(const MotionSet& motions, std::vector<std::string>* names) {
+  // The expert tracks the clean stream: both reference streams are clean.
+  auto clean = std::make_shared<MotionSet>();
+  std::unordered_set<std::string> seen;
+  names->clear();
+  for (const auto& m : motions.motions()) {
+    if (!seen.insert(m.name).second) {
+      ThrowError("labeler: motion '{}' appears twice in the motion set; caps are keyed by motion name", m.name);
+    }
+    names->push_back(m.name);
+    clean->Add(m.clean);
+  }
+  return clean;
+}
+
+void WindowLabeler::ReplaceMotions(std::shared_ptr<const MotionSet> motions) {
+  HEFT_CHECK(motions != nullptr);
+  std::vector<std::string> names;
+  auto clean = CleanSet(*motions, &names);
+  env_->ReplaceMotions(std::move(clean));  // checks them first
+  names_ = std::move(names);
+}
 
 const config::EnvConfig& WindowLabeler::env_config() const { return env_->shared().config; }
 
@@ -308,7 +322,7 @@ std::vector<int8_t> WindowLabeler::RunCandidates(int motion, int window, const s
       throw LabelStopped(fmt::format("motion {} window {}: stopped at step {} of {}", names_[motion], window, s,
                                      f.steps()));
     }
-    expert_->Act(*env_, actions_.data());
+    expert_->Act(*env_, actions_.data(), active_.data());
     env_->Step(actions_.data(), active_.data());
     if (steps) *steps += live;
     for (int j = 0; j < n; ++j) {

@@ -172,6 +172,11 @@ class WindowLabeler {
   WindowLabeler(const WindowLabeler&) = delete;
   WindowLabeler& operator=(const WindowLabeler&) = delete;
 
+  // Labels `motions` from now on, in the same rollout env (no env is
+  // built: a farm worker moves from clip to clip this way). Throws
+  // heft::Error as the constructor does; the labeler keeps its motions then.
+  void ReplaceMotions(std::shared_ptr<const MotionSet> motions);
+
   int num_motions() const { return static_cast<int>(names_.size()); }
   const std::string& motion_name(int motion) const { return names_[motion]; }
   // Index of the motion named `name`, or -1.
@@ -200,6 +205,9 @@ class WindowLabeler {
 
  private:
   void CheckWindow(int motion, int window) const;
+  // The clean set the rollouts track (every motion's clean stream, also as
+  // its raw one) and the motions' names; throws on a duplicate name.
+  static std::shared_ptr<MotionSet> CleanSet(const MotionSet& motions, std::vector<std::string>* names);
 
   std::shared_ptr<const RobotModel> robot_;
   std::vector<std::string> names_;

@@ -7,13 +7,16 @@
 
 #include "heft/common/error.h"
 #include "heft/common/math.h"
+#include "heft/motion/builtin_clips.h"
 #include "heft/robot/pd_controller.h"
 #include "tests/sim/sim_test_util.h"
+#include "tests/testing/test_paths.h"
 
 namespace heft {
 namespace {
 
 using testing::ActionsFor;
+using testing::ErrorOf;
 using testing::LoadRobot;
 using testing::QuietConfig;
 
@@ -92,6 +95,39 @@ TEST(VectorEnv, DifferentSeedsGiveDifferentRollouts) {
   b.Reset();
   const size_t n = a.num_envs() * a.layouts().privileged.dim();
   EXPECT_NE(std::memcmp(a.privileged_obs(), b.privileged_obs(), n * sizeof(float)), 0);
+}
+
+TEST(VectorEnv, ReplacedMotionsAreTrackedAfterAReset) {
+  auto robot = LoadRobot("g1");
+  auto c = QuietConfig(*robot, 2);
+  VectorEnv env(c, robot, testing::StandAndSway(*robot, 3.0));
+  env.Reset();
+  std::vector<float> actions(2 * 29, 0.0f);
+  env.Step(actions.data());
+  auto other = std::make_shared<MotionSet>();
+  Clip squat = MakeSquatSwayClip(*robot, 2.0);
+  squat.name = "other";
+  other->Add(std::make_shared<Clip>(squat));
+  env.ReplaceMotions(other);
+  EXPECT_EQ(env.shared().motions->size(), 1u);
+  // Stepping an env not reset since is refused; a masked-off one is fine.
+  EXPECT_NE(ErrorOf([&] { env.Step(actions.data()); }).find("ReplaceMotions"), std::string::npos);
+  env.ResetEnv(0, 0, 5);
+  const uint8_t first[2] = {1, 0};
+  env.Step(actions.data(), first);
+  EXPECT_EQ(env.env(0).motion(), 0);
+  EXPECT_EQ(env.env(0).frame(), 6);
+  env.Reset();
+  env.Step(actions.data());
+  // Motions that do not fit the robot: an error, and the set stays.
+  auto bad = std::make_shared<MotionSet>();
+  Clip slow = MakeStandingClip(*robot, 1.0);
+  slow.fps = 30.0;
+  bad->Add(std::make_shared<Clip>(slow));
+  EXPECT_NE(ErrorOf([&] { env.ReplaceMotions(bad); }).find("differs from the control rate"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { env.ReplaceMotions(std::make_shared<MotionSet>()); }).find("empty"), std::string::npos);
+  EXPECT_EQ((*env.shared().motions)[0].name, "other");
+  env.Step(actions.data());
 }
 
 TEST(VectorEnv, AMaskedStepAdvancesOnlyTheActiveEnvs) {

@@ -56,6 +56,36 @@ TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
   EXPECT_GT(sum, 0.0f);
 }
 
+// The labeler asks only for its live rollouts' rows: each is the full
+// batch's row (to float rounding: a batch of 2 multiplies in another BLAS
+// kernel than a batch of 3), and the other rows are left as they were.
+TEST(LoadExpert, ActsOnTheActiveRowsAlone) {
+  testing::TempDir dir;
+  const std::string path = dir.File("teacher.ckpt");
+  WriteTeacherCheckpoint(path, 3);
+  auto robot = testing::LoadRobot("g1");
+  auto c = testing::TestExpertEnvConfig();
+  c.set_num_envs(3);
+  VectorEnv env(c, robot, testing::StandAndSway(*robot));
+  env.Reset();
+  const int nq = robot->num_joints();
+  auto reference = std::make_shared<ReferencePoseExpert>();
+  for (const std::shared_ptr<ExpertPolicy>& expert :
+       {LoadExpert(path, *robot).policy, std::shared_ptr<ExpertPolicy>(reference),
+        std::shared_ptr<ExpertPolicy>(std::make_shared<HoldPoseExpert>())}) {
+    std::vector<float> all(3 * nq), some(3 * nq, 7.0f);
+    expert->Act(env, all.data());
+    const uint8_t active[3] = {1, 0, 1};
+    expert->Act(env, some.data(), active);
+    for (int i : {0, 2}) {
+      for (int j = 0; j < nq; ++j) EXPECT_NEAR(some[i * nq + j], all[i * nq + j], 1e-6) << i << "/" << j;
+    }
+    for (int j = 0; j < nq; ++j) EXPECT_EQ(some[nq + j], 7.0f) << "an inactive row was written";
+    const uint8_t none[3] = {0, 0, 0};
+    expert->Act(env, some.data(), none);  // nothing to do
+  }
+}
+
 TEST(LoadExpert, LabelsWithACheckpointAreBitIdenticalAcrossRuns) {
   testing::TempDir dir;
   const std::string path = dir.File("teacher.ckpt");

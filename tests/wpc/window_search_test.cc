@@ -287,6 +287,35 @@ TEST(WindowLabeler, SameInputsGiveBitIdenticalLabelsOnAnyThreadCount) {
   EXPECT_EQ(again->Label(1, 0).survived, l.batched[1][0].survived);
 }
 
+// A farm worker moves from clip to clip in one rollout env: the labels are
+// those of a labeler built for the clip, and a bad set leaves the old one.
+TEST(WindowLabeler, ReplacingTheMotionsKeepsTheLabels) {
+  const Labeled& l = TestLabels();
+  auto one = std::make_shared<MotionSet>();
+  one->Add(l.motions->motions()[0].clean);
+  SearchSettings s = testing::TestSettings();
+  WindowLabeler labeler(testing::TestExpertEnvConfig(), l.robot, one, std::make_shared<ReferencePoseExpert>(), s,
+                        LabelerOptions{1, 1, {}});
+  EXPECT_EQ(labeler.Label(0, 1).cap_kg, l.batched[0][1].cap_kg);
+  auto reach = std::make_shared<MotionSet>();
+  reach->Add(l.motions->motions()[1].clean);
+  labeler.ReplaceMotions(reach);
+  ASSERT_EQ(labeler.num_motions(), 1);
+  EXPECT_EQ(labeler.motion_name(0), "reach");
+  ASSERT_EQ(labeler.num_windows(0), 4);
+  for (int w = 0; w < 4; ++w) {
+    const WindowResult r = labeler.Label(0, w);
+    EXPECT_EQ(r.cap_kg, l.batched[1][w].cap_kg) << w;
+    EXPECT_EQ(r.rollouts, l.batched[1][w].rollouts) << w;
+  }
+  auto twice = std::make_shared<MotionSet>();
+  twice->Add(l.motions->motions()[0].clean);
+  twice->Add(l.motions->motions()[0].clean);
+  EXPECT_NE(ErrorOf([&] { labeler.ReplaceMotions(twice); }).find("appears twice"), std::string::npos);
+  EXPECT_EQ(labeler.motion_name(0), "reach");
+  EXPECT_EQ(labeler.Label(0, 3).cap_kg, l.batched[1][3].cap_kg);
+}
+
 TEST(WindowLabeler, StopsAtFirstLoadThatCompletes) {
   const Labeled& l = TestLabels();
   auto labeler = MakeLabeler(l, SearchSettings::Method::kLinear, 2, 1);
