@@ -68,11 +68,20 @@ std::map<std::string, double> WorkerStats(const std::string& log_path) {
   }
   std::map<std::string, double> out;
   const size_t at = last.find(": stats: ");
-  if (at == std::string::npos) return out;
+  if (at == std::string::npos) {
+    std::fprintf(stderr, "bench labeler: %s has no stats line (the worker did not exit cleanly): its split is 0\n",
+                 log_path.c_str());
+    return out;
+  }
   std::istringstream kv(last.substr(at + 9));
   for (std::string pair; kv >> pair;) {
     const size_t eq = pair.find('=');
-    if (eq != std::string::npos) out[pair.substr(0, eq)] = std::stod(pair.substr(eq + 1));
+    if (eq == std::string::npos) continue;
+    char* end = nullptr;
+    const std::string value = pair.substr(eq + 1);
+    const double v = std::strtod(value.c_str(), &end);
+    if (end != value.c_str() + value.size()) ThrowError("{}: stats line: field {}: value '{}'", log_path, pair.substr(0, eq), value);
+    out[pair.substr(0, eq)] = v;
   }
   return out;
 }
@@ -178,12 +187,12 @@ void PrintFarmRun(const std::string& name, const FarmRun& r, double raw_steps_pe
   const double exits = r.cpu_s - r.worker_start_cpu_s - r.worker_job_cpu_s - r.coordinator_start_cpu_s -
                        r.coordinator_job_cpu_s - r.submit_cpu_s;
   std::printf("  CPU-s by cause: the rollouts at the raw rate %.2f; workers' labeling beyond it %.2f; the submit CLI "
-              "%.2f; the coordinator during the job %.2f; process starts (workers %.2f, coordinator %.2f) and exits "
-              "%.2f\n",
+              "%.2f; the coordinator during the job %.2f; process starts (workers %.2f, coordinator %.2f); exits and "
+              "idle after the job %.2f\n",
               rollouts_cpu, r.worker_job_cpu_s - rollouts_cpu, r.submit_cpu_s, r.coordinator_job_cpu_s,
               r.worker_start_cpu_s, r.coordinator_start_cpu_s, exits);
   std::printf("  inside the workers (wall s, summed): labeling %.2f (of it job and motion loads %.2f), lease waits %.2f "
-              "over %.0f requests (%.1f ms each), result sends %.2f\n",
+              "over %.0f requests answered with work (%.1f ms each), result sends %.2f\n",
               r.label_s, r.load_s, r.lease_wait_s, r.lease_requests,
               r.lease_requests > 0 ? 1e3 * r.lease_wait_s / r.lease_requests : 0.0, r.send_s);
 }

@@ -4,8 +4,6 @@
 #include <cstdio>
 #include <filesystem>
 
-#include <fmt/format.h>
-
 #include "apps/heft/commands.h"
 #include "heft/common/checksum.h"
 #include "heft/common/error.h"
@@ -89,45 +87,21 @@ int TrainCommand(const TrainOptions& o) {
   if (!o.phase.empty()) c.set_phase(ParsePhase(o.phase));
   if (o.minutes > 0) c.set_max_minutes(o.minutes);
   FinishTrainConfig(&c, o.config);
-  if (!c.has_validation()) {
-    const TrainResult r = Train(c);
-    std::printf("trained %s: %lld iterations, %.2fM frames at %.0f frames/s; last checkpoint %s\n",
-                TrainConfig::Phase_Name(c.phase()).c_str(), static_cast<long long>(r.iterations), r.frames / 1e6,
-                r.frames_per_second, r.checkpoint.c_str());
-    return 0;
+  // With a validation set, checkpoint selection (heft/eval/validation.h).
+  ValidatedTraining v;
+  if (c.has_validation()) {
+    v = TrainWithValidation(c);
+  } else {
+    v.train = Train(c);
   }
-
-  // Checkpoint selection: every checkpoint the phase writes is validated, as
-  // is the one it starts from when that holds a trained student (a STUDENT
-  // phase may never beat its adapter) or one a killed sitting wrote and
-  // never validated.
-  auto log = GetLogger("validation");
-  CheckpointSelector selector(c);
-  auto validate = [&](const std::string& path) {
-    const ValidationRow row = selector.Validate(path);
-    log->info("{}: {}{}", fs::path(path).filename().string(), CheckpointSelector::Describe(row),
-              row.best ? fmt::format(" (best so far: {})", selector.best_path()) : "");
-  };
-  auto covered = [&](const std::string& path) {
-    const config::CheckpointManifest m = ReadCheckpoint(path).manifest;
-    return m.phase() == TrainConfig::TEACHER && c.phase() != TrainConfig::TEACHER
-               ? true  // a teacher's student is untrained: nothing to select
-               : selector.Covers(PhaseName(m.phase()), m.iteration());
-  };
-  bool same_phase = false;
-  const std::string start = PhaseStartCheckpoint(c, &same_phase);
-  if (!start.empty() && !covered(start)) validate(start);
-  const TrainResult r = Train(c, nullptr, [&](const IterationReport& report) {
-    if (!report.checkpoint.empty()) validate(report.checkpoint);
-  });
-  if (!r.checkpoint.empty() && !covered(r.checkpoint)) validate(r.checkpoint);
+  const TrainResult& r = v.train;
   std::printf("trained %s: %lld iterations, %.2fM frames at %.0f frames/s; last checkpoint %s\n",
               TrainConfig::Phase_Name(c.phase()).c_str(), static_cast<long long>(r.iterations), r.frames / 1e6,
               r.frames_per_second, r.checkpoint.c_str());
-  if (selector.best()) {
-    std::printf("best on the validation clips (%s): %s %s, %s; its rows: %s\n", c.validation().motions().c_str(),
-                selector.best()->phase.c_str(), selector.best_path().c_str(),
-                CheckpointSelector::Describe(*selector.best()).c_str(), selector.csv_path().c_str());
+  if (v.best) {
+    std::printf("best on the validation clips (%s): %s iteration %lld, %s, kept as %s; its rows: %s\n",
+                c.validation().motions().c_str(), v.best->phase.c_str(), static_cast<long long>(v.best->iteration),
+                CheckpointSelector::Describe(*v.best).c_str(), v.best_path.c_str(), v.csv_path.c_str());
   }
   return 0;
 }

@@ -42,6 +42,11 @@ struct LearnerService::Impl {
   Impl(transport::Bus& b, transport::Bus& data, const LoadedClusterConfig& c, std::string learner_id)
       : bus(b), data_bus(data), config(c), identity(std::move(learner_id), Heartbeat::LEARNER), params(b, identity.id()) {
     log = GetLogger("learner");
+    if (config.train.has_validation()) {
+      ThrowError("{}: field validation: the cluster learner does not validate checkpoints (heft train does); remove "
+                 "it, and validate a phase's checkpoints with heft train or heft eval",
+                 config.path);
+    }
     const auto& ec = config.train.env_config();
     robot = RobotModel::Load(ec.robot());
     layouts = BuildObsLayouts(ec, robot->num_joints(), robot->num_keypoints());
@@ -140,7 +145,13 @@ struct LearnerService::Impl {
       const std::string source = fmt::format("param_server version {}", ann->version());
       ResumeFrom(ParseCheckpoint(*blob, source), source, ann->version());
     } else if (config.train.phase() != TrainConfig::TEACHER) {
-      const std::string path = LatestCheckpoint(ckpt_dir, PreviousPhase(config.train.phase()));
+      const TrainConfig::Phase previous = PreviousPhase(config.train.phase());
+      const std::string path = config.train.start_from_best() ? BestCheckpointPath(config.run_dir, previous)
+                                                              : LatestCheckpoint(ckpt_dir, previous);
+      if (config.train.start_from_best() && !fs::exists(path)) {
+        ThrowError("{}: field start_from_best: {} does not exist (the best {} checkpoint heft train keeps)",
+                   config.path, path, TrainConfig::Phase_Name(previous));
+      }
       if (path.empty()) {
         ThrowError("{}: phase {} starts from a {} checkpoint; the param_server stores none and {} has none",
                    config.path, TrainConfig::Phase_Name(config.train.phase()),

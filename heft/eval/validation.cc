@@ -1,10 +1,12 @@
 #include "heft/eval/validation.h"
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
 #include <fmt/format.h>
 
+#include "heft/common/checksum.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/eval/csv.h"
@@ -12,14 +14,17 @@
 #include "heft/eval/rollout.h"
 #include "heft/motion/motion_library.h"
 #include "heft/rl/checkpoint.h"
+#include "heft/sim/tracking_env.h"
 
 namespace heft {
 namespace {
 
 namespace fs = std::filesystem;
+using config::TrainConfig;
 using config::ValidationConfig;
 
-constexpr const char* kCsvHeader = "phase,iteration,frames,clips,successes,exy_m,mpjpe_m,mpjpe_local_m,score,best";
+constexpr const char* kCsvHeader =
+    "phase,iteration,frames,clips,successes,exy_m,mpjpe_m,mpjpe_local_m,metric,payload_kg,library_crc32,best";
 
 }  // namespace
 
@@ -42,7 +47,7 @@ std::string CheckpointSelector::Describe(const ValidationRow& r) {
                      r.metrics.rollouts, r.metrics.final_xy_error_m, r.metrics.mpjpe_m, r.metrics.mpjpe_local_m);
 }
 
-CheckpointSelector::CheckpointSelector(const config::TrainConfig& config) : config_(config) {
+CheckpointSelector::CheckpointSelector(const TrainConfig& config) : config_(config) {
   HEFT_CHECK(config_.has_validation());
   robot_ = RobotModel::Load(config_.env_config().robot());
   const std::string& dir = config_.validation().motions();
@@ -53,6 +58,13 @@ CheckpointSelector::CheckpointSelector(const config::TrainConfig& config) : conf
   }
   if (lib->size() == 0) ThrowError("validation.motions {}: the library has no clips", dir);
   motions_ = lib->LoadSet();
+  try {
+    EnvShared::CheckMotions(*motions_, *robot_, config_.env_config().control_dt());
+  } catch (const Error& e) {
+    ThrowError("validation.motions {}: {}", dir, e.what());
+  }
+  library_crc_ = fmt::format("{:08x}", Crc32(ReadFileBytes((fs::path(dir) / "index.pb").string())));
+  metric_name_ = ValidationConfig::Metric_Name(config_.validation().metric());
   const std::string phase = PhaseName(config_.phase());
   csv_ = (fs::path(config_.run_dir()) / "validation" / (phase + ".csv")).string();
   best_path_ = BestCheckpointPath(config_.run_dir(), config_.phase());
@@ -63,49 +75,66 @@ CheckpointSelector::~CheckpointSelector() = default;
 
 void CheckpointSelector::ReadCsv() {
   std::ifstream in(csv_);
-  if (!in) return;
-  std::string line;
-  int line_number = 0;
   std::optional<ValidationRow> last_best;
-  const std::vector<std::string> header = eval_csv::SplitFields(kCsvHeader);
-  while (std::getline(in, line)) {
-    ++line_number;
-    if (line_number == 1) {
-      if (line != kCsvHeader) ThrowError("{}: line 1: expected the header '{}', got '{}'", csv_, kCsvHeader, line);
-      continue;
-    }
-    if (line.empty()) continue;
-    const auto f = eval_csv::SplitFields(line);
-    if (f.size() != header.size()) {
-      ThrowError("{}: line {}: expected {} fields, got {}", csv_, line_number, header.size(), f.size());
-    }
-    // Field i as a number, or an error naming the column.
-    auto number = [&](int i) {
-      try {
-        return eval_csv::Number(f, i, csv_, line_number);
-      } catch (const Error&) {
-        ThrowError("{}: line {}: field {}: value '{}': expected a number", csv_, line_number, header[i], f[i]);
+  if (in) {
+    const std::vector<std::string> header = eval_csv::SplitFields(kCsvHeader);
+    std::string line;
+    int line_number = 0;
+    while (std::getline(in, line)) {
+      ++line_number;
+      if (line_number == 1) {
+        if (line != kCsvHeader) ThrowError("{}: line 1: expected the header '{}', got '{}'", csv_, kCsvHeader, line);
+        continue;
       }
-    };
-    ValidationRow r;
-    r.phase = f[0];
-    r.iteration = static_cast<int64_t>(number(1));
-    r.frames = static_cast<int64_t>(number(2));
-    r.metrics.rollouts = static_cast<int>(number(3));
-    r.metrics.successes = static_cast<int>(number(4));
-    r.metrics.success = r.metrics.rollouts > 0 ? double(r.metrics.successes) / r.metrics.rollouts : 0.0;
-    r.metrics.final_xy_error_m = number(5);
-    r.metrics.mpjpe_m = number(6);
-    r.metrics.mpjpe_local_m = number(7);
-    number(8);  // the score under the metric of its sitting
-    r.score = ValidationScore(r.metrics, config_.validation().metric());
-    const double best = number(9);
-    if (best != 0 && best != 1) ThrowError("{}: line {}: field best: value '{}': expected 0 or 1", csv_, line_number, f[9]);
-    r.best = best == 1;
-    covered_.insert({r.phase, r.iteration});
-    if (r.best) last_best = r;
+      if (line.empty()) continue;
+      const auto f = eval_csv::SplitFields(line);
+      if (f.size() != header.size()) {
+        ThrowError("{}: line {}: expected {} fields, got {}", csv_, line_number, header.size(), f.size());
+      }
+      // Field i as a number, or an error naming the column.
+      auto number = [&](int i) {
+        try {
+          return eval_csv::Number(f, i, csv_, line_number);
+        } catch (const Error&) {
+          ThrowError("{}: line {}: field {}: value '{}': expected a number", csv_, line_number, header[i], f[i]);
+        }
+      };
+      // How the row was measured must be how this run measures.
+      auto same = [&](int i, const std::string& now) {
+        if (f[i] != now) {
+          ThrowError("{}: line {}: field {}: value '{}': this run's is '{}' (the rows were measured another way; "
+                     "move {} away to start the selection over)",
+                     csv_, line_number, header[i], f[i], now, csv_);
+        }
+      };
+      ValidationRow r;
+      r.phase = f[0];
+      r.iteration = static_cast<int64_t>(number(1));
+      r.frames = static_cast<int64_t>(number(2));
+      r.metrics.rollouts = static_cast<int>(number(3));
+      r.metrics.successes = static_cast<int>(number(4));
+      r.metrics.success = r.metrics.rollouts > 0 ? double(r.metrics.successes) / r.metrics.rollouts : 0.0;
+      r.metrics.final_xy_error_m = number(5);
+      r.metrics.mpjpe_m = number(6);
+      r.metrics.mpjpe_local_m = number(7);
+      same(8, metric_name_);
+      if (number(9) != config_.validation().payload_kg()) same(9, fmt::format("{}", config_.validation().payload_kg()));
+      same(10, library_crc_);
+      r.score = ValidationScore(r.metrics, config_.validation().metric());
+      const double best = number(11);
+      if (best != 0 && best != 1) ThrowError("{}: line {}: field best: value '{}': expected 0 or 1", csv_, line_number, f[11]);
+      r.best = best == 1;
+      covered_.insert({r.phase, r.iteration});
+      if (r.best) last_best = r;
+    }
   }
-  if (last_best && !fs::exists(best_path_)) {
+  const bool best_file = fs::exists(best_path_);
+  if (best_file && !last_best) {
+    ThrowError("{}: exists, but {} names no best row: restore the rows, or move the checkpoint away to start the "
+               "selection over",
+               best_path_, fs::exists(csv_) ? csv_ : csv_ + " (missing)");
+  }
+  if (last_best && !best_file) {
     GetLogger("validation")
         ->warn("{}: names a best checkpoint ({} iteration {}), but {} is missing: the next checkpoint validated "
                "becomes the best",
@@ -129,27 +158,72 @@ ValidationRow CheckpointSelector::Validate(const std::string& checkpoint) {
   options.payload_kg = config_.validation().payload_kg();
   r.metrics = EvaluatePolicy(config_.env_config(), robot_, motions_,
                              [&](const VectorEnv& env, float* actions) { policy->Act(env, actions); }, options);
+  for (double v : {r.metrics.final_xy_error_m, r.metrics.mpjpe_m, r.metrics.mpjpe_local_m}) {
+    if (!std::isfinite(v)) {
+      ThrowError("{}: validation on {} gave a non-finite metric ({}): no row written", checkpoint,
+                 config_.validation().motions(), v);
+    }
+  }
   r.score = ValidationScore(r.metrics, config_.validation().metric());
-  r.best = !best_ || RanksAbove(r, *best_) || !fs::exists(best_path_);
+  r.best = !best_ || RanksAbove(r, *best_);
   if (r.best) {
-    fs::create_directories(fs::path(best_path_).parent_path());
     const std::string tmp = best_path_ + ".tmp";
-    fs::copy_file(checkpoint, tmp, fs::copy_options::overwrite_existing);
-    fs::rename(tmp, best_path_);
+    try {
+      fs::create_directories(fs::path(best_path_).parent_path());
+      fs::copy_file(checkpoint, tmp, fs::copy_options::overwrite_existing);
+      fs::rename(tmp, best_path_);
+    } catch (const fs::filesystem_error& e) {
+      ThrowError("{}: could not copy {} there: {}", best_path_, checkpoint, e.what());
+    }
     best_ = r;
   }
-  const bool fresh = !fs::exists(csv_);
+  const bool fresh = !fs::exists(csv_) || fs::file_size(csv_) == 0;
   fs::create_directories(fs::path(csv_).parent_path());
   std::ofstream out(csv_, std::ios::app);
   if (fresh) out << kCsvHeader << "\n";
   // Shortest round-trip digits: a resumed run ranks against the same values.
-  out << fmt::format("{},{},{},{},{},{},{},{},{},{}\n", r.phase, r.iteration, r.frames,
-                     r.metrics.rollouts, r.metrics.successes, r.metrics.final_xy_error_m, r.metrics.mpjpe_m,
-                     r.metrics.mpjpe_local_m, r.score, r.best ? 1 : 0);
+  out << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", r.phase, r.iteration, r.frames, r.metrics.rollouts,
+                     r.metrics.successes, r.metrics.final_xy_error_m, r.metrics.mpjpe_m, r.metrics.mpjpe_local_m,
+                     metric_name_, config_.validation().payload_kg(), library_crc_, r.best ? 1 : 0);
   out.flush();
   if (!out) ThrowError("{}: could not append a row", csv_);
   covered_.insert({r.phase, r.iteration});
   return r;
+}
+
+ValidatedTraining TrainWithValidation(const TrainConfig& config) {
+  auto log = GetLogger("validation");
+  CheckpointSelector selector(config);
+  if (!config.resume() && selector.has_rows()) {
+    ThrowError("{}: rows of an earlier run, and this one starts afresh (resume: false): move the file (and {}) away",
+               selector.csv_path(), selector.best_path());
+  }
+  auto validate = [&](const std::string& path) {
+    const ValidationRow row = selector.Validate(path);
+    log->info("{}: {}{}", fs::path(path).filename().string(), CheckpointSelector::Describe(row),
+              row.best ? fmt::format(" (best so far: {})", selector.best_path()) : "");
+  };
+  // A teacher checkpoint's student is untrained: a later phase has nothing
+  // to select in it.
+  auto needs_validation = [&](const std::string& path) {
+    const config::CheckpointManifest m = ReadCheckpoint(path).manifest;
+    if (m.phase() == TrainConfig::TEACHER && config.phase() != TrainConfig::TEACHER) return false;
+    return !selector.Covers(PhaseName(m.phase()), m.iteration());
+  };
+  bool same_phase = false;
+  const std::string start = PhaseStartCheckpoint(config, &same_phase);
+  if (!start.empty() && needs_validation(start)) validate(start);
+  ValidatedTraining out;
+  out.train = Train(config, nullptr, [&](const IterationReport& report) {
+    if (!report.checkpoint.empty() && needs_validation(report.checkpoint)) validate(report.checkpoint);
+  });
+  // Train writes a last checkpoint after its loop (the observer has not
+  // seen it unless that iteration was a checkpoint iteration).
+  if (!out.train.checkpoint.empty() && needs_validation(out.train.checkpoint)) validate(out.train.checkpoint);
+  out.best = selector.best();
+  out.best_path = selector.best_path();
+  out.csv_path = selector.csv_path();
+  return out;
 }
 
 }  // namespace heft

@@ -223,13 +223,7 @@ struct FarmWorker::Impl {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));  // no coordinator (yet)
       return std::nullopt;
     }
-    ++counters.lease_requests;
     const auto t0 = Clock::now();
-    struct AddTime {
-      double& total;
-      Clock::time_point t0;
-      ~AddTime() { total += std::chrono::duration<double>(Clock::now() - t0).count(); }
-    } add_time{counters.lease_wait_seconds, t0};
     requests->Write(identity.id(), req.SerializeAsString());
     const auto deadline = Clock::now() + std::chrono::duration<double>(options.request_timeout_s);
     transport::Sample s;
@@ -240,6 +234,12 @@ struct FarmWorker::Impl {
       // late grant of an earlier request is still ours: take it (its tasks
       // would otherwise sit leased until they expire).
       if (!g.ParseFromString(s.payload) || g.worker_id() != identity.id()) continue;
+      if (g.leases_size() > 0) {
+        // Only requests answered with work count: idle polls are not a
+        // job's cost.
+        ++counters.lease_requests;
+        counters.lease_wait_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+      }
       return g;
     }
     return std::nullopt;

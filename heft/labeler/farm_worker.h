@@ -45,14 +45,15 @@ struct FarmWorkerCounters {
   int64_t rollouts = 0;  // Algorithm 1's count, summed
   int64_t steps_simulated = 0;
   double label_seconds = 0;
-  // Where the rest of a worker's time goes (heft bench labeler splits the
-  // farm's CPU by cause with them): loading a job's robot, library and
-  // expert and each motion's rollout env; waiting for lease grants (a DDS
-  // round trip and the coordinator's commit); sending results.
+  // Where a worker's time goes (wall seconds; heft bench labeler splits the
+  // farm's CPU by cause with them): loading a job's robot, library, expert
+  // and rollout env and each motion's clip (part of label_seconds); waiting
+  // for the lease requests answered with work (a DDS round trip and the
+  // coordinator's commit; idle polls are not counted); sending results.
   double load_seconds = 0;
   double lease_wait_seconds = 0;
   double send_seconds = 0;
-  int64_t lease_requests = 0;
+  int64_t lease_requests = 0;  // answered with work
   int64_t errors = 0;
   int64_t revoked = 0;  // leases the coordinator revoked (cancelled job, taken over): stopped, no result sent
 };

@@ -255,6 +255,9 @@ void FinishTrainConfig(TrainConfig* c, const std::string& source) {
     ThrowError("{}: no budget: set max_frames, max_iterations or max_minutes", source);
   }
   if (!c->has_run_dir() || c->run_dir().empty()) ThrowError("{}: field run_dir: must name an output directory", source);
+  if (c->start_from_best() && c->phase() == TrainConfig::TEACHER) {
+    ThrowError("{}: field start_from_best: a TEACHER phase has no previous phase to start from", source);
+  }
   if (c->has_validation()) {
     if (c->validation().motions().empty()) {
       ThrowError("{}: field validation.motions: must name a motion library of held-out clips", source);

@@ -51,7 +51,8 @@ struct CriticOffsets {
   static CriticOffsets From(const ObsLayout& layout);
 };
 
-// Immutable data shared by all envs of a vector env.
+// Data shared by all envs of a vector env, written only between steps
+// (progress; the motions, by VectorEnv::ReplaceMotions).
 struct EnvShared {
   std::shared_ptr<const RobotModel> robot;
   config::EnvConfig config;  // defaults applied, validated

@@ -14,8 +14,12 @@
 namespace heft {
 namespace {
 
-// The teacher of a checkpoint. RmaLearner is sized for a batch, so the
-// learner is built on the first Act() and rebuilt if the batch changes.
+// The teacher of a checkpoint. RmaLearner is sized for a batch: a learner
+// is built for each batch size it is asked for. It keeps the default masked
+// Act (every row): a matrix product's rounding depends on its batch (BLAS
+// picks its kernel by shape), so acting on the live rows alone would make a
+// row's actions, and near a cap its survival, depend on how many
+// candidates run beside it, that is on the thread count and search plan.
 class CheckpointExpert : public ExpertPolicy {
  public:
   // Builds a one-env learner at once, so missing tensors or wrong shapes
@@ -30,35 +34,6 @@ class CheckpointExpert : public ExpertPolicy {
     LearnerFor(env.num_envs())
         .ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
                           /*student=*/false, actions);
-  }
-
-  // The live rows gathered into a batch of their own and scattered back.
-  void Act(const VectorEnv& env, float* actions, const uint8_t* active) override {
-    HEFT_CHECK(env.num_joints() == dims_.actions && env.layouts().teacher.dim() == dims_.teacher_obs);
-    rows_.clear();
-    for (int i = 0; i < env.num_envs(); ++i) {
-      if (active[i]) rows_.push_back(i);
-    }
-    if (rows_.empty()) return;
-    if (static_cast<int>(rows_.size()) == env.num_envs()) return Act(env, actions);
-    const int k = static_cast<int>(rows_.size());
-    auto gather = [&](const float* all, int dim, std::vector<float>* out) {
-      out->resize(static_cast<size_t>(k) * dim);
-      for (int r = 0; r < k; ++r) {
-        std::copy_n(all + static_cast<size_t>(rows_[r]) * dim, dim, out->data() + static_cast<size_t>(r) * dim);
-      }
-      return out->data();
-    };
-    const auto& l = env.layouts();
-    const ObsBatch batch{gather(env.teacher_obs(), l.teacher.dim(), &teacher_), gather(env.student_obs(), l.student.dim(), &student_),
-                         gather(env.privileged_obs(), l.privileged.dim(), &privileged_),
-                         gather(env.critic_obs(), l.critic.dim(), &critic_)};
-    const int nq = env.num_joints();
-    out_.resize(static_cast<size_t>(k) * nq);
-    LearnerFor(k).ActDeterministic(batch, /*student=*/false, out_.data());
-    for (int r = 0; r < k; ++r) {
-      std::copy_n(out_.data() + static_cast<size_t>(r) * nq, nq, actions + static_cast<size_t>(rows_[r]) * nq);
-    }
   }
 
  private:
@@ -78,8 +53,6 @@ class CheckpointExpert : public ExpertPolicy {
   std::string source_;
   LearnerDims dims_;
   std::map<int, std::unique_ptr<RmaLearner>> learners_;
-  std::vector<int> rows_;
-  std::vector<float> teacher_, student_, privileged_, critic_, out_;
 };
 
 }  // namespace

@@ -24,10 +24,11 @@ class ExpertPolicy {
  public:
   virtual ~ExpertPolicy() = default;
   virtual void Act(const VectorEnv& env, float* actions) = 0;
-  // Only the rows with active[i] != 0 (the labeler's live rollouts; a
-  // linear search runs one candidate of the grid's seven at a time); the
-  // other rows of `actions` are left as they are. The actions of an active
-  // row are Act's. The default computes every row.
+  // The actions of the rows with active[i] != 0 (the labeler's live
+  // rollouts; a linear search runs one candidate of the grid's seven at a
+  // time), bit-identical to Act's; other rows may be left as they are or
+  // computed. The default computes every row (Act); the torch-free experts
+  // skip the inactive ones.
   virtual void Act(const VectorEnv& env, float* actions, const uint8_t* active) { Act(env, actions); }
 };
 

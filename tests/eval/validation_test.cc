@@ -4,6 +4,7 @@
 // from its predecessor's best.
 #include "heft/eval/validation.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -116,11 +117,26 @@ TEST_F(Validation, EachCheckpointIsARowAndTheBestIsACopy) {
   CheckpointSelector resumed(c_);
   ASSERT_TRUE(resumed.best().has_value());
   EXPECT_EQ(resumed.best()->iteration, 2);
-  EXPECT_DOUBLE_EQ(resumed.best()->score, row.score);
+  EXPECT_EQ(resumed.best()->score, row.score);  // the CSV round-trips the value exactly
   EXPECT_TRUE(resumed.Covers("adapter", 2));
   const std::string csv = ReadAll(selector.csv_path());
-  EXPECT_TRUE(Contains(csv, "phase,iteration,frames,clips,successes,exy_m,mpjpe_m,mpjpe_local_m,score,best\n")) << csv;
+  EXPECT_TRUE(Contains(csv, "phase,iteration,frames,clips,successes,exy_m,mpjpe_m,mpjpe_local_m,metric,payload_kg,"
+                            "library_crc32,best\n"))
+      << csv;
   EXPECT_TRUE(Contains(csv, "adapter,2,")) << csv;
+  EXPECT_TRUE(Contains(csv, ",FINAL_XY_ERROR,0,")) << csv;
+
+  // Rows measured with another metric or on other clips are not ranked
+  // against this run's: an error naming the file, line, field and values.
+  auto other_metric = c_;
+  other_metric.mutable_validation()->set_metric(config::ValidationConfig::MPJPE);
+  const std::string metric = ErrorOf([&] { CheckpointSelector s(other_metric); });
+  EXPECT_TRUE(Contains(metric, selector.csv_path() + ": line 2: field metric: value 'FINAL_XY_ERROR': this run's is "
+                                                      "'MPJPE'"))
+      << metric;
+  auto other_load = c_;
+  other_load.mutable_validation()->set_payload_kg(10);
+  EXPECT_TRUE(Contains(ErrorOf([&] { CheckpointSelector s(other_load); }), "field payload_kg"));
 
   // Its best file gone: the next checkpoint validated becomes the best.
   fs::remove(selector.best_path());
@@ -128,13 +144,60 @@ TEST_F(Validation, EachCheckpointIsARowAndTheBestIsACopy) {
   EXPECT_FALSE(lost.best().has_value());
   EXPECT_TRUE(lost.Validate(r.checkpoint).best);
   EXPECT_TRUE(fs::exists(lost.best_path()));
+
+  // A best file no row names (its rows lost): refused, and left alone.
+  const std::string best_bytes = ReadAll(lost.best_path());
+  fs::remove(lost.csv_path());
+  const std::string orphan = ErrorOf([&] { CheckpointSelector s(c_); });
+  EXPECT_TRUE(Contains(orphan, "names no best row")) << orphan;
+  EXPECT_EQ(ReadAll(lost.best_path()), best_bytes);
+}
+
+// heft train with a validation set: every checkpoint once, the final one
+// included; a STUDENT phase also validates the adapter it starts from; a
+// fresh run over old rows is refused.
+TEST_F(Validation, TrainingValidatesEachCheckpointOnceAndTheStudentsStart) {
+  c_.set_checkpoint_every(1);
+  const ValidatedTraining a = TrainWithValidation(c_);
+  ASSERT_TRUE(a.best.has_value());
+  EXPECT_EQ(a.best_path, BestCheckpointPath(c_.run_dir(), TrainConfig::ADAPTER));
+  std::string csv = ReadAll(a.csv_path);
+  // Iterations 1 and 2 (the final save rewrites iteration 2: not again);
+  // the teacher it started from has no student to validate.
+  EXPECT_TRUE(Contains(csv, "\nadapter,1,")) << csv;
+  EXPECT_TRUE(Contains(csv, "\nadapter,2,")) << csv;
+  EXPECT_EQ(csv.find("\nadapter,2,"), csv.rfind("\nadapter,2,")) << csv;
+  EXPECT_FALSE(Contains(csv, "teacher")) << csv;
+
+  auto student = c_;
+  student.set_phase(TrainConfig::STUDENT);
+  student.set_start_from_best(true);
+  const ValidatedTraining s = TrainWithValidation(student);
+  csv = ReadAll(s.csv_path);
+  EXPECT_EQ(s.csv_path, (fs::path(c_.run_dir()) / "validation" / "student.csv").string());
+  EXPECT_TRUE(Contains(csv, "\nadapter," + std::to_string(a.best->iteration) + ",")) << csv;  // its start
+  EXPECT_TRUE(Contains(csv, "\nstudent,1,")) << csv;
+  EXPECT_TRUE(Contains(csv, "\nstudent,2,")) << csv;
+  ASSERT_TRUE(s.best.has_value());
+
+  // Resumed for one more iteration (a budget counts per sitting): one row.
+  const size_t rows = std::count(csv.begin(), csv.end(), '\n');
+  student.set_max_iterations(1);
+  TrainWithValidation(student);
+  csv = ReadAll(s.csv_path);
+  EXPECT_EQ(static_cast<size_t>(std::count(csv.begin(), csv.end(), '\n')), rows + 1) << csv;
+  EXPECT_TRUE(Contains(csv, "\nstudent,3,")) << csv;
+
+  student.set_resume(false);
+  const std::string fresh = ErrorOf([&] { TrainWithValidation(student); });
+  EXPECT_TRUE(Contains(fresh, "resume: false")) << fresh;
 }
 
 TEST_F(Validation, ABadRowOrLibraryIsAClearErrorAndNothingIsOverwritten) {
   const TrainResult r = Train(c_);
   CheckpointSelector(c_).Validate(r.checkpoint);
   const std::string csv = CheckpointSelector(c_).csv_path();
-  std::ofstream(csv, std::ios::app) << "adapter,4,32,1,1,oops,0.1,0.01,0.2,0\n";
+  std::ofstream(csv, std::ios::app) << "adapter,4,32,1,1,oops,0.1,0.01,FINAL_XY_ERROR,0,00000000,0\n";
   const std::string before = ReadAll(csv);
   const std::string bad = ErrorOf([&] { CheckpointSelector s(c_); });
   EXPECT_TRUE(Contains(bad, csv)) << bad;

@@ -56,10 +56,10 @@ TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
   EXPECT_GT(sum, 0.0f);
 }
 
-// The labeler asks only for its live rollouts' rows: each is the full
-// batch's row (to float rounding: a batch of 2 multiplies in another BLAS
-// kernel than a batch of 3), and the other rows are left as they were.
-TEST(LoadExpert, ActsOnTheActiveRowsAlone) {
+// The labeler asks for its live rollouts' rows: each is bit-identical to
+// the full batch's row; the torch-free experts leave the others as they
+// were (the checkpoint expert computes them: see expert.cc).
+TEST(LoadExpert, ActsOnTheActiveRowsExactlyAsOnAll) {
   testing::TempDir dir;
   const std::string path = dir.File("teacher.ckpt");
   WriteTeacherCheckpoint(path, 3);
@@ -78,11 +78,15 @@ TEST(LoadExpert, ActsOnTheActiveRowsAlone) {
     const uint8_t active[3] = {1, 0, 1};
     expert->Act(env, some.data(), active);
     for (int i : {0, 2}) {
-      for (int j = 0; j < nq; ++j) EXPECT_NEAR(some[i * nq + j], all[i * nq + j], 1e-6) << i << "/" << j;
+      for (int j = 0; j < nq; ++j) EXPECT_EQ(some[i * nq + j], all[i * nq + j]) << i << "/" << j;
     }
-    for (int j = 0; j < nq; ++j) EXPECT_EQ(some[nq + j], 7.0f) << "an inactive row was written";
-    const uint8_t none[3] = {0, 0, 0};
-    expert->Act(env, some.data(), none);  // nothing to do
+    if (expert.get() == reference.get()) {
+      for (int j = 0; j < nq; ++j) EXPECT_EQ(some[nq + j], 7.0f) << "an inactive row was written";
+      const std::vector<float> before = some;
+      const uint8_t none[3] = {0, 0, 0};
+      expert->Act(env, some.data(), none);
+      EXPECT_EQ(some, before);
+    }
   }
 }
 
@@ -104,6 +108,13 @@ TEST(LoadExpert, LabelsWithACheckpointAreBitIdenticalAcrossRuns) {
   EXPECT_EQ(runs[0].cap_kg, runs[2].cap_kg);
   EXPECT_EQ(runs[0].rollouts, runs[2].rollouts);
   EXPECT_EQ(runs[0].survived.size(), 7u);
+  // One candidate at a time and the whole grid at once run each candidate
+  // on the same actions: each that both ran survived or fell alike.
+  for (size_t j = 0; j < runs[2].survived.size(); ++j) {
+    if (runs[2].survived[j] >= 0) {
+      EXPECT_EQ(runs[2].survived[j], runs[0].survived[j]) << j;
+    }
+  }
 }
 
 TEST(LoadExpert, RejectsMissingFilesAndCheckpointsForAnotherRobot) {

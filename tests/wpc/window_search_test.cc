@@ -294,8 +294,9 @@ TEST(WindowLabeler, ReplacingTheMotionsKeepsTheLabels) {
   auto one = std::make_shared<MotionSet>();
   one->Add(l.motions->motions()[0].clean);
   SearchSettings s = testing::TestSettings();
+  // The whole grid per round, as TestLabels: the same rollouts, step for step.
   WindowLabeler labeler(testing::TestExpertEnvConfig(), l.robot, one, std::make_shared<ReferencePoseExpert>(), s,
-                        LabelerOptions{1, 1, {}});
+                        LabelerOptions{1, 7, {}});
   EXPECT_EQ(labeler.Label(0, 1).cap_kg, l.batched[0][1].cap_kg);
   auto reach = std::make_shared<MotionSet>();
   reach->Add(l.motions->motions()[1].clean);
@@ -307,6 +308,8 @@ TEST(WindowLabeler, ReplacingTheMotionsKeepsTheLabels) {
     const WindowResult r = labeler.Label(0, w);
     EXPECT_EQ(r.cap_kg, l.batched[1][w].cap_kg) << w;
     EXPECT_EQ(r.rollouts, l.batched[1][w].rollouts) << w;
+    EXPECT_EQ(r.survived, l.batched[1][w].survived) << w;
+    EXPECT_EQ(r.steps_simulated, l.batched[1][w].steps_simulated) << w;
   }
   auto twice = std::make_shared<MotionSet>();
   twice->Add(l.motions->motions()[0].clean);
