@@ -141,11 +141,31 @@ void CheckpointSelector::ReadCsv() {
                csv_, last_best->phase, last_best->iteration, best_path_);
     last_best.reset();
   }
+  if (last_best) {
+    // The file must be the checkpoint the row names (a sitting killed
+    // between a best's row and its rename leaves the older best there).
+    const config::CheckpointManifest m = ReadCheckpoint(best_path_).manifest;
+    if (PhaseName(m.phase()) != last_best->phase || m.iteration() != last_best->iteration ||
+        m.frames() != last_best->frames) {
+      GetLogger("validation")
+          ->warn("{}: holds {} iteration {}, but the best row of {} is {} iteration {}: the next checkpoint "
+                 "validated becomes the best",
+                 best_path_, PhaseName(m.phase()), m.iteration(), csv_, last_best->phase, last_best->iteration);
+      last_best.reset();
+    }
+  }
   best_ = last_best;
 }
 
 bool CheckpointSelector::Covers(const std::string& phase, int64_t iteration) const {
   return covered_.count({phase, iteration}) > 0;
+}
+
+bool CheckpointSelector::has_rows_of(const std::string& phase) const {
+  for (const auto& [p, iteration] : covered_) {
+    if (p == phase) return true;
+  }
+  return false;
 }
 
 ValidationRow CheckpointSelector::Validate(const std::string& checkpoint) {
@@ -160,22 +180,25 @@ ValidationRow CheckpointSelector::Validate(const std::string& checkpoint) {
                              [&](const VectorEnv& env, float* actions) { policy->Act(env, actions); }, options);
   for (double v : {r.metrics.final_xy_error_m, r.metrics.mpjpe_m, r.metrics.mpjpe_local_m}) {
     if (!std::isfinite(v)) {
-      ThrowError("{}: validation on {} gave a non-finite metric ({}): no row written", checkpoint,
-                 config_.validation().motions(), v);
+      ThrowError("{}: validation on {} gave a non-finite metric ({}): no row written (a resumed run validates it "
+                 "again: remove the checkpoint to go on from the one before)",
+                 checkpoint, config_.validation().motions(), v);
     }
   }
   r.score = ValidationScore(r.metrics, config_.validation().metric());
   r.best = !best_ || RanksAbove(r, *best_);
+  // A new best: copied beside the best file first, its row appended, then
+  // renamed over it. A kill or an error before the rename leaves the old
+  // best in place (a row that names a file it did not get is caught at the
+  // next start, by the file's manifest).
+  const std::string tmp = best_path_ + ".tmp";
   if (r.best) {
-    const std::string tmp = best_path_ + ".tmp";
     try {
       fs::create_directories(fs::path(best_path_).parent_path());
       fs::copy_file(checkpoint, tmp, fs::copy_options::overwrite_existing);
-      fs::rename(tmp, best_path_);
     } catch (const fs::filesystem_error& e) {
-      ThrowError("{}: could not copy {} there: {}", best_path_, checkpoint, e.what());
+      ThrowError("{}: could not copy {} there: {}", tmp, checkpoint, e.what());
     }
-    best_ = r;
   }
   const bool fresh = !fs::exists(csv_) || fs::file_size(csv_) == 0;
   fs::create_directories(fs::path(csv_).parent_path());
@@ -188,15 +211,30 @@ ValidationRow CheckpointSelector::Validate(const std::string& checkpoint) {
   out.flush();
   if (!out) ThrowError("{}: could not append a row", csv_);
   covered_.insert({r.phase, r.iteration});
+  if (r.best) {
+    try {
+      fs::rename(tmp, best_path_);
+    } catch (const fs::filesystem_error& e) {
+      ThrowError("{}: could not rename {} onto it: {}", best_path_, tmp, e.what());
+    }
+    best_ = r;
+  }
   return r;
 }
 
 ValidatedTraining TrainWithValidation(const TrainConfig& config) {
   auto log = GetLogger("validation");
   CheckpointSelector selector(config);
-  if (!config.resume() && selector.has_rows()) {
-    ThrowError("{}: rows of an earlier run, and this one starts afresh (resume: false): move the file (and {}) away",
-               selector.csv_path(), selector.best_path());
+  bool same_phase = false;
+  const std::string start = PhaseStartCheckpoint(config, &same_phase);
+  // Rows of this phase, and it starts afresh (resume: false, or its own
+  // checkpoints gone): they belong to another run and would stand in for
+  // this run's checkpoints of the same iterations.
+  if (!same_phase && selector.has_rows_of(PhaseName(config.phase()))) {
+    ThrowError("{}: rows of {} checkpoints of an earlier run, and this phase starts afresh{}: move the file (and {}) "
+               "away",
+               selector.csv_path(), PhaseName(config.phase()), config.resume() ? "" : " (resume: false)",
+               selector.best_path());
   }
   auto validate = [&](const std::string& path) {
     const ValidationRow row = selector.Validate(path);
@@ -210,8 +248,6 @@ ValidatedTraining TrainWithValidation(const TrainConfig& config) {
     if (m.phase() == TrainConfig::TEACHER && config.phase() != TrainConfig::TEACHER) return false;
     return !selector.Covers(PhaseName(m.phase()), m.iteration());
   };
-  bool same_phase = false;
-  const std::string start = PhaseStartCheckpoint(config, &same_phase);
   if (!start.empty() && needs_validation(start)) validate(start);
   ValidatedTraining out;
   out.train = Train(config, nullptr, [&](const IterationReport& report) {

@@ -47,14 +47,15 @@ class CheckpointSelector {
   ~CheckpointSelector();
 
   // Evaluates `checkpoint` and appends its row; copies it to the best path
-  // when it ranks above every row so far. Throws heft::Error naming the
-  // checkpoint if a metric is not finite (no row is written then).
+  // when it ranks above the best so far (or there is none: no row yet, or
+  // the best file was lost). Throws heft::Error naming the checkpoint if a
+  // metric is not finite (no row is written then).
   ValidationRow Validate(const std::string& checkpoint);
 
   // Whether a checkpoint of `phase` at `iteration` has a row already.
   bool Covers(const std::string& phase, int64_t iteration) const;
-  // Whether the CSV holds any row.
-  bool has_rows() const { return !covered_.empty(); }
+  // Whether the CSV holds a row of a `phase` checkpoint.
+  bool has_rows_of(const std::string& phase) const;
 
   const std::optional<ValidationRow>& best() const { return best_; }
   const std::string& csv_path() const { return csv_; }
@@ -91,8 +92,9 @@ struct ValidatedTraining {
 // when it holds a trained student (a STUDENT phase may never beat its
 // adapter, so its best may be that ADAPTER checkpoint), and one a killed
 // sitting wrote and never validated; never one checkpoint twice. Throws
-// heft::Error as Train and CheckpointSelector do, and when a fresh run
-// (resume: false) would mix its rows with an earlier run's CSV.
+// heft::Error as Train and CheckpointSelector do, and when a phase that
+// starts afresh (resume: false, or its checkpoints gone) finds rows of its
+// phase from an earlier run.
 ValidatedTraining TrainWithValidation(const config::TrainConfig& config);
 
 }  // namespace heft

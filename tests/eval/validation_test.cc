@@ -197,6 +197,7 @@ TEST_F(Validation, ABadRowOrLibraryIsAClearErrorAndNothingIsOverwritten) {
   const TrainResult r = Train(c_);
   CheckpointSelector(c_).Validate(r.checkpoint);
   const std::string csv = CheckpointSelector(c_).csv_path();
+  fs::copy_file(csv, csv + ".good");
   std::ofstream(csv, std::ios::app) << "adapter,4,32,1,1,oops,0.1,0.01,FINAL_XY_ERROR,0,00000000,0\n";
   const std::string before = ReadAll(csv);
   const std::string bad = ErrorOf([&] { CheckpointSelector s(c_); });
@@ -218,6 +219,41 @@ TEST_F(Validation, ABadRowOrLibraryIsAClearErrorAndNothingIsOverwritten) {
   const std::string robot = ErrorOf([&] { CheckpointSelector s(c); });
   EXPECT_TRUE(Contains(robot, "validation.motions")) << robot;
   EXPECT_TRUE(Contains(robot, "'l7'")) << robot;
+
+  // Rows measured on other clips.
+  const std::string other_g1 = dir_.File("other_clips");
+  {
+    auto g1 = testing::LoadRobot("g1");
+    MotionLibraryWriter w(other_g1, g1->name(), g1->joint_names(), g1->keypoint_names(), 50.0, false);
+    w.Add(MakeSquatSwayClip(*g1, 1.0), nullptr, "builtin:squat_sway");
+    w.Finish();
+  }
+  c = c_;
+  c.mutable_validation()->set_motions(other_g1);
+  fs::copy_file(csv + ".good", csv, fs::copy_options::overwrite_existing);
+  const std::string clips = ErrorOf([&] { CheckpointSelector s(c); });
+  EXPECT_TRUE(Contains(clips, "field library_crc32")) << clips;
+
+  // Clips that do not fit the env (30 fps against 50 Hz control).
+  const std::string slow = dir_.File("slow_clips");
+  {
+    auto g1 = testing::LoadRobot("g1");
+    MotionLibraryWriter w(slow, g1->name(), g1->joint_names(), g1->keypoint_names(), 30.0, false);
+    Clip clip = MakeStandingClip(*g1, 1.0);
+    clip.fps = 30.0;
+    w.Add(clip, nullptr, "builtin:standing");
+    w.Finish();
+  }
+  c.mutable_validation()->set_motions(slow);
+  const std::string rate = ErrorOf([&] { CheckpointSelector s(c); });
+  EXPECT_TRUE(Contains(rate, "validation.motions " + slow)) << rate;
+  EXPECT_TRUE(Contains(rate, "control rate")) << rate;
+
+  // A TEACHER phase has no predecessor to start from.
+  c = c_;
+  c.set_phase(TrainConfig::TEACHER);
+  c.set_start_from_best(true);
+  EXPECT_TRUE(Contains(ErrorOf([&] { FinishTrainConfig(&c, "cfg"); }), "field start_from_best"));
 
   // A validation without clips, or a load out of range.
   c = c_;

@@ -70,8 +70,9 @@ TEST(LoadExpert, ActsOnTheActiveRowsExactlyAsOnAll) {
   env.Reset();
   const int nq = robot->num_joints();
   auto reference = std::make_shared<ReferencePoseExpert>();
+  const std::shared_ptr<ExpertPolicy> checkpoint = LoadExpert(path, *robot).policy;
   for (const std::shared_ptr<ExpertPolicy>& expert :
-       {LoadExpert(path, *robot).policy, std::shared_ptr<ExpertPolicy>(reference),
+       {checkpoint, std::shared_ptr<ExpertPolicy>(reference),
         std::shared_ptr<ExpertPolicy>(std::make_shared<HoldPoseExpert>())}) {
     std::vector<float> all(3 * nq), some(3 * nq, 7.0f);
     expert->Act(env, all.data());
@@ -80,7 +81,12 @@ TEST(LoadExpert, ActsOnTheActiveRowsExactlyAsOnAll) {
     for (int i : {0, 2}) {
       for (int j = 0; j < nq; ++j) EXPECT_EQ(some[i * nq + j], all[i * nq + j]) << i << "/" << j;
     }
-    if (expert.get() == reference.get()) {
+    // One live row: the one-candidate-per-round case.
+    std::vector<float> one(3 * nq, 7.0f);
+    const uint8_t middle[3] = {0, 1, 0};
+    expert->Act(env, one.data(), middle);
+    for (int j = 0; j < nq; ++j) EXPECT_EQ(one[nq + j], all[nq + j]) << j;
+    if (expert.get() != checkpoint.get()) {
       for (int j = 0; j < nq; ++j) EXPECT_EQ(some[nq + j], 7.0f) << "an inactive row was written";
       const std::vector<float> before = some;
       const uint8_t none[3] = {0, 0, 0};
