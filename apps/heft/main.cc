@@ -271,6 +271,9 @@ int main(int argc, char** argv) {
   gen_cmd->add_option("--count", gen.count, "Number of clips")->capture_default_str();
   gen_cmd->add_option("--seed", gen.seed, "Seed")->capture_default_str();
   gen_cmd->add_flag("--slow-walks", gen.slow_walks, "Only slow forward walks (0.2-0.4 m/s)");
+  gen_cmd->add_flag("--stratified", gen.stratified,
+                    "Every kind in turn (11: walks forward, backward, sideways, diagonal, walking turns, turns, squats, "
+                    "arm swings, reaches, lifts, standing) instead of by its share");
   gen_cmd->add_flag("--overwrite", gen.overwrite, "Replace an existing library");
   heft::cli::MotionSplitOptions split;
   auto* split_cmd = motion->add_subcommand("split", "D_dynamic (Appendix A score), D_random, and the train rest");

@@ -195,7 +195,8 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
 int MotionGenerate(const MotionGenerateOptions& o) {
   if (o.count < 1) ThrowError("motion generate: --count {}: expected >= 1", o.count);
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
-  const auto specs = o.slow_walks ? SlowWalkSpecs(o.count, o.seed) : ProceduralSpecs(o.count, o.seed);
+  if (o.slow_walks && o.stratified) ThrowError("heft motion generate: --slow-walks and --stratified: give one of them");
+  const auto specs = o.slow_walks ? SlowWalkSpecs(o.count, o.seed) : ProceduralSpecs(o.count, o.seed, o.stratified);
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   Progress progress("generate", static_cast<long long>(specs.size()));
   for (size_t i = 0; i < specs.size(); ++i) {

@@ -39,6 +39,8 @@ struct MotionGenerateOptions {
   int count = 100;
   uint64_t seed = 1;
   bool slow_walks = false;
+  // Every kind in turn instead of by its share (ProceduralSpecs).
+  bool stratified = false;
   bool overwrite = false;
 };
 int MotionGenerate(const MotionGenerateOptions& options);

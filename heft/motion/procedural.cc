@@ -834,7 +834,7 @@ Clip GenerateMotion(const RobotModel& robot, const ProceduralSpec& spec) {
   ThrowError("procedural spec '{}': field kind: {} (unknown)", name, static_cast<int>(spec.kind));
 }
 
-std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed) {
+std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed, bool stratified) {
   if (count < 0) ThrowError("ProceduralSpecs: count: {} (expected >= 0)", count);
   // Variants and their shares of the set.
   enum Variant { kFwd, kBwd, kSide, kDiag, kWalkTurn, kTurnInPlace, kSquatV, kArms, kReachV, kLiftV, kStandV, kNum };
@@ -846,6 +846,7 @@ std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed) {
     double u = rng.Uniform();
     int variant = 0;
     while (variant < kNum - 1 && u >= kShare[variant]) u -= kShare[variant++];
+    if (stratified) variant = i % kNum;
     ProceduralSpec s;
     s.duration_s = rng.Uniform(4.0, 12.0);
     const double side = rng.Uniform() < 0.5 ? 1.0 : -1.0;

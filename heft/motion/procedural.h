@@ -47,8 +47,13 @@ Clip GenerateMotion(const RobotModel& robot, const ProceduralSpec& spec);
 // A varied set of `count` specs drawn from all kinds with seeded parameters
 // (spec i depends only on seed and i). Names are unique:
 // "<kind>_<variant>_<main parameter>_<index>", e.g. "walk_fwd_0.50_012".
-// Throws heft::Error if count < 0.
-std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed);
+// The variants are drawn by their share of the set (forward walks 28%,
+// backward 10%, ...); with `stratified`, spec i is variant i mod 11 in
+// turn (forward, backward, sideways and diagonal walks, walking turns,
+// turns in place, squats, arm swings, reaches, lifts, standing), so a small
+// set holds every kind: a held-out set that checks all of them. Throws
+// heft::Error if count < 0.
+std::vector<ProceduralSpec> ProceduralSpecs(int count, uint64_t seed, bool stratified = false);
 
 // Slow forward walks (0.2-0.4 m/s, 6-12 s), for the learning benchmark.
 // Throws heft::Error if count < 0.

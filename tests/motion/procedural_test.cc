@@ -286,6 +286,34 @@ TEST(ProceduralSpecs, AreDeterministicPerSeedVariedAndUniquelyNamed) {
   EXPECT_EQ(a[12].name.substr(a[12].name.size() - 4), "_012");
 }
 
+// Stratified: one of each of the 11 variants in turn, so 11 specs hold
+// backward, sideways and diagonal walks, turns, squats, reaches, lifts...
+TEST(ProceduralSpecs, StratifiedSetsHoldEveryVariantInTurn) {
+  const std::vector<ProceduralSpec> a = ProceduralSpecs(22, 4042, /*stratified=*/true);
+  std::set<std::string> variants;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const std::string& n = a[i].name;
+    // The variant: the name without its "_<value>_<index>" tail.
+    const std::string variant = n.substr(0, n.rfind('_', n.rfind('_') - 1));
+    if (i < 11) variants.insert(variant);
+    // The second round repeats the first's variants in the same order
+    // (walk_left and walk_right are one variant, sideways).
+    const std::string first = a[i % 11].name.substr(0, a[i % 11].name.rfind('_', a[i % 11].name.rfind('_') - 1));
+    if (first.rfind("walk_left", 0) == 0 || first.rfind("walk_right", 0) == 0) {
+      EXPECT_TRUE(variant == "walk_left" || variant == "walk_right") << n;
+    } else if (first.rfind("walk_diag", 0) == 0 || first.rfind("turn_", 0) == 0 || first.rfind("walk_turn", 0) == 0) {
+      EXPECT_EQ(variant.substr(0, 5), first.substr(0, 5)) << n;
+    } else {
+      EXPECT_EQ(variant, first) << n;
+    }
+  }
+  EXPECT_EQ(variants.size(), 11u);
+  EXPECT_EQ(a[1].speed_mps < 0, true) << a[1].name;  // the backward walk
+  // Spec i's parameters still depend only on the seed and i.
+  const std::vector<ProceduralSpec> b = ProceduralSpecs(22, 4042, true);
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].name, b[i].name);
+}
+
 TEST(ProceduralSpecs, SlowWalksAreForwardBetweenPointTwoAndPointFourMetersPerSecond) {
   const std::vector<ProceduralSpec> specs = SlowWalkSpecs(50, 3);
   std::set<std::string> names;
