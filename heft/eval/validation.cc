@@ -241,21 +241,25 @@ ValidatedTraining TrainWithValidation(const TrainConfig& config) {
     log->info("{}: {}{}", fs::path(path).filename().string(), CheckpointSelector::Describe(row),
               row.best ? fmt::format(" (best so far: {})", selector.best_path()) : "");
   };
-  // A teacher checkpoint's student is untrained: a later phase has nothing
-  // to select in it.
-  auto needs_validation = [&](const std::string& path) {
-    const config::CheckpointManifest m = ReadCheckpoint(path).manifest;
-    if (m.phase() == TrainConfig::TEACHER && config.phase() != TrainConfig::TEACHER) return false;
-    return !selector.Covers(PhaseName(m.phase()), m.iteration());
-  };
-  if (!start.empty() && needs_validation(start)) validate(start);
+  // The start checkpoint: a teacher's student is untrained, so a later
+  // phase has nothing to select in it.
+  if (!start.empty()) {
+    const config::CheckpointManifest m = ReadCheckpoint(start).manifest;
+    const bool untrained_student = m.phase() == TrainConfig::TEACHER && config.phase() != TrainConfig::TEACHER;
+    if (!untrained_student && !selector.Covers(PhaseName(m.phase()), m.iteration())) validate(start);
+  }
   ValidatedTraining out;
+  // The phase's own checkpoints are known by their iteration: no need to
+  // read one before Validate loads it.
+  const std::string phase = PhaseName(config.phase());
   out.train = Train(config, nullptr, [&](const IterationReport& report) {
-    if (!report.checkpoint.empty() && needs_validation(report.checkpoint)) validate(report.checkpoint);
+    if (!report.checkpoint.empty() && !selector.Covers(phase, report.iteration)) validate(report.checkpoint);
   });
   // Train writes a last checkpoint after its loop (the observer has not
   // seen it unless that iteration was a checkpoint iteration).
-  if (!out.train.checkpoint.empty() && needs_validation(out.train.checkpoint)) validate(out.train.checkpoint);
+  if (!out.train.checkpoint.empty() && !selector.Covers(phase, out.train.iterations)) {
+    validate(out.train.checkpoint);
+  }
   out.best = selector.best();
   out.best_path = selector.best_path();
   out.csv_path = selector.csv_path();

@@ -121,19 +121,11 @@ struct FarmWorker::Impl {
       Clock::time_point t0;
       ~AddTime() { total += std::chrono::duration<double>(Clock::now() - t0).count(); }
     } add_time{counters.load_seconds, t0};
-    if (labeler && labeler_key == key) {
-      // The same job, another motion: the rollout env stays (building one
-      // per motion, its MuJoCo data for every grid load, cost the farm
-      // about 6% of its CPU).
-      labeler_motion = -1;  // until the swap succeeds
-      if (motion < 0 || motion >= static_cast<int>(job_library->size())) {
-        ThrowError("motion index {} outside {} ({} clips)", motion, spec.motions(), job_library->size());
-      }
-      labeler->ReplaceMotions(job_library->LoadSet({motion}));
-      labeler_motion = motion;
-      return *labeler;
-    }
-    labeler.reset();
+    // The same job, another motion: the rollout env stays (building one per
+    // motion, its MuJoCo data for every grid load, cost the farm about 6% of
+    // its CPU).
+    const bool same_job = labeler && labeler_key == key;
+    if (!same_job) labeler.reset();
     if (job_key != key) {
       // Loaded into locals and kept only when all of it loaded: a throw
       // leaves no mix of two jobs' robot, library and expert.
@@ -151,6 +143,12 @@ struct FarmWorker::Impl {
     }
     if (motion < 0 || motion >= static_cast<int>(job_library->size())) {
       ThrowError("motion index {} outside {} ({} clips)", motion, spec.motions(), job_library->size());
+    }
+    if (same_job) {
+      labeler_motion = -1;  // until the swap succeeds
+      labeler->ReplaceMotions(job_library->LoadSet({motion}));
+      labeler_motion = motion;
+      return *labeler;
     }
     LabelerOptions lo;
     lo.num_threads = options.num_threads;

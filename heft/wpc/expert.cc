@@ -1,8 +1,6 @@
 #include "heft/wpc/expert.h"
 
 #include <algorithm>
-#include <map>
-#include <vector>
 
 #include "heft/common/error.h"
 #include "heft/rl/checkpoint.h"
@@ -14,12 +12,13 @@
 namespace heft {
 namespace {
 
-// The teacher of a checkpoint. RmaLearner is sized for a batch: a learner
-// is built for each batch size it is asked for. It keeps the default masked
-// Act (every row): a matrix product's rounding depends on its batch (BLAS
-// picks its kernel by shape), so acting on the live rows alone would make a
-// row's actions, and near a cap its survival, depend on how many
-// candidates run beside it, that is on the thread count and search plan.
+// The teacher of a checkpoint. RmaLearner is sized for a batch, so the
+// learner is built on the first Act() and rebuilt if the batch changes. It
+// keeps the default masked Act (every row): a matrix product's rounding
+// depends on its batch (BLAS picks its kernel by shape), so acting on the
+// live rows alone would make a row's actions, and near a cap its survival,
+// depend on how many candidates run beside it, that is on the thread count
+// and search plan.
 class CheckpointExpert : public ExpertPolicy {
  public:
   // Builds a one-env learner at once, so missing tensors or wrong shapes
@@ -31,28 +30,24 @@ class CheckpointExpert : public ExpertPolicy {
 
   void Act(const VectorEnv& env, float* actions) override {
     HEFT_CHECK(env.num_joints() == dims_.actions && env.layouts().teacher.dim() == dims_.teacher_obs);
-    LearnerFor(env.num_envs())
-        .ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
-                          /*student=*/false, actions);
+    if (num_envs_ != env.num_envs()) Build(env.num_envs());
+    learner_->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
+                               /*student=*/false, actions);
   }
 
  private:
-  // A learner per batch size (RmaLearner is sized for one), kept.
-  RmaLearner& LearnerFor(int num_envs) {
-    auto& learner = learners_[num_envs];
-    if (!learner) {
-      const auto& tc = checkpoint_.manifest.config();
-      learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims_, num_envs, tc.seed(), /*torch_threads=*/1);
-      learner->ImportTensors(checkpoint_.tensors, source_);
-    }
-    return *learner;
+  void Build(int num_envs) {
+    const auto& tc = checkpoint_.manifest.config();
+    learner_ = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims_, num_envs, tc.seed(), /*torch_threads=*/1);
+    learner_->ImportTensors(checkpoint_.tensors, source_);
+    num_envs_ = num_envs;
   }
-  void Build(int num_envs) { LearnerFor(num_envs); }
 
   Checkpoint checkpoint_;
   std::string source_;
   LearnerDims dims_;
-  std::map<int, std::unique_ptr<RmaLearner>> learners_;
+  std::unique_ptr<RmaLearner> learner_;
+  int num_envs_ = 0;
 };
 
 }  // namespace
@@ -68,16 +63,15 @@ void HoldPoseExpert::Act(const VectorEnv& env, float* actions, const uint8_t* ac
   }
 }
 
-void ReferencePoseExpert::Act(const VectorEnv& env, float* actions) {
-  const std::vector<uint8_t> all(env.num_envs(), 1);
-  Act(env, actions, all.data());
-}
+namespace {
 
-void ReferencePoseExpert::Act(const VectorEnv& env, float* actions, const uint8_t* active) {
+// ReferencePoseExpert's actions for the rows with active[i] != 0, or every
+// row when `active` is null.
+void ReferencePoseActions(const VectorEnv& env, float* actions, const uint8_t* active) {
   const RobotModel& robot = *env.shared().robot;
   const int nq = env.num_joints();
   for (int i = 0; i < env.num_envs(); ++i) {
-    if (!active[i]) continue;
+    if (active && !active[i]) continue;
     const TrackingEnv& e = env.env(i);
     const auto& motion = env.shared().motions->motions()[e.motion()];
     const FrameView ref = ClipFrame(*motion.clean, e.frame() + 1);
@@ -88,6 +82,14 @@ void ReferencePoseExpert::Act(const VectorEnv& env, float* actions, const uint8_
           ActionForJointTarget(env.shared().config.action(), robot, j, ref.joint_pos[j], q_ref_raw));
     }
   }
+}
+
+}  // namespace
+
+void ReferencePoseExpert::Act(const VectorEnv& env, float* actions) { ReferencePoseActions(env, actions, nullptr); }
+
+void ReferencePoseExpert::Act(const VectorEnv& env, float* actions, const uint8_t* active) {
+  ReferencePoseActions(env, actions, active);
 }
 
 LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& robot) {
