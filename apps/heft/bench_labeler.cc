@@ -19,6 +19,7 @@
 #include "fmt/format.h"
 
 #include "heft/cluster/process.h"
+#include "heft/common/cpu_time.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
 #include "heft/labeler/farm_worker.h"
@@ -118,11 +119,7 @@ FarmRun RunFarm(const BenchLabelerOptions& o, const std::string& labeler_bin, co
   const std::string db = (dir / "jobs.db").string();
   // CPU time of the farm's processes (coordinator, workers, the submit
   // CLI), measured when they are reaped.
-  auto children_cpu_s = [] {
-    rusage u{};
-    getrusage(RUSAGE_CHILDREN, &u);
-    return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-  };
+  auto children_cpu_s = [] { return CpuSeconds(RUSAGE_CHILDREN); };
   const double cpu_before = children_cpu_s();
   auto coordinator = cluster::ChildProcess::Spawn(with({"coordinator", "--db", db, "--lease", "60"}),
                                                   (dir / "coordinator.log").string());

@@ -1,7 +1,5 @@
 // `heft bench learner` (PPO update throughput vs a raw libtorch loop) and
 // `heft bench learn` (does the G1 teacher learn on 2 cores?).
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -12,6 +10,7 @@
 
 #include "apps/heft/commands.h"
 #include "apps/heft/train_commands.h"
+#include "heft/common/cpu_time.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
 #include "heft/eval/rollout.h"
@@ -61,13 +60,6 @@ int BenchLearner(const BenchLearnerOptions& o) {
 }
 
 namespace {
-
-// Process CPU seconds (user + system, all threads) so far.
-double CpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
 
 // Control steps per second of the env alone: the training config's envs and
 // threads, the training clips, zero actions (the action offset's target),

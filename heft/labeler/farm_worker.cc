@@ -1,7 +1,5 @@
 #include "heft/labeler/farm_worker.h"
 
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -16,6 +14,7 @@
 
 #include "fmt/format.h"
 #include "heft/common/checksum.h"
+#include "heft/common/cpu_time.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
@@ -433,9 +432,7 @@ void FarmWorker::Run(const std::atomic<bool>& stop) {
     if (!Step()) std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
   const FarmWorkerCounters& c = impl_->counters;
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  const double cpu_s = u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+  const double cpu_s = CpuSeconds();
   GetLogger("labeler")->info(
       "{}: stats: windows={} errors={} revoked={} lease_requests={} label_s={:.3f} load_s={:.3f} lease_wait_s={:.3f} "
       "send_s={:.3f} cpu_s={:.3f}",
