@@ -49,6 +49,18 @@ heft_test(NAME eval_tests SOURCES eval/metrics_test.cc eval/rollout_test.cc eval
 heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc
   DEPS heft::labeler heft::wpc heft::cluster_params heft::motion TIMEOUT 900)
 add_dependencies(labeler_farm_tests labeler heft)
+# Unitree's CRC and messages, the G1 bridge's logic on a synthetic clock,
+# and the Unitree DDS endpoint over loopback.
+heft_test(NAME robot_io_tests SOURCES robot_io/g1_bridge_test.cc DEPS heft::robot_io heft::transport_unitree
+  TIMEOUT 120)
+
+# The G1 chain as processes (VR replay, gateway, g1_bridge, robot sim over
+# Unitree DDS) in the binary's own network namespace.
+heft_test(NAME g1_bridge_netns_tests SOURCES robot_io/g1_bridge_netns_test.cc
+  DEPS heft::robot_io heft::transport_unitree heft::cluster_params heft::motion TIMEOUT 300)
+add_dependencies(g1_bridge_netns_tests heft teleop_gateway g1_bridge)
+set_tests_properties(g1_bridge_netns_tests PROPERTIES RUN_SERIAL TRUE)
+
 # The LCM adapter and heft_lcm messages over memq:// (no network).
 heft_test(NAME transport_lcm_tests SOURCES transport/lcm_test.cc DEPS heft::transport_lcm TIMEOUT 120)
 # Teleop stand-ins: clip VR frames and log replay over memq:// (no network).

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <mutex>
 #include <random>
@@ -16,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "heft/cluster/process.h"
 #include "heft/common/error.h"
 #include "heft/common/netns.h"
 #include "heft/common/paths.h"
@@ -32,6 +34,7 @@
 #include "heft/teleop/vr_stream.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
+#include "heft/transport/unitree_dds.h"
 
 namespace heft::cli {
 namespace {
@@ -70,6 +73,21 @@ struct SyntheticRobot {
     s.tau_est.assign(s.num_joints, 0.0f);
     s.imu_quat[0] = 1;
     s.imu_acc[2] = 9.81f;
+    return s;
+  }
+  // The same state as a robot's LowState_ (tick in ms, motors powered).
+  unitree::LowState LowState() {
+    unitree::LowState s;
+    s.tick = static_cast<uint32_t>(2 * ++tick);
+    s.imu_state.quaternion = {1, 0, 0, 0};
+    s.imu_state.accelerometer = {0, 0, 9.81f};
+    for (int j = 0; j < robot.num_joints(); ++j) {
+      s.motor_state[j].mode = unitree::kMotorEnabled;
+      s.motor_state[j].q = static_cast<float>(robot.init_pos()[j]);
+      s.motor_state[j].temperature = {40, 40};
+      s.motor_state[j].vol = 48;
+    }
+    unitree::Seal(&s);
     return s;
   }
 };
@@ -129,6 +147,9 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   std::string no_netns;
   ReexecInOwnNetworkNamespace(kInsideEnv, argc, argv, &no_netns);
   const bool netns = InsideOwnNetns();
+  const bool unitree_dds = o.interface == "unitree";
+  if (!unitree_dds && o.interface != "lcm") ThrowError("--interface '{}': expected lcm or unitree", o.interface);
+  if (unitree_dds && o.robot != "g1") ThrowError("--interface unitree: the G1 bridge needs --robot g1");
 
   auto robot = RobotModel::Load(SourcePath("configs/robots/" + o.robot + ".textproto"));
   const config::EnvConfig env = LoadEnvConfig(SourcePath("configs/env/" + o.robot + "_tracking.textproto"));
@@ -266,21 +287,27 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
               Quantile(act_us, 0.5), Quantile(act_us, 0.99), Quantile(follower_us, 0.5), Quantile(follower_us, 0.99));
 
   // Part 2: over LCM, in this namespace.
-  double wire_p50 = 0, wire_p99 = 0, vr_p50 = 0, vr_p99 = 0;
+  double wire_p50 = 0, wire_p99 = 0, vr_p50 = 0, vr_p99 = 0, lowcmd_p50 = 0, lowcmd_p99 = 0;
+  double bridge_p50 = 0, bridge_p99 = 0;
+  int64_t lowcmd_frames = 0;
   double live_no_prefetch_p50 = 0, live_no_prefetch_p99 = 0, live_no_prefetch_max = 0;
   GatewayRunSummary run;
   if (netns) {
     LcmEndpoint gw_lcm, pub, sub;
     std::mutex mu;
-    std::vector<Clock::time_point> vr_sent, cmd_arrived;
+    std::vector<Clock::time_point> vr_sent, cmd_arrived, lowcmd_arrived;
+    // The commands' joint targets, to match each LowCmd_ to the command it
+    // carries (the bridge re-sends the latest one at 500 Hz).
+    std::vector<std::vector<float>> cmd_q, lowcmd_q;
     std::vector<double> wire;
     std::atomic<bool> policy_on{false}, stop{false};
     std::atomic<int64_t> ping_sent_ns{0};
     sub.Subscribe<heft_lcm::robot_command_t>(lcm_channels::kRobotCommand,
-                                             [&](const std::string&, const heft_lcm::robot_command_t&) {
+                                             [&](const std::string&, const heft_lcm::robot_command_t& c) {
                                                if (!policy_on) return;
                                                std::lock_guard<std::mutex> lock(mu);
                                                cmd_arrived.push_back(Clock::now());
+                                               cmd_q.push_back(c.q_des);
                                              });
     sub.Subscribe<heft_lcm::gateway_status_t>(lcm_channels::kGatewayStatus,
                                               [&](const std::string&, const heft_lcm::gateway_status_t& s) {
@@ -307,11 +334,30 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
     // (prefetch_lead_us 0), then as the gateway runs (the default lead),
     // whose VR-to-command figures are reported.
     std::atomic<bool> gateway_stop{false};
+    // --interface unitree: `g1_bridge` as its own process between the
+    // gateway and the robot, and the robot's side of rt/lowcmd and
+    // rt/lowstate here (one endpoint per thread).
+    const std::string bridge_config = (std::filesystem::temp_directory_path() /
+                                       ("heft_bench_bridge_" + std::to_string(getpid()) + ".textproto"))
+                                          .string();
+    unitree::DdsOptions robot_dds;
+    robot_dds.interface_name = "lo";
+    robot_dds.peers = {"127.0.0.1"};
+    robot_dds.reader_depth = 64;
+    std::unique_ptr<unitree::LowLevelEndpoint> robot_writer, robot_reader;
+    if (unitree_dds) {
+      std::ofstream(bridge_config) << "robot: \"g1\"\ninterface: \"lo\"\npeers: \"127.0.0.1\"\nallow_multicast: false\n";
+      robot_writer = std::make_unique<unitree::LowLevelEndpoint>(robot_dds, unitree::LowLevelRole::kRobot);
+      robot_reader = std::make_unique<unitree::LowLevelEndpoint>(robot_dds, unitree::LowLevelRole::kRobot);
+    }
     auto run_live = [&](double prefetch_lead_us) {
       {
         std::lock_guard<std::mutex> lock(mu);
         vr_sent.clear();
         cmd_arrived.clear();
+        lowcmd_arrived.clear();
+        cmd_q.clear();
+        lowcmd_q.clear();
       }
       policy_on = false;
       TeleopGateway gw(tc, robot, env, LoadTeleopPolicy(exports[precision], *robot, layouts.student));
@@ -321,6 +367,32 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       ro.prefetch_lead_us = prefetch_lead_us;
       GatewayRunSummary summary;
       std::thread gateway([&] { summary = RunGateway(gw, gw_lcm, ro, gateway_stop); });
+      std::atomic<bool> bridge_stop{false};
+      cluster::ChildProcess bridge;
+      std::thread lowcmd_receiver;
+      if (unitree_dds) {
+        bridge = cluster::ChildProcess::Spawn(
+            {cluster::ServiceBinary("g1_bridge"), "--config", bridge_config, "--duration",
+             std::to_string(o.seconds + 3.5)},
+            bridge_config + ".log");
+        lowcmd_receiver = std::thread([&] {
+          std::vector<unitree::LowCmd> cmds;
+          while (!bridge_stop) {
+            if (!robot_reader->WaitForData(0.01)) continue;
+            cmds.clear();
+            robot_reader->TakeCommands(&cmds);
+            const auto t = Clock::now();
+            if (!policy_on) continue;
+            std::lock_guard<std::mutex> lock(mu);
+            for (const auto& c : cmds) {
+              lowcmd_arrived.push_back(t);
+              std::vector<float> q(robot->num_joints());
+              for (int j = 0; j < robot->num_joints(); ++j) q[j] = c.motor_cmd[j].q;
+              lowcmd_q.push_back(std::move(q));
+            }
+          }
+        });
+      }
       // The robot at 500 Hz, VR frames at random phases (15-25 ms apart) so
       // their latencies sample the whole tick.
       std::mt19937 rng(11);
@@ -330,7 +402,11 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       auto next_vr = Clock::now();
       int64_t frame = 0;
       while (Clock::now() < end) {
-        pub.Publish(lcm_channels::kRobotState, sr.State(RealtimeNowUs()));
+        if (unitree_dds) {
+          robot_writer->Write(sr.LowState());
+        } else {
+          pub.Publish(lcm_channels::kRobotState, sr.State(RealtimeNowUs()));
+        }
         if (Clock::now() >= next_vr) {
           const auto f = ClipVrFrame(clip, trackers, static_cast<int>(frame % clip.num_frames), frame, RealtimeNowUs());
           const auto t = Clock::now();
@@ -345,6 +421,11 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
         std::this_thread::sleep_for(std::chrono::microseconds(2000));
       }
       gateway.join();
+      if (unitree_dds) {
+        bridge.Wait(10);
+        bridge_stop = true;
+        lowcmd_receiver.join();
+      }
       return summary;
     };
     const GatewayRunSummary no_prefetch = run_live(0.0);
@@ -355,13 +436,34 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
     stop = true;
     receiver.join();
     // Each VR frame to the first command on the wire after it.
-    std::vector<double> vr_us;
+    std::vector<double> vr_us, vr_lowcmd_us, bridge_us;
     {
       std::lock_guard<std::mutex> lock(mu);
       for (const auto& s : vr_sent) {
         auto it = std::lower_bound(cmd_arrived.begin(), cmd_arrived.end(), s);
-        if (it != cmd_arrived.end()) vr_us.push_back(Us(s, *it));
+        if (it == cmd_arrived.end()) continue;
+        vr_us.push_back(Us(s, *it));
+        if (!unitree_dds) continue;
+        // The first LowCmd_ after that command that carries its targets.
+        const auto& q = cmd_q[static_cast<size_t>(it - cmd_arrived.begin())];
+        for (size_t k = static_cast<size_t>(std::lower_bound(lowcmd_arrived.begin(), lowcmd_arrived.end(), *it) -
+                                            lowcmd_arrived.begin());
+             k < lowcmd_arrived.size(); ++k) {
+          if (lowcmd_q[k] == q) {
+            vr_lowcmd_us.push_back(Us(s, lowcmd_arrived[k]));
+            bridge_us.push_back(Us(*it, lowcmd_arrived[k]));
+            break;
+          }
+        }
       }
+    }
+    if (unitree_dds) {
+      lowcmd_p50 = Quantile(vr_lowcmd_us, 0.5);
+      lowcmd_p99 = Quantile(vr_lowcmd_us, 0.99);
+      bridge_p50 = Quantile(bridge_us, 0.5);
+      bridge_p99 = Quantile(bridge_us, 0.99);
+      lowcmd_frames = static_cast<int64_t>(vr_lowcmd_us.size());
+      std::filesystem::remove(bridge_config);
     }
     wire_p50 = Quantile(wire, 0.5);
     wire_p99 = Quantile(wire, 0.99);
@@ -372,6 +474,14 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
                 "%.0f us; tick jitter p50 %.0f us p99 %.0f us; %s\n",
                 vr_p50, vr_p99, vr_us.size(), wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
                 run.final_mode.c_str());
+    if (unitree_dds) {
+      std::printf("through g1_bridge (its own process; the robot on Unitree DDS over lo): VR frame -> LowCmd_ "
+                  "on rt/lowcmd p50 %.0f us p99 %.0f us over %lld frames, against VR frame -> command on LCM p50 "
+                  "%.0f us p99 %.0f us in the same run; the bridge (command on LCM -> its LowCmd_ at the robot) "
+                  "p50 %.0f us p99 %.0f us\n",
+                  lowcmd_p50, lowcmd_p99, static_cast<long long>(lowcmd_frames), vr_p50, vr_p99, bridge_p50,
+                  bridge_p99);
+    }
     // The same tick in the live 50 Hz loop, with the robot's 500 Hz state
     // and the VR frames arriving between ticks (the weights may leave the
     // caches between ticks; the standby ticks before engaging are in too).
@@ -402,14 +512,16 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       "netns=%d deploy_march=%s kernel=%s precision=%s weight_mb=%.2f baseline_inference_p50_us=%.1f "
       "baseline_inference_p99_us=%.1f inference_p99_over_baseline=%.3f compute_p99_over_500us_goal=%.3f "
       "resident_gbps=%.1f dram_gbps=%.1f max_action_error=%.2e max_action_error_fp16=%.2e max_action_error_int8=%.2e "
-      "live_compute_p50_us=%.1f live_compute_p99_us=%.1f live_no_prefetch_p50_us=%.1f live_no_prefetch_p99_us=%.1f\n",
+      "live_compute_p50_us=%.1f live_compute_p99_us=%.1f live_no_prefetch_p50_us=%.1f live_no_prefetch_p99_us=%.1f "
+      "interface=%s vr_to_lowcmd_p50_us=%.0f vr_to_lowcmd_p99_us=%.0f bridge_p50_us=%.0f bridge_p99_us=%.0f\n",
       o.robot.c_str(), Quantile(tick_us, 0.5), tick_p99, Quantile(act_us, 0.5), Quantile(act_us, 0.99),
       Quantile(tick_us, 0.5) / std::max(1e-9, Quantile(act_us, 0.5)), tick_p99 / 1000.0, tick_p99 / 20000.0,
       Quantile(follower_us, 0.5), vr_p50, vr_p99, wire_p50, wire_p99, run.jitter_p50_us, run.jitter_p99_us,
       reference_delay_ms, pinned ? 1 : 0, netns ? 1 : 0, DeployablePolicyMarch(), GemvKernelName(kernel),
       PrecisionName(precision), weight_mb, baseline_p50, baseline_p99,
       Quantile(act_us, 0.99) / std::max(1e-9, baseline_p99), tick_p99 / 500.0, resident_gbps, dram_gbps,
-      max_action_error, max_action_error_fp16, max_action_error_int8, run.compute_p50_us, run.compute_p99_us, live_no_prefetch_p50, live_no_prefetch_p99);
+      max_action_error, max_action_error_fp16, max_action_error_int8, run.compute_p50_us, run.compute_p99_us, live_no_prefetch_p50, live_no_prefetch_p99,
+      o.interface.c_str(), lowcmd_p50, lowcmd_p99, bridge_p50, bridge_p99);
   return 0;
 }
 

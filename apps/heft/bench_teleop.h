@@ -15,6 +15,10 @@
 //      benchmark's own network namespace; memq:// when it cannot make one),
 //      against LCM's own one-way latency for a command-sized message;
 //   3. tick jitter of the 50 Hz loop.
+// With --interface unitree (G1 only) part 2 runs the G1 bridge in process
+// (heft/robot_io) and the robot on Unitree DDS (rt/lowstate in, rt/lowcmd
+// out, on lo): the VR frame to the LowCmd_ on rt/lowcmd is reported next to
+// the VR frame to the gateway's command on LCM, measured in the same run.
 #pragma once
 
 #include <string>
@@ -30,6 +34,7 @@ struct BenchTeleopOptions {
   // Part 0's action error: a trained export ("" = models/g1/policies/student.policy).
   std::string error_policy;
   int error_observations = 10000;
+  std::string interface = "lcm";  // or "unitree" (G1)
 };
 // `argv0` and `args` re-run the benchmark inside `unshare -n` for part 2.
 int BenchTeleop(const BenchTeleopOptions& options, int argc, char** argv);

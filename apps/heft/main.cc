@@ -156,6 +156,9 @@ int main(int argc, char** argv) {
   auto* bench_teleop_cmd = bench->add_subcommand(
       "teleop", "Gateway compute per tick (paper-size student) vs bare inference; VR->command over LCM; jitter");
   bench_teleop_cmd->add_option("--robot", bench_teleop.robot, "l7 or g1")->capture_default_str();
+  bench_teleop_cmd->add_option("--interface", bench_teleop.interface,
+                               "lcm, or unitree: the G1 bridge and the robot's rt/lowcmd over DDS (G1)")
+      ->capture_default_str();
   bench_teleop_cmd->add_option("--train-config", bench_teleop.train_config,
                                "Network sizes (default configs/train/<robot>_student_paper.textproto)");
   bench_teleop_cmd->add_option("--ticks", bench_teleop.ticks, "Ticks timed for the compute part")->capture_default_str();
@@ -318,6 +321,15 @@ int main(int argc, char** argv) {
   robot_sim_cmd->add_option("--gantry-s", robot_sim.gantry_s, "Elastic band holds the pelvis for this many sim s")
       ->capture_default_str();
   robot_sim_cmd->add_option("--duration", robot_sim.duration_s, "Sim seconds (0 = until SIGINT/SIGTERM)")
+      ->capture_default_str();
+  robot_sim_cmd->add_option("--interface", robot_sim.interface,
+                            "lcm (robot_state_t/robot_command_t) or unitree (a G1's rt/lowstate/rt/lowcmd over DDS)")
+      ->capture_default_str();
+  robot_sim_cmd->add_option("--dds-interface", robot_sim.dds_interface, "--interface unitree: network interface (lo)");
+  robot_sim_cmd->add_option("--dds-domain", robot_sim.dds_domain, "--interface unitree: DDS domain")
+      ->capture_default_str();
+  robot_sim_cmd->add_option("--dds-peer", robot_sim.dds_peers, "--interface unitree: unicast peer (repeatable)");
+  robot_sim_cmd->add_option("--mode-machine", robot_sim.mode_machine, "--interface unitree: LowState_.mode_machine")
       ->capture_default_str();
   auto* vr = app.add_subcommand("vr", "VR streams over LCM");
   vr->require_subcommand(1);

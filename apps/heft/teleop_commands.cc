@@ -28,6 +28,18 @@ int RobotSim(const RobotSimOptions& options) {
   sim.command_timeout_ms = options.command_timeout_ms;
   sim.gantry_s = options.gantry_s;
   sim.duration_s = options.duration_s;
+  if (options.interface == "unitree") {
+    sim.interface = SimRobotInterface::kUnitree;
+    sim.dds.interface_name = options.dds_interface;
+    sim.dds.domain_id = options.dds_domain;
+    sim.dds.peers = options.dds_peers;
+    sim.mode_machine = options.mode_machine;
+    if (options.dds_interface.empty()) {
+      ThrowError("--interface unitree needs --dds-interface (the network interface; 'lo' on this machine)");
+    }
+  } else if (options.interface != "lcm") {
+    ThrowError("--interface '{}': expected lcm or unitree", options.interface);
+  }
   const SimRobotSummary summary = RunSimRobot(robot, sim, stop);
   std::printf("robot sim: %s\n", summary.Describe().c_str());
   std::fflush(stdout);

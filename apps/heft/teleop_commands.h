@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 namespace heft::cli {
 
@@ -12,6 +13,13 @@ struct RobotSimOptions {
   double command_timeout_ms = 100.0;
   double gantry_s = 0.0;
   double duration_s = 0.0;
+  // "lcm" (heft's robot_state_t / robot_command_t) or "unitree" (a G1's
+  // rt/lowstate / rt/lowcmd over DDS, on dds_interface).
+  std::string interface = "lcm";
+  std::string dds_interface;
+  int dds_domain = 0;
+  std::vector<std::string> dds_peers;
+  int mode_machine = 5;
 };
 int RobotSim(const RobotSimOptions& options);
 

@@ -8,7 +8,7 @@ heft_module(NAME vr_trackers
 
 heft_module(NAME teleop_sim
   SOURCES sim_robot.cc vr_stream.cc
-  PUBLIC_DEPS heft::vr_trackers heft::transport_lcm heft::motion heft::robot
+  PUBLIC_DEPS heft::vr_trackers heft::transport_lcm heft::transport_unitree heft::motion heft::robot
   PRIVATE_DEPS lcm::lcm)
 
 # The gateway's logic (modes, safety, retargeting, the student's

@@ -600,7 +600,7 @@ void TeleopGateway::RunPolicy() {
   ++counters_.policy_ticks;
 }
 
-bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) {
+bool TeleopGateway::FillCommand(int64_t now_us, int64_t wall_us, heft_lcm::robot_command_t* cmd) {
   cmd->num_joints = nq_;
   for (auto* v : {&cmd->q_des, &cmd->dq_des, &cmd->kp, &cmd->kd, &cmd->tau_ff}) v->assign(nq_, 0.0f);
   const auto& spec = robot_->spec();
@@ -660,7 +660,9 @@ bool TeleopGateway::FillCommand(int64_t now_us, heft_lcm::robot_command_t* cmd) 
     counters_.step_limited_ticks += step_limited ? 1 : 0;
   }
   cmd->seq = ++seq_;
-  cmd->timestamp_us = now_us;
+  // The sender's CLOCK_REALTIME (robot_command_t.lcm): a bridge on the same
+  // machine ages the command by it.
+  cmd->timestamp_us = wall_us < 0 ? now_us : wall_us;
   SealCommand(*cmd);
   std::string why;
   if (!CommandSendable(*cmd, nq_, &why)) {
@@ -676,7 +678,7 @@ void TeleopGateway::PrefetchPolicy() {
 }
 
 bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd, int64_t wall_us) {
-  (void)wall_us;  // no sender timestamps to check at a tick
+  // wall_us stamps the command (FillCommand); no sender timestamps to check.
   const auto t0 = std::chrono::steady_clock::now();
   ++counters_.ticks;
   if (!have_state_) return false;
@@ -723,16 +725,17 @@ bool TeleopGateway::Tick(int64_t now_us, heft_lcm::robot_command_t* cmd, int64_t
     if (vr_stale_since_us_ >= 0) ++counters_.held_reference_ticks;
     RunPolicy();
   }
-  const bool sendable = FillCommand(now_us, cmd);
+  const bool sendable = FillCommand(now_us, wall_us, cmd);
   last_compute_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   max_compute_s_ = std::max(max_compute_s_, last_compute_s_);
   return sendable;
 }
 
-bool TeleopGateway::EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* cmd, const std::string& cause) {
+bool TeleopGateway::EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* cmd, const std::string& cause,
+                                     int64_t wall_us) {
   if (!have_state_) return false;
   SetMode(TeleopMode::kDamping, cause, now_us);
-  return FillCommand(now_us, cmd);
+  return FillCommand(now_us, wall_us, cmd);
 }
 
 heft_lcm::gateway_status_t TeleopGateway::Status(int64_t now_us) const {

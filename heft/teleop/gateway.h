@@ -145,7 +145,9 @@ class TeleopGateway {
   bool Tick(int64_t now_us, heft_lcm::robot_command_t* command, int64_t wall_us = -1);
   // A sealed damping command from the latest state (no tick's work), for an
   // e-stop between ticks. False without a robot state.
-  bool EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* command, const std::string& cause = "e-stop");
+  // wall_us (CLOCK_REALTIME; -1 = now_us) stamps the command, as at a Tick.
+  bool EmergencyCommand(int64_t now_us, heft_lcm::robot_command_t* command, const std::string& cause = "e-stop",
+                        int64_t wall_us = -1);
 
   heft_lcm::gateway_status_t Status(int64_t now_us) const;
   TeleopMode mode() const { return mode_; }
@@ -173,7 +175,7 @@ class TeleopGateway {
   void RetargetLatest();
   void PushReference();
   // False (counted, nothing to send) if the sealed command fails CommandSendable.
-  bool FillCommand(int64_t now_us, heft_lcm::robot_command_t* command);
+  bool FillCommand(int64_t now_us, int64_t wall_us, heft_lcm::robot_command_t* command);
   void RunPolicy();
   std::string GuardViolation() const;
 

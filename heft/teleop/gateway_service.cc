@@ -66,7 +66,8 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
   lcm.Subscribe<heft_lcm::mode_request_t>(
       lcm_channels::kModeRequest, [&](const std::string&, const heft_lcm::mode_request_t& r) {
         const int64_t now = MonotonicNowUs();
-        if (gateway.OnModeRequest(r, now, RealtimeNowUs()) && gateway.EmergencyCommand(now, &command)) {
+        if (gateway.OnModeRequest(r, now, RealtimeNowUs()) &&
+            gateway.EmergencyCommand(now, &command, "e-stop", RealtimeNowUs())) {
           // Damping now, not at the next tick.
           if (publish(command)) ++summary.emergency_commands;
         }
@@ -144,7 +145,8 @@ GatewayRunSummary RunGateway(TeleopGateway& gateway, LcmEndpoint& lcm, const Gat
     }
   }
   // Leaving: damping, not the last policy command held by the robot.
-  if (gateway.EmergencyCommand(MonotonicNowUs(), &command, "the gateway is stopping") && publish(command)) {
+  if (gateway.EmergencyCommand(MonotonicNowUs(), &command, "the gateway is stopping", RealtimeNowUs()) &&
+      publish(command)) {
     log->info("stopping: sent a damping command");
   }
   summary.jitter_p50_us = Quantile(jitter_us, 0.5);

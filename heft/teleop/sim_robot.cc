@@ -14,6 +14,7 @@
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
 #include "heft/transport/lcm_messages.h"
+#include "heft/transport/unitree_messages.h"
 
 namespace heft {
 namespace {
@@ -68,9 +69,20 @@ class SimRobot {
     truth_.num_bodies = robot_->num_keypoints();
     truth_.body_pos.assign(truth_.num_bodies, std::vector<double>(3, 0.0));
 
-    lcm_.Subscribe<heft_lcm::robot_command_t>(
-        lcm_channels::kRobotCommand,
-        [this](const std::string&, const heft_lcm::robot_command_t& cmd) { OnCommand(cmd); });
+    if (options_.interface == SimRobotInterface::kUnitree) {
+      if (nq_ > unitree::kMotorSlots) {
+        ThrowError("robot '{}' has {} joints: a unitree_hg message has {} motor slots", robot_->name(), nq_,
+                   unitree::kMotorSlots);
+      }
+      if (options_.mode_machine < 0 || options_.mode_machine > 255) {
+        ThrowError("--mode-machine = {}: expected 0..255", options_.mode_machine);
+      }
+      unitree_ = std::make_unique<unitree::LowLevelEndpoint>(options_.dds, unitree::LowLevelRole::kRobot);
+    } else {
+      lcm_.Subscribe<heft_lcm::robot_command_t>(
+          lcm_channels::kRobotCommand,
+          [this](const std::string&, const heft_lcm::robot_command_t& cmd) { OnCommand(cmd); });
+    }
   }
 
   ~SimRobot() {
@@ -85,10 +97,15 @@ class SimRobot {
     const int64_t max_steps =
         options_.duration_s > 0 ? static_cast<int64_t>(std::llround(options_.duration_s / dt)) : -1;
     const int64_t gantry_steps = static_cast<int64_t>(std::llround(options_.gantry_s / dt));
-    log->info("{}: {} joints, physics {:.0f} Hz, state on {}, commands on {}, LCM {}; gantry {:.2f} s, "
+    const bool dds = unitree_ != nullptr;
+    log->info("{}: {} joints, physics {:.0f} Hz, state on {}, commands on {}, {}; gantry {:.2f} s, "
               "command timeout {:.0f} ms",
-              robot_->name(), nq_, options_.physics_hz, lcm_channels::kRobotState, lcm_channels::kRobotCommand,
-              lcm_.url(), options_.gantry_s, options_.command_timeout_ms);
+              robot_->name(), nq_, options_.physics_hz, dds ? options_.dds.lowstate_topic : lcm_channels::kRobotState,
+              dds ? options_.dds.lowcmd_topic : lcm_channels::kRobotCommand,
+              dds ? fmt::format("DDS domain {} on {} (unitree_hg), truth on LCM {}", options_.dds.domain_id,
+                                options_.dds.interface_name, lcm_.url())
+                  : "LCM " + lcm_.url(),
+              options_.gantry_s, options_.command_timeout_ms);
     const int64_t wall_start = MonotonicNowNs();
     int64_t schedule_start = wall_start, schedule_step = 0;
     bool damping = true;
@@ -112,6 +129,7 @@ class SimRobot {
       now_ns_ = now;
 
       lcm_.HandleAvailable();
+      if (unitree_ != nullptr) TakeLowCmds();
       PublishState(k);
       if (k % options_.truth_every_steps == 0) PublishTruth(k);
 
@@ -144,6 +162,55 @@ class SimRobot {
   }
 
  private:
+  // rt/lowcmd: each LowCmd_ checked (CRC, values) and, if valid, applied
+  // as a robot_command_t of the robot's slots (no seq: DDS keeps order).
+  void TakeLowCmds() {
+    lowcmds_.clear();
+    unitree_->TakeCommands(&lowcmds_);
+    for (const unitree::LowCmd& low : lowcmds_) {
+      ++summary_.commands_received;
+      if (!unitree::CrcValid(low)) {
+        ++summary_.dropped_crc;
+        crc_log_.Log(fmt::format("dropped LowCmd_: bad CRC {:#010x}", low.crc), now_ns_);
+        continue;
+      }
+      heft_lcm::robot_command_t cmd{};
+      cmd.seq = ++lowcmd_seq_;
+      cmd.num_joints = nq_;
+      cmd.q_des.resize(nq_);
+      cmd.dq_des.resize(nq_);
+      cmd.kp.resize(nq_);
+      cmd.kd.resize(nq_);
+      cmd.tau_ff.resize(nq_);
+      bool all_damping = true;
+      for (int j = 0; j < nq_; ++j) {
+        const unitree::MotorCmd& m = low.motor_cmd[j];
+        const bool on = m.mode != unitree::kMotorDisabled;
+        cmd.q_des[j] = m.q;
+        cmd.dq_des[j] = m.dq;
+        cmd.kp[j] = on ? m.kp : 0.0f;
+        cmd.kd[j] = on ? m.kd : 0.0f;
+        cmd.tau_ff[j] = on ? m.tau : 0.0f;
+        all_damping &= cmd.kp[j] == 0.0f;
+      }
+      const std::string error = ValidateRobotCommand(cmd, nq_);
+      if (!error.empty()) {
+        ++summary_.dropped_invalid;
+        invalid_log_.Log(fmt::format("dropped LowCmd_: {}", error), now_ns_);
+        continue;
+      }
+      if (all_damping) ++summary_.lowcmd_damping;
+      Accept(cmd);
+    }
+  }
+
+  void Accept(const heft_lcm::robot_command_t& cmd) {
+    ++summary_.commands_applied;
+    command_ = cmd;
+    have_command_ = true;
+    last_command_ns_ = now_ns_;
+  }
+
   void OnCommand(const heft_lcm::robot_command_t& cmd) {
     ++summary_.commands_received;
     if (!CommandCrcValid(cmd)) {
@@ -171,10 +238,7 @@ class SimRobot {
       stale_log_.Log(fmt::format("dropped command seq {}: not after seq {}", cmd.seq, command_.seq), now_ns_);
       return;
     }
-    ++summary_.commands_applied;
-    command_ = cmd;
-    have_command_ = true;
-    last_command_ns_ = now_ns_;
+    Accept(cmd);
   }
 
   // tau = clip(kp (q_des - q) + kd (dq_des - dq) + tau_ff) through implicit
@@ -255,7 +319,42 @@ class SimRobot {
     for (int i = 0; i < 4; ++i) state_.imu_quat[i] = static_cast<float>(quat[i]);
     for (int i = 0; i < 3; ++i) state_.imu_gyro[i] = static_cast<float>(vel_local[i]);
     for (int i = 0; i < 3; ++i) state_.imu_acc[i] = static_cast<float>(acc_local[i]);
+    if (unitree_ != nullptr) {
+      PublishLowState(tick);
+      return;
+    }
     if (lcm_.Publish(lcm_channels::kRobotState, state_)) ++summary_.states_published;
+  }
+
+  // The same state as a LowState_: tick in milliseconds of sim time, slot j
+  // = joint j, every used motor powered (temperature and voltage set).
+  void PublishLowState(int64_t tick) {
+    unitree::LowState low;
+    low.mode_pr = unitree::kModePr;
+    low.mode_machine = static_cast<uint8_t>(options_.mode_machine);
+    low.tick = static_cast<uint32_t>(std::llround(tick * model_->opt.timestep * 1000.0));
+    for (int i = 0; i < 4; ++i) low.imu_state.quaternion[i] = state_.imu_quat[i];
+    for (int i = 0; i < 3; ++i) low.imu_state.gyroscope[i] = state_.imu_gyro[i];
+    for (int i = 0; i < 3; ++i) low.imu_state.accelerometer[i] = state_.imu_acc[i];
+    double rpy[3];
+    const double q[4] = {state_.imu_quat[0], state_.imu_quat[1], state_.imu_quat[2], state_.imu_quat[3]};
+    rpy[0] = std::atan2(2 * (q[0] * q[1] + q[2] * q[3]), 1 - 2 * (q[1] * q[1] + q[2] * q[2]));
+    rpy[1] = std::asin(std::clamp(2 * (q[0] * q[2] - q[3] * q[1]), -1.0, 1.0));
+    rpy[2] = std::atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] * q[2] + q[3] * q[3]));
+    for (int i = 0; i < 3; ++i) low.imu_state.rpy[i] = static_cast<float>(rpy[i]);
+    low.imu_state.temperature = 40;
+    for (int j = 0; j < nq_; ++j) {
+      unitree::MotorState& m = low.motor_state[j];
+      m.mode = unitree::kMotorEnabled;
+      m.q = state_.q[j];
+      m.dq = state_.dq[j];
+      m.tau_est = state_.tau_est[j];
+      m.temperature = {40, 40};
+      m.vol = 48.0f;
+    }
+    unitree::Seal(&low);
+    unitree_->Write(low);
+    ++summary_.states_published;
   }
 
   void PublishTruth(int64_t tick) {
@@ -278,6 +377,9 @@ class SimRobot {
   SimRobotOptions options_;
   const int nq_;
   LcmEndpoint lcm_;
+  std::unique_ptr<unitree::LowLevelEndpoint> unitree_;
+  std::vector<unitree::LowCmd> lowcmds_;
+  int64_t lowcmd_seq_ = 0;  // LowCmd_ has no seq: the order DDS delivers
   mjModel* model_ = nullptr;
   mjData* data_ = nullptr;
   std::vector<double> nominal_damping_, tau_;
@@ -300,10 +402,10 @@ std::string SimRobotSummary::Describe() const {
       "steps={} sim_time_s={:.3f} wall_s={:.3f} late_steps={} max_late_ms={:.2f} resyncs={} states_published={} "
       "truth_published={} commands_received={} commands_applied={} dropped_crc={} dropped_num_joints={} "
       "dropped_invalid={} dropped_undecodable={} dropped_stale={} watchdog_events={} damping_steps={} gantry_steps={} "
-      "final_base_height_m={:.4f}",
+      "lowcmd_damping={} final_base_height_m={:.4f}",
       steps, sim_time_s, wall_s, late_steps, max_late_ms, resyncs, states_published, truth_published,
       commands_received, commands_applied, dropped_crc, dropped_num_joints, dropped_invalid, dropped_undecodable, dropped_stale,
-      watchdog_events, damping_steps, gantry_steps, final_base_height_m);
+      watchdog_events, damping_steps, gantry_steps, lowcmd_damping, final_base_height_m);
 }
 
 SimRobotSummary RunSimRobot(std::shared_ptr<const RobotModel> robot, const SimRobotOptions& options,

@@ -7,6 +7,13 @@
 // dropped and counted. With no valid command for command_timeout_ms it
 // applies damping only (kp = 0, the RobotSpec's kd), like a robot's
 // low-level watchdog.
+//
+// With interface kUnitree it speaks a Unitree G1's own DDS interface instead
+// of LCM for state and commands (heft/transport/unitree_dds.h): LowState_ on
+// rt/lowstate at the physics rate (motor slot j = RobotSpec joint j, sealed
+// with Unitree's CRC) and LowCmd_ from rt/lowcmd, whose CRC, values and
+// gains it checks as it checks LCM commands (a motor with mode 0 gets no
+// torque). sim_truth_t stays on LCM.
 #pragma once
 
 #include <atomic>
@@ -15,12 +22,20 @@
 #include <string>
 
 #include "heft/robot/robot_model.h"
+#include "heft/transport/unitree_dds.h"
 
 namespace heft {
+
+enum class SimRobotInterface { kLcm, kUnitree };
 
 struct SimRobotOptions {
   // "" = DefaultLcmUrl().
   std::string lcm_url;
+  SimRobotInterface interface = SimRobotInterface::kLcm;
+  // kUnitree: the DDS side (interface_name required) and the mode_machine
+  // value its LowState_ reports.
+  unitree::DdsOptions dds;
+  int mode_machine = 5;
   double physics_hz = 500.0;
   // sim_truth_t every this many physics steps (50 Hz at 500 Hz).
   int truth_every_steps = 10;
@@ -49,6 +64,7 @@ struct SimRobotSummary {
   int64_t dropped_invalid = 0;
   int64_t dropped_undecodable = 0;
   int64_t dropped_stale = 0;  // seq not after the applied command's, while it is live
+  int64_t lowcmd_damping = 0;  // kUnitree: applied LowCmd_s with every kp 0 (damping)
   int64_t watchdog_events = 0;  // transitions into damping after a command timeout
   int64_t damping_steps = 0;    // steps without a live command (damping only)
   int64_t gantry_steps = 0;

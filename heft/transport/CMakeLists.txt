@@ -23,3 +23,18 @@ heft_module(NAME transport_lcm
   SOURCES lcm_messages.cc lcm_endpoint.cc
   PUBLIC_DEPS heft::common heft::lcm_types
   PRIVATE_DEPS lcm::lcm)
+
+# A Unitree humanoid's low-level DDS interface (rt/lowcmd, rt/lowstate) with
+# Unitree's own IDL types, for heft::robot_io's G1 bridge and `heft robot sim
+# --interface unitree`. unitree_messages.h (structs and Unitree's CRC) and
+# unitree_dds.h are Cyclone-free.
+idlc_generate(TARGET heft_unitree_idl FILES unitree_hg.idl)
+add_library(heft_unitree_idl_c STATIC)
+target_link_libraries(heft_unitree_idl_c PRIVATE heft_unitree_idl)
+target_link_libraries(heft_unitree_idl_c PUBLIC CycloneDDS::ddsc)
+target_include_directories(heft_unitree_idl_c PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+
+heft_module(NAME transport_unitree
+  SOURCES unitree_messages.cc unitree_dds.cc
+  PUBLIC_DEPS heft::common
+  PRIVATE_DEPS heft::transport heft_unitree_idl_c CycloneDDS::ddsc)

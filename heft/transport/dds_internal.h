@@ -1,5 +1,6 @@
-// Cyclone helpers shared by dds_bus.cc and dds_benchmark.cc. Private to
-// heft/transport: includes dds/dds.h, so no public header may include it.
+// Cyclone helpers shared by dds_bus.cc, dds_benchmark.cc and unitree_dds.cc.
+// Private to heft/transport: includes dds/dds.h, so no public header may
+// include it.
 #pragma once
 
 #include <dds/dds.h>

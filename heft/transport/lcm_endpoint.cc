@@ -1,6 +1,8 @@
 #include "heft/transport/lcm_endpoint.h"
 
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <cstdlib>
 #include <vector>
 
@@ -67,8 +69,12 @@ void LcmEndpoint::SubscribeBytes(const std::string& channel, RawHandler handler)
 
 int LcmEndpoint::HandleFor(double timeout_s) {
   const int ms = timeout_s <= 0 ? 0 : static_cast<int>(std::ceil(timeout_s * 1000.0));
+  errno = 0;
   const int rc = impl_->lcm.handleTimeout(ms);
-  if (rc < 0) ThrowError("LCM URL '{}': handle failed", url_);
+  // A signal during LCM's wait (SIGCONT after a SIGSTOP, a profiler's
+  // timer) interrupts its select(): nothing was handled, nothing is wrong.
+  if (rc < 0 && errno == EINTR) return 0;
+  if (rc < 0) ThrowError("LCM URL '{}': handle failed: {}", url_, std::strerror(errno));
   return rc > 0 ? 1 : 0;
 }
 

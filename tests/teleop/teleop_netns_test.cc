@@ -36,6 +36,7 @@
 #include "heft/teleop/gateway.h"
 #include "heft/teleop/vr_stream.h"
 #include "heft/transport/lcm_endpoint.h"
+#include "tests/testing/process_logs.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -45,35 +46,9 @@ namespace fs = std::filesystem;
 constexpr const char* kInsideEnv = "HEFT_LCM_NETNS";
 std::string g_skip_reason;
 
-// The key=value pairs of the last line of `path` that starts with `prefix`.
-std::map<std::string, std::string> SummaryLine(const std::string& path, const std::string& prefix) {
-  std::ifstream in(path);
-  std::string line, last;
-  while (std::getline(in, line)) {
-    if (line.rfind(prefix, 0) == 0) last = line.substr(prefix.size());
-  }
-  std::map<std::string, std::string> kv;
-  std::istringstream words(last);
-  std::string word;
-  while (words >> word) {
-    const auto eq = word.find('=');
-    if (eq != std::string::npos) kv[word.substr(0, eq)] = word.substr(eq + 1);
-  }
-  return kv;
-}
-
-std::string ReadAll(const std::string& path) {
-  std::ifstream in(path);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
-// Handles LCM messages, `slice_s` at a time, until `done` holds or
-// `seconds` have passed; returns done().
-bool PumpUntil(LcmEndpoint& lcm, const std::function<bool()>& done, double seconds, double slice_s = 0.005) {
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (!done() && std::chrono::steady_clock::now() < deadline) lcm.HandleFor(slice_s);
-  return done();
-}
+using testing::PumpUntil;
+using testing::ReadAll;
+using testing::SummaryLine;
 
 double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();

@@ -5,6 +5,10 @@
 #include <string>
 #include <vector>
 
+#include <csignal>
+#include <pthread.h>
+#include <thread>
+#include <chrono>
 #include <gtest/gtest.h>
 
 #include "heft/transport/lcm_channels.h"
@@ -270,6 +274,31 @@ TEST(LcmEndpoint, HandlerExceptionsAreCountedNotPropagated) {
   ASSERT_TRUE(ep.Publish(lcm_channels::kModeRequest, req));
   EXPECT_NO_THROW(ep.HandleAvailable());
   EXPECT_EQ(ep.counters().handler_errors, 1);
+}
+
+void IgnoreSignal(int) {}
+
+// A stopped and continued process (SIGSTOP, SIGCONT) or any handled signal
+// interrupts LCM's select(): that is "nothing handled", not a failure (the
+// G1 bridge's process test found teleop_gateway exiting on it).
+TEST(LcmEndpoint, ASignalDuringTheWaitIsNotAnError) {
+  struct sigaction action {};
+  action.sa_handler = IgnoreSignal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = 0;  // no SA_RESTART: select() returns EINTR
+  struct sigaction previous {};
+  ASSERT_EQ(sigaction(SIGUSR1, &action, &previous), 0);
+  LcmEndpoint ep("memq://");
+  const pthread_t waiter = pthread_self();
+  std::thread poker([waiter] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    pthread_kill(waiter, SIGUSR1);
+  });
+  int rc = -1;
+  EXPECT_NO_THROW(rc = ep.HandleFor(2.0));
+  EXPECT_EQ(rc, 0);
+  poker.join();
+  sigaction(SIGUSR1, &previous, nullptr);
 }
 
 TEST(LcmEndpoint, BadUrlThrowsNamingIt) {
