@@ -345,10 +345,20 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
     robot_dds.peers = {"127.0.0.1"};
     robot_dds.reader_depth = 64;
     std::unique_ptr<unitree::LowLevelEndpoint> robot_writer, robot_reader;
+    // One bridge for both live runs (a bridge that starts with a run would
+    // leave the gateway's first states stale).
+    cluster::ChildProcess bridge;
     if (unitree_dds) {
       std::ofstream(bridge_config) << "robot: \"g1\"\ninterface: \"lo\"\npeers: \"127.0.0.1\"\nallow_multicast: false\n";
       robot_writer = std::make_unique<unitree::LowLevelEndpoint>(robot_dds, unitree::LowLevelRole::kRobot);
       robot_reader = std::make_unique<unitree::LowLevelEndpoint>(robot_dds, unitree::LowLevelRole::kRobot);
+      bridge = cluster::ChildProcess::Spawn({cluster::ServiceBinary("g1_bridge"), "--config", bridge_config},
+                                            bridge_config + ".log");
+      const auto deadline = Clock::now() + std::chrono::seconds(20);
+      while ((robot_reader->matched_writers() < 1 || robot_writer->matched_readers() < 1) && Clock::now() < deadline) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      if (robot_reader->matched_writers() < 1) ThrowError("g1_bridge did not come up: see {}.log", bridge_config);
     }
     auto run_live = [&](double prefetch_lead_us) {
       {
@@ -368,13 +378,8 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       GatewayRunSummary summary;
       std::thread gateway([&] { summary = RunGateway(gw, gw_lcm, ro, gateway_stop); });
       std::atomic<bool> bridge_stop{false};
-      cluster::ChildProcess bridge;
       std::thread lowcmd_receiver;
       if (unitree_dds) {
-        bridge = cluster::ChildProcess::Spawn(
-            {cluster::ServiceBinary("g1_bridge"), "--config", bridge_config, "--duration",
-             std::to_string(o.seconds + 3.5)},
-            bridge_config + ".log");
         lowcmd_receiver = std::thread([&] {
           std::vector<unitree::LowCmd> cmds;
           while (!bridge_stop) {
@@ -422,7 +427,6 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       }
       gateway.join();
       if (unitree_dds) {
-        bridge.Wait(10);
         bridge_stop = true;
         lowcmd_receiver.join();
       }
@@ -463,7 +467,9 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
       bridge_p50 = Quantile(bridge_us, 0.5);
       bridge_p99 = Quantile(bridge_us, 0.99);
       lowcmd_frames = static_cast<int64_t>(vr_lowcmd_us.size());
+      bridge.Stop(5);
       std::filesystem::remove(bridge_config);
+      std::filesystem::remove(bridge_config + ".log");
     }
     wire_p50 = Quantile(wire, 0.5);
     wire_p99 = Quantile(wire, 0.99);
