@@ -1,4 +1,5 @@
 #include "apps/heft/bench_teleop.h"
+#include "apps/heft/bench_teleop_soak.h"
 
 #include <sched.h>
 #include <unistd.h>
@@ -150,6 +151,10 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   const bool unitree_dds = o.interface == "unitree";
   if (!unitree_dds && o.interface != "lcm") ThrowError("--interface '{}': expected lcm or unitree", o.interface);
   if (unitree_dds && o.robot != "g1") ThrowError("--interface unitree: the G1 bridge needs --robot g1");
+  if (o.soak_minutes > 0) {
+    if (!netns) ThrowError("--soak-minutes: needs a network namespace of its own ({})", no_netns);
+    return TeleopSoak(o);
+  }
 
   auto robot = RobotModel::Load(SourcePath("configs/robots/" + o.robot + ".textproto"));
   const config::EnvConfig env = LoadEnvConfig(SourcePath("configs/env/" + o.robot + "_tracking.textproto"));
@@ -450,12 +455,14 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
         if (!unitree_dds) continue;
         // The first LowCmd_ after that command that carries its targets.
         const auto& q = cmd_q[static_cast<size_t>(it - cmd_arrived.begin())];
-        for (size_t k = static_cast<size_t>(std::lower_bound(lowcmd_arrived.begin(), lowcmd_arrived.end(), *it) -
+        // From the VR frame on: the bridge's forward may reach the robot
+        // side before this process's LCM thread stamps the command.
+        for (size_t k = static_cast<size_t>(std::lower_bound(lowcmd_arrived.begin(), lowcmd_arrived.end(), s) -
                                             lowcmd_arrived.begin());
              k < lowcmd_arrived.size(); ++k) {
           if (lowcmd_q[k] == q) {
             vr_lowcmd_us.push_back(Us(s, lowcmd_arrived[k]));
-            bridge_us.push_back(Us(*it, lowcmd_arrived[k]));
+            bridge_us.push_back(std::max(0.0, Us(*it, lowcmd_arrived[k])));
             break;
           }
         }

@@ -15,12 +15,14 @@
 //      benchmark's own network namespace; memq:// when it cannot make one),
 //      against LCM's own one-way latency for a command-sized message;
 //   3. tick jitter of the 50 Hz loop.
-// With --interface unitree (G1 only) part 2 runs the G1 bridge in process
-// (heft/robot_io) and the robot on Unitree DDS (rt/lowstate in, rt/lowcmd
-// out, on lo): the VR frame to the LowCmd_ on rt/lowcmd is reported next to
+// With --interface unitree (G1 only) part 2 runs g1_bridge as its own
+// process and the robot on Unitree DDS here (rt/lowstate out, rt/lowcmd
+// in, on lo): the VR frame to the LowCmd_ at the robot is reported next to
 // the VR frame to the gateway's command on LCM, measured in the same run.
+// --soak-minutes: only the fault soak (bench_teleop_soak.h).
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 namespace heft::cli {
@@ -35,6 +37,9 @@ struct BenchTeleopOptions {
   std::string error_policy;
   int error_observations = 10000;
   std::string interface = "lcm";  // or "unitree" (G1)
+  // > 0: only the fault soak (bench_teleop_soak.h), this many minutes.
+  double soak_minutes = 0;
+  uint64_t seed = 1;
 };
 // `argv0` and `args` re-run the benchmark inside `unshare -n` for part 2.
 int BenchTeleop(const BenchTeleopOptions& options, int argc, char** argv);

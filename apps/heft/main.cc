@@ -156,6 +156,10 @@ int main(int argc, char** argv) {
   auto* bench_teleop_cmd = bench->add_subcommand(
       "teleop", "Gateway compute per tick (paper-size student) vs bare inference; VR->command over LCM; jitter");
   bench_teleop_cmd->add_option("--robot", bench_teleop.robot, "l7 or g1")->capture_default_str();
+  bench_teleop_cmd->add_option("--soak-minutes", bench_teleop.soak_minutes,
+                               "Only the fault soak: the gateway against heft robot sim under seeded faults")
+      ->capture_default_str();
+  bench_teleop_cmd->add_option("--seed", bench_teleop.seed, "The soak's fault schedule")->capture_default_str();
   bench_teleop_cmd->add_option("--interface", bench_teleop.interface,
                                "lcm, or unitree: the G1 bridge and the robot's rt/lowcmd over DDS (G1)")
       ->capture_default_str();

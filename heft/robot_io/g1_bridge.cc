@@ -6,7 +6,6 @@
 #include <fmt/format.h>
 
 #include "heft/common/error.h"
-#include "heft/common/text_proto.h"
 
 namespace heft {
 namespace {
@@ -70,21 +69,15 @@ void ValidateG1BridgeConfig(const config::G1BridgeConfig& c, const std::string& 
   }
 }
 
-config::G1BridgeConfig LoadG1BridgeConfig(const std::string& path) {
-  auto c = LoadTextProto<config::G1BridgeConfig>(path);
-  ValidateG1BridgeConfig(c, path);
-  return c;
-}
-
 std::string G1BridgeCounters::Describe() const {
   return fmt::format(
       "commands_received={} commands_accepted={} commands_rejected_crc={} commands_rejected_age={} "
       "commands_rejected_invalid={} commands_rejected_stale={} lowcmd_made={} lowcmd_damping={} watchdog_events={} "
-      "states_received={} "
+      "state_damping_events={} states_received={} "
       "states_published={} states_rejected_crc={} states_rejected_invalid={} states_rejected_tick={} "
       "states_rejected_motors={} state_timeouts={}",
       commands_received, commands_accepted, commands_rejected_crc, commands_rejected_age, commands_rejected_invalid,
-      commands_rejected_stale, lowcmd_made, lowcmd_damping, watchdog_events, states_received, states_published, states_rejected_crc,
+      commands_rejected_stale, lowcmd_made, lowcmd_damping, watchdog_events, state_damping_events, states_received, states_published, states_rejected_crc,
       states_rejected_invalid, states_rejected_tick, states_rejected_motors, state_timeouts);
 }
 
@@ -143,7 +136,9 @@ std::string G1Bridge::OnCommand(const heft_lcm::robot_command_t& cmd, int64_t no
   ++counters_.commands_accepted;
   command_ = cmd;
   have_command_ = true;
-  command_ns_ = now_ns;
+  // Its 50 ms run from its stamp, not from its arrival: a command that
+  // arrives 30 ms old is followed for 20 ms more.
+  command_ns_ = now_ns - std::max<int64_t>(0, static_cast<int64_t>(std::llround(age_ms * 1e6)));
   return "";
 }
 
@@ -189,8 +184,9 @@ std::string G1Bridge::OnLowState(const unitree::LowState& state, int64_t now_ns,
     }
   }
   // A tick that does not advance is a stale or repeated state; after a
-  // state time-out a lower tick is a restarted robot.
-  if (state_live(now_ns) && state.tick <= last_tick_) {
+  // state time-out a lower tick is a restarted robot (the same tick again
+  // never is: a frozen robot replaying its last state).
+  if (have_state_ && (state.tick == last_tick_ || (state_live(now_ns) && state.tick < last_tick_))) {
     ++counters_.states_rejected_tick;
     return fmt::format("LowState_ tick {}: not after tick {}", state.tick, last_tick_);
   }
@@ -237,8 +233,10 @@ std::optional<unitree::LowCmd> G1Bridge::NextLowCmd(int64_t now_ns) {
   if (!have_command_ || !have_state_) return std::nullopt;
   // The gateway's stale-state rule, repeated: no position command to a
   // robot whose state has stopped.
-  const bool live = command_live(now_ns) && state_live(now_ns);
-  if (was_live_ && !live) ++counters_.watchdog_events;
+  const bool command_fresh = command_live(now_ns), state_fresh = state_live(now_ns);
+  const bool live = command_fresh && state_fresh;
+  if (was_live_ && !command_fresh) ++counters_.watchdog_events;
+  if (was_live_ && command_fresh && !state_fresh) ++counters_.state_damping_events;
   was_live_ = live;
   unitree::LowCmd cmd;
   cmd.mode_pr = static_cast<uint8_t>(config_.mode_pr());
@@ -264,7 +262,6 @@ std::optional<unitree::LowCmd> G1Bridge::NextLowCmd(int64_t now_ns) {
   unitree::Seal(&cmd);
   ++counters_.lowcmd_made;
   if (!live) ++counters_.lowcmd_damping;
-  last_lowcmd_ = cmd;
   return cmd;
 }
 

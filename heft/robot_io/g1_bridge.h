@@ -57,9 +57,6 @@ void CheckG1MotorOrder(const RobotModel& robot, const std::string& source);
 // value (no interface, mode_pr not 0/1, non-positive rates or time-outs).
 void ValidateG1BridgeConfig(const config::G1BridgeConfig& config, const std::string& source);
 
-// The G1BridgeConfig text proto at `path`, validated.
-config::G1BridgeConfig LoadG1BridgeConfig(const std::string& path);
-
 struct G1BridgeCounters {
   int64_t commands_received = 0;
   int64_t commands_accepted = 0;
@@ -69,7 +66,8 @@ struct G1BridgeCounters {
   int64_t commands_rejected_stale = 0;    // seq not after the live command's
   int64_t lowcmd_made = 0;                // every LowCmd_ NextLowCmd returned
   int64_t lowcmd_damping = 0;             // of them, damping
-  int64_t watchdog_events = 0;            // a followed command went stale
+  int64_t watchdog_events = 0;            // a followed command went stale: damping
+  int64_t state_damping_events = 0;       // the robot's state went stale under a live command: damping
   int64_t states_received = 0;
   int64_t states_published = 0;
   int64_t states_rejected_crc = 0;
@@ -112,8 +110,6 @@ class G1Bridge {
   bool state_live(int64_t now_ns) const;
   const G1BridgeCounters& counters() const { return counters_; }
   const config::G1BridgeConfig& config() const { return config_; }
-  // The last LowCmd_ NextLowCmd returned (what a dry run prints).
-  const unitree::LowCmd& last_lowcmd() const { return last_lowcmd_; }
 
  private:
   std::shared_ptr<const RobotModel> robot_;
@@ -127,7 +123,6 @@ class G1Bridge {
   int64_t state_ns_ = 0;
   uint32_t last_tick_ = 0;
   uint8_t mode_machine_ = 0;
-  unitree::LowCmd last_lowcmd_;
 };
 
 // Human-readable lines for one LowCmd_ (a dry run's print): mode_pr,

@@ -13,34 +13,18 @@
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/monotonic_clock.h"
+#include "heft/common/rate_limited_log.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
 #include "heft/transport/unitree_dds.h"
 
 namespace heft {
-namespace {
-
-// At most one log line per second per kind, with the count in between.
-class RateLimitedLog {
- public:
-  void Log(const std::string& what, int64_t now_ns) {
-    ++suppressed_;
-    if (last_ns_ != 0 && now_ns - last_ns_ < 1000000000) return;
-    GetLogger("g1_bridge")->warn("{} ({} like this since the last report)", what, suppressed_);
-    suppressed_ = 0;
-    last_ns_ = now_ns;
-  }
-
- private:
-  int64_t last_ns_ = 0;
-  int64_t suppressed_ = 0;
-};
-
-}  // namespace
-
 std::string G1BridgeRunSummary::Describe() const {
-  return fmt::format("{} lowcmd_written={} write_failures={} wall_s={:.3f} dry_run_prints={}", counters.Describe(),
-                     lowcmd_written, write_failures, wall_s, dry_run_prints);
+  return fmt::format(
+      "{} lowcmd_written={} write_failures={} state_publish_failures={} commands_undecodable={} handler_errors={} "
+      "wall_s={:.3f} dry_run_prints={}",
+      counters.Describe(), lowcmd_written, write_failures, state_publish_failures, commands_undecodable,
+      handler_errors, wall_s, dry_run_prints);
 }
 
 G1BridgeRunSummary RunG1Bridge(G1Bridge& bridge, const G1BridgeRunOptions& options, const std::atomic<bool>& stop) {
@@ -65,6 +49,9 @@ G1BridgeRunSummary RunG1Bridge(G1Bridge& bridge, const G1BridgeRunOptions& optio
   // One rate limit per kind of rejection, so a flood of one kind never
   // hides another (the kind is the counter the rejection moved).
   std::map<const int64_t*, RateLimitedLog> rejection_logs;
+  auto rejection_log = [&](const int64_t* kind) -> RateLimitedLog& {
+    return rejection_logs.try_emplace(kind, "g1_bridge").first->second;
+  };
   auto log_rejection = [&](const G1BridgeCounters& before, const std::string& why, int64_t now) {
     const G1BridgeCounters& after = bridge.counters();
     for (const auto& [b, a] : {std::pair{&before.commands_rejected_crc, &after.commands_rejected_crc},
@@ -76,18 +63,19 @@ G1BridgeRunSummary RunG1Bridge(G1Bridge& bridge, const G1BridgeRunOptions& optio
                               std::pair{&before.states_rejected_tick, &after.states_rejected_tick},
                               std::pair{&before.states_rejected_motors, &after.states_rejected_motors}}) {
       if (*a != *b) {
-        rejection_logs[a].Log("dropped " + why, now);
+        rejection_log(a).Log("dropped " + why, now);
         return;
       }
     }
-    rejection_logs[nullptr].Log("dropped " + why, now);
+    rejection_log(nullptr).Log("dropped " + why, now);
   };
-  RateLimitedLog watchdog_log, timeout_log, write_log;
+  RateLimitedLog watchdog_log{"g1_bridge"}, state_damping_log{"g1_bridge"}, timeout_log{"g1_bridge"},
+      write_log{"g1_bridge"}, publish_log{"g1_bridge"};
   const int64_t period_ns = static_cast<int64_t>(1e9 / c.send_hz());
   const int64_t start = MonotonicNowNs();
   const int64_t end = options.duration_s > 0 ? start + static_cast<int64_t>(options.duration_s * 1e9) : -1;
   int64_t next_send = start, next_print = start;
-  int64_t watchdog_seen = 0, timeouts_seen = 0;
+  int64_t watchdog_seen = 0, state_damping_seen = 0, timeouts_seen = 0;
   bool was_live = false;
 
   auto send = [&](int64_t now) {
@@ -154,7 +142,10 @@ G1BridgeRunSummary RunG1Bridge(G1Bridge& bridge, const G1BridgeRunOptions& optio
         log_rejection(before, why, now);
         continue;
       }
-      lcm.Publish(lcm_channels::kRobotState, out);
+      if (!lcm.Publish(lcm_channels::kRobotState, out)) {
+        ++summary.state_publish_failures;
+        publish_log.Log(fmt::format("LCM refused robot_state_t tick {}", out.tick), now);
+      }
     }
     bridge.CheckStateTimeout(now);
     if (now >= next_send) send(now);
@@ -165,12 +156,20 @@ G1BridgeRunSummary RunG1Bridge(G1Bridge& bridge, const G1BridgeRunOptions& optio
       watchdog_seen = bridge.counters().watchdog_events;
       watchdog_log.Log(fmt::format("no valid command for {:.0f} ms: sending damping", c.command_timeout_ms()), now);
     }
+    if (bridge.counters().state_damping_events > state_damping_seen) {
+      state_damping_seen = bridge.counters().state_damping_events;
+      state_damping_log.Log(fmt::format("no valid {} for {:.0f} ms: sending damping", c.lowstate_topic(),
+                                        c.state_timeout_ms()),
+                            now);
+    }
     if (bridge.counters().state_timeouts > timeouts_seen) {
       timeouts_seen = bridge.counters().state_timeouts;
       timeout_log.Log(fmt::format("no valid {} for {:.0f} ms", c.lowstate_topic(), c.state_timeout_ms()), now);
     }
   }
   summary.counters = bridge.counters();
+  summary.commands_undecodable = lcm.counters().decode_failures;
+  summary.handler_errors = lcm.counters().handler_errors;
   summary.wall_s = (MonotonicNowNs() - start) * 1e-9;
   return summary;
 }

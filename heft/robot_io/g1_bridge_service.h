@@ -24,6 +24,9 @@ struct G1BridgeRunSummary {
   double wall_s = 0;
   int64_t lowcmd_written = 0;  // handed to DDS (none in a dry run)
   int64_t write_failures = 0;  // Cyclone refused a write (counted, logged, served on)
+  int64_t state_publish_failures = 0;  // LCM refused a robot_state_t
+  int64_t commands_undecodable = 0;    // bytes on the command channel that were no robot_command_t
+  int64_t handler_errors = 0;          // LCM handlers that threw (the message dropped)
   int64_t dry_run_prints = 0;
   std::string Describe() const;
 };

@@ -10,6 +10,7 @@
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/monotonic_clock.h"
+#include "heft/common/rate_limited_log.h"
 #include "heft/robot/robot_state.h"
 #include "heft/transport/lcm_channels.h"
 #include "heft/transport/lcm_endpoint.h"
@@ -25,22 +26,6 @@ constexpr double kBandKpPerKg = 150.0;   // N/m per kg
 constexpr double kBandKdPerKg = 20.0;    // N*s/m per kg
 constexpr double kBandKpRot = 2000.0;    // N*m/rad
 constexpr double kBandKdRot = 200.0;     // N*m*s/rad
-
-// Logs at most once per second per message kind, with the count in between.
-class RateLimitedLog {
- public:
-  void Log(const std::string& what, int64_t now_ns) {
-    ++suppressed_;
-    if (now_ns - last_ns_ < 1000000000 && last_ns_ != 0) return;
-    GetLogger("robot_sim")->warn("{} ({} like this since the last report)", what, suppressed_);
-    suppressed_ = 0;
-    last_ns_ = now_ns;
-  }
-
- private:
-  int64_t last_ns_ = 0;
-  int64_t suppressed_ = 0;
-};
 
 class SimRobot {
  public:
@@ -200,6 +185,11 @@ class SimRobot {
         continue;
       }
       if (all_damping) ++summary_.lowcmd_damping;
+      // The onset of damping, stamped: an e-stop's arrival at the robot.
+      if (all_damping && applied_pd_) {
+        GetLogger("robot_sim")->info("damping LowCmd_ applied at realtime_us={} (after a PD one)", RealtimeNowUs());
+      }
+      applied_pd_ = !all_damping;
       Accept(cmd);
     }
   }
@@ -380,6 +370,7 @@ class SimRobot {
   std::unique_ptr<unitree::LowLevelEndpoint> unitree_;
   std::vector<unitree::LowCmd> lowcmds_;
   int64_t lowcmd_seq_ = 0;  // LowCmd_ has no seq: the order DDS delivers
+  bool applied_pd_ = false;  // the last applied LowCmd_ had some kp > 0
   mjModel* model_ = nullptr;
   mjData* data_ = nullptr;
   std::vector<double> nominal_damping_, tau_;
@@ -391,7 +382,7 @@ class SimRobot {
   int64_t last_command_ns_ = 0, now_ns_ = 0;
   heft_lcm::robot_state_t state_;
   heft_lcm::sim_truth_t truth_;
-  RateLimitedLog crc_log_, nj_log_, invalid_log_, stale_log_;
+  RateLimitedLog crc_log_{"robot_sim"}, nj_log_{"robot_sim"}, invalid_log_{"robot_sim"}, stale_log_{"robot_sim"};
   SimRobotSummary summary_;
 };
 

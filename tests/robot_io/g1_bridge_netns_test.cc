@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -190,10 +191,11 @@ TEST_F(G1BridgeNetns, TheGatewayDrivesTheSimulatedG1ThroughTheBridgeAndEveryFaul
   }
   const double held_ms = (wire.commands[first_damping].first - wire.commands[first_of_last].first) * 1e-6;
   std::printf("stale gateway: its last command was re-sent for %.1f ms, then damping (time-out 50 ms)\n", held_ms);
-  // Not before 50 ms (less a send period, as the first LowCmd_ went out up
-  // to 2 ms after the command arrived only if the loop was busy), and
-  // within 50 ms plus a send period plus a margin for a loaded machine.
-  EXPECT_GE(held_ms, 48.0) << "the bridge damped before the command's time-out";
+  // The 50 ms run from the command's stamp, so the first LowCmd_ that
+  // carried it went out its LCM transit later: not much before 50 ms (a
+  // 15 ms transit allowed on a loaded machine), and within 50 ms plus a
+  // send period plus a margin.
+  EXPECT_GE(held_ms, 35.0) << "the bridge damped long before the command's time-out";
   EXPECT_LT(held_ms, 50.0 + 2.0 + 250.0) << "the bridge's watchdog was late";
   // Once it runs again, the bridge follows it again.
   wire.commands.clear();
@@ -244,7 +246,25 @@ TEST_F(G1BridgeNetns, TheGatewayDrivesTheSimulatedG1ThroughTheBridgeAndEveryFaul
       break;
     }
   }
-  std::printf("e-stop -> first damping LowCmd_ on rt/lowcmd: %.2f ms\n", estop_ms);
+  // And at the sim: its log stamps the first damping LowCmd_ it applies
+  // after a PD one (CLOCK_REALTIME).
+  double sim_estop_ms = -1;
+  Pump(lcm, wire, [&] {
+    const std::string log = ReadAll(sim.log_path());
+    for (size_t p = log.find("damping LowCmd_ applied at realtime_us="); p != std::string::npos;
+         p = log.find("damping LowCmd_ applied at realtime_us=", p + 1)) {
+      const int64_t us = std::stoll(log.substr(p + std::strlen("damping LowCmd_ applied at realtime_us=")));
+      if (us * 1000 >= sent_ns) {
+        sim_estop_ms = (us * 1000 - sent_ns) * 1e-6;
+        return true;
+      }
+    }
+    return false;
+  }, 3.0);
+  std::printf("e-stop -> first damping LowCmd_ on rt/lowcmd: %.2f ms; applied by the sim: %.2f ms\n", estop_ms,
+              sim_estop_ms);
+  ASSERT_GE(sim_estop_ms, 0) << "the sim never applied the e-stop's damping\n" << ReadAll(sim.log_path());
+  EXPECT_LT(sim_estop_ms, 20.0 + 250.0) << "one tick, plus the margin of a loaded machine";
   // One tick is 20 ms; across four processes on a loaded 2-core machine a
   // process can stall for a few hundred ms, so the bound is a margin (the
   // gateway's answer is tested to the tick in gateway_test.cc).
@@ -394,7 +414,7 @@ TEST_F(G1BridgeNetns, BadLowStatesAreDroppedAndNothingReachesLowCmdNorInADryRun)
     EXPECT_NE(log.find("has 29 motors"), std::string::npos) << log;
     if (dry_run) {
       EXPECT_NE(log.find("dry run, would send: LowCmd_"), std::string::npos) << log;
-      EXPECT_NE(b["dry_run_prints"], "0") << log;
+      EXPECT_GT(Int(b, "dry_run_prints"), 0) << log;
     }
   }
 }

@@ -219,6 +219,8 @@ TEST_F(G1BridgeLogic, ACommandOlderThanTheTimeOutIsReplacedByDampingToTheNanosec
   ASSERT_EQ(Deliver(bridge, Command(*robot, 3, 90 * kMs), 90 * kMs), "");
   EXPECT_GT(bridge.NextLowCmd(90 * kMs)->motor_cmd[0].kp, 0.0f);
   EXPECT_EQ(bridge.NextLowCmd(91 * kMs)->motor_cmd[0].kp, 0.0f);
+  EXPECT_EQ(bridge.counters().state_damping_events, 1) << "counted as the state's loss, not the command's";
+  EXPECT_EQ(bridge.counters().watchdog_events, 1);
 }
 
 TEST_F(G1BridgeLogic, ACommandThatWaitedInAQueuePastTheTimeOutIsNotFollowed) {
@@ -234,6 +236,9 @@ TEST_F(G1BridgeLogic, ACommandThatWaitedInAQueuePastTheTimeOutIsNotFollowed) {
   EXPECT_FALSE(bridge.NextLowCmd(100 * kMs).has_value());
   EXPECT_EQ(bridge.counters().commands_rejected_age, 2);
   EXPECT_EQ(bridge.OnCommand(Command(*robot, 3, 51 * kMs), 100 * kMs, 100 * 1000), "") << "49 ms old is fresh";
+  // ... for 1 ms more: its 50 ms run from its stamp.
+  EXPECT_GT(bridge.NextLowCmd(101 * kMs)->motor_cmd[0].kp, 0.0f);
+  EXPECT_EQ(bridge.NextLowCmd(101 * kMs + 1)->motor_cmd[0].kp, 0.0f);
 }
 
 TEST_F(G1BridgeLogic, AnEStopIsForwardedEvenWithAJointPastItsRange) {
@@ -321,15 +326,19 @@ TEST_F(G1BridgeLogic, PublishesNoStateFromABadCrcANanAStaleTickOrAnotherRobotsMo
   bridge.CheckStateTimeout(52 * kMs);
   EXPECT_EQ(bridge.counters().state_timeouts, 1);
   EXPECT_EQ(bridge.OnLowState(SealedState(2), 60 * kMs, 0, &out), "");
+  // The same tick again is never a restart, even after a time-out (a
+  // frozen robot replaying its last state).
+  EXPECT_NE(bridge.OnLowState(SealedState(2), 200 * kMs, 0, &out).find("not after tick 2"), std::string::npos);
+  EXPECT_EQ(bridge.OnLowState(SealedState(3), 200 * kMs, 0, &out), "");
   // Finite but out of range (a quaternion that is not unit): dropped, and
   // it does not keep the state live.
   LowState tilted = VectorLowState();
-  tilted.tick = 4;
+  tilted.tick = 5;
   tilted.imu_state.quaternion = {0.5f, 0, 0, 0};
   unitree::Seal(&tilted);
-  EXPECT_NE(bridge.OnLowState(tilted, 100 * kMs, 0, &out).find("imu_quat"), std::string::npos);
-  EXPECT_TRUE(bridge.state_live(110 * kMs)) << "the state of 60 ms is live until 110 ms";
-  EXPECT_FALSE(bridge.state_live(111 * kMs)) << "the dropped state of 100 ms did not refresh it";
+  EXPECT_NE(bridge.OnLowState(tilted, 240 * kMs, 0, &out).find("imu_quat"), std::string::npos);
+  EXPECT_TRUE(bridge.state_live(250 * kMs)) << "the state of 200 ms is live until 250 ms";
+  EXPECT_FALSE(bridge.state_live(251 * kMs)) << "the dropped state of 240 ms did not refresh it";
 }
 
 TEST(UnitreeDds, LowCmdAndLowStateCrossLoopbackFieldForField) {
