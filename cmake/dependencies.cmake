@@ -24,6 +24,9 @@ foreach(_dir IN LISTS _mj_includes)
 endforeach()
 set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_mj_kept}")
 
+# libxml2: heft robot import rewrites MuJoCo 3.x MJCF (heft/robot only).
+find_package(LibXml2 REQUIRED)
+
 find_package(zstd REQUIRED)
 find_package(ZLIB REQUIRED)
 # Debian's libzip CMake package also imports the zipcmp/zipmerge tools,

@@ -1,7 +1,8 @@
 # Unit and integration tests, mirroring heft/.
 heft_test(NAME common_tests SOURCES common/text_proto_test.cc common/thread_pool_test.cc common/rng_test.cc
   DEPS heft::common heft::proto)
-heft_test(NAME robot_tests SOURCES robot/robot_model_test.cc robot/standing_test.cc DEPS heft::motion heft::robot)
+heft_test(NAME robot_tests SOURCES robot/robot_model_test.cc robot/standing_test.cc robot/mjcf_import_test.cc
+  DEPS heft::motion heft::robot)
 heft_test(NAME motion_tests SOURCES motion/bvh_test.cc motion/retarget_test.cc motion/npz_test.cc
   motion/csv_import_test.cc motion/vr_reconstruction_test.cc motion/procedural_test.cc motion/splits_test.cc
   motion/motion_library_test.cc DEPS heft::motion)

@@ -311,7 +311,7 @@ int main(int argc, char** argv) {
   export_cmd->add_option("--out", export_out, "Output .npz")->required();
 
   // heft robot sim, heft vr replay: the robot and the VR rig over LCM.
-  auto* robot = app.add_subcommand("robot", "The robot over LCM (simulated)");
+  auto* robot = app.add_subcommand("robot", "The robot over LCM (simulated), and importing a robot's MJCF");
   robot->require_subcommand(1);
   heft::cli::RobotSimOptions robot_sim;
   auto* robot_sim_cmd = robot->add_subcommand(
@@ -335,6 +335,12 @@ int main(int argc, char** argv) {
   robot_sim_cmd->add_option("--dds-peer", robot_sim.dds_peers, "--interface unitree: unicast peer (repeatable)");
   robot_sim_cmd->add_option("--mode-machine", robot_sim.mode_machine, "--interface unitree: LowState_.mode_machine")
       ->capture_default_str();
+  std::string import_mjcf, import_out, import_name;
+  auto* robot_import_cmd = robot->add_subcommand(
+      "import", "A MuJoCo 3.x robot MJCF -> an MJCF MuJoCo 2.2.2 loads and a RobotSpec to fill in");
+  robot_import_cmd->add_option("mjcf", import_mjcf, "The robot's MJCF (meshes as STL/OBJ)")->required();
+  robot_import_cmd->add_option("--out", import_out, "Output directory")->required();
+  robot_import_cmd->add_option("--name", import_name, "Robot name (default: the file's stem)");
   auto* vr = app.add_subcommand("vr", "VR streams over LCM");
   vr->require_subcommand(1);
   heft::cli::VrReplayCliOptions vr_replay;
@@ -410,6 +416,7 @@ int main(int argc, char** argv) {
     if (stats_cmd->parsed()) return heft::cli::MotionStats(stats_lib);
     if (inspect_cmd->parsed()) return heft::cli::MotionInspect(inspect_path, inspect_clip, inspect_robot);
     if (robot_sim_cmd->parsed()) return heft::cli::RobotSim(robot_sim);
+    if (robot_import_cmd->parsed()) return heft::cli::RobotImport(import_mjcf, import_out, import_name);
     if (vr_replay_cmd->parsed()) return heft::cli::VrReplay(vr_replay);
     if (teleop_mode_cmd->parsed()) return heft::cli::TeleopMode(teleop_mode);
     if (bench_teleop_cmd->parsed()) return heft::cli::BenchTeleop(bench_teleop, argc, argv);

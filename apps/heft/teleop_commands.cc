@@ -12,6 +12,7 @@
 #include "heft/common/logging.h"
 #include "heft/motion/motion_library.h"
 #include "heft/motion/npz.h"
+#include "heft/robot/mjcf_import.h"
 #include "heft/teleop/sim_robot.h"
 #include "heft/teleop/vr_stream.h"
 #include "heft/transport/lcm_channels.h"
@@ -43,6 +44,13 @@ int RobotSim(const RobotSimOptions& options) {
   const SimRobotSummary summary = RunSimRobot(robot, sim, stop);
   std::printf("robot sim: %s\n", summary.Describe().c_str());
   std::fflush(stdout);
+  return 0;
+}
+
+int RobotImport(const std::string& mjcf, const std::string& out_dir, const std::string& name) {
+  const MjcfImportReport report = ImportMjcf(mjcf, out_dir, name);
+  std::printf("%s", report.Describe().c_str());
+  std::printf("report: %s\n", report.report_out.c_str());
   return 0;
 }
 

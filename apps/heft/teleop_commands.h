@@ -23,6 +23,9 @@ struct RobotSimOptions {
 };
 int RobotSim(const RobotSimOptions& options);
 
+// heft robot import MJCF --out DIR [--name NAME] (heft/robot/mjcf_import.h).
+int RobotImport(const std::string& mjcf, const std::string& out_dir, const std::string& name);
+
 struct VrReplayCliOptions {
   std::string file;
   std::string clip;   // library clip name (default: the first)

@@ -106,6 +106,11 @@ std::shared_ptr<const RobotModel> RobotModel::FromSpec(const config::RobotSpec& 
   robot->spec_path_ = spec_path;
   const std::string& sp = spec_path;
 
+  if (spec.todo_size() > 0) {
+    std::string fields;
+    for (const auto& t : spec.todo()) fields += (fields.empty() ? "" : ", ") + t;
+    ThrowError("{}: field todo: still to fill in: {} (fill each, then delete its todo line)", sp, fields);
+  }
   if (spec.name().empty()) ThrowError("{}: field name: must not be empty", sp);
   if (spec.mjcf().empty()) ThrowError("{}: field mjcf: must name the robot's MJCF file", sp);
   robot->mjcf_path_ = ResolveRelativeTo(spec_path, spec.mjcf());
