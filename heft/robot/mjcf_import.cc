@@ -60,7 +60,7 @@ std::pair<double, double> Range(const std::string& text, const std::string& wher
 }
 
 // The enclosing <default class="..."> of a node inside <default> ("main"
-// for the top one, as MuJoCo names it).
+// for the top one, as MuJoCo names it); "" outside <default>.
 std::string DefaultClassOf(xmlNode* node) {
   for (xmlNode* p = node->parent; p != nullptr && p->type == XML_ELEMENT_NODE; p = p->parent) {
     if (Is(p, "default")) {
@@ -69,6 +69,42 @@ std::string DefaultClassOf(xmlNode* node) {
     }
   }
   return "";
+}
+
+// The default class an element outside <default> takes: its own `class`,
+// else the nearest enclosing body's `childclass`, else "main".
+std::string EffectiveClass(xmlNode* node) {
+  const std::string own = Prop(node, "class");
+  if (!own.empty()) return own;
+  for (xmlNode* p = node->parent; p != nullptr && p->type == XML_ELEMENT_NODE; p = p->parent) {
+    if ((Is(p, "body") || Is(p, "frame") || Is(p, "worldbody")) && !Prop(p, "childclass").empty()) {
+      return Prop(p, "childclass");
+    }
+  }
+  return "main";
+}
+
+// Each default class's parent class (nested <default>s inherit).
+std::map<std::string, std::string> DefaultParents(xmlNode* root) {
+  std::map<std::string, std::string> parent;
+  std::function<void(xmlNode*, const std::string&)> visit = [&](xmlNode* n, const std::string& up) {
+    for (xmlNode* c = n->children; c != nullptr; c = c->next) {
+      if (!Is(c, "default")) continue;
+      const std::string name = Prop(c, "class").empty() ? "main" : Prop(c, "class");
+      parent[name] = up;
+      visit(c, name);
+    }
+  };
+  visit(root, "");
+  return parent;
+}
+
+// Whether `node` lies inside any node of `set`.
+bool InsideAny(xmlNode* node, const std::vector<xmlNode*>& set) {
+  for (xmlNode* p = node->parent; p != nullptr; p = p->parent) {
+    if (std::find(set.begin(), set.end(), p) != set.end()) return true;
+  }
+  return false;
 }
 
 }  // namespace
@@ -92,10 +128,13 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
   const fs::path source = fs::absolute(mjcf_path);
   const std::string name = name_in.empty() ? source.stem().string() : name_in;
   if (name.empty() || name.find_first_of("/\\ ") != std::string::npos) {
-    ThrowError("--name '{}': expected a plain robot name", name);
+    ThrowError("{}: robot name '{}' (--name, or the file's stem): expected a plain name", mjcf_path, name);
   }
-  fs::create_directories(out_dir);
   const fs::path out = fs::absolute(out_dir);
+  if (fs::absolute(out / (name + ".xml")).lexically_normal() == source.lexically_normal()) {
+    ThrowError("{}: --out {} would overwrite the source file: choose another directory or --name", mjcf_path,
+               out_dir);
+  }
   MjcfImportReport report;
   report.mjcf_out = (out / (name + ".xml")).string();
   report.spec_out = (out / (name + ".textproto")).string();
@@ -112,14 +151,13 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
   } guard{doc};
   xmlNode* root = xmlDocGetRootElement(doc);
   if (root == nullptr || Name(root) != "mujoco") ThrowError("{}: the root element is not <mujoco>", mjcf_path);
-  if (xmlNode* child = root->children; child != nullptr) {
-    for (xmlNode* n = child; n != nullptr; n = n->next) {
-      if (Is(n, "include")) {
-        ThrowError("{}: <include file=\"{}\">: includes are not followed; merge the file first", mjcf_path,
-                   Prop(n, "file"));
-      }
+  Walk(root, [&](xmlNode* n) {
+    if (Is(n, "include")) {
+      ThrowError("{}: <include file=\"{}\">: includes are not followed; merge the file first", mjcf_path,
+                 Prop(n, "file"));
     }
-  }
+  });
+  fs::create_directories(out);
 
   // 1. actuatorfrcrange: per joint (explicit, or by the joint's class).
   std::map<std::string, std::pair<double, double>> class_range, joint_range;
@@ -127,7 +165,9 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
   Walk(root, [&](xmlNode* n) {
     if (Is(n, "joint") && HasProp(n, "actuatorfrcrange")) {
       const std::string cls = DefaultClassOf(n);
-      const auto r = Range(Prop(n, "actuatorfrcrange"), mjcf_path + ": <joint> actuatorfrcrange");
+      const auto r = Range(Prop(n, "actuatorfrcrange"),
+                           fmt::format("{}: <joint{}> actuatorfrcrange", mjcf_path,
+                                       cls.empty() ? " name=\"" + Prop(n, "name") + "\"" : " in default class " + cls));
       if (!cls.empty()) {
         class_range[cls] = r;
       } else if (!Prop(n, "name").empty()) {
@@ -135,19 +175,47 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
       }
     }
   });
+  const std::map<std::string, std::string> class_parent = DefaultParents(root);
+  // A class's range, or the nearest ancestor class's.
+  auto range_of_class = [&](std::string cls) -> const std::pair<double, double>* {
+    for (int depth = 0; !cls.empty() && depth < 64; ++depth) {
+      const auto it = class_range.find(cls);
+      if (it != class_range.end()) return &it->second;
+      const auto up = class_parent.find(cls);
+      cls = up == class_parent.end() ? "" : up->second;
+    }
+    return nullptr;
+  };
   Walk(root, [&](xmlNode* n) {
     if (Is(n, "joint") && DefaultClassOf(n).empty() && !Prop(n, "name").empty() &&
         !joint_range.count(Prop(n, "name"))) {
-      const auto it = class_range.find(Prop(n, "class").empty() ? "main" : Prop(n, "class"));
-      if (it != class_range.end()) joint_range[Prop(n, "name")] = it->second;
+      if (const auto* r = range_of_class(EffectiveClass(n))) joint_range[Prop(n, "name")] = *r;
     }
   });
+  // Actuator classes whose defaults give a ctrlrange already.
+  std::map<std::string, bool> class_ctrlrange;
+  Walk(root, [&](xmlNode* n) {
+    if (n->parent != nullptr && Is(n->parent, "default") && HasProp(n, "ctrlrange")) {
+      class_ctrlrange[DefaultClassOf(n)] = true;
+    }
+  });
+  auto class_has_ctrlrange = [&](std::string cls) {
+    for (int depth = 0; !cls.empty() && depth < 64; ++depth) {
+      if (class_ctrlrange.count(cls)) return true;
+      const auto up = class_parent.find(cls);
+      cls = up == class_parent.end() ? "" : up->second;
+    }
+    return false;
+  };
   int ctrlranges = 0;
   Walk(root, [&](xmlNode* n) {
     if (n->parent == nullptr || !Is(n->parent, "actuator")) return;
     const std::string joint = Prop(n, "joint");
     const auto it = joint_range.find(joint);
-    if (joint.empty() || it == joint_range.end() || HasProp(n, "ctrlrange")) return;
+    if (joint.empty() || it == joint_range.end() || HasProp(n, "ctrlrange") ||
+        class_has_ctrlrange(EffectiveClass(n))) {
+      return;
+    }
     SetProp(n, "ctrlrange", fmt::format("{} {}", it->second.first, it->second.second));
     SetProp(n, "ctrllimited", "true");
     ++ctrlranges;
@@ -196,10 +264,16 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
     report.translated.push_back("compiler autolimits=\"true\" written (3.x's default; 2.2.2's is false)");
   }
   const fs::path source_dir = source.parent_path();
-  for (const char* a : {"meshdir", "texturedir", "assetdir"}) {
-    const std::string dir = Prop(compiler, a);
+  // assetdir (3.x) sets both directories; 2.2.2 knows only meshdir and
+  // texturedir, which the output sets relative to itself.
+  const std::string assetdir = Prop(compiler, "assetdir");
+  if (HasProp(compiler, "assetdir")) {
+    UnsetProp(compiler, "assetdir");
+    report.translated.push_back(fmt::format("compiler assetdir '{}' (3.x) -> meshdir and texturedir", assetdir));
+  }
+  for (const char* a : {"meshdir", "texturedir"}) {
+    const std::string dir = HasProp(compiler, a) ? Prop(compiler, a) : assetdir;
     const fs::path abs = dir.empty() ? source_dir : (fs::path(dir).is_absolute() ? fs::path(dir) : source_dir / dir);
-    if (dir.empty() && std::string(a) != "meshdir") continue;
     const std::string rel = fs::relative(abs, out).string();
     SetProp(compiler, a, rel.empty() ? "." : rel);
     report.translated.push_back(fmt::format("compiler {}: '{}' -> '{}' (relative to the output)", a, dir, rel));
@@ -251,6 +325,17 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
     const bool has_elem = std::regex_search(msg, elem, element_name);
     if (std::regex_search(msg, attr, unrecognized_attr) && has_elem) {
       const std::string a = attr[1], e = elem[1];
+      // On what shapes the dynamics or the control (joints, actuators,
+      // bodies, geoms) dropping is not safe: refuse, naming it.
+      static const char* kNeeded[] = {"joint", "freejoint", "body", "geom", "motor", "position", "velocity",
+                                      "general", "inertial", "default"};
+      for (const char* k : kNeeded) {
+        if (e == k) {
+          ThrowError("{}: <{} {}=...>: MuJoCo 2.2.2 does not know this attribute, and heft cannot drop it from a "
+                     "<{}> without changing the robot (translate it by hand)",
+                     mjcf_path, e, a, e);
+        }
+      }
       int count = 0;
       Walk(root, [&](xmlNode* n) {
         if (Is(n, e.c_str()) && HasProp(n, a.c_str())) {
@@ -265,12 +350,21 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
     if (std::regex_search(msg, unrecognized_elem) && has_elem) {
       const std::string e = elem[1];
       Walk(root, [&](xmlNode* n) {
-        if (Is(n, e.c_str())) removed.push_back(n);
+        if (Is(n, e.c_str()) && !InsideAny(n, removed)) removed.push_back(n);
       });
       for (xmlNode* n : removed) {
         if (n->parent != nullptr && Is(n->parent, "actuator")) {
           ThrowError("{}: <actuator><{}>: MuJoCo 2.2.2 has no such actuator, and dropping it would drop a motor "
                      "(rewrite it as <motor>, <position> or <general>)",
+                     mjcf_path, e);
+        }
+        bool holds_elements = false;
+        for (xmlNode* c = n->children; c != nullptr; c = c->next) holds_elements |= c->type == XML_ELEMENT_NODE;
+        bool in_world = false;
+        for (xmlNode* p = n->parent; p != nullptr && p->type == XML_ELEMENT_NODE; p = p->parent) in_world |= Is(p, "worldbody");
+        if (in_world && holds_elements) {
+          ThrowError("{}: <{}> in the worldbody holds other elements (bodies, geoms, ...): MuJoCo 2.2.2 does not "
+                     "know it, and dropping it would drop them (rewrite it by hand)",
                      mjcf_path, e);
         }
       }
@@ -315,6 +409,7 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
   const int key = mj_name2id(m, mjOBJ_KEY, "home");
   const double* qpos = key >= 0 ? m->key_qpos + key * m->nq : m->qpos0;
   bool limits_missing = false;
+  std::vector<std::string> not_motors;
   for (int a = 0; a < m->nu; ++a) {
     if (m->actuator_trntype[a] != mjTRN_JOINT) {
       ThrowError("{}: actuator {} ('{}') does not drive a joint: heft drives joints", mjcf_path, a,
@@ -327,7 +422,14 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
     if (js->name().empty() || js->actuator().empty()) {
       ThrowError("{}: actuator {} or its joint has no name: name both", mjcf_path, a);
     }
-    if (m->actuator_ctrllimited[a]) {
+    // A plain motor (gain 1, no bias, gear 1): its control is the joint
+    // torque, so its ctrlrange is the torque limit.
+    const bool plain_motor = m->actuator_gaintype[a] == mjGAIN_FIXED && m->actuator_gainprm[a * mjNGAIN] == 1 &&
+                             m->actuator_biastype[a] == mjBIAS_NONE && m->actuator_dyntype[a] == mjDYN_NONE &&
+                             m->actuator_gear[6 * a] == 1;
+    if (!plain_motor) {
+      not_motors.push_back(js->actuator());
+    } else if (m->actuator_ctrllimited[a]) {
       js->set_torque_limit_nm(std::max(std::abs(m->actuator_ctrlrange[2 * a]), std::abs(m->actuator_ctrlrange[2 * a + 1])));
     } else {
       limits_missing = true;
@@ -359,6 +461,11 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
   report.todo = {"joints.kp", "joints.kd", "joints.action_scale", "keypoint_bodies", "payload_bodies",
                  "foot_bodies", "termination_keypoints", "standing_root_height_m"};
   if (limits_missing) report.todo.push_back("joints.torque_limit_nm (actuators without ctrlrange)");
+  if (!not_motors.empty()) {
+    std::string list;
+    for (const auto& a : not_motors) list += (list.empty() ? "" : " ") + a;
+    report.todo.push_back("actuators to rewrite as plain <motor>s (heft sends torques; these are not: " + list + ")");
+  }
   if (spec.imu_site().empty()) report.todo.push_back("imu_site (no site named *imu*)");
   if (spec.head_body().empty()) report.todo.push_back("head_body (no body named *head*)");
   report.todo.push_back(key >= 0 ? "joints.default_pos (from keyframe 'home': check it)"
@@ -372,7 +479,9 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
       << TextProtoString(spec);
     if (!f) ThrowError("{}: cannot write the RobotSpec", report.spec_out);
   }
-  std::ofstream(report.report_out) << report.Describe();
+  std::ofstream report_file(report.report_out);
+  report_file << report.Describe();
+  if (!report_file) ThrowError("{}: cannot write the import report", report.report_out);
   return report;
 }
 

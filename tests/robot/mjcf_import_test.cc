@@ -48,8 +48,8 @@ constexpr const char* kMjcf3x = R"(<mujoco model="biped3x">
           <geom type="mesh" mesh="foot" mass="0.5"/>
         </body>
       </body>
-      <body name="right_thigh" pos="0 -0.1 -0.1">
-        <joint name="right_hip" axis="0 1 0" range="-1 1" class="leg"/>
+      <body name="right_thigh" pos="0 -0.1 -0.1" childclass="leg">
+        <joint name="right_hip" axis="0 1 0" range="-1 1"/>
         <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="1"/>
         <body name="right_foot" pos="0 0 -0.3">
           <joint name="right_knee" axis="0 1 0" range="0 2" actuatorfrcrange="-60 60"/>
@@ -102,6 +102,7 @@ TEST(MjcfImport, AMuJoCo3ModelBecomesOne222LoadsAndASpecToFillIn) {
   EXPECT_NEAR(report.total_mass_kg, 5 + 1 + 2 * (1 + 0.5), 1e-9);
   EXPECT_TRUE(Contains(report.translated, "actuatorfrcrange (3.x) on 4 joints"));
   EXPECT_TRUE(Contains(report.translated, "ctrlrange on 3 actuators"));
+  EXPECT_TRUE(Contains(report.translated, "texturedir"));
   EXPECT_TRUE(Contains(report.translated, "autolimits"));
   EXPECT_TRUE(Contains(report.translated, "integrator 'implicitfast' -> 'Euler'"));
   EXPECT_TRUE(Contains(report.translated, "meshdir"));
@@ -133,6 +134,7 @@ TEST(MjcfImport, AMuJoCo3ModelBecomesOne222LoadsAndASpecToFillIn) {
   EXPECT_EQ(spec.joints(0).name(), "left_hip");
   EXPECT_DOUBLE_EQ(spec.joints(0).torque_limit_nm(), 40.0);
   EXPECT_DOUBLE_EQ(spec.joints(1).torque_limit_nm(), 50.0);
+  EXPECT_DOUBLE_EQ(spec.joints(2).torque_limit_nm(), 40.0) << "right hip: its body's childclass";
   EXPECT_DOUBLE_EQ(spec.joints(3).torque_limit_nm(), 60.0) << "right knee: its own actuatorfrcrange";
   EXPECT_DOUBLE_EQ(spec.joints(0).armature(), 0.01);
   EXPECT_DOUBLE_EQ(spec.joints(1).default_pos(), 0.5) << "from keyframe 'home'";
@@ -180,6 +182,21 @@ TEST(MjcfImport, RefusesWhatItCannotMapNamingTheFileAndElement) {
     EXPECT_NE(what.find("biped3x.xml"), std::string::npos) << what;
     EXPECT_NE(what.find("dcmotor"), std::string::npos) << what;
   }
+  // An attribute 2.2.2 lacks on a joint: it shapes the robot, so it is not dropped.
+  std::string gravcomp = kMjcf3x;
+  gravcomp.replace(gravcomp.find("range=\"0 2\" actuatorfrcrange=\"-60 60\" actuatorfrclimited"),
+                   std::string("range=\"0 2\"").size(), "range=\"0 2\" actuatorgravcomp=\"true\"");
+  testing::TempDir dir4;
+  try {
+    ImportMjcf(WriteFixture(dir4, gravcomp), dir4.File("out"));
+    FAIL() << "an unknown joint attribute was dropped";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("<joint actuatorgravcomp=...>"), std::string::npos) << e.what();
+  }
+  // Writing over the source.
+  testing::TempDir dir5;
+  const std::string src5 = WriteFixture(dir5, kMjcf3x);
+  EXPECT_THROW(ImportMjcf(src5, dir5.File("src")), Error);
   // No free joint.
   std::string fixed = kMjcf3x;
   fixed.replace(fixed.find("<freejoint name=\"floating_base\"/>"), std::string("<freejoint name=\"floating_base\"/>").size(), "");
@@ -200,7 +217,12 @@ TEST(MjcfImport, RefusesWhatItCannotMapNamingTheFileAndElement) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("not XML"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(ImportMjcf(dir3.File("missing.xml"), dir3.File("out")), Error);
+  try {
+    ImportMjcf(dir3.File("missing.xml"), dir3.File("out"));
+    FAIL() << "a missing file was imported";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.xml: no such MJCF file"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace
