@@ -152,6 +152,7 @@ int BenchTeleop(const BenchTeleopOptions& o, int argc, char** argv) {
   if (!unitree_dds && o.interface != "lcm") ThrowError("--interface '{}': expected lcm or unitree", o.interface);
   if (unitree_dds && o.robot != "g1") ThrowError("--interface unitree: the G1 bridge needs --robot g1");
   if (o.soak_minutes > 0) {
+    if (unitree_dds) ThrowError("--soak-minutes: runs over LCM only (--interface lcm)");
     if (!netns) ThrowError("--soak-minutes: needs a network namespace of its own ({})", no_netns);
     return TeleopSoak(o);
   }

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -44,9 +45,13 @@ constexpr int64_t kIntruderSeq = 1'000'000'000'000;
 // stalls a process for a few hundred ms now and then).
 constexpr double kLateMarginMs = 250.0;
 
-enum class Fault { kVrDropout, kStateDropout, kNanFrame, kBadCrc, kEStop, kOutOfOrder };
+enum class Fault { kVrDropout, kStateDropout, kNanFrame, kBadCrc, kEStop, kOutOfOrder, kDampingLatch };
+// The injected faults, taken in turn (their parameters drawn from the seed).
 constexpr Fault kFaults[] = {Fault::kVrDropout, Fault::kStateDropout, Fault::kNanFrame,
                              Fault::kBadCrc,    Fault::kEStop,        Fault::kOutOfOrder};
+// Every kind reported, the DAMPING latch included (probed at each recovery).
+constexpr Fault kReported[] = {Fault::kVrDropout, Fault::kStateDropout, Fault::kNanFrame,  Fault::kBadCrc,
+                               Fault::kEStop,     Fault::kOutOfOrder,   Fault::kDampingLatch};
 const char* FaultName(Fault f) {
   switch (f) {
     case Fault::kVrDropout: return "vr_dropout";
@@ -55,12 +60,14 @@ const char* FaultName(Fault f) {
     case Fault::kBadCrc: return "bad_crc_at_robot";
     case Fault::kEStop: return "estop";
     case Fault::kOutOfOrder: return "mode_out_of_order";
+    case Fault::kDampingLatch: return "damping_latch";
   }
   return "?";
 }
 
 struct FaultStats {
   int injected = 0, ok = 0, late = 0, wrong = 0;
+  int disturbed = 0;  // another fault (a stale state on a loaded machine) came in between: not judged
   double worst_ms = 0;  // the slowest response that came
   std::vector<std::string> wrong_examples;
 };
@@ -72,7 +79,10 @@ struct Observed {
   bool have_status = false;
   Clock::time_point last_state{};
   bool have_state = false;
-  double worst_state_gap_ms = 0;  // since the last reset
+  // The sim's own stamps (CLOCK_REALTIME at publish): gaps in them are
+  // the robot's, not this process's scheduling.
+  int64_t last_state_stamp_us = 0;
+  double worst_state_gap_ms = 0;  // since the last reset, from the stamps
   heft_lcm::robot_command_t last_command{};
   std::vector<Clock::time_point> damping_commands;  // since the last reset
   int64_t commands_checked = 0, violations = 0;
@@ -111,14 +121,16 @@ int TeleopSoak(const BenchTeleopOptions& o) {
                                               seen.have_status = true;
                                             });
   sub.Subscribe<heft_lcm::robot_state_t>(lcm_channels::kRobotState,
-                                         [&](const std::string&, const heft_lcm::robot_state_t&) {
+                                         [&](const std::string&, const heft_lcm::robot_state_t& st) {
                                            const auto now = Clock::now();
                                            std::lock_guard<std::mutex> lock(seen.mu);
                                            if (seen.have_state) {
                                              seen.worst_state_gap_ms =
-                                                 std::max(seen.worst_state_gap_ms, Ms(seen.last_state, now));
+                                                 std::max(seen.worst_state_gap_ms,
+                                                          (st.timestamp_us - seen.last_state_stamp_us) / 1000.0);
                                            }
                                            seen.last_state = now;
+                                           seen.last_state_stamp_us = st.timestamp_us;
                                            seen.have_state = true;
                                          });
   auto violation = [&](const std::string& what) {
@@ -144,35 +156,57 @@ int TeleopSoak(const BenchTeleopOptions& o) {
           }
           if (c.tau_ff[j] != 0.0f) violation(fmt::format("command seq {}: tau_ff[{}] = {}", c.seq, j, c.tau_ff[j]));
         }
-        // No PD command on a stale robot state (a tick and this process's
-        // own stall margin past the gateway's limit).
-        const double state_age_ms = seen.have_state ? Ms(seen.last_state, now) : 1e9;
-        if (pd && state_age_ms > tc.stale_state_ms() + tick_ms + kLateMarginMs) {
+        // No PD command on a stale robot state: the command's stamp (the
+        // gateway's CLOCK_REALTIME at its tick) against the newest state's
+        // (the sim's, at publish). Messages reach this socket in order, so
+        // every state the gateway had when it sent this has been seen. One
+        // tick of slack: the gateway checks at its tick.
+        const double state_age_ms =
+            seen.have_state ? (c.timestamp_us - seen.last_state_stamp_us) / 1000.0 : 1e9;
+        if (pd && state_age_ms > tc.stale_state_ms() + tick_ms) {
           violation(fmt::format("command seq {}: PD gains with the robot state {:.0f} ms old", c.seq, state_age_ms));
         }
         if (damping) seen.damping_commands.push_back(now);
       });
-  std::thread receiver([&] {
-    while (!stop) sub.HandleFor(0.002);
-  });
-
   TeleopGateway gateway(tc, robot, env, LoadTeleopPolicy("builtin:reference", *robot, layouts.student));
   GatewayRunOptions run;
   run.status_hz = tc.tick_hz();
   std::atomic<bool> gateway_stop{false};
   GatewayRunSummary summary;
+  std::thread receiver([&] {
+    while (!stop) sub.HandleFor(0.002);
+  });
   std::thread gateway_thread([&] { summary = RunGateway(gateway, gw_lcm, run, gateway_stop); });
+  // Joins both threads on every way out (a throw included).
+  struct Joiner {
+    std::atomic<bool>& a;
+    std::atomic<bool>& b;
+    std::thread& x;
+    std::thread& y;
+    ~Joiner() {
+      a = true;
+      b = true;
+      if (x.joinable()) x.join();
+      if (y.joinable()) y.join();
+    }
+  } joiner{gateway_stop, stop, gateway_thread, receiver};
 
   // The VR rig and the operator.
   Rng rng(o.seed, 17);
   int64_t vr_seq = 0, request_seq = 0, frame = 0, intruder_seq = kIntruderSeq;
-  Clock::time_point vr_paused_until = Clock::now(), next_vr = Clock::now();
+  Clock::time_point vr_paused_until = Clock::now(), next_vr = Clock::now(), last_vr_sent = Clock::now();
+  double vr_gap_ms = 0;  // the longest gap between frames sent, since the last reset
   bool nan_next = false;
   auto pump_vr = [&] {
     const auto now = Clock::now();
+    if (now < vr_paused_until) {
+      next_vr = vr_paused_until;  // resume at the pause's end, not a period later
+      return;
+    }
     if (now < next_vr) return;
     next_vr = now + std::chrono::milliseconds(20);
-    if (now < vr_paused_until) return;
+    vr_gap_ms = std::max(vr_gap_ms, Ms(last_vr_sent, now));
+    last_vr_sent = now;
     auto f = ClipVrFrame(clip, trackers, static_cast<int>(frame++ % clip.num_frames), ++vr_seq, RealtimeNowUs());
     if (nan_next) {
       f.position[0][0] = std::numeric_limits<double>::quiet_NaN();
@@ -181,7 +215,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
     pub.Publish(lcm_channels::kVrFrame, f);
   };
   // Runs the VR rig for `ms`, or until `done` holds; returns done().
-  auto wait = [&](double ms, const std::function<bool()>& done) {
+  auto run_for = [&](double ms, const std::function<bool()>& done) {
     const auto end = Clock::now() + std::chrono::microseconds(static_cast<int64_t>(ms * 1000));
     while (Clock::now() < end) {
       if (done && done()) return true;
@@ -205,24 +239,37 @@ int TeleopSoak(const BenchTeleopOptions& o) {
   };
   auto mode_is = [&](int8_t m) { return [&, m] { return status().mode == m; }; };
   // Operator: from wherever the gateway is, back into POLICY.
-  int engage_failures = 0;
+  int engage_failures = 0, spontaneous_damping = 0;
+  bool damping_expected = false;
+  std::map<Fault, FaultStats> stats;
+  std::function<void(Fault, bool, double, double, const std::string&)> record;
   auto engage = [&] {
     for (int attempt = 0; attempt < 3; ++attempt) {
       const int8_t m = status().mode;
       if (m == Mode::POLICY) return true;
       if (m == Mode::DAMPING) {
+        if (!damping_expected) ++spontaneous_damping;
+        damping_expected = false;
+        // The latch: STANDBY is refused in DAMPING; only PASSIVE leaves it.
+        const heft_lcm::gateway_status_t before = status();
+        request(Mode::STANDBY, false, ++request_seq);
+        run_for(200, nullptr);
+        const heft_lcm::gateway_status_t after = status();
+        const int64_t rejected = after.mode_requests_rejected - before.mode_requests_rejected;
+        record(Fault::kDampingLatch, rejected == 1 && after.mode == Mode::DAMPING, -1, 0,
+               fmt::format("STANDBY requested in DAMPING: {} rejections, mode {}", rejected, after.mode));
         request(Mode::PASSIVE, false, ++request_seq);
-        wait(3000, mode_is(Mode::PASSIVE));
+        run_for(3000, mode_is(Mode::PASSIVE));
       }
       if (status().mode == Mode::PASSIVE) {
         request(Mode::STANDBY, false, ++request_seq);
-        wait(3000, mode_is(Mode::STANDBY));
+        run_for(3000, mode_is(Mode::STANDBY));
       }
       if (status().mode == Mode::STANDBY) {
-        wait(tc.standby_ramp_s() * 1000 + 200, nullptr);
+        run_for(tc.standby_ramp_s() * 1000 + 200, nullptr);
         for (int i = 0; i < 20 && status().mode != Mode::POLICY; ++i) {
           request(Mode::POLICY, false, ++request_seq);
-          wait(500, mode_is(Mode::POLICY));
+          run_for(500, mode_is(Mode::POLICY));
         }
       }
     }
@@ -231,8 +278,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
     return false;
   };
 
-  std::map<Fault, FaultStats> stats;
-  auto record = [&](Fault f, bool ok, double response_ms, double budget_ms, const std::string& why) {
+  record = [&](Fault f, bool ok, double response_ms, double budget_ms, const std::string& why) {
     FaultStats& s = stats[f];
     ++s.injected;
     if (!ok) {
@@ -248,43 +294,64 @@ int TeleopSoak(const BenchTeleopOptions& o) {
     }
   };
 
-  wait(20000, [&] {
+  run_for(20000, [&] {
     std::lock_guard<std::mutex> lock(seen.mu);
     return seen.have_status && seen.have_state;
   });
-  int64_t bad_crc_injected = 0;
+  int64_t bad_crc_injected = 0, estops = 0;
+  size_t next_fault = 0;
   const auto soak_end = Clock::now() + std::chrono::microseconds(static_cast<int64_t>(o.soak_minutes * 60e6));
   while (Clock::now() < soak_end) {
     if (!engage()) {
-      wait(1000, nullptr);
+      run_for(1000, nullptr);
       continue;
     }
-    wait(rng.Uniform(300, 1500), nullptr);  // a fault at a random tick
-    const Fault f = kFaults[std::min<int>(5, static_cast<int>(rng.Uniform(0, 6)))];
+    run_for(rng.Uniform(300, 1500), nullptr);  // a fault at a random tick
+    const Fault f = kFaults[next_fault % 6];
     const heft_lcm::gateway_status_t before = status();
     if (before.mode != Mode::POLICY) continue;
+    ++next_fault;
     const auto t0 = Clock::now();
+    // A stale state in a window (a loaded machine) changes what is due:
+    // such a window is counted as disturbed, not judged.
+    auto disturbed = [&] { return f != Fault::kStateDropout && status().stale_state_events != before.stale_state_events; };
     switch (f) {
       case Fault::kVrDropout: {
-        const double gap = rng.Uniform(50, 500);
+        // Short of the stale limit, past it, and past it plus the hold.
+        const double gap = rng.Uniform(50, 900);
+        vr_gap_ms = 0;
         vr_paused_until = t0 + std::chrono::microseconds(static_cast<int64_t>(gap * 1000));
         double response = -1;
-        wait(gap + 300, [&] {
+        run_for(gap + 300, [&] {
           if (response < 0 && status().stale_vr_events > before.stale_vr_events) response = Ms(t0, Clock::now());
           return false;
         });
+        if (disturbed()) {
+          ++stats[f].disturbed;
+          damping_expected = true;
+          break;
+        }
         const heft_lcm::gateway_status_t after = status();
         const int64_t events = after.stale_vr_events - before.stale_vr_events;
-        // The frame before the gap was up to one VR period old at t0.
-        const bool due = gap > tc.stale_vr_ms() + 2 * tick_ms, none_due = gap + 20 < tc.stale_vr_ms() - tick_ms;
-        const bool ok = (due ? events == 1 : none_due ? events == 0 : events <= 1) && after.mode == Mode::POLICY;
-        record(f, ok, due ? response : -1, tc.stale_vr_ms() + tick_ms,
-               fmt::format("a {:.0f} ms VR gap gave {} stale-VR events, mode {}", gap, events, after.mode));
+        // Judged by the gap between the frames actually sent.
+        const double real = vr_gap_ms, stale = tc.stale_vr_ms(), hold = tc.stale_vr_hold_s() * 1000;
+        const bool standby_due = real > stale + hold + 2 * tick_ms;
+        const bool event_due = real > stale + 2 * tick_ms, none_due = real < stale - tick_ms;
+        const bool policy_due = real < stale + hold - 2 * tick_ms;
+        bool ok = none_due ? events == 0 : event_due ? events == 1 : events <= 1;
+        if (standby_due) {
+          ok &= after.mode == Mode::STANDBY && after.mode_cause.find("stale VR input") != std::string::npos;
+        } else if (policy_due) {
+          ok &= after.mode == Mode::POLICY;
+        }
+        record(f, ok, event_due ? response : -1, stale + tick_ms,
+               fmt::format("a {:.0f} ms VR gap gave {} stale-VR events, mode {} ({})", real, events, after.mode,
+                           after.mode_cause));
         break;
       }
       case Fault::kStateDropout: {
         const bool long_gap = rng.Uniform(0, 1) < 0.5;
-        const double gap = long_gap ? rng.Uniform(120, 300) : rng.Uniform(5, 15);
+        const double gap = long_gap ? rng.Uniform(120, 600) : rng.Uniform(5, 15);
         {
           std::lock_guard<std::mutex> lock(seen.mu);
           seen.worst_state_gap_ms = 0;
@@ -295,9 +362,9 @@ int TeleopSoak(const BenchTeleopOptions& o) {
           return false;
         };
         sim.Signal(SIGSTOP);
-        wait(gap, watch);
+        run_for(gap, watch);
         sim.Signal(SIGCONT);
-        wait(400, watch);
+        run_for(400, watch);
         const heft_lcm::gateway_status_t after = status();
         double seen_gap;
         {
@@ -308,6 +375,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
         // Judged by the gap this process saw, with a band where both are right.
         const bool due = seen_gap > tc.stale_state_ms() + 2 * tick_ms, none_due = seen_gap < tc.stale_state_ms() - tick_ms;
         const bool ok = due ? damped : none_due ? after.mode == Mode::POLICY : true;
+        damping_expected = after.mode == Mode::DAMPING;
         record(f, ok, due ? response : -1, tc.stale_state_ms() + tick_ms,
                fmt::format("the sim stopped {:.0f} ms (a {:.0f} ms state gap seen): mode {} ({})", gap, seen_gap,
                            after.mode, after.mode_cause));
@@ -315,7 +383,12 @@ int TeleopSoak(const BenchTeleopOptions& o) {
       }
       case Fault::kNanFrame: {
         nan_next = true;
-        wait(200, nullptr);
+        run_for(200, nullptr);
+        if (disturbed()) {
+          ++stats[f].disturbed;
+          damping_expected = true;
+          break;
+        }
         const heft_lcm::gateway_status_t after = status();
         const int64_t rejected = after.vr_rejected - before.vr_rejected;
         record(f, rejected == 1 && after.mode == Mode::POLICY, -1, 0,
@@ -334,7 +407,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
           forged.crc ^= 0x40;
           pub.Publish(lcm_channels::kRobotCommand, forged);
           ++bad_crc_injected;
-          wait(4, nullptr);
+          run_for(4, nullptr);
         }
         // Checked at the end against the robot's dropped_crc.
         record(f, true, -1, 0, "");
@@ -347,24 +420,35 @@ int TeleopSoak(const BenchTeleopOptions& o) {
         }
         const auto sent = Clock::now();
         request(Mode::DAMPING, true, ++request_seq);
+        ++estops;
+        damping_expected = true;
         double response = -1;
-        wait(2000, [&] {
+        run_for(2000, [&] {
           std::lock_guard<std::mutex> lock(seen.mu);
           if (!seen.damping_commands.empty()) response = Ms(sent, seen.damping_commands.front());
           return response >= 0;
         });
-        wait(100, nullptr);
+        run_for(100, nullptr);
         record(f, response >= 0 && status().mode == Mode::DAMPING, response, tick_ms,
                fmt::format("an e-stop: damping command after {:.1f} ms, mode {}", response, status().mode));
         break;
       }
+      case Fault::kDampingLatch:  // probed at each recovery, in engage()
+        break;
       case Fault::kOutOfOrder: {
-        request(Mode::STANDBY, false, request_seq);  // a seq already used
-        wait(200, nullptr);
+        // A seq already used (the last one, or an older one).
+        const int64_t used = (next_fault / 6) % 2 == 0 ? request_seq : request_seq - 1;
+        request(Mode::STANDBY, false, used);
+        run_for(200, nullptr);
+        if (disturbed()) {
+          ++stats[f].disturbed;
+          damping_expected = true;
+          break;
+        }
         const heft_lcm::gateway_status_t after = status();
         const int64_t rejected = after.mode_requests_rejected - before.mode_requests_rejected;
         record(f, rejected == 1 && after.mode == Mode::POLICY, -1, 0,
-               fmt::format("a used seq {} gave {} rejections, mode {}", request_seq, rejected, after.mode));
+               fmt::format("a used seq {} gave {} rejections, mode {}", used, rejected, after.mode));
         break;
       }
     }
@@ -372,9 +456,16 @@ int TeleopSoak(const BenchTeleopOptions& o) {
 
   gateway_stop = true;
   gateway_thread.join();
-  wait(200, nullptr);
+  run_for(200, nullptr);
   stop = true;
   receiver.join();
+  // Every e-stop was answered at once (RunGateway's immediate damping
+  // command), not only at the next tick.
+  if (summary.emergency_commands != estops) {
+    FaultStats& s = stats[Fault::kEStop];
+    ++s.wrong;
+    s.wrong_examples.push_back(fmt::format("{} e-stops, {} immediate damping commands", estops, summary.emergency_commands));
+  }
   sim.Signal(SIGTERM);
   sim.Wait(20);
   int64_t dropped_crc = -1, applied = -1;
@@ -400,30 +491,38 @@ int TeleopSoak(const BenchTeleopOptions& o) {
                                            bad_crc_injected, dropped_crc));
   }
 
-  int total = 0, wrong = 0, late = 0;
-  std::printf("%-18s %8s %6s %6s %6s %12s\n", "fault", "injected", "ok", "late", "wrong", "worst_ms");
-  for (Fault f : kFaults) {
+  int total = 0, wrong = 0, late = 0, disturbed_total = 0;
+  std::string per_kind;
+  std::printf("%-18s %8s %6s %6s %6s %9s %12s\n", "fault", "injected", "ok", "late", "wrong", "disturbed",
+              "worst_ms");
+  for (Fault f : kReported) {
     const FaultStats& s = stats[f];
-    std::printf("%-18s %8d %6d %6d %6d %12.1f\n", FaultName(f), s.injected, s.ok, s.late, s.wrong, s.worst_ms);
+    std::printf("%-18s %8d %6d %6d %6d %9d %12.1f\n", FaultName(f), s.injected + s.disturbed, s.ok, s.late, s.wrong,
+                s.disturbed, s.worst_ms);
     for (const auto& e : s.wrong_examples) std::printf("  wrong: %s\n", e.c_str());
-    total += s.injected;
+    total += s.injected + s.disturbed;
     wrong += s.wrong;
     late += s.late;
+    disturbed_total += s.disturbed;
+    per_kind += fmt::format(" {}={}", FaultName(f), s.injected + s.disturbed);
   }
   std::printf("commands checked %lld, violations %lld; the robot applied %lld commands and dropped %lld forged ones "
-              "(%lld injected); engage failures %d; gateway: %s\n",
+              "(%lld injected); engage failures %d, damping nobody asked for %d; gateway: %s\n",
               static_cast<long long>(seen.commands_checked), static_cast<long long>(seen.violations),
               static_cast<long long>(applied), static_cast<long long>(dropped_crc),
-              static_cast<long long>(bad_crc_injected), engage_failures, summary.Describe().c_str());
+              static_cast<long long>(bad_crc_injected), engage_failures, spontaneous_damping, summary.Describe().c_str());
   for (const auto& v : seen.violation_examples) std::printf("  violation: %s\n", v.c_str());
-  std::printf("soak_minutes=%.1f seed=%llu faults=%d wrong=%d late=%d command_violations=%lld commands_checked=%lld "
-              "worst_estop_ms=%.1f worst_stale_state_ms=%.1f worst_stale_vr_ms=%.1f engage_failures=%d\n",
-              o.soak_minutes, static_cast<unsigned long long>(o.seed), total, wrong, late,
+  std::printf("soak_minutes=%.1f seed=%llu faults=%d wrong=%d late=%d disturbed=%d command_violations=%lld "
+              "commands_checked=%lld worst_estop_ms=%.1f worst_stale_state_ms=%.1f worst_stale_vr_ms=%.1f "
+              "engage_failures=%d spontaneous_damping=%d%s\n",
+              o.soak_minutes, static_cast<unsigned long long>(o.seed), total, wrong, late, disturbed_total,
               static_cast<long long>(seen.violations), static_cast<long long>(seen.commands_checked),
               stats[Fault::kEStop].worst_ms, stats[Fault::kStateDropout].worst_ms, stats[Fault::kVrDropout].worst_ms,
-              engage_failures);
+              engage_failures, spontaneous_damping, per_kind.c_str());
   std::remove(sim_log.c_str());
-  return wrong == 0 && seen.violations == 0 ? 0 : 1;
+  // Late (past its budget plus the margin) fails too: the budget is the
+  // documented response. The ctest reads the keys instead.
+  return wrong == 0 && late == 0 && seen.violations == 0 ? 0 : 1;
 }
 
 }  // namespace heft::cli
