@@ -256,7 +256,7 @@ int main(int argc, char** argv) {
   retarget_cmd->add_option("--robot", ret.robot, "g1 or l7")->capture_default_str();
   retarget_cmd->add_option("--out", ret.out, "Library directory to write")->required();
   retarget_cmd->add_flag("--overwrite", ret.overwrite, "Replace an existing library");
-  retarget_cmd->add_option("--config", ret.retarget_config, "RetargetConfig (default configs/retarget/cmu_to_<robot>)");
+  retarget_cmd->add_option("--config", ret.retarget_config, "RetargetConfig (default: the map in configs/retarget/ that fits the BVH's skeleton)");
   retarget_cmd->add_option("--unit-scale", ret.unit_scale, "BVH metres per unit (0 = from the skeleton)");
   heft::cli::MotionPairOptions pair;
   auto* pair_cmd = motion->add_subcommand("pair", "Make raw VR-like streams for a clean library (paired library)");

@@ -41,17 +41,23 @@ MotionLibraryWriter NewWriter(const std::string& dir, const RobotModel& robot, b
   return MotionLibraryWriter(dir, robot.name(), robot.joint_names(), robot.keypoint_names(), 50.0, overwrite);
 }
 
-config::RetargetConfig RetargetConfigFor(const std::string& path, const RobotModel& robot) {
-  const std::string p = path.empty() ? SourcePath("configs/retarget/cmu_to_" + robot.name() + ".textproto") : path;
-  return LoadRetargetConfig(p);
-}
-
-Clip RetargetBvh(const std::string& file, const RobotModel& robot, const config::RetargetConfig& rc,
+// `config_path`, or the map in configs/retarget/ that fits the file's
+// skeleton (printed).
+Clip RetargetBvh(const std::string& file, const RobotModel& robot, const std::string& config_path,
                  double unit_scale, RetargetQuality* quality) {
   BvhImportOptions options;
   options.unit_scale_m = unit_scale;
   HumanMotion human = BvhToHumanMotion(LoadBvhFile(file), options);
   human.name = Stem(file);
+  config::RetargetConfig rc;
+  if (config_path.empty()) {
+    std::string chosen;
+    rc = PickRetargetConfig(human, robot.name(), SourcePath("configs/retarget"), &chosen);
+    std::printf("%s: skeleton '%s' (%d joints): retarget map %s\n", file.c_str(), rc.source_skeleton().c_str(),
+                human.num_joints(), chosen.c_str());
+  } else {
+    rc = LoadRetargetConfig(config_path);
+  }
   // The retargeter reports (done, total) over its two IK passes.
   Progress progress("retarget " + human.name, 2LL * human.num_frames);
   Clip clip = Retarget(robot, human, rc, quality, [&](int done, int) { progress.Update(done); });
@@ -65,7 +71,7 @@ Clip ImportFile(const std::string& file, const RobotModel& robot, const MotionIm
   const std::string ext = Extension(file);
   if (ext == ".bvh") {
     RetargetQuality q;
-    Clip clip = RetargetBvh(file, robot, RetargetConfigFor(o.retarget_config, robot), o.unit_scale, &q);
+    Clip clip = RetargetBvh(file, robot, o.retarget_config, o.unit_scale, &q);
     std::printf("%s: %s\n", file.c_str(), q.Summary().c_str());
     *source = "bvh:" + fs::path(file).filename().string();
     return clip;
@@ -111,12 +117,11 @@ int MotionImport(const MotionImportOptions& o) {
 int MotionRetarget(const MotionImportOptions& o) {
   if (o.files.empty()) ThrowError("motion retarget: give at least one BVH file");
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
-  const auto rc = RetargetConfigFor(o.retarget_config, *robot);
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   for (const auto& file : o.files) {
     if (Extension(file) != ".bvh") ThrowError("{}: motion retarget takes BVH files", file);
     RetargetQuality q;
-    const Clip clip = RetargetBvh(file, *robot, rc, o.unit_scale, &q);
+    const Clip clip = RetargetBvh(file, *robot, o.retarget_config, o.unit_scale, &q);
     std::printf("%s -> %s: %s\n", file.c_str(), robot->name().c_str(), q.Summary().c_str());
     writer.Add(clip, nullptr, "bvh:" + fs::path(file).filename().string());
   }

@@ -6,6 +6,7 @@
 #include "heft/robot/geometry.h"
 
 #include <algorithm>
+#include <filesystem>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -627,6 +628,50 @@ config::RetargetConfig LoadRetargetConfig(const std::string& path) {
   auto config = LoadTextProto<config::RetargetConfig>(path);
   ValidateConfig(config, path);
   return config;
+}
+
+config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::string& robot_name,
+                                          const std::string& maps_dir, std::string* chosen) {
+  namespace fs = std::filesystem;
+  const std::string suffix = "_to_" + robot_name + ".textproto";
+  std::vector<std::string> maps;
+  if (fs::is_directory(maps_dir)) {
+    for (const auto& e : fs::directory_iterator(maps_dir)) {
+      const std::string f = e.path().filename().string();
+      if (f.size() > suffix.size() && f.compare(f.size() - suffix.size(), suffix.size(), suffix) == 0) {
+        maps.push_back(e.path().string());
+      }
+    }
+  }
+  std::sort(maps.begin(), maps.end());
+  std::string known;
+  for (const auto& path : maps) {
+    config::RetargetConfig rc = LoadRetargetConfig(path);
+    std::vector<std::string> missing;
+    auto need = [&](const std::string& joint) {
+      if (human.JointIndex(joint) < 0 && std::find(missing.begin(), missing.end(), joint) == missing.end()) {
+        missing.push_back(joint);
+      }
+    };
+    if (!rc.source_root().empty()) need(rc.source_root());
+    for (const auto& pair : rc.pairs()) need(pair.source());
+    if (missing.empty()) {
+      if (chosen != nullptr) *chosen = path;
+      return rc;
+    }
+    std::string lacks;
+    for (size_t i = 0; i < missing.size() && i < 4; ++i) lacks += (i ? ", " : "") + missing[i];
+    if (missing.size() > 4) lacks += fmt::format(", ... ({} in all)", missing.size());
+    known += fmt::format("\n  {} (skeleton '{}'): lacks {}", fs::path(path).filename().string(),
+                         rc.source_skeleton(), lacks);
+  }
+  std::string joints;
+  for (int j = 0; j < human.num_joints(); ++j) joints += (j ? " " : "") + human.joint_names[j];
+  ThrowError(
+      "motion '{}': no retarget map in {} fits its skeleton ({} joints: {}). The maps heft knows for robot '{}':{}"
+      "\nWrite one for this skeleton (RetargetConfig, docs/motion_library.md; start from a map above) and pass it "
+      "with --config.",
+      human.name, maps_dir, human.num_joints(), joints, robot_name, known.empty() ? "\n  (none)" : known);
 }
 
 Clip Retarget(const RobotModel& robot, const HumanMotion& human, const config::RetargetConfig& config,

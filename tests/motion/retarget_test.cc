@@ -4,12 +4,15 @@
 #include "heft/motion/retarget.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -261,6 +264,91 @@ void RetargetCmu(const std::string& name) {
 
 TEST(RetargetCmu, Walk131_01OntoG1) { RetargetCmu("g1"); }
 TEST(RetargetCmu, Walk131_01OntoL7) { RetargetCmu("l7"); }
+
+// The shipped CMU clip with its joints renamed into the other common CMU
+// naming (Hips, LeftUpLeg, LeftLeg, ..., Spine, LeftArm, LeftForeArm, ...),
+// or into names no map knows.
+std::string RenamedCmuBvh(const std::map<std::string, std::string>& names) {
+  std::ifstream in(SourcePath("data/mocap/cmu/131_01.bvh"));
+  std::string line, out;
+  while (std::getline(in, line)) {
+    for (const char* kw : {"ROOT ", "JOINT "}) {
+      const auto p = line.find(kw);
+      if (p == std::string::npos) continue;
+      std::string name = line.substr(p + std::strlen(kw));
+      std::string tail;
+      while (!name.empty() && std::isspace(static_cast<unsigned char>(name.back()))) {
+        tail.insert(tail.begin(), name.back());
+        name.pop_back();
+      }
+      const auto it = names.find(name);
+      if (it != names.end()) line = line.substr(0, p + std::strlen(kw)) + it->second + tail;
+    }
+    out += line + "\n";
+  }
+  return out;
+}
+
+const std::map<std::string, std::string> kCmuHipsNaming = {
+    {"LeftHip", "LeftUpLeg"},       {"LeftKnee", "LeftLeg"},         {"LeftAnkle", "LeftFoot"},
+    {"LeftToe", "LeftToeBase"},     {"RightHip", "RightUpLeg"},      {"RightKnee", "RightLeg"},
+    {"RightAnkle", "RightFoot"},    {"RightToe", "RightToeBase"},    {"lowerback", "LowerBack"},
+    {"Chest", "Spine"},             {"Chest2", "Spine1"},            {"lowerneck", "Neck"},
+    {"Neck", "Neck1"},              {"LeftCollar", "LeftShoulder"},  {"LeftShoulder", "LeftArm"},
+    {"LeftElbow", "LeftForeArm"},   {"LeftWrist", "LeftHand"},       {"lhand", "LeftFingerBase"},
+    {"LFingers", "LeftHandIndex1"}, {"RightCollar", "RightShoulder"}, {"RightShoulder", "RightArm"},
+    {"RightElbow", "RightForeArm"}, {"RightWrist", "RightHand"},     {"rhand", "RightFingerBase"},
+    {"RFingers", "RightHandIndex1"}};
+
+HumanMotion FirstFrames(HumanMotion m, int frames) {
+  const int j = m.num_joints();
+  m.num_frames = std::min(m.num_frames, frames);
+  m.positions.resize(static_cast<size_t>(m.num_frames) * j * 3);
+  m.rotations.resize(static_cast<size_t>(m.num_frames) * j * 4);
+  return m;
+}
+
+TEST(RetargetMaps, TheMapIsPickedFromTheSkeletonAndBothCmuNamingsRetargetAlike) {
+  const std::string maps = SourcePath("configs/retarget");
+  for (const char* robot_name : {"g1", "l7"}) {
+    auto robot = RobotModel::Load(testing::RobotSpec(robot_name));
+    HumanMotion original = BvhToHumanMotion(LoadBvhFile(SourcePath("data/mocap/cmu/131_01.bvh")), {});
+    HumanMotion renamed = BvhToHumanMotion(ParseBvh(RenamedCmuBvh(kCmuHipsNaming), "renamed.bvh"), {});
+    std::string chosen_original, chosen_renamed;
+    const auto rc_original = PickRetargetConfig(original, robot_name, maps, &chosen_original);
+    const auto rc_renamed = PickRetargetConfig(renamed, robot_name, maps, &chosen_renamed);
+    EXPECT_EQ(std::filesystem::path(chosen_original).filename().string(), std::string("cmu_to_") + robot_name + ".textproto");
+    EXPECT_EQ(std::filesystem::path(chosen_renamed).filename().string(),
+              std::string("cmu_hips_to_") + robot_name + ".textproto");
+    // The same skeleton under other names gives the same robot motion.
+    original = FirstFrames(original, 60);
+    renamed = FirstFrames(renamed, 60);
+    RetargetQuality qa, qb;
+    const Clip a = Retarget(*robot, original, rc_original, &qa);
+    const Clip b = Retarget(*robot, renamed, rc_renamed, &qb);
+    ASSERT_EQ(a.joint_pos.size(), b.joint_pos.size());
+    EXPECT_EQ(a.joint_pos, b.joint_pos) << robot_name;
+    EXPECT_EQ(a.root_pos, b.root_pos) << robot_name;
+    EXPECT_DOUBLE_EQ(qa.mean_keypoint_error_m, qb.mean_keypoint_error_m);
+  }
+}
+
+TEST(RetargetMaps, AnUnknownSkeletonIsRefusedListingItsJointsAndTheKnownMaps) {
+  HumanMotion odd = BvhToHumanMotion(
+      ParseBvh(RenamedCmuBvh({{"LeftHip", "LThigh"}, {"RightHip", "RThigh"}}), "odd.bvh"), {});
+  odd.name = "odd";
+  try {
+    PickRetargetConfig(odd, "g1", SourcePath("configs/retarget"), nullptr);
+    FAIL() << "a skeleton no map fits was given one";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("motion 'odd': no retarget map"), std::string::npos) << what;
+    EXPECT_NE(what.find("LThigh"), std::string::npos) << "its joints are listed\n" << what;
+    EXPECT_NE(what.find("cmu_to_g1.textproto (skeleton 'cmu'): lacks LeftHip, RightHip"), std::string::npos) << what;
+    EXPECT_NE(what.find("cmu_hips_to_g1.textproto (skeleton 'cmu_hips')"), std::string::npos) << what;
+    EXPECT_NE(what.find("docs/motion_library.md"), std::string::npos) << what;
+  }
+}
 
 }  // namespace
 }  // namespace heft
