@@ -326,26 +326,6 @@ HumanMotion BvhToHumanMotion(const BvhMotion& bvh, const BvhImportOptions& optio
   const Quat cq(c);
   const int up = options.y_up ? 1 : 2;
 
-  // Metres per unit: given, or guessed so the rest pose (offsets only, all
-  // channels zero) spans kGuessedStandingHeightM along the up axis. Joint
-  // origins and End Sites count; the BVH rest pose is a standing pose.
-  double scale = options.unit_scale_m;
-  if (scale == 0) {
-    std::vector<Vec3> rest(num_joints);
-    double lo = 1e300, hi = -1e300;
-    for (int j = 0; j < num_joints; ++j) {
-      const BvhJoint& joint = bvh.joints[j];
-      const Vec3 offset(joint.offset[0], joint.offset[1], joint.offset[2]);
-      rest[j] = joint.parent < 0 ? offset : rest[joint.parent] + offset;
-      lo = std::min(lo, rest[j][up]);
-      hi = std::max(hi, rest[j][up]);
-    }
-    if (!(hi - lo > 0)) {
-      ThrowError("{}: cannot guess unit_scale_m: the rest pose has no height along the up axis", bvh.source);
-    }
-    scale = kGuessedStandingHeightM / (hi - lo);
-  }
-
   // Local rotation and translation of every joint in every source frame.
   std::vector<Quat> local_q(static_cast<size_t>(n) * num_joints);
   std::vector<Vec3> local_t(static_cast<size_t>(n) * num_joints);
@@ -354,6 +334,40 @@ HumanMotion BvhToHumanMotion(const BvhMotion& bvh, const BvhImportOptions& optio
       LocalTransform(bvh, f, j, &local_q[static_cast<size_t>(f) * num_joints + j],
                      &local_t[static_cast<size_t>(f) * num_joints + j]);
     }
+  }
+
+  // Metres per unit: given, or guessed so the standing pose spans
+  // kGuessedStandingHeightM along the up axis. The standing pose is the
+  // rest pose (offsets only, all channels zero: joint origins and End
+  // Sites), unless that spans less than half the first frame's pose, as
+  // when a skeleton's rest pose is not upright (LaFAN1's): then the first
+  // frame's (a mocap take starts standing).
+  double scale = options.unit_scale_m;
+  if (scale == 0) {
+    std::vector<Vec3> rest(num_joints), first(num_joints);
+    std::vector<Quat> first_q(num_joints);
+    double lo = 1e300, hi = -1e300, first_lo = 1e300, first_hi = -1e300;
+    for (int j = 0; j < num_joints; ++j) {
+      const BvhJoint& joint = bvh.joints[j];
+      const Vec3 offset(joint.offset[0], joint.offset[1], joint.offset[2]);
+      rest[j] = joint.parent < 0 ? offset : rest[joint.parent] + offset;
+      lo = std::min(lo, rest[j][up]);
+      hi = std::max(hi, rest[j][up]);
+      const Quat& q = local_q[j];  // frame 0
+      const Vec3& t = local_t[j];
+      first[j] = joint.parent < 0 ? t : first[joint.parent] + first_q[joint.parent] * t;
+      first_q[j] = joint.parent < 0 ? q : first_q[joint.parent] * q;
+      first_lo = std::min(first_lo, first[j][up]);
+      first_hi = std::max(first_hi, first[j][up]);
+    }
+    double span = hi - lo;
+    if (first_hi - first_lo > 2 * span) span = first_hi - first_lo;
+    if (!(span > 0)) {
+      ThrowError("{}: cannot guess unit_scale_m: neither the rest pose nor the first frame has height along the up "
+                 "axis (pass --unit-scale)",
+                 bvh.source);
+    }
+    scale = kGuessedStandingHeightM / span;
   }
 
   // Output timing: T = floor(duration * fps_out) + 1 frames at k / fps_out.

@@ -48,7 +48,9 @@ constexpr double kCmuUnitScaleM = 0.0254 / 0.45;
 
 struct BvhImportOptions {
   // Metres per file unit (> 0), or 0 = guess: scale so the rest pose
-  // (offsets only) spans 1.7 m along the up axis, End Sites included.
+  // (offsets only) spans 1.7 m along the up axis, End Sites included; if
+  // the rest pose spans less than half the first frame's pose (a rest pose
+  // that is not upright, as LaFAN1's), the first frame's pose instead.
   // CMU's ASF/AMC units (kept by its BVH conversions) are 1/0.45 inch:
   // kCmuUnitScaleM. Note the CMU skeleton is short in the torso: with that
   // factor 131_01 stands 1.45 m tall to its head End Site with the hips at

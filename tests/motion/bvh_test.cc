@@ -291,5 +291,38 @@ TEST(BvhCmu, Imports131_01At50HzStandingAbout1Point8MetresFacingPlusX) {
   EXPECT_NEAR(Pos(metric, 0, "Hips").z(), 16.9002 * kCmuUnitScaleM, 1e-9);
 }
 
+// A skeleton whose rest pose lies flat (every bone along the file's x, so
+// no height along y at all), stood up by its first frame's rotations, in
+// centimetres: the unit guess takes the first frame's height.
+TEST(BvhImport, AUnitGuessFromTheFirstFrameWhenTheRestPoseIsNotUpright) {
+  const std::string text =
+      "HIERARCHY\r\nROOT Hips\r\n{\r\n  OFFSET 0 0 0\r\n"
+      "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\r\n"
+      "  JOINT LeftUpLeg\r\n  {\r\n    OFFSET 0 0 0\r\n    CHANNELS 3 Zrotation Xrotation Yrotation\r\n"
+      "    JOINT LeftLeg\r\n    {\r\n      OFFSET 45 0 0\r\n      CHANNELS 3 Zrotation Xrotation Yrotation\r\n"
+      "      End Site\r\n      {\r\n        OFFSET 45 0 0\r\n      }\r\n    }\r\n  }\r\n"
+      "  JOINT Spine\r\n  {\r\n    OFFSET 0 0 0\r\n    CHANNELS 3 Zrotation Xrotation Yrotation\r\n"
+      "    End Site\r\n    {\r\n      OFFSET 80 0 0\r\n    }\r\n  }\r\n}\r\n"
+      "MOTION\r\nFrames: 2\r\nFrame Time: 0.0333333\r\n"
+      // Frame 0: the leg turned -90 deg about z (pointing down), the spine +90 (up).
+      "0 90 0 0 0 0 -90 0 0 0 0 0 90 0 0\r\n"
+      "0 90 0 0 0 0 -90 0 0 0 0 0 90 0 0\r\n";
+  const BvhMotion bvh = ParseBvh(text, "lying_rest.bvh");
+  const HumanMotion m = BvhToHumanMotion(bvh, {});
+  // 90 cm of leg and 80 of spine: 170 units stand 1.7 m, 0.01 m per unit.
+  double lo = 1e9, hi = -1e9;
+  for (int j = 0; j < m.num_joints(); ++j) {
+    lo = std::min(lo, m.Position(0, j)[2]);
+    hi = std::max(hi, m.Position(0, j)[2]);
+  }
+  EXPECT_NEAR(hi - lo, 1.7, 1e-6);
+  // The old guess (rest pose only) had no height to go on at all; with
+  // a given unit the import does not guess.
+  BvhImportOptions cm;
+  cm.unit_scale_m = 0.01;
+  const HumanMotion given = BvhToHumanMotion(bvh, cm);
+  EXPECT_NEAR(given.Position(0, 0)[2], m.Position(0, 0)[2], 1e-9);
+}
+
 }  // namespace
 }  // namespace heft
