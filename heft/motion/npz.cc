@@ -10,6 +10,8 @@
 #include <memory>
 
 #include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/motion/clip_kinematics.h"
 
 namespace heft {
 namespace {
@@ -590,6 +592,79 @@ void WriteNpz(const std::string& path, const Clip& clip, const std::string& root
   WriteNpzArrays(path, arrays);
 }
 
+namespace {
+
+// Isaac Lab's G1 (29 DoF) joint order: breadth first through the USD tree,
+// left before right (the order BeyondMimic's and GMR's npz files, and
+// HEFT's policy, use; heft's own is the MJCF actuator order, docs/robots.md).
+const std::vector<std::string> kIsaacLabG1Joints = {
+    "left_hip_pitch_joint",       "right_hip_pitch_joint",     "waist_yaw_joint",
+    "left_hip_roll_joint",        "right_hip_roll_joint",      "waist_roll_joint",
+    "left_hip_yaw_joint",         "right_hip_yaw_joint",       "waist_pitch_joint",
+    "left_knee_joint",            "right_knee_joint",          "left_shoulder_pitch_joint",
+    "right_shoulder_pitch_joint", "left_ankle_pitch_joint",    "right_ankle_pitch_joint",
+    "left_shoulder_roll_joint",   "right_shoulder_roll_joint", "left_ankle_roll_joint",
+    "right_ankle_roll_joint",     "left_shoulder_yaw_joint",   "right_shoulder_yaw_joint",
+    "left_elbow_joint",           "right_elbow_joint",         "left_wrist_roll_joint",
+    "right_wrist_roll_joint",     "left_wrist_pitch_joint",    "right_wrist_pitch_joint",
+    "left_wrist_yaw_joint",       "right_wrist_yaw_joint"};
+
+bool IsG1(const RobotModel& robot) {
+  if (robot.num_joints() != static_cast<int>(kIsaacLabG1Joints.size())) return false;
+  for (const auto& n : kIsaacLabG1Joints) {
+    if (std::find(robot.joint_names().begin(), robot.joint_names().end(), n) == robot.joint_names().end()) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// The joints, permuted into the robot's order, the root from body 0 (the
+// pelvis), and the keypoint bodies by forward kinematics on heft's model
+// (Isaac Lab's body set has no head or hand marker bodies), the file's
+// joint and root velocities kept.
+Clip ReadIsaacLabG1Npz(const std::string& path, const RobotModel& robot, const std::string& name, double fps,
+                       const NpyArray& jp, const NpyArray& jv, const NpyArray& bp, const NpyArray& bq,
+                       const NpyArray& bl, const NpyArray& ba) {
+  const int64_t t = jp.shape[0], nj = robot.num_joints(), file_nb = bp.shape[1];
+  std::vector<int64_t> src(static_cast<size_t>(nj));
+  for (int64_t j = 0; j < nj; ++j) {
+    src[j] = std::find(kIsaacLabG1Joints.begin(), kIsaacLabG1Joints.end(), robot.joint_names()[j]) -
+             kIsaacLabG1Joints.begin();
+  }
+  Clip clip;
+  clip.name = name;
+  clip.fps = fps;
+  clip.joint_names = robot.joint_names();
+  clip.body_names = robot.keypoint_names();
+  clip.Allocate(static_cast<int>(t));
+  for (int64_t f = 0; f < t; ++f) {
+    for (int64_t j = 0; j < nj; ++j) {
+      clip.joint_pos[f * nj + j] = jp.values[f * nj + src[j]];
+      clip.joint_vel[f * nj + j] = jv.values[f * nj + src[j]];
+    }
+    std::copy_n(&bp.values[f * file_nb * 3], 3, &clip.root_pos[f * 3]);
+    std::copy_n(&bq.values[f * file_nb * 4], 4, &clip.root_quat[f * 4]);
+    std::copy_n(&bl.values[f * file_nb * 3], 3, &clip.root_lin_vel[f * 3]);
+    std::copy_n(&ba.values[f * file_nb * 3], 3, &clip.root_ang_vel[f * 3]);
+  }
+  ClipKinematicsOptions options;
+  options.differentiate_velocities = false;
+  ComputeClipKinematics(robot, &clip, options);
+  GetLogger("motion")->info(
+      "{}: no joint or body names: read as Isaac Lab's G1 order (BeyondMimic, GMR): 29 joints permuted into {}'s, "
+      "the root from body 0, keypoints by forward kinematics",
+      path, robot.name());
+  try {
+    clip.Validate();
+  } catch (const Error& e) {
+    ThrowError("{}: {}", path, e.what());
+  }
+  return clip;
+}
+
+}  // namespace
+
 Clip ReadNpz(const std::string& path, const RobotModel* robot) {
   const NpzArrays arrays = ReadNpzArrays(path);
   const ArrayReader r(path, arrays);
@@ -637,6 +712,12 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
   Clip clip;
   clip.name = std::filesystem::path(path).stem().string();
   clip.fps = fps.values[0];
+  // BeyondMimic's and GMR's G1 files carry no names: Isaac Lab's G1 order,
+  // 29 joints and 30 bodies (the pelvis, then each joint's child link).
+  if (robot && file_joints.empty() && file_bodies.empty() && file_nj == static_cast<int64_t>(kIsaacLabG1Joints.size()) &&
+      file_nb == static_cast<int64_t>(kIsaacLabG1Joints.size()) + 1 && IsG1(*robot)) {
+    return ReadIsaacLabG1Npz(path, *robot, clip.name, fps.values[0], jp, jv, bp, bq, bl, ba);
+  }
   if (robot) {
     const int rj = robot->num_joints(), rb = robot->num_keypoints();
     clip.joint_names = robot->joint_names();
@@ -659,8 +740,10 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
     }
     if (file_bodies.empty()) {
       if (file_nb != rb + 1) {
-        ThrowError("{}: array 'body_pos_w': shape {}, expected ({}, {}, 3) for robot {} (root + {} keypoints; the "
-                   "file has no body_names)", path, bp.ShapeString(), t, rb + 1, robot->name(), rb);
+        ThrowError("{}: array 'body_pos_w': shape {}, expected ({}, {}, 3) for robot {} (root + {} keypoints) or, "
+                   "for G1, Isaac Lab's 30 bodies: the file has no body_names; add 'body_names' (and 'joint_names') "
+                   "arrays naming them, and heft picks its bodies and joints by name",
+                   path, bp.ShapeString(), t, rb + 1, robot->name(), rb);
       }
       for (int b = 0; b < rb; ++b) body_src.push_back(b + 1);
     } else {

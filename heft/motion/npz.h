@@ -28,7 +28,10 @@ void WriteNpz(const std::string& path, const Clip& clip, const std::string& root
 // actuator order and the robot's keypoint bodies are picked by name (so
 // files holding all of a robot's bodies load too); a robot joint or
 // keypoint the file lacks is an error. Without a robot and without names,
-// names are "joint_<i>" / "body_<i>". The clip's name is the file's stem;
+// names are "joint_<i>" / "body_<i>". A G1 file without names holding 29
+// joints and 30 bodies is read in Isaac Lab's G1 order (BeyondMimic's and
+// GMR's files): the joints permuted into the robot's order, the root from
+// body 0, the keypoints by forward kinematics (logged). The clip's name is the file's stem;
 // foot_contact, when absent, is labeled from the foot keypoints' heights and
 // speeds as ComputeClipKinematics does (all zero without a robot). Throws
 // heft::Error naming the file and the array on a missing array, a wrong

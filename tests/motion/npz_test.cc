@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <memory>
@@ -296,6 +298,76 @@ TEST(Npz, ReadsBeyondMimicStyleFileWithoutNames) {
   }
   // Contacts relabeled from the feet: the squat keeps both feet planted.
   EXPECT_EQ(back.foot_contact, clip.foot_contact);
+}
+
+// BeyondMimic's and GMR's G1 files: no names, Isaac Lab's joint order and
+// its 30 bodies (pelvis first). Written here from a heft clip: joints
+// permuted into Isaac Lab's order, 30 bodies of which only the pelvis is
+// real (the reader takes the root from it and redoes the keypoints).
+TEST(Npz, AG1FileWithoutNamesInIsaacLabOrderIsRemapped) {
+  const auto robot = G1();
+  const Clip clip = MakeSquatSwayClip(*robot, 0.4, 0.2);
+  const std::vector<std::string> isaac = {
+      "left_hip_pitch_joint",       "right_hip_pitch_joint",     "waist_yaw_joint",
+      "left_hip_roll_joint",        "right_hip_roll_joint",      "waist_roll_joint",
+      "left_hip_yaw_joint",         "right_hip_yaw_joint",       "waist_pitch_joint",
+      "left_knee_joint",            "right_knee_joint",          "left_shoulder_pitch_joint",
+      "right_shoulder_pitch_joint", "left_ankle_pitch_joint",    "right_ankle_pitch_joint",
+      "left_shoulder_roll_joint",   "right_shoulder_roll_joint", "left_ankle_roll_joint",
+      "right_ankle_roll_joint",     "left_shoulder_yaw_joint",   "right_shoulder_yaw_joint",
+      "left_elbow_joint",           "right_elbow_joint",         "left_wrist_roll_joint",
+      "right_wrist_roll_joint",     "left_wrist_pitch_joint",    "right_wrist_pitch_joint",
+      "left_wrist_yaw_joint",       "right_wrist_yaw_joint"};
+  const int64_t t = clip.num_frames, nj = clip.num_joints(), nb = 30;
+  NpzArrays a;
+  auto make = [&](std::vector<int64_t> shape) {
+    NpyArray arr;
+    arr.descr = "<f4";
+    arr.shape = shape;
+    int64_t n = 1;
+    for (auto d : shape) n *= d;
+    arr.values.assign(static_cast<size_t>(n), 0.0);
+    return arr;
+  };
+  a["fps"] = make({1});
+  a["fps"].descr = "<i8";
+  a["fps"].values = {50};
+  a["joint_pos"] = make({t, nj});
+  a["joint_vel"] = make({t, nj});
+  for (int64_t f = 0; f < t; ++f) {
+    for (int64_t k = 0; k < nj; ++k) {
+      const auto j = std::find(robot->joint_names().begin(), robot->joint_names().end(), isaac[k]) -
+                     robot->joint_names().begin();
+      a["joint_pos"].values[f * nj + k] = clip.joint_pos[f * nj + j];
+      a["joint_vel"].values[f * nj + k] = clip.joint_vel[f * nj + j];
+    }
+  }
+  for (const char* name : {"body_pos_w", "body_lin_vel_w", "body_ang_vel_w"}) a[name] = make({t, nb, 3});
+  a["body_quat_w"] = make({t, nb, 4});
+  for (int64_t f = 0; f < t; ++f) {
+    for (int i = 0; i < 3; ++i) a["body_pos_w"].values[f * nb * 3 + i] = clip.root_pos[f * 3 + i];
+    for (int i = 0; i < 4; ++i) a["body_quat_w"].values[f * nb * 4 + i] = clip.root_quat[f * 4 + i];
+    for (int64_t b = 1; b < nb; ++b) a["body_quat_w"].values[(f * nb + b) * 4] = 1.0;
+  }
+  testing::TempDir dir;
+  const std::string path = dir.File("beyondmimic_g1.npz");
+  WriteNpzArrays(path, a);
+  const Clip back = ReadNpz(path, robot.get());
+  EXPECT_EQ(back.joint_names, robot->joint_names());
+  ASSERT_EQ(back.joint_pos.size(), clip.joint_pos.size());
+  double worst_joint = 0, worst_body = 0;
+  for (size_t i = 0; i < clip.joint_pos.size(); ++i) {
+    worst_joint = std::max(worst_joint, std::abs(back.joint_pos[i] - clip.joint_pos[i]));
+  }
+  for (size_t i = 0; i < clip.body_pos.size(); ++i) {
+    worst_body = std::max(worst_body, std::abs(back.body_pos[i] - clip.body_pos[i]));
+  }
+  // float32 in the file: the joints to its rounding, the keypoints through FK.
+  EXPECT_LT(worst_joint, 1e-6) << "joints in heft's order";
+  EXPECT_LT(worst_body, 1e-5) << "keypoints by forward kinematics";
+  // The same file without the permutation (heft's order assumed) would be
+  // far off: the test can tell the orders apart.
+  EXPECT_GT(std::abs(clip.joint_pos[3] - clip.joint_pos[1]) + std::abs(clip.joint_pos[9] - clip.joint_pos[4]), 0.01);
 }
 
 }  // namespace
