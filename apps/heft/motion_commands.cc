@@ -100,14 +100,21 @@ Clip ImportFile(const std::string& file, const RobotModel& robot, const MotionIm
 int MotionImport(const MotionImportOptions& o) {
   if (o.files.empty()) ThrowError("motion import: give at least one file");
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
-  auto writer = NewWriter(o.out, *robot, o.overwrite);
-  int added = 0;
+  // Every file is read before the library is opened: with --overwrite,
+  // opening it removes the old one, which a bad file must not cost.
+  std::vector<std::pair<Clip, std::string>> clips;
   Progress progress("import", static_cast<long long>(o.files.size()));
   for (const auto& file : o.files) {
     std::string source;
-    const Clip clip = ImportFile(file, *robot, o, &source);
+    Clip clip = ImportFile(file, *robot, o, &source);
+    clips.emplace_back(std::move(clip), source);
+    progress.Update(static_cast<long long>(clips.size()));
+  }
+  auto writer = NewWriter(o.out, *robot, o.overwrite);
+  int added = 0;
+  for (const auto& [clip, source] : clips) {
     writer.Add(clip, nullptr, source);
-    progress.Update(++added);
+    ++added;
   }
   writer.Finish();
   std::printf("wrote %d clips to %s\n", added, o.out.c_str());
@@ -117,14 +124,18 @@ int MotionImport(const MotionImportOptions& o) {
 int MotionRetarget(const MotionImportOptions& o) {
   if (o.files.empty()) ThrowError("motion retarget: give at least one BVH file");
   auto robot = RobotModel::Load(RobotSpecPath(o.robot));
-  auto writer = NewWriter(o.out, *robot, o.overwrite);
+  // Every file is retargeted before the library is opened (--overwrite
+  // removes the old one on opening; a bad file or map must not cost it).
+  std::vector<std::pair<Clip, std::string>> clips;
   for (const auto& file : o.files) {
     if (Extension(file) != ".bvh") ThrowError("{}: motion retarget takes BVH files", file);
     RetargetQuality q;
-    const Clip clip = RetargetBvh(file, *robot, o.retarget_config, o.unit_scale, &q);
+    Clip clip = RetargetBvh(file, *robot, o.retarget_config, o.unit_scale, &q);
     std::printf("%s -> %s: %s\n", file.c_str(), robot->name().c_str(), q.Summary().c_str());
-    writer.Add(clip, nullptr, "bvh:" + fs::path(file).filename().string());
+    clips.emplace_back(std::move(clip), "bvh:" + fs::path(file).filename().string());
   }
+  auto writer = NewWriter(o.out, *robot, o.overwrite);
+  for (const auto& [clip, source] : clips) writer.Add(clip, nullptr, source);
   writer.Finish();
   return 0;
 }

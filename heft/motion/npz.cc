@@ -619,18 +619,22 @@ bool IsG1(const RobotModel& robot) {
   return true;
 }
 
-// The joints, permuted into the robot's order, the root from body 0 (the
-// pelvis), and the keypoint bodies by forward kinematics on heft's model
-// (Isaac Lab's body set has no head or hand marker bodies), the file's
-// joint and root velocities kept.
-Clip ReadIsaacLabG1Npz(const std::string& path, const RobotModel& robot, const std::string& name, double fps,
-                       const NpyArray& jp, const NpyArray& jv, const NpyArray& bp, const NpyArray& bq,
-                       const NpyArray& bl, const NpyArray& ba) {
+// Reads a G1 file without names laid out as `order` (the joint names in the
+// file's column order; body k + 1 is joint k's child link, "<joint minus
+// _joint>_link"): the joints permuted into the robot's order, the root from
+// body 0 (the pelvis), the keypoints by forward kinematics on heft's model
+// (Isaac Lab's bodies have no head or hand markers), the file's joint and
+// root velocities kept. *mismatch_m: the largest distance, over frames,
+// between a keypoint that is one of the file's links and that link's
+// position in the file (how well the layout fits the file).
+Clip ReadG1NpzInOrder(const std::string& path, const RobotModel& robot, const std::vector<std::string>& order,
+                      const std::string& name, double fps, const NpyArray& jp, const NpyArray& jv,
+                      const NpyArray& bp, const NpyArray& bq, const NpyArray& bl, const NpyArray& ba,
+                      double* mismatch_m) {
   const int64_t t = jp.shape[0], nj = robot.num_joints(), file_nb = bp.shape[1];
   std::vector<int64_t> src(static_cast<size_t>(nj));
   for (int64_t j = 0; j < nj; ++j) {
-    src[j] = std::find(kIsaacLabG1Joints.begin(), kIsaacLabG1Joints.end(), robot.joint_names()[j]) -
-             kIsaacLabG1Joints.begin();
+    src[j] = std::find(order.begin(), order.end(), robot.joint_names()[j]) - order.begin();
   }
   Clip clip;
   clip.name = name;
@@ -651,17 +655,32 @@ Clip ReadIsaacLabG1Npz(const std::string& path, const RobotModel& robot, const s
   ClipKinematicsOptions options;
   options.differentiate_velocities = false;
   ComputeClipKinematics(robot, &clip, options);
-  GetLogger("motion")->info(
-      "{}: no joint or body names: read as Isaac Lab's G1 order (BeyondMimic, GMR): 29 joints permuted into {}'s, "
-      "the root from body 0, keypoints by forward kinematics",
-      path, robot.name());
-  try {
-    clip.Validate();
-  } catch (const Error& e) {
-    ThrowError("{}: {}", path, e.what());
+  *mismatch_m = 0;
+  int compared = 0;
+  const int nb = clip.num_bodies();
+  for (int k = 0; k < nb; ++k) {
+    std::string link = robot.keypoint_names()[k];
+    int64_t b = -1;
+    for (size_t j = 0; j < order.size(); ++j) {
+      std::string joint = order[j];
+      if (joint.size() > 6 && joint.compare(joint.size() - 6, 6, "_joint") == 0) joint.resize(joint.size() - 6);
+      if (joint + "_link" == link) b = static_cast<int64_t>(j) + 1;
+    }
+    if (b < 0) continue;
+    ++compared;
+    for (int64_t f = 0; f < t; ++f) {
+      const double* file = &bp.values[(f * file_nb + b) * 3];
+      const double* fk = &clip.body_pos[(f * nb + k) * 3];
+      *mismatch_m = std::max(*mismatch_m, std::hypot(file[0] - fk[0], file[1] - fk[1], file[2] - fk[2]));
+    }
   }
+  if (compared == 0) *mismatch_m = 1e9;
   return clip;
 }
+
+// A file's layout fits when its links lie within this of heft's forward
+// kinematics (float32 files, and Isaac Lab's model against heft's).
+constexpr double kLayoutFitM = 0.02;
 
 }  // namespace
 
@@ -714,9 +733,36 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
   clip.fps = fps.values[0];
   // BeyondMimic's and GMR's G1 files carry no names: Isaac Lab's G1 order,
   // 29 joints and 30 bodies (the pelvis, then each joint's child link).
+  // Which layout it is shows in its bodies: the one whose links match
+  // heft's forward kinematics; MuJoCo's (the MJCF) order has the same shapes.
   if (robot && file_joints.empty() && file_bodies.empty() && file_nj == static_cast<int64_t>(kIsaacLabG1Joints.size()) &&
       file_nb == static_cast<int64_t>(kIsaacLabG1Joints.size()) + 1 && IsG1(*robot)) {
-    return ReadIsaacLabG1Npz(path, *robot, clip.name, fps.values[0], jp, jv, bp, bq, bl, ba);
+    double isaac_m = 0, mjcf_m = 0;
+    Clip isaac = ReadG1NpzInOrder(path, *robot, kIsaacLabG1Joints, clip.name, fps.values[0], jp, jv, bp, bq, bl, ba,
+                                  &isaac_m);
+    Clip mjcf = ReadG1NpzInOrder(path, *robot, robot->joint_names(), clip.name, fps.values[0], jp, jv, bp, bq, bl,
+                                 ba, &mjcf_m);
+    const bool isaac_fits = isaac_m < kLayoutFitM, mjcf_fits = mjcf_m < kLayoutFitM;
+    if (isaac_fits == mjcf_fits) {
+      ThrowError("{}: no joint_names or body_names, and the bodies fit {} of the two G1 layouts (Isaac Lab's order: "
+                 "links {:.3f} m from heft's kinematics; the MJCF order: {:.3f} m): add 'joint_names' and "
+                 "'body_names' arrays",
+                 path, isaac_fits ? "both" : "neither", isaac_m, mjcf_m);
+    }
+    clip = isaac_fits ? std::move(isaac) : std::move(mjcf);
+    GetLogger("motion")->info("{}: no joint or body names: read in {} (its links within {:.4f} m of heft's kinematics)",
+                              path, isaac_fits ? "Isaac Lab's G1 order (BeyondMimic's layout)" : "the MJCF's G1 order",
+                              isaac_fits ? isaac_m : mjcf_m);
+    if (r.Has("foot_contact")) {
+      const NpyArray& fc = r.Numeric("foot_contact", {t, 2}, fmt::format("({}, 2)", t));
+      for (int64_t i = 0; i < 2 * t; ++i) clip.foot_contact[i] = fc.values[i] != 0.0 ? 1 : 0;
+    }
+    try {
+      clip.Validate();
+    } catch (const Error& e) {
+      ThrowError("{}: {}", path, e.what());
+    }
+    return clip;
   }
   if (robot) {
     const int rj = robot->num_joints(), rb = robot->num_keypoints();
@@ -725,7 +771,8 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
     if (file_joints.empty()) {
       if (file_nj != rj) {
         ThrowError("{}: array 'joint_pos': shape {}, expected ({}, {}) for robot {} ({} joints; the file has no "
-                   "joint_names)", path, jp.ShapeString(), t, rj, robot->name(), rj);
+                   "joint_names: add 'joint_names' and 'body_names' arrays and heft picks its joints by name)",
+                   path, jp.ShapeString(), t, rj, robot->name(), rj);
       }
       for (int j = 0; j < rj; ++j) joint_src.push_back(j);
     } else {

@@ -29,9 +29,11 @@ void WriteNpz(const std::string& path, const Clip& clip, const std::string& root
 // files holding all of a robot's bodies load too); a robot joint or
 // keypoint the file lacks is an error. Without a robot and without names,
 // names are "joint_<i>" / "body_<i>". A G1 file without names holding 29
-// joints and 30 bodies is read in Isaac Lab's G1 order (BeyondMimic's and
-// GMR's files): the joints permuted into the robot's order, the root from
-// body 0, the keypoints by forward kinematics (logged). The clip's name is the file's stem;
+// joints and 30 bodies (BeyondMimic's layout) is read in Isaac Lab's G1
+// order or in the MJCF's, whichever its link positions fit (within 2 cm of
+// heft's forward kinematics; neither or both is an error naming the arrays
+// that would settle it): the joints permuted into the robot's order, the
+// root from body 0, the keypoints by forward kinematics (logged). The clip's name is the file's stem;
 // foot_contact, when absent, is labeled from the foot keypoints' heights and
 // speeds as ComputeClipKinematics does (all zero without a robot). Throws
 // heft::Error naming the file and the array on a missing array, a wrong

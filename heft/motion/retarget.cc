@@ -643,10 +643,15 @@ config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::s
       }
     }
   }
+  if (!fs::is_directory(maps_dir)) ThrowError("{}: no retarget map directory", maps_dir);
   std::sort(maps.begin(), maps.end());
   std::string known;
+  std::vector<std::pair<std::string, config::RetargetConfig>> fits;
   for (const auto& path : maps) {
     config::RetargetConfig rc = LoadRetargetConfig(path);
+    if (!rc.robot().empty() && rc.robot() != robot_name) {
+      ThrowError("{}: field robot: '{}', but the file name says robot '{}'", path, rc.robot(), robot_name);
+    }
     std::vector<std::string> missing;
     auto need = [&](const std::string& joint) {
       if (human.JointIndex(joint) < 0 && std::find(missing.begin(), missing.end(), joint) == missing.end()) {
@@ -656,8 +661,8 @@ config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::s
     if (!rc.source_root().empty()) need(rc.source_root());
     for (const auto& pair : rc.pairs()) need(pair.source());
     if (missing.empty()) {
-      if (chosen != nullptr) *chosen = path;
-      return rc;
+      fits.emplace_back(path, rc);
+      continue;
     }
     std::string lacks;
     for (size_t i = 0; i < missing.size() && i < 4; ++i) lacks += (i ? ", " : "") + missing[i];
@@ -665,12 +670,23 @@ config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::s
     known += fmt::format("\n  {} (skeleton '{}'): lacks {}", fs::path(path).filename().string(),
                          rc.source_skeleton(), lacks);
   }
+  if (fits.size() > 1) {
+    std::string names;
+    for (const auto& [path, rc] : fits) names += "\n  " + fs::path(path).filename().string();
+    ThrowError("motion '{}': {} retarget maps in {} fit its skeleton, so which one is meant is unclear:{}\nPass one "
+               "with --config (heft motion import: --retarget-config).",
+               human.name, fits.size(), maps_dir, names);
+  }
+  if (fits.size() == 1) {
+    if (chosen != nullptr) *chosen = fits[0].first;
+    return fits[0].second;
+  }
   std::string joints;
   for (int j = 0; j < human.num_joints(); ++j) joints += (j ? " " : "") + human.joint_names[j];
   ThrowError(
       "motion '{}': no retarget map in {} fits its skeleton ({} joints: {}). The maps heft knows for robot '{}':{}"
       "\nWrite one for this skeleton (RetargetConfig, docs/motion_library.md; start from a map above) and pass it "
-      "with --config.",
+      "with --config (heft motion import: --retarget-config).",
       human.name, maps_dir, human.num_joints(), joints, robot_name, known.empty() ? "\n  (none)" : known);
 }
 

@@ -10,6 +10,7 @@
 
 #include "heft/common/error.h"
 #include "heft/motion/builtin_clips.h"
+#include "heft/motion/procedural.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -300,25 +301,12 @@ TEST(Npz, ReadsBeyondMimicStyleFileWithoutNames) {
   EXPECT_EQ(back.foot_contact, clip.foot_contact);
 }
 
-// BeyondMimic's and GMR's G1 files: no names, Isaac Lab's joint order and
-// its 30 bodies (pelvis first). Written here from a heft clip: joints
-// permuted into Isaac Lab's order, 30 bodies of which only the pelvis is
-// real (the reader takes the root from it and redoes the keypoints).
-TEST(Npz, AG1FileWithoutNamesInIsaacLabOrderIsRemapped) {
-  const auto robot = G1();
-  const Clip clip = MakeSquatSwayClip(*robot, 0.4, 0.2);
-  const std::vector<std::string> isaac = {
-      "left_hip_pitch_joint",       "right_hip_pitch_joint",     "waist_yaw_joint",
-      "left_hip_roll_joint",        "right_hip_roll_joint",      "waist_roll_joint",
-      "left_hip_yaw_joint",         "right_hip_yaw_joint",       "waist_pitch_joint",
-      "left_knee_joint",            "right_knee_joint",          "left_shoulder_pitch_joint",
-      "right_shoulder_pitch_joint", "left_ankle_pitch_joint",    "right_ankle_pitch_joint",
-      "left_shoulder_roll_joint",   "right_shoulder_roll_joint", "left_ankle_roll_joint",
-      "right_ankle_roll_joint",     "left_shoulder_yaw_joint",   "right_shoulder_yaw_joint",
-      "left_elbow_joint",           "right_elbow_joint",         "left_wrist_roll_joint",
-      "right_wrist_roll_joint",     "left_wrist_pitch_joint",    "right_wrist_pitch_joint",
-      "left_wrist_yaw_joint",       "right_wrist_yaw_joint"};
-  const int64_t t = clip.num_frames, nj = clip.num_joints(), nb = 30;
+// A G1 file without names in BeyondMimic's layout: 29 joints, 30 bodies
+// (the pelvis, then each joint's child link), in Isaac Lab's joint order or
+// the MJCF's. Written here from a heft walk; the links that are heft
+// keypoints get their true positions, the rest zeros.
+NpzArrays G1FileWithoutNames(const RobotModel& robot, const Clip& clip, const std::vector<std::string>& order) {
+  const int64_t t = clip.num_frames, nj = clip.num_joints(), nb = 30, nk = clip.num_bodies();
   NpzArrays a;
   auto make = [&](std::vector<int64_t> shape) {
     NpyArray arr;
@@ -334,40 +322,82 @@ TEST(Npz, AG1FileWithoutNamesInIsaacLabOrderIsRemapped) {
   a["fps"].values = {50};
   a["joint_pos"] = make({t, nj});
   a["joint_vel"] = make({t, nj});
-  for (int64_t f = 0; f < t; ++f) {
-    for (int64_t k = 0; k < nj; ++k) {
-      const auto j = std::find(robot->joint_names().begin(), robot->joint_names().end(), isaac[k]) -
-                     robot->joint_names().begin();
-      a["joint_pos"].values[f * nj + k] = clip.joint_pos[f * nj + j];
-      a["joint_vel"].values[f * nj + k] = clip.joint_vel[f * nj + j];
-    }
-  }
   for (const char* name : {"body_pos_w", "body_lin_vel_w", "body_ang_vel_w"}) a[name] = make({t, nb, 3});
   a["body_quat_w"] = make({t, nb, 4});
   for (int64_t f = 0; f < t; ++f) {
-    for (int i = 0; i < 3; ++i) a["body_pos_w"].values[f * nb * 3 + i] = clip.root_pos[f * 3 + i];
+    for (int64_t k = 0; k < nj; ++k) {
+      const auto j = std::find(robot.joint_names().begin(), robot.joint_names().end(), order[k]) -
+                     robot.joint_names().begin();
+      a["joint_pos"].values[f * nj + k] = clip.joint_pos[f * nj + j];
+      a["joint_vel"].values[f * nj + k] = clip.joint_vel[f * nj + j];
+      const std::string link = order[k].substr(0, order[k].size() - 6) + "_link";
+      const auto kp = std::find(clip.body_names.begin(), clip.body_names.end(), link) - clip.body_names.begin();
+      if (kp < nk) {
+        for (int i = 0; i < 3; ++i) a["body_pos_w"].values[(f * nb + k + 1) * 3 + i] = clip.body_pos[(f * nk + kp) * 3 + i];
+      }
+    }
+    for (int i = 0; i < 3; ++i) {
+      a["body_pos_w"].values[f * nb * 3 + i] = clip.root_pos[f * 3 + i];
+      a["body_lin_vel_w"].values[f * nb * 3 + i] = clip.root_lin_vel[f * 3 + i];
+      a["body_ang_vel_w"].values[f * nb * 3 + i] = clip.root_ang_vel[f * 3 + i];
+    }
     for (int i = 0; i < 4; ++i) a["body_quat_w"].values[f * nb * 4 + i] = clip.root_quat[f * 4 + i];
     for (int64_t b = 1; b < nb; ++b) a["body_quat_w"].values[(f * nb + b) * 4] = 1.0;
   }
+  return a;
+}
+
+double WorstDifference(const std::vector<double>& a, const std::vector<double>& b) {
+  double worst = a.size() == b.size() ? 0 : 1e9;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) worst = std::max(worst, std::abs(a[i] - b[i]));
+  return worst;
+}
+
+TEST(Npz, AG1FileWithoutNamesIsReadInTheLayoutItsBodiesFit) {
+  const auto robot = G1();
+  // A walk: every joint moves differently, left from right, and the root turns.
+  const Clip clip = GenerateMotion(*robot, SlowWalkSpecs(1, 11)[0]);
+  // Isaac Lab's order, from G1's kinematic tree breadth first (docs/robots.md):
+  // per depth, the legs' joints, then the waist's, then the arms'.
+  const std::vector<std::string> isaac = {
+      "left_hip_pitch_joint",       "right_hip_pitch_joint",     "waist_yaw_joint",
+      "left_hip_roll_joint",        "right_hip_roll_joint",      "waist_roll_joint",
+      "left_hip_yaw_joint",         "right_hip_yaw_joint",       "waist_pitch_joint",
+      "left_knee_joint",            "right_knee_joint",          "left_shoulder_pitch_joint",
+      "right_shoulder_pitch_joint", "left_ankle_pitch_joint",    "right_ankle_pitch_joint",
+      "left_shoulder_roll_joint",   "right_shoulder_roll_joint", "left_ankle_roll_joint",
+      "right_ankle_roll_joint",     "left_shoulder_yaw_joint",   "right_shoulder_yaw_joint",
+      "left_elbow_joint",           "right_elbow_joint",         "left_wrist_roll_joint",
+      "right_wrist_roll_joint",     "left_wrist_pitch_joint",    "right_wrist_pitch_joint",
+      "left_wrist_yaw_joint",       "right_wrist_yaw_joint"};
   testing::TempDir dir;
-  const std::string path = dir.File("beyondmimic_g1.npz");
-  WriteNpzArrays(path, a);
-  const Clip back = ReadNpz(path, robot.get());
-  EXPECT_EQ(back.joint_names, robot->joint_names());
-  ASSERT_EQ(back.joint_pos.size(), clip.joint_pos.size());
-  double worst_joint = 0, worst_body = 0;
-  for (size_t i = 0; i < clip.joint_pos.size(); ++i) {
-    worst_joint = std::max(worst_joint, std::abs(back.joint_pos[i] - clip.joint_pos[i]));
+  for (const bool in_isaac_order : {true, false}) {
+    SCOPED_TRACE(in_isaac_order ? "Isaac Lab's order" : "the MJCF's order");
+    const std::string path = dir.File(in_isaac_order ? "isaac.npz" : "mjcf.npz");
+    WriteNpzArrays(path, G1FileWithoutNames(*robot, clip, in_isaac_order ? isaac : robot->joint_names()));
+    const Clip back = ReadNpz(path, robot.get());
+    EXPECT_EQ(back.joint_names, robot->joint_names());
+    // float32 in the file: the joints to its rounding, the keypoints through FK.
+    EXPECT_LT(WorstDifference(back.joint_pos, clip.joint_pos), 1e-6);
+    EXPECT_LT(WorstDifference(back.joint_vel, clip.joint_vel), 1e-5) << "the file's joint velocities, permuted";
+    EXPECT_LT(WorstDifference(back.root_lin_vel, clip.root_lin_vel), 1e-5);
+    EXPECT_LT(WorstDifference(back.body_pos, clip.body_pos), 1e-5);
   }
-  for (size_t i = 0; i < clip.body_pos.size(); ++i) {
-    worst_body = std::max(worst_body, std::abs(back.body_pos[i] - clip.body_pos[i]));
+  // Links that fit neither layout: refused, naming what would settle it.
+  NpzArrays a = G1FileWithoutNames(*robot, clip, isaac);
+  for (size_t i = 0; i < a["body_pos_w"].values.size(); ++i) {
+    if ((i / 3) % 30 != 0) a["body_pos_w"].values[i] += 0.5;  // every link, not the pelvis
   }
-  // float32 in the file: the joints to its rounding, the keypoints through FK.
-  EXPECT_LT(worst_joint, 1e-6) << "joints in heft's order";
-  EXPECT_LT(worst_body, 1e-5) << "keypoints by forward kinematics";
-  // The same file without the permutation (heft's order assumed) would be
-  // far off: the test can tell the orders apart.
-  EXPECT_GT(std::abs(clip.joint_pos[3] - clip.joint_pos[1]) + std::abs(clip.joint_pos[9] - clip.joint_pos[4]), 0.01);
+  const std::string bad = dir.File("bad.npz");
+  WriteNpzArrays(bad, a);
+  try {
+    ReadNpz(bad, robot.get());
+    FAIL() << "a file whose bodies fit no layout was read";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("bad.npz: no joint_names or body_names, and the bodies fit neither"), std::string::npos) << what;
+    EXPECT_NE(what.find("add 'joint_names' and 'body_names'"), std::string::npos) << what;
+  }
 }
 
 }  // namespace

@@ -350,5 +350,30 @@ TEST(RetargetMaps, AnUnknownSkeletonIsRefusedListingItsJointsAndTheKnownMaps) {
   }
 }
 
+TEST(RetargetMaps, TwoMapsThatFitAreRefusedAndAMapForAnotherRobotIsNamed) {
+  testing::TempDir dir;
+  std::filesystem::create_directories(dir.File("maps"));
+  const std::string src = SourcePath("configs/retarget/cmu_to_g1.textproto");
+  std::filesystem::copy_file(src, dir.File("maps/cmu_to_g1.textproto"));
+  std::filesystem::copy_file(src, dir.File("maps/other_to_g1.textproto"));
+  HumanMotion cmu = BvhToHumanMotion(LoadBvhFile(SourcePath("data/mocap/cmu/131_01.bvh")), {});
+  try {
+    PickRetargetConfig(cmu, "g1", dir.File("maps"), nullptr);
+    FAIL() << "one of two fitting maps was taken";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("2 retarget maps"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("other_to_g1.textproto"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(dir.File("maps/other_to_g1.textproto"));
+  std::filesystem::copy_file(SourcePath("configs/retarget/cmu_to_l7.textproto"), dir.File("maps/wrong_to_g1.textproto"));
+  try {
+    PickRetargetConfig(cmu, "g1", dir.File("maps"), nullptr);
+    FAIL() << "an L7 map named for G1 was read";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("wrong_to_g1.textproto: field robot: 'l7'"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(PickRetargetConfig(cmu, "g1", dir.File("absent"), nullptr), Error);
+}
+
 }  // namespace
 }  // namespace heft
