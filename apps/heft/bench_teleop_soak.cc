@@ -314,7 +314,12 @@ int TeleopSoak(const BenchTeleopOptions& o) {
     const auto t0 = Clock::now();
     // A stale state in a window (a loaded machine) changes what is due:
     // such a window is counted as disturbed, not judged.
-    auto disturbed = [&] { return f != Fault::kStateDropout && status().stale_state_events != before.stale_state_events; };
+    auto disturbed = [&] {
+      if (f == Fault::kStateDropout || status().stale_state_events == before.stale_state_events) return false;
+      ++stats[f].disturbed;
+      damping_expected = true;
+      return true;
+    };
     switch (f) {
       case Fault::kVrDropout: {
         // Short of the stale limit, past it, and past it plus the hold.
@@ -326,11 +331,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
           if (response < 0 && status().stale_vr_events > before.stale_vr_events) response = Ms(t0, Clock::now());
           return false;
         });
-        if (disturbed()) {
-          ++stats[f].disturbed;
-          damping_expected = true;
-          break;
-        }
+        if (disturbed()) break;
         const heft_lcm::gateway_status_t after = status();
         const int64_t events = after.stale_vr_events - before.stale_vr_events;
         // Judged by the gap between the frames actually sent.
@@ -384,11 +385,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
       case Fault::kNanFrame: {
         nan_next = true;
         run_for(200, nullptr);
-        if (disturbed()) {
-          ++stats[f].disturbed;
-          damping_expected = true;
-          break;
-        }
+        if (disturbed()) break;
         const heft_lcm::gateway_status_t after = status();
         const int64_t rejected = after.vr_rejected - before.vr_rejected;
         record(f, rejected == 1 && after.mode == Mode::POLICY, -1, 0,
@@ -440,11 +437,7 @@ int TeleopSoak(const BenchTeleopOptions& o) {
         const int64_t used = (next_fault / 6) % 2 == 0 ? request_seq : request_seq - 1;
         request(Mode::STANDBY, false, used);
         run_for(200, nullptr);
-        if (disturbed()) {
-          ++stats[f].disturbed;
-          damping_expected = true;
-          break;
-        }
+        if (disturbed()) break;
         const heft_lcm::gateway_status_t after = status();
         const int64_t rejected = after.mode_requests_rejected - before.mode_requests_rejected;
         record(f, rejected == 1 && after.mode == Mode::POLICY, -1, 0,

@@ -733,6 +733,37 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
   clip.fps = fps.values[0];
   // BeyondMimic's and GMR's G1 files carry no names: Isaac Lab's G1 order,
   // 29 joints and 30 bodies (the pelvis, then each joint's child link).
+  // The file's foot_contact if it has one, else (relabel_contacts) labels
+  // from the foot keypoints; then the clip's own checks.
+  auto finish = [&](Clip read, bool relabel_contacts) {
+    const int64_t nb = read.num_bodies();
+    if (r.Has("foot_contact")) {
+      const NpyArray& fc = r.Numeric("foot_contact", {t, 2}, fmt::format("({}, 2)", t));
+      for (int64_t i = 0; i < 2 * t; ++i) read.foot_contact[i] = fc.values[i] != 0.0 ? 1 : 0;
+    } else if (relabel_contacts) {
+      // Same rule and defaults as ComputeClipKinematics: near the foot's
+      // lowest height and slow horizontally.
+      constexpr double kContactHeightM = 0.04, kContactSpeedMps = 0.3;
+      for (int side = 0; side < 2; ++side) {
+        const int k = robot->foot_keypoints()[side];
+        double lowest = 1e9;
+        for (int64_t f = 0; f < t; ++f) lowest = std::min(lowest, read.body_pos[(f * nb + k) * 3 + 2]);
+        for (int64_t f = 0; f < t; ++f) {
+          const double* p = &read.body_pos[(f * nb + k) * 3];
+          const double* v = &read.body_lin_vel[(f * nb + k) * 3];
+          read.foot_contact[2 * f + side] =
+              (p[2] - lowest < kContactHeightM && std::hypot(v[0], v[1]) < kContactSpeedMps) ? 1 : 0;
+        }
+      }
+    }
+
+    try {
+      read.Validate();
+    } catch (const Error& e) {
+      ThrowError("{}: {}", path, e.what());
+    }
+    return read;
+  };
   // Which layout it is shows in its bodies: the one whose links match
   // heft's forward kinematics; MuJoCo's (the MJCF) order has the same shapes.
   if (robot && file_joints.empty() && file_bodies.empty() && file_nj == static_cast<int64_t>(kIsaacLabG1Joints.size()) &&
@@ -753,16 +784,8 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
     GetLogger("motion")->info("{}: no joint or body names: read in {} (its links within {:.4f} m of heft's kinematics)",
                               path, isaac_fits ? "Isaac Lab's G1 order (BeyondMimic's layout)" : "the MJCF's G1 order",
                               isaac_fits ? isaac_m : mjcf_m);
-    if (r.Has("foot_contact")) {
-      const NpyArray& fc = r.Numeric("foot_contact", {t, 2}, fmt::format("({}, 2)", t));
-      for (int64_t i = 0; i < 2 * t; ++i) clip.foot_contact[i] = fc.values[i] != 0.0 ? 1 : 0;
-    }
-    try {
-      clip.Validate();
-    } catch (const Error& e) {
-      ThrowError("{}: {}", path, e.what());
-    }
-    return clip;
+    // ComputeClipKinematics labeled the contacts already.
+    return finish(std::move(clip), /*relabel_contacts=*/false);
   }
   if (robot) {
     const int rj = robot->num_joints(), rb = robot->num_keypoints();
@@ -834,32 +857,7 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
     }
   }
 
-  if (r.Has("foot_contact")) {
-    const NpyArray& fc = r.Numeric("foot_contact", {t, 2}, fmt::format("({}, 2)", t));
-    for (int64_t i = 0; i < 2 * t; ++i) clip.foot_contact[i] = fc.values[i] != 0.0 ? 1 : 0;
-  } else if (robot) {
-    // Same rule and defaults as ComputeClipKinematics: near the foot's
-    // lowest height and slow horizontally.
-    constexpr double kContactHeightM = 0.04, kContactSpeedMps = 0.3;
-    for (int side = 0; side < 2; ++side) {
-      const int k = robot->foot_keypoints()[side];
-      double lowest = 1e9;
-      for (int64_t f = 0; f < t; ++f) lowest = std::min(lowest, clip.body_pos[(f * nb + k) * 3 + 2]);
-      for (int64_t f = 0; f < t; ++f) {
-        const double* p = &clip.body_pos[(f * nb + k) * 3];
-        const double* v = &clip.body_lin_vel[(f * nb + k) * 3];
-        clip.foot_contact[2 * f + side] =
-            (p[2] - lowest < kContactHeightM && std::hypot(v[0], v[1]) < kContactSpeedMps) ? 1 : 0;
-      }
-    }
-  }
-
-  try {
-    clip.Validate();
-  } catch (const Error& e) {
-    ThrowError("{}: {}", path, e.what());
-  }
-  return clip;
+  return finish(std::move(clip), /*relabel_contacts=*/robot != nullptr);
 }
 
 }  // namespace heft

@@ -30,105 +30,75 @@ void CopyArray(const A& from, B& to) {
   std::copy(std::begin(from), std::end(from), std::begin(to));
 }
 
+// The plain structs and idlc's C types have the same member names, so one
+// copy serves both directions (C arrays and std::arrays alike).
+template <typename From, typename To>
+void CopyLowCmd(const From& in, To& out) {
+  out.mode_pr = in.mode_pr;
+  out.mode_machine = in.mode_machine;
+  for (int i = 0; i < kMotorSlots; ++i) {
+    const auto& a = in.motor_cmd[i];
+    auto& b = out.motor_cmd[i];
+    b.mode = a.mode;
+    b.q = a.q;
+    b.dq = a.dq;
+    b.tau = a.tau;
+    b.kp = a.kp;
+    b.kd = a.kd;
+    b.reserve = a.reserve;
+  }
+  CopyArray(in.reserve, out.reserve);
+  out.crc = in.crc;
+}
+
+template <typename From, typename To>
+void CopyLowState(const From& in, To& out) {
+  CopyArray(in.version, out.version);
+  out.mode_pr = in.mode_pr;
+  out.mode_machine = in.mode_machine;
+  out.tick = in.tick;
+  CopyArray(in.imu_state.quaternion, out.imu_state.quaternion);
+  CopyArray(in.imu_state.gyroscope, out.imu_state.gyroscope);
+  CopyArray(in.imu_state.accelerometer, out.imu_state.accelerometer);
+  CopyArray(in.imu_state.rpy, out.imu_state.rpy);
+  out.imu_state.temperature = in.imu_state.temperature;
+  for (int i = 0; i < kMotorSlots; ++i) {
+    const auto& a = in.motor_state[i];
+    auto& b = out.motor_state[i];
+    b.mode = a.mode;
+    b.q = a.q;
+    b.dq = a.dq;
+    b.ddq = a.ddq;
+    b.tau_est = a.tau_est;
+    CopyArray(a.temperature, b.temperature);
+    b.vol = a.vol;
+    CopyArray(a.sensor, b.sensor);
+    b.motorstate = a.motorstate;
+    CopyArray(a.reserve, b.reserve);
+  }
+  CopyArray(in.wireless_remote, out.wireless_remote);
+  CopyArray(in.reserve, out.reserve);
+  out.crc = in.crc;
+}
+
 CLowCmd ToC(const LowCmd& in) {
   CLowCmd out{};
-  out.mode_pr = in.mode_pr;
-  out.mode_machine = in.mode_machine;
-  for (int i = 0; i < kMotorSlots; ++i) {
-    const MotorCmd& m = in.motor_cmd[i];
-    auto& c = out.motor_cmd[i];
-    c.mode = m.mode;
-    c.q = m.q;
-    c.dq = m.dq;
-    c.tau = m.tau;
-    c.kp = m.kp;
-    c.kd = m.kd;
-    c.reserve = m.reserve;
-  }
-  CopyArray(in.reserve, out.reserve);
-  out.crc = in.crc;
+  CopyLowCmd(in, out);
   return out;
 }
-
 LowCmd FromC(const CLowCmd& in) {
   LowCmd out;
-  out.mode_pr = in.mode_pr;
-  out.mode_machine = in.mode_machine;
-  for (int i = 0; i < kMotorSlots; ++i) {
-    const auto& c = in.motor_cmd[i];
-    MotorCmd& m = out.motor_cmd[i];
-    m.mode = c.mode;
-    m.q = c.q;
-    m.dq = c.dq;
-    m.tau = c.tau;
-    m.kp = c.kp;
-    m.kd = c.kd;
-    m.reserve = c.reserve;
-  }
-  CopyArray(in.reserve, out.reserve);
-  out.crc = in.crc;
+  CopyLowCmd(in, out);
   return out;
 }
-
 CLowState ToC(const LowState& in) {
   CLowState out{};
-  CopyArray(in.version, out.version);
-  out.mode_pr = in.mode_pr;
-  out.mode_machine = in.mode_machine;
-  out.tick = in.tick;
-  CopyArray(in.imu_state.quaternion, out.imu_state.quaternion);
-  CopyArray(in.imu_state.gyroscope, out.imu_state.gyroscope);
-  CopyArray(in.imu_state.accelerometer, out.imu_state.accelerometer);
-  CopyArray(in.imu_state.rpy, out.imu_state.rpy);
-  out.imu_state.temperature = in.imu_state.temperature;
-  for (int i = 0; i < kMotorSlots; ++i) {
-    const MotorState& m = in.motor_state[i];
-    auto& c = out.motor_state[i];
-    c.mode = m.mode;
-    c.q = m.q;
-    c.dq = m.dq;
-    c.ddq = m.ddq;
-    c.tau_est = m.tau_est;
-    CopyArray(m.temperature, c.temperature);
-    c.vol = m.vol;
-    CopyArray(m.sensor, c.sensor);
-    c.motorstate = m.motorstate;
-    CopyArray(m.reserve, c.reserve);
-  }
-  CopyArray(in.wireless_remote, out.wireless_remote);
-  CopyArray(in.reserve, out.reserve);
-  out.crc = in.crc;
+  CopyLowState(in, out);
   return out;
 }
-
 LowState FromC(const CLowState& in) {
   LowState out;
-  CopyArray(in.version, out.version);
-  out.mode_pr = in.mode_pr;
-  out.mode_machine = in.mode_machine;
-  out.tick = in.tick;
-  CopyArray(in.imu_state.quaternion, out.imu_state.quaternion);
-  CopyArray(in.imu_state.gyroscope, out.imu_state.gyroscope);
-  CopyArray(in.imu_state.accelerometer, out.imu_state.accelerometer);
-  CopyArray(in.imu_state.rpy, out.imu_state.rpy);
-  out.imu_state.temperature = in.imu_state.temperature;
-  for (int i = 0; i < kMotorSlots; ++i) {
-    const auto& c = in.motor_state[i];
-    MotorState& m = out.motor_state[i];
-    m.mode = c.mode;
-    m.q = c.q;
-    m.dq = c.dq;
-    m.ddq = c.ddq;
-    m.tau_est = c.tau_est;
-    CopyArray(c.temperature, m.temperature);
-    m.vol = c.vol;
-    CopyArray(c.sensor, m.sensor);
-    m.motorstate = c.motorstate;
-    CopyArray(c.reserve, m.reserve);
-  }
-  CopyArray(in.wireless_remote, out.wireless_remote);
-  CopyArray(in.reserve, out.reserve);
-  out.crc = in.crc;
+  CopyLowState(in, out);
   return out;
 }
 

@@ -357,19 +357,30 @@ TEST(Npz, AG1FileWithoutNamesIsReadInTheLayoutItsBodiesFit) {
   const auto robot = G1();
   // A walk: every joint moves differently, left from right, and the root turns.
   const Clip clip = GenerateMotion(*robot, SlowWalkSpecs(1, 11)[0]);
-  // Isaac Lab's order, from G1's kinematic tree breadth first (docs/robots.md):
-  // per depth, the legs' joints, then the waist's, then the arms'.
-  const std::vector<std::string> isaac = {
-      "left_hip_pitch_joint",       "right_hip_pitch_joint",     "waist_yaw_joint",
-      "left_hip_roll_joint",        "right_hip_roll_joint",      "waist_roll_joint",
-      "left_hip_yaw_joint",         "right_hip_yaw_joint",       "waist_pitch_joint",
-      "left_knee_joint",            "right_knee_joint",          "left_shoulder_pitch_joint",
-      "right_shoulder_pitch_joint", "left_ankle_pitch_joint",    "right_ankle_pitch_joint",
-      "left_shoulder_roll_joint",   "right_shoulder_roll_joint", "left_ankle_roll_joint",
-      "right_ankle_roll_joint",     "left_shoulder_yaw_joint",   "right_shoulder_yaw_joint",
-      "left_elbow_joint",           "right_elbow_joint",         "left_wrist_roll_joint",
-      "right_wrist_roll_joint",     "left_wrist_pitch_joint",    "right_wrist_pitch_joint",
-      "left_wrist_yaw_joint",       "right_wrist_yaw_joint"};
+  // Isaac Lab's order, derived here (not copied from the reader): G1's
+  // kinematic tree breadth first, children in the MJCF's order.
+  std::vector<std::string> isaac;
+  {
+    const mjModel* m = robot->model();
+    std::vector<int> queue = {robot->root_body_id()};
+    for (size_t i = 0; i < queue.size(); ++i) {
+      for (int b = 1; b < m->nbody; ++b) {
+        if (m->body_parentid[b] == queue[i] && b != queue[i]) queue.push_back(b);
+      }
+    }
+    for (int b : queue) {
+      for (int j = m->body_jntadr[b]; j >= 0 && j < m->body_jntadr[b] + m->body_jntnum[b]; ++j) {
+        if (m->jnt_type[j] == mjJNT_HINGE) isaac.push_back(mj_id2name(m, mjOBJ_JOINT, j));
+      }
+    }
+  }
+  ASSERT_EQ(isaac.size(), 29u);
+  // docs/robots.md's policy order: hip pitch L/R, waist yaw, hip roll L/R, ...
+  EXPECT_EQ(isaac[0], "left_hip_pitch_joint");
+  EXPECT_EQ(isaac[1], "right_hip_pitch_joint");
+  EXPECT_EQ(isaac[2], "waist_yaw_joint");
+  EXPECT_EQ(isaac[3], "left_hip_roll_joint");
+  EXPECT_EQ(isaac[28], "right_wrist_yaw_joint");
   testing::TempDir dir;
   for (const bool in_isaac_order : {true, false}) {
     SCOPED_TRACE(in_isaac_order ? "Isaac Lab's order" : "the MJCF's order");

@@ -7,10 +7,10 @@
 #include <functional>
 #include <iterator>
 #include <map>
-#include <sstream>
 #include <string>
 
 #include "heft/transport/lcm_endpoint.h"
+#include "tests/testing/key_values.h"
 
 namespace heft::testing {
 
@@ -21,14 +21,7 @@ inline std::map<std::string, std::string> SummaryLine(const std::string& path, c
   while (std::getline(in, line)) {
     if (line.rfind(prefix, 0) == 0) last = line.substr(prefix.size());
   }
-  std::map<std::string, std::string> kv;
-  std::istringstream words(last);
-  std::string word;
-  while (words >> word) {
-    const auto eq = word.find('=');
-    if (eq != std::string::npos) kv[word.substr(0, eq)] = word.substr(eq + 1);
-  }
-  return kv;
+  return ParseKeyValues(last);
 }
 
 inline std::string ReadAll(const std::string& path) {

@@ -27,6 +27,7 @@
 
 #include "heft/transport/bus.h"
 #include "heft/transport/dds_bus.h"
+#include "tests/testing/key_values.h"
 #include "tests/testing/spawn_self.h"
 #include "tests/testing/test_paths.h"
 #include "tests/transport/dds_test_util.h"
@@ -56,18 +57,6 @@ TopicQos LatestQos() {
   return q;
 }
 const TopicQos kControlQos = LatestQos();
-
-// "role=echo domain=50 prefix=p_123 id=a hold=1" -> key/value map.
-std::map<std::string, std::string> ParseSpec(const std::string& spec) {
-  std::map<std::string, std::string> kv;
-  std::istringstream in(spec);
-  std::string item;
-  while (in >> item) {
-    const auto eq = item.find('=');
-    if (eq != std::string::npos) kv[item.substr(0, eq)] = item.substr(eq + 1);
-  }
-  return kv;
-}
 
 // The peer process's side, started by Peer below.
 class PeerRole {
@@ -188,7 +177,7 @@ TEST(DdsPeerProcess, ServesTheRoleItsParentTestGaveIt) {
   const char* spec = std::getenv("HEFT_DDS_PEER");
   if (spec == nullptr) GTEST_SKIP() << "runs only as the peer process of the DdsAcrossProcesses tests";
   PinCycloneToLoopback();
-  PeerRole(ParseSpec(spec)).Run();
+  PeerRole(heft::testing::ParseKeyValues(spec)).Run();  // "role=echo domain=50 prefix=p_123 id=a hold=1"
 }
 
 // A peer process: this binary with HEFT_DDS_PEER=<spec>. Reaped (killed if
