@@ -10,6 +10,7 @@ add_library(heft_proto STATIC
   heft/labeler.proto
   heft/teleop.proto
   heft/shipped.proto
+  heft/onnx.proto
 )
 add_library(heft::proto ALIAS heft_proto)
 protobuf_generate(TARGET heft_proto LANGUAGE cpp

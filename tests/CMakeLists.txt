@@ -14,7 +14,7 @@ heft_test(NAME sim_allocation_tests SOURCES sim/no_allocation_test.cc DEPS heft:
 target_compile_options(sim_allocation_tests PRIVATE -Wno-mismatched-new-delete)
 # Torch tests share one process each (libtorch costs ~1 s to load).
 heft_test(NAME rl_tests SOURCES rl/ppo_math_test.cc rl/checkpoint_test.cc rl/tensorboard_test.cc rl/blas_threads_test.cc
-  rl/deployable_test.cc rl/gemv_test.cc rl/train_config_test.cc rl/segment_test.cc DEPS heft::rl)
+  rl/deployable_test.cc rl/gemv_test.cc rl/onnx_policy_test.cc rl/train_config_test.cc rl/segment_test.cc DEPS heft::rl)
 heft_test(NAME rl_learning_tests SOURCES rl/cartpole_learning_test.cc DEPS heft::rl TIMEOUT 900)
 # The distributed actor-learner's logic over the in-memory bus.
 heft_test(NAME cluster_tests SOURCES cluster/cluster_logic_test.cc DEPS heft::cluster)
@@ -44,7 +44,7 @@ heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc
 # Evaluation: metrics on synthetic rollouts, the rollout runner and a small
 # payload sweep in the G1 simulator, reports and bad input.
 heft_test(NAME eval_tests SOURCES eval/metrics_test.cc eval/rollout_test.cc eval/report_test.cc
-  eval/ablation_configs_test.cc eval/quantized_student_test.cc eval/validation_test.cc
+  eval/ablation_configs_test.cc eval/quantized_student_test.cc eval/validation_test.cc eval/onnx_eval_test.cc
   DEPS heft::eval heft::rl heft::wpc heft::motion)
 # The labeler farm as processes over DDS (coordinator, workers, CLI).
 heft_test(NAME labeler_farm_tests SOURCES labeler/farm_integration_test.cc

@@ -56,7 +56,11 @@ int main(int argc, char** argv) {
   heft::cli::ExportOptions export_opts;
   auto* export_policy_cmd = app.add_subcommand("export", "Export the deployable student + adapter");
   export_policy_cmd->add_option("--checkpoint", export_opts.checkpoint, "ADAPTER or STUDENT checkpoint, or an export")->required();
-  export_policy_cmd->add_option("--out", export_opts.out, "Output .policy file")->required();
+  export_policy_cmd->add_option("--out", export_opts.out, "Output .policy file, or .onnx (ONNX, weights in OUT.data)")
+      ->required();
+  export_policy_cmd->add_option("--format", export_opts.format,
+                                "policy (heft's) or onnx (opset 17, with deployment metadata); default: by --out's "
+                                "extension");
   export_policy_cmd->add_option("--precision", export_opts.precision,
                                 "Weight matrices: fp32, fp16 or int8 (per-row scales); biases and the normalizer stay fp32")
       ->capture_default_str();
@@ -194,7 +198,7 @@ int main(int argc, char** argv) {
   heft::cli::EvalOptions eval;
   auto* eval_cmd = app.add_subcommand(
       "eval", "Evaluate a policy on D_VR, D_random or D_dynamic over a payload grid (CSV, table, plot)");
-  eval_cmd->add_option("--policy", eval.policy, "Training checkpoint (.ckpt) or exported .policy");
+  eval_cmd->add_option("--policy", eval.policy, "Training checkpoint (.ckpt), exported .policy, or heft's ONNX export (.onnx)");
   eval_cmd->add_option("--robot", eval.robot, "g1 or l7 (must be the policy's)");
   eval_cmd->add_option("--motions", eval.motions, "d_vr, d_random, d_dynamic (under --splits) or a library");
   eval_cmd->add_option("--splits", eval.splits, "Where the named splits are (default runs/<robot>/splits)");

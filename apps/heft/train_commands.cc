@@ -19,6 +19,8 @@
 #include "heft/motion/procedural.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/deployable_policy.h"
+#include "heft/rl/onnx_policy.h"
+#include "heft/robot/robot_model.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/shipped_manifest.h"
 #include "heft/rl/trainer.h"
@@ -106,10 +108,88 @@ int TrainCommand(const TrainOptions& o) {
   return 0;
 }
 
+namespace {
+
+std::string JoinNumbers(const std::vector<double>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? "," : "") + fmt::format("{}", v[i]);
+  return s;
+}
+
+// What a deployment needs to know besides the graph, as BeyondMimic's
+// exports name it (comma-separated lists in the robot's joint order),
+// from the policy's robot and env config.
+std::map<std::string, std::string> OnnxDeployMetadata(const Checkpoint& d, const std::string& source) {
+  const config::CheckpointManifest& m = d.manifest;
+  if (m.robot() != "g1" && m.robot() != "l7") {
+    ThrowError("{}: field robot: '{}': heft exports ONNX for g1 and l7", source, m.robot());
+  }
+  if (!m.config().has_env_config()) ThrowError("{}: field config.env_config: missing", source);
+  const config::EnvConfig& env = m.config().env_config();
+  auto robot = RobotModel::Load(RobotSpecPath(m.robot()));
+  std::string names;
+  for (size_t i = 0; i < robot->joint_names().size(); ++i) names += (i ? "," : "") + robot->joint_names()[i];
+  std::vector<double> scale = robot->action_scale();
+  for (double& x : scale) x *= env.action().scale_multiplier();
+  const bool raw_reference = env.action().offset() == config::ActionConfig::RAW_REFERENCE;
+  return {
+      {"robot", m.robot()},
+      {"joint_names", names},
+      {"default_joint_pos", JoinNumbers(robot->default_pos())},
+      {"joint_stiffness", JoinNumbers(robot->kp())},
+      {"joint_damping", JoinNumbers(robot->kd())},
+      {"action_scale", JoinNumbers(scale)},
+      // q* = offset + action_scale * clip(a, -action_clip, action_clip)
+      {"action_offset", raw_reference ? "reference_joint_pos" : "default_joint_pos"},
+      {"action_clip", fmt::format("{}", robot->spec().action_clip())},
+      {"observation_layout", m.student_layout()},
+      {"observation_clip", fmt::format("{}", m.config().network().observation_clip())},
+      {"control_rate_hz", fmt::format("{}", 1.0 / env.control_dt())},
+      {"latent_dim", fmt::format("{}", d.tensors.count("adapter.0.weight") ? m.config().network().latent_dim() : 0)},
+      {"heft_git_revision", m.git_revision()},
+  };
+}
+
+int ExportOnnx(const ExportOptions& o, const Checkpoint& d, config::TensorEncoding precision) {
+  if (precision != config::FLOAT32) {
+    ThrowError("--precision {}: --format onnx writes float32 weights (reduced precision is heft's own .policy "
+               "format's)", o.precision);
+  }
+  OnnxMlpPolicy onnx = OnnxPolicyFromCheckpoint(d, o.checkpoint);
+  onnx.metadata = OnnxDeployMetadata(d, o.checkpoint);
+  WriteOnnxPolicy(o.out, onnx);
+  // Read back as every consumer will, and compared with the export it came from.
+  const DeployablePolicy back = DeployablePolicy::Load(o.out);
+  std::printf("exported %s (ONNX opset 17, weights in %s.data): student %d inputs -> %d actions, adapter latent %d\n",
+              o.out.c_str(), fs::path(o.out).filename().c_str(), back.observation_dim(), back.action_dim(),
+              back.latent_dim());
+  return 0;
+}
+
+}  // namespace
+
 int ExportCommand(const ExportOptions& o) {
   const config::TensorEncoding precision = ParsePrecision(o.precision, "--precision");
+  std::string format = o.format;
+  if (format.empty()) format = IsOnnxPath(o.out) ? "onnx" : "policy";
+  if (format != "onnx" && format != "policy") ThrowError("--format '{}': expected policy or onnx", o.format);
+  if (format == "onnx" && !IsOnnxPath(o.out)) ThrowError("--out {}: an ONNX export's name ends in .onnx", o.out);
+  if (format == "policy" && IsOnnxPath(o.out)) {
+    ThrowError("--out {}: a .onnx name with --format policy (heft's format); use --format onnx", o.out);
+  }
+  if (IsOnnxPath(o.checkpoint)) {
+    ThrowError("--checkpoint {}: heft export reads training checkpoints and .policy exports, not ONNX", o.checkpoint);
+  }
   const Checkpoint c = ReadCheckpoint(o.checkpoint);
   Checkpoint d = DeployableSubset(c, o.checkpoint);
+  if (format == "onnx") {
+    if (d.manifest.deploy_weights() != config::FLOAT32) {
+      ThrowError("--checkpoint {}: its weights were rounded to {} at its export; ONNX exports start from float32 "
+                 "weights (export the training checkpoint)",
+                 o.checkpoint, PrecisionName(d.manifest.deploy_weights()));
+    }
+    return ExportOnnx(o, d, precision);
+  }
   const config::TensorEncoding source = c.manifest.deploy_weights();
   if (source != config::FLOAT32 && source != precision) {
     std::fprintf(stderr,

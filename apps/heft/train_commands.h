@@ -19,6 +19,9 @@ struct ExportOptions {
   std::string checkpoint;
   std::string out;
   std::string precision = "fp32";
+  // "policy" (heft's checkpoint format), "onnx", or "" (by --out's
+  // extension: .onnx is ONNX).
+  std::string format;
 };
 int ExportCommand(const ExportOptions& options);
 

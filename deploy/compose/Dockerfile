@@ -20,7 +20,7 @@ ENV DEBIAN_FRONTEND=noninteractive
 COPY scripts/setup /src/scripts/setup
 # The packages only tests and tools use (the viewer's browser test, lcm-spy's
 # Java types) are not needed to build the services.
-RUN HEFT_SETUP_EXCLUDE="chromium libjs-three liblcm-java" /src/scripts/setup && rm -rf /var/lib/apt/lists/*
+RUN HEFT_SETUP_EXCLUDE="chromium libjs-three liblcm-java python3-onnx python3-numpy" /src/scripts/setup && rm -rf /var/lib/apt/lists/*
 COPY . /src
 WORKDIR /src
 # RelWithDebInfo (-O2 -g1) is heft's usual build (scripts/build), so a

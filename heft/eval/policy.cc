@@ -86,6 +86,28 @@ class DeployableEvalPolicy : public EvalPolicy {
 
 std::unique_ptr<EvalPolicy> LoadEvalPolicy(const std::string& path, const RobotModel& robot, int torch_threads,
                                            const std::vector<std::string>& mask_privileged) {
+  if (IsOnnxPath(path)) {
+    // heft's own ONNX export (DeployablePolicy::Load refuses a peer's).
+    DeployablePolicy d = DeployablePolicy::Load(path);
+    const auto& m = d.manifest();
+    if (m.robot() != robot.name()) {
+      ThrowError("{}: metadata heft_manifest field robot: '{}': this is a policy for robot '{}', but --robot is '{}'",
+                 path, m.robot(), m.robot(), robot.name());
+    }
+    if (!mask_privileged.empty()) {
+      ThrowError("{}: --mask-privileged: only a teacher checkpoint sees privileged inputs (this is an ONNX export)",
+                 path);
+    }
+    if (!m.config().has_env_config()) ThrowError("{}: metadata heft_manifest field config.env_config: missing", path);
+    const EnvObsLayouts layouts = BuildObsLayouts(m.config().env_config(), robot.num_joints(), robot.num_keypoints());
+    if (m.student_layout() != layouts.student.Describe() || d.observation_dim() != layouts.student.dim() ||
+        d.action_dim() != robot.num_joints()) {
+      ThrowError("{}: the graph ({} inputs, {} actions) or its student layout differs from its env config's on robot "
+                 "'{}' ({} inputs, {} joints)",
+                 path, d.observation_dim(), d.action_dim(), robot.name(), layouts.student.dim(), robot.num_joints());
+    }
+    return std::make_unique<DeployableEvalPolicy>(std::move(d));
+  }
   Checkpoint c = ReadCheckpoint(path);
   const auto& m = c.manifest;
   if (m.robot() != robot.name()) {

@@ -1,7 +1,7 @@
 # The deployable runtime (checkpoint files + the Eigen batch-1 student and
 # adapter) is its own torch-free target, so a robot binary links no libtorch.
 heft_module(NAME rl_deploy
-  SOURCES checkpoint.cc deployable_policy.cc gemv.cc shipped_manifest.cc
+  SOURCES checkpoint.cc deployable_policy.cc gemv.cc onnx_policy.cc shipped_manifest.cc
   PUBLIC_DEPS heft::common heft::proto Eigen3::Eigen)
 # The student's matrix-vector products are the gateway's main cost per tick.
 # gemv.cc carries AVX2 and AVX-512 kernels in every build and picks one at

@@ -79,6 +79,16 @@ std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint&
 DeployablePolicy DeployablePolicy::Load(const std::string& path) { return Load(path, SelectGemvKernel()); }
 
 DeployablePolicy DeployablePolicy::Load(const std::string& path, GemvKernel kernel) {
+  if (IsOnnxPath(path)) {
+    const OnnxMlpPolicy onnx = ReadOnnxPolicy(path);
+    if (!onnx.has_heft_manifest) {
+      ThrowError("{}: an ONNX policy without heft's training manifest (metadata_props 'heft_manifest'), so nothing "
+                 "says which observation it expects; heft runs its own ONNX exports (heft export --format onnx), "
+                 "not yet peers' policies with their deploy.yaml",
+                 path);
+    }
+    return FromOnnx(onnx, path, kernel);
+  }
   return FromCheckpoint(ReadCheckpoint(path), path, kernel);
 }
 
@@ -93,37 +103,79 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
   p.actor_ = LoadMlp(c, "student_actor.", source, kernel);
   const bool has_adapter = c.tensors.count("adapter.0.weight") > 0;
   if (has_adapter) p.adapter_ = LoadMlp(c, "adapter.", source, kernel);
-  p.obs_dim_ = has_adapter ? p.adapter_.front().in : p.actor_.front().in;
-  p.latent_dim_ = has_adapter ? p.adapter_.back().out : 0;
-  if (p.actor_.front().in != p.obs_dim_ + p.latent_dim_) {
-    ThrowError("{}: student actor takes {} inputs; observation {} + latent {} expected", source, p.actor_.front().in,
-               p.obs_dim_, p.latent_dim_);
-  }
-  p.action_dim_ = p.actor_.back().out;
+  const int obs_dim = has_adapter ? p.adapter_.front().in : p.actor_.front().in;
   for (const char* name : {"student_norm.mean", "student_norm.var"}) {
     if (c.tensors.count(name) && c.tensors.at(name).encoding != config::FLOAT32) {
       ThrowError("{}: tensor '{}' is stored as {}; the normalizer stays FLOAT32", source, name,
                  config::TensorEncoding_Name(c.tensors.at(name).encoding));
     }
   }
-  const auto& mean = c.Get("student_norm.mean", source, {p.obs_dim_}).data;
-  const auto& var = c.Get("student_norm.var", source, {p.obs_dim_}).data;
+  const auto& mean = c.Get("student_norm.mean", source, {obs_dim}).data;
+  const auto& var = c.Get("student_norm.var", source, {obs_dim}).data;
   p.mean_ = mean;
-  p.inv_std_.resize(p.obs_dim_);
+  p.inv_std_.resize(obs_dim);
   // The training normalizer: (x - mu) / (sqrt(var) + 0.01).
-  for (int i = 0; i < p.obs_dim_; ++i) p.inv_std_[i] = 1.0f / (std::sqrt(var[i]) + 0.01f);
+  for (int i = 0; i < obs_dim; ++i) p.inv_std_[i] = 1.0f / (std::sqrt(var[i]) + 0.01f);
   p.clip_ = c.manifest.config().network().observation_clip();
+  p.Finish(source);
+  return p;
+}
+
+DeployablePolicy DeployablePolicy::FromOnnx(const OnnxMlpPolicy& o, const std::string& source, GemvKernel kernel) {
+  DeployablePolicy p;
+  p.manifest_ = o.manifest;
+  if (p.manifest_.deploy_weights() != config::FLOAT32) {
+    ThrowError("{}: heft_manifest's deploy_weights is {}; ONNX exports carry float32 weights", source,
+               config::TensorEncoding_Name(p.manifest_.deploy_weights()));
+  }
+  p.kernel_ = kernel;
+  auto pack = [&](const std::vector<OnnxMlpPolicy::Layer>& layers, const char* network) {
+    std::vector<Layer> out;
+    for (size_t k = 0; k < layers.size(); ++k) {
+      const auto& l = layers[k];
+      Layer d;
+      d.in = l.in;
+      d.out = l.out;
+      d.weight = PackedMatrix(fmt::format("{}: {} layer {}", source, network, k), kernel, config::FLOAT32, l.out,
+                              l.in, l.weight.data(), {});
+      d.bias = l.bias;
+      out.push_back(std::move(d));
+    }
+    return out;
+  };
+  p.actor_ = pack(o.actor, "actor");
+  p.adapter_ = pack(o.adapter, "adapter");
+  p.mean_ = o.mean;
+  p.inv_std_.resize(o.divisor.size());
+  // The same reciprocal FromCheckpoint takes of (sqrt(var) + 0.01), which
+  // heft's ONNX export writes as the divisor.
+  for (size_t i = 0; i < o.divisor.size(); ++i) p.inv_std_[i] = 1.0f / o.divisor[i];
+  p.clip_ = o.clip;
+  p.Finish(source);
+  return p;
+}
+
+void DeployablePolicy::Finish(const std::string& source) {
+  obs_dim_ = static_cast<int>(mean_.size());
+  latent_dim_ = adapter_.empty() ? 0 : adapter_.back().out;
+  if (!adapter_.empty() && adapter_.front().in != obs_dim_) {
+    ThrowError("{}: the adapter takes {} inputs; the normalizer has {}", source, adapter_.front().in, obs_dim_);
+  }
+  if (actor_.front().in != obs_dim_ + latent_dim_) {
+    ThrowError("{}: student actor takes {} inputs; observation {} + latent {} expected", source, actor_.front().in,
+               obs_dim_, latent_dim_);
+  }
+  action_dim_ = actor_.back().out;
   // Every input buffer is padded to the kernels' column stride with zeros
   // (RunMlp keeps the pads zero).
   int widest = 0;
-  for (const auto* mlp : {&p.adapter_, &p.actor_}) {
+  for (const auto* mlp : {&adapter_, &actor_}) {
     for (const auto& l : *mlp) widest = std::max(widest, GemvStride(std::max(l.in, l.out)));
   }
-  p.normalized_.assign(GemvStride(p.obs_dim_), 0.0f);
-  p.actor_in_.assign(GemvStride(p.obs_dim_ + p.latent_dim_), 0.0f);
-  p.scratch_a_.assign(widest, 0.0f);
-  p.scratch_b_.assign(widest, 0.0f);
-  return p;
+  normalized_.assign(GemvStride(obs_dim_), 0.0f);
+  actor_in_.assign(GemvStride(obs_dim_ + latent_dim_), 0.0f);
+  scratch_a_.assign(widest, 0.0f);
+  scratch_b_.assign(widest, 0.0f);
 }
 
 size_t DeployablePolicy::weight_bytes() const {

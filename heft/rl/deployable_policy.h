@@ -14,13 +14,16 @@
 
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/gemv.h"
+#include "heft/rl/onnx_policy.h"
 
 namespace heft {
 
 class DeployablePolicy {
  public:
-  // Loads an export (see ExportDeployablePolicy) for `kernel` (default:
-  // SelectGemvKernel()). Throws heft::Error naming the file and tensor on
+  // Loads an export (see ExportDeployablePolicy; or heft's ONNX export, a
+  // ".onnx" path, see heft/rl/onnx_policy.h) for `kernel` (default:
+  // SelectGemvKernel()). An ONNX file without heft's training manifest (a
+  // peer's policy) is refused: nothing says which observation it expects. Throws heft::Error naming the file and tensor on
   // anything missing or inconsistent: a weight matrix stored neither as the
   // manifest's deploy_weights nor as FLOAT32, a network's largest matrix not
   // stored as deploy_weights, a bias or normalizer tensor not FLOAT32.
@@ -28,6 +31,9 @@ class DeployablePolicy {
   static DeployablePolicy Load(const std::string& path, GemvKernel kernel);
   static DeployablePolicy FromCheckpoint(const Checkpoint& checkpoint, const std::string& source);
   static DeployablePolicy FromCheckpoint(const Checkpoint& checkpoint, const std::string& source, GemvKernel kernel);
+  // Any ONNX MLP policy (float32 weights), a peer's included; its manifest
+  // is the file's heft_manifest, or empty.
+  static DeployablePolicy FromOnnx(const OnnxMlpPolicy& policy, const std::string& source, GemvKernel kernel);
 
   int observation_dim() const { return obs_dim_; }
   int action_dim() const { return action_dim_; }
@@ -39,7 +45,9 @@ class DeployablePolicy {
   // Weight bytes one Act reads (the matrices as packed for the kernel).
   size_t weight_bytes() const;
 
-  // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / (sqrt(var) + 0.01)).
+  // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / (sqrt(var) + 0.01))
+  // (an ONNX policy: its own normalizer and clip, pi_S(o_n) without an
+  // adapter).
   // Allocation-free; not thread-safe (scratch buffers).
   void Act(const float* observation, float* action);
   // Reads every cache line of the weights, so that an Act soon after finds
@@ -56,6 +64,9 @@ class DeployablePolicy {
   static std::vector<Layer> LoadMlp(const Checkpoint& c, const std::string& prefix, const std::string& source,
                                     GemvKernel kernel);
   void RunMlp(const std::vector<Layer>& mlp, const float* in, float* out);
+  // Sizes, the actor's input check and the scratch buffers, once the
+  // layers and the normalizer are in place.
+  void Finish(const std::string& source);
 
   config::CheckpointManifest manifest_;
   GemvKernel kernel_ = GemvKernel::kBaseline;

@@ -17,6 +17,8 @@
 #include "heft/common/math.h"
 #include "heft/common/paths.h"
 #include "heft/motion/procedural.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/rl/onnx_policy.h"
 #include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
 #include "heft/teleop/vr_stream.h"
@@ -596,6 +598,39 @@ TEST_F(Gateway, LateAndFullBodyVrFramesAreRejected) {
   gw_->OnVrFrame(f, now_);
   EXPECT_NE(gw_->counters().last_rejection.find("not supported"), std::string::npos) << gw_->counters().last_rejection;
   EXPECT_EQ(gw_->counters().vr_rejected, 2);
+}
+
+}  // namespace
+}  // namespace heft
+
+namespace heft {
+namespace {
+
+// The gateway takes heft's ONNX export of a student as it takes the .policy
+// file (DeployablePolicy::Load reads either), for the robot it was trained
+// on only.
+TEST(TeleopPolicyFile, AnOnnxExportOfTheShippedStudentDrivesG1AndIsRefusedForL7) {
+  const std::string student = SourcePath("models/g1/policies/student.policy");
+  testing::TempDir dir;
+  const std::string onnx = dir.File("student.onnx");
+  WriteOnnxPolicy(onnx, OnnxPolicyFromCheckpoint(ReadCheckpoint(student), student));
+  auto g1 = RobotModel::Load(testing::RobotSpec("g1"));
+  const auto g1_env = LoadEnvConfig(SourcePath("configs/env/g1_tracking_cpu.textproto"));
+  const auto g1_layouts = BuildObsLayouts(g1_env, g1->num_joints(), g1->num_keypoints());
+  auto policy = LoadTeleopPolicy(onnx, *g1, g1_layouts.student);
+  EXPECT_EQ(policy->observation_dim(), g1_layouts.student.dim());
+  EXPECT_NE(policy->Describe().find("student.onnx"), std::string::npos) << policy->Describe();
+  ASSERT_NE(policy->trained_env(), nullptr);
+  std::vector<float> obs(policy->observation_dim(), 0.1f), action(g1->num_joints(), 0.0f);
+  policy->Act(obs.data(), action.data());
+  for (float a : action) EXPECT_TRUE(std::isfinite(a));
+
+  auto l7 = RobotModel::Load(testing::RobotSpec("l7"));
+  const auto l7_layouts =
+      BuildObsLayouts(LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto")), l7->num_joints(),
+                      l7->num_keypoints());
+  const std::string err = testing::ErrorOf([&] { LoadTeleopPolicy(onnx, *l7, l7_layouts.student); });
+  EXPECT_NE(err.find("a policy for robot 'g1', the gateway drives 'l7'"), std::string::npos) << err;
 }
 
 }  // namespace

@@ -1,0 +1,166 @@
+#!/usr/bin/python3
+"""An ONNX reference for heft's tests, independent of heft's own reader.
+
+Debian 12's python3-onnx (1.12) parses models and checks them but has no
+onnx.reference evaluator, so this evaluates the ops heft's policies use
+(Sub, Div, Clip, Gemm, MatMul, Add, Elu, Concat, Identity, Constant) with
+numpy, node by node, in float32.
+
+  onnx_reference.py check MODEL INPUTS OUTPUTS
+      INPUTS: float32 rows of the model's input width (raw, little endian);
+      OUTPUTS: heft's actions for them. Prints "max_abs_error=E rows=R" and
+      exits 1 if E > 1e-5. Runs onnx.checker on models of IR <= 8.
+  onnx_reference.py make-peer DIR
+      Writes DIR/policy.onnx and DIR/policy.onnx.data: a peer-style G1
+      tracking policy (opset 18, IR 10, external weights, a Sub/Div
+      normalizer, Gemm layers [512, 256, 128] with Elu, input obs [1, 154],
+      output actions [1, 29], BeyondMimic-style metadata), seeded weights.
+  onnx_reference.py make-bad DIR KIND
+      A small peer-style model with one defect: relu (an unsupported op),
+      elu-alpha, double (a float64 initializer), opset-19.
+"""
+import os
+import sys
+
+import numpy as np
+import onnx
+from onnx import helper, numpy_helper, TensorProto
+
+G1_JOINTS = [
+    "left_hip_pitch_joint", "left_hip_roll_joint", "left_hip_yaw_joint", "left_knee_joint",
+    "left_ankle_pitch_joint", "left_ankle_roll_joint", "right_hip_pitch_joint", "right_hip_roll_joint",
+    "right_hip_yaw_joint", "right_knee_joint", "right_ankle_pitch_joint", "right_ankle_roll_joint",
+    "waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint", "left_shoulder_pitch_joint",
+    "left_shoulder_roll_joint", "left_shoulder_yaw_joint", "left_elbow_joint", "left_wrist_roll_joint",
+    "left_wrist_pitch_joint", "left_wrist_yaw_joint", "right_shoulder_pitch_joint", "right_shoulder_roll_joint",
+    "right_shoulder_yaw_joint", "right_elbow_joint", "right_wrist_roll_joint", "right_wrist_pitch_joint",
+    "right_wrist_yaw_joint",
+]
+
+
+def attrs(node):
+    return {a.name: helper.get_attribute_value(a) for a in node.attribute}
+
+
+def evaluate(model, x):
+    g = model.graph
+    env = {t.name: numpy_helper.to_array(t).astype(np.float32) for t in g.initializer}
+    inputs = [i.name for i in g.input if i.name not in env]
+    assert len(inputs) == 1, inputs
+    env[inputs[0]] = x.astype(np.float32)
+    for n in g.node:
+        a = attrs(n)
+        i = [env[name] if name else None for name in n.input]
+        op = n.op_type
+        if op == "Constant":
+            y = numpy_helper.to_array(a["value"]).astype(np.float32)
+        elif op == "Identity":
+            y = i[0]
+        elif op == "Sub":
+            y = i[0] - i[1]
+        elif op == "Div":
+            y = i[0] / i[1]
+        elif op == "Add":
+            y = i[0] + i[1]
+        elif op == "Clip":
+            y = np.clip(i[0], i[1], i[2])
+        elif op == "MatMul":
+            y = i[0] @ i[1]
+        elif op == "Gemm":
+            assert a.get("transA", 0) == 0
+            b = i[1].T if a.get("transB", 0) else i[1]
+            y = a.get("alpha", 1.0) * (i[0] @ b)
+            if len(i) > 2 and i[2] is not None:
+                y = y + a.get("beta", 1.0) * i[2]
+        elif op == "Elu":
+            alpha = np.float32(a.get("alpha", 1.0))
+            y = np.where(i[0] > 0, i[0], alpha * np.expm1(i[0]))
+        elif op == "Concat":
+            y = np.concatenate(i, axis=a.get("axis", 0))
+        else:
+            raise SystemExit(f"onnx_reference: op {op} is not evaluated here")
+        env[n.output[0]] = y.astype(np.float32)
+    return env[g.output[0].name]
+
+
+def check(model_path, inputs_path, outputs_path):
+    model = onnx.load(model_path)  # reads external data beside the model
+    if model.ir_version <= 8:
+        onnx.checker.check_model(model)
+    width = model.graph.input[0].type.tensor_type.shape.dim[-1].dim_value
+    x = np.fromfile(inputs_path, dtype="<f4").reshape(-1, width)
+    heft = np.fromfile(outputs_path, dtype="<f4").reshape(x.shape[0], -1)
+    ref = np.concatenate([evaluate(model, x[r:r + 1]) for r in range(x.shape[0])])
+    err = float(np.max(np.abs(ref - heft)))
+    print(f"max_abs_error={err:.3g} rows={x.shape[0]} opset={model.opset_import[0].version} ir={model.ir_version}")
+    return 0 if err <= 1e-5 else 1
+
+
+def peer_model(sizes, seed, opset=18, ir=10, act="Elu", alpha=1.0, dtype=np.float32):
+    rng = np.random.default_rng(seed)
+    obs, actions = sizes[0], sizes[-1]
+    inits = [
+        numpy_helper.from_array(rng.normal(0, 0.5, (1, obs)).astype(dtype), "normalizer.mean"),
+        numpy_helper.from_array((rng.uniform(0.2, 2.0, (1, obs)) + 0.01).astype(np.float32), "normalizer.std"),
+    ]
+    nodes = [helper.make_node("Sub", ["obs", "normalizer.mean"], ["centered"], name="/normalizer/Sub"),
+             helper.make_node("Div", ["centered", "normalizer.std"], ["normalized"], name="/normalizer/Div")]
+    x = "normalized"
+    for k in range(len(sizes) - 1):
+        w = rng.normal(0, 1.0 / np.sqrt(sizes[k]), (sizes[k + 1], sizes[k])).astype(np.float32)
+        b = rng.normal(0, 0.1, sizes[k + 1]).astype(np.float32)
+        inits += [numpy_helper.from_array(w, f"actor.{2 * k}.weight"), numpy_helper.from_array(b, f"actor.{2 * k}.bias")]
+        last = k == len(sizes) - 2
+        y = "actions" if last else f"/actor/{2 * k}/Gemm_output_0"
+        nodes.append(helper.make_node("Gemm", [x, f"actor.{2 * k}.weight", f"actor.{2 * k}.bias"], [y],
+                                      name=f"/actor/{2 * k}/Gemm", alpha=1.0, beta=1.0, transB=1))
+        x = y
+        if not last:
+            z = f"/actor/{2 * k + 1}/{act}_output_0"
+            kw = {"alpha": alpha} if act == "Elu" else {}
+            nodes.append(helper.make_node(act, [x], [z], name=f"/actor/{2 * k + 1}/{act}", **kw))
+            x = z
+    graph = helper.make_graph(nodes, "main_graph",
+                              [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, obs])],
+                              [helper.make_tensor_value_info("actions", TensorProto.FLOAT, [1, actions])],
+                              initializer=inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)], producer_name="pytorch")
+    model.ir_version = ir
+    meta = {
+        "joint_names": ",".join(G1_JOINTS[:actions]),
+        "joint_stiffness": ",".join(["40.2"] * actions),
+        "joint_damping": ",".join(["2.56"] * actions),
+        "default_joint_pos": ",".join(["0.0"] * actions),
+        "action_scale": ",".join(["0.25"] * actions),
+        "observation_names": "command,motion_anchor_ori_b,base_ang_vel,joint_pos,joint_vel,actions",
+        "anchor_body_name": "torso_link",
+    }
+    for k, v in meta.items():
+        e = model.metadata_props.add()
+        e.key, e.value = k, v
+    return model
+
+
+def save_external(model, path):
+    onnx.save_model(model, path, save_as_external_data=True, all_tensors_to_one_file=True,
+                    location=os.path.basename(path) + ".data", size_threshold=1024)
+
+
+def main(argv):
+    if len(argv) == 5 and argv[1] == "check":
+        return check(argv[2], argv[3], argv[4])
+    if len(argv) == 3 and argv[1] == "make-peer":
+        save_external(peer_model([154, 512, 256, 128, 29], seed=154), os.path.join(argv[2], "policy.onnx"))
+        return 0
+    if len(argv) == 4 and argv[1] == "make-bad":
+        kind = argv[3]
+        kw = {"relu": {"act": "Relu"}, "elu-alpha": {"alpha": 0.5}, "double": {"dtype": np.float64},
+              "opset-19": {"opset": 19}}[kind]
+        save_external(peer_model([12, 16, 5], seed=5, **kw), os.path.join(argv[2], kind + ".onnx"))
+        return 0
+    print(__doc__, file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
