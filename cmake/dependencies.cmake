@@ -26,6 +26,8 @@ set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "$
 
 # libxml2: heft robot import rewrites MuJoCo 3.x MJCF (heft/robot only).
 find_package(LibXml2 REQUIRED)
+# yaml-cpp: a peer policy's deploy.yaml (heft/eval/peer_policy only).
+find_package(yaml-cpp REQUIRED)
 
 find_package(zstd REQUIRED)
 find_package(ZLIB REQUIRED)

@@ -9,11 +9,13 @@
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
 #include "heft/common/paths.h"
+#include "heft/eval/peer_policy.h"
 #include "heft/eval/policy.h"
 #include "heft/eval/recording.h"
 #include "heft/eval/report.h"
 #include "heft/eval/sweep.h"
 #include "heft/rl/checkpoint.h"
+#include "heft/rl/onnx_policy.h"
 #include "heft/sim/env_config.h"
 
 namespace heft::cli {
@@ -48,7 +50,18 @@ int EvalCommand(const EvalOptions& o) {
     ThrowError("--split-name '{}': expected a name without spaces, quotes, '/', ',' or '|' (it names CSV rows and "
                "directories)", o.split_name);
   }
-  auto policy = LoadEvalPolicy(o.policy, *robot, o.threads, o.mask_privileged);
+  std::unique_ptr<EvalPolicy> policy;
+  if (!o.deploy.empty() || (IsOnnxPath(o.policy) && !ReadOnnxPolicy(o.policy).has_heft_manifest)) {
+    // A peer's policy: its observation, gains and action mapping, in heft's
+    // tracking env (the paper's terminations).
+    if (!IsOnnxPath(o.policy)) ThrowError("--deploy {}: a deploy.yaml goes with a peer's .onnx policy, not {}", o.deploy, o.policy);
+    PeerEval peer = LoadPeerEval(o.policy, o.deploy, *robot,
+                                 LoadEnvConfig(SourcePath("configs/env/" + o.robot + "_tracking.textproto")));
+    robot = peer.robot;
+    policy = std::move(peer.policy);
+  } else {
+    policy = LoadEvalPolicy(o.policy, *robot, o.threads, o.mask_privileged);
+  }
   // The split's checks go by what --motions names; --split-name only renames it in the reports.
   auto motions = LoadEvalSplit(split, *robot);
   if (!o.split_name.empty()) split.name = o.split_name;

@@ -27,6 +27,8 @@ struct EvalOptions {
   uint64_t seed = 1;
   // Teacher checkpoints: privileged blocks held at their training mean.
   std::vector<std::string> mask_privileged;
+  // A peer's ONNX policy: its deploy.yaml (default: the ONNX metadata).
+  std::string deploy;
 };
 int EvalCommand(const EvalOptions& options);
 

@@ -198,8 +198,10 @@ int main(int argc, char** argv) {
   heft::cli::EvalOptions eval;
   auto* eval_cmd = app.add_subcommand(
       "eval", "Evaluate a policy on D_VR, D_random or D_dynamic over a payload grid (CSV, table, plot)");
-  eval_cmd->add_option("--policy", eval.policy, "Training checkpoint (.ckpt), exported .policy, or heft's ONNX export (.onnx)");
+  eval_cmd->add_option("--policy", eval.policy, "Training checkpoint (.ckpt), exported .policy, heft's ONNX export, or a peer's ONNX policy (.onnx)");
   eval_cmd->add_option("--robot", eval.robot, "g1 or l7 (must be the policy's)");
+  eval_cmd->add_option("--deploy", eval.deploy,
+                       "A peer's ONNX policy (--policy PEER.onnx): its deploy.yaml (default: the ONNX metadata)");
   eval_cmd->add_option("--motions", eval.motions, "d_vr, d_random, d_dynamic (under --splits) or a library");
   eval_cmd->add_option("--splits", eval.splits, "Where the named splits are (default runs/<robot>/splits)");
   eval_cmd->add_option("--payload", eval.payload, "Total two-hand load grid low:high:step in kg, 0..60")

@@ -42,7 +42,7 @@ FROM ${BASE_IMAGE} AS core
 ENV DEBIAN_FRONTEND=noninteractive
 RUN apt-get update \
     && apt-get install -y --no-install-recommends \
-         libddsc0debian libprotobuf32 libspdlog1.10 libfmt9 libxml2 \
+         libddsc0debian libprotobuf32 libspdlog1.10 libfmt9 libxml2 libyaml-cpp0.7 \
     && rm -rf /var/lib/apt/lists/* /var/cache/apt/*
 COPY deploy/compose/entrypoint /opt/heft/bin/heft-entrypoint
 COPY --from=build /out/bin/param_server /opt/heft/bin/

@@ -4,4 +4,6 @@
 # headers and its own stay torch-free (validation.h returns Train's result).
 heft_module(NAME eval
   SOURCES metrics.cc rollout.cc sweep.cc report.cc recording.cc policy.cc csv.cc precision_check.cc validation.cc
-  PUBLIC_DEPS heft::sim heft::motion heft::rl_deploy heft::rl heft::common heft::proto)
+          peer_policy.cc
+  PUBLIC_DEPS heft::sim heft::motion heft::rl_deploy heft::rl heft::common heft::proto
+  PRIVATE_DEPS yaml-cpp)

@@ -145,6 +145,7 @@ class TrackingEnv {
   // For tests and tools.
   const mjModel* model() const { return model_; }
   mjData* data() { return data_; }
+  const mjData* data() const { return data_; }
   const PayloadModel& payload() const { return payload_; }
   const RandomizationState& randomization() const { return dr_; }
   const RobotStateBuffer& robot_state() const { return state_; }

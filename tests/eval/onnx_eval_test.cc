@@ -2,15 +2,19 @@
 // file: the shipped G1 student as ONNX loads for G1, acts as the .policy
 // does on the env's own observations, and is refused for another robot or
 // an env whose student layout differs.
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 
 #include <gtest/gtest.h>
 
 #include "heft/common/paths.h"
+#include "heft/eval/peer_policy.h"
 #include "heft/eval/policy.h"
 #include "heft/eval/precision_check.h"
 #include "heft/rl/deployable_policy.h"
 #include "heft/rl/onnx_policy.h"
+#include "heft/sim/env_config.h"
 #include "tests/sim/sim_test_util.h"
 #include "tests/testing/test_paths.h"
 
@@ -52,6 +56,82 @@ TEST(OnnxEval, TheShippedStudentAsOnnxActsAsItsPolicyFileAndOnlyForItsRobot) {
   WriteOnnxPolicy(dir.File("edited.onnx"), edited);
   const std::string layout = testing::ErrorOf([&] { LoadEvalPolicy(dir.File("edited.onnx"), *g1); });
   EXPECT_NE(layout.find("student layout differs"), std::string::npos) << layout;
+}
+
+// A peer's observation, read back through probe graphs whose actions are
+// their inputs (tests/rl/onnx_reference.py make-probe): the reference joint
+// positions where BeyondMimic's command term starts, then the anchor
+// orientation (identity when the robot stands in the reference's pose, as
+// after a reset) and the base angular velocity. The deploy.yaml and the
+// ONNX metadata give the same observation; bad deployments are errors.
+TEST(PeerPolicy, TheObservationHoldsTheReferenceAndTheAnchorOrientationWhereBeyondMimicPutsThem) {
+  testing::TempDir dir;
+  const std::string script = SourcePath("tests/rl/onnx_reference.py");
+  ASSERT_EQ(std::system(("/usr/bin/python3 " + script + " make-probe " + dir.path()).c_str()), 0)
+      << "needs Debian's python3-onnx and python3-numpy (scripts/setup)";
+  auto g1 = LoadRobot("g1");
+  config::EnvConfig env_config = LoadEnvConfig(SourcePath("configs/env/g1_tracking.textproto"));
+  env_config.set_num_envs(1);
+  env_config.set_num_threads(1);
+  auto motions = PrecisionCheckClips(*g1, 1);
+  for (const std::string& deploy : {std::string(), dir.File("deploy.yaml")}) {
+    for (const char* probe : {"probe.onnx", "probe_ori.onnx"}) {
+      PeerEval peer = LoadPeerEval(dir.File(probe), deploy, *g1, env_config);
+      EXPECT_EQ(peer.policy->kind(), "peer");
+      EXPECT_EQ(peer.robot->kp()[0], 99.1);  // the peer's gains, not the RobotSpec's
+      EXPECT_EQ(peer.robot->default_pos()[3], 0.0);
+      VectorEnv env(peer.policy->env_config(), peer.robot, motions);
+      env.set_auto_reset(false);
+      env.ResetEnv(0, 0, 0);
+      std::vector<float> a(29);
+      peer.policy->Act(env, a.data());
+      const Clip& raw = *(*motions)[0].raw;
+      const FrameView ref = ClipFrame(raw, 0);
+      if (std::string(probe) == "probe.onnx") {
+        for (int j = 0; j < 29; ++j) EXPECT_NEAR(a[j], ref.joint_pos[j], 2e-5) << deploy << " joint " << j;
+      } else {
+        const float identity[6] = {1, 0, 0, 1, 0, 0};
+        for (int k = 0; k < 6; ++k) EXPECT_NEAR(a[k], identity[k], 1e-4) << deploy << " anchor ori " << k;
+        const Vec3 w = QuatFromWxyz(ref.root_quat).conjugate() * Vec3From(ref.root_ang_vel);
+        for (int k = 0; k < 3; ++k) EXPECT_NEAR(a[6 + k], w[k], 1e-3) << deploy << " base ang vel " << k;
+      }
+    }
+  }
+
+  // Bad deployments: each names the file and the field.
+  auto yaml_with = [&](const std::string& from, const std::string& to) {
+    std::ifstream in(dir.File("deploy.yaml"));
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    text.replace(at, from.size(), to);
+    std::ofstream(dir.File("bad.yaml")) << text;
+    return testing::ErrorOf([&] { LoadPeerEval(dir.File("probe.onnx"), dir.File("bad.yaml"), *g1, env_config); });
+  };
+  std::string err = yaml_with("joint_ids_map: [0, 1,", "joint_ids_map: [1, 0,");
+  EXPECT_NE(err.find("field joint_ids_map: entry 0 is 1"), std::string::npos) << err;
+  err = yaml_with("  last_action:", "  height_scan: {history_length: 1}\n  last_action:");
+  EXPECT_NE(err.find("observation term 'height_scan' is not supported"), std::string::npos) << err;
+  err = yaml_with("last_action: {clip: null, scale: null, history_length: 1}",
+                  "last_action: {clip: null, scale: null, history_length: 2}");
+  EXPECT_NE(err.find("give 183 inputs"), std::string::npos) << err;
+  EXPECT_NE(err.find("takes 154"), std::string::npos) << err;
+  err = yaml_with("stiffness: [99.1, ", "stiffness: [");
+  EXPECT_NE(err.find("field stiffness: 28 values; expected 29"), std::string::npos) << err;
+  err = yaml_with("joint_names: [.*]", "joint_names: [left_hip_roll_joint, left_hip_pitch_joint]");
+  EXPECT_NE(err.find("joint order differs"), std::string::npos) << err;
+  EXPECT_NE(err.find("'left_hip_roll_joint' where g1 has 'left_hip_pitch_joint'"), std::string::npos) << err;
+  // A peer policy for another robot: its joints are not L7's.
+  err = testing::ErrorOf([&] {
+    LoadPeerEval(dir.File("probe.onnx"), "", *LoadRobot("l7"), LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto")));
+  });
+  EXPECT_NE(err.find("metadata_props 'joint_names'"), std::string::npos) << err;
+  EXPECT_NE(err.find("joint order differs from l7's RobotSpec"), std::string::npos) << err;
+  // heft's own export is not run as a peer.
+  const std::string student = SourcePath("models/g1/policies/student.policy");
+  WriteOnnxPolicy(dir.File("student.onnx"), OnnxPolicyFromCheckpoint(ReadCheckpoint(student), student));
+  err = testing::ErrorOf([&] { LoadPeerEval(dir.File("student.onnx"), "", *g1, env_config); });
+  EXPECT_NE(err.find("run it without --deploy"), std::string::npos) << err;
 }
 
 }  // namespace

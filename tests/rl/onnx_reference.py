@@ -15,6 +15,13 @@ numpy, node by node, in float32.
       tracking policy (opset 18, IR 10, external weights, a Sub/Div
       normalizer, Gemm layers [512, 256, 128] with Elu, input obs [1, 154],
       output actions [1, 29], BeyondMimic-style metadata), seeded weights.
+  onnx_reference.py make-probe DIR
+      DIR/probe.onnx: a peer-style G1 model (154 inputs, 29 actions, one
+      Elu between two Gemm layers) whose actions are exactly its inputs 0..28
+      (the reference joint positions of BeyondMimic's observation) and then
+      58..66 (the anchor orientation and the base angular velocity) in
+      actions 0..8 of probe_ori.onnx; and DIR/deploy.yaml, the same
+      deployment as a unitree_rl_lab-style deploy.yaml.
   onnx_reference.py make-bad DIR KIND
       A small peer-style model with one defect: relu (an unsupported op),
       elu-alpha, double (a float64 initializer), opset-19.
@@ -141,6 +148,65 @@ def peer_model(sizes, seed, opset=18, ir=10, act="Elu", alpha=1.0, dtype=np.floa
     return model
 
 
+def probe_model(picks, obs=154, actions=29, shift=100.0):
+    """actions[k] = obs[picks[k]]: Elu(x + shift) - shift is x wherever
+    x > -shift, so two Gemm layers with an Elu between pass inputs through."""
+    w1 = np.zeros((actions, obs), np.float32)
+    for k, i in enumerate(picks):
+        w1[k, i] = 1.0
+    inits = [numpy_helper.from_array(w1, "actor.0.weight"),
+             numpy_helper.from_array(np.full(actions, shift, np.float32), "actor.0.bias"),
+             numpy_helper.from_array(np.eye(actions, dtype=np.float32), "actor.2.weight"),
+             numpy_helper.from_array(np.full(actions, -shift, np.float32), "actor.2.bias")]
+    nodes = [helper.make_node("Gemm", ["obs", "actor.0.weight", "actor.0.bias"], ["h"], name="/actor/0/Gemm", transB=1),
+             helper.make_node("Elu", ["h"], ["e"], name="/actor/1/Elu"),
+             helper.make_node("Gemm", ["e", "actor.2.weight", "actor.2.bias"], ["actions"], name="/actor/2/Gemm",
+                              transB=1)]
+    graph = helper.make_graph(nodes, "main_graph",
+                              [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, obs])],
+                              [helper.make_tensor_value_info("actions", TensorProto.FLOAT, [1, actions])],
+                              initializer=inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)], producer_name="pytorch")
+    model.ir_version = 10
+    meta = {
+        "joint_names": ",".join(G1_JOINTS),
+        "joint_stiffness": ",".join(["99.1"] * actions),
+        "joint_damping": ",".join(["6.3"] * actions),
+        "default_joint_pos": ",".join(["0.0"] * actions),
+        "action_scale": ",".join(["1.0"] * actions),
+        "observation_names": "command,motion_anchor_ori_b,base_ang_vel,joint_pos,joint_vel,actions",
+        "anchor_body_name": "torso_link",
+    }
+    for k, v in meta.items():
+        e = model.metadata_props.add()
+        e.key, e.value = k, v
+    return model
+
+
+DEPLOY_YAML = """# A unitree_rl_lab-style deploy.yaml (what heft reads of it)
+joint_ids_map: [{ids}]
+step_dt: 0.02
+stiffness: [{kp}]
+damping: [{kd}]
+default_joint_pos: [{zeros}]
+commands:
+  motion: {{}}
+actions:
+  JointPositionAction:
+    clip: null
+    joint_names: [.*]
+    scale: 1.0
+    offset: [{zeros}]
+observations:
+  motion_command: {{params: {{}}, clip: null, scale: null, history_length: 1}}
+  motion_anchor_ori_b: {{clip: null, scale: null, history_length: 1}}
+  base_ang_vel: {{clip: null, scale: [1.0, 1.0, 1.0], history_length: 1}}
+  joint_pos_rel: {{clip: null, scale: null, history_length: 1}}
+  joint_vel_rel: {{clip: null, scale: null, history_length: 1}}
+  last_action: {{clip: null, scale: null, history_length: 1}}
+"""
+
+
 def save_external(model, path):
     onnx.save_model(model, path, save_as_external_data=True, all_tensors_to_one_file=True,
                     location=os.path.basename(path) + ".data", size_threshold=1024)
@@ -151,6 +217,13 @@ def main(argv):
         return check(argv[2], argv[3], argv[4])
     if len(argv) == 3 and argv[1] == "make-peer":
         save_external(peer_model([154, 512, 256, 128, 29], seed=154), os.path.join(argv[2], "policy.onnx"))
+        return 0
+    if len(argv) == 3 and argv[1] == "make-probe":
+        onnx.save_model(probe_model(list(range(29))), os.path.join(argv[2], "probe.onnx"))
+        onnx.save_model(probe_model(list(range(58, 67)) + [0] * 20), os.path.join(argv[2], "probe_ori.onnx"))
+        with open(os.path.join(argv[2], "deploy.yaml"), "w") as f:
+            f.write(DEPLOY_YAML.format(ids=", ".join(str(i) for i in range(29)), kp=", ".join(["99.1"] * 29),
+                                       kd=", ".join(["6.3"] * 29), zeros=", ".join(["0.0"] * 29)))
         return 0
     if len(argv) == 4 and argv[1] == "make-bad":
         kind = argv[3]
