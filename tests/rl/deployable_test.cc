@@ -7,40 +7,22 @@
 #include "heft/common/error.h"
 #include "heft/common/rng.h"
 #include "heft/rl/rma_learner.h"
+#include "tests/rl/small_learner.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
 namespace {
 
 TEST(DeployablePolicy, MatchesTheTrainingForwardPassWithinOneInHundredThousand) {
-  LearnerDims dims;
-  dims.teacher_obs = 40;
-  dims.student_obs = 30;
-  dims.privileged_obs = 20;
-  dims.critic_obs = 50;
-  dims.actions = 29;
-  config::NetworkConfig net;
-  for (int h : {64, 64, 32}) net.add_actor_hidden(h);
-  net.add_critic_hidden(32);
-  net.add_encoder_hidden(32);
-  net.set_latent_dim(16);
-  for (int h : {48, 32}) net.add_adapter_hidden(h);
+  testing::SmallLearner small = testing::MakeSmallLearner();
+  RmaLearner& learner = *small.learner;
+  const config::NetworkConfig& net = small.net;
   const int n = 4;
-  RmaLearner learner(net, config::PpoConfig(), dims, n, 5, 1);
-  // Feed a few batches so the normalizer statistics are not trivial.
-  Rng rng(3, 0);
-  std::vector<float> t(n * 40), s(n * 30), p(n * 20), c(n * 50), a(n * 29);
+  Rng rng(4, 0);
+  std::vector<float> t(n * 40), s(n * 30), p(n * 20), c(n * 50);
   auto fill = [&](std::vector<float>& v, double scale) {
     for (auto& x : v) x = static_cast<float>(rng.Uniform(-scale, scale));
   };
-  for (int k = 0; k < 5; ++k) {
-    fill(t, 2);
-    fill(s, 3);
-    fill(p, 1);
-    fill(c, 2);
-    learner.Act(ObsBatch{t.data(), s.data(), p.data(), c.data()}, a.data());
-  }
-  learner.SetPhase(config::TrainConfig::ADAPTER);
   testing::TempDir dir;
   config::CheckpointManifest manifest;
   manifest.mutable_config()->mutable_network()->CopyFrom(net);
@@ -49,7 +31,10 @@ TEST(DeployablePolicy, MatchesTheTrainingForwardPassWithinOneInHundredThousand) 
   ASSERT_EQ(policy.observation_dim(), 30);
   ASSERT_EQ(policy.action_dim(), 29);
   ASSERT_EQ(policy.latent_dim(), 16);
+  fill(t, 2);
   fill(s, 3);
+  fill(p, 1);
+  fill(c, 2);
   std::vector<float> reference(n * 29);
   learner.ActDeterministic(ObsBatch{t.data(), s.data(), p.data(), c.data()}, true, reference.data());
   double worst = 0;

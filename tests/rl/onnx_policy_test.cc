@@ -18,7 +18,7 @@
 #include "heft/common/rng.h"
 #include "heft/onnx.pb.h"
 #include "heft/rl/deployable_policy.h"
-#include "heft/rl/rma_learner.h"
+#include "tests/rl/small_learner.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -71,41 +71,14 @@ std::vector<float> ActRows(DeployablePolicy* p, const std::vector<float>& obs, i
   return out;
 }
 
-// A small trained-shape student + adapter with non-trivial normalizer
-// statistics, as heft export receives it.
+// A small student + adapter as heft export receives it.
 Checkpoint SmallStudent() {
-  LearnerDims dims;
-  dims.teacher_obs = 40;
-  dims.student_obs = 30;
-  dims.privileged_obs = 20;
-  dims.critic_obs = 50;
-  dims.actions = 29;
-  config::NetworkConfig net;
-  for (int h : {64, 64, 32}) net.add_actor_hidden(h);
-  net.add_critic_hidden(32);
-  net.add_encoder_hidden(32);
-  net.set_latent_dim(16);
-  for (int h : {48, 32}) net.add_adapter_hidden(h);
-  const int n = 4;
-  RmaLearner learner(net, config::PpoConfig(), dims, n, 5, 1);
-  Rng rng(3, 0);
-  std::vector<float> t(n * 40), s(n * 30), p(n * 20), c(n * 50), a(n * 29);
-  auto fill = [&](std::vector<float>& v, double scale) {
-    for (auto& x : v) x = static_cast<float>(rng.Uniform(-scale, scale));
-  };
-  for (int k = 0; k < 5; ++k) {
-    fill(t, 2);
-    fill(s, 3);
-    fill(p, 1);
-    fill(c, 2);
-    learner.Act(ObsBatch{t.data(), s.data(), p.data(), c.data()}, a.data());
-  }
-  learner.SetPhase(config::TrainConfig::ADAPTER);
+  testing::SmallLearner small = testing::MakeSmallLearner();
   Checkpoint out;
   out.manifest.set_robot("g1");
-  out.manifest.mutable_config()->mutable_network()->CopyFrom(net);
+  out.manifest.mutable_config()->mutable_network()->CopyFrom(small.net);
   out.manifest.set_student_layout("a test layout");
-  out.tensors = learner.ExportDeployable();
+  out.tensors = small.learner->ExportDeployable();
   return out;
 }
 

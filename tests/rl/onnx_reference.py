@@ -103,6 +103,22 @@ def check(model_path, inputs_path, outputs_path):
     return 0 if err <= 1e-5 else 1
 
 
+def add_metadata(model, actions, kp, kd, scale):
+    """BeyondMimic's metadata keys: comma-separated lists in joint order."""
+    meta = {
+        "joint_names": ",".join(G1_JOINTS[:actions]),
+        "joint_stiffness": ",".join([kp] * actions),
+        "joint_damping": ",".join([kd] * actions),
+        "default_joint_pos": ",".join(["0.0"] * actions),
+        "action_scale": ",".join([scale] * actions),
+        "observation_names": "command,motion_anchor_ori_b,base_ang_vel,joint_pos,joint_vel,actions",
+        "anchor_body_name": "torso_link",
+    }
+    for k, v in meta.items():
+        e = model.metadata_props.add()
+        e.key, e.value = k, v
+
+
 def peer_model(sizes, seed, opset=18, ir=10, act="Elu", alpha=1.0, dtype=np.float32):
     rng = np.random.default_rng(seed)
     obs, actions = sizes[0], sizes[-1]
@@ -133,18 +149,7 @@ def peer_model(sizes, seed, opset=18, ir=10, act="Elu", alpha=1.0, dtype=np.floa
                               initializer=inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)], producer_name="pytorch")
     model.ir_version = ir
-    meta = {
-        "joint_names": ",".join(G1_JOINTS[:actions]),
-        "joint_stiffness": ",".join(["40.2"] * actions),
-        "joint_damping": ",".join(["2.56"] * actions),
-        "default_joint_pos": ",".join(["0.0"] * actions),
-        "action_scale": ",".join(["0.25"] * actions),
-        "observation_names": "command,motion_anchor_ori_b,base_ang_vel,joint_pos,joint_vel,actions",
-        "anchor_body_name": "torso_link",
-    }
-    for k, v in meta.items():
-        e = model.metadata_props.add()
-        e.key, e.value = k, v
+    add_metadata(model, actions, kp="40.2", kd="2.56", scale="0.25")
     return model
 
 
@@ -168,18 +173,7 @@ def probe_model(picks, obs=154, actions=29, shift=100.0):
                               initializer=inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)], producer_name="pytorch")
     model.ir_version = 10
-    meta = {
-        "joint_names": ",".join(G1_JOINTS),
-        "joint_stiffness": ",".join(["99.1"] * actions),
-        "joint_damping": ",".join(["6.3"] * actions),
-        "default_joint_pos": ",".join(["0.0"] * actions),
-        "action_scale": ",".join(["1.0"] * actions),
-        "observation_names": "command,motion_anchor_ori_b,base_ang_vel,joint_pos,joint_vel,actions",
-        "anchor_body_name": "torso_link",
-    }
-    for k, v in meta.items():
-        e = model.metadata_props.add()
-        e.key, e.value = k, v
+    add_metadata(model, actions, kp="99.1", kd="6.3", scale="1.0")
     return model
 
 
