@@ -350,6 +350,9 @@ struct TargetModel {
   int hip_pair[2] = {-1, -1};
   Vec3 robot_hip_local[2] = {Vec3::Zero(), Vec3::Zero()};
   std::vector<int> order;  // chained pairs, parents first
+  // Right-multiplies the source root joint's rotation (RetargetConfig
+  // root_frame; identity for ROOT_JOINT).
+  Quat root_frame = Quat::Identity();
 };
 
 // Mean over frames of |p_a - p_b| for two source joints.
@@ -478,6 +481,28 @@ TargetModel BuildTargetModel(const RobotModel& robot, const HumanMotion& human,
     tm.order.push_back(static_cast<int>(k));
   }
   std::sort(tm.order.begin(), tm.order.end(), [&](int a, int b) { return tm.pairs[a].depth < tm.pairs[b].depth; });
+
+  if (config.root_frame() == config::RetargetConfig::ROOT_JOINT_LEVELLED_AT_FIRST_FRAME) {
+    if (tm.hip_pair[0] < 0 || tm.hip_pair[1] < 0) {
+      ThrowError("{}: field root_frame: ROOT_JOINT_LEVELLED_AT_FIRST_FRAME needs a leg pair on each side (the hips)",
+                 where);
+    }
+    // Frame 0: y along the hip line (left - right, horizontal), z up, x
+    // forward; the root joint's rotation then carries it over the clip.
+    Vec3 left = Vec3From(human.Position(0, tm.pairs[tm.hip_pair[0]].source)) -
+                Vec3From(human.Position(0, tm.pairs[tm.hip_pair[1]].source));
+    left[2] = 0;
+    if (left.norm() < 1e-6) {
+      ThrowError("{}: field root_frame: the hip pairs' source joints coincide horizontally in the first frame", where);
+    }
+    left.normalize();
+    Mat3 level;
+    level.col(0) = left.cross(Vec3::UnitZ());
+    level.col(1) = left;
+    level.col(2) = Vec3::UnitZ();
+    const Quat r0 = QuatFromWxyz(human.Rotation(0, tm.source_root)).normalized();
+    tm.root_frame = (r0.conjugate() * Quat(level)).normalized();
+  }
   return tm;
 }
 
@@ -487,7 +512,7 @@ TargetModel BuildTargetModel(const RobotModel& robot, const HumanMotion& human,
 void FrameTargets(const TargetModel& tm, const HumanMotion& h, int f, std::vector<Vec3>* targets, Vec3* root_pos,
                   Quat* root_quat) {
   const double s = tm.scale;
-  const Quat r = QuatFromWxyz(h.Rotation(f, tm.source_root)).normalized();
+  const Quat r = (QuatFromWxyz(h.Rotation(f, tm.source_root)) * tm.root_frame).normalized();
   const Quat heading = YawQuat(Yaw(r));
   auto src = [&](int j) { return Vec3From(h.Position(f, j)); };
   const Vec3 src_root = src(tm.source_root);

@@ -24,6 +24,7 @@
 #include "heft/motion/builtin_clips.h"
 #include "heft/motion/bvh.h"
 #include "heft/robot/robot_state.h"
+#include "tests/motion/lafan1_style_bvh.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft {
@@ -330,6 +331,84 @@ TEST(RetargetMaps, TheMapIsPickedFromTheSkeletonAndBothCmuNamingsRetargetAlike) 
     EXPECT_EQ(a.joint_pos, b.joint_pos) << robot_name;
     EXPECT_EQ(a.root_pos, b.root_pos) << robot_name;
     EXPECT_DOUBLE_EQ(qa.mean_keypoint_error_m, qb.mean_keypoint_error_m);
+  }
+}
+
+// LaFAN1: a LaFAN1-style file made from 131_01 (the Ubisoft names and
+// tree, Y-up, centimetres, 30 fps, CRLF, a rest pose that is not upright;
+// tests/motion/lafan1_style_bvh.h). The map is picked from the skeleton,
+// the unit guess scales from the first frame's pose, the root frame is
+// levelled from the hip line, and the retarget is as good as CMU's own
+// (thresholds as RetargetCmu's: mean keypoint error < 3 cm, penetration
+// <= 1 cm, no joint outside its range). With the root joint's own frame
+// (the CMU maps' setting) the robot would stand on its side: that arm is
+// measured too, so the test shows what the setting does.
+TEST(RetargetMaps, ALafan1StyleBvhPicksItsMapAndRetargetsAsWellAsTheCmuOriginal) {
+  BvhImportOptions thirty;
+  thirty.target_fps = 30;
+  const HumanMotion cmu30 = BvhToHumanMotion(LoadBvhFile(CmuPath()), thirty);
+  const std::string text = testing::Lafan1StyleBvh(cmu30);
+  ASSERT_NE(text.find("\r\n"), std::string::npos);
+  ASSERT_NE(text.find("CHANNELS 3 Zrotation Yrotation Xrotation"), std::string::npos);
+  testing::TempDir dir;
+  const std::string path = dir.File("lafan1_style_131_01.bvh");
+  std::ofstream(path, std::ios::binary) << text;
+  const BvhMotion bvh = LoadBvhFile(path);
+  EXPECT_EQ(bvh.joints.size(), 27u);  // 22 joints and 5 End Sites
+  EXPECT_NEAR(bvh.frame_time_s, 1.0 / 30, 1e-6);
+  const HumanMotion human = BvhToHumanMotion(bvh, {});
+  EXPECT_DOUBLE_EQ(human.fps, 50.0);
+  // The rest pose lies flat, so the unit guess came from the first frame:
+  // the first frame stands about 1.7 m tall.
+  double lo = 1e9, hi = -1e9;
+  for (int j = 0; j < human.num_joints(); ++j) {
+    lo = std::min(lo, human.Position(0, j)[2]);
+    hi = std::max(hi, human.Position(0, j)[2]);
+  }
+  EXPECT_NEAR(hi - lo, 1.7, 0.05);
+  {
+    // Read back at its own rate and unit, the file puts its joints where
+    // the CMU joints it was made from are (in the first frame, where the
+    // spine's and clavicles' first-frame placement is exact).
+    BvhImportOptions o;
+    o.unit_scale_m = 0.01;
+    o.target_fps = 30;
+    const HumanMotion back = BvhToHumanMotion(bvh, o);
+    for (const auto& [a, b] : std::vector<std::pair<const char*, const char*>>{
+             {"Hips", "Hips"}, {"LeftUpLeg", "LeftHip"}, {"LeftFoot", "LeftAnkle"}, {"RightToe", "RightToe"},
+             {"Head", "Head"}, {"LeftHand", "LeftWrist"}, {"RightArm", "RightShoulder"}}) {
+      const Vec3 p = Vec3From(back.Position(0, back.JointIndex(a)));
+      const Vec3 q = Vec3From(cmu30.Position(0, cmu30.JointIndex(b)));
+      EXPECT_LT((p - q).norm(), 2e-3) << a;
+    }
+  }
+  const std::string maps = SourcePath("configs/retarget");
+  for (const char* robot_name : {"g1", "l7"}) {
+    auto robot = RobotModel::Load(testing::RobotSpec(robot_name));
+    std::string chosen;
+    config::RetargetConfig rc = PickRetargetConfig(human, robot_name, maps, &chosen);
+    EXPECT_EQ(std::filesystem::path(chosen).filename().string(), std::string("lafan1_to_") + robot_name + ".textproto");
+    RetargetQuality q;
+    const Clip clip = Retarget(*robot, human, rc, &q);
+    std::printf("[ %s LaFAN1-style ] %s\n", robot_name, q.Summary().c_str());
+    clip.Validate();
+    EXPECT_LT(q.mean_keypoint_error_m, 0.03) << robot_name;
+    EXPECT_LE(q.max_penetration_m, 0.01) << robot_name;
+    EXPECT_EQ(q.joint_limit_violations, 0) << robot_name;
+    EXPECT_EQ(CountOutOfRange(*robot, clip), 0) << robot_name;
+    // It walks forward (+x) as the subject does, about 3.2 m * scale, and
+    // stays upright.
+    const int last = clip.num_frames - 1;
+    EXPECT_NEAR(clip.root_pos[3 * last] - clip.root_pos[0], 3.21 * q.scale, 0.4) << robot_name;
+    for (int f = 0; f < clip.num_frames; f += 25) {
+      const Vec3 up = QuatFromWxyz(&clip.root_quat[4 * f]) * Vec3::UnitZ();
+      EXPECT_GT(up[2], 0.85) << robot_name << " frame " << f;
+    }
+    rc.set_root_frame(config::RetargetConfig::ROOT_JOINT);
+    RetargetQuality sideways;
+    Retarget(*robot, FirstFrames(human, 100), rc, &sideways);
+    EXPECT_GT(sideways.mean_keypoint_error_m, 2 * q.mean_keypoint_error_m) << robot_name;
+    std::printf("[ %s LaFAN1-style, root joint's own frame ] %s\n", robot_name, sideways.Summary().c_str());
   }
 }
 
