@@ -55,6 +55,11 @@ int EvalCommand(const EvalOptions& o) {
     // A peer's policy: its observation, gains and action mapping, in heft's
     // tracking env (the paper's terminations).
     if (!IsOnnxPath(o.policy)) ThrowError("--deploy {}: a deploy.yaml goes with a peer's .onnx policy, not {}", o.deploy, o.policy);
+    if (!o.mask_privileged.empty()) ThrowError("--mask-privileged: a peer's policy sees no privileged inputs");
+    if (o.noise) {
+      ThrowError("--noise: heft's observation noise is not applied to a peer's observation (heft builds it from the "
+                 "simulator's state)");
+    }
     PeerEval peer = LoadPeerEval(o.policy, o.deploy, *robot,
                                  LoadEnvConfig(SourcePath("configs/env/" + o.robot + "_tracking.textproto")));
     robot = peer.robot;
@@ -64,6 +69,15 @@ int EvalCommand(const EvalOptions& o) {
   }
   // The split's checks go by what --motions names; --split-name only renames it in the reports.
   auto motions = LoadEvalSplit(split, *robot);
+  if (policy->kind() == "peer") {
+    const double rate = 1.0 / policy->env_config().control_dt();
+    for (size_t m = 0; m < motions->size(); ++m) {
+      if (std::abs((*motions)[m].clean->fps - rate) > 1e-6) {
+        ThrowError("--deploy {}: step_dt {} s is {} Hz, but clip '{}' of {} is at {} fps", o.deploy.empty() ? o.policy : o.deploy,
+                   policy->env_config().control_dt(), rate, (*motions)[m].clean->name, split.dir, (*motions)[m].clean->fps);
+      }
+    }
+  }
   if (!o.split_name.empty()) split.name = o.split_name;
   if (o.rollouts > 1 && !o.noise && !o.randomize) {
     log->warn("--rollouts {} without --noise or --randomize: the simulation is deterministic, so a segment's "

@@ -133,7 +133,7 @@ std::vector<double> YamlNumbers(const YAML::Node& n, int count, const std::strin
   return out;
 }
 
-PeerDeployment FromYaml(const std::string& path, const RobotModel& robot) {
+PeerDeployment FromYamlChecked(const std::string& path, const RobotModel& robot) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
@@ -174,7 +174,8 @@ PeerDeployment FromYaml(const std::string& path, const RobotModel& robot) {
   d.action_offset = action["offset"] ? YamlNumbers(action["offset"], nj, path + ": field actions.JointPositionAction.offset")
                                      : d.default_joint_pos;
   if (action["clip"] && !action["clip"].IsNull()) {
-    ThrowError("{}: field actions.JointPositionAction.clip: per-joint action bounds are not supported", path);
+    ThrowError("{}: field actions.JointPositionAction.clip: {}: per-joint action bounds are not supported", path,
+               YAML::Dump(action["clip"]));
   }
   if (const YAML::Node names = action["joint_names"]) {
     std::vector<std::string> list;
@@ -182,6 +183,7 @@ PeerDeployment FromYaml(const std::string& path, const RobotModel& robot) {
     // ".*" (all joints, in the articulation's order) says nothing to check.
     if (!(list.size() == 1 && list[0] == ".*")) {
       CheckJointNames(list, robot, path + ": field actions.JointPositionAction.joint_names");
+      d.joints_named = true;
     }
   }
   if (const YAML::Node anchor = root["anchor_body_name"]) d.anchor_body = anchor.as<std::string>();
@@ -212,6 +214,16 @@ PeerDeployment FromYaml(const std::string& path, const RobotModel& robot) {
   return d;
 }
 
+// yaml-cpp's conversion errors (a scalar where a map is expected, a word
+// where a number is) carry the line and column; the file is added here.
+PeerDeployment FromYaml(const std::string& path, const RobotModel& robot) {
+  try {
+    return FromYamlChecked(path, robot);
+  } catch (const YAML::Exception& e) {
+    ThrowError("{}: line {}, column {}: {}", path, e.mark.line + 1, e.mark.column + 1, e.msg);
+  }
+}
+
 PeerDeployment FromMetadata(const OnnxMlpPolicy& onnx, const std::string& onnx_path, const RobotModel& robot) {
   const int nj = robot.num_joints();
   PeerDeployment d;
@@ -231,6 +243,7 @@ PeerDeployment FromMetadata(const OnnxMlpPolicy& onnx, const std::string& onnx_p
     return v;
   };
   CheckJointNames(SplitCsv(get("joint_names")), robot, onnx_path + ": metadata_props 'joint_names'");
+  d.joints_named = true;
   d.stiffness = numbers("joint_stiffness");
   d.damping = numbers("joint_damping");
   d.default_joint_pos = numbers("default_joint_pos");
@@ -434,7 +447,23 @@ int PeerDeployment::observation_dim() const {
 PeerDeployment LoadPeerDeployment(const std::string& deploy_yaml, const OnnxMlpPolicy& onnx,
                                   const std::string& onnx_path, const RobotModel& robot) {
   PeerDeployment d = deploy_yaml.empty() ? FromMetadata(onnx, onnx_path, robot) : FromYaml(deploy_yaml, robot);
-  if (d.terms.empty()) ThrowError("{}: no observation terms", d.source);
+  // The joints must be named somewhere: a deploy.yaml's joint_names of
+  // ".*" and an identity joint_ids_map hold for any 29-joint robot.
+  const auto names = onnx.metadata.find("joint_names");
+  if (names != onnx.metadata.end() && !deploy_yaml.empty()) {
+    CheckJointNames(SplitCsv(names->second), robot, onnx_path + ": metadata_props 'joint_names'");
+    d.joints_named = true;
+  }
+  if (!d.joints_named) {
+    ThrowError("{}: nothing names the policy's joints (actions.JointPositionAction.joint_names is '.*' or absent, "
+               "and {} has no joint_names metadata), so nothing shows it was trained on {}'s joints in {}'s order; "
+               "list them in actions.JointPositionAction.joint_names",
+               d.source, onnx_path, robot.name(), robot.name());
+  }
+  if (d.terms.empty()) {
+    ThrowError("{}: no observation terms ({})", d.source,
+               deploy_yaml.empty() ? "metadata_props 'observation_names' is empty" : "field observations is empty");
+  }
   if (d.observation_dim() != onnx.observation_dim()) {
     std::string widths;
     for (const auto& t : d.terms) widths += fmt::format("{}{} {}x{}", widths.empty() ? "" : ", ", t.name, t.frame_dim, t.history);
@@ -481,6 +510,11 @@ PeerEval LoadPeerEval(const std::string& onnx_path, const std::string& deploy_ya
   }
   if (onnx.latent_dim() > 0) ThrowError("{}: a graph with an adapter is heft's layout, not a peer's", onnx_path);
   PeerDeployment d = LoadPeerDeployment(deploy_yaml, onnx, onnx_path, robot);
+  const double substeps = d.control_dt / env_config.physics_dt();
+  if (std::abs(substeps - std::round(substeps)) > 1e-6 || std::round(substeps) < 1) {
+    ThrowError("{}: step_dt {} s: not a whole number of heft's physics steps ({} s)", d.source, d.control_dt,
+               env_config.physics_dt());
+  }
   PeerEval out;
   out.robot = PeerRobot(robot, d);
   const int anchor = mj_name2id(out.robot->model(), mjOBJ_BODY, d.anchor_body.c_str());

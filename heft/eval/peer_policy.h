@@ -51,6 +51,9 @@ struct PeerDeployment {
   double control_dt = 0.02;
   std::string anchor_body = "torso_link";
   std::vector<PeerObservationTerm> terms;
+  // Whether joint names (the deploy.yaml's or the ONNX metadata's) were
+  // checked against the robot's.
+  bool joints_named = false;
   int observation_dim() const;
 };
 
@@ -61,7 +64,9 @@ struct PeerDeployment {
 // naming the file and field: a joint order other than the robot's (the
 // joints named), an unknown observation term (the supported ones listed),
 // a list of the wrong length, observation widths that do not sum to the
-// graph's input, an anchor body the robot lacks.
+// graph's input, an anchor body the robot lacks, joints that nothing names
+// (a deploy.yaml's joint_names '.*' and no joint_names metadata). With both
+// a deploy.yaml and joint_names metadata, both are checked.
 PeerDeployment LoadPeerDeployment(const std::string& deploy_yaml, const OnnxMlpPolicy& onnx,
                                   const std::string& onnx_path, const RobotModel& robot);
 

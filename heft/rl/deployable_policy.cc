@@ -83,8 +83,8 @@ DeployablePolicy DeployablePolicy::Load(const std::string& path, GemvKernel kern
     const OnnxMlpPolicy onnx = ReadOnnxPolicy(path);
     if (!onnx.has_heft_manifest) {
       ThrowError("{}: an ONNX policy without heft's training manifest (metadata_props 'heft_manifest'), so nothing "
-                 "says which observation it expects; heft runs its own ONNX exports (heft export --format onnx), "
-                 "not yet peers' policies with their deploy.yaml",
+                 "says which observation it expects: heft runs its own ONNX exports (heft export --format onnx) here; a "
+                 "peer's policy runs in heft eval (--policy PEER.onnx [--deploy deploy.yaml])",
                  path);
     }
     return FromOnnx(onnx, path, kernel);

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <set>
 
 #include <google/protobuf/text_format.h>
 
@@ -42,13 +43,16 @@ std::string DimsString(const std::vector<int64_t>& dims) {
 
 // A tensor's float values: raw_data, float_data or an external data file
 // (relative to `model_dir`, inside it).
+std::string TypeName(int type) {
+  return onnx::TensorProto::DataType_IsValid(type)
+             ? onnx::TensorProto::DataType_Name(static_cast<onnx::TensorProto::DataType>(type))
+             : std::to_string(type);
+}
+
 Tensor DecodeTensor(const onnx::TensorProto& t, const std::string& what, const std::string& path,
                     const fs::path& model_dir) {
   if (t.data_type() != onnx::TensorProto::FLOAT) {
-    const std::string type = onnx::TensorProto::DataType_IsValid(t.data_type())
-                                 ? onnx::TensorProto::DataType_Name(static_cast<onnx::TensorProto::DataType>(t.data_type()))
-                                 : std::to_string(t.data_type());
-    ThrowError("{}: {}: data_type {}: heft reads FLOAT tensors only", path, what, type);
+    ThrowError("{}: {}: data_type {}: heft reads FLOAT tensors only", path, what, TypeName(t.data_type()));
   }
   Tensor out;
   out.dims.assign(t.dims().begin(), t.dims().end());
@@ -145,33 +149,73 @@ class GraphMatcher {
   GraphMatcher(const std::string& path, const fs::path& dir) : path_(path), dir_(dir) {}
 
   OnnxMlpPolicy Match(const onnx::GraphProto& g, OnnxMlpPolicy policy) {
+    // The actions: the output named "actions" (peers' exports also output
+    // the motion's reference at a time_step input), else the only output.
+    const onnx::ValueInfoProto* output = nullptr;
+    std::string outputs;
+    for (const auto& o : g.output()) {
+      outputs += (outputs.empty() ? "" : ", ") + o.name();
+      if (o.name() == "actions") output = &o;
+    }
+    if (output == nullptr && g.output_size() == 1) output = &g.output(0);
+    if (output == nullptr) {
+      ThrowError("{}: graph outputs {}: none is named 'actions' (heft reads the policy's actions output)", path_,
+                 outputs.empty() ? "(none)" : outputs);
+    }
+    // Only the nodes the actions depend on are read (a peer's export also
+    // indexes an embedded motion by time_step: other ops, other inputs).
+    std::map<std::string, int> producer;
+    for (int k = 0; k < g.node_size(); ++k) {
+      for (const auto& o : g.node(k).output()) producer[o] = k;
+    }
+    std::vector<bool> needed(g.node_size(), false);
+    std::set<std::string> read;  // every value a needed node reads
+    std::vector<std::string> stack = {output->name()};
+    while (!stack.empty()) {
+      const std::string v = stack.back();
+      stack.pop_back();
+      if (!read.insert(v).second) continue;
+      const auto it = producer.find(v);
+      if (it == producer.end() || needed[it->second]) continue;
+      needed[it->second] = true;
+      for (const auto& in : g.node(it->second).input()) {
+        if (!in.empty()) stack.push_back(in);
+      }
+    }
+    std::set<std::string> initializers;
     for (const auto& t : g.initializer()) {
+      initializers.insert(t.name());
+      if (!read.count(t.name())) continue;
       Value v;
       v.constant = DecodeTensor(t, fmt::format("initializer '{}'", t.name()), path_, dir_);
       values_[t.name()] = std::move(v);
     }
-    // The real input: a graph input that is not an initializer (IR < 4
-    // lists initializers as inputs too).
+    // The observation: the graph input (not an initializer; IR < 4 lists
+    // those as inputs too) the actions read.
     std::vector<const onnx::ValueInfoProto*> inputs;
+    std::string input_names;
     for (const auto& in : g.input()) {
-      if (!values_.count(in.name())) inputs.push_back(&in);
+      if (initializers.count(in.name()) || !read.count(in.name())) continue;
+      inputs.push_back(&in);
+      input_names += (input_names.empty() ? "'" : ", '") + in.name() + "'";
     }
     if (inputs.size() != 1) {
-      ThrowError("{}: graph has {} inputs besides its initializers; heft reads policies with one (the observation)",
-                 path_, inputs.size());
+      ThrowError("{}: the actions '{}' read {} graph inputs ({}); heft reads policies whose actions depend on one "
+                 "(the observation)",
+                 path_, output->name(), inputs.size(), inputs.empty() ? "none" : input_names + "");
     }
-    if (g.output_size() != 1) ThrowError("{}: graph has {} outputs; heft reads policies with one (the actions)", path_,
-                                         g.output_size());
     policy.input_name = inputs[0]->name();
-    policy.output_name = g.output(0).name();
+    policy.output_name = output->name();
     obs_dim_ = FeatureDim(*inputs[0], "input");
-    const int out_dim = FeatureDim(g.output(0), "output");
+    const int out_dim = FeatureDim(*output, "output");
     policy.mean.assign(obs_dim_, 0.0f);
     policy.divisor.assign(obs_dim_, 1.0f);
     Value input;
     input.kind = Value::kInput;
     values_[policy.input_name] = input;
-    for (const auto& node : g.node()) Apply(node);
+    for (int k = 0; k < g.node_size(); ++k) {
+      if (needed[k]) Apply(g.node(k));
+    }
     // The normalizer's steps up to the one the network reads (a step after
     // it, on a branch nothing reads, does not count).
     if (read_stage_ >= 1 && mean_) policy.mean = *mean_;
@@ -202,7 +246,7 @@ class GraphMatcher {
     if (!v.type().has_tensor_type()) ThrowError("{}: graph {} '{}' is not a tensor", path_, what, v.name());
     const auto& tt = v.type().tensor_type();
     if (tt.elem_type() != onnx::TensorProto::FLOAT) {
-      ThrowError("{}: graph {} '{}': elem_type {}: expected FLOAT", path_, what, v.name(), tt.elem_type());
+      ThrowError("{}: graph {} '{}': elem_type {}: expected FLOAT", path_, what, v.name(), TypeName(tt.elem_type()));
     }
     const auto& dims = tt.shape().dim();
     if (dims.empty() || dims.size() > 2) {
@@ -372,12 +416,18 @@ class GraphMatcher {
     }
     const std::string& op = n.op_type();
     if (op == "Constant") {
-      CheckAttrs(n, {"value"});
-      const auto* a = Attr(n, "value");
-      if (!a || !a->has_t()) ThrowError("{}: {}: a Constant without a 'value' tensor is not supported", path_,
-                                        NodeName(n));
+      CheckAttrs(n, {"value", "value_float", "value_floats"});
       Value v;
-      v.constant = DecodeTensor(a->t(), NodeName(n) + " value", path_, dir_);
+      if (const auto* a = Attr(n, "value"); a && a->has_t()) {
+        v.constant = DecodeTensor(a->t(), NodeName(n) + " value", path_, dir_);
+      } else if (const auto* f = Attr(n, "value_float")) {
+        v.constant.values = {f->f()};
+      } else if (const auto* fs = Attr(n, "value_floats")) {
+        v.constant.dims = {fs->floats_size()};
+        v.constant.values.assign(fs->floats().begin(), fs->floats().end());
+      } else {
+        ThrowError("{}: {}: a Constant needs 'value', 'value_float' or 'value_floats'", path_, NodeName(n));
+      }
       Define(n, std::move(v));
     } else if (op == "Identity") {
       CheckAttrs(n, {});
@@ -441,11 +491,13 @@ class GraphMatcher {
       Define(n, std::move(v));
     } else if (op == "Add") {
       CheckAttrs(n, {});
-      Value x = In(n, 0);
+      // Either order: Add(MatMul, bias) or Add(bias, MatMul).
+      const int layer = In(n, 0).kind == Value::kMlp ? 0 : 1;
+      Value x = In(n, layer);
       if (x.kind != Value::kMlp || !x.pending_matmul) {
         ThrowError("{}: {}: heft reads Add only as a MatMul's bias", path_, NodeName(n));
       }
-      SetBias(n, 1, &x.layers.back());
+      SetBias(n, 1 - layer, &x.layers.back());
       x.pending_matmul = false;
       Define(n, std::move(x));
     } else if (op == "Elu") {

@@ -10,6 +10,7 @@
 
 #include "heft/common/paths.h"
 #include "heft/eval/peer_policy.h"
+#include "heft/onnx.pb.h"
 #include "heft/eval/policy.h"
 #include "heft/eval/precision_check.h"
 #include "heft/rl/deployable_policy.h"
@@ -98,6 +99,46 @@ TEST(PeerPolicy, TheObservationHoldsTheReferenceAndTheAnchorOrientationWhereBeyo
     }
   }
 
+  // After some steps: the command's velocity half against the clip, and a
+  // scaled joint_pos_rel around a non-zero default pose plus the previous
+  // actions two steps back (history 2, oldest first, zero after a reset).
+  {
+    PeerEval vel = LoadPeerEval(dir.File("probe_vel.onnx"), "", *g1, env_config);
+    VectorEnv env(vel.policy->env_config(), vel.robot, motions);
+    env.set_auto_reset(false);
+    env.ResetEnv(0, 0, 0);
+    std::vector<float> a(29);
+    for (int step = 0; step < 6; ++step) {
+      vel.policy->Act(env, a.data());
+      const FrameView ref = ClipFrame(*(*motions)[0].raw, env.env(0).frame());
+      for (int j = 0; j < 29; ++j) ASSERT_NEAR(a[j], ref.joint_vel[j], 2e-5) << "step " << step << " joint " << j;
+      std::fill(a.begin(), a.end(), 0.0f);
+      env.Step(a.data());
+    }
+  }
+  {
+    PeerEval hist = LoadPeerEval(dir.File("probe_hist.onnx"), dir.File("deploy_hist.yaml"), *g1, env_config);
+    EXPECT_EQ(hist.robot->default_pos()[5], 0.1);
+    VectorEnv env(hist.policy->env_config(), hist.robot, motions);
+    env.set_auto_reset(false);
+    env.ResetEnv(0, 0, 0);
+    std::vector<std::vector<float>> actions;
+    std::vector<float> a(29);
+    for (int step = 0; step < 6; ++step) {
+      const mjData* data = env.env(0).data();
+      std::vector<float> qrel(29);
+      for (int j = 0; j < 29; ++j) qrel[j] = 0.5f * static_cast<float>(data->qpos[hist.robot->joint_qpos_adr()[j]] - 0.1);
+      hist.policy->Act(env, a.data());
+      for (int j = 0; j < 29; ++j) {
+        const float two_back = step >= 2 ? actions[step - 2][j] : 0.0f;
+        ASSERT_NEAR(a[j], qrel[j] + two_back, 5e-5) << "step " << step << " joint " << j;
+      }
+      actions.push_back(a);  // what the policy remembers: its raw output
+      for (auto& x : a) x *= 0.1f;  // the env gets small steps (the probe is no controller)
+      env.Step(a.data());
+    }
+  }
+
   // Bad deployments: each names the file and the field.
   auto yaml_with = [&](const std::string& from, const std::string& to) {
     std::ifstream in(dir.File("deploy.yaml"));
@@ -121,6 +162,22 @@ TEST(PeerPolicy, TheObservationHoldsTheReferenceAndTheAnchorOrientationWhereBeyo
   err = yaml_with("joint_names: [.*]", "joint_names: [left_hip_roll_joint, left_hip_pitch_joint]");
   EXPECT_NE(err.find("joint order differs"), std::string::npos) << err;
   EXPECT_NE(err.find("'left_hip_roll_joint' where g1 has 'left_hip_pitch_joint'"), std::string::npos) << err;
+  // A deploy.yaml that names no joints, for a graph without joint_names
+  // metadata: nothing shows the joint order.
+  {
+    std::ifstream in(dir.File("probe.onnx"), std::ios::binary);
+    onnx::ModelProto m;
+    ASSERT_TRUE(m.ParseFromIstream(&in));
+    m.clear_metadata_props();
+    std::ofstream out(dir.File("anonymous.onnx"), std::ios::binary);
+    ASSERT_TRUE(m.SerializeToOstream(&out));
+  }
+  err = testing::ErrorOf([&] { LoadPeerEval(dir.File("anonymous.onnx"), dir.File("deploy.yaml"), *g1, env_config); });
+  EXPECT_NE(err.find("nothing names the policy's joints"), std::string::npos) << err;
+  err = yaml_with("step_dt: 0.02", "step_dt: 0.013");
+  EXPECT_NE(err.find("step_dt 0.013 s: not a whole number"), std::string::npos) << err;
+  err = yaml_with("observations:", "observations: 7\nx:");
+  EXPECT_NE(err.find("bad.yaml"), std::string::npos) << err;
   // A peer policy for another robot: its joints are not L7's.
   err = testing::ErrorOf([&] {
     LoadPeerEval(dir.File("probe.onnx"), "", *LoadRobot("l7"), LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto")));

@@ -175,6 +175,34 @@ TEST(OnnxPolicy, APeerStyleG1PolicyReadsAndMatchesNumpy) {
   EXPECT_NE(no_data.find("cannot be opened"), std::string::npos) << no_data;
 }
 
+// The other constructs exporters write: MatMul + Add (bias first), Gemm
+// with transB = 0, Constant nodes (value and value_float), Identity on an
+// initializer, initializers listed as graph inputs (IR 3), a symbolic batch;
+// and a motion-tracking export (BeyondMimic's and mjlab's exporters) with a
+// time_step input and extra outputs that only index its embedded motion.
+TEST(OnnxPolicy, OtherExporterConstructsAndAMotionExportReadAndMatchNumpy) {
+  RequireOnnxModule();
+  testing::TempDir dir;
+  std::string out;
+  ASSERT_EQ(RunReference("make-variants " + dir.path(), &out), 0) << out;
+  for (const char* name : {"matmul_add_constants", "motion_exporter"}) {
+    const std::string path = dir.File(std::string(name) + ".onnx");
+    const OnnxMlpPolicy p = ReadOnnxPolicy(path);
+    EXPECT_EQ(p.observation_dim(), 20) << name;
+    EXPECT_EQ(p.action_dim(), 6) << name;
+    EXPECT_EQ(p.input_name, "obs") << name;
+    EXPECT_EQ(p.output_name, "actions") << name;
+    DeployablePolicy d = DeployablePolicy::FromOnnx(p, path, GemvKernel::kBaseline);
+    const int rows = 16;
+    const std::vector<float> obs = Observations(rows, 20, 21);
+    WriteFloats(dir.File("obs.bin"), obs);
+    WriteFloats(dir.File("actions.bin"), ActRows(&d, obs, rows));
+    EXPECT_EQ(RunReference("check " + path + " " + dir.File("obs.bin") + " " + dir.File("actions.bin"), &out), 0)
+        << name << ": " << out;
+    std::printf("numpy reference on %s: %s", name, out.c_str());
+  }
+}
+
 TEST(OnnxPolicy, UnsupportedOpsAttributesTypesAndOpsetsAreErrorsNamingTheNode) {
   RequireOnnxModule();
   testing::TempDir dir;

@@ -22,6 +22,9 @@ numpy, node by node, in float32.
       58..66 (the anchor orientation and the base angular velocity) in
       actions 0..8 of probe_ori.onnx; and DIR/deploy.yaml, the same
       deployment as a unitree_rl_lab-style deploy.yaml.
+  onnx_reference.py make-variants DIR
+      DIR/matmul_add_constants.onnx and DIR/motion_exporter.onnx: the other
+      constructs heft reads (variant_models below).
   onnx_reference.py make-bad DIR KIND
       A small peer-style model with one defect: relu (an unsupported op),
       elu-alpha, double (a float64 initializer), opset-19.
@@ -50,17 +53,29 @@ def attrs(node):
 
 
 def evaluate(model, x):
+    """The graph's "actions" output (or its only one) for observation x; any
+    other input (a peer exporter's time_step) is fed zeros."""
     g = model.graph
-    env = {t.name: numpy_helper.to_array(t).astype(np.float32) for t in g.initializer}
-    inputs = [i.name for i in g.input if i.name not in env]
-    assert len(inputs) == 1, inputs
-    env[inputs[0]] = x.astype(np.float32)
+    env = {}
+    for t in g.initializer:
+        a = numpy_helper.to_array(t)
+        env[t.name] = a.astype(np.float32) if a.dtype.kind == "f" else a
+    inputs = [i for i in g.input if i.name not in env]
+    env[inputs[0].name] = x.astype(np.float32)
+    for i in inputs[1:]:
+        dims = [d.dim_value or 1 for d in i.type.tensor_type.shape.dim]
+        env[i.name] = np.zeros(dims, dtype=onnx.mapping.TENSOR_TYPE_TO_NP_TYPE[i.type.tensor_type.elem_type])
     for n in g.node:
         a = attrs(n)
         i = [env[name] if name else None for name in n.input]
         op = n.op_type
         if op == "Constant":
-            y = numpy_helper.to_array(a["value"]).astype(np.float32)
+            if "value" in a:
+                y = numpy_helper.to_array(a["value"]).astype(np.float32)
+            elif "value_float" in a:
+                y = np.float32(a["value_float"])
+            else:
+                y = np.array(a["value_floats"], np.float32)
         elif op == "Identity":
             y = i[0]
         elif op == "Sub":
@@ -84,17 +99,23 @@ def evaluate(model, x):
             y = np.where(i[0] > 0, i[0], alpha * np.expm1(i[0]))
         elif op == "Concat":
             y = np.concatenate(i, axis=a.get("axis", 0))
+        elif op == "Gather":
+            y = np.take(i[0], i[1].astype(np.int64), axis=a.get("axis", 0))
+            env[n.output[0]] = y
+            continue
         else:
             raise SystemExit(f"onnx_reference: op {op} is not evaluated here")
         env[n.output[0]] = y.astype(np.float32)
-    return env[g.output[0].name]
+    names = [o.name for o in g.output]
+    return env["actions" if "actions" in names else names[0]]
 
 
 def check(model_path, inputs_path, outputs_path):
     model = onnx.load(model_path)  # reads external data beside the model
     if model.ir_version <= 8:
         onnx.checker.check_model(model)
-    width = model.graph.input[0].type.tensor_type.shape.dim[-1].dim_value
+    width = [i for i in model.graph.input if i.name not in {t.name for t in model.graph.initializer}][0] \
+        .type.tensor_type.shape.dim[-1].dim_value
     x = np.fromfile(inputs_path, dtype="<f4").reshape(-1, width)
     heft = np.fromfile(outputs_path, dtype="<f4").reshape(x.shape[0], -1)
     ref = np.concatenate([evaluate(model, x[r:r + 1]) for r in range(x.shape[0])])
@@ -154,11 +175,13 @@ def peer_model(sizes, seed, opset=18, ir=10, act="Elu", alpha=1.0, dtype=np.floa
 
 
 def probe_model(picks, obs=154, actions=29, shift=100.0):
-    """actions[k] = obs[picks[k]]: Elu(x + shift) - shift is x wherever
-    x > -shift, so two Gemm layers with an Elu between pass inputs through."""
+    """actions[k] = sum of obs[i] for i in picks[k] (an int or a list):
+    Elu(x + shift) - shift is x wherever x > -shift, so two Gemm layers with
+    an Elu between pass inputs through."""
     w1 = np.zeros((actions, obs), np.float32)
-    for k, i in enumerate(picks):
-        w1[k, i] = 1.0
+    for k, pick in enumerate(picks):
+        for i in (pick if isinstance(pick, list) else [pick]):
+            w1[k, i] = 1.0
     inits = [numpy_helper.from_array(w1, "actor.0.weight"),
              numpy_helper.from_array(np.full(actions, shift, np.float32), "actor.0.bias"),
              numpy_helper.from_array(np.eye(actions, dtype=np.float32), "actor.2.weight"),
@@ -201,6 +224,71 @@ observations:
 """
 
 
+def variant_models(seed=7, obs=20, hidden=16, actions=6):
+    """Graphs heft must read besides the plain Gemm chain, each with a
+    different construct (its name says which)."""
+    rng = np.random.default_rng(seed)
+    w1 = rng.normal(0, 0.4, (obs, hidden)).astype(np.float32)  # MatMul: [in, out]
+    b1 = rng.normal(0, 0.1, hidden).astype(np.float32)
+    w2 = rng.normal(0, 0.4, (hidden, actions)).astype(np.float32)  # Gemm transB=0: [in, out]
+    b2 = rng.normal(0, 0.1, actions).astype(np.float32)
+    mean = rng.normal(0, 0.5, obs).astype(np.float32)
+    out = {}
+
+    # MatMul + Add(bias first), a scalar Sub from a Constant value_float, a
+    # Div by a Constant tensor, Identity on an initializer, Gemm transB=0,
+    # and IR 3's initializers listed as graph inputs.
+    inits = [numpy_helper.from_array(w1, "w1"), numpy_helper.from_array(b1, "b1"),
+             numpy_helper.from_array(w2, "w2"), numpy_helper.from_array(b2, "b2")]
+    nodes = [
+        helper.make_node("Constant", [], ["mu"], name="mu", value_float=0.25),
+        helper.make_node("Constant", [], ["sd"], name="sd",
+                         value=numpy_helper.from_array(rng.uniform(0.5, 2, (1, obs)).astype(np.float32), "sd")),
+        helper.make_node("Sub", ["obs", "mu"], ["c"], name="sub"),
+        helper.make_node("Div", ["c", "sd"], ["n"], name="div"),
+        helper.make_node("Identity", ["w1"], ["w1_id"], name="w1_identity"),
+        helper.make_node("MatMul", ["n", "w1_id"], ["m1"], name="matmul"),
+        helper.make_node("Add", ["b1", "m1"], ["h1"], name="add"),
+        helper.make_node("Elu", ["h1"], ["e1"], name="elu"),
+        helper.make_node("Gemm", ["e1", "w2", "b2"], ["actions"], name="gemm", transB=0),
+    ]
+    graph = helper.make_graph(
+        nodes, "variants",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", obs])] +
+        [helper.make_tensor_value_info(t.name, TensorProto.FLOAT, list(t.dims)) for t in inits],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["batch", actions])], initializer=inits)
+    m = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    m.ir_version = 3
+    out["matmul_add_constants"] = m
+
+    # A motion-tracking export as BeyondMimic's and mjlab's exporters write
+    # it: a time_step input and the embedded motion's frame as extra
+    # outputs beside the actions (a Gather heft need not read).
+    motion = rng.normal(0, 1, (50, actions)).astype(np.float32)
+    inits = [numpy_helper.from_array(mean.reshape(1, obs), "mean"),
+             numpy_helper.from_array(w1.T.copy(), "actor.0.weight"), numpy_helper.from_array(b1, "actor.0.bias"),
+             numpy_helper.from_array(w2.T.copy(), "actor.2.weight"), numpy_helper.from_array(b2, "actor.2.bias"),
+             numpy_helper.from_array(motion, "motion.joint_pos")]
+    nodes = [
+        helper.make_node("Sub", ["obs", "mean"], ["n"], name="/normalizer/Sub"),
+        helper.make_node("Gemm", ["n", "actor.0.weight", "actor.0.bias"], ["h"], name="/actor/0/Gemm", transB=1),
+        helper.make_node("Elu", ["h"], ["e"], name="/actor/1/Elu"),
+        helper.make_node("Gemm", ["e", "actor.2.weight", "actor.2.bias"], ["actions"], name="/actor/2/Gemm",
+                         transB=1),
+        helper.make_node("Gather", ["motion.joint_pos", "time_step"], ["joint_pos"], name="/Gather", axis=0),
+    ]
+    graph = helper.make_graph(
+        nodes, "main_graph",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, obs]),
+         helper.make_tensor_value_info("time_step", TensorProto.INT64, [1])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, [1, actions]),
+         helper.make_tensor_value_info("joint_pos", TensorProto.FLOAT, [1, actions])], initializer=inits)
+    m = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)], producer_name="pytorch")
+    m.ir_version = 10
+    out["motion_exporter"] = m
+    return out
+
+
 def save_external(model, path):
     onnx.save_model(model, path, save_as_external_data=True, all_tensors_to_one_file=True,
                     location=os.path.basename(path) + ".data", size_threshold=1024)
@@ -212,12 +300,30 @@ def main(argv):
     if len(argv) == 3 and argv[1] == "make-peer":
         save_external(peer_model([154, 512, 256, 128, 29], seed=154), os.path.join(argv[2], "policy.onnx"))
         return 0
+    if len(argv) == 3 and argv[1] == "make-variants":
+        for name, model in variant_models().items():
+            save_external(model, os.path.join(argv[2], name + ".onnx"))
+        return 0
     if len(argv) == 3 and argv[1] == "make-probe":
         onnx.save_model(probe_model(list(range(29))), os.path.join(argv[2], "probe.onnx"))
         onnx.save_model(probe_model(list(range(58, 67)) + [0] * 20), os.path.join(argv[2], "probe_ori.onnx"))
+        ids, kp, kd = ", ".join(str(i) for i in range(29)), ", ".join(["99.1"] * 29), ", ".join(["6.3"] * 29)
         with open(os.path.join(argv[2], "deploy.yaml"), "w") as f:
-            f.write(DEPLOY_YAML.format(ids=", ".join(str(i) for i in range(29)), kp=", ".join(["99.1"] * 29),
-                                       kd=", ".join(["6.3"] * 29), zeros=", ".join(["0.0"] * 29)))
+            f.write(DEPLOY_YAML.format(ids=ids, kp=kp, kd=kd, zeros=", ".join(["0.0"] * 29)))
+        # The reference joint velocities (the command's second half).
+        onnx.save_model(probe_model(list(range(29, 58))), os.path.join(argv[2], "probe_vel.onnx"))
+        # joint_pos_rel at scale 0.5 around a default pose of 0.1 rad, and
+        # the previous actions with a history of 2, oldest first: actions =
+        # joint_pos_rel + the action two steps back.
+        hist = probe_model([[j, 29 + j] for j in range(29)], obs=87)
+        for e in hist.metadata_props:
+            if e.key == "observation_names":
+                e.value = "joint_pos_rel,last_action"
+        onnx.save_model(hist, os.path.join(argv[2], "probe_hist.onnx"))
+        with open(os.path.join(argv[2], "deploy_hist.yaml"), "w") as f:
+            f.write(DEPLOY_YAML.format(ids=ids, kp=kp, kd=kd, zeros=", ".join(["0.1"] * 29)).split("observations:")[0])
+            f.write("observations:\n  joint_pos_rel: {scale: 0.5, history_length: 1}\n"
+                    "  last_action: {history_length: 2}\n")
         return 0
     if len(argv) == 4 and argv[1] == "make-bad":
         kind = argv[3]
