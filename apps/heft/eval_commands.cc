@@ -101,9 +101,24 @@ int EvalCommand(const EvalOptions& o) {
   config::EnvConfig training = policy->env_config();
   log->info("{} ({} {}) on {} ({} clips) at {} load(s), {} rollout(s) per segment, {} threads", o.policy,
             robot->name(), policy->kind(), split.name, motions->size(), loads.size(), o.rollouts, o.threads);
-  const SweepResult r = RunPayloadSweep(
+  // Sim-to-sim: the other model first, so a model that does not fit fails
+  // before the long sweep.
+  std::shared_ptr<const RobotModel> other;
+  std::string other_label;
+  if (!o.model.empty()) {
+    other = RobotModel::OnOtherMjcf(*robot, o.model);
+    other_label = label + "@" + fs::path(o.model).stem().string();
+  }
+  SweepResult r = RunPayloadSweep(
       training, robot, motions, [&](const VectorEnv& env, float* a) { policy->Act(env, a); }, loads, ro, label,
       split.name, /*keep_rollouts=*/true);
+  if (other != nullptr) {
+    log->info("sim-to-sim: the same policy on {} ({})", other->mjcf_path(), other_label);
+    const SweepResult s = RunPayloadSweep(
+        training, other, motions, [&](const VectorEnv& env, float* a) { policy->Act(env, a); }, loads, ro,
+        other_label, split.name, /*keep_rollouts=*/false);
+    r.rows.insert(r.rows.end(), s.rows.begin(), s.rows.end());
+  }
   WriteReports(out, r.rows, robot->name() + " " + label + " on " + split.name);
   WriteFileAtomically(out + "/rollouts.csv", RolloutsCsv(r.rollouts));
   if (o.record) {

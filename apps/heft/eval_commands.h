@@ -29,6 +29,8 @@ struct EvalOptions {
   std::vector<std::string> mask_privileged;
   // A peer's ONNX policy: its deploy.yaml (default: the ONNX metadata).
   std::string deploy;
+  // Sim-to-sim: also evaluate on this MJCF of the same robot.
+  std::string model;
 };
 int EvalCommand(const EvalOptions& options);
 

@@ -200,6 +200,9 @@ int main(int argc, char** argv) {
       "eval", "Evaluate a policy on D_VR, D_random or D_dynamic over a payload grid (CSV, table, plot)");
   eval_cmd->add_option("--policy", eval.policy, "Training checkpoint (.ckpt), exported .policy, heft's ONNX export, or a peer's ONNX policy (.onnx)");
   eval_cmd->add_option("--robot", eval.robot, "g1 or l7 (must be the policy's)");
+  eval_cmd->add_option("--model", eval.model,
+                       "Sim-to-sim: also evaluate on this MJCF of the same robot (its joints must be the RobotSpec's; "
+                       "its armature and torque limits are used); both results in one table");
   eval_cmd->add_option("--deploy", eval.deploy,
                        "A peer's ONNX policy (--policy PEER.onnx): its deploy.yaml (default: the ONNX metadata)");
   eval_cmd->add_option("--motions", eval.motions, "d_vr, d_random, d_dynamic (under --splits) or a library");

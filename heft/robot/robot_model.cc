@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <mutex>
 
 #include "heft/common/error.h"
@@ -83,6 +84,50 @@ mjModel* CompileMjcfStringOrThrow(const std::string& xml, const std::string& sou
   mjModel* model = mj_loadXML(file.c_str(), &vfs, error, sizeof(error));
   mj_deleteVFS(&vfs);
   return CheckCompiled(model, error, warnings, source_name);
+}
+
+std::shared_ptr<const RobotModel> RobotModel::OnOtherMjcf(const RobotModel& robot, const std::string& mjcf_path) {
+  const std::string mjcf = std::filesystem::absolute(mjcf_path).lexically_normal().string();
+  mjModel* m = CompileMjcfOrThrow(mjcf);
+  config::RobotSpec spec = robot.spec();
+  // Its actuated joints, in actuator order, against the spec's.
+  std::string differ;
+  const int n = std::max(spec.joints_size(), m->nu);
+  int mismatches = 0;
+  for (int i = 0; i < n; ++i) {
+    const std::string ours = i < spec.joints_size() ? spec.joints(i).name() : "(none)";
+    std::string theirs = "(none)";
+    if (i < m->nu && m->actuator_trntype[i] == mjTRN_JOINT && m->actuator_trnid[2 * i] >= 0) {
+      const char* name = mj_id2name(m, mjOBJ_JOINT, m->actuator_trnid[2 * i]);
+      theirs = name != nullptr ? name : "(unnamed)";
+    } else if (i < m->nu) {
+      theirs = "(an actuator not on a joint)";
+    }
+    if (ours != theirs && ++mismatches <= 6) {
+      differ += fmt::format("{}{}: '{}' where {} has '{}'", differ.empty() ? "" : "; ", i, theirs, robot.name(), ours);
+    }
+  }
+  if (mismatches > 0) {
+    mj_deleteModel(m);
+    ThrowError("{}: its actuated joints differ from {}'s RobotSpec ({} actuators, {} spec joints, {} differing): {}{}",
+               mjcf, robot.name(), m->nu, spec.joints_size(), mismatches, differ,
+               mismatches > 6 ? "; ..." : "");
+  }
+  for (int i = 0; i < spec.joints_size(); ++i) {
+    auto* js = spec.mutable_joints(i);
+    const int jid = m->actuator_trnid[2 * i];
+    js->set_actuator(mj_id2name(m, mjOBJ_ACTUATOR, i) != nullptr ? mj_id2name(m, mjOBJ_ACTUATOR, i) : "");
+    js->set_armature(m->dof_armature[m->jnt_dofadr[jid]]);
+    if (m->actuator_ctrllimited[i]) js->set_torque_limit_nm(m->actuator_ctrlrange[2 * i + 1]);
+  }
+  mj_deleteModel(m);
+  for (const auto& js : spec.joints()) {
+    if (js.actuator().empty()) {
+      ThrowError("{}: the actuator of joint '{}' has no name (a RobotSpec names its actuators)", mjcf, js.name());
+    }
+  }
+  spec.set_mjcf(mjcf);
+  return FromSpec(spec, robot.spec_path());
 }
 
 RobotModel::~RobotModel() {

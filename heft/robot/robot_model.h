@@ -28,6 +28,16 @@ class RobotModel {
   static std::shared_ptr<const RobotModel> FromSpec(const config::RobotSpec& spec,
                                                     const std::string& spec_path);
 
+  // The same robot on another MJCF of it (a sim-to-sim check: the vendor's
+  // model, another solver or contact setting): `robot`'s spec with its
+  // MJCF replaced and, per joint, the actuator name, armature and torque
+  // limit read from `mjcf_path` (they are that model's physics). Throws
+  // heft::Error naming `mjcf_path` and the joints when its actuated joints
+  // are not the spec's, by name and in order (the joints named at each
+  // differing index), and as FromSpec does otherwise (a keypoint body,
+  // site or foot the spec names that the MJCF lacks).
+  static std::shared_ptr<const RobotModel> OnOtherMjcf(const RobotModel& robot, const std::string& mjcf_path);
+
   ~RobotModel();
   RobotModel(const RobotModel&) = delete;
   RobotModel& operator=(const RobotModel&) = delete;

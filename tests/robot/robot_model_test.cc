@@ -102,6 +102,53 @@ TEST(RobotModel, PayloadFeetAndImuAreTheDocumentedBodies) {
   }
 }
 
+// heft eval --model: the same robot on another MJCF of it. A copy gives the
+// same robot with that model's armature and torque limits; joints renamed
+// or actuators reordered are refused, naming the joints at each index.
+TEST(RobotModel, OnOtherMjcfTakesItsPhysicsAndRefusesOtherJoints) {
+  auto g1 = RobotModel::Load(testing::RobotSpec("g1"));
+  std::ifstream in(g1->mjcf_path());
+  const std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  testing::TempDir dir;
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir.File(name)) << text;
+    return dir.File(name);
+  };
+  // Another armature on one joint: taken from the other model, not refused.
+  std::string heavier = xml;
+  const std::string knee = "<joint name=\"left_knee_joint\"";
+  ASSERT_NE(heavier.find(knee), std::string::npos);
+  heavier.insert(heavier.find(knee) + knee.size(), " armature=\"0.05\"");
+  auto other = RobotModel::OnOtherMjcf(*g1, write("heavier.xml", heavier));
+  EXPECT_EQ(other->joint_names(), g1->joint_names());
+  EXPECT_EQ(other->mjcf_path(), dir.File("heavier.xml"));
+  EXPECT_EQ(other->model()->dof_armature[other->joint_dof_adr()[3]], 0.05);
+  EXPECT_EQ(other->kp(), g1->kp());  // the spec's gains stay
+
+  std::string renamed = std::regex_replace(xml, std::regex("\"left_knee_joint\""), "\"left_knee\"");
+  std::string err = testing::ErrorOf([&] { RobotModel::OnOtherMjcf(*g1, write("renamed.xml", renamed)); });
+  EXPECT_NE(err.find("renamed.xml: its actuated joints differ"), std::string::npos) << err;
+  EXPECT_NE(err.find("3: 'left_knee' where g1 has 'left_knee_joint'"), std::string::npos) << err;
+
+  // The first two motors swapped: the joint order differs at 0 and 1.
+  const std::string first = "<motor name=\"left_hip_pitch\" joint=\"left_hip_pitch_joint\"";
+  const std::string second = "<motor name=\"left_hip_roll\" joint=\"left_hip_roll_joint\"";
+  std::string swapped = std::regex_replace(xml, std::regex(first), "@FIRST@");
+  swapped = std::regex_replace(swapped, std::regex(second), first);
+  swapped = std::regex_replace(swapped, std::regex("@FIRST@"), second);
+  ASSERT_NE(swapped, xml);
+  err = testing::ErrorOf([&] { RobotModel::OnOtherMjcf(*g1, write("swapped.xml", swapped)); });
+  EXPECT_NE(err.find("0: 'left_hip_roll_joint' where g1 has 'left_hip_pitch_joint'"), std::string::npos) << err;
+  EXPECT_NE(err.find("1: 'left_hip_pitch_joint' where g1 has 'left_hip_roll_joint'"), std::string::npos) << err;
+
+  // A model without the spec's keypoint bodies (a vendor file before its
+  // markers are added): the body is named.
+  std::string bare = std::regex_replace(xml, std::regex("name=\"head_mimic\""), "name=\"head_marker\"");
+  err = testing::ErrorOf([&] { RobotModel::OnOtherMjcf(*g1, write("bare.xml", bare)); });
+  EXPECT_NE(err.find("head_mimic"), std::string::npos) << err;
+  EXPECT_NE(err.find("bare.xml"), std::string::npos) << err;
+}
+
 TEST(PdController, ClampsAtTheTorqueLimit) {
   // kp (q* - q) - kd qd = 100 * 2 - 0 = 200 > 88.
   EXPECT_DOUBLE_EQ(PdTorque(2.0, 0.0, 0.0, 100.0, 5.0, 88.0), 88.0);
