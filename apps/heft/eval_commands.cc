@@ -56,6 +56,10 @@ int EvalCommand(const EvalOptions& o) {
     // tracking env (the paper's terminations).
     if (!IsOnnxPath(o.policy)) ThrowError("--deploy {}: a deploy.yaml goes with a peer's .onnx policy, not {}", o.deploy, o.policy);
     if (!o.mask_privileged.empty()) ThrowError("--mask-privileged: a peer's policy sees no privileged inputs");
+    if (!o.model.empty()) {
+      ThrowError("--model with a peer's policy: not supported (its observation reads the state by heft's model's "
+                 "addresses)");
+    }
     if (o.noise) {
       ThrowError("--noise: heft's observation noise is not applied to a peer's observation (heft builds it from the "
                  "simulator's state)");
@@ -73,7 +77,8 @@ int EvalCommand(const EvalOptions& o) {
     const double rate = 1.0 / policy->env_config().control_dt();
     for (size_t m = 0; m < motions->size(); ++m) {
       if (std::abs((*motions)[m].clean->fps - rate) > 1e-6) {
-        ThrowError("--deploy {}: step_dt {} s is {} Hz, but clip '{}' of {} is at {} fps", o.deploy.empty() ? o.policy : o.deploy,
+        ThrowError("{}: step_dt {} s is {} Hz, but clip '{}' of {} is at {} fps",
+                   o.deploy.empty() ? o.policy + " (metadata)" : "--deploy " + o.deploy,
                    policy->env_config().control_dt(), rate, (*motions)[m].clean->name, split.dir, (*motions)[m].clean->fps);
       }
     }

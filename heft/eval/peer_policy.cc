@@ -220,6 +220,7 @@ PeerDeployment FromYaml(const std::string& path, const RobotModel& robot) {
   try {
     return FromYamlChecked(path, robot);
   } catch (const YAML::Exception& e) {
+    if (e.mark.is_null()) ThrowError("{}: {}", path, e.msg);
     ThrowError("{}: line {}, column {}: {}", path, e.mark.line + 1, e.mark.column + 1, e.msg);
   }
 }

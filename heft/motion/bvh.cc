@@ -195,18 +195,23 @@ void ParseJoint(Cursor* cur, int parent, BvhMotion* bvh) {
 }
 
 // Local transform of joint j in frame f: rotation R = R_ch1 * R_ch2 * ...
-// in the listed channel order, translation = OFFSET + position channels.
+// in the listed channel order; translation = OFFSET + position channels,
+// except a root's position channels, which give its position (they replace
+// the OFFSET on their axes: LaFAN1's and MotionBuilder's files set the
+// root OFFSET to the first frame's position, CMU's to zero).
 void LocalTransform(const BvhMotion& bvh, int f, int j, Quat* q, Vec3* t) {
   const BvhJoint& joint = bvh.joints[j];
   *q = Quat::Identity();
   *t = Vec3(joint.offset[0], joint.offset[1], joint.offset[2]);
   const double* v = bvh.values.data() + static_cast<size_t>(f) * bvh.num_channels + joint.first_channel;
+  const bool root = joint.parent < 0;
+  auto position = [&](int axis, double value) { (*t)[axis] = root ? value : (*t)[axis] + value; };
   for (size_t c = 0; c < joint.channels.size(); ++c) {
     const double angle = v[c] * kPi / 180.0;
     switch (joint.channels[c]) {
-      case BvhChannel::kXposition: (*t)[0] += v[c]; break;
-      case BvhChannel::kYposition: (*t)[1] += v[c]; break;
-      case BvhChannel::kZposition: (*t)[2] += v[c]; break;
+      case BvhChannel::kXposition: position(0, v[c]); break;
+      case BvhChannel::kYposition: position(1, v[c]); break;
+      case BvhChannel::kZposition: position(2, v[c]); break;
       case BvhChannel::kXrotation: *q = *q * Quat(Eigen::AngleAxisd(angle, Vec3::UnitX())); break;
       case BvhChannel::kYrotation: *q = *q * Quat(Eigen::AngleAxisd(angle, Vec3::UnitY())); break;
       case BvhChannel::kZrotation: *q = *q * Quat(Eigen::AngleAxisd(angle, Vec3::UnitZ())); break;

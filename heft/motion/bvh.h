@@ -69,7 +69,9 @@ struct BvhImportOptions {
 // "<parent>_end"), unit and axis conversion, resampling. BVH semantics: a
 // joint's rotation is R = R_ch1 * R_ch2 * R_ch3 in its listed channel order
 // (intrinsic), its translation OFFSET + position channels in the parent
-// frame; world p = p_parent + R_parent t, R = R_parent R. The source rate is
+// frame (a root's position channels replace its OFFSET: LaFAN1's files set
+// it to the first frame's position); world p = p_parent + R_parent t,
+// R = R_parent R. The source rate is
 // 1 / Frame Time snapped to a whole number within 0.1%; the output has
 // floor(duration * target_fps) + 1 frames at k / target_fps. The motion is
 // named after the file (without directory and ".bvh"). Positions are not

@@ -482,26 +482,43 @@ TargetModel BuildTargetModel(const RobotModel& robot, const HumanMotion& human,
   }
   std::sort(tm.order.begin(), tm.order.end(), [&](int a, int b) { return tm.pairs[a].depth < tm.pairs[b].depth; });
 
-  if (config.root_frame() == config::RetargetConfig::ROOT_JOINT_LEVELLED_AT_FIRST_FRAME) {
+  if (config.root_frame() == config::RetargetConfig::ROOT_FROM_SKELETON) {
     if (tm.hip_pair[0] < 0 || tm.hip_pair[1] < 0) {
-      ThrowError("{}: field root_frame: ROOT_JOINT_LEVELLED_AT_FIRST_FRAME needs a leg pair on each side (the hips)",
-                 where);
+      ThrowError("{}: field root_frame: ROOT_FROM_SKELETON needs a leg pair on each side (the hips)", where);
     }
-    // Frame 0: y along the hip line (left - right, horizontal), z up, x
-    // forward; the root joint's rotation then carries it over the clip.
-    Vec3 left = Vec3From(human.Position(0, tm.pairs[tm.hip_pair[0]].source)) -
-                Vec3From(human.Position(0, tm.pairs[tm.hip_pair[1]].source));
-    left[2] = 0;
-    if (left.norm() < 1e-6) {
-      ThrowError("{}: field root_frame: the hip pairs' source joints coincide horizontally in the first frame", where);
-    }
-    left.normalize();
-    Mat3 level;
-    level.col(0) = left.cross(Vec3::UnitZ());
-    level.col(1) = left;
-    level.col(2) = Vec3::UnitZ();
+    // The skeleton's own axes in the root joint's frame, from where its
+    // children sit (fixed offsets, so any frame gives them; frame 0 is used):
+    // left from the right hip to the left, up towards the root's child on
+    // the way to the torso (the shallowest chained pair), forward = left x up.
     const Quat r0 = QuatFromWxyz(human.Rotation(0, tm.source_root)).normalized();
-    tm.root_frame = (r0.conjugate() * Quat(level)).normalized();
+    auto local = [&](int joint) {
+      return Vec3(r0.conjugate() * (Vec3From(human.Position(0, joint)) - Vec3From(human.Position(0, tm.source_root))));
+    };
+    const Vec3 left = local(tm.pairs[tm.hip_pair[0]].source) - local(tm.pairs[tm.hip_pair[1]].source);
+    int torso = -1;
+    for (int k : tm.order) {
+      if (torso < 0) torso = tm.pairs[k].source;
+    }
+    int child = torso;
+    while (child >= 0 && human.parents[child] != tm.source_root) child = human.parents[child];
+    if (child < 0) {
+      ThrowError("{}: field root_frame: ROOT_FROM_SKELETON needs a mapped torso or head joint below the root '{}'",
+                 where, human.joint_names[tm.source_root]);
+    }
+    const Vec3 up_raw = local(child);
+    if (left.norm() < 1e-6 || up_raw.norm() < 1e-6) {
+      ThrowError("{}: field root_frame: the hips ('{}', '{}') or the root's child '{}' sit on the root joint, so the "
+                 "skeleton's axes cannot be read from them",
+                 where, human.joint_names[tm.pairs[tm.hip_pair[0]].source],
+                 human.joint_names[tm.pairs[tm.hip_pair[1]].source], human.joint_names[child]);
+    }
+    const Vec3 l = left.normalized();
+    const Vec3 up = (up_raw - up_raw.dot(l) * l).normalized();
+    Mat3 axes;
+    axes.col(0) = l.cross(up);
+    axes.col(1) = l;
+    axes.col(2) = up;
+    tm.root_frame = Quat(axes).normalized();
   }
   return tm;
 }

@@ -107,25 +107,36 @@ std::shared_ptr<const RobotModel> RobotModel::OnOtherMjcf(const RobotModel& robo
       differ += fmt::format("{}{}: '{}' where {} has '{}'", differ.empty() ? "" : "; ", i, theirs, robot.name(), ours);
     }
   }
-  if (mismatches > 0) {
-    mj_deleteModel(m);
-    ThrowError("{}: its actuated joints differ from {}'s RobotSpec ({} actuators, {} spec joints, {} differing): {}{}",
-               mjcf, robot.name(), m->nu, spec.joints_size(), mismatches, differ,
-               mismatches > 6 ? "; ..." : "");
-  }
-  for (int i = 0; i < spec.joints_size(); ++i) {
-    auto* js = spec.mutable_joints(i);
-    const int jid = m->actuator_trnid[2 * i];
-    js->set_actuator(mj_id2name(m, mjOBJ_ACTUATOR, i) != nullptr ? mj_id2name(m, mjOBJ_ACTUATOR, i) : "");
-    js->set_armature(m->dof_armature[m->jnt_dofadr[jid]]);
-    if (m->actuator_ctrllimited[i]) js->set_torque_limit_nm(m->actuator_ctrlrange[2 * i + 1]);
-  }
-  mj_deleteModel(m);
-  for (const auto& js : spec.joints()) {
-    if (js.actuator().empty()) {
-      ThrowError("{}: the actuator of joint '{}' has no name (a RobotSpec names its actuators)", mjcf, js.name());
+  const int nu = m->nu;
+  std::string problem;  // the first actuator heft cannot drive, if any
+  if (mismatches == 0) {
+    for (int i = 0; i < spec.joints_size() && problem.empty(); ++i) {
+      auto* js = spec.mutable_joints(i);
+      const char* name = mj_id2name(m, mjOBJ_ACTUATOR, i);
+      const int jid = m->actuator_trnid[2 * i];
+      // heft applies its PD torque as the actuator's control: a plain motor.
+      const bool motor = m->actuator_gaintype[i] == mjGAIN_FIXED && m->actuator_gainprm[i * mjNGAIN] == 1.0 &&
+                         m->actuator_biastype[i] == mjBIAS_NONE && m->actuator_gear[6 * i] == 1.0;
+      if (name == nullptr) {
+        problem = fmt::format("the actuator of joint '{}' has no name (a RobotSpec names its actuators)", js->name());
+      } else if (!motor) {
+        problem = fmt::format("actuator '{}' (joint '{}') is not a plain motor (gain 1, no bias, gear 1): heft applies "
+                              "its PD torque as the control", name, js->name());
+      } else if (!m->actuator_ctrllimited[i]) {
+        problem = fmt::format("actuator '{}' (joint '{}') has no ctrlrange (the torque limit)", name, js->name());
+      } else {
+        js->set_actuator(name);
+        js->set_armature(m->dof_armature[m->jnt_dofadr[jid]]);
+        js->set_torque_limit_nm(m->actuator_ctrlrange[2 * i + 1]);
+      }
     }
   }
+  mj_deleteModel(m);
+  if (mismatches > 0) {
+    ThrowError("{}: its actuated joints differ from {}'s RobotSpec ({} actuators, {} spec joints, {} differing): {}{}",
+               mjcf, robot.name(), nu, spec.joints_size(), mismatches, differ, mismatches > 6 ? "; ..." : "");
+  }
+  if (!problem.empty()) ThrowError("{}: {}", mjcf, problem);
   spec.set_mjcf(mjcf);
   return FromSpec(spec, robot.spec_path());
 }

@@ -324,5 +324,26 @@ TEST(BvhImport, AUnitGuessFromTheFirstFrameWhenTheRestPoseIsNotUpright) {
   EXPECT_NEAR(given.Position(0, 0)[2], m.Position(0, 0)[2], 1e-9);
 }
 
+// A root's position channels give its position; its OFFSET (LaFAN1 and
+// MotionBuilder write the first frame's position there) is not added to
+// them. A child's OFFSET still is.
+TEST(Bvh, ARootsPositionChannelsReplaceItsOffset) {
+  const std::string text =
+      "HIERARCHY\nROOT Hips\n{\n  OFFSET 50 60 70\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation "
+      "Xrotation\n  JOINT Spine\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Zrotation Yrotation Xrotation\n    End Site\n"
+      "    {\n      OFFSET 0 5 0\n    }\n  }\n}\nMOTION\nFrames: 1\nFrame Time: 0.02\n1 2 3 0 0 0 0 0 0\n";
+  BvhImportOptions o;
+  o.unit_scale_m = 1.0;
+  o.y_up = false;
+  o.target_fps = 0;
+  const HumanMotion m = BvhToHumanMotion(ParseBvh(text, "root.bvh"), o);
+  const double* hips = m.Position(0, m.JointIndex("Hips"));
+  const double* spine = m.Position(0, m.JointIndex("Spine"));
+  EXPECT_DOUBLE_EQ(hips[0], 1);
+  EXPECT_DOUBLE_EQ(hips[1], 2);
+  EXPECT_DOUBLE_EQ(hips[2], 3);
+  EXPECT_DOUBLE_EQ(spine[1], 12);
+}
+
 }  // namespace
 }  // namespace heft

@@ -3,9 +3,11 @@
 // LeftFoot, LeftToe, Spine, Spine1, Spine2, Neck, Head, LeftShoulder,
 // LeftArm, LeftForeArm, LeftHand, and the right side; End Sites on toes,
 // head and hands), Y-up, centimetres, 30 fps, "Zrotation Yrotation
-// Xrotation" channels, CRLF line endings, and a rest pose that is not
-// upright: every bone lies along its parent's local +x, as the Ubisoft
-// skeleton's do, so with zero rotations the skeleton is a horizontal line.
+// Xrotation" channels, CRLF line endings (and a space before them on the
+// frame lines), End Sites at their joints, the root OFFSET at the first
+// frame's position, and a rest pose that is not upright: every bone lies
+// along its parent's local +x, as the Ubisoft skeleton's do, so with zero
+// rotations the skeleton is a horizontal line.
 //
 // Each joint takes the position of a CMU joint (LeftUpLeg <- LeftHip,
 // Spine <- Chest, LeftArm <- LeftShoulder, LeftHand_end <- LFingers, ...)
@@ -145,11 +147,15 @@ inline std::string Lafan1StyleBvh(const HumanMotion& cmu) {
     const bool end = children[j].empty();
     const Vec3& o = offset[j];
     if (end) {
-      out += pad + "End Site\r\n" + pad + "{\r\n" + pad + fmt::format("  OFFSET {:.6f} {:.6f} {:.6f}\r\n", o[0], o[1], o[2]) + pad + "}\r\n";
+      // LaFAN1's End Sites sit on their joints.
+      out += pad + "End Site\r\n" + pad + "{\r\n" + pad + "  OFFSET 0.000000 0.000000 0.000000\r\n" + pad + "}\r\n";
       return;
     }
+    // LaFAN1's root OFFSET is the first frame's position (its position
+    // channels give the root's position).
+    const Vec3 shown = j == hips ? pos(0, hips) : o;
     out += pad + (j == hips ? "ROOT " : "JOINT ") + sk[j].name + "\r\n" + pad + "{\r\n";
-    out += pad + fmt::format("  OFFSET {:.6f} {:.6f} {:.6f}\r\n", o[0], o[1], o[2]);
+    out += pad + fmt::format("  OFFSET {:.6f} {:.6f} {:.6f}\r\n", shown[0], shown[1], shown[2]);
     out += pad + (j == hips ? "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\r\n"
                             : "  CHANNELS 3 Zrotation Yrotation Xrotation\r\n");
     for (int k : children[j]) write(k, depth + 1);
@@ -187,7 +193,7 @@ inline std::string Lafan1StyleBvh(const HumanMotion& cmu) {
       const Vec3 zyx = local.eulerAngles(2, 1, 0) * (180.0 / M_PI);
       line += fmt::format(" {:.6f} {:.6f} {:.6f}", zyx[0], zyx[1], zyx[2]);
     }
-    out += line + "\r\n";
+    out += line + " \r\n";  // LaFAN1's lines end in a space
   }
   return out;
 }

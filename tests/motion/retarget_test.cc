@@ -335,10 +335,11 @@ TEST(RetargetMaps, TheMapIsPickedFromTheSkeletonAndBothCmuNamingsRetargetAlike) 
 }
 
 // LaFAN1: a LaFAN1-style file made from 131_01 (the Ubisoft names and
-// tree, Y-up, centimetres, 30 fps, CRLF, a rest pose that is not upright;
+// tree, Y-up, centimetres, 30 fps, CRLF, End Sites on their joints, the root
+// OFFSET at the first frame, a rest pose that is not upright;
 // tests/motion/lafan1_style_bvh.h). The map is picked from the skeleton,
-// the unit guess scales from the first frame's pose, the root frame is
-// levelled from the hip line, and the retarget is as good as CMU's own
+// the unit guess scales from the first frame's pose, the root frame comes
+// from the skeleton's axes, and the retarget is as good as CMU's own
 // (thresholds as RetargetCmu's: mean keypoint error < 3 cm, penetration
 // <= 1 cm, no joint outside its range). With the root joint's own frame
 // (the CMU maps' setting) the robot would stand on its side: that arm is
@@ -355,6 +356,7 @@ TEST(RetargetMaps, ALafan1StyleBvhPicksItsMapAndRetargetsAsWellAsTheCmuOriginal)
   std::ofstream(path, std::ios::binary) << text;
   const BvhMotion bvh = LoadBvhFile(path);
   EXPECT_EQ(bvh.joints.size(), 27u);  // 22 joints and 5 End Sites
+  EXPECT_NE(bvh.joints[0].offset[0], 0.0);  // the root OFFSET is the first frame's position, as LaFAN1's
   EXPECT_NEAR(bvh.frame_time_s, 1.0 / 30, 1e-6);
   const HumanMotion human = BvhToHumanMotion(bvh, {});
   EXPECT_DOUBLE_EQ(human.fps, 50.0);
@@ -404,6 +406,28 @@ TEST(RetargetMaps, ALafan1StyleBvhPicksItsMapAndRetargetsAsWellAsTheCmuOriginal)
       const Vec3 up = QuatFromWxyz(&clip.root_quat[4 * f]) * Vec3::UnitZ();
       EXPECT_GT(up[2], 0.85) << robot_name << " frame " << f;
     }
+    // The root frame comes from the skeleton, not the first frame's pose:
+    // the clip cut to start 3 s in (mid-walk, leaning) gives the same root
+    // orientations at the same frames.
+    const int start = 150, count = 150;
+    HumanMotion window = human;
+    window.num_frames = count;
+    const int nj = human.num_joints();
+    window.positions.assign(human.positions.begin() + static_cast<size_t>(start) * nj * 3,
+                            human.positions.begin() + static_cast<size_t>(start + count) * nj * 3);
+    window.rotations.assign(human.rotations.begin() + static_cast<size_t>(start) * nj * 4,
+                            human.rotations.begin() + static_cast<size_t>(start + count) * nj * 4);
+    const Clip cut = Retarget(*robot, window, rc, nullptr);
+    // (The cut's first frames are solved cold, from the init pose, so they
+    // are compared from 0.1 s on.)
+    double worst_deg = 0;
+    for (int f = 5; f < count; ++f) {
+      const Quat a = QuatFromWxyz(&cut.root_quat[4 * f]), b = QuatFromWxyz(&clip.root_quat[4 * (start + f)]);
+      worst_deg = std::max(worst_deg, RelativeAngle(a, b) * 180.0 / M_PI);
+    }
+    EXPECT_LT(worst_deg, 1.0) << robot_name;
+    std::printf("[ %s LaFAN1-style ] started 3 s in: root orientation within %.2f deg of the whole clip's\n",
+                robot_name, worst_deg);
     rc.set_root_frame(config::RetargetConfig::ROOT_JOINT);
     RetargetQuality sideways;
     Retarget(*robot, FirstFrames(human, 100), rc, &sideways);
