@@ -619,6 +619,23 @@ bool IsG1(const RobotModel& robot) {
   return true;
 }
 
+// Every frame's joints (clip joint j from the file's column joint_src[j])
+// and root (the file's body 0) into `clip`, allocated for the file's frames.
+void CopyJointsAndRoot(const NpyArray& jp, const NpyArray& jv, const NpyArray& bp, const NpyArray& bq,
+                       const NpyArray& bl, const NpyArray& ba, const std::vector<int64_t>& joint_src, Clip* clip) {
+  const int64_t t = jp.shape[0], file_nj = jp.shape[1], file_nb = bp.shape[1], nj = clip->num_joints();
+  for (int64_t f = 0; f < t; ++f) {
+    for (int64_t j = 0; j < nj; ++j) {
+      clip->joint_pos[f * nj + j] = jp.values[f * file_nj + joint_src[j]];
+      clip->joint_vel[f * nj + j] = jv.values[f * file_nj + joint_src[j]];
+    }
+    std::copy_n(&bp.values[f * file_nb * 3], 3, &clip->root_pos[f * 3]);
+    std::copy_n(&bq.values[f * file_nb * 4], 4, &clip->root_quat[f * 4]);
+    std::copy_n(&bl.values[f * file_nb * 3], 3, &clip->root_lin_vel[f * 3]);
+    std::copy_n(&ba.values[f * file_nb * 3], 3, &clip->root_ang_vel[f * 3]);
+  }
+}
+
 // Reads a G1 file without names laid out as `order` (the joint names in the
 // file's column order; body k + 1 is joint k's child link, "<joint minus
 // _joint>_link"): the joints permuted into the robot's order, the root from
@@ -642,16 +659,7 @@ Clip ReadG1NpzInOrder(const std::string& path, const RobotModel& robot, const st
   clip.joint_names = robot.joint_names();
   clip.body_names = robot.keypoint_names();
   clip.Allocate(static_cast<int>(t));
-  for (int64_t f = 0; f < t; ++f) {
-    for (int64_t j = 0; j < nj; ++j) {
-      clip.joint_pos[f * nj + j] = jp.values[f * nj + src[j]];
-      clip.joint_vel[f * nj + j] = jv.values[f * nj + src[j]];
-    }
-    std::copy_n(&bp.values[f * file_nb * 3], 3, &clip.root_pos[f * 3]);
-    std::copy_n(&bq.values[f * file_nb * 4], 4, &clip.root_quat[f * 4]);
-    std::copy_n(&bl.values[f * file_nb * 3], 3, &clip.root_lin_vel[f * 3]);
-    std::copy_n(&ba.values[f * file_nb * 3], 3, &clip.root_ang_vel[f * 3]);
-  }
+  CopyJointsAndRoot(jp, jv, bp, bq, bl, ba, src, &clip);
   ClipKinematicsOptions options;
   options.differentiate_velocities = false;
   ComputeClipKinematics(robot, &clip, options);
@@ -837,17 +845,9 @@ Clip ReadNpz(const std::string& path, const RobotModel* robot) {
   }
 
   clip.Allocate(static_cast<int>(t));
-  const int64_t nj = clip.num_joints(), nb = clip.num_bodies();
+  const int64_t nb = clip.num_bodies();
+  CopyJointsAndRoot(jp, jv, bp, bq, bl, ba, joint_src, &clip);
   for (int64_t f = 0; f < t; ++f) {
-    for (int64_t j = 0; j < nj; ++j) {
-      clip.joint_pos[f * nj + j] = jp.values[f * file_nj + joint_src[j]];
-      clip.joint_vel[f * nj + j] = jv.values[f * file_nj + joint_src[j]];
-    }
-    // Root from body 0.
-    std::copy_n(&bp.values[f * file_nb * 3], 3, &clip.root_pos[f * 3]);
-    std::copy_n(&bq.values[f * file_nb * 4], 4, &clip.root_quat[f * 4]);
-    std::copy_n(&bl.values[f * file_nb * 3], 3, &clip.root_lin_vel[f * 3]);
-    std::copy_n(&ba.values[f * file_nb * 3], 3, &clip.root_ang_vel[f * 3]);
     for (int64_t b = 0; b < nb; ++b) {
       const int64_t s = f * file_nb + body_src[b], o = f * nb + b;
       std::copy_n(&bp.values[s * 3], 3, &clip.body_pos[o * 3]);
