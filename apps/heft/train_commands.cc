@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <filesystem>
 
+#include <fmt/ranges.h>
+
 #include "apps/heft/commands.h"
 #include "heft/common/checksum.h"
 #include "heft/common/error.h"
@@ -110,12 +112,6 @@ int TrainCommand(const TrainOptions& o) {
 
 namespace {
 
-std::string JoinNumbers(const std::vector<double>& v) {
-  std::string s;
-  for (size_t i = 0; i < v.size(); ++i) s += (i ? "," : "") + fmt::format("{}", v[i]);
-  return s;
-}
-
 // What a deployment needs to know besides the graph, as BeyondMimic's
 // exports name it (comma-separated lists in the robot's joint order),
 // from the policy's robot and env config.
@@ -127,18 +123,16 @@ std::map<std::string, std::string> OnnxDeployMetadata(const Checkpoint& d, const
   if (!m.config().has_env_config()) ThrowError("{}: field config.env_config: missing", source);
   const config::EnvConfig& env = m.config().env_config();
   auto robot = RobotModel::Load(RobotSpecPath(m.robot()));
-  std::string names;
-  for (size_t i = 0; i < robot->joint_names().size(); ++i) names += (i ? "," : "") + robot->joint_names()[i];
   std::vector<double> scale = robot->action_scale();
   for (double& x : scale) x *= env.action().scale_multiplier();
   const bool raw_reference = env.action().offset() == config::ActionConfig::RAW_REFERENCE;
   return {
       {"robot", m.robot()},
-      {"joint_names", names},
-      {"default_joint_pos", JoinNumbers(robot->default_pos())},
-      {"joint_stiffness", JoinNumbers(robot->kp())},
-      {"joint_damping", JoinNumbers(robot->kd())},
-      {"action_scale", JoinNumbers(scale)},
+      {"joint_names", fmt::format("{}", fmt::join(robot->joint_names(), ","))},
+      {"default_joint_pos", fmt::format("{}", fmt::join(robot->default_pos(), ","))},
+      {"joint_stiffness", fmt::format("{}", fmt::join(robot->kp(), ","))},
+      {"joint_damping", fmt::format("{}", fmt::join(robot->kd(), ","))},
+      {"action_scale", fmt::format("{}", fmt::join(scale, ","))},
       // q* = offset + action_scale * clip(a, -action_clip, action_clip)
       {"action_offset", raw_reference ? "reference_joint_pos" : "default_joint_pos"},
       {"action_clip", fmt::format("{}", robot->spec().action_clip())},

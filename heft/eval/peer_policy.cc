@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -11,6 +12,7 @@
 #include "heft/common/error.h"
 #include "heft/common/math.h"
 #include "heft/rl/deployable_policy.h"
+#include "heft/robot/robot_state.h"
 
 namespace heft {
 namespace {
@@ -100,16 +102,10 @@ void CheckLength(const std::vector<double>& v, int joints, const std::string& wh
 }
 
 void CheckJointNames(const std::vector<std::string>& names, const RobotModel& robot, const std::string& where) {
-  const auto& ours = robot.joint_names();
-  if (names == ours) return;
-  std::string diff;
-  for (size_t i = 0; i < std::max(names.size(), ours.size()); ++i) {
-    const std::string a = i < names.size() ? names[i] : "(none)";
-    const std::string b = i < ours.size() ? ours[i] : "(none)";
-    if (a != b) diff += fmt::format("{}{}: '{}' where {} has '{}'", diff.empty() ? "" : "; ", i, a, robot.name(), b);
-  }
+  if (names == robot.joint_names()) return;
   ThrowError("{}: the joint order differs from {}'s RobotSpec ({} joints against {}): {}", where, robot.name(),
-             names.size(), ours.size(), diff);
+             names.size(), robot.num_joints(),
+             JointOrderDifferences(robot, names, std::numeric_limits<int>::max(), nullptr));
 }
 
 // A YAML list of numbers, or one number for every joint.
@@ -257,8 +253,6 @@ PeerDeployment FromMetadata(const OnnxMlpPolicy& onnx, const std::string& onnx_p
   return d;
 }
 
-Vec3 Vec3FromMj(const mjtNum* v) { return Vec3(v[0], v[1], v[2]); }
-
 // The reference frame's anchor pose: forward kinematics of the frame's root
 // and joints on a scratch copy of the robot's model.
 class ReferenceKinematics {
@@ -270,12 +264,9 @@ class ReferenceKinematics {
   ReferenceKinematics& operator=(const ReferenceKinematics&) = delete;
 
   void AnchorPose(const FrameView& f, Vec3* pos, Quat* quat) {
-    const int root = robot_.root_qpos_adr();
-    for (int k = 0; k < 3; ++k) data_->qpos[root + k] = f.root_pos[k];
-    for (int k = 0; k < 4; ++k) data_->qpos[root + 3 + k] = f.root_quat[k];
-    for (int j = 0; j < robot_.num_joints(); ++j) data_->qpos[robot_.joint_qpos_adr()[j]] = f.joint_pos[j];
+    WriteRobotQpos(robot_, f.root_pos, f.root_quat, f.joint_pos, data_);
     mj_kinematics(robot_.model(), data_);
-    *pos = Vec3FromMj(data_->xpos + 3 * anchor_);
+    *pos = Vec3From(data_->xpos + 3 * anchor_);
     *quat = QuatFromWxyz(data_->xquat + 4 * anchor_);
   }
 
@@ -291,6 +282,7 @@ class PeerEvalPolicy : public EvalPolicy {
                  int anchor_body)
       : policy_(std::move(policy)), d_(std::move(deployment)), robot_(std::move(robot)), anchor_(anchor_body) {
     kind_ = "peer";
+    for (const auto& t : d_.terms) kinds_.push_back(KnownTerms().at(t.name).kind);
   }
 
   void Act(const VectorEnv& env, float* actions) override {
@@ -348,14 +340,15 @@ class PeerEvalPolicy : public EvalPolicy {
     const FrameView ref = ClipFrame(raw, std::min(te.frame(), raw.num_frames - 1));
     const int root_q = robot.root_qpos_adr(), root_v = robot.root_dof_adr();
     const Quat root_quat = QuatFromWxyz(data->qpos + root_q + 3);
-    const Vec3 robot_anchor_pos = Vec3FromMj(data->xpos + 3 * anchor_);
+    const Vec3 robot_anchor_pos = Vec3From(data->xpos + 3 * anchor_);
     const Quat robot_anchor_quat = QuatFromWxyz(data->xquat + 4 * anchor_);
     Vec3 ref_anchor_pos = Vec3::Zero();
     Quat ref_anchor_quat = Quat::Identity();
     bool have_anchor = false;
     float* out = e->frame.data();
-    for (const auto& t : d_.terms) {
-      const TermKind kind = KnownTerms().at(t.name).kind;
+    for (size_t k = 0; k < d_.terms.size(); ++k) {
+      const PeerObservationTerm& t = d_.terms[k];
+      const TermKind kind = kinds_[k];
       if ((kind == TermKind::kAnchorPos || kind == TermKind::kAnchorOri) && !have_anchor) {
         e->kinematics.AnchorPose(ref, &ref_anchor_pos, &ref_anchor_quat);
         have_anchor = true;
@@ -367,7 +360,7 @@ class PeerEvalPolicy : public EvalPolicy {
           break;
         case TermKind::kAnchorPos: {
           const Vec3 p = robot_anchor_quat.conjugate() * (ref_anchor_pos - robot_anchor_pos);
-          for (int k = 0; k < 3; ++k) out[k] = static_cast<float>(p[k]);
+          for (int c = 0; c < 3; ++c) out[c] = static_cast<float>(p[c]);
           break;
         }
         case TermKind::kAnchorOri: {
@@ -381,16 +374,16 @@ class PeerEvalPolicy : public EvalPolicy {
         }
         case TermKind::kBaseLinVel: {
           // A free joint's qvel: world-frame linear, body-frame angular.
-          const Vec3 v = root_quat.conjugate() * Vec3FromMj(data->qvel + root_v);
-          for (int k = 0; k < 3; ++k) out[k] = static_cast<float>(v[k]);
+          const Vec3 v = root_quat.conjugate() * Vec3From(data->qvel + root_v);
+          for (int c = 0; c < 3; ++c) out[c] = static_cast<float>(v[c]);
           break;
         }
         case TermKind::kBaseAngVel:
-          for (int k = 0; k < 3; ++k) out[k] = static_cast<float>(data->qvel[root_v + 3 + k]);
+          for (int c = 0; c < 3; ++c) out[c] = static_cast<float>(data->qvel[root_v + 3 + c]);
           break;
         case TermKind::kProjectedGravity: {
           const Vec3 g = ProjectedGravity(root_quat);
-          for (int k = 0; k < 3; ++k) out[k] = static_cast<float>(g[k]);
+          for (int c = 0; c < 3; ++c) out[c] = static_cast<float>(g[c]);
           break;
         }
         case TermKind::kJointPos:
@@ -405,7 +398,7 @@ class PeerEvalPolicy : public EvalPolicy {
           std::copy(e->last_action.begin(), e->last_action.end(), out);
           break;
       }
-      for (int k = 0; k < t.frame_dim; ++k) out[k] *= t.scale[k];
+      for (int i = 0; i < t.frame_dim; ++i) out[i] *= t.scale[i];
       out += t.frame_dim;
     }
   }
@@ -434,6 +427,7 @@ class PeerEvalPolicy : public EvalPolicy {
   PeerDeployment d_;
   std::shared_ptr<const RobotModel> robot_;
   int anchor_ = -1;
+  std::vector<TermKind> kinds_;  // of d_.terms, resolved once
   std::vector<std::unique_ptr<PerEnv>> envs_;
 };
 

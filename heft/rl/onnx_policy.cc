@@ -41,14 +41,15 @@ std::string DimsString(const std::vector<int64_t>& dims) {
   return s + "]";
 }
 
-// A tensor's float values: raw_data, float_data or an external data file
-// (relative to `model_dir`, inside it).
+// An ONNX data type's name ("DOUBLE"), or its number if unknown.
 std::string TypeName(int type) {
   return onnx::TensorProto::DataType_IsValid(type)
              ? onnx::TensorProto::DataType_Name(static_cast<onnx::TensorProto::DataType>(type))
              : std::to_string(type);
 }
 
+// A tensor's float values: raw_data, float_data or an external data file
+// (relative to `model_dir`, inside it).
 Tensor DecodeTensor(const onnx::TensorProto& t, const std::string& what, const std::string& path,
                     const fs::path& model_dir) {
   if (t.data_type() != onnx::TensorProto::FLOAT) {
@@ -202,7 +203,7 @@ class GraphMatcher {
     if (inputs.size() != 1) {
       ThrowError("{}: the actions '{}' read {} graph inputs ({}); heft reads policies whose actions depend on one "
                  "(the observation)",
-                 path_, output->name(), inputs.size(), inputs.empty() ? "none" : input_names + "");
+                 path_, output->name(), inputs.size(), inputs.empty() ? "none" : input_names);
     }
     policy.input_name = inputs[0]->name();
     policy.output_name = output->name();

@@ -86,27 +86,40 @@ mjModel* CompileMjcfStringOrThrow(const std::string& xml, const std::string& sou
   return CheckCompiled(model, error, warnings, source_name);
 }
 
+std::string JointOrderDifferences(const RobotModel& robot, const std::vector<std::string>& names, int max_listed,
+                                  int* differing) {
+  const auto& ours = robot.joint_names();
+  std::string listed;
+  int count = 0;
+  for (size_t i = 0; i < std::max(names.size(), ours.size()); ++i) {
+    const std::string theirs = i < names.size() ? names[i] : "(none)";
+    const std::string mine = i < ours.size() ? ours[i] : "(none)";
+    if (theirs == mine) continue;
+    if (++count <= max_listed) {
+      listed += fmt::format("{}{}: '{}' where {} has '{}'", listed.empty() ? "" : "; ", i, theirs, robot.name(), mine);
+    }
+  }
+  if (count > max_listed) listed += "; ...";
+  if (differing != nullptr) *differing = count;
+  return listed;
+}
+
 std::shared_ptr<const RobotModel> RobotModel::OnOtherMjcf(const RobotModel& robot, const std::string& mjcf_path) {
   const std::string mjcf = std::filesystem::absolute(mjcf_path).lexically_normal().string();
   mjModel* m = CompileMjcfOrThrow(mjcf);
   config::RobotSpec spec = robot.spec();
   // Its actuated joints, in actuator order, against the spec's.
-  std::string differ;
-  const int n = std::max(spec.joints_size(), m->nu);
-  int mismatches = 0;
-  for (int i = 0; i < n; ++i) {
-    const std::string ours = i < spec.joints_size() ? spec.joints(i).name() : "(none)";
-    std::string theirs = "(none)";
-    if (i < m->nu && m->actuator_trntype[i] == mjTRN_JOINT && m->actuator_trnid[2 * i] >= 0) {
-      const char* name = mj_id2name(m, mjOBJ_JOINT, m->actuator_trnid[2 * i]);
-      theirs = name != nullptr ? name : "(unnamed)";
-    } else if (i < m->nu) {
-      theirs = "(an actuator not on a joint)";
-    }
-    if (ours != theirs && ++mismatches <= 6) {
-      differ += fmt::format("{}{}: '{}' where {} has '{}'", differ.empty() ? "" : "; ", i, theirs, robot.name(), ours);
-    }
+  std::vector<std::string> actuated;
+  for (int i = 0; i < m->nu; ++i) {
+    const char* name = m->actuator_trntype[i] == mjTRN_JOINT && m->actuator_trnid[2 * i] >= 0
+                           ? mj_id2name(m, mjOBJ_JOINT, m->actuator_trnid[2 * i])
+                           : nullptr;
+    actuated.push_back(m->actuator_trntype[i] != mjTRN_JOINT ? "(an actuator not on a joint)"
+                       : name != nullptr                      ? name
+                                                              : "(unnamed)");
   }
+  int mismatches = 0;
+  const std::string differ = JointOrderDifferences(robot, actuated, 6, &mismatches);
   const int nu = m->nu;
   std::string problem;  // the first actuator heft cannot drive, if any
   if (mismatches == 0) {
@@ -133,8 +146,8 @@ std::shared_ptr<const RobotModel> RobotModel::OnOtherMjcf(const RobotModel& robo
   }
   mj_deleteModel(m);
   if (mismatches > 0) {
-    ThrowError("{}: its actuated joints differ from {}'s RobotSpec ({} actuators, {} spec joints, {} differing): {}{}",
-               mjcf, robot.name(), nu, spec.joints_size(), mismatches, differ, mismatches > 6 ? "; ..." : "");
+    ThrowError("{}: its actuated joints differ from {}'s RobotSpec ({} actuators, {} spec joints, {} differing): {}",
+               mjcf, robot.name(), nu, spec.joints_size(), mismatches, differ);
   }
   if (!problem.empty()) ThrowError("{}: {}", mjcf, problem);
   spec.set_mjcf(mjcf);

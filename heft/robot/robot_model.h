@@ -107,6 +107,14 @@ class RobotModel {
 // fails, and also if MuJoCo emitted any warning while compiling.
 mjModel* CompileMjcfOrThrow(const std::string& path);
 
+// Where `names` (another file's joints, in its order) differ from
+// `robot`'s, index by index: "i: 'theirs' where <robot> has 'ours'" joined
+// by "; ", at most `max_listed` of them (then "; ..."); a missing name reads
+// "(none)". *differing (may be null) receives how many indices differ. ""
+// when they agree.
+std::string JointOrderDifferences(const RobotModel& robot, const std::vector<std::string>& names, int max_listed,
+                                  int* differing);
+
 // Same, from an XML string (e.g. inline test models); `source_name` names it.
 mjModel* CompileMjcfStringOrThrow(const std::string& xml, const std::string& source_name);
 
