@@ -51,7 +51,7 @@ int EvalCommand(const EvalOptions& o) {
                "directories)", o.split_name);
   }
   std::unique_ptr<EvalPolicy> policy;
-  if (!o.deploy.empty() || (IsOnnxPath(o.policy) && !ReadOnnxPolicy(o.policy).has_heft_manifest)) {
+  if (!o.deploy.empty() || (IsOnnxPath(o.policy) && !IsHeftOnnxExport(o.policy))) {
     // A peer's policy: its observation, gains and action mapping, in heft's
     // tracking env (the paper's terminations).
     if (!IsOnnxPath(o.policy)) ThrowError("--deploy {}: a deploy.yaml goes with a peer's .onnx policy, not {}", o.deploy, o.policy);

@@ -549,12 +549,28 @@ class GraphMatcher {
 
 bool IsOnnxPath(const std::string& path) { return fs::path(path).extension() == ".onnx"; }
 
-OnnxMlpPolicy ReadOnnxPolicy(const std::string& path) {
+namespace {
+
+// The model proto, checked against a shipped manifest if one lists it.
+onnx::ModelProto ReadModel(const std::string& path) {
   const std::string bytes = ReadFileBytes(path);
   CheckShippedFile(path, bytes);
   onnx::ModelProto model;
   if (!model.ParseFromString(bytes)) ThrowError("{}: not an ONNX model (the protobuf does not parse)", path);
   if (!model.has_graph()) ThrowError("{}: field graph: missing", path);
+  return model;
+}
+
+}  // namespace
+
+bool IsHeftOnnxExport(const std::string& path) {
+  const onnx::ModelProto model = ReadModel(path);
+  return std::any_of(model.metadata_props().begin(), model.metadata_props().end(),
+                     [](const onnx::StringStringEntryProto& e) { return e.key() == kManifestKey; });
+}
+
+OnnxMlpPolicy ReadOnnxPolicy(const std::string& path) {
+  const onnx::ModelProto model = ReadModel(path);
   OnnxMlpPolicy policy;
   policy.ir_version = model.ir_version();
   policy.producer = model.producer_name();

@@ -67,6 +67,10 @@ struct OnnxMlpPolicy {
   config::CheckpointManifest manifest;
 };
 
+// Whether the ONNX model at `path` is heft's export (its metadata holds
+// "heft_manifest"): the model proto alone, its weights not read.
+bool IsHeftOnnxExport(const std::string& path);
+
 // Reads an ONNX MLP policy (see above). Throws heft::Error naming the file
 // and the node, tensor or field on anything it cannot read.
 OnnxMlpPolicy ReadOnnxPolicy(const std::string& path);

@@ -111,6 +111,7 @@ TEST(OnnxPolicy, HeftsExportActsAsItsPolicyFileAndAsNumpyEvaluatesTheGraph) {
   EXPECT_EQ(read.ir_version, 8);
   EXPECT_EQ(read.metadata.at("robot"), "g1");
   EXPECT_EQ(read.clip, 10.0);
+  EXPECT_TRUE(IsHeftOnnxExport(dir.File("student.onnx")));
 
   WriteFloats(dir.File("obs.bin"), obs);
   WriteFloats(dir.File("actions.bin"), b);
@@ -145,6 +146,7 @@ TEST(OnnxPolicy, APeerStyleG1PolicyReadsAndMatchesNumpy) {
   EXPECT_EQ(peer.actor[0].out, 512);
   EXPECT_FALSE(std::isfinite(peer.clip));  // no Clip: not clipped
   EXPECT_FALSE(peer.has_heft_manifest);
+  EXPECT_FALSE(IsHeftOnnxExport(dir.File("policy.onnx")));
   EXPECT_EQ(peer.metadata.at("anchor_body_name"), "torso_link");
 
   for (GemvKernel kernel : {GemvKernel::kBaseline, SelectGemvKernel()}) {
