@@ -18,6 +18,7 @@
 #include "heft/common/error.h"
 #include "heft/common/text_proto.h"
 #include "heft/robot.pb.h"
+#include "heft/robot/robot_model.h"
 
 namespace heft {
 namespace {
@@ -422,12 +423,8 @@ MjcfImportReport ImportMjcf(const std::string& mjcf_path, const std::string& out
     if (js->name().empty() || js->actuator().empty()) {
       ThrowError("{}: actuator {} or its joint has no name: name both", mjcf_path, a);
     }
-    // A plain motor (gain 1, no bias, gear 1): its control is the joint
-    // torque, so its ctrlrange is the torque limit.
-    const bool plain_motor = m->actuator_gaintype[a] == mjGAIN_FIXED && m->actuator_gainprm[a * mjNGAIN] == 1 &&
-                             m->actuator_biastype[a] == mjBIAS_NONE && m->actuator_dyntype[a] == mjDYN_NONE &&
-                             m->actuator_gear[6 * a] == 1;
-    if (!plain_motor) {
+    // A plain motor's ctrlrange is the torque limit.
+    if (!IsPlainMotor(m, a)) {
       not_motors.push_back(js->actuator());
     } else if (m->actuator_ctrllimited[a]) {
       js->set_torque_limit_nm(std::max(std::abs(m->actuator_ctrlrange[2 * a]), std::abs(m->actuator_ctrlrange[2 * a + 1])));

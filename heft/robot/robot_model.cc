@@ -86,6 +86,12 @@ mjModel* CompileMjcfStringOrThrow(const std::string& xml, const std::string& sou
   return CheckCompiled(model, error, warnings, source_name);
 }
 
+bool IsPlainMotor(const mjModel* m, int a) {
+  return m->actuator_gaintype[a] == mjGAIN_FIXED && m->actuator_gainprm[a * mjNGAIN] == 1 &&
+         m->actuator_biastype[a] == mjBIAS_NONE && m->actuator_dyntype[a] == mjDYN_NONE &&
+         m->actuator_gear[6 * a] == 1;
+}
+
 std::string JointOrderDifferences(const RobotModel& robot, const std::vector<std::string>& names, int max_listed,
                                   int* differing) {
   const auto& ours = robot.joint_names();
@@ -127,14 +133,11 @@ std::shared_ptr<const RobotModel> RobotModel::OnOtherMjcf(const RobotModel& robo
       auto* js = spec.mutable_joints(i);
       const char* name = mj_id2name(m, mjOBJ_ACTUATOR, i);
       const int jid = m->actuator_trnid[2 * i];
-      // heft applies its PD torque as the actuator's control: a plain motor.
-      const bool motor = m->actuator_gaintype[i] == mjGAIN_FIXED && m->actuator_gainprm[i * mjNGAIN] == 1.0 &&
-                         m->actuator_biastype[i] == mjBIAS_NONE && m->actuator_gear[6 * i] == 1.0;
       if (name == nullptr) {
         problem = fmt::format("the actuator of joint '{}' has no name (a RobotSpec names its actuators)", js->name());
-      } else if (!motor) {
-        problem = fmt::format("actuator '{}' (joint '{}') is not a plain motor (gain 1, no bias, gear 1): heft applies "
-                              "its PD torque as the control", name, js->name());
+      } else if (!IsPlainMotor(m, i)) {
+        problem = fmt::format("actuator '{}' (joint '{}') is not a plain motor (gain 1, no bias, no activation "
+                              "dynamics, gear 1): heft applies its PD torque as the control", name, js->name());
       } else if (!m->actuator_ctrllimited[i]) {
         problem = fmt::format("actuator '{}' (joint '{}') has no ctrlrange (the torque limit)", name, js->name());
       } else {

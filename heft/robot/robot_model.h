@@ -107,6 +107,11 @@ class RobotModel {
 // fails, and also if MuJoCo emitted any warning while compiling.
 mjModel* CompileMjcfOrThrow(const std::string& path);
 
+// Whether actuator `a` of `m` is a plain motor (fixed gain 1, no bias, no
+// activation dynamics, gear 1): its control is the joint torque, as heft's
+// PD torque is applied, and its ctrlrange is the torque limit.
+bool IsPlainMotor(const mjModel* m, int a);
+
 // Where `names` (another file's joints, in its order) differ from
 // `robot`'s, index by index: "i: 'theirs' where <robot> has 'ours'" joined
 // by "; ", at most `max_listed` of them (then "; ..."); a missing name reads
