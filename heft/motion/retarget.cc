@@ -495,11 +495,7 @@ TargetModel BuildTargetModel(const RobotModel& robot, const HumanMotion& human,
       return Vec3(r0.conjugate() * (Vec3From(human.Position(0, joint)) - Vec3From(human.Position(0, tm.source_root))));
     };
     const Vec3 left = local(tm.pairs[tm.hip_pair[0]].source) - local(tm.pairs[tm.hip_pair[1]].source);
-    int torso = -1;
-    for (int k : tm.order) {
-      if (torso < 0) torso = tm.pairs[k].source;
-    }
-    int child = torso;
+    int child = tm.order.empty() ? -1 : tm.pairs[tm.order.front()].source;  // the shallowest chained pair's
     while (child >= 0 && human.parents[child] != tm.source_root) child = human.parents[child];
     if (child < 0) {
       ThrowError("{}: field root_frame: ROOT_FROM_SKELETON needs a mapped torso or head joint below the root '{}'",
@@ -676,16 +672,14 @@ config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::s
                                           const std::string& maps_dir, std::string* chosen) {
   namespace fs = std::filesystem;
   const std::string suffix = "_to_" + robot_name + ".textproto";
+  if (!fs::is_directory(maps_dir)) ThrowError("{}: no retarget map directory", maps_dir);
   std::vector<std::string> maps;
-  if (fs::is_directory(maps_dir)) {
-    for (const auto& e : fs::directory_iterator(maps_dir)) {
-      const std::string f = e.path().filename().string();
-      if (f.size() > suffix.size() && f.compare(f.size() - suffix.size(), suffix.size(), suffix) == 0) {
-        maps.push_back(e.path().string());
-      }
+  for (const auto& e : fs::directory_iterator(maps_dir)) {
+    const std::string f = e.path().filename().string();
+    if (f.size() > suffix.size() && f.compare(f.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      maps.push_back(e.path().string());
     }
   }
-  if (!fs::is_directory(maps_dir)) ThrowError("{}: no retarget map directory", maps_dir);
   std::sort(maps.begin(), maps.end());
   std::string known;
   std::vector<std::pair<std::string, config::RetargetConfig>> fits;
