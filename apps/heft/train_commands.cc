@@ -152,7 +152,7 @@ int ExportOnnx(const ExportOptions& o, const Checkpoint& d, config::TensorEncodi
   OnnxMlpPolicy onnx = OnnxPolicyFromCheckpoint(d, o.checkpoint);
   onnx.metadata = OnnxDeployMetadata(d, o.checkpoint);
   WriteOnnxPolicy(o.out, onnx);
-  // Read back as every consumer will, and compared with the export it came from.
+  // Read back as every consumer will (the graph matched, its shapes checked).
   const DeployablePolicy back = DeployablePolicy::Load(o.out);
   std::printf("exported %s (ONNX opset 17, weights in %s.data): student %d inputs -> %d actions, adapter latent %d\n",
               o.out.c_str(), fs::path(o.out).filename().c_str(), back.observation_dim(), back.action_dim(),
@@ -176,14 +176,7 @@ int ExportCommand(const ExportOptions& o) {
   }
   const Checkpoint c = ReadCheckpoint(o.checkpoint);
   Checkpoint d = DeployableSubset(c, o.checkpoint);
-  if (format == "onnx") {
-    if (d.manifest.deploy_weights() != config::FLOAT32) {
-      ThrowError("--checkpoint {}: its weights were rounded to {} at its export; ONNX exports start from float32 "
-                 "weights (export the training checkpoint)",
-                 o.checkpoint, PrecisionName(d.manifest.deploy_weights()));
-    }
-    return ExportOnnx(o, d, precision);
-  }
+  if (format == "onnx") return ExportOnnx(o, d, precision);
   const config::TensorEncoding source = c.manifest.deploy_weights();
   if (source != config::FLOAT32 && source != precision) {
     std::fprintf(stderr,

@@ -594,8 +594,9 @@ OnnxMlpPolicy ReadOnnxPolicy(const std::string& path) {
 OnnxMlpPolicy OnnxPolicyFromCheckpoint(const Checkpoint& c, const std::string& source) {
   OnnxMlpPolicy p;
   if (c.manifest.deploy_weights() != config::FLOAT32) {
-    ThrowError("{}: deploy_weights {}: ONNX exports carry float32 weights (export with --precision fp32)", source,
-               config::TensorEncoding_Name(c.manifest.deploy_weights()));
+    ThrowError("{}: deploy_weights {}: its weights were rounded at an export; an ONNX export starts from float32 "
+               "weights (export the training checkpoint)",
+               source, config::TensorEncoding_Name(c.manifest.deploy_weights()));
   }
   auto mlp = [&](const std::string& prefix) {
     std::vector<OnnxMlpPolicy::Layer> layers;
