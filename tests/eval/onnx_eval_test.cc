@@ -10,9 +10,9 @@
 
 #include "heft/common/paths.h"
 #include "heft/eval/peer_policy.h"
-#include "heft/onnx.pb.h"
 #include "heft/eval/policy.h"
 #include "heft/eval/precision_check.h"
+#include "heft/onnx.pb.h"
 #include "heft/rl/deployable_policy.h"
 #include "heft/rl/onnx_policy.h"
 #include "heft/sim/env_config.h"
