@@ -6,7 +6,9 @@
 // Groups, each on G1 and L7, at --seeds simulator seeds from --first-seed
 // (default 3 from 1; the defaults were tuned on 101-110) and at 1x and 2x
 // the simulator's default artifact strengths, with the ReconstructionConfig
-// of --config (default: the defaults):
+// of --config (default: the defaults) given the simulator's latency
+// (latency_frames, --latency-frames; a rig measures it, the raw stream
+// alone cannot):
 // - procedural: walks, turns, squats and reaches from `heft motion generate`;
 // - mocap: CMU 131_01 (--bvh, default: the copy heft ships in
 //   data/mocap/cmu; skipped with a message when absent) and two CMU-style clips
@@ -63,6 +65,32 @@ Clip Variant(const RobotModel& robot, const Clip& clip, const std::string& name,
   return out;
 }
 
+// The per-frame trace of one reconstruction (BenchReconstructOptions::
+// trace_dir).
+void WriteTrace(const std::string& path, const Clip& clean, const Clip& raw, const Clip& rec,
+                const ReconstructionReport& report) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) ThrowError("--trace-dir: cannot write {}", path);
+  std::fprintf(f,
+               "frame,time_s,clean_x,clean_y,raw_x,raw_y,rec_x,rec_y,correction_x,correction_y,heading_rad,"
+               "candidate_left,candidate_right,anchor_left,anchor_right,clean_contact_left,clean_contact_right,"
+               "rec_error_xy_m\n");
+  const int t = clean.num_frames;
+  const bool drift = static_cast<int>(report.correction_xy.size()) == 2 * t;
+  for (int k = 0; k < t; ++k) {
+    const double* c = &clean.root_pos[3 * k];
+    const double* r = &raw.root_pos[3 * k];
+    const double* o = &rec.root_pos[3 * k];
+    std::fprintf(f, "%d,%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%d,%d,%d,%d,%d,%d,%.5f\n", k, k / clean.fps,
+                 c[0], c[1], r[0], r[1], o[0], o[1], drift ? report.correction_xy[2 * k] : 0.0,
+                 drift ? report.correction_xy[2 * k + 1] : 0.0, drift ? report.heading_rad[k] : 0.0,
+                 drift ? report.candidate[2 * k] : 0, drift ? report.candidate[2 * k + 1] : 0,
+                 drift ? report.anchor[2 * k] : 0, drift ? report.anchor[2 * k + 1] : 0, clean.foot_contact[2 * k],
+                 clean.foot_contact[2 * k + 1], std::hypot(o[0] - c[0], o[1] - c[1]));
+  }
+  std::fclose(f);
+}
+
 struct GroupStats {
   std::string name;
   double raw_drift = 0, rec_drift = 0, raw_mpjpe = 0, rec_mpjpe = 0;
@@ -81,9 +109,18 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
   if (!o.bvh.empty() && !std::filesystem::exists(bvh)) ThrowError("--bvh {}: no such file", bvh);
   const bool have_mocap = std::filesystem::exists(bvh);
   if (!have_mocap) std::printf("bench reconstruct: %s absent, the mocap group is skipped (give one with --bvh)\n", bvh.c_str());
-  const config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
-  std::printf("bench reconstruct: seeds %d-%d, %s\n", o.first_seed, o.first_seed + o.seeds - 1,
-              o.config.empty() ? "default ReconstructionConfig" : o.config.c_str());
+  config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
+  if (o.latency_frames < -1) ThrowError("--latency-frames {}: expected >= 0 (or -1: the simulator's)", o.latency_frames);
+  // The simulator's latency is not scaled with the strength (ScaledArtifacts).
+  rc.set_latency_frames(o.latency_frames >= 0 ? o.latency_frames : config::VrArtifactConfig().latency_frames());
+  if (!o.trace_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.trace_dir, ec);
+    if (ec) ThrowError("--trace-dir {}: cannot create it: {}", o.trace_dir, ec.message());
+  }
+  std::printf("bench reconstruct: seeds %d-%d, %s, latency_frames %d (the simulator delays by %d)\n", o.first_seed,
+              o.first_seed + o.seeds - 1, o.config.empty() ? "default ReconstructionConfig" : o.config.c_str(),
+              rc.latency_frames(), config::VrArtifactConfig().latency_frames());
 
   std::vector<GroupStats> groups;
   std::vector<std::string> per_clip_lines;
@@ -130,6 +167,11 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
                                                    g.name, clean.name, seed, a, b, m0, m1,
                                                    report.trusted ? "yes" : "no",
                                                    (b > a || m1 > m0) ? "  worse" : ""));
+            }
+            if (!o.trace_dir.empty()) {
+              WriteTrace(fmt::format("{}/{}_{}_{:.0f}x_{}_s{}.csv", o.trace_dir, robot_name, kind, strength,
+                                     clean.name, seed),
+                         clean, raw, rec, report);
             }
             const double ratio = m0 > 0 ? m1 / m0 : 0.0;
             if (ratio > g.worst_ratio) {

@@ -103,6 +103,11 @@ int main(int argc, char** argv) {
                                     "Real BVH (CMU skeleton; default: 131_01 if present)");
   bench_reconstruct_cmd->add_flag("--per-clip", bench_reconstruct.per_clip,
                                   "Also print every clip's raw and reconstructed drift and MPJPE");
+  bench_reconstruct_cmd->add_option("--latency-frames", bench_reconstruct.latency_frames,
+                                    "Latency the reconstruction is given (frames; -1: the simulator's, 0: none)")
+      ->capture_default_str();
+  bench_reconstruct_cmd->add_option("--trace-dir", bench_reconstruct.trace_dir,
+                                    "Write each clip's per-frame trace (root xy, correction, anchors) as CSV here");
 
   heft::cli::BenchLearnerOptions bench_learner;
   auto* bench_learner_cmd = bench->add_subcommand("learner", "PPO update samples/s vs a raw libtorch loop");
@@ -279,6 +284,9 @@ int main(int argc, char** argv) {
   rec_cmd->add_option("--in", rec.in, "Library with raw streams")->required();
   rec_cmd->add_option("--out", rec.out, "Library to write (reconstructed clean + raw)")->required();
   rec_cmd->add_option("--config", rec.config, "ReconstructionConfig text proto");
+  rec_cmd->add_option("--latency-frames", rec.latency_frames,
+                      "The VR rig's measured latency in frames (overrides the config's latency_frames; "
+                      "heft's artifact simulator delays by 3)");
   rec_cmd->add_flag("--overwrite", rec.overwrite, "Replace an existing library");
   heft::cli::MotionGenerateOptions gen;
   auto* gen_cmd = motion->add_subcommand("generate", "Procedural walks, turns, squats, arm swings, reaches, lifts");

@@ -160,7 +160,9 @@ int MotionPair(const MotionPairOptions& o) {
 int MotionReconstruct(const MotionReconstructOptions& o) {
   auto lib = MotionLibrary::Open(o.in);
   auto robot = RobotModel::Load(RobotSpecPath(lib->robot()));
-  const config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
+  config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
+  if (o.latency_frames < -1) ThrowError("motion reconstruct: --latency-frames {}: expected >= 0", o.latency_frames);
+  if (o.latency_frames >= 0) rc.set_latency_frames(o.latency_frames);
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   double drift_raw = 0, drift_rec = 0, mpjpe_raw = 0, mpjpe_rec = 0;
   int compared = 0, worse = 0;
@@ -205,6 +207,10 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
   std::printf("\n");
   std::printf("dropout holds: %lld frames interpolated; body bias estimated and removed on %d of %zu clips\n",
               filled_frames, body_bias_clips, lib->size());
+  std::printf(rc.latency_frames() > 0 ? "latency: output shifted %d frames earlier (latency_frames)\n"
+                                      : "latency: not compensated (latency_frames %d; give the rig's with "
+                                        "--latency-frames)\n",
+              rc.latency_frames());
   return 0;
 }
 

@@ -29,6 +29,8 @@ int MotionPair(const MotionPairOptions& options);
 
 struct MotionReconstructOptions {
   std::string in, out, config;
+  // The rig's latency (frames); -1: the config's latency_frames.
+  int latency_frames = -1;
   bool overwrite = false;
 };
 int MotionReconstruct(const MotionReconstructOptions& options);
@@ -96,6 +98,18 @@ struct BenchReconstructOptions {
   // Also print one line per clip (group, clip, seed, raw and reconstructed
   // drift and MPJPE, trusted).
   bool per_clip = false;
+  // With a directory: one CSV per clip, group and seed
+  // (ROBOT_KIND_STRENGTHx_CLIP_sSEED.csv) with the per-frame trace of the
+  // reconstruction (clean, raw and reconstructed root xy, the correction,
+  // stance candidates and anchors, the clean contacts). The correction,
+  // heading, candidates and anchors are on the raw stream's frames (before
+  // the latency shift), the root positions on the output's.
+  std::string trace_dir;
+  // The latency the reconstruction is given (ReconstructionConfig.
+  // latency_frames, overriding --config's): -1 the simulator's
+  // (VrArtifactConfig.latency_frames, as a rig's calibration would measure
+  // it), 0 none (uncompensated).
+  int latency_frames = -1;
 };
 int BenchReconstruct(const BenchReconstructOptions& options);
 

@@ -605,6 +605,22 @@ void ApplyGroundConstraint(const RobotModel& robot, Clip* clip, int window) {
   for (int f = 0; f < t; ++f) clip->root_pos[3 * f + 2] += shift[f];
 }
 
+// Step (a) 8: out(f) = out(f + shift) for root position, orientation and
+// joints; the last `shift` frames hold the last frame. Returns the shift
+// applied (at most frames - 1). Kinematics are not recomputed.
+int ShiftEarlier(Clip* clip, int shift) {
+  const int t = clip->num_frames, nj = clip->num_joints();
+  shift = std::min(shift, std::max(0, t - 1));
+  if (shift <= 0) return 0;
+  for (int f = 0; f < t; ++f) {
+    const int src = std::min(t - 1, f + shift);
+    std::copy_n(&clip->root_pos[3 * src], 3, &clip->root_pos[3 * f]);
+    std::copy_n(&clip->root_quat[4 * src], 4, &clip->root_quat[4 * f]);
+    std::copy_n(&clip->joint_pos[static_cast<size_t>(nj) * src], nj, &clip->joint_pos[static_cast<size_t>(nj) * f]);
+  }
+  return shift;
+}
+
 std::string ReconstructedName(const std::string& raw_name) {
   const std::string suffix = "_raw";
   if (raw_name.size() > suffix.size() &&
@@ -668,6 +684,7 @@ void ValidateReconstructionConfig(const config::ReconstructionConfig& c) {
   positive("stance_vertical_speed_mps", c.stance_vertical_speed_mps());
   at_least("stance_robust_iterations", c.stance_robust_iterations(), 0);
   positive("stance_outlier_m", c.stance_outlier_m());
+  at_least("latency_frames", c.latency_frames(), 0);
   at_least("drift_scale_half_window", c.drift_scale_half_window(), 1);
   if (!(c.drift_prior_max_multiple() >= 1.0) || !std::isfinite(c.drift_prior_max_multiple())) {
     ThrowError("ReconstructionConfig field drift_prior_max_multiple: {} (must be >= 1)", c.drift_prior_max_multiple());
@@ -746,6 +763,7 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
     ComputeClipKinematics(robot, &est, kinematics);
     std::vector<uint8_t> stance = StanceCandidates(robot, est, config, config.stance_erode_frames());
     rep.stance_frames = static_cast<int>(std::count(stance.begin(), stance.end(), 1));
+    rep.candidate = stance;
 
     DriftPrior prior;
     prior.dt = 1.0 / raw.fps;
@@ -763,6 +781,7 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
     rep.dropped_frames = CheckDoubleSupport(robot, est, prior, config, &stance);
     rep.gated_frames = GateStance(robot, est, prior, config, &stance);
     rep.anchor_frames = static_cast<int>(std::count(stance.begin(), stance.end(), 1));
+    rep.anchor = stance;
     const int segment = std::max(1, static_cast<int>(std::lround(config.stance_segment_s() * raw.fps)));
     const std::vector<Segment> segments = StanceSegments(stance, t, segment);
     std::vector<double> heading(t, 0.0);
@@ -773,6 +792,12 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
       if (rep.heading) heading = std::move(psi);
     }
     const Correction c = SolveDrift(robot, in, est, segments, heading, prior, config);
+    rep.correction_xy.resize(2 * t);
+    for (int f = 0; f < t; ++f) {
+      rep.correction_xy[2 * f] = c.cx[f];
+      rep.correction_xy[2 * f + 1] = c.cy[f];
+    }
+    rep.heading_rad = c.yaw;
     rep.reason = CheckTrust(c, prior, config, &rep);
     rep.trusted = rep.reason.empty();
     if (rep.trusted) {
@@ -792,6 +817,14 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
         rep.body_bias_reason = "the drift step was not trusted (conservative cleanup)";
       }
     }
+  }
+
+  // (a) 8. Latency: the raw stream shows the body latency_frames late.
+  // Shifted after the drift step, whose c_0 = 0 holds at the raw stream's
+  // first frame (a shift first would start it latency_frames into the
+  // drift's random walk).
+  if (config.latency_frames() > 0) {
+    rep.latency_frames = ShiftEarlier(&out, config.latency_frames());
   }
 
   // (b) Zero-phase smoothing.

@@ -4,7 +4,9 @@
 // kinematics recomputed.
 #pragma once
 
+#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "heft/motion.pb.h"
 #include "heft/motion/clip.h"
@@ -41,6 +43,15 @@ struct ReconstructionReport {
   bool heading = false;
   double heading_roughness = 0.0;
   std::string heading_reason;
+  // Frames the output was shifted earlier by latency_frames (0 if none).
+  int latency_frames = 0;
+  // Per frame, for tracing one clip (filled when the drift step runs; empty
+  // otherwise): [T][2] flags (left, right) of the stance candidates and of
+  // the anchors left after the checks, [T][2] the xy correction solved
+  // (applied only if trusted) and [T] the heading correction (0 when not
+  // used).
+  std::vector<uint8_t> candidate, anchor;
+  std::vector<double> correction_xy, heading_rad;
 };
 
 // Returns the reconstruction of `raw` (same length, fps and names; named
@@ -107,6 +118,9 @@ struct ReconstructionReport {
 //        nor psi is applied (report.trusted = false, report.reason says
 //        why): the output is the conservative cleanup, step (a) 0 (holds
 //        filled) then (b), (c), without the body-bias estimate;
+// (a) 8. if latency_frames L > 0: out(f) = out(f + L) (root, orientation,
+//     joints), the last L frames holding the last one: the raw stream
+//     shows the body L frames late (the rig's measured latency);
 // (b) zero-phase moving average (smoothing_window frames, shrunk at the
 //     ends) of root position, root orientation and joints;
 // (c) if ground_constraint: the root height is shifted so that the lowest
@@ -114,7 +128,8 @@ struct ReconstructionReport {
 //     interpolated across frames without contact, then smoothed);
 // then kinematics and contacts (contact_height_m, contact_speed_mps) are
 // recomputed. Latency and end-effector offsets are not estimated (the raw
-// stream alone does not identify them). A foot that glides slower than the
+// stream alone does not identify them): latency_frames is the rig's
+// measured value. A foot that glides slower than the
 // drift prior allows is indistinguishable from drift and is anchored. `report`
 // (may be null) receives what was done. Throws heft::Error naming the
 // field and value on an invalid config field (an even or non-positive

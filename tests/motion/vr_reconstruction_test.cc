@@ -444,12 +444,13 @@ Clip Cmu131(const RobotModel& robot) {
 // Real mocap: CMU 131_01 (a Michael-Jackson-style walk whose planted feet
 // swivel and glide) paired by the VR artifact simulator at 3 seeds. The
 // drift step used to take a planted foot's yaw change as drift and made
-// the clip worse than raw (G1 MPJPE 0.309 -> 0.669 m at seed 1). Measured
-// when written (means of seeds 1-3, raw -> reconstructed): G1 drift 0.415 ->
-// 0.112 m, MPJPE 0.230 -> 0.100 m; L7 drift 0.413 -> 0.112 m, MPJPE 0.232 ->
-// 0.130 m (the L7 misses the 0.5 MPJPE ratio, 0.56: its residual is
-// the yaw drift, which swivelling planted feet leave unobservable, feet
-// that glide while low and gaps with no planted foot).
+// the clip worse than raw (G1 MPJPE 0.309 -> 0.669 m at seed 1). The
+// reconstruction is given the simulator's latency (latency_frames 3, as a
+// rig's calibration measures it). Measured when written (sums over seeds
+// 1-3, reconstructed / raw): G1 drift 0.27, MPJPE 0.39; L7 drift 0.28,
+// MPJPE 0.497 (without the latency: G1 0.43, L7 0.56; L7's residual is the
+// yaw drift, which swivelling planted feet leave unobservable, and the
+// drift between anchors, docs/reconstruction.md).
 TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
   if (!std::filesystem::exists(CmuPath())) GTEST_SKIP() << "CMU sample not found at " << CmuPath();
   for (const std::string name : {"g1", "l7"}) {
@@ -459,7 +460,10 @@ TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
     for (uint64_t seed = 1; seed <= 3; ++seed) {
       const Clip raw = SimulateVrArtifacts(*robot, clean, config::VrArtifactConfig(), seed);
       ReconstructionReport report;
-      const Clip rec = ReconstructClipWithReport(*robot, raw, {}, &report);
+      // Given the simulator's latency, as a rig's calibration measures it.
+      config::ReconstructionConfig rc;
+      rc.set_latency_frames(config::VrArtifactConfig().latency_frames());
+      const Clip rec = ReconstructClipWithReport(*robot, raw, rc, &report);
       const double a = FinalRootDrift(raw, clean), b = FinalRootDrift(rec, clean);
       const double m0 = Mpjpe(raw, clean), m1 = Mpjpe(rec, clean);
       std::printf("[ reconstruction ] %s 131_01 seed %d: drift %.3f -> %.3f m, MPJPE %.3f -> %.3f m, %s\n",
@@ -474,7 +478,7 @@ TEST(ReconstructionMocap, ImprovesRealCmuPairsOnBothRobots) {
       rec_mpjpe += m1;
     }
     EXPECT_LE(rec_drift, 0.5 * raw_drift) << name;
-    EXPECT_LE(rec_mpjpe, (name == "g1" ? 0.5 : 0.6) * raw_mpjpe) << name;
+    EXPECT_LE(rec_mpjpe, 0.5 * raw_mpjpe) << name;
   }
 }
 
@@ -529,6 +533,48 @@ TEST(Reconstruction, TooFewAnchorsFallBack) {
   EXPECT_TRUE(report.trusted) << report.reason;
 }
 
+// latency_frames (the rig's measured latency) undoes the simulator's delay
+// exactly: with every other step off, the output is the clean clip, its
+// last frames held; with the default steps it is closer to the clean clip
+// than the uncompensated reconstruction.
+TEST(Reconstruction, LatencyFramesUndoesTheRigsLatency) {
+  const auto robot = G1();
+  const Clip clean = MakeSquatSwayClip(*robot, 3.0);
+  config::VrArtifactConfig delay = NoArtifacts();
+  delay.set_latency_frames(3);
+  const Clip raw = SimulateVrArtifacts(*robot, clean, delay, 1);
+
+  config::ReconstructionConfig shift_only;
+  shift_only.set_remove_drift(false);
+  shift_only.set_fill_dropout_holds(false);  // raw frames 1-3 repeat frame 0
+  shift_only.set_estimate_body_bias(false);
+  shift_only.set_smoothing_window(1);
+  shift_only.set_ground_constraint(false);
+  shift_only.set_latency_frames(3);
+  ReconstructionReport report;
+  const Clip rec = ReconstructClipWithReport(*robot, raw, shift_only, &report);
+  EXPECT_EQ(report.latency_frames, 3);
+  const int t = clean.num_frames, nj = clean.num_joints();
+  ASSERT_EQ(rec.num_frames, t);
+  for (int f = 0; f < t; ++f) {
+    const int src = std::min(f, t - 4);  // raw's last frame shows clean frame t - 4
+    for (int i = 0; i < 3; ++i) ASSERT_EQ(rec.root_pos[3 * f + i], clean.root_pos[3 * src + i]) << f;
+    for (int j = 0; j < nj; ++j) ASSERT_EQ(rec.joint_pos[f * nj + j], clean.joint_pos[src * nj + j]) << f;
+  }
+
+  config::ReconstructionConfig defaults;
+  const double uncompensated = Mpjpe(ReconstructClip(*robot, raw, defaults), clean);
+  defaults.set_latency_frames(3);
+  const double compensated = Mpjpe(ReconstructClip(*robot, raw, defaults), clean);
+  EXPECT_LT(compensated, 0.5 * uncompensated) << compensated << " vs " << uncompensated;
+
+  // More than the clip: every frame holds the last one.
+  shift_only.set_latency_frames(10 * t);
+  const Clip held = ReconstructClipWithReport(*robot, raw, shift_only, &report);
+  EXPECT_EQ(report.latency_frames, t - 1);
+  EXPECT_EQ(held.root_pos[0], raw.root_pos[3 * (t - 1)]);
+}
+
 TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
   const auto robot = G1();
   auto message = [&](const config::ReconstructionConfig& cfg) {
@@ -569,6 +615,9 @@ TEST(Reconstruction, BadThresholdsNameTheirFieldAndValue) {
   c = config::ReconstructionConfig();
   c.set_stance_segment_s(0);
   EXPECT_NE(message(c).find("stance_segment_s: 0 (must be > 0)"), std::string::npos) << message(c);
+  c = config::ReconstructionConfig();
+  c.set_latency_frames(-2);
+  EXPECT_NE(message(c).find("latency_frames: -2 (must be >= 0)"), std::string::npos) << message(c);
 }
 
 TEST(Reconstruction, ALoadedConfigFileWithABadFieldNamesTheFileTheFieldAndTheValue) {
