@@ -15,7 +15,9 @@
 //   made from it: time-reversed, and its middle 270 frames.
 #include <algorithm>
 #include <cmath>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -70,25 +72,31 @@ Clip Variant(const RobotModel& robot, const Clip& clip, const std::string& name,
 void WriteTrace(const std::string& path, const Clip& clean, const Clip& raw, const Clip& rec,
                 const ReconstructionReport& report) {
   std::FILE* f = std::fopen(path.c_str(), "w");
-  if (!f) ThrowError("--trace-dir: cannot write {}", path);
+  if (!f) ThrowError("--trace-dir: cannot write {}: {}", path, std::strerror(errno));
+  // Row k is output frame k: clean, raw and reconstructed roots at k; the
+  // drift step's columns (correction, heading, candidates, anchors; 0 where
+  // it did not run) at raw_frame = k + the latency shift, the raw frame
+  // the output's frame k came from.
   std::fprintf(f,
-               "frame,time_s,clean_x,clean_y,raw_x,raw_y,rec_x,rec_y,correction_x,correction_y,heading_rad,"
-               "candidate_left,candidate_right,anchor_left,anchor_right,clean_contact_left,clean_contact_right,"
-               "rec_error_xy_m\n");
+               "frame,time_s,raw_frame,drift_step,clean_x,clean_y,raw_x,raw_y,rec_x,rec_y,correction_x,correction_y,"
+               "heading_rad,candidate_left,candidate_right,anchor_left,anchor_right,clean_contact_left,"
+               "clean_contact_right,rec_error_xy_m\n");
   const int t = clean.num_frames;
   const bool drift = static_cast<int>(report.correction_xy.size()) == 2 * t;
   for (int k = 0; k < t; ++k) {
+    const int j = std::min(t - 1, k + report.latency_frames);
     const double* c = &clean.root_pos[3 * k];
     const double* r = &raw.root_pos[3 * k];
     const double* o = &rec.root_pos[3 * k];
-    std::fprintf(f, "%d,%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%d,%d,%d,%d,%d,%d,%.5f\n", k, k / clean.fps,
-                 c[0], c[1], r[0], r[1], o[0], o[1], drift ? report.correction_xy[2 * k] : 0.0,
-                 drift ? report.correction_xy[2 * k + 1] : 0.0, drift ? report.heading_rad[k] : 0.0,
-                 drift ? report.candidate[2 * k] : 0, drift ? report.candidate[2 * k + 1] : 0,
-                 drift ? report.anchor[2 * k] : 0, drift ? report.anchor[2 * k + 1] : 0, clean.foot_contact[2 * k],
-                 clean.foot_contact[2 * k + 1], std::hypot(o[0] - c[0], o[1] - c[1]));
+    std::fprintf(f, "%d,%.4f,%d,%d,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%d,%d,%d,%d,%d,%d,%.5f\n", k,
+                 k / clean.fps, j, drift ? 1 : 0, c[0], c[1], r[0], r[1], o[0], o[1],
+                 drift ? report.correction_xy[2 * j] : 0.0, drift ? report.correction_xy[2 * j + 1] : 0.0,
+                 drift ? report.heading_rad[j] : 0.0, drift ? report.candidate[2 * j] : 0,
+                 drift ? report.candidate[2 * j + 1] : 0, drift ? report.anchor[2 * j] : 0,
+                 drift ? report.anchor[2 * j + 1] : 0, clean.foot_contact[2 * k], clean.foot_contact[2 * k + 1],
+                 std::hypot(o[0] - c[0], o[1] - c[1]));
   }
-  std::fclose(f);
+  if (std::fclose(f) != 0) ThrowError("--trace-dir: writing {} failed: {}", path, std::strerror(errno));
 }
 
 struct GroupStats {
@@ -111,8 +119,13 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
   if (!have_mocap) std::printf("bench reconstruct: %s absent, the mocap group is skipped (give one with --bvh)\n", bvh.c_str());
   config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
   if (o.latency_frames < -1) ThrowError("--latency-frames {}: expected >= 0 (or -1: the simulator's)", o.latency_frames);
-  // The simulator's latency is not scaled with the strength (ScaledArtifacts).
-  rc.set_latency_frames(o.latency_frames >= 0 ? o.latency_frames : config::VrArtifactConfig().latency_frames());
+  // -1: --config's latency_frames if it sets one, else the simulator's
+  // (which is not scaled with the strength: ScaledArtifacts).
+  if (o.latency_frames >= 0) {
+    rc.set_latency_frames(o.latency_frames);
+  } else if (!rc.has_latency_frames()) {
+    rc.set_latency_frames(config::VrArtifactConfig().latency_frames());
+  }
   if (!o.trace_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(o.trace_dir, ec);
@@ -213,11 +226,12 @@ int BenchReconstruct(const BenchReconstructOptions& o) {
   auto ratio = [](double rec, double raw) { return raw > 0 ? rec / raw : std::nan(""); };
   // The ratios are of sums over the group's clips (reconstructed / raw).
   std::printf("drift_ratio_mocap=%.3f mpjpe_ratio_mocap=%.3f drift_ratio_procedural=%.3f mpjpe_ratio_procedural=%.3f "
-              "worse_clips=%d untrusted_clips=%d mocap_clips=%d procedural_clips=%d\n",
+              "worse_clips=%d untrusted_clips=%d mocap_clips=%d procedural_clips=%d latency_frames=%d\n",
               ratio(mocap_all.rec_drift, mocap_all.raw_drift), ratio(mocap_all.rec_mpjpe, mocap_all.raw_mpjpe),
               ratio(procedural_all.rec_drift, procedural_all.raw_drift),
               ratio(procedural_all.rec_mpjpe, procedural_all.raw_mpjpe), mocap_all.worse + procedural_all.worse,
-              mocap_all.untrusted + procedural_all.untrusted, mocap_all.clips, procedural_all.clips);
+              mocap_all.untrusted + procedural_all.untrusted, mocap_all.clips, procedural_all.clips,
+              rc.latency_frames());
   return 0;
 }
 

@@ -14,6 +14,7 @@
 #include "apps/heft/view_commands.h"
 #include "heft/common/error.h"
 #include "heft/common/logging.h"
+#include "heft/motion.pb.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"heft: heavy-payload humanoid motion tracking (HEFT)"};
@@ -104,7 +105,8 @@ int main(int argc, char** argv) {
   bench_reconstruct_cmd->add_flag("--per-clip", bench_reconstruct.per_clip,
                                   "Also print every clip's raw and reconstructed drift and MPJPE");
   bench_reconstruct_cmd->add_option("--latency-frames", bench_reconstruct.latency_frames,
-                                    "Latency the reconstruction is given (frames; -1: the simulator's, 0: none)")
+                                    "Latency the reconstruction is given (frames; overrides --config's; -1: --config's "
+                                    "if it sets one, else the simulator's; 0: none)")
       ->capture_default_str();
   bench_reconstruct_cmd->add_option("--trace-dir", bench_reconstruct.trace_dir,
                                     "Write each clip's per-frame trace (root xy, correction, anchors) as CSV here");
@@ -285,8 +287,10 @@ int main(int argc, char** argv) {
   rec_cmd->add_option("--out", rec.out, "Library to write (reconstructed clean + raw)")->required();
   rec_cmd->add_option("--config", rec.config, "ReconstructionConfig text proto");
   rec_cmd->add_option("--latency-frames", rec.latency_frames,
-                      "The VR rig's measured latency in frames (overrides the config's latency_frames; "
-                      "heft's artifact simulator delays by 3)");
+                      "The VR rig's measured latency in frames at the clip's rate (overrides the config's "
+                      "latency_frames; -1: the config's; heft motion pair's default delay is " +
+                          std::to_string(heft::config::VrArtifactConfig().latency_frames()) + ")")
+      ->capture_default_str();
   rec_cmd->add_flag("--overwrite", rec.overwrite, "Replace an existing library");
   heft::cli::MotionGenerateOptions gen;
   auto* gen_cmd = motion->add_subcommand("generate", "Procedural walks, turns, squats, arm swings, reaches, lifts");

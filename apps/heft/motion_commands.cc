@@ -161,14 +161,16 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
   auto lib = MotionLibrary::Open(o.in);
   auto robot = RobotModel::Load(RobotSpecPath(lib->robot()));
   config::ReconstructionConfig rc = o.config.empty() ? config::ReconstructionConfig() : LoadReconstructionConfig(o.config);
-  if (o.latency_frames < -1) ThrowError("motion reconstruct: --latency-frames {}: expected >= 0", o.latency_frames);
+  if (o.latency_frames < -1) {
+    ThrowError("motion reconstruct: --latency-frames {}: expected >= 0 (or -1: the config's)", o.latency_frames);
+  }
   if (o.latency_frames >= 0) rc.set_latency_frames(o.latency_frames);
   auto writer = NewWriter(o.out, *robot, o.overwrite);
   double drift_raw = 0, drift_rec = 0, mpjpe_raw = 0, mpjpe_rec = 0;
   int compared = 0, worse = 0;
   std::vector<std::string> untrusted;
   long long filled_frames = 0;
-  int body_bias_clips = 0;
+  int body_bias_clips = 0, shifted_clips = 0;
   Progress progress("reconstruct", static_cast<long long>(lib->size()));
   for (size_t i = 0; i < lib->size(); ++i) {
     const ReferenceMotion m = lib->Load(i);
@@ -180,6 +182,7 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
     if (!report.trusted) untrusted.push_back(m.name + " (" + report.reason + ")");
     filled_frames += report.filled_frames;
     body_bias_clips += report.body_bias ? 1 : 0;
+    shifted_clips += report.latency_frames > 0 ? 1 : 0;
     if (m.paired()) {
       // The library's clean stream is the known truth for simulated pairs.
       const double a = FinalRootDrift(*m.raw, *m.clean), b = FinalRootDrift(clean, *m.clean);
@@ -207,10 +210,12 @@ int MotionReconstruct(const MotionReconstructOptions& o) {
   std::printf("\n");
   std::printf("dropout holds: %lld frames interpolated; body bias estimated and removed on %d of %zu clips\n",
               filled_frames, body_bias_clips, lib->size());
-  std::printf(rc.latency_frames() > 0 ? "latency: output shifted %d frames earlier (latency_frames)\n"
-                                      : "latency: not compensated (latency_frames %d; give the rig's with "
-                                        "--latency-frames)\n",
-              rc.latency_frames());
+  if (rc.latency_frames() > 0) {
+    std::printf("latency: %d of %zu clips shifted %d frames earlier (latency_frames; shorter clips by less)\n",
+                shifted_clips, lib->size(), rc.latency_frames());
+  } else {
+    std::printf("latency: not compensated (give the rig's with --latency-frames)\n");
+  }
   return 0;
 }
 

@@ -106,9 +106,9 @@ struct BenchReconstructOptions {
   // the latency shift), the root positions on the output's.
   std::string trace_dir;
   // The latency the reconstruction is given (ReconstructionConfig.
-  // latency_frames, overriding --config's): -1 the simulator's
-  // (VrArtifactConfig.latency_frames, as a rig's calibration would measure
-  // it), 0 none (uncompensated).
+  // latency_frames, overriding --config's): -1 --config's if it sets one,
+  // else the simulator's (VrArtifactConfig.latency_frames, as a rig's
+  // calibration would measure it); 0 none (uncompensated).
   int latency_frames = -1;
 };
 int BenchReconstruct(const BenchReconstructOptions& options);

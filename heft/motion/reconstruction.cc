@@ -605,7 +605,7 @@ void ApplyGroundConstraint(const RobotModel& robot, Clip* clip, int window) {
   for (int f = 0; f < t; ++f) clip->root_pos[3 * f + 2] += shift[f];
 }
 
-// Step (a) 8: out(f) = out(f + shift) for root position, orientation and
+// Step (a'): out(f) = out(f + shift) for root position, orientation and
 // joints; the last `shift` frames hold the last frame. Returns the shift
 // applied (at most frames - 1). Kinematics are not recomputed.
 int ShiftEarlier(Clip* clip, int shift) {
@@ -819,7 +819,7 @@ Clip ReconstructClipWithReport(const RobotModel& robot, const Clip& raw, const c
     }
   }
 
-  // (a) 8. Latency: the raw stream shows the body latency_frames late.
+  // (a') Latency: the raw stream shows the body latency_frames late.
   // Shifted after the drift step, whose c_0 = 0 holds at the raw stream's
   // first frame (a shift first would start it latency_frames into the
   // drift's random walk).

@@ -117,8 +117,9 @@ struct ReconstructionReport {
 //        trust_min_anchor_s foot-seconds of anchors remain. On failure neither c
 //        nor psi is applied (report.trusted = false, report.reason says
 //        why): the output is the conservative cleanup, step (a) 0 (holds
-//        filled) then (b), (c), without the body-bias estimate;
-// (a) 8. if latency_frames L > 0: out(f) = out(f + L) (root, orientation,
+//        filled) then (a'), (b), (c), without the body-bias estimate;
+// (a') latency, whether or not the drift step ran or was trusted: if
+//     latency_frames L > 0, out(f) = out(f + L) (root, orientation,
 //     joints), the last L frames holding the last one: the raw stream
 //     shows the body L frames late (the rig's measured latency);
 // (b) zero-phase moving average (smoothing_window frames, shrunk at the
