@@ -95,3 +95,8 @@ set_tests_properties(compose_config PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60 LA
 # scripts/reference-run's lock and bad-input refusals (seconds; no training).
 add_test(NAME reference_run_script COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/reference_run_test.sh)
 set_tests_properties(reference_run_script PROPERTIES TIMEOUT 120 LABELS scripts)
+
+# `heft chaos labeler`: the fault schedule, the invariant check, and a
+# 2-minute soak of the real labeler farm.
+heft_test(NAME chaos_tests SOURCES chaos/labeler_chaos_test.cc DEPS heft::chaos TIMEOUT 900)
+add_dependencies(chaos_tests labeler)

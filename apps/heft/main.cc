@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include "apps/heft/bench_labeler.h"
+#include "apps/heft/chaos_commands.h"
 #include "apps/heft/cluster_commands.h"
 #include "apps/heft/commands.h"
 #include "apps/heft/eval_commands.h"
@@ -402,6 +403,15 @@ int main(int argc, char** argv) {
   view_cmd->add_flag("--no-open", no_open, "Do not open a browser");
   view_cmd->add_option("--three-dir", view.three_dir, "three.js (libjs-three) directory")->capture_default_str();
 
+  heft::cli::ChaosOptions chaos;
+  auto* chaos_cmd = app.add_subcommand("chaos", "Soak services under seeded faults, checking their invariants");
+  chaos_cmd->add_option("what", chaos.what, "labeler (cluster, all: not built yet)")->capture_default_str();
+  chaos_cmd->add_option("--minutes", chaos.minutes, "Minutes of faults (then the farm settles)")->capture_default_str();
+  chaos_cmd->add_option("--seed", chaos.seed, "Fault schedule seed")->capture_default_str();
+  chaos_cmd->add_option("--dir", chaos.dir, "Run folder (default: runs/chaos/WHAT-SEED-TIME)");
+  chaos_cmd->add_option("--workers", chaos.workers, "Labeler workers")->capture_default_str();
+  chaos_cmd->add_option("--domain", chaos.domain, "DDS domain (loopback)")->capture_default_str();
+
   CLI11_PARSE(app, argc, argv);
   view.open_browser = !no_open;
   try {
@@ -424,6 +434,7 @@ int main(int argc, char** argv) {
     if (bench_reconstruct_cmd->parsed()) return heft::cli::BenchReconstruct(bench_reconstruct);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
     if (bench_labeler_cmd->parsed()) return heft::cli::BenchLabeler(bench_labeler);
+    if (chaos_cmd->parsed()) return heft::cli::ChaosCommand(chaos);
     if (bench_dds_peer_cmd->parsed()) return heft::cli::BenchDdsPeer(bench_dds_peer);
     if (cluster_up_cmd->parsed()) return heft::cli::ClusterUp(cluster_up);
     if (cluster_status_cmd->parsed()) return heft::cli::ClusterStatus(cluster_status);

@@ -104,6 +104,11 @@ struct FarmWorker::Impl {
     // revocations, like one cut off from the coordinator's messages.
     const char* ignore = std::getenv("HEFT_FAULT_IGNORE_REVOCATIONS");
     ignore_revocations = ignore != nullptr && std::string(ignore) == "1";
+    // Fault injection (the chaos soak's self-test): a worker whose labels
+    // are wrong, reporting this cap for every window.
+    if (const char* cap = std::getenv("HEFT_FAULT_REPORT_CAP_KG"); cap != nullptr && *cap != '\0') {
+      forced_cap_kg = std::atof(cap);
+    }
   }
 
   // The labeler of one motion of `job`. The job's robot, library index,
@@ -319,7 +324,7 @@ struct FarmWorker::Impl {
         }
         Beat("labeling");
         const WindowResult w = wl.Label(0, lease.task().window());
-        r.set_cap_kg(w.cap_kg);
+        r.set_cap_kg(forced_cap_kg >= 0 ? forced_cap_kg : w.cap_kg);
         r.set_rollouts(w.rollouts);
         r.set_rollouts_simulated(w.rollouts_simulated);
         r.set_steps_simulated(w.steps_simulated);
@@ -405,6 +410,7 @@ struct FarmWorker::Impl {
   std::vector<LeaseGrant> late_grants;
   std::atomic<int64_t> current_lease{0};
   bool ignore_revocations = false;
+  double forced_cap_kg = -1;  // HEFT_FAULT_REPORT_CAP_KG; -1: the label
   uint64_t request_id = 0;
   std::unique_ptr<WindowLabeler> labeler;
   std::string labeler_key;  // job id + '\0' + serialized spec
