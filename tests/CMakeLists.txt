@@ -96,7 +96,8 @@ set_tests_properties(compose_config PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60 LA
 add_test(NAME reference_run_script COMMAND ${PROJECT_SOURCE_DIR}/tests/scripts/reference_run_test.sh)
 set_tests_properties(reference_run_script PROPERTIES TIMEOUT 120 LABELS scripts)
 
-# `heft chaos labeler`: the fault schedule, the invariant check, and a
-# 2-minute soak of the real labeler farm.
-heft_test(NAME chaos_tests SOURCES chaos/labeler_chaos_test.cc DEPS heft::chaos TIMEOUT 900)
-add_dependencies(chaos_tests labeler)
+# `heft chaos`: the fault schedule, the invariant check, and 2-minute soaks
+# of the real labeler farm and cluster (serial: they load both cores).
+heft_test(NAME chaos_tests SOURCES chaos/labeler_chaos_test.cc DEPS heft::chaos TIMEOUT 1500)
+add_dependencies(chaos_tests labeler param_server learner rollout_worker)
+set_tests_properties(chaos_tests PROPERTIES RUN_SERIAL TRUE)

@@ -1,45 +1,105 @@
 #include "apps/heft/chaos_commands.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <ctime>
+#include <exception>
+#include <thread>
 
 #include <fmt/format.h>
 
+#include "heft/chaos/cluster_chaos.h"
 #include "heft/chaos/labeler_chaos.h"
 #include "heft/common/error.h"
+#include "heft/cluster/stop_signal.h"
 #include "heft/common/paths.h"
+#include "heft/transport/dds_bus.h"
 
 namespace heft::cli {
+namespace {
+
+// faults, recovered, worst recovery over every kind.
+void Totals(const chaos::FaultTally (&faults)[chaos::kNumFaultKinds], int* injected, int* recovered, double* worst) {
+  for (const auto& t : faults) {
+    *injected += t.injected;
+    *recovered += t.recovered;
+    *worst = std::max(*worst, t.worst_recovery_s);
+  }
+}
+
+}  // namespace
 
 int ChaosCommand(const ChaosOptions& o) {
-  if (o.what == "cluster" || o.what == "all") {
-    ThrowError("heft chaos {}: the cluster soak is not built yet; `heft chaos labeler` is (docs/labeler.md)", o.what);
-  }
-  if (o.what != "labeler") ThrowError("heft chaos: '{}': expected labeler (cluster and all are not built yet)", o.what);
-  chaos::LabelerChaosOptions lo;
-  lo.minutes = o.minutes;
-  lo.seed = o.seed;
-  lo.workers = o.workers;
-  lo.domain = o.domain;
-  lo.dir = o.dir;
-  if (lo.dir.empty()) {
-    lo.dir = fmt::format("{}/runs/chaos/labeler-{}-{}", SourceDir(), o.seed, static_cast<long long>(std::time(nullptr)));
-  }
-  std::printf("heft chaos labeler: %.1f min of faults, seed %llu, %d workers, DDS domain %d, in %s\n", o.minutes,
-              static_cast<unsigned long long>(o.seed), o.workers, o.domain, lo.dir.c_str());
+  const bool labeler = o.what == "labeler" || o.what == "all";
+  const bool cluster = o.what == "cluster" || o.what == "all";
+  if (!labeler && !cluster) ThrowError("heft chaos: '{}': expected labeler, cluster or all", o.what);
+  const std::string dir = !o.dir.empty() ? o.dir
+                                         : fmt::format("{}/runs/chaos/{}-{}-{}", SourceDir(), o.what, o.seed,
+                                                       static_cast<long long>(std::time(nullptr)));
+  std::printf("heft chaos %s: %.1f min of faults, seed %llu, %d workers, in %s\n", o.what.c_str(), o.minutes,
+              static_cast<unsigned long long>(o.seed), o.workers, dir.c_str());
   std::fflush(stdout);
-  const chaos::LabelerChaosReport report = chaos::RunLabelerChaos(lo);
-  std::printf("%s", chaos::FormatLabelerChaosReport(report).c_str());
+  // Both soaks at once for `all` (a deployment meets their faults together),
+  // on their own DDS domains.
+  transport::EnsureDdsConfig(SourcePath("configs/dds/loopback.xml"));
+  const std::atomic<bool>& stop = cluster::InstallStopSignals();  // Ctrl-C stops the soak and its services
+  chaos::LabelerChaosReport lr;
+  chaos::ClusterChaosReport cr;
+  std::exception_ptr labeler_error;
+  std::thread labeler_thread;
+  if (labeler) {
+    chaos::LabelerChaosOptions lo;
+    lo.minutes = o.minutes;
+    lo.seed = o.seed;
+    lo.workers = o.workers;
+    lo.domain = o.domain;
+    lo.dir = cluster ? dir + "/labeler" : dir;
+    lo.stop = &stop;
+    labeler_thread = std::thread([lo, &lr, &labeler_error] {
+      try {
+        lr = chaos::RunLabelerChaos(lo);
+      } catch (...) {
+        labeler_error = std::current_exception();
+      }
+    });
+  }
+  if (cluster) {
+    chaos::ClusterChaosOptions co;
+    co.minutes = o.minutes;
+    co.seed = o.seed;
+    co.workers = o.workers;
+    co.domain = o.domain + (labeler ? 10 : 0);
+    co.dir = labeler ? dir + "/cluster" : dir;
+    co.stop = &stop;
+    try {
+      cr = chaos::RunClusterChaos(co);
+    } catch (...) {
+      if (labeler_thread.joinable()) labeler_thread.join();
+      throw;
+    }
+  }
+  if (labeler_thread.joinable()) labeler_thread.join();
+  if (labeler_error) std::rethrow_exception(labeler_error);
+
   int injected = 0, recovered = 0;
   double worst = 0;
-  for (const auto& t : report.faults) {
-    injected += t.injected;
-    recovered += t.recovered;
-    worst = std::max(worst, t.worst_recovery_s);
+  size_t broken = 0;
+  if (labeler) {
+    std::printf("labeler farm:\n%s", chaos::FormatLabelerChaosReport(lr).c_str());
+    Totals(lr.faults, &injected, &recovered, &worst);
+    broken += lr.broken.size();
   }
-  std::printf("faults=%d recovered=%d worst_recovery_s=%.1f jobs=%d windows=%d integrity_checks=%d broken=%zu\n",
-              injected, recovered, worst, report.jobs, report.windows, report.integrity_checks, report.broken.size());
-  return report.ok() ? 0 : 1;
+  if (cluster) {
+    std::printf("cluster:\n%s", chaos::FormatClusterChaosReport(cr).c_str());
+    Totals(cr.faults, &injected, &recovered, &worst);
+    broken += cr.broken.size();
+  }
+  std::printf("what=%s faults=%d recovered=%d worst_recovery_s=%.1f broken=%zu", o.what.c_str(), injected, recovered,
+              worst, broken);
+  if (labeler) std::printf(" labeler_jobs=%d labeler_windows=%d", lr.jobs, lr.windows);
+  if (cluster) std::printf(" learner_iterations=%lld/%d", static_cast<long long>(cr.iterations), cr.budget);
+  std::printf("\n");
+  return broken == 0 ? 0 : 1;
 }
 
 }  // namespace heft::cli

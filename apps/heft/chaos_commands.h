@@ -7,12 +7,12 @@
 namespace heft::cli {
 
 struct ChaosOptions {
-  std::string what = "labeler";  // labeler (cluster and all: not built yet)
+  std::string what = "labeler";  // labeler, cluster, or all (both at once)
   double minutes = 2;
   uint64_t seed = 1;
   std::string dir;  // empty: runs/chaos/<what>-<seed>-<time>
   int workers = 2;
-  int domain = 90;
+  int domain = 90;  // the labeler's; the cluster's (all: + 10) and its data domain + 1
 };
 int ChaosCommand(const ChaosOptions& options);
 

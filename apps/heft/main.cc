@@ -405,11 +405,11 @@ int main(int argc, char** argv) {
 
   heft::cli::ChaosOptions chaos;
   auto* chaos_cmd = app.add_subcommand("chaos", "Soak services under seeded faults, checking their invariants");
-  chaos_cmd->add_option("what", chaos.what, "labeler (cluster, all: not built yet)")->capture_default_str();
+  chaos_cmd->add_option("what", chaos.what, "labeler, cluster, or all (both at once)")->capture_default_str();
   chaos_cmd->add_option("--minutes", chaos.minutes, "Minutes of faults (then the farm settles)")->capture_default_str();
   chaos_cmd->add_option("--seed", chaos.seed, "Fault schedule seed")->capture_default_str();
   chaos_cmd->add_option("--dir", chaos.dir, "Run folder (default: runs/chaos/WHAT-SEED-TIME)");
-  chaos_cmd->add_option("--workers", chaos.workers, "Labeler workers")->capture_default_str();
+  chaos_cmd->add_option("--workers", chaos.workers, "Labeler workers and rollout workers")->capture_default_str();
   chaos_cmd->add_option("--domain", chaos.domain, "DDS domain (loopback)")->capture_default_str();
 
   CLI11_PARSE(app, argc, argv);

@@ -10,6 +10,12 @@
 
 namespace heft::chaos {
 
+static_assert(static_cast<int>(FaultKind::kCorruptRestart) + 1 == kNumFaultKinds, "kNumFaultKinds: the enum's size");
+
+bool FaultHasTarget(FaultKind kind) {
+  return kind == FaultKind::kKill || kind == FaultKind::kPause;
+}
+
 const char* FaultKindName(FaultKind kind) {
   switch (kind) {
     case FaultKind::kKill:
@@ -20,6 +26,8 @@ const char* FaultKindName(FaultKind kind) {
       return "duplicate_request";
     case FaultKind::kIntruder:
       return "intruder";
+    case FaultKind::kCorruptRestart:
+      return "corrupt_restart";
   }
   return "?";
 }
@@ -50,7 +58,9 @@ std::vector<ScheduledFault> DrawFaultSchedule(uint64_t seed, const FaultSchedule
     f.at_s = t;
     f.kind = out.size() < first.size() ? first[out.size()] : o.kinds[rng.UniformInt(o.kinds.size())];
     std::vector<int>& fresh = unhit[static_cast<int>(f.kind)];
-    if (!fresh.empty()) {
+    if (!FaultHasTarget(f.kind)) {
+      f.target = 0;
+    } else if (!fresh.empty()) {
       const size_t pick = rng.UniformInt(fresh.size());
       f.target = fresh[pick];
       fresh.erase(fresh.begin() + static_cast<long>(pick));
@@ -75,8 +85,30 @@ std::string DescribeFault(const ScheduledFault& f, const std::vector<std::string
       return fmt::format("a duplicated request at {:.1f} s", f.at_s);
     case FaultKind::kIntruder:
       return fmt::format("an intruder's malformed messages at {:.1f} s", f.at_s);
+    case FaultKind::kCorruptRestart:
+      return fmt::format("a kill in the middle of a write, a half-written file left, a restart at {:.1f} s", f.at_s);
   }
   return "?";
+}
+
+std::string FormatBrokenInvariants(const std::vector<std::string>& broken) {
+  if (broken.empty()) return "invariants: all held\n";
+  std::string out = fmt::format("invariants: {} broken\n", broken.size());
+  constexpr size_t kShown = 20;
+  for (size_t i = 0; i < std::min(kShown, broken.size()); ++i) out += "  BROKEN: " + broken[i] + "\n";
+  if (broken.size() > kShown) out += fmt::format("  ... and {} more\n", broken.size() - kShown);
+  return out;
+}
+
+std::string FormatFaultTable(const std::vector<FaultKind>& kinds, const FaultTally (&tallies)[kNumFaultKinds]) {
+  std::string out = fmt::format("{:<18} {:>9} {:>10} {:>10} {:>8} {:>16}\n", "fault", "injected", "recovered",
+                                "overtaken", "skipped", "worst recovery");
+  for (const FaultKind kind : kinds) {
+    const FaultTally& t = tallies[static_cast<int>(kind)];
+    out += fmt::format("{:<18} {:>9} {:>10} {:>10} {:>8} {:>14.1f} s\n", FaultKindName(kind), t.injected,
+                       t.recovered, t.overtaken, t.skipped, t.worst_recovery_s);
+  }
+  return out;
 }
 
 }  // namespace heft::chaos

@@ -14,8 +14,9 @@ enum class FaultKind {
   kPause,             // SIGSTOP for hold_s, then SIGCONT
   kDuplicateRequest,  // a request sent again with the key of an earlier one
   kIntruder,          // malformed and lying messages from a process of no role
+  kCorruptRestart,    // a kill in the middle of a file write, a half-written file left, a restart
 };
-constexpr int kNumFaultKinds = 4;
+constexpr int kNumFaultKinds = 5;
 const char* FaultKindName(FaultKind kind);
 
 struct ScheduledFault {
@@ -44,7 +45,29 @@ struct FaultScheduleOptions {
 // negative or empty setting.
 std::vector<ScheduledFault> DrawFaultSchedule(uint64_t seed, const FaultScheduleOptions& options);
 
-// "kill -9 of worker-1 for 1.3 s at 12.4 s" (target names from `targets`).
+// Whether a kind hits a service drawn from the targets (kills, pauses; a
+// corrupt restart always hits the service that writes the files).
+bool FaultHasTarget(FaultKind kind);
+
+// "kill -9 of worker-1 for 1.3 s at 12.4 s" (target names from `targets`;
+// a corrupt restart names no target: the soak picks the service that
+// writes files).
 std::string DescribeFault(const ScheduledFault& fault, const std::vector<std::string>& targets);
+
+// What a soak did about each kind of fault.
+struct FaultTally {
+  int injected = 0;
+  int recovered = 0;            // the service recovered after it (what that means is the soak's)
+  int overtaken = 0;            // the soak ended (or a kill came) before a recovery could show
+  int skipped = 0;              // not injected: its target was already down or paused
+  double worst_recovery_s = 0;  // from the fault's end to the recovery
+};
+
+// The table "fault injected recovered overtaken skipped worst recovery",
+// one row per kind of `kinds` (the soak's).
+std::string FormatFaultTable(const std::vector<FaultKind>& kinds, const FaultTally (&tallies)[kNumFaultKinds]);
+
+// "invariants: all held", or the count and the first 20 lines.
+std::string FormatBrokenInvariants(const std::vector<std::string>& broken);
 
 }  // namespace heft::chaos

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <set>
@@ -36,6 +37,7 @@ using labeler::JobState;
 
 constexpr const char* kIntruderId = "chaos-intruder";
 constexpr const char* kExpert = "builtin:reference";
+constexpr int kCoordinator = 0;  // services_[0]; the workers follow
 // Jobs cycle through these grids, so the labels differ between jobs.
 const std::vector<std::string>& Grids() {
   static const std::vector<std::string> grids = {"30:0:5", "30:0:10", "30:0:15"};
@@ -49,27 +51,29 @@ double Since(std::chrono::steady_clock::time_point start) {
 // One service of the farm: how to start it and what the soak did to it.
 struct Service {
   std::string name;
-  std::vector<std::string> argv;
-  std::vector<std::string> env;
+  std::vector<std::string> argv, env;
   std::string log;
   std::unique_ptr<ChildProcess> process;
   double down_until = -1;    // killed: restart then
   double paused_until = -1;  // stopped: SIGCONT then
-  int fault = -1;            // the fault being held (index into the schedule)
+  double crash_restart_at = -1;  // exited by itself: restart then (a back-off)
+  int fault = -1;            // the kill or pause being held (index into the schedule)
 };
 
 // A submitted key and what the soak knows about it.
 struct Submission {
   std::string key, grid, job;  // job empty until a reply came
-  int preceding_fault = -1;
+  bool refused = false;        // the coordinator answered with an error
 };
 
-// A fault whose recovery is awaited: the farm must label another window
-// (or, for a duplicated request, the retry must get its job back).
+// A fault whose recovery is awaited: a result stored after `wall_s` (the
+// store's clock), by `worker` if it names one (a worker's own fault), else
+// by any worker.
 struct PendingRecovery {
   int fault = 0;
-  double since = 0;
-  int64_t windows_at = 0;
+  double since = 0;  // soak time the fault ended
+  double wall_s = 0;
+  std::string worker;
 };
 
 class LabelerSoak {
@@ -82,31 +86,45 @@ class LabelerSoak {
     const double duration = 60.0 * o_.minutes;
     size_t next_fault = 0;
     double next_poll = 0;
-    while (true) {
-      const double now = Since(start_);
-      if (now < duration) {
-        while (next_fault < schedule_.size() && schedule_[next_fault].at_s <= now) Inject(next_fault++, now);
-      }
-      Release(now, /*all=*/now >= duration);
-      RetrySubmits();
-      if (now >= next_poll) {
-        Poll(now);
-        next_poll = now + 0.5;
-        if (now < duration) KeepJobsComing();
-      }
-      if (now >= duration) {
-        if (AllSettled()) break;
-        if (now > duration + o_.settle_timeout_s) {
-          Broken(fmt::format("the jobs did not all finish within {:.0f} s after the last fault", o_.settle_timeout_s),
-                 last_fault_);
+    try {
+      while (true) {
+        if (o_.stop != nullptr && o_.stop->load()) {
+          Broken("the soak was interrupted (a stop signal) before every job finished", last_fault_);
           break;
         }
+        const double now = Since(start_);
+        const bool faults_over = now >= duration;
+        // Resumes and restarts first: a pause due to end is not overtaken by
+        // a kill that a slow pass let come due at the same time.
+        Release(now, faults_over);
+        if (!faults_over) {
+          while (next_fault < schedule_.size() && schedule_[next_fault].at_s <= now) Inject(next_fault++, now);
+        }
+        SendOneSubmit();
+        if (now >= next_poll) {
+          Poll();
+          next_poll = Since(start_) + 0.5;
+          if (!faults_over) KeepJobsComing();
+        }
+        if (faults_over) {
+          if (AllSettled()) break;
+          if (now > duration + o_.settle_timeout_s) {
+            Broken(fmt::format("the jobs did not all finish within {:.0f} s after the last fault", o_.settle_timeout_s),
+                   last_fault_);
+            break;
+          }
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      FinalChecks();
+    } catch (const Error& e) {
+      Broken(fmt::format("the soak stopped on an error: {}", e.what()), last_fault_);
     }
-    FinalChecks();
     for (auto& s : services_) {
-      if (s.process && s.process->running()) s.process->Stop(10.0);
+      if (s.process && s.process->running()) {
+        if (s.paused_until >= 0) s.process->Signal(SIGCONT);
+        s.process->Stop(10.0);
+      }
     }
     return report_;
   }
@@ -144,7 +162,7 @@ class LabelerSoak {
     for (const auto& t : labeler::TasksOfLibrary(library_, 5.0)) tasks_.push_back(t);
 
     const std::string binary = cluster::ServiceBinary("labeler");
-    const std::vector<std::string> base = {binary, "--domain", std::to_string(o_.domain), "--timeout", "20"};
+    const std::vector<std::string> base = {binary, "--domain", std::to_string(o_.domain)};
     auto add = [&](const std::string& name, std::vector<std::string> args, std::vector<std::string> env) {
       Service s;
       s.name = name;
@@ -154,8 +172,8 @@ class LabelerSoak {
       s.log = o_.dir + "/logs/" + name + ".log";
       services_.push_back(std::move(s));
     };
-    // max-attempts: a pause longer than the lease expires it, and kills
-    // lose leases; the soak's tasks must not run out of attempts.
+    // max-attempts: pauses longer than the lease expire it, and kills lose
+    // leases; the soak's tasks must not run out of attempts.
     add("coordinator", {"coordinator", "--db", db_, "--lease", fmt::format("{}", o_.lease_s), "--max-attempts", "1000"},
         {});
     for (int w = 0; w < o_.workers; ++w) {
@@ -163,16 +181,15 @@ class LabelerSoak {
     }
     for (auto& s : services_) Start(s);
 
-    std::vector<std::string> names;
-    for (const auto& s : services_) names.push_back(s.name);
+    for (const auto& s : services_) target_names_.push_back(s.name);
     FaultScheduleOptions so;
     so.duration_s = 60.0 * o_.minutes;
     so.mean_interval_s = o_.mean_fault_interval_s;
     so.num_targets = static_cast<int>(services_.size());
-    so.max_hold_s = std::max(so.min_hold_s, 2.0 * o_.lease_s);  // pauses outlast a lease
+    so.max_hold_s = std::max(so.min_hold_s, 2.0 * o_.lease_s);  // up to twice the lease: many pauses outlast it
+    so.kinds = LabelerFaultKinds();
     schedule_ = DrawFaultSchedule(o_.seed, so);
     fault_wall_s_.assign(schedule_.size(), 0.0);
-    target_names_ = names;
 
     bus_ = transport::MakeDdsBus(o_.domain);
     client_ = std::make_unique<labeler::FarmClient>(*bus_, "chaos-client");
@@ -187,111 +204,202 @@ class LabelerSoak {
   void Broken(const std::string& what, int fault) {
     report_.broken.push_back(fmt::format("{} (preceded by: {})", what, Fault(fault)));
   }
+  // The last fault injected at or before store time `wall_s`.
+  int FaultBefore(double wall_s) const {
+    int found = -1;
+    for (int f = 0; f < static_cast<int>(fault_wall_s_.size()); ++f) {
+      if (fault_wall_s_[f] > 0 && fault_wall_s_[f] <= wall_s) found = f;
+    }
+    return found;
+  }
+  FaultTally& Tally(int fault) { return report_.faults[static_cast<int>(schedule_[fault].kind)]; }
 
   void Inject(size_t index, double now) {
-    const ScheduledFault& f = schedule_[index];
+    ScheduledFault& f = schedule_[index];
     const int i = static_cast<int>(index);
-    Service& s = services_[f.target];
+    f.at_s = now;  // when it really came (a slow pass delays it): the descriptions say this time
     switch (f.kind) {
-      case FaultKind::kKill:
-        if (s.down_until >= 0) return;  // already down: nothing to kill
+      case FaultKind::kKill: {
+        Service& s = services_[f.target];
+        if (s.down_until >= 0 || s.crash_restart_at >= 0) {
+          ++Tally(i).skipped;
+          return;
+        }
+        if (s.paused_until >= 0) ++Tally(s.fault).overtaken;  // killed while paused: the pause never ends
         s.process->Signal(SIGKILL);
         s.process->Wait(10.0);
         s.paused_until = -1;
         s.down_until = now + f.hold_s;
         s.fault = i;
         break;
-      case FaultKind::kPause:
-        if (s.down_until >= 0 || s.paused_until >= 0) return;
+      }
+      case FaultKind::kPause: {
+        Service& s = services_[f.target];
+        if (s.down_until >= 0 || s.paused_until >= 0 || s.crash_restart_at >= 0) {
+          ++Tally(i).skipped;
+          return;
+        }
         s.process->Signal(SIGSTOP);
         s.paused_until = now + f.hold_s;
         s.fault = i;
         break;
+      }
       case FaultKind::kDuplicateRequest: {
         std::vector<int> known;
         for (int k = 0; k < static_cast<int>(submissions_.size()); ++k) {
           if (!submissions_[k].job.empty()) known.push_back(k);
         }
-        if (known.empty()) return;
+        if (known.empty()) {
+          ++Tally(i).skipped;
+          return;
+        }
         duplicates_.push_back({known[rng_.UniformInt(known.size())], i, now});
         break;
       }
       case FaultKind::kIntruder:
         Intrude();
-        pending_.push_back({i, now, windows_});
+        pending_.push_back({i, now, labeler::JobStore::NowS(), ""});
         break;
+      case FaultKind::kCorruptRestart: {
+        Service& s = services_[kCoordinator];
+        if (s.down_until >= 0 || s.paused_until >= 0 || s.crash_restart_at >= 0) {
+          ++Tally(i).skipped;
+          return;
+        }
+        s.process->Signal(SIGKILL);
+        s.process->Wait(10.0);
+        TearTheWal();
+        s.down_until = now + f.hold_s;
+        s.fault = i;
+        break;
+      }
     }
-    ++report_.faults[static_cast<int>(f.kind)].injected;
+    ++Tally(i).injected;
     last_fault_ = i;
     fault_wall_s_[index] = labeler::JobStore::NowS();
   }
 
-  // Restarts what is due (or everything, once the faults are over) and
-  // resumes what is paused.
+  // A write the kill cut short: random bytes after the write-ahead log's
+  // last frame (SQLite checks each frame's checksum and salt, so a torn
+  // tail is not replayed; nothing committed before may be lost).
+  void TearTheWal() {
+    const std::string wal = db_ + "-wal";
+    if (!fs::exists(wal)) return;
+    std::ofstream out(wal, std::ios::binary | std::ios::app);
+    for (int k = 0; k < 1000; ++k) out.put(static_cast<char>(rng_.UniformInt(256)));
+  }
+
+  // Resumes what is due (everything, once the faults are over) and restarts
+  // what is down; a service that exited by itself is reported once and
+  // restarted after a second.
   void Release(double now, bool all) {
-    for (auto& s : services_) {
+    for (int t = 0; t < static_cast<int>(services_.size()); ++t) {
+      Service& s = services_[t];
+      const std::string own = t == kCoordinator ? "" : s.name;  // whose result shows a worker's recovery
       if (s.paused_until >= 0 && (all || now >= s.paused_until)) {
         s.process->Signal(SIGCONT);
         s.paused_until = -1;
-        pending_.push_back({s.fault, now, windows_});
+        pending_.push_back({s.fault, now, labeler::JobStore::NowS(), own});
       }
       if (s.down_until >= 0 && (all || now >= s.down_until)) {
-        if (&s == &services_[0]) CheckStore("after a kill of the coordinator", s.fault);
+        if (t == kCoordinator) CheckStoreAtRest(s.fault);
         Start(s);
         s.down_until = -1;
-        pending_.push_back({s.fault, now, windows_});
+        if (t == kCoordinator) live_check_at_ = now + 3.0;
+        pending_.push_back({s.fault, now, labeler::JobStore::NowS(), own});
       }
-      if (s.down_until < 0 && s.paused_until < 0 && !s.process->running()) {
-        Broken(fmt::format("{} exited by itself ({}); see {}", s.name, s.process->Describe(), s.log), last_fault_);
+      if (s.crash_restart_at >= 0 && now >= s.crash_restart_at) {
         Start(s);
+        s.crash_restart_at = -1;
+        if (t == kCoordinator) live_check_at_ = now + 3.0;
       }
+      if (s.down_until < 0 && s.paused_until < 0 && s.crash_restart_at < 0 && !s.process->running()) {
+        if (crashed_.insert(s.name).second) {
+          Broken(fmt::format("{} exited by itself ({}); see {}", s.name, s.process->Describe(), s.log), last_fault_);
+        }
+        s.crash_restart_at = now + 1.0;
+      }
+    }
+    if (live_check_at_ >= 0 && now >= live_check_at_) {
+      CheckLiveStore();
+      live_check_at_ = -1;
     }
   }
 
-  void CheckStore(const std::string& when, int fault) {
+  // After a kill, before the restart: the files as the crash left them,
+  // checked on a copy (opening the store itself would run SQLite's
+  // recovery in this process, not in the restarted coordinator).
+  void CheckStoreAtRest(int fault) {
+    const std::string copy_dir = o_.dir + "/integrity";
+    std::error_code ec;
+    fs::remove_all(copy_dir, ec);
+    fs::create_directories(copy_dir, ec);
+    const std::string copy = copy_dir + "/jobs.db";
+    for (const std::string suffix : {"", "-wal"}) {
+      if (fs::exists(db_ + suffix)) fs::copy_file(db_ + suffix, copy + suffix, fs::copy_options::overwrite_existing, ec);
+    }
     try {
-      labeler::JobStore::Open(db_)->CheckIntegrity();
+      if (fs::exists(copy)) labeler::JobStore::Open(copy)->CheckIntegrity();
     } catch (const Error& e) {
-      Broken(fmt::format("the job store fails its integrity check {}: {}", when, e.what()), fault);
+      Broken(fmt::format("the job store fails its integrity check after the kill: {}", e.what()), fault);
     }
     ++report_.integrity_checks;
   }
 
-  // A SUBMIT of submission k (a new key, a retry after no reply, or a
-  // duplicate); returns the job id, or "" if no reply came.
-  std::string Submit(const Submission& sub) {
+  // After the restarted coordinator opened the store (and recovered it).
+  void CheckLiveStore() {
+    try {
+      labeler::JobStore::Open(db_)->CheckIntegrity();
+    } catch (const Error& e) {
+      Broken(fmt::format("the job store fails its integrity check after a coordinator restart: {}", e.what()),
+             last_fault_);
+    }
+    ++report_.integrity_checks;
+  }
+
+  // One SUBMIT per pass (a key with no reply yet, else a resent one), so a
+  // coordinator that is down holds the pass up by one short time-out.
+  void SendOneSubmit() {
+    for (auto& sub : submissions_) {
+      if (!sub.job.empty() || sub.refused) continue;
+      std::string error;
+      sub.job = Submit(sub, &error);
+      if (!sub.job.empty()) job_grid_[sub.job] = sub.grid;
+      if (!error.empty()) {
+        sub.refused = true;
+        Broken(fmt::format("submit key '{}' was refused: {}", sub.key, error), last_fault_);
+      }
+      return;
+    }
+    if (duplicates_.empty()) return;
+    Duplicate dup = duplicates_.front();
+    const Submission& sub = submissions_[dup.submission];
+    std::string error;
+    const std::string job = Submit(sub, &error);
+    if (job.empty() && error.empty()) return;  // no reply: again next pass
+    duplicates_.erase(duplicates_.begin());
+    if (job != sub.job) {
+      Broken(fmt::format("submit key '{}' made {} and, sent again, got {}", sub.key, sub.job,
+                         job.empty() ? "the error: " + error : job),
+             dup.fault);
+      return;
+    }
+    Recovered(dup.fault, Since(start_) - dup.since);
+  }
+
+  // A SUBMIT of `sub`'s key; the job id, or "" with `error` empty if no
+  // reply came, or "" with the coordinator's error.
+  std::string Submit(const Submission& sub, std::string* error) {
     labeler::ControlRequest req;
     req.set_op(labeler::ControlRequest::SUBMIT);
     *req.mutable_spec() = specs_.at(sub.grid);
     for (const auto& t : tasks_) *req.add_tasks() = t;
     req.set_submit_key(sub.key);
     try {
-      const auto reply = client_->Call(req, 2.0);
-      return reply.job_id();
-    } catch (const Error&) {
-      return "";  // the coordinator is down or paused: retried
-    }
-  }
-
-  void RetrySubmits() {
-    for (auto& sub : submissions_) {
-      if (!sub.job.empty()) continue;
-      sub.job = Submit(sub);
-      if (!sub.job.empty()) job_grid_[sub.job] = sub.grid;
-    }
-    for (size_t d = 0; d < duplicates_.size();) {
-      Duplicate& dup = duplicates_[d];
-      const Submission& sub = submissions_[dup.submission];
-      const std::string job = Submit(sub);
-      if (job.empty()) {
-        ++d;
-        continue;
-      }
-      if (job != sub.job) {
-        Broken(fmt::format("submit key '{}' made {} and, sent again, {}", sub.key, sub.job, job), dup.fault);
-      }
-      Recovered(dup.fault, Since(start_) - dup.since);
-      duplicates_.erase(duplicates_.begin() + static_cast<long>(d));
+      return client_->Call(req, 1.0).job_id();
+    } catch (const Error& e) {
+      if (!client_->last_call_timed_out()) *error = e.what();
+      return "";
     }
   }
 
@@ -299,53 +407,60 @@ class LabelerSoak {
   void KeepJobsComing() {
     int open = 0;
     for (const auto& sub : submissions_) {
-      if (sub.job.empty()) {
-        ++open;
-        continue;
-      }
+      if (sub.refused) continue;
       const auto it = jobs_.find(sub.job);
-      if (it == jobs_.end() || (it->second.state != JobState::kDone && it->second.state != JobState::kFailed)) ++open;
+      if (sub.job.empty() || it == jobs_.end() || it->second.state != JobState::kDone) ++open;
     }
     while (open < 2) {
       Submission sub;
       sub.key = fmt::format("chaos-{}-{}", o_.seed, submissions_.size());
       sub.grid = Grids()[submissions_.size() % Grids().size()];
-      sub.preceding_fault = last_fault_;
       submissions_.push_back(sub);
       ++open;
     }
   }
 
-  void Poll(double now) {
+  // The store, read through a connection of its own that closes again (a
+  // connection held across a coordinator kill would spare the restarted
+  // coordinator its recovery).
+  void Poll() {
+    if (!fs::exists(db_)) return;
     try {
-      if (!store_) store_ = labeler::JobStore::Open(db_);
-      int64_t windows = 0;
+      auto store = labeler::JobStore::Open(db_);
       jobs_.clear();
-      for (const auto& job : store_->ListJobs()) {
-        jobs_[job.id] = job;
-        windows += job.done;
-        if (job.state == JobState::kFailed && failed_reported_.insert(job.id).second) {
-          Broken(fmt::format("{} failed ({} of {} windows failed)", job.id, job.failed, job.total), last_fault_);
+      for (const auto& job : store->ListJobs()) jobs_[job.id] = job;
+      if (pending_.empty()) return;
+      // Results of the jobs that can have one newer than the oldest fault.
+      double oldest = pending_.front().wall_s;
+      for (const auto& p : pending_) oldest = std::min(oldest, p.wall_s);
+      std::vector<labeler::TaskResultRow> recent;
+      for (const auto& [id, job] : jobs_) {
+        if (job.state == JobState::kDone && job.finished_s < oldest) continue;
+        for (const auto& r : store->Results(id)) {
+          if (r.finished_s > oldest) recent.push_back(r);
         }
       }
-      if (windows > windows_) {
-        windows_ = windows;
-        for (size_t p = 0; p < pending_.size();) {
-          if (windows_ > pending_[p].windows_at) {
-            Recovered(pending_[p].fault, now - pending_[p].since);
-            pending_.erase(pending_.begin() + static_cast<long>(p));
-          } else {
-            ++p;
-          }
+      const double now = Since(start_);
+      for (size_t p = 0; p < pending_.size();) {
+        const PendingRecovery& pr = pending_[p];
+        bool seen = false;
+        for (const auto& r : recent) {
+          seen |= r.finished_s > pr.wall_s && (pr.worker.empty() || r.worker == pr.worker);
+        }
+        if (seen) {
+          Recovered(pr.fault, now - pr.since);
+          pending_.erase(pending_.begin() + static_cast<long>(p));
+        } else {
+          ++p;
         }
       }
     } catch (const Error&) {
-      store_.reset();  // the coordinator is creating or migrating it: next poll
+      // The coordinator is creating or migrating it: next poll.
     }
   }
 
   void Recovered(int fault, double seconds) {
-    FaultTally& t = report_.faults[static_cast<int>(schedule_[fault].kind)];
+    FaultTally& t = Tally(fault);
     ++t.recovered;
     t.worst_recovery_s = std::max(t.worst_recovery_s, seconds);
   }
@@ -353,6 +468,7 @@ class LabelerSoak {
   bool AllSettled() {
     if (!duplicates_.empty()) return false;
     for (const auto& sub : submissions_) {
+      if (sub.refused) continue;
       if (sub.job.empty()) return false;
       const auto it = jobs_.find(sub.job);
       if (it == jobs_.end()) return false;
@@ -361,20 +477,26 @@ class LabelerSoak {
     return !submissions_.empty();
   }
 
-  // Junk on every farm topic, and well-formed lies: a result for a lease
-  // nobody gave, a renewal of leases nobody holds, a greedy lease request.
+  // From a DDS participant of its own: junk on every topic the services
+  // read, and well-formed lies: results for leases it never had, a renewal
+  // of leases nobody holds, a greedy lease request, grants of made-up
+  // leases and revocations of real-looking ones to the workers. (Replies to
+  // clients are not forged: the farm does not authenticate its peers, so a
+  // forged reply would be believed.)
   void Intrude() {
-    if (!intruder_control_) {
-      intruder_control_ = bus_->CreateWriter(labeler::kControlTopic, labeler::FarmQos());
-      intruder_requests_ = bus_->CreateWriter(labeler::kLeaseRequestTopic, labeler::FarmQos());
-      intruder_renewals_ = bus_->CreateWriter(labeler::kLeaseRenewalTopic, labeler::FarmQos());
-      intruder_results_ = bus_->CreateWriter(labeler::kResultTopic, labeler::FarmQos());
+    if (!intruder_bus_) {
+      intruder_bus_ = transport::MakeDdsBus(o_.domain);
+      for (const char* topic : {labeler::kControlTopic, labeler::kLeaseRequestTopic, labeler::kLeaseRenewalTopic,
+                                labeler::kResultTopic}) {
+        intruder_[topic] = intruder_bus_->CreateWriter(topic, labeler::FarmQos());
+      }
+      intruder_[labeler::kLeaseGrantTopic] =
+          intruder_bus_->CreateWriter(labeler::kLeaseGrantTopic, labeler::FarmWorkerQos());
+      intruder_[labeler::kLeaseRevocationTopic] =
+          intruder_bus_->CreateWriter(labeler::kLeaseRevocationTopic, labeler::FarmWorkerQos());
     }
     const std::string junk = "\xff\xff\xff\xff chaos: not protobuf";
-    for (auto* w : {intruder_control_.get(), intruder_requests_.get(), intruder_renewals_.get(),
-                    intruder_results_.get()}) {
-      w->Write(kIntruderId, junk);
-    }
+    for (auto& [topic, writer] : intruder_) writer->Write(kIntruderId, junk);
     for (const auto& sub : submissions_) {
       const auto job = jobs_.find(sub.job);
       if (job == jobs_.end() || job->second.state == JobState::kDone) continue;  // lies that could still land
@@ -385,66 +507,69 @@ class LabelerSoak {
       r.set_worker_id(kIntruderId);
       r.set_rollouts(1);
       r.set_cap_kg(30);  // on every grid (the top load)
-      intruder_results_->Write(kIntruderId, r.SerializeAsString());
+      intruder_[labeler::kResultTopic]->Write(kIntruderId, r.SerializeAsString());
     }
     labeler::LeaseRenewal renewal;
     renewal.set_worker_id(kIntruderId);
     renewal.add_lease_ids(424242);
-    intruder_renewals_->Write(kIntruderId, renewal.SerializeAsString());
+    intruder_[labeler::kLeaseRenewalTopic]->Write(kIntruderId, renewal.SerializeAsString());
     labeler::LeaseRequest greedy;
     greedy.set_worker_id(std::string(kIntruderId) + "-greedy");
     greedy.set_max_tasks(1000000);
-    intruder_requests_->Write(kIntruderId, greedy.SerializeAsString());
+    intruder_[labeler::kLeaseRequestTopic]->Write(kIntruderId, greedy.SerializeAsString());
+    for (int w = 0; w < o_.workers; ++w) {
+      const std::string worker = fmt::format("worker-{}", w);
+      labeler::LeaseRevocation revoke;
+      revoke.set_worker_id(worker);
+      revoke.add_lease_ids(static_cast<int64_t>(rng_.UniformInt(1000)) + 1);
+      revoke.set_reason("chaos: a revocation nobody sent");
+      intruder_[labeler::kLeaseRevocationTopic]->Write(worker, revoke.SerializeAsString());
+      labeler::LeaseGrant grant;
+      grant.set_worker_id(worker);
+      grant.set_request_id(rng_.NextU64());
+      grant.set_lease_s(o_.lease_s);
+      intruder_[labeler::kLeaseGrantTopic]->Write(worker, grant.SerializeAsString());
+    }
   }
 
   void FinalChecks() {
-    CheckStore("at the end", last_fault_);
+    CheckLiveStore();
     std::vector<JobInfo> stored;
-    try {
-      stored = labeler::JobStore::Open(db_)->ListJobs();
-    } catch (const Error& e) {
-      Broken(fmt::format("the job store cannot be read at the end: {}", e.what()), last_fault_);
-      return;
-    }
+    auto store = labeler::JobStore::Open(db_);
+    stored = store->ListJobs();
     std::set<std::string> made;
+    int asked = 0;
     for (const auto& sub : submissions_) {
+      if (sub.refused) continue;
+      ++asked;
       if (!sub.job.empty()) made.insert(sub.job);
     }
-    if (stored.size() != submissions_.size() || made.size() != submissions_.size()) {
-      Broken(fmt::format("{} submit keys made {} distinct jobs; the store holds {}", submissions_.size(), made.size(),
-                         stored.size()),
-             last_fault_);
+    if (static_cast<int>(made.size()) != asked) {
+      Broken(fmt::format("{} submit keys made {} distinct jobs", asked, made.size()), last_fault_);
     }
-    auto store = labeler::JobStore::Open(db_);
     for (const auto& job : stored) {
       const auto grid = job_grid_.find(job.id);
       if (grid == job_grid_.end()) {
-        Broken(fmt::format("{} is in the store but no submit key made it", job.id), last_fault_);
+        Broken(fmt::format("{} is in the store but no submit key made it", job.id), FaultBefore(job.created_s));
         continue;
       }
       const auto rows = store->Results(job.id);
-      // A problem is blamed on the last fault before the job finished (its
-      // store time), or the last fault of all if it did not.
-      int blamed = last_fault_;
-      if (job.finished_s > 0) {
-        blamed = -1;
-        for (int f = 0; f < static_cast<int>(fault_wall_s_.size()); ++f) {
-          if (fault_wall_s_[f] > 0 && fault_wall_s_[f] <= job.finished_s) blamed = f;
-        }
-      }
       for (const auto& line : CheckJobResults(job, rows, references_.at(grid->second), kIntruderId)) {
-        Broken(line, blamed);
+        // Blamed on the fault before the row it is about, else before the job's end.
+        double when = job.finished_s > 0 ? job.finished_s : labeler::JobStore::NowS();
+        for (const auto& r : rows) {
+          if (line.find(fmt::format(" {} window {}:", r.motion_name, r.window)) != std::string::npos) when = r.finished_s;
+        }
+        Broken(line, FaultBefore(when));
       }
       ++report_.jobs;
       report_.windows += static_cast<int>(rows.size());
       report_.duplicates += job.duplicates;
     }
-    // Faults whose recovery the end of the soak overtook count as
-    // recovered when every job finished (nothing was left to label).
-    if (report_.broken.empty()) {
-      for (const auto& p : pending_) Recovered(p.fault, Since(start_) - p.since);
-      pending_.clear();
-    }
+    // Faults whose recovery the end of the soak overtook (nothing was left
+    // to label) are counted apart, not as recovered.
+    for (const auto& p : pending_) ++Tally(p.fault).overtaken;
+    pending_.clear();
   }
 
   struct Duplicate {
@@ -461,18 +586,17 @@ class LabelerSoak {
   std::vector<Service> services_;
   std::vector<std::string> target_names_;
   std::vector<ScheduledFault> schedule_;
-  std::vector<double> fault_wall_s_;  // the store's clock when each was injected (0: skipped)
-  std::unique_ptr<transport::Bus> bus_;
+  std::vector<double> fault_wall_s_;  // the store's clock when each was injected (0: not injected)
+  std::unique_ptr<transport::Bus> bus_, intruder_bus_;
   std::unique_ptr<labeler::FarmClient> client_;
-  std::unique_ptr<transport::Writer> intruder_control_, intruder_requests_, intruder_renewals_, intruder_results_;
-  std::unique_ptr<labeler::JobStore> store_;
+  std::map<std::string, std::unique_ptr<transport::Writer>> intruder_;
   std::vector<Submission> submissions_;
   std::map<std::string, std::string> job_grid_;
   std::map<std::string, JobInfo> jobs_;
-  std::set<std::string> failed_reported_;
+  std::set<std::string> crashed_;
   std::vector<Duplicate> duplicates_;
   std::vector<PendingRecovery> pending_;
-  int64_t windows_ = 0;
+  double live_check_at_ = -1;
   int last_fault_ = -1;
   Rng rng_;
   std::chrono::steady_clock::time_point start_;
@@ -521,25 +645,18 @@ std::vector<std::string> CheckJobResults(const JobInfo& info, const std::vector<
   return out;
 }
 
+std::vector<FaultKind> LabelerFaultKinds() {
+  return {FaultKind::kKill, FaultKind::kPause, FaultKind::kDuplicateRequest, FaultKind::kIntruder,
+          FaultKind::kCorruptRestart};
+}
+
 LabelerChaosReport RunLabelerChaos(const LabelerChaosOptions& options) { return LabelerSoak(options).Run(); }
 
 std::string FormatLabelerChaosReport(const LabelerChaosReport& r) {
-  std::string out = fmt::format("{:<18} {:>9} {:>10} {:>16}\n", "fault", "injected", "recovered", "worst recovery");
-  for (int k = 0; k < kNumFaultKinds; ++k) {
-    const FaultTally& t = r.faults[k];
-    out += fmt::format("{:<18} {:>9} {:>10} {:>14.1f} s\n", FaultKindName(static_cast<FaultKind>(k)), t.injected,
-                       t.recovered, t.worst_recovery_s);
-  }
+  std::string out = FormatFaultTable(LabelerFaultKinds(), r.faults);
   out += fmt::format("jobs {}, windows labeled {}, duplicate results kept once {}, store integrity checks {}\n",
                      r.jobs, r.windows, r.duplicates, r.integrity_checks);
-  if (r.ok()) {
-    out += "invariants: all held\n";
-  } else {
-    out += fmt::format("invariants: {} broken\n", r.broken.size());
-    constexpr size_t kShown = 20;
-    for (size_t i = 0; i < std::min(kShown, r.broken.size()); ++i) out += "  BROKEN: " + r.broken[i] + "\n";
-    if (r.broken.size() > kShown) out += fmt::format("  ... and {} more\n", r.broken.size() - kShown);
-  }
+  out += FormatBrokenInvariants(r.broken);
   return out;
 }
 

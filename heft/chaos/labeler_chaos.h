@@ -1,18 +1,23 @@
 // `heft chaos labeler`: the labeler farm (a coordinator and workers, the
 // real service binaries over Cyclone DDS on loopback, its SQLite store)
-// soaked under a seeded fault schedule (fault_schedule.h) while jobs keep
-// arriving, with the farm's invariants checked throughout:
-// - the store passes SQLite's integrity check after every coordinator kill;
+// soaked under a seeded fault schedule (fault_schedule.h: kills, pauses,
+// resent submits, an intruder, and coordinator kills that leave a torn
+// write-ahead log) while jobs keep arriving, with the farm's invariants
+// checked throughout:
+// - the store passes SQLite's integrity check after every coordinator kill
+//   (on a copy of the files the kill left) and once the restarted
+//   coordinator has opened it;
 // - every submit key makes one job, whatever is retried (no job lost or
 //   duplicated);
-// - every job finishes, each window labeled exactly once, with the labels
-//   of the in-process Algorithm 1 (LabelAllInProcess) on the same library,
-//   expert and grid, and nothing an intruder said is stored;
+// - every job finishes, each window's label stored once (the store's key
+//   allows no second) and equal to the in-process Algorithm 1's
+//   (LabelAllInProcess) on the same library, expert and grid, and nothing
+//   an intruder said is stored;
 // - no service exits on its own.
 // Each broken invariant names the fault that preceded it.
 #pragma once
 
-#include <array>
+#include <atomic>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -34,18 +39,23 @@ struct LabelerChaosOptions {
   double mean_fault_interval_s = 6;
   double settle_timeout_s = 600;  // after the faults, for every job to finish
   // "NAME=VALUE" environment entries for the workers (fault injection in
-  // the soak's own test: HEFT_FAULT_REPORT_CAP_KG makes their labels wrong).
+  // the soak's own test: HEFT_FAULT_WRONG_LABELS=1 makes their labels wrong).
   std::vector<std::string> worker_env;
+  // Polled each pass: set, the soak stops (reported as broken) and stops
+  // the farm (a Ctrl-C of `heft chaos`). May be null.
+  const std::atomic<bool>* stop = nullptr;
 };
 
-struct FaultTally {
-  int injected = 0;
-  int recovered = 0;            // the farm labeled another window after it (or the retry got its job)
-  double worst_recovery_s = 0;  // from the fault's end to that
-};
+// The labeler soak's fault kinds. Its corrupt restart kills the
+// coordinator and appends a torn frame to the store's write-ahead log.
+std::vector<FaultKind> LabelerFaultKinds();
 
 struct LabelerChaosReport {
-  std::array<FaultTally, kNumFaultKinds> faults{};
+  // Recovered: a window was stored after the fault ended, by the worker
+  // the fault hit (a coordinator fault or an intruder: by any worker); for
+  // a resent submit, the retry got its job back. Overtaken: the soak ended
+  // (or a kill came) first.
+  FaultTally faults[kNumFaultKinds] = {};
   int jobs = 0;
   int windows = 0;             // labeled, over all jobs
   int integrity_checks = 0;    // of the store, after coordinator kills and at the end
@@ -65,7 +75,7 @@ std::string FormatLabelerChaosReport(const LabelerChaosReport& report);
 
 // One finished job's stored results against the in-process labels of its
 // library and grid (`reference`): the job is done, has a result for each
-// of its `info.total` tasks exactly once (task indices 0..total-1), each
+// of its `info.total` tasks once (task indices 0..total-1), each
 // cap equal to the reference's for its (motion, window), and none from
 // `intruder`. Returns one line per problem, prefixed with the job id.
 std::vector<std::string> CheckJobResults(const labeler::JobInfo& info,

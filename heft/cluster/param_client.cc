@@ -155,6 +155,7 @@ std::optional<std::string> ParamClient::Fetch(int64_t version, double timeout_s,
     blob.reserve(reply.bytes);
     for (const auto& [index, data] : reply.pieces) blob += data;
     if (blob.size() != reply.total_bytes || Crc32(blob) != reply.crc32) {
+      ++corrupt_replies_;
       restart(fmt::format("{} bytes with CRC-32 {:08x}, expected {} bytes with {:08x}", blob.size(), Crc32(blob),
                           reply.total_bytes, reply.crc32));
       continue;
@@ -162,6 +163,7 @@ std::optional<std::string> ParamClient::Fetch(int64_t version, double timeout_s,
     try {
       VerifyCheckpointBytes(blob, fmt::format("{}: version {}", transport::kParamBlobTopic, reply.version));
     } catch (const Error& e) {
+      ++corrupt_replies_;
       restart(e.what());
       continue;
     }

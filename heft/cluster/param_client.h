@@ -50,6 +50,9 @@ class ParamClient {
   const std::string& requester_id() const { return requester_id_; }
   // Why the last Fetch or Upload failed.
   const std::string& last_error() const { return last_error_; }
+  // Complete replies whose bytes failed their CRC-32 or the checkpoint
+  // check (Fetch asked again): a server that served a corrupt checkpoint.
+  int64_t corrupt_replies() const { return corrupt_replies_; }
   // How long Fetch waits for a reply chunk before asking again (default 1 s).
   void set_request_retry_s(double seconds) { request_retry_s_ = seconds; }
 
@@ -63,6 +66,7 @@ class ParamClient {
   std::unique_ptr<transport::Writer> upload_writer_;
   std::optional<ParamAnnouncement> latest_;
   std::string last_error_;
+  int64_t corrupt_replies_ = 0;
   double request_retry_s_ = 1.0;
   Rng nonce_rng_;
 };

@@ -86,6 +86,7 @@ FarmClient::FarmClient(transport::Bus& bus, std::string requester) : requester_(
 ControlReply FarmClient::Call(ControlRequest request, double timeout_s) {
   request.set_requester(requester_);
   request.set_request_id(++next_id_);
+  timed_out_ = true;  // until a reply comes
   using Clock = std::chrono::steady_clock;
   const Clock::time_point deadline =
       Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout_s));
@@ -115,6 +116,7 @@ ControlReply FarmClient::Call(ControlRequest request, double timeout_s) {
           reply.request_id() != request.request_id()) {
         continue;
       }
+      timed_out_ = false;
       if (!reply.error().empty()) ThrowError("{}", reply.error());
       return reply;
     }

@@ -19,10 +19,14 @@ class FarmClient {
   // and requester are filled in). Throws heft::Error if no coordinator
   // answers in time, or with the coordinator's error text.
   ControlReply Call(ControlRequest request, double timeout_s);
+  // Whether the last Call threw because no reply came in time (else it
+  // threw the coordinator's error, or returned).
+  bool last_call_timed_out() const { return timed_out_; }
 
  private:
   std::string requester_;
   uint64_t next_id_;
+  bool timed_out_ = false;
   std::unique_ptr<transport::Writer> requests_;
   std::unique_ptr<transport::Reader> replies_;
 };

@@ -105,9 +105,15 @@ struct FarmWorker::Impl {
     const char* ignore = std::getenv("HEFT_FAULT_IGNORE_REVOCATIONS");
     ignore_revocations = ignore != nullptr && std::string(ignore) == "1";
     // Fault injection (the chaos soak's self-test): a worker whose labels
-    // are wrong, reporting this cap for every window.
-    if (const char* cap = std::getenv("HEFT_FAULT_REPORT_CAP_KG"); cap != nullptr && *cap != '\0') {
-      forced_cap_kg = std::atof(cap);
+    // are wrong, on the job's grid (the top load, or 0 where that is the
+    // label).
+    const char* wrong = std::getenv("HEFT_FAULT_WRONG_LABELS");
+    wrong_labels = wrong != nullptr && std::string(wrong) == "1";
+    for (const char* hook : {"HEFT_FAULT_IGNORE_REVOCATIONS", "HEFT_FAULT_WRONG_LABELS"}) {
+      if (const char* v = std::getenv(hook); v != nullptr && *v != '\0') {
+        if (std::string(v) != "1") ThrowError("{}={}: a fault-injection hook is 1 or unset", hook, v);
+        GetLogger("labeler")->warn("{}=1: fault injection is on in this worker (tests only)", hook);
+      }
     }
   }
 
@@ -324,7 +330,8 @@ struct FarmWorker::Impl {
         }
         Beat("labeling");
         const WindowResult w = wl.Label(0, lease.task().window());
-        r.set_cap_kg(forced_cap_kg >= 0 ? forced_cap_kg : w.cap_kg);
+        const double top = wl.settings().grid_kg.empty() ? 0.0 : wl.settings().grid_kg.front();
+        r.set_cap_kg(!wrong_labels ? w.cap_kg : (w.cap_kg == top ? 0.0 : top));
         r.set_rollouts(w.rollouts);
         r.set_rollouts_simulated(w.rollouts_simulated);
         r.set_steps_simulated(w.steps_simulated);
@@ -410,7 +417,7 @@ struct FarmWorker::Impl {
   std::vector<LeaseGrant> late_grants;
   std::atomic<int64_t> current_lease{0};
   bool ignore_revocations = false;
-  double forced_cap_kg = -1;  // HEFT_FAULT_REPORT_CAP_KG; -1: the label
+  bool wrong_labels = false;  // HEFT_FAULT_WRONG_LABELS
   uint64_t request_id = 0;
   std::unique_ptr<WindowLabeler> labeler;
   std::string labeler_key;  // job id + '\0' + serialized spec

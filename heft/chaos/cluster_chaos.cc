@@ -1,0 +1,564 @@
+#include "heft/chaos/cluster_chaos.h"
+
+#include <signal.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "heft/cluster.pb.h"
+#include "heft/cluster/cluster_config.h"
+#include "heft/cluster/local_cluster.h"
+#include "heft/cluster/param_client.h"
+#include "heft/cluster/service_bus.h"
+#include "heft/common/error.h"
+#include "heft/common/paths.h"
+#include "heft/common/rng.h"
+#include "heft/common/text_proto.h"
+#include "heft/rl/checkpoint.h"
+#include "heft/transport/bus.h"
+#include "heft/transport/topics.h"
+
+namespace heft::chaos {
+namespace {
+
+namespace fs = std::filesystem;
+using cluster::ChildProcess;
+using cluster::Heartbeat;
+
+double Since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// The soak's cluster: the tiny G1 teacher of the cluster tests (4 envs per
+// worker, 8-step chunks, 64-unit networks, two chunks per update).
+cluster::ClusterConfig SoakClusterConfig(const std::string& run_dir, int iterations, int domain, int workers) {
+  cluster::ClusterConfig c;
+  c.set_train(SourcePath("configs/train/g1_teacher.textproto"));
+  c.set_num_workers(workers);
+  c.set_run_dir(run_dir);
+  c.mutable_dds()->set_domain_id(domain);
+  c.mutable_dds()->set_config_file(SourcePath("configs/dds/loopback.xml"));
+  c.mutable_worker()->set_num_envs(4);
+  c.mutable_worker()->set_num_threads(1);
+  c.mutable_worker()->set_heartbeat_period_s(0.2);
+  c.mutable_learner()->set_chunks_per_update(2);
+  c.mutable_learner()->set_heartbeat_period_s(0.2);
+  c.mutable_learner()->set_resume_wait_s(2.0);
+  c.mutable_param_server()->set_heartbeat_period_s(0.2);
+  c.mutable_param_server()->set_keep_versions(4);
+  for (const std::string& o :
+       {"run_dir=\"" + run_dir + "\"", "max_iterations=" + std::to_string(iterations), std::string("max_minutes=0"),
+        std::string("torch_threads=1"), std::string("log_every=10"), std::string("checkpoint_every=0"),
+        std::string("ppo.rollout_length=8"), std::string("ppo.epochs=1"), std::string("ppo.minibatches=2"),
+        std::string("network.actor_hidden=[64, 64]"), std::string("network.critic_hidden=[64, 64]"),
+        std::string("network.encoder_hidden=[32]"), std::string("network.adapter_hidden=[64]"),
+        std::string("network.latent_dim=8"), std::string("env_config.num_envs=8"),
+        std::string("env_config.num_threads=1")}) {
+    c.add_train_overrides(o);
+  }
+  return c;
+}
+
+// Every heartbeat on the status topic, checked as it arrives: versions that
+// regress, and learner beats whose chunks do not add up.
+class BeatChecker {
+ public:
+  explicit BeatChecker(transport::Bus& bus)
+      : reader_(bus.CreateReader(transport::kStatusTopic, transport::StatusQos())), thread_([this] { Loop(); }) {}
+  ~BeatChecker() {
+    stop_ = true;
+    thread_.join();
+  }
+  Heartbeat Get(const std::string& id) {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto it = latest_.find(id);
+    return it == latest_.end() ? Heartbeat() : it->second;
+  }
+  // Problems seen since the last call.
+  std::vector<std::string> TakeProblems() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return std::exchange(problems_, {});
+  }
+
+ private:
+  void Loop() {
+    transport::Sample s;
+    while (!stop_) {
+      if (!reader_->Take(&s, 0.1)) continue;
+      Heartbeat h;
+      if (!h.ParseFromString(s.payload)) continue;
+      std::lock_guard<std::mutex> lock(mu_);
+      latest_[h.id()] = h;
+      // 0: a service that has not loaded or produced a version yet.
+      if (h.version() > 0 && (h.role() == Heartbeat::PARAM_SERVER || h.role() == Heartbeat::LEARNER)) {
+        int64_t& high = highest_[h.id()];
+        if (h.version() < high) {
+          problems_.push_back(fmt::format("{} (incarnation {:x}) reported version {} after {}", h.id(),
+                                          h.incarnation(), h.version(), high));
+        }
+        high = std::max(high, h.version());
+      }
+      if (h.role() == Heartbeat::LEARNER &&
+          h.chunks() != h.chunks_accepted() + h.chunks_dropped_lag() + h.chunks_rejected()) {
+        problems_.push_back(fmt::format("learner (incarnation {:x}): {} chunks received, {} accepted + {} dropped + "
+                                        "{} rejected",
+                                        h.incarnation(), h.chunks(), h.chunks_accepted(), h.chunks_dropped_lag(),
+                                        h.chunks_rejected()));
+      }
+    }
+  }
+
+  std::unique_ptr<transport::Reader> reader_;
+  std::atomic<bool> stop_{false};
+  std::mutex mu_;
+  std::map<std::string, Heartbeat> latest_;
+  std::map<std::string, int64_t> highest_;
+  std::vector<std::string> problems_;
+  std::thread thread_;
+};
+
+enum Target { kParamServer = 0, kLearner = 1, kFirstWorker = 2 };
+
+// A fault whose recovery is awaited (ClusterSoak::Mark).
+struct Pending {
+  int fault = 0;
+  double since = 0;  // soak time the fault ended
+  int target = 0;    // whose Mark must grow
+  int64_t mark = 0;  // Mark(target) when the fault ended
+};
+// The half-written files a corrupt restart left, checked at check_at.
+struct Leftovers {
+  int fault;
+  std::vector<fs::path> files;
+  double check_at;
+};
+
+
+class ClusterSoak {
+ public:
+  explicit ClusterSoak(const ClusterChaosOptions& o) : o_(o) {}
+
+  ClusterChaosReport Run() {
+    Setup();
+    start_ = std::chrono::steady_clock::now();
+    const double duration = 60.0 * o_.minutes;
+    size_t next_fault = 0;
+    double next_fetch = 5;
+    bool faults_over = false;
+    try {
+      while (true) {
+        if (o_.stop != nullptr && o_.stop->load()) {
+          Broken("the soak was interrupted (a stop signal) before the learner finished", last_fault_);
+          break;
+        }
+        const double now = Since(start_);
+        // The faults end with the minutes, or when the budget is near (a
+        // learner that has finished is not restarted).
+        if (!faults_over &&
+            (now >= duration || beats_->Get("learner").iteration() >= report_.budget - 5 || learner_done_)) {
+          faults_over = true;
+        }
+        Release(now, faults_over);
+        if (!faults_over) {
+          while (next_fault < schedule_.size() && schedule_[next_fault].at_s <= now) Inject(next_fault++);
+        }
+        CheckRecoveries();
+        for (const auto& p : beats_->TakeProblems()) Broken(p, last_fault_);
+        if (now >= next_fetch) {
+          VerifyServedVersions();
+          next_fetch = Since(start_) + 10;
+        }
+        if (learner_done_) break;
+        if (faults_over && now > duration + o_.settle_timeout_s) {
+          Broken(fmt::format("the learner did not finish its {} iterations within {:.0f} s after the faults",
+                             report_.budget, o_.settle_timeout_s),
+                 last_fault_);
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+      FinalChecks();
+    } catch (const Error& e) {
+      Broken(fmt::format("the soak stopped on an error: {}", e.what()), last_fault_);
+    }
+    for (int t = 0; t < static_cast<int>(names_.size()); ++t) {
+      if (paused_until_[t] >= 0) Process(t).Signal(SIGCONT);
+    }
+    cluster_->StopAll(10.0);
+    return report_;
+  }
+
+ private:
+  void Setup() {
+    if (o_.dir.empty()) ThrowError("heft chaos cluster: --dir is empty");
+    if (o_.workers < 1) ThrowError("heft chaos cluster: --workers {}: expected >= 1", o_.workers);
+    if (!(o_.minutes > 0)) ThrowError("heft chaos cluster: --minutes {}: expected > 0", o_.minutes);
+    if (o_.iterations < 0) ThrowError("heft chaos cluster: iterations {}: expected >= 0", o_.iterations);
+    std::error_code ec;
+    fs::create_directories(o_.dir, ec);
+    if (ec) ThrowError("heft chaos cluster: --dir {}: cannot create it: {}", o_.dir, ec.message());
+    run_dir_ = fs::absolute(o_.dir + "/run").string();
+    if (fs::exists(run_dir_)) ThrowError("heft chaos cluster: {} exists: give a fresh --dir", run_dir_);
+    report_.budget = o_.iterations > 0 ? o_.iterations : std::max(100, static_cast<int>(300 * o_.minutes));
+    config_path_ = fs::absolute(o_.dir + "/cluster.textproto").string();
+    WriteFileAtomically(config_path_, TextProtoString(SoakClusterConfig(run_dir_, report_.budget, o_.domain,
+                                                                        o_.workers)));
+    const auto loaded = cluster::LoadClusterConfig(config_path_);
+    bus_ = cluster::MakeServiceBus(loaded.cluster, config_path_);
+    data_bus_ = cluster::MakeServiceDataBus(loaded.cluster, config_path_);
+    beats_ = std::make_unique<BeatChecker>(*bus_);
+    client_ = std::make_unique<cluster::ParamClient>(*bus_, "chaos-checker");
+    cluster::LocalClusterOptions lo;
+    lo.config_path = config_path_;
+    lo.num_workers = o_.workers;
+    cluster_ = std::make_unique<cluster::LocalCluster>(lo);
+    cluster_->StartAll();
+
+    names_ = {"param_server", "learner"};
+    for (int w = 0; w < o_.workers; ++w) names_.push_back(fmt::format("worker-{}", w));
+    down_until_.assign(names_.size(), -1);
+    paused_until_.assign(names_.size(), -1);
+    crash_restart_at_.assign(names_.size(), -1);
+    held_fault_.assign(names_.size(), -1);
+    FaultScheduleOptions so;
+    so.duration_s = 60.0 * o_.minutes;
+    so.first_s = 20;  // the learner's first updates
+    so.mean_interval_s = o_.mean_fault_interval_s;
+    so.num_targets = static_cast<int>(names_.size());
+    so.kinds = ClusterFaultKinds();
+    schedule_ = DrawFaultSchedule(o_.seed, so);
+    rng_.Seed(o_.seed, 0xC1u);
+  }
+
+  ChildProcess& Process(int target) {
+    if (target == kParamServer) return cluster_->param_server();
+    if (target == kLearner) return cluster_->learner();
+    return cluster_->worker(target - kFirstWorker);
+  }
+  void Restart(int target, const std::vector<std::string>& env = {}) {
+    if (target == kParamServer) cluster_->StartParamServer(env);
+    else if (target == kLearner) cluster_->StartLearner(env);
+    else cluster_->StartWorker(target - kFirstWorker, env);
+  }
+
+  std::string Fault(int index) const {
+    return index < 0 ? "no fault yet" : DescribeFault(schedule_[index], names_);
+  }
+  void Broken(const std::string& what, int fault) {
+    report_.broken.push_back(fmt::format("{} (preceded by: {})", what, Fault(fault)));
+  }
+
+  FaultTally& Tally(int fault) { return report_.faults[static_cast<int>(schedule_[fault].kind)]; }
+  bool Busy(int t) const { return down_until_[t] >= 0 || paused_until_[t] >= 0 || crash_restart_at_[t] >= 0; }
+
+  // What shows that target t works again after a fault: the learner took
+  // a chunk of that worker; the learner produced a newer version; the
+  // param_server stored a newer one.
+  Pending RecoveryOf(int fault, int t) {
+    Pending p;
+    p.fault = fault;
+    p.since = Since(start_);
+    p.target = t;
+    p.mark = Mark(t);
+    return p;
+  }
+  int64_t Mark(int t) {
+    if (t == kParamServer) return beats_->Get("param_server").version();
+    const Heartbeat learner = beats_->Get("learner");
+    if (t == kLearner) return learner.version();
+    int64_t chunks = 0;
+    for (const auto& wc : learner.worker_chunks()) {
+      if (wc.worker_id() == names_[t]) chunks += wc.chunks();
+    }
+    return chunks;
+  }
+
+  void Inject(size_t index) {
+    ScheduledFault& f = schedule_[index];
+    const int i = static_cast<int>(index);
+    f.at_s = Since(start_);  // when it really came: the descriptions say this time
+    switch (f.kind) {
+      case FaultKind::kKill:
+        if (down_until_[f.target] >= 0 || crash_restart_at_[f.target] >= 0) {
+          ++Tally(i).skipped;
+          return;
+        }
+        if (paused_until_[f.target] >= 0) ++Tally(held_fault_[f.target]).overtaken;  // the pause never ends
+        Process(f.target).Signal(SIGKILL);
+        Process(f.target).Wait(10.0);
+        paused_until_[f.target] = -1;
+        down_until_[f.target] = f.at_s + f.hold_s;
+        held_fault_[f.target] = i;
+        break;
+      case FaultKind::kPause:
+        if (Busy(f.target)) {
+          ++Tally(i).skipped;
+          return;
+        }
+        Process(f.target).Signal(SIGSTOP);
+        paused_until_[f.target] = f.at_s + f.hold_s;
+        held_fault_[f.target] = i;
+        break;
+      case FaultKind::kIntruder:
+        Intrude();
+        pending_.push_back(RecoveryOf(i, kLearner));
+        break;
+      case FaultKind::kCorruptRestart:
+        if (Busy(kParamServer) || !CorruptRestart(i)) {
+          ++Tally(i).skipped;
+          return;
+        }
+        pending_.push_back(RecoveryOf(i, kParamServer));
+        break;
+      case FaultKind::kDuplicateRequest:
+        return;  // not in ClusterFaultKinds()
+    }
+    ++Tally(i).injected;
+    last_fault_ = i;
+  }
+
+  // Kills the param_server, restarts it with a write that stops halfway
+  // (HEFT_FAULT_PARAM_WRITE_PAUSE_S), kills it in that write, adds a
+  // half-written file of version 0 (which no upload rewrites), and restarts
+  // it. False if no write started within 60 s (nothing was injected then,
+  // but the server runs again).
+  bool CorruptRestart(int fault) {
+    const std::string store = run_dir_ + "/params";
+    ChildProcess& server = Process(kParamServer);
+    server.Signal(SIGKILL);
+    server.Wait(10.0);
+    Restart(kParamServer, {"HEFT_FAULT_PARAM_WRITE_PAUSE_S=30"});
+    std::set<fs::path> before;
+    if (fs::exists(store)) {
+      for (const auto& e : fs::directory_iterator(store)) before.insert(e.path());
+    }
+    std::vector<fs::path> interrupted;
+    for (int k = 0; k < 600 && interrupted.empty(); ++k) {
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(store, ec)) {
+        if (e.path().extension() == ".tmp") interrupted.push_back(e.path());
+      }
+      if (interrupted.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    Process(kParamServer).Signal(SIGKILL);
+    Process(kParamServer).Wait(10.0);
+    if (interrupted.empty()) {
+      Restart(kParamServer);
+      return false;
+    }
+    interrupted.push_back(fs::path(store) / "v0000000000.ckpt.tmp");
+    std::ofstream(interrupted.back().string()) << "half a checkpoint";
+    Restart(kParamServer);
+    leftovers_.push_back({fault, interrupted, Since(start_) + 30.0});
+    return true;
+  }
+
+  // Junk on the trajectory and parameter topics, as a process of no role.
+  void Intrude() {
+    if (!intruder_chunks_) {
+      intruder_chunks_ = data_bus_->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
+      intruder_requests_ = bus_->CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
+      intruder_uploads_ = bus_->CreateWriter(transport::kParamUploadTopic, transport::ParamTransferQos());
+    }
+    const std::string junk = "\xff\xff\xff\xff chaos: not protobuf";
+    cluster::TrajectoryChunk lie;
+    lie.set_worker_id("chaos-intruder");
+    lie.set_policy_version(1);
+    lie.set_layout_fingerprint("0badf00d");
+    intruder_chunks_->Write("chaos-intruder", junk);
+    intruder_chunks_->Write("chaos-intruder", lie.SerializeAsString());
+    intruder_requests_->Write("chaos-intruder", junk);
+    cluster::ParamChunk upload;
+    upload.set_version(1 << 30);  // far ahead, and not a checkpoint
+    upload.set_index(0);
+    upload.set_count(1);
+    upload.set_total_bytes(junk.size());
+    upload.set_data(junk);
+    intruder_uploads_->Write("chaos-intruder", upload.SerializeAsString());
+    report_.intruder_messages += 4;
+  }
+
+  // Resumes what is due (everything, once the faults are over) and restarts
+  // what is down; a service that exited by itself (but the learner at its
+  // budget) is reported once and restarted after a second.
+  void Release(double now, bool all) {
+    for (int t = 0; t < static_cast<int>(names_.size()); ++t) {
+      if (paused_until_[t] >= 0 && (all || now >= paused_until_[t])) {
+        Process(t).Signal(SIGCONT);
+        paused_until_[t] = -1;
+        pending_.push_back(RecoveryOf(held_fault_[t], t));
+      }
+      if (down_until_[t] >= 0 && (all || now >= down_until_[t])) {
+        Restart(t);
+        down_until_[t] = -1;
+        pending_.push_back(RecoveryOf(held_fault_[t], t));
+      }
+      if (crash_restart_at_[t] >= 0 && now >= crash_restart_at_[t]) {
+        Restart(t);
+        crash_restart_at_[t] = -1;
+      }
+      if (!Busy(t) && !Process(t).running()) {
+        if (t == kLearner && Process(t).exit_code() == 0) {
+          learner_done_ = true;  // its budget (checked at the end)
+          continue;
+        }
+        if (crashed_.insert(names_[t]).second) {
+          Broken(fmt::format("{} exited by itself ({}); see {}", names_[t], Process(t).Describe(),
+                             Process(t).log_path()),
+                 last_fault_);
+        }
+        crash_restart_at_[t] = now + 1.0;
+      }
+    }
+  }
+
+  void CheckRecoveries() {
+    for (size_t p = 0; p < pending_.size();) {
+      const Pending& r = pending_[p];
+      if (Mark(r.target) > r.mark) {
+        FaultTally& t = Tally(r.fault);
+        ++t.recovered;
+        t.worst_recovery_s = std::max(t.worst_recovery_s, Since(start_) - r.since);
+        pending_.erase(pending_.begin() + static_cast<long>(p));
+      } else {
+        ++p;
+      }
+    }
+    // The half-written files a corrupt restart left: the restarted server
+    // removes them when it starts (an upload may rewrite one first).
+    for (size_t l = 0; l < leftovers_.size();) {
+      if (Since(start_) < leftovers_[l].check_at) {
+        ++l;
+        continue;
+      }
+      for (const auto& path : leftovers_[l].files) {
+        if (fs::exists(path)) Broken(fmt::format("{} outlived the param_server's restart", path.string()), leftovers_[l].fault);
+      }
+      leftovers_.erase(leftovers_.begin() + static_cast<long>(l));
+    }
+  }
+
+  // Fetches every version the param_server announces; each must verify
+  // (ParamClient checks the CRC-32 and the checkpoint and counts the
+  // replies that fail). A version pruned before its fetch is not a fault.
+  void VerifyServedVersions() {
+    if (paused_until_[kParamServer] >= 0 || down_until_[kParamServer] >= 0) return;
+    const auto ann = client_->Latest(1.0);
+    if (!ann) return;
+    for (int64_t v : ann->stored_versions()) {
+      int64_t got = 0;
+      const auto blob = client_->Fetch(v, 5.0, &got);
+      if (!blob) continue;
+      try {
+        const Checkpoint c = ParseCheckpoint(*blob, fmt::format("version {}", v));
+        if (c.manifest.version() != v) {
+          Broken(fmt::format("the param_server served version {} for a request of {}", c.manifest.version(), v),
+                 last_fault_);
+        }
+        ++report_.versions_verified;
+      } catch (const Error& e) {
+        Broken(fmt::format("the param_server served version {} that does not parse: {}", v, e.what()), last_fault_);
+      }
+    }
+    if (client_->corrupt_replies() > corrupt_seen_) {
+      Broken(fmt::format("the param_server served {} corrupt replies (CRC-32 or checkpoint check)",
+                         client_->corrupt_replies() - corrupt_seen_),
+             last_fault_);
+      corrupt_seen_ = client_->corrupt_replies();
+    }
+  }
+
+  void FinalChecks() {
+    // The last invariants of the beats, and the files of the last restart.
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    for (const auto& p : beats_->TakeProblems()) Broken(p, last_fault_);
+    for (auto& l : leftovers_) l.check_at = 0;
+    CheckRecoveries();
+    for (const auto& p : pending_) ++Tally(p.fault).overtaken;  // the learner finished first
+    pending_.clear();
+    VerifyServedVersions();
+    report_.last_version = beats_->Get("param_server").version();
+    if (!learner_done_) return;  // reported above
+    std::map<std::string, std::string> kv;
+    {
+      std::ifstream in(run_dir_ + "/learner_result.txt");
+      std::string line;
+      while (std::getline(in, line)) {
+        const auto eq = line.find('=');
+        if (eq != std::string::npos) kv[line.substr(0, eq)] = line.substr(eq + 1);
+      }
+    }
+    auto number = [&](const std::string& key) -> int64_t {
+      const auto it = kv.find(key);
+      return it == kv.end() ? -1 : std::atoll(it->second.c_str());
+    };
+    report_.iterations = number("iterations");
+    report_.chunks_received = number("chunks_received");
+    report_.chunks_accepted = number("chunks_accepted");
+    report_.chunks_dropped_lag = number("chunks_dropped_lag");
+    report_.chunks_rejected = number("chunks_rejected");
+    if (report_.iterations != report_.budget) {
+      Broken(fmt::format("the learner exited 0 at iteration {} of its budget of {} ({}/learner_result.txt)",
+                         report_.iterations, report_.budget, run_dir_),
+             last_fault_);
+    }
+    if (report_.chunks_received !=
+        report_.chunks_accepted + report_.chunks_dropped_lag + report_.chunks_rejected) {
+      Broken(fmt::format("the learner's result: {} chunks received, {} accepted + {} dropped + {} rejected",
+                         report_.chunks_received, report_.chunks_accepted, report_.chunks_dropped_lag,
+                         report_.chunks_rejected),
+             last_fault_);
+    }
+  }
+
+  ClusterChaosOptions o_;
+  std::string run_dir_, config_path_;
+  std::unique_ptr<transport::Bus> bus_, data_bus_;
+  std::unique_ptr<BeatChecker> beats_;
+  std::unique_ptr<cluster::ParamClient> client_;
+  std::unique_ptr<cluster::LocalCluster> cluster_;
+  std::unique_ptr<transport::Writer> intruder_chunks_, intruder_requests_, intruder_uploads_;
+  std::vector<std::string> names_;
+  std::vector<double> down_until_, paused_until_, crash_restart_at_;
+  std::set<std::string> crashed_;
+  std::vector<int> held_fault_;
+  std::vector<ScheduledFault> schedule_;
+  std::vector<Pending> pending_;
+  std::vector<Leftovers> leftovers_;
+  int64_t corrupt_seen_ = 0;
+  bool learner_done_ = false;
+  int last_fault_ = -1;
+  Rng rng_;
+  std::chrono::steady_clock::time_point start_;
+  ClusterChaosReport report_;
+};
+
+}  // namespace
+
+std::vector<FaultKind> ClusterFaultKinds() {
+  return {FaultKind::kKill, FaultKind::kPause, FaultKind::kIntruder, FaultKind::kCorruptRestart};
+}
+
+ClusterChaosReport RunClusterChaos(const ClusterChaosOptions& options) { return ClusterSoak(options).Run(); }
+
+std::string FormatClusterChaosReport(const ClusterChaosReport& r) {
+  std::string out = FormatFaultTable(ClusterFaultKinds(), r.faults);
+  out += fmt::format(
+      "learner: {} of {} iterations; param_server at version {}; {} versions fetched and verified; chunks {} "
+      "received = {} accepted + {} dropped for lag + {} rejected; {} intruder messages\n",
+      r.iterations, r.budget, r.last_version, r.versions_verified, r.chunks_received, r.chunks_accepted,
+      r.chunks_dropped_lag, r.chunks_rejected, r.intruder_messages);
+  out += FormatBrokenInvariants(r.broken);
+  return out;
+}
+
+}  // namespace heft::chaos
