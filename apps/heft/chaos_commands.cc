@@ -1,6 +1,8 @@
 #include "apps/heft/chaos_commands.h"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <ctime>
 #include <exception>
@@ -10,8 +12,8 @@
 
 #include "heft/chaos/cluster_chaos.h"
 #include "heft/chaos/labeler_chaos.h"
-#include "heft/common/error.h"
 #include "heft/cluster/stop_signal.h"
+#include "heft/common/error.h"
 #include "heft/common/paths.h"
 #include "heft/transport/dds_bus.h"
 
@@ -33,6 +35,13 @@ int ChaosCommand(const ChaosOptions& o) {
   const bool labeler = o.what == "labeler" || o.what == "all";
   const bool cluster = o.what == "cluster" || o.what == "all";
   if (!labeler && !cluster) ThrowError("heft chaos: '{}': expected labeler, cluster or all", o.what);
+  // Cyclone's ports are 7400 + 250 x domain: above domain 101 they reach
+  // Linux's ephemeral range.
+  const int highest = o.domain + (labeler && cluster ? 11 : cluster ? 1 : 0);
+  if (o.domain < 0 || highest > 101) {
+    ThrowError("heft chaos {}: --domain {}: the soak uses DDS domains {} to {}; expected them in [0, 101]", o.what,
+               o.domain, o.domain, highest);
+  }
   const std::string dir = !o.dir.empty() ? o.dir
                                          : fmt::format("{}/runs/chaos/{}-{}-{}", SourceDir(), o.what, o.seed,
                                                        static_cast<long long>(std::time(nullptr)));
@@ -40,9 +49,18 @@ int ChaosCommand(const ChaosOptions& o) {
               static_cast<unsigned long long>(o.seed), o.workers, dir.c_str());
   std::fflush(stdout);
   // Both soaks at once for `all` (a deployment meets their faults together),
-  // on their own DDS domains.
+  // on their own DDS domains. CYCLONEDDS_URI is set before the threads
+  // start (setenv is not thread-safe).
   transport::EnsureDdsConfig(SourcePath("configs/dds/loopback.xml"));
-  const std::atomic<bool>& stop = cluster::InstallStopSignals();  // Ctrl-C stops the soak and its services
+  const std::atomic<bool>& signal_stop = cluster::InstallStopSignals();  // Ctrl-C stops the soaks and their services
+  // The labeler's stop: a signal, or the cluster soak failing to start.
+  std::atomic<bool> labeler_stop{false}, cluster_running{true};
+  std::thread relay([&] {
+    while (cluster_running.load() && !labeler_stop.load()) {
+      if (signal_stop.load()) labeler_stop = true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  });
   chaos::LabelerChaosReport lr;
   chaos::ClusterChaosReport cr;
   std::exception_ptr labeler_error;
@@ -54,7 +72,7 @@ int ChaosCommand(const ChaosOptions& o) {
     lo.workers = o.workers;
     lo.domain = o.domain;
     lo.dir = cluster ? dir + "/labeler" : dir;
-    lo.stop = &stop;
+    lo.stop = &labeler_stop;
     labeler_thread = std::thread([lo, &lr, &labeler_error] {
       try {
         lr = chaos::RunLabelerChaos(lo);
@@ -70,15 +88,21 @@ int ChaosCommand(const ChaosOptions& o) {
     co.workers = o.workers;
     co.domain = o.domain + (labeler ? 10 : 0);
     co.dir = labeler ? dir + "/cluster" : dir;
-    co.stop = &stop;
+    co.stop = &signal_stop;
     try {
       cr = chaos::RunClusterChaos(co);
     } catch (...) {
+      labeler_stop = true;  // the labeler soak ends too, and its farm with it
+      cluster_running = false;
+      relay.join();
       if (labeler_thread.joinable()) labeler_thread.join();
       throw;
     }
   }
+  // The relay keeps passing a signal on until the labeler soak is done.
   if (labeler_thread.joinable()) labeler_thread.join();
+  cluster_running = false;
+  relay.join();
   if (labeler_error) std::rethrow_exception(labeler_error);
 
   int injected = 0, recovered = 0;

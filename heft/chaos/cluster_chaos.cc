@@ -1,6 +1,7 @@
 #include "heft/chaos/cluster_chaos.h"
 
 #include <signal.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <atomic>
@@ -21,7 +22,6 @@
 #include "heft/cluster/service_bus.h"
 #include "heft/common/error.h"
 #include "heft/common/paths.h"
-#include "heft/common/rng.h"
 #include "heft/common/text_proto.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/transport/bus.h"
@@ -34,9 +34,15 @@ namespace fs = std::filesystem;
 using cluster::ChildProcess;
 using cluster::Heartbeat;
 
+double WallNow() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
 double Since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
+
+constexpr int kFramesPerUpdate = 2 * 4 * 8;  // chunks per update x envs per worker x steps per chunk
 
 // The soak's cluster: the tiny G1 teacher of the cluster tests (4 envs per
 // worker, 8-step chunks, 64-unit networks, two chunks per update).
@@ -56,7 +62,11 @@ cluster::ClusterConfig SoakClusterConfig(const std::string& run_dir, int iterati
   c.mutable_param_server()->set_heartbeat_period_s(0.2);
   c.mutable_param_server()->set_keep_versions(4);
   for (const std::string& o :
-       {"run_dir=\"" + run_dir + "\"", "max_iterations=" + std::to_string(iterations), std::string("max_minutes=0"),
+       // The budget in frames: a restarted learner resumes its frame count
+       // (max_iterations would count from its resumed iteration). 64 frames
+       // an update: 2 chunks of 4 envs x 8 steps.
+       {"run_dir=\"" + run_dir + "\"", std::string("max_iterations=0"),
+        "max_frames=" + std::to_string(int64_t{kFramesPerUpdate} * iterations), std::string("max_minutes=0"),
         std::string("torch_threads=1"), std::string("log_every=10"), std::string("checkpoint_every=0"),
         std::string("ppo.rollout_length=8"), std::string("ppo.epochs=1"), std::string("ppo.minibatches=2"),
         std::string("network.actor_hidden=[64, 64]"), std::string("network.critic_hidden=[64, 64]"),
@@ -98,14 +108,31 @@ class BeatChecker {
       if (!h.ParseFromString(s.payload)) continue;
       std::lock_guard<std::mutex> lock(mu_);
       latest_[h.id()] = h;
-      // 0: a service that has not loaded or produced a version yet.
-      if (h.version() > 0 && (h.role() == Heartbeat::PARAM_SERVER || h.role() == Heartbeat::LEARNER)) {
-        int64_t& high = highest_[h.id()];
+      // 0: a service that has not loaded or produced a version yet. The
+      // param_server's latest stored never goes down, across its restarts;
+      // a learner's produced version never goes down within one
+      // incarnation (a restarted one resumes at the stored latest, which
+      // may lag its predecessor's uploads), and the param_server never
+      // holds a version no learner produced (a forged upload stored).
+      if (h.version() > 0 && h.role() == Heartbeat::PARAM_SERVER) {
+        if (h.version() < server_high_) {
+          problems_.push_back(fmt::format("param_server (incarnation {:x}) reported version {} after {}",
+                                          h.incarnation(), h.version(), server_high_));
+        }
+        server_high_ = std::max(server_high_, h.version());
+        if (learner_high_ > 0 && h.version() > learner_high_ + 10) {  // 10: beats arrive out of order
+          problems_.push_back(fmt::format("param_server holds version {}, beyond the learner's highest, {}",
+                                          h.version(), learner_high_));
+        }
+      }
+      if (h.version() > 0 && h.role() == Heartbeat::LEARNER) {
+        int64_t& high = learner_incarnation_high_[h.incarnation()];
         if (h.version() < high) {
-          problems_.push_back(fmt::format("{} (incarnation {:x}) reported version {} after {}", h.id(),
-                                          h.incarnation(), h.version(), high));
+          problems_.push_back(fmt::format("learner (incarnation {:x}) reported version {} after {}", h.incarnation(),
+                                          h.version(), high));
         }
         high = std::max(high, h.version());
+        learner_high_ = std::max(learner_high_, h.version());
       }
       if (h.role() == Heartbeat::LEARNER &&
           h.chunks() != h.chunks_accepted() + h.chunks_dropped_lag() + h.chunks_rejected()) {
@@ -121,27 +148,29 @@ class BeatChecker {
   std::atomic<bool> stop_{false};
   std::mutex mu_;
   std::map<std::string, Heartbeat> latest_;
-  std::map<std::string, int64_t> highest_;
+  int64_t server_high_ = 0, learner_high_ = 0;
+  std::map<uint64_t, int64_t> learner_incarnation_high_;
   std::vector<std::string> problems_;
   std::thread thread_;
 };
 
 enum Target { kParamServer = 0, kLearner = 1, kFirstWorker = 2 };
 
-// A fault whose recovery is awaited (ClusterSoak::Mark).
+// A fault whose recovery is awaited (ClusterSoak::Recovered).
 struct Pending {
   int fault = 0;
   double since = 0;  // soak time the fault ended
-  int target = 0;    // whose Mark must grow
-  int64_t mark = 0;  // Mark(target) when the fault ended
+  int target = 0;    // the service that must show progress
+  int64_t mark = 0;  // its progress count when the fault ended
+  uint64_t learner_incarnation = 0;  // the learner counted it (worker and learner marks)
 };
-// The half-written files a corrupt restart left, checked at check_at.
+// The files a corrupt restart left (by inode: a later write may reuse a
+// name), checked once a new param_server incarnation has loaded the store.
 struct Leftovers {
-  int fault;
-  std::vector<fs::path> files;
-  double check_at;
+  int fault = 0;
+  std::vector<std::pair<fs::path, uint64_t>> files;  // path, inode
+  double restarted_wall_s = 0;  // when the last restart came (the param_server that must clean up started after)
 };
-
 
 class ClusterSoak {
  public:
@@ -161,13 +190,24 @@ class ClusterSoak {
           break;
         }
         const double now = Since(start_);
+        Release(now, faults_over);
         // The faults end with the minutes, or when the budget is near (a
         // learner that has finished is not restarted).
-        if (!faults_over &&
-            (now >= duration || beats_->Get("learner").iteration() >= report_.budget - 5 || learner_done_)) {
+        const Heartbeat learner = beats_->Get("learner");
+        if (!faults_over && (now >= duration || learner.frames() >= max_frames_ - 5 * kFramesPerUpdate || learner_done_)) {
           faults_over = true;
+          Release(now, true);
         }
-        Release(now, faults_over);
+        // A learner that makes no progress for watchdog_s (while nothing holds
+        // it) is stuck.
+        if (learner.frames() != watched_frames_ || Busy(kLearner)) {
+          watched_frames_ = learner.frames();
+          watched_since_ = now;
+        } else if (now - watched_since_ > kWatchdogS) {
+          Broken(fmt::format("the learner made no progress for {:.0f} s (frames {})", kWatchdogS, watched_frames_),
+                 last_fault_);
+          break;
+        }
         if (!faults_over) {
           while (next_fault < schedule_.size() && schedule_[next_fault].at_s <= now) Inject(next_fault++);
         }
@@ -209,6 +249,7 @@ class ClusterSoak {
     run_dir_ = fs::absolute(o_.dir + "/run").string();
     if (fs::exists(run_dir_)) ThrowError("heft chaos cluster: {} exists: give a fresh --dir", run_dir_);
     report_.budget = o_.iterations > 0 ? o_.iterations : std::max(100, static_cast<int>(300 * o_.minutes));
+    max_frames_ = int64_t{kFramesPerUpdate} * report_.budget;
     config_path_ = fs::absolute(o_.dir + "/cluster.textproto").string();
     WriteFileAtomically(config_path_, TextProtoString(SoakClusterConfig(run_dir_, report_.budget, o_.domain,
                                                                         o_.workers)));
@@ -217,6 +258,16 @@ class ClusterSoak {
     data_bus_ = cluster::MakeServiceDataBus(loaded.cluster, config_path_);
     beats_ = std::make_unique<BeatChecker>(*bus_);
     client_ = std::make_unique<cluster::ParamClient>(*bus_, "chaos-checker");
+    // The intruder's own participants, created now so that they are matched
+    // by the time they write.
+    intruder_bus_ = cluster::MakeServiceBus(loaded.cluster, config_path_);
+    intruder_data_bus_ = cluster::MakeServiceDataBus(loaded.cluster, config_path_);
+    intruder_chunks_ = intruder_data_bus_->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
+    intruder_requests_ = intruder_bus_->CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
+    intruder_uploads_ = intruder_bus_->CreateWriter(transport::kParamUploadTopic, transport::ParamTransferQos());
+    intruder_blobs_ = intruder_bus_->CreateWriter(transport::kParamBlobTopic, transport::ParamTransferQos());
+    intruder_announce_ = intruder_bus_->CreateWriter(transport::kParamAnnounceTopic, transport::ParamAnnounceQos());
+    intruder_status_ = intruder_bus_->CreateWriter(transport::kStatusTopic, transport::StatusQos());
     cluster::LocalClusterOptions lo;
     lo.config_path = config_path_;
     lo.num_workers = o_.workers;
@@ -236,7 +287,6 @@ class ClusterSoak {
     so.num_targets = static_cast<int>(names_.size());
     so.kinds = ClusterFaultKinds();
     schedule_ = DrawFaultSchedule(o_.seed, so);
-    rng_.Seed(o_.seed, 0xC1u);
   }
 
   ChildProcess& Process(int target) {
@@ -262,24 +312,38 @@ class ClusterSoak {
 
   // What shows that target t works again after a fault: the learner took
   // a chunk of that worker; the learner produced a newer version; the
-  // param_server stored a newer one.
+  // param_server stored a newer one. Counts that restart with the learner
+  // are read against the learner incarnation they were taken from.
   Pending RecoveryOf(int fault, int t) {
     Pending p;
     p.fault = fault;
     p.since = Since(start_);
     p.target = t;
-    p.mark = Mark(t);
+    p.learner_incarnation = beats_->Get("learner").incarnation();
+    p.mark = Progress(t, p.learner_incarnation);
     return p;
   }
-  int64_t Mark(int t) {
+  // Target t's progress count as the learner incarnation `incarnation` (or,
+  // for the param_server, anyone) sees it; -1 if that learner is gone.
+  int64_t Progress(int t, uint64_t incarnation) {
     if (t == kParamServer) return beats_->Get("param_server").version();
     const Heartbeat learner = beats_->Get("learner");
+    if (learner.incarnation() != incarnation) return -1;
     if (t == kLearner) return learner.version();
     int64_t chunks = 0;
     for (const auto& wc : learner.worker_chunks()) {
       if (wc.worker_id() == names_[t]) chunks += wc.chunks();
     }
     return chunks;
+  }
+  bool Recovered(const Pending& p) {
+    if (p.target == kParamServer) return Progress(kParamServer, 0) > p.mark;
+    const int64_t now = Progress(p.target, p.learner_incarnation);
+    if (now >= 0) return now > p.mark;
+    // A newer learner: it must be training and, for a worker, count its chunks.
+    const Heartbeat learner = beats_->Get("learner");
+    if (learner.state() != "training") return false;
+    return p.target == kLearner || Progress(p.target, learner.incarnation()) > 0;
   }
 
   void Inject(size_t index) {
@@ -288,7 +352,8 @@ class ClusterSoak {
     f.at_s = Since(start_);  // when it really came: the descriptions say this time
     switch (f.kind) {
       case FaultKind::kKill:
-        if (down_until_[f.target] >= 0 || crash_restart_at_[f.target] >= 0) {
+        // A target that exited on its own is Release's to report.
+        if (down_until_[f.target] >= 0 || crash_restart_at_[f.target] >= 0 || !Process(f.target).running()) {
           ++Tally(i).skipped;
           return;
         }
@@ -300,7 +365,7 @@ class ClusterSoak {
         held_fault_[f.target] = i;
         break;
       case FaultKind::kPause:
-        if (Busy(f.target)) {
+        if (Busy(f.target) || !Process(f.target).running()) {
           ++Tally(i).skipped;
           return;
         }
@@ -309,18 +374,23 @@ class ClusterSoak {
         held_fault_[f.target] = i;
         break;
       case FaultKind::kIntruder:
-        Intrude();
+        // Delivered only to a learner that reads: its rejections must grow.
+        if (Busy(kLearner) || !Process(kLearner).running() || !Intrude(i)) {
+          ++Tally(i).skipped;
+          return;
+        }
         pending_.push_back(RecoveryOf(i, kLearner));
         break;
       case FaultKind::kCorruptRestart:
-        if (Busy(kParamServer) || !CorruptRestart(i)) {
+        // A write comes only from a learner that uploads.
+        if (Busy(kParamServer) || Busy(kLearner) || !Process(kLearner).running() || !CorruptRestart(i)) {
           ++Tally(i).skipped;
           return;
         }
         pending_.push_back(RecoveryOf(i, kParamServer));
         break;
       case FaultKind::kDuplicateRequest:
-        return;  // not in ClusterFaultKinds()
+        HEFT_CHECK(false);  // not in ClusterFaultKinds()
     }
     ++Tally(i).injected;
     last_fault_ = i;
@@ -328,26 +398,34 @@ class ClusterSoak {
 
   // Kills the param_server, restarts it with a write that stops halfway
   // (HEFT_FAULT_PARAM_WRITE_PAUSE_S), kills it in that write, adds a
-  // half-written file of version 0 (which no upload rewrites), and restarts
-  // it. False if no write started within 60 s (nothing was injected then,
-  // but the server runs again).
+  // half-written file of version 0 (which no upload rewrites) and a
+  // truncated checkpoint one version past the latest (which must never be
+  // served), and restarts it. False if no write started within 60 s
+  // (nothing injected then; the server runs again).
   bool CorruptRestart(int fault) {
     const std::string store = run_dir_ + "/params";
-    ChildProcess& server = Process(kParamServer);
-    server.Signal(SIGKILL);
-    server.Wait(10.0);
-    Restart(kParamServer, {"HEFT_FAULT_PARAM_WRITE_PAUSE_S=30"});
-    std::set<fs::path> before;
-    if (fs::exists(store)) {
-      for (const auto& e : fs::directory_iterator(store)) before.insert(e.path());
-    }
-    std::vector<fs::path> interrupted;
-    for (int k = 0; k < 600 && interrupted.empty(); ++k) {
+    auto temp_files = [&] {
+      std::set<fs::path> out;
       std::error_code ec;
       for (const auto& e : fs::directory_iterator(store, ec)) {
-        if (e.path().extension() == ".tmp") interrupted.push_back(e.path());
+        if (e.path().extension() == ".tmp") out.insert(e.path());
       }
-      if (interrupted.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      return out;
+    };
+    const int64_t latest = beats_->Get("param_server").version();
+    Process(kParamServer).Signal(SIGKILL);
+    Process(kParamServer).Wait(10.0);
+    const std::set<fs::path> before = temp_files();  // an ordinary write's, cut by this kill
+    Restart(kParamServer, {"HEFT_FAULT_PARAM_WRITE_PAUSE_S=30"});
+    std::vector<fs::path> interrupted;
+    for (int k = 0; k < 600 && interrupted.empty(); ++k) {
+      for (const auto& path : temp_files()) {
+        if (!before.count(path)) interrupted.push_back(path);
+      }
+      if (interrupted.empty()) {
+        Release(Since(start_), false);  // paused and killed services do not wait for this
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
     }
     Process(kParamServer).Signal(SIGKILL);
     Process(kParamServer).Wait(10.0);
@@ -355,36 +433,59 @@ class ClusterSoak {
       Restart(kParamServer);
       return false;
     }
+    for (const auto& path : before) interrupted.push_back(path);
     interrupted.push_back(fs::path(store) / "v0000000000.ckpt.tmp");
     std::ofstream(interrupted.back().string()) << "half a checkpoint";
+    {
+      // A checkpoint file cut short, newer than any stored: the restarted
+      // server must set it aside, and never announce or serve it.
+      const fs::path truncated = fs::path(store) / fmt::format("v{:010d}.ckpt", latest + 1);
+      std::ofstream(truncated.string(), std::ios::binary) << "HEFT checkpoint, cut short";
+      interrupted.push_back(truncated);
+    }
+    Leftovers left;
+    left.fault = fault;
+    for (const auto& path : interrupted) {
+      struct stat st {};
+      if (::stat(path.c_str(), &st) == 0) left.files.emplace_back(path, static_cast<uint64_t>(st.st_ino));
+    }
+    left.restarted_wall_s = WallNow();
+    leftovers_.push_back(left);
     Restart(kParamServer);
-    leftovers_.push_back({fault, interrupted, Since(start_) + 30.0});
     return true;
   }
 
-  // Junk on the trajectory and parameter topics, as a process of no role.
-  void Intrude() {
-    if (!intruder_chunks_) {
-      intruder_chunks_ = data_bus_->CreateWriter(transport::kTrajectoryTopic, transport::TrajectoryQos());
-      intruder_requests_ = bus_->CreateWriter(transport::kParamRequestTopic, transport::ParamTransferQos());
-      intruder_uploads_ = bus_->CreateWriter(transport::kParamUploadTopic, transport::ParamTransferQos());
-    }
+  // Junk on the trajectory topic and every parameter topic, from DDS
+  // participants of their own (the writers exist from the start, so they are
+  // matched when used), and lies: a chunk of another observation layout, an
+  // upload of a version far ahead that is not a checkpoint. False if the
+  // learner's reader is not matched (nothing could be delivered).
+  bool Intrude(int fault) {
+    if (intruder_chunks_->matched_readers() == 0) return false;
     const std::string junk = "\xff\xff\xff\xff chaos: not protobuf";
     cluster::TrajectoryChunk lie;
     lie.set_worker_id("chaos-intruder");
     lie.set_policy_version(1);
     lie.set_layout_fingerprint("0badf00d");
-    intruder_chunks_->Write("chaos-intruder", junk);
-    intruder_chunks_->Write("chaos-intruder", lie.SerializeAsString());
-    intruder_requests_->Write("chaos-intruder", junk);
+    int sent = 0;
+    sent += intruder_chunks_->Write("chaos-intruder", junk) ? 1 : 0;
+    sent += intruder_chunks_->Write("chaos-intruder", lie.SerializeAsString()) ? 1 : 0;
+    const int chunks = sent;
+    for (auto* w : {intruder_requests_.get(), intruder_announce_.get(), intruder_blobs_.get(), intruder_status_.get()}) {
+      sent += w->Write("chaos-intruder", junk) ? 1 : 0;
+    }
     cluster::ParamChunk upload;
     upload.set_version(1 << 30);  // far ahead, and not a checkpoint
     upload.set_index(0);
     upload.set_count(1);
     upload.set_total_bytes(junk.size());
     upload.set_data(junk);
-    intruder_uploads_->Write("chaos-intruder", upload.SerializeAsString());
-    report_.intruder_messages += 4;
+    sent += intruder_uploads_->Write("chaos-intruder", upload.SerializeAsString()) ? 1 : 0;
+    report_.intruder_messages += sent;
+    // The learner must count the chunks as rejected (checked when it beats).
+    const Heartbeat learner = beats_->Get("learner");
+    rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + chunks, Since(start_) + 15.0});
+    return true;
   }
 
   // Resumes what is due (everything, once the faults are over) and restarts
@@ -424,7 +525,7 @@ class ClusterSoak {
   void CheckRecoveries() {
     for (size_t p = 0; p < pending_.size();) {
       const Pending& r = pending_[p];
-      if (Mark(r.target) > r.mark) {
+      if (Recovered(r)) {
         FaultTally& t = Tally(r.fault);
         ++t.recovered;
         t.worst_recovery_s = std::max(t.worst_recovery_s, Since(start_) - r.since);
@@ -433,17 +534,42 @@ class ClusterSoak {
         ++p;
       }
     }
-    // The half-written files a corrupt restart left: the restarted server
-    // removes them when it starts (an upload may rewrite one first).
+    // The files a corrupt restart left, once a new param_server has loaded
+    // the store (its first beat with a version): the .tmp files removed, the
+    // truncated checkpoint set aside (the same inode at the same path means
+    // it is still there; a later write of that name is another file).
+    const Heartbeat server = beats_->Get("param_server");
     for (size_t l = 0; l < leftovers_.size();) {
-      if (Since(start_) < leftovers_[l].check_at) {
+      // A beat of a param_server started after the last restart (not of the
+      // one killed in its write, which loaded the store too).
+      const bool loaded = server.version() > 0 && server.wall_time() - server.uptime_s() >= leftovers_[l].restarted_wall_s - 0.5;
+      if (!final_check_ && !loaded) {
         ++l;
         continue;
       }
-      for (const auto& path : leftovers_[l].files) {
-        if (fs::exists(path)) Broken(fmt::format("{} outlived the param_server's restart", path.string()), leftovers_[l].fault);
+      for (const auto& [path, inode] : leftovers_[l].files) {
+        struct stat st {};
+        if (::stat(path.c_str(), &st) == 0 && static_cast<uint64_t>(st.st_ino) == inode) {
+          Broken(fmt::format("{} outlived the param_server's restart", path.string()), leftovers_[l].fault);
+        }
       }
       leftovers_.erase(leftovers_.begin() + static_cast<long>(l));
+    }
+    const Heartbeat learner = beats_->Get("learner");
+    for (size_t r = 0; r < rejections_.size();) {
+      const Rejection& x = rejections_[r];
+      if (learner.incarnation() != x.incarnation) {  // that learner is gone: its count with it
+        rejections_.erase(rejections_.begin() + static_cast<long>(r));
+      } else if (learner.chunks_rejected() >= x.rejected) {
+        rejections_.erase(rejections_.begin() + static_cast<long>(r));
+      } else if (Since(start_) > x.by_s) {
+        Broken(fmt::format("the learner counted {} rejected chunks, {} expected after the intruder's", 
+                           learner.chunks_rejected(), x.rejected),
+               x.fault);
+        rejections_.erase(rejections_.begin() + static_cast<long>(r));
+      } else {
+        ++r;
+      }
     }
   }
 
@@ -481,7 +607,7 @@ class ClusterSoak {
     // The last invariants of the beats, and the files of the last restart.
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     for (const auto& p : beats_->TakeProblems()) Broken(p, last_fault_);
-    for (auto& l : leftovers_) l.check_at = 0;
+    final_check_ = true;
     CheckRecoveries();
     for (const auto& p : pending_) ++Tally(p.fault).overtaken;  // the learner finished first
     pending_.clear();
@@ -502,13 +628,14 @@ class ClusterSoak {
       return it == kv.end() ? -1 : std::atoll(it->second.c_str());
     };
     report_.iterations = number("iterations");
+    report_.frames = number("frames");
     report_.chunks_received = number("chunks_received");
     report_.chunks_accepted = number("chunks_accepted");
     report_.chunks_dropped_lag = number("chunks_dropped_lag");
     report_.chunks_rejected = number("chunks_rejected");
-    if (report_.iterations != report_.budget) {
-      Broken(fmt::format("the learner exited 0 at iteration {} of its budget of {} ({}/learner_result.txt)",
-                         report_.iterations, report_.budget, run_dir_),
+    if (report_.frames < max_frames_) {
+      Broken(fmt::format("the learner exited 0 at {} frames of its budget of {} ({}/learner_result.txt)",
+                         report_.frames, max_frames_, run_dir_),
              last_fault_);
     }
     if (report_.chunks_received !=
@@ -522,11 +649,21 @@ class ClusterSoak {
 
   ClusterChaosOptions o_;
   std::string run_dir_, config_path_;
-  std::unique_ptr<transport::Bus> bus_, data_bus_;
+  std::unique_ptr<transport::Bus> bus_, data_bus_, intruder_bus_, intruder_data_bus_;
   std::unique_ptr<BeatChecker> beats_;
   std::unique_ptr<cluster::ParamClient> client_;
   std::unique_ptr<cluster::LocalCluster> cluster_;
-  std::unique_ptr<transport::Writer> intruder_chunks_, intruder_requests_, intruder_uploads_;
+  std::unique_ptr<transport::Writer> intruder_chunks_, intruder_requests_, intruder_uploads_, intruder_blobs_,
+      intruder_announce_, intruder_status_;
+  // An intrusion's chunks, which learner `incarnation` must have rejected
+  // (its chunks_rejected at least `rejected`) by soak time `by_s`.
+  struct Rejection {
+    int fault;
+    uint64_t incarnation;
+    int64_t rejected;
+    double by_s;
+  };
+  std::vector<Rejection> rejections_;
   std::vector<std::string> names_;
   std::vector<double> down_until_, paused_until_, crash_restart_at_;
   std::set<std::string> crashed_;
@@ -536,8 +673,11 @@ class ClusterSoak {
   std::vector<Leftovers> leftovers_;
   int64_t corrupt_seen_ = 0;
   bool learner_done_ = false;
+  bool final_check_ = false;
+  int64_t max_frames_ = 0, watched_frames_ = -1;
+  double watched_since_ = 0;
+  static constexpr double kWatchdogS = 180;  // check what is left whatever the beats say
   int last_fault_ = -1;
-  Rng rng_;
   std::chrono::steady_clock::time_point start_;
   ClusterChaosReport report_;
 };

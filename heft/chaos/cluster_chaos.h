@@ -10,8 +10,11 @@
 //   and the half-written files such a kill leaves are gone after its
 //   restart;
 // - every chunk the learner received is accounted for (received = accepted +
-//   dropped for lag + rejected) in each of its heartbeats and in its result;
-// - the learner finishes its budget (exits 0 with iterations = budget);
+//   dropped for lag + rejected) in each of its heartbeats and in its result
+//   (the learner's own bookkeeping), and the intruder's chunks are counted
+//   as rejected;
+// - the learner finishes its budget (exits 0 with frames >= the budget's:
+//   frames, not iterations, carry over a learner restart);
 // - no service exits by itself (but the learner at its budget).
 // Each broken invariant names the fault that preceded it.
 #pragma once
@@ -31,7 +34,7 @@ struct ClusterChaosOptions {
   std::string dir;  // run folder (created): cluster.textproto, run/ (params, logs, checkpoints)
   int workers = 2;
   int domain = 92;  // control domain; trajectories on domain + 1 (loopback)
-  // The learner's budget in PPO iterations (0: 300 per minute of faults; the
+  // The learner's budget in PPO updates of 64 frames (0: 300 per minute of faults; the
   // soak's tiny config makes about 6 updates a second on 2 idle cores, so
   // the budget outlasts the faults unless the machine is fast).
   int iterations = 0;
@@ -52,6 +55,7 @@ struct ClusterChaosReport {
   FaultTally faults[kNumFaultKinds] = {};
   int budget = 0;                 // PPO iterations
   int64_t iterations = 0;         // the learner's result
+  int64_t frames = 0;             // the learner's result; the budget is budget x 64 frames
   int64_t last_version = 0;       // the param_server's latest stored
   int64_t chunks_received = 0, chunks_accepted = 0, chunks_dropped_lag = 0, chunks_rejected = 0;
   int versions_verified = 0;      // fetched from the param_server and verified

@@ -228,6 +228,7 @@ class LabelerSoak {
         if (s.paused_until >= 0) ++Tally(s.fault).overtaken;  // killed while paused: the pause never ends
         s.process->Signal(SIGKILL);
         s.process->Wait(10.0);
+        if (f.target == kCoordinator) CheckStoreAtRest(i);
         s.paused_until = -1;
         s.down_until = now + f.hold_s;
         s.fault = i;
@@ -262,13 +263,14 @@ class LabelerSoak {
         break;
       case FaultKind::kCorruptRestart: {
         Service& s = services_[kCoordinator];
-        if (s.down_until >= 0 || s.paused_until >= 0 || s.crash_restart_at >= 0) {
-          ++Tally(i).skipped;
+        if (s.down_until >= 0 || s.paused_until >= 0 || s.crash_restart_at >= 0 || !fs::exists(db_ + "-wal")) {
+          ++Tally(i).skipped;  // (no write-ahead log yet: nothing to tear)
           return;
         }
         s.process->Signal(SIGKILL);
         s.process->Wait(10.0);
         TearTheWal();
+        CheckStoreAtRest(i);
         s.down_until = now + f.hold_s;
         s.fault = i;
         break;
@@ -283,9 +285,7 @@ class LabelerSoak {
   // last frame (SQLite checks each frame's checksum and salt, so a torn
   // tail is not replayed; nothing committed before may be lost).
   void TearTheWal() {
-    const std::string wal = db_ + "-wal";
-    if (!fs::exists(wal)) return;
-    std::ofstream out(wal, std::ios::binary | std::ios::app);
+    std::ofstream out(db_ + "-wal", std::ios::binary | std::ios::app);
     for (int k = 0; k < 1000; ++k) out.put(static_cast<char>(rng_.UniformInt(256)));
   }
 
@@ -302,27 +302,23 @@ class LabelerSoak {
         pending_.push_back({s.fault, now, labeler::JobStore::NowS(), own});
       }
       if (s.down_until >= 0 && (all || now >= s.down_until)) {
-        if (t == kCoordinator) CheckStoreAtRest(s.fault);
         Start(s);
         s.down_until = -1;
-        if (t == kCoordinator) live_check_at_ = now + 3.0;
+        if (t == kCoordinator) live_check_pending_ = true;
         pending_.push_back({s.fault, now, labeler::JobStore::NowS(), own});
       }
       if (s.crash_restart_at >= 0 && now >= s.crash_restart_at) {
         Start(s);
         s.crash_restart_at = -1;
-        if (t == kCoordinator) live_check_at_ = now + 3.0;
+        if (t == kCoordinator) live_check_pending_ = true;
       }
       if (s.down_until < 0 && s.paused_until < 0 && s.crash_restart_at < 0 && !s.process->running()) {
         if (crashed_.insert(s.name).second) {
           Broken(fmt::format("{} exited by itself ({}); see {}", s.name, s.process->Describe(), s.log), last_fault_);
         }
+        if (t == kCoordinator) CheckStoreAtRest(last_fault_);
         s.crash_restart_at = now + 1.0;
       }
-    }
-    if (live_check_at_ >= 0 && now >= live_check_at_) {
-      CheckLiveStore();
-      live_check_at_ = -1;
     }
   }
 
@@ -346,7 +342,8 @@ class LabelerSoak {
     ++report_.integrity_checks;
   }
 
-  // After the restarted coordinator opened the store (and recovered it).
+  // After the restarted coordinator answered (it has opened and recovered
+  // the store).
   void CheckLiveStore() {
     try {
       labeler::JobStore::Open(db_)->CheckIntegrity();
@@ -360,6 +357,18 @@ class LabelerSoak {
   // One SUBMIT per pass (a key with no reply yet, else a resent one), so a
   // coordinator that is down holds the pass up by one short time-out.
   void SendOneSubmit() {
+    if (live_check_pending_) {
+      labeler::ControlRequest status;
+      status.set_op(labeler::ControlRequest::STATUS);
+      try {
+        client_->Call(status, 1.0);
+      } catch (const Error&) {
+        return;  // not up yet
+      }
+      live_check_pending_ = false;
+      CheckLiveStore();
+      return;
+    }
     for (auto& sub : submissions_) {
       if (!sub.job.empty() || sub.refused) continue;
       std::string error;
@@ -424,7 +433,10 @@ class LabelerSoak {
   // connection held across a coordinator kill would spare the restarted
   // coordinator its recovery).
   void Poll() {
-    if (!fs::exists(db_)) return;
+    // Not while the coordinator is down: the soak's connection would run
+    // SQLite's recovery of the killed coordinator's files itself.
+    const Service& c = services_[kCoordinator];
+    if (!fs::exists(db_) || c.down_until >= 0 || c.crash_restart_at >= 0) return;
     try {
       auto store = labeler::JobStore::Open(db_);
       jobs_.clear();
@@ -596,7 +608,7 @@ class LabelerSoak {
   std::set<std::string> crashed_;
   std::vector<Duplicate> duplicates_;
   std::vector<PendingRecovery> pending_;
-  double live_check_at_ = -1;
+  bool live_check_pending_ = false;  // a restarted coordinator's store, once it answers
   int last_fault_ = -1;
   Rng rng_;
   std::chrono::steady_clock::time_point start_;
