@@ -88,6 +88,7 @@ int ChaosCommand(const ChaosOptions& o) {
     co.workers = o.workers;
     co.domain = o.domain + (labeler ? 10 : 0);
     co.dir = labeler ? dir + "/cluster" : dir;
+    co.iterations = o.iterations;
     co.stop = &signal_stop;
     try {
       cr = chaos::RunClusterChaos(co);

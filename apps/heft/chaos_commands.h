@@ -13,6 +13,7 @@ struct ChaosOptions {
   std::string dir;  // empty: runs/chaos/<what>-<seed>-<time>
   int workers = 2;
   int domain = 90;  // the labeler's; the cluster's (all: + 10) and its data domain + 1
+  int iterations = 0;  // the cluster learner's budget in 64-frame updates (0: 300 per minute)
 };
 int ChaosCommand(const ChaosOptions& options);
 

@@ -411,6 +411,9 @@ int main(int argc, char** argv) {
   chaos_cmd->add_option("--dir", chaos.dir, "Run folder (default: runs/chaos/WHAT-SEED-TIME)");
   chaos_cmd->add_option("--workers", chaos.workers, "Labeler workers and rollout workers")->capture_default_str();
   chaos_cmd->add_option("--domain", chaos.domain, "DDS domain (loopback)")->capture_default_str();
+  chaos_cmd->add_option("--iterations", chaos.iterations,
+                        "Cluster: the learner's budget in 64-frame updates (0: 300 per minute of faults)")
+      ->capture_default_str();
 
   CLI11_PARSE(app, argc, argv);
   view.open_browser = !no_open;

@@ -242,7 +242,7 @@ class ClusterSoak {
     if (o_.dir.empty()) ThrowError("heft chaos cluster: --dir is empty");
     if (o_.workers < 1) ThrowError("heft chaos cluster: --workers {}: expected >= 1", o_.workers);
     if (!(o_.minutes > 0)) ThrowError("heft chaos cluster: --minutes {}: expected > 0", o_.minutes);
-    if (o_.iterations < 0) ThrowError("heft chaos cluster: iterations {}: expected >= 0", o_.iterations);
+    if (o_.iterations < 0) ThrowError("heft chaos cluster: --iterations {}: expected >= 0", o_.iterations);
     std::error_code ec;
     fs::create_directories(o_.dir, ec);
     if (ec) ThrowError("heft chaos cluster: --dir {}: cannot create it: {}", o_.dir, ec.message());
