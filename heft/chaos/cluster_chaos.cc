@@ -44,42 +44,53 @@ double Since(std::chrono::steady_clock::time_point start) {
 
 constexpr int kFramesPerUpdate = 2 * 4 * 8;  // chunks per update x envs per worker x steps per chunk
 
-// The soak's cluster: the tiny G1 teacher of the cluster tests (4 envs per
-// worker, 8-step chunks, 64-unit networks, two chunks per update).
+// The soak's cluster: SmallClusterConfig (the cluster tests' tiny G1
+// teacher) with the budget in frames: a restarted learner resumes its frame
+// count (max_iterations would count from its resumed iteration).
 cluster::ClusterConfig SoakClusterConfig(const std::string& run_dir, int iterations, int domain, int workers) {
-  cluster::ClusterConfig c;
-  c.set_train(SourcePath("configs/train/g1_teacher.textproto"));
-  c.set_num_workers(workers);
-  c.set_run_dir(run_dir);
-  c.mutable_dds()->set_domain_id(domain);
+  cluster::ClusterConfig c = cluster::SmallClusterConfig(
+      run_dir, domain, workers,
+      {"max_iterations=0", "max_frames=" + std::to_string(int64_t{kFramesPerUpdate} * iterations), "max_minutes=0"});
   c.mutable_dds()->set_config_file(SourcePath("configs/dds/loopback.xml"));
-  c.mutable_worker()->set_num_envs(4);
-  c.mutable_worker()->set_num_threads(1);
-  c.mutable_worker()->set_heartbeat_period_s(0.2);
-  c.mutable_learner()->set_chunks_per_update(2);
-  c.mutable_learner()->set_heartbeat_period_s(0.2);
-  c.mutable_learner()->set_resume_wait_s(2.0);
-  c.mutable_param_server()->set_heartbeat_period_s(0.2);
-  c.mutable_param_server()->set_keep_versions(4);
-  for (const std::string& o :
-       // The budget in frames: a restarted learner resumes its frame count
-       // (max_iterations would count from its resumed iteration). 64 frames
-       // an update: 2 chunks of 4 envs x 8 steps.
-       {"run_dir=\"" + run_dir + "\"", std::string("max_iterations=0"),
-        "max_frames=" + std::to_string(int64_t{kFramesPerUpdate} * iterations), std::string("max_minutes=0"),
-        std::string("torch_threads=1"), std::string("log_every=10"), std::string("checkpoint_every=0"),
-        std::string("ppo.rollout_length=8"), std::string("ppo.epochs=1"), std::string("ppo.minibatches=2"),
-        std::string("network.actor_hidden=[64, 64]"), std::string("network.critic_hidden=[64, 64]"),
-        std::string("network.encoder_hidden=[32]"), std::string("network.adapter_hidden=[64]"),
-        std::string("network.latent_dim=8"), std::string("env_config.num_envs=8"),
-        std::string("env_config.num_threads=1")}) {
-    c.add_train_overrides(o);
-  }
   return c;
 }
 
-// Every heartbeat on the status topic, checked as it arrives: versions that
-// regress, and learner beats whose chunks do not add up.
+// The newest chunk a worker sent (its wire bytes), read on a thread of
+// its own that drains the keep-all trajectory topic (a reader that fell
+// behind would push back on the workers).
+class ChunkTap {
+ public:
+  explicit ChunkTap(transport::Bus& data_bus)
+      : reader_(data_bus.CreateReader(transport::kTrajectoryTopic, transport::TrajectoryQos())),
+        thread_([this] { Loop(); }) {}
+  ~ChunkTap() {
+    stop_ = true;
+    thread_.join();
+  }
+  // The newest chunk of a worker (not the intruder's), with its key; empty if none yet.
+  std::pair<std::string, std::string> Newest() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return newest_;
+  }
+
+ private:
+  void Loop() {
+    transport::Sample s;
+    while (!stop_) {
+      if (!reader_->Take(&s, 0.1)) continue;
+      if (s.key.rfind("worker-", 0) != 0) continue;
+      std::lock_guard<std::mutex> lock(mu_);
+      newest_ = {s.key, s.payload};
+    }
+  }
+
+  std::unique_ptr<transport::Reader> reader_;
+  std::atomic<bool> stop_{false};
+  std::mutex mu_;
+  std::pair<std::string, std::string> newest_;
+  std::thread thread_;
+};
+
 class BeatChecker {
  public:
   explicit BeatChecker(transport::Bus& bus)
@@ -93,7 +104,7 @@ class BeatChecker {
     const auto it = latest_.find(id);
     return it == latest_.end() ? Heartbeat() : it->second;
   }
-  // Problems seen since the last call.
+  // Problems seen since the last call (each once per service incarnation).
   std::vector<std::string> TakeProblems() {
     std::lock_guard<std::mutex> lock(mu_);
     return std::exchange(problems_, {});
@@ -115,19 +126,20 @@ class BeatChecker {
       // may lag its predecessor's uploads), and the param_server never
       // holds a version no learner produced (a forged upload stored).
       if (h.version() > 0 && h.role() == Heartbeat::PARAM_SERVER) {
-        if (h.version() < server_high_) {
+        if (h.version() < server_high_ && reported_.insert({"regress", h.incarnation()}).second) {
           problems_.push_back(fmt::format("param_server (incarnation {:x}) reported version {} after {}",
                                           h.incarnation(), h.version(), server_high_));
         }
         server_high_ = std::max(server_high_, h.version());
-        if (learner_high_ > 0 && h.version() > learner_high_ + 10) {  // 10: beats arrive out of order
+        if (learner_high_ > 0 && h.version() > learner_high_ + 10 &&  // 10: beats arrive out of order
+            reported_.insert({"ahead", h.incarnation()}).second) {
           problems_.push_back(fmt::format("param_server holds version {}, beyond the learner's highest, {}",
                                           h.version(), learner_high_));
         }
       }
       if (h.version() > 0 && h.role() == Heartbeat::LEARNER) {
         int64_t& high = learner_incarnation_high_[h.incarnation()];
-        if (h.version() < high) {
+        if (h.version() < high && reported_.insert({"regress", h.incarnation()}).second) {
           problems_.push_back(fmt::format("learner (incarnation {:x}) reported version {} after {}", h.incarnation(),
                                           h.version(), high));
         }
@@ -135,7 +147,8 @@ class BeatChecker {
         learner_high_ = std::max(learner_high_, h.version());
       }
       if (h.role() == Heartbeat::LEARNER &&
-          h.chunks() != h.chunks_accepted() + h.chunks_dropped_lag() + h.chunks_rejected()) {
+          h.chunks() != h.chunks_accepted() + h.chunks_dropped_lag() + h.chunks_rejected() &&
+          reported_.insert({"chunks", h.incarnation()}).second) {
         problems_.push_back(fmt::format("learner (incarnation {:x}): {} chunks received, {} accepted + {} dropped + "
                                         "{} rejected",
                                         h.incarnation(), h.chunks(), h.chunks_accepted(), h.chunks_dropped_lag(),
@@ -149,6 +162,7 @@ class BeatChecker {
   std::mutex mu_;
   std::map<std::string, Heartbeat> latest_;
   int64_t server_high_ = 0, learner_high_ = 0;
+  std::set<std::pair<std::string, uint64_t>> reported_;  // (problem, incarnation) already reported
   std::map<uint64_t, int64_t> learner_incarnation_high_;
   std::vector<std::string> problems_;
   std::thread thread_;
@@ -234,6 +248,11 @@ class ClusterSoak {
       if (paused_until_[t] >= 0) Process(t).Signal(SIGCONT);
     }
     cluster_->StopAll(10.0);
+    std::ofstream(o_.dir + "/broken.txt") << [&] {
+      std::string all;
+      for (const auto& b : report_.broken) all += b + "\n";
+      return all;
+    }();
     return report_;
   }
 
@@ -268,6 +287,7 @@ class ClusterSoak {
     intruder_blobs_ = intruder_bus_->CreateWriter(transport::kParamBlobTopic, transport::ParamTransferQos());
     intruder_announce_ = intruder_bus_->CreateWriter(transport::kParamAnnounceTopic, transport::ParamAnnounceQos());
     intruder_status_ = intruder_bus_->CreateWriter(transport::kStatusTopic, transport::StatusQos());
+    tap_ = std::make_unique<ChunkTap>(*intruder_data_bus_);
     cluster::LocalClusterOptions lo;
     lo.config_path = config_path_;
     lo.num_workers = o_.workers;
@@ -390,7 +410,13 @@ class ClusterSoak {
         pending_.push_back(RecoveryOf(i, kParamServer));
         break;
       case FaultKind::kDuplicateRequest:
-        HEFT_CHECK(false);  // not in ClusterFaultKinds()
+        // A worker's chunk sent again: the learner must reject the copy.
+        if (Busy(kLearner) || !Process(kLearner).running() || !Replay(i)) {
+          ++Tally(i).skipped;
+          return;
+        }
+        pending_.push_back(RecoveryOf(i, kLearner));
+        break;
     }
     ++Tally(i).injected;
     last_fault_ = i;
@@ -437,11 +463,15 @@ class ClusterSoak {
     interrupted.push_back(fs::path(store) / "v0000000000.ckpt.tmp");
     std::ofstream(interrupted.back().string()) << "half a checkpoint";
     {
-      // A checkpoint file cut short, newer than any stored: the restarted
-      // server must set it aside, and never announce or serve it.
-      const fs::path truncated = fs::path(store) / fmt::format("v{:010d}.ckpt", latest + 1);
-      std::ofstream(truncated.string(), std::ios::binary) << "HEFT checkpoint, cut short";
-      interrupted.push_back(truncated);
+      // A checkpoint file cut short, far newer than any stored: the
+      // restarted server must set it aside, and never announce or serve it.
+      // (Not the next version: the heartbeat's latest may lag, and
+      // overwriting a stored version would destroy it, not corrupt a write.)
+      const fs::path truncated = fs::path(store) / fmt::format("v{:010d}.ckpt", latest + 1000);
+      if (!fs::exists(truncated)) {
+        std::ofstream(truncated.string(), std::ios::binary) << "HEFT checkpoint, cut short";
+        interrupted.push_back(truncated);
+      }
     }
     Leftovers left;
     left.fault = fault;
@@ -485,6 +515,19 @@ class ClusterSoak {
     // The learner must count the chunks as rejected (checked when it beats).
     const Heartbeat learner = beats_->Get("learner");
     rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + chunks, Since(start_) + 15.0});
+    return true;
+  }
+
+  // Sends the newest chunk a worker sent once more, as the intruder; the
+  // learner (the same incarnation, which got the first copy: delivery is
+  // reliable) must reject it as a duplicate. False if no chunk was seen yet.
+  bool Replay(int fault) {
+    const auto [key, payload] = tap_->Newest();
+    if (payload.empty() || intruder_chunks_->matched_readers() == 0) return false;
+    if (!intruder_chunks_->Write(key, payload)) return false;
+    ++report_.intruder_messages;
+    const Heartbeat learner = beats_->Get("learner");
+    rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + 1, Since(start_) + 15.0});
     return true;
   }
 
@@ -651,6 +694,7 @@ class ClusterSoak {
   std::string run_dir_, config_path_;
   std::unique_ptr<transport::Bus> bus_, data_bus_, intruder_bus_, intruder_data_bus_;
   std::unique_ptr<BeatChecker> beats_;
+  std::unique_ptr<ChunkTap> tap_;
   std::unique_ptr<cluster::ParamClient> client_;
   std::unique_ptr<cluster::LocalCluster> cluster_;
   std::unique_ptr<transport::Writer> intruder_chunks_, intruder_requests_, intruder_uploads_, intruder_blobs_,
@@ -685,7 +729,8 @@ class ClusterSoak {
 }  // namespace
 
 std::vector<FaultKind> ClusterFaultKinds() {
-  return {FaultKind::kKill, FaultKind::kPause, FaultKind::kIntruder, FaultKind::kCorruptRestart};
+  return {FaultKind::kKill, FaultKind::kPause, FaultKind::kDuplicateRequest, FaultKind::kIntruder,
+          FaultKind::kCorruptRestart};
 }
 
 ClusterChaosReport RunClusterChaos(const ClusterChaosOptions& options) { return ClusterSoak(options).Run(); }

@@ -126,6 +126,8 @@ class LabelerSoak {
         s.process->Stop(10.0);
       }
     }
+    std::ofstream out(o_.dir + "/broken.txt");
+    for (const auto& b : report_.broken) out << b << "\n";
     return report_;
   }
 

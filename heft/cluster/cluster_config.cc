@@ -78,6 +78,32 @@ LoadedClusterConfig LoadClusterConfig(const std::string& path) {
   return FinishClusterConfig(cluster, train, path);
 }
 
+ClusterConfig SmallClusterConfig(const std::string& run_dir, int domain, int num_workers,
+                                 const std::vector<std::string>& budget) {
+  ClusterConfig c;
+  c.set_train(SourcePath("configs/train/g1_teacher.textproto"));
+  c.set_num_workers(num_workers);
+  c.set_run_dir(run_dir);
+  c.mutable_dds()->set_domain_id(domain);
+  c.mutable_worker()->set_num_envs(4);
+  c.mutable_worker()->set_num_threads(1);
+  c.mutable_worker()->set_heartbeat_period_s(0.2);
+  c.mutable_learner()->set_chunks_per_update(2);
+  c.mutable_learner()->set_heartbeat_period_s(0.2);
+  c.mutable_learner()->set_resume_wait_s(2.0);
+  c.mutable_param_server()->set_heartbeat_period_s(0.2);
+  c.mutable_param_server()->set_keep_versions(4);
+  c.add_train_overrides("run_dir=\"" + run_dir + "\"");
+  for (const auto& o : budget) c.add_train_overrides(o);
+  for (const char* o : {"torch_threads=1", "log_every=1", "checkpoint_every=0", "ppo.rollout_length=8", "ppo.epochs=1",
+                        "ppo.minibatches=2", "network.actor_hidden=[64, 64]", "network.critic_hidden=[64, 64]",
+                        "network.encoder_hidden=[32]", "network.adapter_hidden=[64]", "network.latent_dim=8",
+                        "env_config.num_envs=8", "env_config.num_threads=1"}) {
+    c.add_train_overrides(o);
+  }
+  return c;
+}
+
 uint64_t WorkerSeed(const LoadedClusterConfig& config, int worker_index) {
   return config.train.seed() + 1000ull * static_cast<uint64_t>(worker_index + 1);
 }

@@ -344,6 +344,16 @@ struct LearnerService::Impl {
     const int64_t chunk_frames = static_cast<int64_t>(chunk.steps()) * chunk.envs();
     counters.frames_received += chunk_frames;
     auto& per = PerWorkerEntry(fmt::format("{}/{}", chunk.worker_id(), chunk.incarnation()));
+    // A worker incarnation numbers its chunks and DDS delivers one writer's
+    // samples in order, so a sequence at or below the highest seen is the
+    // same chunk again (a replay): trained on once only. Not counted as the
+    // worker's.
+    if (r.why.empty() && static_cast<int64_t>(chunk.sequence()) <= per.max_sequence) {
+      Reject(fmt::format("field sequence: {} of {} (incarnation {:x}) came already (highest {}): a duplicate",
+                         chunk.sequence(), chunk.worker_id(), chunk.incarnation(), per.max_sequence),
+             chunk.worker_id());
+      return true;
+    }
     ++per.chunks;
     per.frames += chunk_frames;
     per.max_sequence = std::max<int64_t>(per.max_sequence, static_cast<int64_t>(chunk.sequence()));

@@ -284,18 +284,37 @@ TEST_F(LearnerOverMemoryBus, BadChunksAreRejectedCountedAndTheLearnerKeepsServin
     auto chunk = ZeroChunk(SchemaOf(l7c), 1);
     Send(chunk.SerializeAsString());
   }
-  auto future = ZeroChunk(schema_, 5);
+  auto future = ZeroChunk(schema_, 5, 7);  // a sequence of its own: rejected for its version
   Send(future.SerializeAsString());
   Send("not a chunk at all");
   const auto& c = learner_->counters();
   EXPECT_EQ(c.chunks_rejected, 5);
   EXPECT_EQ(c.chunks_accepted, 0);
   EXPECT_GE(c.rejected_by_reason.size(), 3u);
-  // Still serving: two good chunks make an update.
-  Send(good);
-  Send(good);
+  // Still serving: two good chunks (sequences after the ones seen) make an update.
+  Send(ZeroChunk(schema_, 1, 8).SerializeAsString());
+  Send(ZeroChunk(schema_, 1, 9).SerializeAsString());
   EXPECT_EQ(learner_->version(), 2);
   EXPECT_EQ(c.chunks_accepted, 2);
+}
+
+// A chunk sent again (a replay of a worker's chunk, or a duplicate in
+// flight) is trained on once: the second is rejected naming the sequence,
+// and the worker's count is its chunks, not the copies.
+TEST_F(LearnerOverMemoryBus, AReplayedChunkIsRejectedAsADuplicate) {
+  const std::string first = ZeroChunk(schema_, 1, 0).SerializeAsString();
+  Send(first);
+  Send(first);
+  const auto& c = learner_->counters();
+  EXPECT_EQ(c.chunks_received, 2);
+  EXPECT_EQ(c.chunks_accepted, 1);
+  EXPECT_EQ(c.chunks_rejected, 1);
+  EXPECT_EQ(c.rejected_by_reason.count("sequence"), 1u);
+  Send(ZeroChunk(schema_, 1, 1).SerializeAsString());  // the next one: used, an update
+  EXPECT_EQ(c.chunks_accepted, 2);
+  EXPECT_EQ(learner_->version(), 2);
+  Send(ZeroChunk(schema_, 1, 0).SerializeAsString());  // an older one again
+  EXPECT_EQ(c.chunks_rejected, 2);
 }
 
 // A worker whose ppo.adapter_rollout differs from the learner's acts with
@@ -310,12 +329,12 @@ TEST_F(LearnerOverMemoryBus, AChunkActedByTheOtherActorIsRejectedNamingTheField)
   EXPECT_EQ(c.chunks_accepted, 0);
   ASSERT_EQ(c.rejected_by_reason.size(), 1u);
   EXPECT_EQ(c.rejected_by_reason.begin()->first, "student_acted");
-  auto unsaid = ZeroChunk(schema_, 1);
+  auto unsaid = ZeroChunk(schema_, 1, 1);
   unsaid.clear_student_acted();  // a worker from before the field
   Send(unsaid.SerializeAsString());
   EXPECT_EQ(c.chunks_rejected, 2);
   EXPECT_EQ(c.rejected_by_reason.count("student_acted"), 1u);
-  Send(ZeroChunk(schema_, 1).SerializeAsString());  // teacher-acted: used
+  Send(ZeroChunk(schema_, 1, 2).SerializeAsString());  // teacher-acted: used
   EXPECT_EQ(c.chunks_accepted, 1);
 }
 
