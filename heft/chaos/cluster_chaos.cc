@@ -329,6 +329,8 @@ class ClusterSoak {
 
   FaultTally& Tally(int fault) { return report_.faults[static_cast<int>(schedule_[fault].kind)]; }
   bool Busy(int t) const { return down_until_[t] >= 0 || paused_until_[t] >= 0 || crash_restart_at_[t] >= 0; }
+  // Running and not held by the soak: a fault may hit it.
+  bool Ready(int t) { return !Busy(t) && Process(t).running(); }
 
   // What shows that target t works again after a fault: the learner took
   // a chunk of that worker; the learner produced a newer version; the
@@ -385,7 +387,7 @@ class ClusterSoak {
         held_fault_[f.target] = i;
         break;
       case FaultKind::kPause:
-        if (Busy(f.target) || !Process(f.target).running()) {
+        if (!Ready(f.target)) {
           ++Tally(i).skipped;
           return;
         }
@@ -395,7 +397,7 @@ class ClusterSoak {
         break;
       case FaultKind::kIntruder:
         // Delivered only to a learner that reads: its rejections must grow.
-        if (Busy(kLearner) || !Process(kLearner).running() || !Intrude(i)) {
+        if (!Ready(kLearner) || !Intrude(i)) {
           ++Tally(i).skipped;
           return;
         }
@@ -403,7 +405,7 @@ class ClusterSoak {
         break;
       case FaultKind::kCorruptRestart:
         // A write comes only from a learner that uploads.
-        if (Busy(kParamServer) || Busy(kLearner) || !Process(kLearner).running() || !CorruptRestart(i)) {
+        if (Busy(kParamServer) || !Ready(kLearner) || !CorruptRestart(i)) {
           ++Tally(i).skipped;
           return;
         }
@@ -411,7 +413,7 @@ class ClusterSoak {
         break;
       case FaultKind::kDuplicateRequest:
         // A worker's chunk sent again: the learner must reject the copy.
-        if (Busy(kLearner) || !Process(kLearner).running() || !Replay(i)) {
+        if (!Ready(kLearner) || !Replay(i)) {
           ++Tally(i).skipped;
           return;
         }
@@ -512,9 +514,7 @@ class ClusterSoak {
     upload.set_data(junk);
     sent += intruder_uploads_->Write("chaos-intruder", upload.SerializeAsString()) ? 1 : 0;
     report_.intruder_messages += sent;
-    // The learner must count the chunks as rejected (checked when it beats).
-    const Heartbeat learner = beats_->Get("learner");
-    rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + chunks, Since(start_) + 15.0});
+    ExpectRejected(fault, chunks);
     return true;
   }
 
@@ -526,9 +526,15 @@ class ClusterSoak {
     if (payload.empty() || intruder_chunks_->matched_readers() == 0) return false;
     if (!intruder_chunks_->Write(key, payload)) return false;
     ++report_.intruder_messages;
-    const Heartbeat learner = beats_->Get("learner");
-    rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + 1, Since(start_) + 15.0});
+    ExpectRejected(fault, 1);
     return true;
+  }
+
+  // The running learner must count `chunks` more rejected chunks within
+  // 15 s (checked against its beats in CheckRecoveries).
+  void ExpectRejected(int fault, int chunks) {
+    const Heartbeat learner = beats_->Get("learner");
+    rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + chunks, Since(start_) + 15.0});
   }
 
   // Resumes what is due (everything, once the faults are over) and restarts

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <set>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -157,6 +158,17 @@ TEST(CheckJobResults, PassesAJobThatMatchesAndCatchesEachWrongResult) {
   }
 }
 
+// Each kind of a soak's faults came at least once, and every fault whose
+// recovery could show before the end was recovered from.
+void ExpectEveryKindCameAndWasRecoveredFrom(const std::vector<FaultKind>& kinds,
+                                            const FaultTally (&faults)[kNumFaultKinds]) {
+  for (const FaultKind kind : kinds) {
+    const FaultTally& t = faults[static_cast<int>(kind)];
+    EXPECT_GE(t.injected, 1) << FaultKindName(kind);
+    EXPECT_EQ(t.recovered + t.overtaken, t.injected) << FaultKindName(kind);
+  }
+}
+
 // A run folder that outlives the test when it fails (its logs).
 std::string KeptDir(const std::string& name) {
   return (std::filesystem::temp_directory_path() / ("heft_chaos_" + name + "_" + std::to_string(::getpid()))).string();
@@ -176,12 +188,7 @@ TEST(LabelerChaos, TwoMinuteSoakKeepsEveryInvariant) {
   const LabelerChaosReport r = RunLabelerChaos(o);
   std::printf("%s", FormatLabelerChaosReport(r).c_str());
   EXPECT_TRUE(r.ok()) << "logs kept in " << o.dir;
-  for (const FaultKind kind : LabelerFaultKinds()) {
-    const FaultTally& t = r.faults[static_cast<int>(kind)];
-    EXPECT_GE(t.injected, 1) << FaultKindName(kind);
-    // Every fault the farm could show a recovery from, it recovered from.
-    EXPECT_EQ(t.recovered + t.overtaken, t.injected) << FaultKindName(kind);
-  }
+  ExpectEveryKindCameAndWasRecoveredFrom(LabelerFaultKinds(), r.faults);
   EXPECT_GE(r.integrity_checks, 3) << "no coordinator kill was checked";
   EXPECT_GE(r.jobs, 1);
   if (r.ok() && !::testing::Test::HasFailure()) std::filesystem::remove_all(o.dir);
@@ -220,11 +227,7 @@ TEST(ClusterChaos, TwoMinuteSoakKeepsEveryInvariantAndTheLearnerFinishes) {
   const ClusterChaosReport r = RunClusterChaos(o);
   std::printf("%s", FormatClusterChaosReport(r).c_str());
   EXPECT_TRUE(r.ok()) << "logs kept in " << o.dir;
-  for (const FaultKind kind : ClusterFaultKinds()) {
-    const FaultTally& t = r.faults[static_cast<int>(kind)];
-    EXPECT_GE(t.injected, 1) << FaultKindName(kind);
-    EXPECT_EQ(t.recovered + t.overtaken, t.injected) << FaultKindName(kind);
-  }
+  ExpectEveryKindCameAndWasRecoveredFrom(ClusterFaultKinds(), r.faults);
   EXPECT_EQ(r.iterations, r.budget);
   EXPECT_GT(r.versions_verified, 0);
   EXPECT_GT(r.chunks_rejected, 0) << "the intruder's chunks were not counted";
