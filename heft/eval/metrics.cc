@@ -32,9 +32,10 @@ void RolloutTrace::AddFrame(const double* rp, const double* rq, const double* rv
   Append(&ref_keypoint_pos, fkp, 3 * num_keypoints);
 }
 
-void RolloutTrace::AddPlayback(const double* jp, const double* force) {
+void RolloutTrace::AddPlayback(const double* jp, const double* force, const double* ref_jp) {
   Append(&joint_pos, jp, num_joints);
   Append(&wrist_force, force, 6);
+  if (ref_jp != nullptr) Append(&ref_joint_pos, ref_jp, num_joints);
 }
 
 void RolloutTrace::Validate() const {
@@ -64,12 +65,18 @@ void RolloutTrace::Validate() const {
     const char* name;
     const std::vector<double>& v;
     size_t per_frame;
-  } playback[] = {{"joint_pos", joint_pos, static_cast<size_t>(num_joints)}, {"wrist_force", wrist_force, 6}};
+  } playback[] = {{"joint_pos", joint_pos, static_cast<size_t>(num_joints)},
+                  {"wrist_force", wrist_force, 6},
+                  {"ref_joint_pos", ref_joint_pos, static_cast<size_t>(num_joints)}};
   for (const auto& a : playback) {
     if (!a.v.empty() && a.v.size() != frames * a.per_frame) {
       ThrowError("rollout '{}' segment {}: {} has {} values: expected none or {} frames x {}", motion, segment,
                  a.name, a.v.size(), frames, a.per_frame);
     }
+  }
+  if (!(control_dt_s >= 0) || !std::isfinite(control_dt_s)) {
+    ThrowError("rollout '{}' segment {}: control_dt_s {}: expected a finite period >= 0 (0 = unknown)", motion,
+               segment, control_dt_s);
   }
   if (completed && static_cast<int>(frames) - 1 != horizon) {
     ThrowError("rollout '{}' segment {}: completed with {} frames: expected the horizon {}", motion, segment,
@@ -110,13 +117,30 @@ RolloutSums SumRollout(const RolloutTrace& r) {
         (ToBody(&r.root_quat[q], &r.root_ang_vel[v]) - ToBody(&r.ref_root_quat[q], &r.ref_root_ang_vel[v])).norm();
   }
   s.final_xy_error = FinalRootErrorXy(r);
+  // Joint accelerations at frames 1..T_i - 1 (both neighbours recorded).
+  if (r.control_dt_s > 0 && r.num_joints > 0) {
+    const double inv_dt2 = 1.0 / (r.control_dt_s * r.control_dt_s);
+    auto accumulate = [&](const std::vector<double>& q, double* sum, long long* terms) {
+      if (q.empty()) return;
+      const size_t nj = static_cast<size_t>(r.num_joints);
+      for (int t = 1; t < s.frames; ++t) {
+        const double* prev = &q[(t - 1) * nj];
+        const double* now = &q[t * nj];
+        const double* next = &q[(t + 1) * nj];
+        for (size_t l = 0; l < nj; ++l) *sum += std::abs(next[l] - 2.0 * now[l] + prev[l]) * inv_dt2;
+        *terms += static_cast<long long>(nj);
+      }
+    };
+    accumulate(r.joint_pos, &s.joint_acc_sum, &s.joint_acc_terms);
+    accumulate(r.ref_joint_pos, &s.ref_joint_acc_sum, &s.ref_joint_acc_terms);
+  }
   return s;
 }
 
 EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
   EvalMetrics m;
-  double keypoint = 0, local_keypoint = 0, lin = 0, ang = 0, xy = 0;
-  long long keypoint_terms = 0;
+  double keypoint = 0, local_keypoint = 0, lin = 0, ang = 0, xy = 0, acc = 0, ref_acc = 0;
+  long long keypoint_terms = 0, acc_terms = 0, ref_acc_terms = 0;
   for (const RolloutTrace& r : rollouts) {
     const RolloutSums s = SumRollout(r);
     ++m.rollouts;
@@ -128,6 +152,10 @@ EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
     lin += s.lin_vel_error_sum;
     ang += s.ang_vel_error_sum;
     xy += s.final_xy_error;
+    acc += s.joint_acc_sum;
+    acc_terms += s.joint_acc_terms;
+    ref_acc += s.ref_joint_acc_sum;
+    ref_acc_terms += s.ref_joint_acc_terms;
   }
   if (m.rollouts == 0) return m;
   m.success = static_cast<double>(m.successes) / m.rollouts;
@@ -140,6 +168,8 @@ EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
     m.root_lin_vel_error_mps = lin / m.frames;
     m.root_ang_vel_error_radps = ang / m.frames;
   }
+  if (acc_terms > 0) m.joint_acc_radps2 = acc / acc_terms;
+  if (ref_acc_terms > 0) m.ref_joint_acc_radps2 = ref_acc / ref_acc_terms;
   return m;
 }
 

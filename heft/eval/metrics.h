@@ -38,6 +38,15 @@
 //   R the root orientation, v and w the world-frame root linear and angular
 //   velocities; the robot's in its own body frame, the reference's in the
 //   reference's. Frame-weighted over the same frames as MPJPE.
+//
+// - Joint acceleration, heft's smoothness figure (not in the paper): the
+//   mean |q''| over joints and frames, q'' the second difference of the
+//   recorded joint positions over the control period,
+//     a_itl = |q_i(t+1)l - 2 q_itl + q_i(t-1)l| / dt^2,  t = 1..T_i - 1,
+//   frame-weighted over every rollout, beside the same of the clean
+//   reference's joints at those frames. A policy that chatters (a deterministic
+//   policy switching its action from one step to the next) shows here long
+//   before it falls: the reference's slow walks are near 3 rad/s^2.
 #pragma once
 
 #include <string>
@@ -67,6 +76,11 @@ struct RolloutTrace {
   int start_frame = 0;
   int num_joints = 0;
   std::vector<double> joint_pos, wrist_force;
+  // The clean reference's joint positions at the same frames (empty or
+  // [T_i + 1][num_joints]) and the control period (s; 0 = unknown): the
+  // joint-acceleration metric needs them.
+  std::vector<double> ref_joint_pos;
+  double control_dt_s = 0;
 
   // T_i: recorded frames after frame 0.
   int evaluated_frames() const { return root_pos.empty() ? 0 : static_cast<int>(root_pos.size() / 3) - 1; }
@@ -76,8 +90,8 @@ struct RolloutTrace {
                 const double* ref_root_quat, const double* ref_root_lin_vel, const double* ref_root_ang_vel,
                 const double* ref_keypoint_pos);
   // Appends one frame's playback arrays (joint_pos: num_joints values,
-  // wrist_force: 6).
-  void AddPlayback(const double* joint_pos, const double* wrist_force);
+  // wrist_force: 6) and, if given, the reference's joint positions.
+  void AddPlayback(const double* joint_pos, const double* wrist_force, const double* ref_joint_pos = nullptr);
   // Throws heft::Error naming the motion and array if the arrays disagree
   // in frame count or size (playback arrays: empty or every frame), or
   // frame 0 is missing.
@@ -92,6 +106,10 @@ struct RolloutSums {
   double lin_vel_error_sum = 0;  // sum_t ||R^T v - R^^T v^||
   double ang_vel_error_sum = 0;  // sum_t ||R^T w - R^^T w^||
   double final_xy_error = 0;     // e_XY^i
+  // sum_t sum_l |q''| of the robot and of the reference, over
+  // joint_acc_terms (t, l) pairs; 0 terms without joint positions or dt.
+  double joint_acc_sum = 0, ref_joint_acc_sum = 0;
+  long long joint_acc_terms = 0, ref_joint_acc_terms = 0;
 };
 RolloutSums SumRollout(const RolloutTrace& rollout);
 
@@ -112,6 +130,11 @@ struct EvalMetrics {
   double root_lin_vel_error_mps = 0;
   double root_ang_vel_error_radps = 0;
   long long frames = 0;        // sum_i T_i
+  // Mean |q''| (rad/s^2) of the robot's joints and of the clean reference's
+  // at the same frames; -1 where not measured (rollouts without joint
+  // positions or control period, or rows of an older eval.csv).
+  double joint_acc_radps2 = -1;
+  double ref_joint_acc_radps2 = -1;
 };
 // Every rollout is validated first (heft::Error on a malformed one). An
 // empty set gives all zeros.

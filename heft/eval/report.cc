@@ -18,7 +18,15 @@ namespace {
 
 constexpr const char* kCsvHeader =
     "policy,robot,split,load_kg,rollouts,successes,success,final_xy_error_m,mpjpe_m,root_lin_vel_error_mps,"
+    "root_ang_vel_error_radps,frames,mpjpe_local_m,joint_acc_radps2,ref_joint_acc_radps2";
+// An eval.csv written before the joint-acceleration columns (still read:
+// those two metrics are then -1, not measured).
+constexpr const char* kCsvHeaderWithoutJointAcc =
+    "policy,robot,split,load_kg,rollouts,successes,success,final_xy_error_m,mpjpe_m,root_lin_vel_error_mps,"
     "root_ang_vel_error_radps,frames,mpjpe_local_m";
+
+// A joint acceleration for a table: "—" where not measured.
+std::string JointAcc(double v) { return v < 0 ? std::string("—") : fmt::format("{:.1f}", v); }
 
 void CheckLabel(const std::string& s, const char* what) {
   if (s.find_first_of(",\"\n\r") != std::string::npos) {
@@ -65,9 +73,10 @@ std::string SweepCsv(const std::vector<SweepRow>& rows) {
     CheckLabel(r.robot, "robot");
     CheckLabel(r.split, "split");
     const EvalMetrics& m = r.metrics;
-    out += fmt::format("{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{:.6f}\n", r.policy, r.robot,
-                       r.split, r.load_kg, m.rollouts, m.successes, m.success, m.final_xy_error_m, m.mpjpe_m,
-                       m.root_lin_vel_error_mps, m.root_ang_vel_error_radps, m.frames, m.mpjpe_local_m);
+    out += fmt::format("{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{:.6f},{:.6f},{:.6f}\n", r.policy,
+                       r.robot, r.split, r.load_kg, m.rollouts, m.successes, m.success, m.final_xy_error_m,
+                       m.mpjpe_m, m.root_lin_vel_error_mps, m.root_ang_vel_error_radps, m.frames, m.mpjpe_local_m,
+                       m.joint_acc_radps2, m.ref_joint_acc_radps2);
   }
   return out;
 }
@@ -75,16 +84,17 @@ std::string SweepCsv(const std::vector<SweepRow>& rows) {
 std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& source) {
   std::istringstream in(text);
   std::string line;
-  if (!std::getline(in, line) || line != kCsvHeader) {
+  if (!std::getline(in, line) || (line != kCsvHeader && line != kCsvHeaderWithoutJointAcc)) {
     ThrowError("{}: line 1: expected the eval.csv header '{}'", source, kCsvHeader);
   }
+  const size_t fields = line == kCsvHeader ? 15 : 13;
   std::vector<SweepRow> rows;
   int number = 1;
   while (std::getline(in, line)) {
     ++number;
     if (line.empty()) continue;
     const auto f = eval_csv::SplitFields(line);
-    if (f.size() != 13) ThrowError("{}: line {}: {} fields: expected 13", source, number, f.size());
+    if (f.size() != fields) ThrowError("{}: line {}: {} fields: expected {}", source, number, f.size(), fields);
     auto num = [&](int i) { return eval_csv::Number(f, i, source, number); };
     SweepRow r{f[0], f[1], f[2], num(3), {}};
     r.metrics.rollouts = static_cast<int>(num(4));
@@ -96,6 +106,16 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
     r.metrics.root_ang_vel_error_radps = num(10);
     r.metrics.frames = static_cast<long long>(num(11));
     r.metrics.mpjpe_local_m = num(12);
+    if (fields == 15) {
+      r.metrics.joint_acc_radps2 = num(13);
+      r.metrics.ref_joint_acc_radps2 = num(14);
+      for (int i : {13, 14}) {
+        if (num(i) < 0 && num(i) != -1) {
+          ThrowError("{}: line {}: field {} '{}': expected a joint acceleration >= 0, or -1 (not measured)", source,
+                     number, i + 1, f[i]);
+        }
+      }
+    }
     rows.push_back(r);
   }
   return rows;
@@ -104,14 +124,16 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
 std::string RolloutsCsv(const std::vector<RolloutTrace>& rollouts) {
   std::string out =
       "motion,segment,repeat,load_kg,horizon,frames,completed,final_xy_error_m,mpjpe_m,root_lin_vel_error_mps,"
-      "root_ang_vel_error_radps\n";
+      "root_ang_vel_error_radps,joint_acc_radps2,ref_joint_acc_radps2\n";
   for (const auto& r : rollouts) {
     const RolloutSums s = SumRollout(r);
     const double frames = std::max(1, s.frames);
     const double terms = std::max(1, s.frames * r.num_keypoints);
-    out += fmt::format("{},{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f}\n", r.motion, r.segment, r.repeat, r.load_kg,
-                       r.horizon, s.frames, r.completed ? 1 : 0, s.final_xy_error, s.keypoint_error_sum / terms,
-                       s.lin_vel_error_sum / frames, s.ang_vel_error_sum / frames);
+    auto mean = [](double sum, long long n) { return n > 0 ? sum / static_cast<double>(n) : -1.0; };
+    out += fmt::format("{},{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", r.motion, r.segment, r.repeat,
+                       r.load_kg, r.horizon, s.frames, r.completed ? 1 : 0, s.final_xy_error,
+                       s.keypoint_error_sum / terms, s.lin_vel_error_sum / frames, s.ang_vel_error_sum / frames,
+                       mean(s.joint_acc_sum, s.joint_acc_terms), mean(s.ref_joint_acc_sum, s.ref_joint_acc_terms));
   }
   return out;
 }
@@ -171,16 +193,18 @@ std::string PaperTableMarkdown(const std::vector<SweepRow>& rows, double load_kg
 std::string AllMetricsMarkdown(const std::vector<SweepRow>& rows) {
   std::string out =
       "| Policy | Split | Load (kg) | Rollouts | Success | e_XY (m) | MPJPE (m) | MPJPE root-relative (m) | "
-      "Root Vel Error (m/s) | Root Angvel Error (rad/s) | Frames |\n"
-      "|:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+      "Root Vel Error (m/s) | Root Angvel Error (rad/s) | Joint acc (rad/s²) | Reference joint acc (rad/s²) | "
+      "Frames |\n"
+      "|:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const std::string& p : Policies(rows)) {
     for (const auto& r : rows) {
       if (r.policy != p) continue;
       const EvalMetrics& m = r.metrics;
-      out += fmt::format("| {} | {} | {} | {} | {:.2f} ({}/{}) | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {} |\n",
-                         r.policy, r.split, svg::Num(r.load_kg), m.rollouts, m.success, m.successes, m.rollouts,
-                         m.final_xy_error_m, m.mpjpe_m, m.mpjpe_local_m, m.root_lin_vel_error_mps,
-                         m.root_ang_vel_error_radps, m.frames);
+      out += fmt::format(
+          "| {} | {} | {} | {} | {:.2f} ({}/{}) | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {:.3f} | {} | {} | {} |\n",
+          r.policy, r.split, svg::Num(r.load_kg), m.rollouts, m.success, m.successes, m.rollouts, m.final_xy_error_m,
+          m.mpjpe_m, m.mpjpe_local_m, m.root_lin_vel_error_mps, m.root_ang_vel_error_radps,
+          JointAcc(m.joint_acc_radps2), JointAcc(m.ref_joint_acc_radps2), m.frames);
     }
   }
   return out;
@@ -204,7 +228,8 @@ std::string ReportMarkdown(const std::vector<SweepRow>& rows) {
     out += PaperTableMarkdown(rows, *std::min_element(shared.begin(), shared.end())) + "\n";
   }
   out += "## All metrics\n\nSuccess is segment-weighted; e_XY is the mean over rollouts; MPJPE and the root "
-         "velocity errors are frame-weighted over completed and evaluated frames (heft/eval/metrics.h).\n\n";
+         "velocity errors are frame-weighted over completed and evaluated frames; joint acc is the mean |q''| of the "
+         "joints (a policy that chatters shows here), beside the clean reference's (heft/eval/metrics.h).\n\n";
   out += AllMetricsMarkdown(rows);
   return out;
 }

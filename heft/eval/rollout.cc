@@ -91,7 +91,7 @@ std::vector<RolloutTrace> RunRollouts(const config::EnvConfig& training, std::sh
     // Playback (heft view): joints and the payload force on each wrist.
     double force[6];
     for (int side = 0; side < 2; ++side) std::copy_n(e.applied_force(side), 3, force + 3 * side);
-    r->AddPlayback(s.joint_pos.data(), force);
+    r->AddPlayback(s.joint_pos.data(), force, ref.joint_pos);
   };
 
   for (int first = 0; first < jobs; first += batch) {
@@ -112,6 +112,7 @@ std::vector<RolloutTrace> RunRollouts(const config::EnvConfig& training, std::sh
       r.num_keypoints = nk;
       r.start_frame = seg.start_frame;
       r.num_joints = robot->num_joints();
+      r.control_dt_s = c.control_dt();
       record(i, &r);  // frame 0: the reset state
     }
     int remaining = n;

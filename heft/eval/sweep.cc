@@ -112,10 +112,11 @@ SweepResult RunPayloadSweep(const config::EnvConfig& training, std::shared_ptr<c
     std::vector<RolloutTrace> rollouts = RunRollouts(training, robot, motions, policy, o);
     SweepRow row{policy_label, robot->name(), split_name, load, ComputeMetrics(rollouts)};
     log->info("{} on {} at {} kg: success {:.3f} ({}/{}), e_xy {:.3f} m, MPJPE {:.4f} m (root-relative {:.4f} m), "
-              "e_v {:.3f} m/s, e_w {:.3f} rad/s over {} frames",
+              "e_v {:.3f} m/s, e_w {:.3f} rad/s, joint acc {:.1f} rad/s^2 (reference {:.1f}) over {} frames",
               policy_label, split_name, load, row.metrics.success, row.metrics.successes, row.metrics.rollouts,
               row.metrics.final_xy_error_m, row.metrics.mpjpe_m, row.metrics.mpjpe_local_m,
-              row.metrics.root_lin_vel_error_mps, row.metrics.root_ang_vel_error_radps, row.metrics.frames);
+              row.metrics.root_lin_vel_error_mps, row.metrics.root_ang_vel_error_radps, row.metrics.joint_acc_radps2,
+              row.metrics.ref_joint_acc_radps2, row.metrics.frames);
     out.rows.push_back(row);
     if (keep_rollouts) {
       out.rollouts.insert(out.rollouts.end(), std::make_move_iterator(rollouts.begin()),

@@ -165,6 +165,55 @@ TEST(RolloutTrace, PlaybackArraysAreOptionalButCoverEveryFrameWhenPresent) {
   EXPECT_NO_THROW(r.Validate());
 }
 
+// Joint acceleration: joint 0 follows q = 0.5 a t^2 (|q''| = a = 3 rad/s^2
+// at every interior frame), joint 1 alternates +-0.01 rad each 0.02 s step
+// (chatter: |q''| = 4 * 0.01 / 0.02^2 = 100 rad/s^2); the reference holds
+// still. Frames 1..T-1 only (both neighbours recorded); without a control
+// period or joint positions the metric is not measured (-1).
+TEST(Metrics, JointAccelerationIsTheMeanSecondDifferenceOverInteriorFrames) {
+  RolloutTrace r = Completed();  // 3 frames: one interior frame (t = 1)
+  r.num_joints = 2;
+  r.control_dt_s = 0.02;
+  const double f[6] = {0, 0, 0, 0, 0, 0}, still[2] = {0.5, 0.5};
+  for (int t = 0; t < 3; ++t) {
+    const double dt = 0.02 * t;
+    const double q[2] = {0.5 * 3.0 * dt * dt, t % 2 == 0 ? 0.01 : -0.01};
+    r.AddPlayback(q, f, still);
+  }
+  const RolloutSums s = SumRollout(r);
+  EXPECT_EQ(s.joint_acc_terms, 2);
+  EXPECT_NEAR(s.joint_acc_sum, 3.0 + 100.0, 1e-9);
+  EXPECT_EQ(s.ref_joint_acc_sum, 0.0);
+  EXPECT_EQ(s.ref_joint_acc_terms, 2);
+  const EvalMetrics m = ComputeMetrics({r});
+  EXPECT_NEAR(m.joint_acc_radps2, 51.5, 1e-9);
+  EXPECT_EQ(m.ref_joint_acc_radps2, 0.0);
+
+  // A rollout with one evaluated frame has no interior frame: it adds no
+  // terms, and the mean is the other rollout's.
+  RolloutTrace one = Terminated();
+  one.num_joints = 2;
+  one.control_dt_s = 0.02;
+  for (int t = 0; t < 2; ++t) one.AddPlayback(still, f, still);
+  EXPECT_NEAR(ComputeMetrics({r, one}).joint_acc_radps2, 51.5, 1e-9);
+
+  RolloutTrace no_dt = r;
+  no_dt.control_dt_s = 0;
+  EXPECT_EQ(ComputeMetrics({no_dt}).joint_acc_radps2, -1.0);
+  EXPECT_EQ(ComputeMetrics({Completed()}).joint_acc_radps2, -1.0);
+  RolloutTrace bad_dt = r;
+  bad_dt.control_dt_s = -0.02;
+  EXPECT_THROW(SumRollout(bad_dt), Error);
+  RolloutTrace short_ref = r;
+  short_ref.ref_joint_pos.pop_back();
+  try {
+    SumRollout(short_ref);
+    ADD_FAILURE() << "a short ref_joint_pos was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("ref_joint_pos"), std::string::npos) << e.what();
+  }
+}
+
 // Root-relative MPJPE: the robot is 2 m away and turned 90 degrees, its
 // keypoints placed exactly as the reference's relative to its own root:
 // world MPJPE is large, the root-relative one is 0. Then one keypoint is

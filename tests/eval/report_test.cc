@@ -159,7 +159,26 @@ TEST(PayloadSweep, ASmallSweepWritesTheCsvTableAndPlot) {
   EXPECT_EQ(back[1].metrics.successes, r.rows[1].metrics.successes);
   EXPECT_NEAR(back[1].metrics.mpjpe_m, r.rows[1].metrics.mpjpe_m, 1e-6);
   EXPECT_EQ(back[1].metrics.frames, r.rows[1].metrics.frames);
+  // Joint accelerations are measured (the rollouts carry joints and the
+  // control period) and survive the round trip.
+  EXPECT_GT(r.rows[1].metrics.joint_acc_radps2, 0.0);
+  EXPECT_GE(r.rows[1].metrics.ref_joint_acc_radps2, 0.0);
+  EXPECT_NEAR(back[1].metrics.joint_acc_radps2, r.rows[1].metrics.joint_acc_radps2, 1e-5);
+  EXPECT_NEAR(back[1].metrics.ref_joint_acc_radps2, r.rows[1].metrics.ref_joint_acc_radps2, 1e-5);
   EXPECT_TRUE(Contains(ErrorOf([&] { ParseSweepCsv("x\n", "bad.csv"); }), "bad.csv: line 1"));
+  // An eval.csv from before the joint-acceleration columns still reads, the
+  // two metrics not measured; a negative acceleration other than -1 is an
+  // error naming the field.
+  const std::string header = csv.substr(0, csv.find('\n'));
+  const std::string old_header = header.substr(0, header.find(",joint_acc_radps2"));
+  const auto old = ParseSweepCsv(old_header + "\nhold,g1,builtin,0,2,2,1,0.1,0.2,0.3,0.4,100,0.05\n", "old.csv");
+  ASSERT_EQ(old.size(), 1u);
+  EXPECT_EQ(old[0].metrics.joint_acc_radps2, -1.0);
+  EXPECT_NEAR(old[0].metrics.mpjpe_local_m, 0.05, 1e-12);
+  EXPECT_TRUE(Contains(ErrorOf([&] {
+                         ParseSweepCsv(header + "\nhold,g1,builtin,0,2,2,1,0.1,0.2,0.3,0.4,100,0.05,-3,2\n", "neg.csv");
+                       }),
+                       "neg.csv: line 2: field 14 '-3'"));
   EXPECT_EQ(Count(RolloutsCsv(r.rollouts), "\n"), 5);
 
   // Table: the paper's layout at 0 kg, then every load.
@@ -168,6 +187,7 @@ TEST(PayloadSweep, ASmallSweepWritesTheCsvTableAndPlot) {
       << md;
   EXPECT_TRUE(Contains(md, "**0 kg evaluation on builtin**")) << md;
   EXPECT_TRUE(Contains(md, "| hold | builtin | 20 |")) << md;
+  EXPECT_TRUE(Contains(md, "| Joint acc (rad/s²) | Reference joint acc (rad/s²) | Frames |")) << md;
 
   // Plot: four panels, one series of two points each.
   const std::string svg = PayloadSweepSvg(r.rows, "g1 payload sweep");
