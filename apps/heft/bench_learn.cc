@@ -196,6 +196,9 @@ int BenchLearn(const BenchLearnOptions& o) {
   // and thresholds (frames are the run's; time and CPU restart per sitting).
   const std::string curve_path = (fs::path(run) / "learning_curve.csv").string();
   double cpu_offset = 0, minutes_offset = 0;
+  // The joint-acceleration column (last): a curve written before it resumes
+  // without it.
+  bool acc_column = true;
   {
     std::ifstream in(curve_path);
     std::string line;
@@ -203,6 +206,7 @@ int BenchLearn(const BenchLearnOptions& o) {
     while (std::getline(in, line)) {
       if (!line.empty() && line[0] == 'f') {  // the header
         const bool masked_columns = line.find(",masked_success") != std::string::npos;
+        acc_column = line.find(",joint_acc_walk_radps2") != std::string::npos;
         if (masked_columns != masked_pass) {
           ThrowError("{}: header '{}': the curve was written {} --mask-privileged; resume it the same way", curve_path,
                      line, masked_columns ? "with" : "without");
@@ -255,7 +259,8 @@ int BenchLearn(const BenchLearnOptions& o) {
     } else {
       fs::create_directories(run);
       std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m"
-                                << (masked_pass ? ",masked_success,masked_exy_m,masked_mpjpe_local_m" : "") << "\n";
+                                << (masked_pass ? ",masked_success,masked_exy_m,masked_mpjpe_local_m" : "")
+                                << ",joint_acc_walk_radps2\n";
       std::ofstream(mask_path) << masked_names << "\n";
     }
   }
@@ -263,8 +268,8 @@ int BenchLearn(const BenchLearnOptions& o) {
   const double env_fps = MeasureEnvFps(tc.env_config(), robot, motions, o.env_seconds);
   std::printf("env alone (%d envs, %d threads, zero actions): %.0f frames/s\n", tc.env_config().num_envs(),
               tc.env_config().num_threads(), env_fps);
-  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s", "minutes", "frames", "cpu_s", "frames/s", "survival",
-              "success", "exy_m", "mpjpe_loc_m", "mpjpe_m");
+  std::printf("%8s %12s %10s %10s %10s %9s %9s %11s %11s %9s", "minutes", "frames", "cpu_s", "frames/s", "survival",
+              "success", "exy_m", "mpjpe_loc_m", "mpjpe_m", "jacc");
   if (masked_pass) std::printf("   masked %s: %9s %9s %11s", masked_names.c_str(), "success", "exy_m", "mpjpe_loc_m");
   std::printf("\n");
   const double cpu_start = CpuSeconds();
@@ -322,9 +327,9 @@ int BenchLearn(const BenchLearnOptions& o) {
         t.cpu_s = train_cpu;
       }
     }
-    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f", train_minutes,
+    std::printf("%8.1f %12lld %10.0f %10.0f %9.1f%% %9.3f %9.3f %11.4f %11.4f %9.1f", train_minutes,
                 static_cast<long long>(r.frames), train_cpu, r.frames / std::max(1.0, 60.0 * train_minutes),
-                100.0 * s.success, w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m);
+                100.0 * s.success, w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m, w.joint_acc_radps2);
     if (masked_pass) {
       std::printf("   masked %s: %9.3f %9.3f %11.4f", masked_names.c_str(), m.success, m.final_xy_error_m,
                   m.mpjpe_local_m);
@@ -334,7 +339,7 @@ int BenchLearn(const BenchLearnOptions& o) {
         << fmt::format("{},{:.1f},{:.2f},{:.4f},{:.4f},{:.4f},{:.5f},{:.5f}", r.frames, train_cpu, train_minutes,
                        s.success, w.success, w.final_xy_error_m, w.mpjpe_local_m, w.mpjpe_m)
         << (masked_pass ? fmt::format(",{:.4f},{:.4f},{:.5f}", m.success, m.final_xy_error_m, m.mpjpe_local_m) : "")
-        << "\n";
+        << (acc_column ? fmt::format(",{:.2f}", w.joint_acc_radps2) : "") << "\n";
     std::fflush(stdout);
   };
   const TrainResult result = Train(tc, motions, evaluate);
@@ -360,11 +365,11 @@ int BenchLearn(const BenchLearnOptions& o) {
   };
   std::printf("robot=%s seed=%llu minutes=%.1f frames=%lld cpu_s=%.0f train_fps=%.0f env_fps=%.0f train_over_env=%.3f "
               "success_walk=%.3f mpjpe_local_walk_m=%.4f exy_walk_m=%.3f mpjpe_walk_m=%.4f survival_standing_%.0fkg=%.3f "
-              "%s %s%s\n",
+              "joint_acc_walk_radps2=%.1f ref_joint_acc_walk_radps2=%.1f %s %s%s\n",
               robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), minutes,
               static_cast<long long>(result.frames), train_cpu, train_fps, env_fps, train_fps / env_fps,
               last_walk.success, last_walk.mpjpe_local_m, last_walk.final_xy_error_m, last_walk.mpjpe_m, o.payload_kg,
-              last_survival, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str(),
+              last_survival, last_walk.joint_acc_radps2, last_walk.ref_joint_acc_radps2, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str(),
               masked_pass ? fmt::format(" masked={} success_walk_masked={:.3f} exy_walk_masked_m={:.3f} "
                                         "mpjpe_local_walk_masked_m={:.4f}",
                                         masked_names, last_masked.success, last_masked.final_xy_error_m,
