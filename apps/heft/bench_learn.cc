@@ -173,7 +173,7 @@ int BenchLearn(const BenchLearnOptions& o) {
 
   std::printf("bench learn: %s teacher (%s), seed %llu, on standing + %d slow walks + %d slow turns for %s; every "
               "%s: survival on standing with %.0f kg, and on %zu held-out slow walks and turns: success, "
-              "e_XY, root-relative and world MPJPE\n",
+              "e_XY, root-relative and world MPJPE, joint acceleration\n",
               robot->name().c_str(), config_path.c_str(), static_cast<unsigned long long>(tc.seed()), o.walks,
               o.walks / 2,
               o.max_frames > 0 ? fmt::format("{} frames", o.max_frames).c_str()
@@ -258,6 +258,7 @@ int BenchLearn(const BenchLearnOptions& o) {
       }
     } else {
       fs::create_directories(run);
+      acc_column = true;  // a fresh header (also over a header-only file of an older run)
       std::ofstream(curve_path) << "frames,train_cpu_s,train_minutes,survival,success,exy_m,mpjpe_local_m,mpjpe_m"
                                 << (masked_pass ? ",masked_success,masked_exy_m,masked_mpjpe_local_m" : "")
                                 << ",joint_acc_walk_radps2\n";

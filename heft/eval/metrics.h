@@ -137,7 +137,7 @@ struct EvalMetrics {
   double ref_joint_acc_radps2 = -1;
 };
 // Every rollout is validated first (heft::Error on a malformed one). An
-// empty set gives all zeros.
+// empty set gives all zeros (the joint accelerations -1: not measured).
 EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts);
 
 }  // namespace heft

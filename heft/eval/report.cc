@@ -85,7 +85,8 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
   std::istringstream in(text);
   std::string line;
   if (!std::getline(in, line) || (line != kCsvHeader && line != kCsvHeaderWithoutJointAcc)) {
-    ThrowError("{}: line 1: expected the eval.csv header '{}'", source, kCsvHeader);
+    ThrowError("{}: line 1: expected the eval.csv header '{}' (or, from before the joint-acceleration columns, "
+               "'{}')", source, kCsvHeader, kCsvHeaderWithoutJointAcc);
   }
   const size_t fields = line == kCsvHeader ? 15 : 13;
   std::vector<SweepRow> rows;
@@ -111,8 +112,8 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
       r.metrics.ref_joint_acc_radps2 = num(14);
       for (int i : {13, 14}) {
         if (num(i) < 0 && num(i) != -1) {
-          ThrowError("{}: line {}: field {} '{}': expected a joint acceleration >= 0, or -1 (not measured)", source,
-                     number, i + 1, f[i]);
+          ThrowError("{}: line {}: field {} ({}) '{}': expected a joint acceleration >= 0, or -1 (not measured)",
+                     source, number, i + 1, i == 13 ? "joint_acc_radps2" : "ref_joint_acc_radps2", f[i]);
         }
       }
     }

@@ -1,5 +1,8 @@
 // `heft eval`'s outputs, written by hand (no plotting library):
-//   eval.csv      one row per (policy, split, load): the SweepRow metrics;
+//   eval.csv      one row per (policy, split, load): the SweepRow metrics
+//                 (the paper's, root-relative MPJPE, and the joint
+//                 acceleration beside the reference's; an eval.csv written
+//                 before those two columns still reads);
 //   rollouts.csv  one row per rollout: horizon, frames, completed, e_XY and
 //                 its own frame means (for finding the clips that fail);
 //   table.md      the paper's Table "No-payload evaluation on D_dynamic"

@@ -128,6 +128,8 @@ TEST(ComputeMetrics, AnEmptySetIsAllZeros) {
   EXPECT_EQ(m.rollouts, 0);
   EXPECT_EQ(m.success, 0.0);
   EXPECT_EQ(m.mpjpe_m, 0.0);
+  EXPECT_EQ(m.joint_acc_radps2, -1.0);  // not measured
+  EXPECT_EQ(m.ref_joint_acc_radps2, -1.0);
 }
 
 TEST(RolloutTrace, MalformedRolloutsAreRejectedWithTheArrayNamed) {
@@ -196,6 +198,21 @@ TEST(Metrics, JointAccelerationIsTheMeanSecondDifferenceOverInteriorFrames) {
   one.control_dt_s = 0.02;
   for (int t = 0; t < 2; ++t) one.AddPlayback(still, f, still);
   EXPECT_NEAR(ComputeMetrics({r, one}).joint_acc_radps2, 51.5, 1e-9);
+
+  // Frame weighting: a rollout with two interior frames, its joints still
+  // (|q''| = 0), beside r's one interior frame: (103 + 0) / (2 + 4) terms.
+  std::vector<Frame> still_frames(4);
+  for (Frame& fr : still_frames) {
+    fr = Frame{};
+    fr.q[0] = 1;  // identity orientations
+    fr.rq[0] = 1;
+  }
+  RolloutTrace longer = Make("longer", 3, true, still_frames);
+  longer.num_joints = 2;
+  longer.control_dt_s = 0.02;
+  for (int t = 0; t < 4; ++t) longer.AddPlayback(still, f, still);
+  EXPECT_EQ(SumRollout(longer).joint_acc_terms, 4);
+  EXPECT_NEAR(ComputeMetrics({r, longer}).joint_acc_radps2, 103.0 / 6.0, 1e-9);
 
   RolloutTrace no_dt = r;
   no_dt.control_dt_s = 0;

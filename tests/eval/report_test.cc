@@ -162,7 +162,9 @@ TEST(PayloadSweep, ASmallSweepWritesTheCsvTableAndPlot) {
   // Joint accelerations are measured (the rollouts carry joints and the
   // control period) and survive the round trip.
   EXPECT_GT(r.rows[1].metrics.joint_acc_radps2, 0.0);
-  EXPECT_GE(r.rows[1].metrics.ref_joint_acc_radps2, 0.0);
+  // The squat-sway clip's reference moves its joints: the reference's
+  // acceleration is measured from frames that advance.
+  EXPECT_GT(r.rows[1].metrics.ref_joint_acc_radps2, 0.0);
   EXPECT_NEAR(back[1].metrics.joint_acc_radps2, r.rows[1].metrics.joint_acc_radps2, 1e-5);
   EXPECT_NEAR(back[1].metrics.ref_joint_acc_radps2, r.rows[1].metrics.ref_joint_acc_radps2, 1e-5);
   EXPECT_TRUE(Contains(ErrorOf([&] { ParseSweepCsv("x\n", "bad.csv"); }), "bad.csv: line 1"));
@@ -178,7 +180,7 @@ TEST(PayloadSweep, ASmallSweepWritesTheCsvTableAndPlot) {
   EXPECT_TRUE(Contains(ErrorOf([&] {
                          ParseSweepCsv(header + "\nhold,g1,builtin,0,2,2,1,0.1,0.2,0.3,0.4,100,0.05,-3,2\n", "neg.csv");
                        }),
-                       "neg.csv: line 2: field 14 '-3'"));
+                       "neg.csv: line 2: field 14 (joint_acc_radps2) '-3'"));
   EXPECT_EQ(Count(RolloutsCsv(r.rollouts), "\n"), 5);
 
   // Table: the paper's layout at 0 kg, then every load.

@@ -165,6 +165,24 @@ TEST(TrainConfig, TheCpuTeachersCompactObservationLeavesTheStudentLayoutAlone) {
   EXPECT_EQ(cpu.env_config().action().offset(), config::ActionConfig::RAW_REFERENCE);
 }
 
+// The action-rate regularizer: the paper's 0.02 in every G1 paper config,
+// the CPU deviation's 0.3 in the CPU teacher, adapter and student, and 0.02
+// again in the reference run's configs, whose trained stages used it.
+TEST(TrainConfig, TheActionRateWeightIsThePapersWhereItMustBe) {
+  for (const char* phase : {"teacher", "adapter", "student"}) {
+    SCOPED_TRACE(phase);
+    const auto paper = LoadTrainConfig(SourcePath(std::string("configs/train/g1_") + phase + "_paper.textproto"));
+    EXPECT_DOUBLE_EQ(paper.env_config().reward().action_rate_regularizer().weight(), 0.02);
+    const auto cpu = LoadTrainConfig(SourcePath(std::string("configs/train/g1_") + phase + ".textproto"));
+    EXPECT_DOUBLE_EQ(cpu.env_config().reward().action_rate_regularizer().weight(), 0.3);
+  }
+  for (const char* stage : {"expert", "teacher", "adapter", "student"}) {
+    SCOPED_TRACE(stage);
+    const auto c = LoadTrainConfig(SourcePath(std::string("configs/train/g1_reference_") + stage + ".textproto"));
+    EXPECT_DOUBLE_EQ(c.env_config().reward().action_rate_regularizer().weight(), 0.02);
+  }
+}
+
 // A checkpoint chains teacher -> adapter -> student only under one env
 // layout and action mapping: every CPU config of a robot (the RMA phases and
 // the ablations) builds the same layouts and action config as its teacher.
