@@ -370,7 +370,8 @@ int BenchLearn(const BenchLearnOptions& o) {
               robot->name().c_str(), static_cast<unsigned long long>(tc.seed()), minutes,
               static_cast<long long>(result.frames), train_cpu, train_fps, env_fps, train_fps / env_fps,
               last_walk.success, last_walk.mpjpe_local_m, last_walk.final_xy_error_m, last_walk.mpjpe_m, o.payload_kg,
-              last_survival, last_walk.joint_acc_radps2, last_walk.ref_joint_acc_radps2, threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str(),
+              last_survival, last_walk.joint_acc_radps2, last_walk.ref_joint_acc_radps2,
+              threshold_text(thresholds[0]).c_str(), threshold_text(thresholds[1]).c_str(),
               masked_pass ? fmt::format(" masked={} success_walk_masked={:.3f} exy_walk_masked_m={:.3f} "
                                         "mpjpe_local_walk_masked_m={:.4f}",
                                         masked_names, last_masked.success, last_masked.final_xy_error_m,
