@@ -131,8 +131,8 @@ std::string RolloutsCsv(const std::vector<RolloutTrace>& rollouts) {
     const double frames = std::max(1, s.frames);
     const double terms = std::max(1, s.frames * r.num_keypoints);
     auto mean = [](double sum, long long n) { return n > 0 ? sum / static_cast<double>(n) : -1.0; };
-    out += fmt::format("{},{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", r.motion, r.segment, r.repeat,
-                       r.load_kg, r.horizon, s.frames, r.completed ? 1 : 0, s.final_xy_error,
+    out += fmt::format("{},{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", r.motion, r.segment,
+                       r.repeat, r.load_kg, r.horizon, s.frames, r.completed ? 1 : 0, s.final_xy_error,
                        s.keypoint_error_sum / terms, s.lin_vel_error_sum / frames, s.ang_vel_error_sum / frames,
                        mean(s.joint_acc_sum, s.joint_acc_terms), mean(s.ref_joint_acc_sum, s.ref_joint_acc_terms));
   }

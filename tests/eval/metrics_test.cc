@@ -123,7 +123,7 @@ TEST(ComputeMetrics, ARolloutThatTerminatesOnItsFirstStepCountsOnlyForSuccess) {
   EXPECT_NEAR(m.final_xy_error_m, 0.25, 1e-12);
 }
 
-TEST(ComputeMetrics, AnEmptySetIsAllZeros) {
+TEST(ComputeMetrics, AnEmptySetIsAllZerosWithTheJointAccelerationsNotMeasured) {
   const EvalMetrics m = ComputeMetrics({});
   EXPECT_EQ(m.rollouts, 0);
   EXPECT_EQ(m.success, 0.0);

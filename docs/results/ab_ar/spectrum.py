@@ -8,7 +8,8 @@ Reads RUN/recorded_rollouts.csv (50 Hz control frames) and prints, averaged
 over the rollouts of 60 frames or more: the root's mean body-frame angular
 speed (from the recorded quaternions), the share of the root angular
 velocity's power above 5 Hz, the share of the joint velocities' power above
-5 Hz, and the mean |q''|. The reference's own joints (heft motion export
+5 Hz, and the mean |q''| (a mean of per-rollout means over the rollouts of
+60 frames or more: not heft eval's frame-weighted joint_acc_radps2). The reference's own joints (heft motion export
 LIB --clip NAME --out clip.npz) put 1.3% of their joint-velocity power
 above 5 Hz on the slow walks of seed 1005.
 """
