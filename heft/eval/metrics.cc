@@ -137,6 +137,8 @@ RolloutSums SumRollout(const RolloutTrace& r) {
   return s;
 }
 
+double MeanJointAcc(double sum, long long terms) { return terms > 0 ? sum / static_cast<double>(terms) : -1.0; }
+
 EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
   EvalMetrics m;
   double keypoint = 0, local_keypoint = 0, lin = 0, ang = 0, xy = 0, acc = 0, ref_acc = 0;
@@ -168,8 +170,8 @@ EvalMetrics ComputeMetrics(const std::vector<RolloutTrace>& rollouts) {
     m.root_lin_vel_error_mps = lin / m.frames;
     m.root_ang_vel_error_radps = ang / m.frames;
   }
-  if (acc_terms > 0) m.joint_acc_radps2 = acc / acc_terms;
-  if (ref_acc_terms > 0) m.ref_joint_acc_radps2 = ref_acc / ref_acc_terms;
+  m.joint_acc_radps2 = MeanJointAcc(acc, acc_terms);
+  m.ref_joint_acc_radps2 = MeanJointAcc(ref_acc, ref_acc_terms);
   return m;
 }
 

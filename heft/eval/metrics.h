@@ -113,6 +113,10 @@ struct RolloutSums {
 };
 RolloutSums SumRollout(const RolloutTrace& rollout);
 
+// A joint-acceleration sum over its terms: the mean, or -1 (not measured)
+// with no terms.
+double MeanJointAcc(double sum, long long terms);
+
 // e_XY^i alone.
 double FinalRootErrorXy(const RolloutTrace& rollout);
 

@@ -16,14 +16,17 @@
 namespace heft {
 namespace {
 
-constexpr const char* kCsvHeader =
-    "policy,robot,split,load_kg,rollouts,successes,success,final_xy_error_m,mpjpe_m,root_lin_vel_error_mps,"
-    "root_ang_vel_error_radps,frames,mpjpe_local_m,joint_acc_radps2,ref_joint_acc_radps2";
 // An eval.csv written before the joint-acceleration columns (still read:
 // those two metrics are then -1, not measured).
 constexpr const char* kCsvHeaderWithoutJointAcc =
     "policy,robot,split,load_kg,rollouts,successes,success,final_xy_error_m,mpjpe_m,root_lin_vel_error_mps,"
     "root_ang_vel_error_radps,frames,mpjpe_local_m";
+// Today's: the same columns, then the robot's and the reference's joint
+// acceleration.
+const std::string& CsvHeader() {
+  static const std::string header = std::string(kCsvHeaderWithoutJointAcc) + ",joint_acc_radps2,ref_joint_acc_radps2";
+  return header;
+}
 
 // A joint acceleration for a table: "—" where not measured.
 std::string JointAcc(double v) { return v < 0 ? std::string("—") : fmt::format("{:.1f}", v); }
@@ -67,7 +70,7 @@ const std::vector<MetricColumn>& PaperColumns() {
 }  // namespace
 
 std::string SweepCsv(const std::vector<SweepRow>& rows) {
-  std::string out = std::string(kCsvHeader) + "\n";
+  std::string out = CsvHeader() + "\n";
   for (const auto& r : rows) {
     CheckLabel(r.policy, "policy");
     CheckLabel(r.robot, "robot");
@@ -84,11 +87,11 @@ std::string SweepCsv(const std::vector<SweepRow>& rows) {
 std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& source) {
   std::istringstream in(text);
   std::string line;
-  if (!std::getline(in, line) || (line != kCsvHeader && line != kCsvHeaderWithoutJointAcc)) {
+  if (!std::getline(in, line) || (line != CsvHeader() && line != kCsvHeaderWithoutJointAcc)) {
     ThrowError("{}: line 1: expected the eval.csv header '{}' (or, from before the joint-acceleration columns, "
-               "'{}')", source, kCsvHeader, kCsvHeaderWithoutJointAcc);
+               "'{}')", source, CsvHeader(), kCsvHeaderWithoutJointAcc);
   }
-  const size_t fields = line == kCsvHeader ? 15 : 13;
+  const size_t fields = line == CsvHeader() ? 15 : 13;
   std::vector<SweepRow> rows;
   int number = 1;
   while (std::getline(in, line)) {
@@ -108,13 +111,19 @@ std::vector<SweepRow> ParseSweepCsv(const std::string& text, const std::string& 
     r.metrics.frames = static_cast<long long>(num(11));
     r.metrics.mpjpe_local_m = num(12);
     if (fields == 15) {
-      r.metrics.joint_acc_radps2 = num(13);
-      r.metrics.ref_joint_acc_radps2 = num(14);
-      for (int i : {13, 14}) {
-        if (num(i) < 0 && num(i) != -1) {
+      const struct {
+        int index;
+        const char* column;
+        double* value;
+      } accelerations[] = {{13, "joint_acc_radps2", &r.metrics.joint_acc_radps2},
+                           {14, "ref_joint_acc_radps2", &r.metrics.ref_joint_acc_radps2}};
+      for (const auto& a : accelerations) {
+        const double v = num(a.index);
+        if (v < 0 && v != -1) {
           ThrowError("{}: line {}: field {} ({}) '{}': expected a joint acceleration >= 0, or -1 (not measured)",
-                     source, number, i + 1, i == 13 ? "joint_acc_radps2" : "ref_joint_acc_radps2", f[i]);
+                     source, number, a.index + 1, a.column, f[a.index]);
         }
+        *a.value = v;
       }
     }
     rows.push_back(r);
@@ -130,11 +139,11 @@ std::string RolloutsCsv(const std::vector<RolloutTrace>& rollouts) {
     const RolloutSums s = SumRollout(r);
     const double frames = std::max(1, s.frames);
     const double terms = std::max(1, s.frames * r.num_keypoints);
-    auto mean = [](double sum, long long n) { return n > 0 ? sum / static_cast<double>(n) : -1.0; };
     out += fmt::format("{},{},{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", r.motion, r.segment,
                        r.repeat, r.load_kg, r.horizon, s.frames, r.completed ? 1 : 0, s.final_xy_error,
                        s.keypoint_error_sum / terms, s.lin_vel_error_sum / frames, s.ang_vel_error_sum / frames,
-                       mean(s.joint_acc_sum, s.joint_acc_terms), mean(s.ref_joint_acc_sum, s.ref_joint_acc_terms));
+                       MeanJointAcc(s.joint_acc_sum, s.joint_acc_terms),
+                       MeanJointAcc(s.ref_joint_acc_sum, s.ref_joint_acc_terms));
   }
   return out;
 }
