@@ -165,6 +165,35 @@ TEST(TrainConfig, TheCpuTeachersCompactObservationLeavesTheStudentLayoutAlone) {
   EXPECT_EQ(cpu.env_config().action().offset(), config::ActionConfig::RAW_REFERENCE);
 }
 
+// The L7 CPU configs take G1's recipe (l7_tracking_cpu.textproto): the
+// compact teacher, residual actions, the horizontal termination and the
+// action-rate weight, with the deployed student's 1800 inputs (L7.md §6)
+// unchanged; the L7 paper configs keep the paper's mapping, terminations
+// and weight.
+TEST(TrainConfig, TheL7CpuConfigsTakeG1sRecipeAndLeaveTheStudentLayoutAlone) {
+  for (const char* phase : {"teacher", "adapter", "student"}) {
+    SCOPED_TRACE(phase);
+    const auto paper = LoadTrainConfig(SourcePath(std::string("configs/train/l7_") + phase + "_paper.textproto"));
+    const auto cpu = LoadTrainConfig(SourcePath(std::string("configs/train/l7_") + phase + ".textproto"));
+    const auto lp = BuildObsLayouts(paper.env_config(), 29, 13);
+    const auto lc = BuildObsLayouts(cpu.env_config(), 29, 13);
+    EXPECT_EQ(lc.student.Describe(), lp.student.Describe());
+    EXPECT_EQ(lc.student.dim(), 1800);
+    EXPECT_EQ(lc.teacher.Get("previous_actions").dim, 29);
+    EXPECT_EQ(lc.teacher.Get("joint_pos_history").dim, 29);
+    EXPECT_LT(lc.critic.dim(), lp.critic.dim() / 2);
+    EXPECT_EQ(paper.env_config().action().offset(), config::ActionConfig::DEFAULT_POSE);
+    EXPECT_EQ(paper.env_config().termination().root_xy_error_m(), 0.0);
+    EXPECT_DOUBLE_EQ(paper.env_config().reward().action_rate_regularizer().weight(), 0.02);
+    EXPECT_EQ(cpu.env_config().action().offset(), config::ActionConfig::RAW_REFERENCE);
+    EXPECT_EQ(cpu.env_config().termination().root_xy_error_m(), 0.5);
+    EXPECT_DOUBLE_EQ(cpu.env_config().reward().action_rate_regularizer().weight(), 0.3);
+    EXPECT_EQ(cpu.torch_threads(), 1);
+  }
+  EXPECT_FALSE(LoadTrainConfig(SourcePath("configs/train/l7_teacher.textproto")).ppo().clip_value_loss());
+  EXPECT_TRUE(LoadTrainConfig(SourcePath("configs/train/l7_teacher_paper.textproto")).ppo().clip_value_loss());
+}
+
 // The action-rate regularizer: the paper's 0.02 in every G1 paper config,
 // the CPU deviation's 0.3 in the CPU teacher, adapter and student, and 0.02
 // again in the reference run's configs, whose trained stages used it.
