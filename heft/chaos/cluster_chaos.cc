@@ -494,6 +494,9 @@ class ClusterSoak {
   // learner's reader is not matched (nothing could be delivered).
   bool Intrude(int fault) {
     if (intruder_chunks_->matched_readers() == 0) return false;
+    // The count to add to is the one before the first write: a beat taken
+    // after it may already hold the rejection.
+    const Heartbeat before = beats_->Get("learner");
     const std::string junk = "\xff\xff\xff\xff chaos: not protobuf";
     cluster::TrajectoryChunk lie;
     lie.set_worker_id("chaos-intruder");
@@ -514,7 +517,7 @@ class ClusterSoak {
     upload.set_data(junk);
     sent += intruder_uploads_->Write("chaos-intruder", upload.SerializeAsString()) ? 1 : 0;
     report_.intruder_messages += sent;
-    ExpectRejected(fault, chunks);
+    ExpectRejected(fault, before, chunks);
     return true;
   }
 
@@ -524,17 +527,18 @@ class ClusterSoak {
   bool Replay(int fault) {
     const auto [key, payload] = tap_->Newest();
     if (payload.empty() || intruder_chunks_->matched_readers() == 0) return false;
+    const Heartbeat before = beats_->Get("learner");
     if (!intruder_chunks_->Write(key, payload)) return false;
     ++report_.intruder_messages;
-    ExpectRejected(fault, 1);
+    ExpectRejected(fault, before, 1);
     return true;
   }
 
-  // The running learner must count `chunks` more rejected chunks within
-  // 15 s (checked against its beats in CheckRecoveries).
-  void ExpectRejected(int fault, int chunks) {
-    const Heartbeat learner = beats_->Get("learner");
-    rejections_.push_back({fault, learner.incarnation(), learner.chunks_rejected() + chunks, Since(start_) + 15.0});
+  // The running learner must count `chunks` more rejected chunks than in
+  // `before`, its last beat before they were sent, within 15 s (checked
+  // against its beats in CheckRecoveries).
+  void ExpectRejected(int fault, const Heartbeat& before, int chunks) {
+    rejections_.push_back({fault, before.incarnation(), before.chunks_rejected() + chunks, Since(start_) + 15.0});
   }
 
   // Resumes what is due (everything, once the faults are over) and restarts

@@ -165,32 +165,44 @@ TEST(TrainConfig, TheCpuTeachersCompactObservationLeavesTheStudentLayoutAlone) {
   EXPECT_EQ(cpu.env_config().action().offset(), config::ActionConfig::RAW_REFERENCE);
 }
 
-// The L7 CPU configs take G1's recipe (l7_tracking_cpu.textproto): the
-// compact teacher, residual actions, the horizontal termination and the
-// action-rate weight, with the deployed student's 1800 inputs (L7.md §6)
-// unchanged; the L7 paper configs keep the paper's mapping, terminations
-// and weight.
+// The L7 CPU configs take G1's recipe (l7_tracking_cpu.textproto against
+// g1_tracking_cpu.textproto, phase by phase): the same action mapping,
+// terminations, action-rate weight, compact teacher observation (the same
+// teacher layout: both robots have 29 joints and 13 keypoints), value-loss
+// setting and torch threads, with the deployed student's 1800 inputs
+// (L7.md §6) unchanged; the L7 paper configs keep the paper's mapping,
+// terminations, weight and value clip.
 TEST(TrainConfig, TheL7CpuConfigsTakeG1sRecipeAndLeaveTheStudentLayoutAlone) {
   for (const char* phase : {"teacher", "adapter", "student"}) {
     SCOPED_TRACE(phase);
     const auto paper = LoadTrainConfig(SourcePath(std::string("configs/train/l7_") + phase + "_paper.textproto"));
     const auto cpu = LoadTrainConfig(SourcePath(std::string("configs/train/l7_") + phase + ".textproto"));
+    const auto g1 = LoadTrainConfig(SourcePath(std::string("configs/train/g1_") + phase + ".textproto"));
     const auto lp = BuildObsLayouts(paper.env_config(), 29, 13);
     const auto lc = BuildObsLayouts(cpu.env_config(), 29, 13);
+    const auto lg = BuildObsLayouts(g1.env_config(), 29, 13);
     EXPECT_EQ(lc.student.Describe(), lp.student.Describe());
     EXPECT_EQ(lc.student.dim(), 1800);
-    EXPECT_EQ(lc.teacher.Get("previous_actions").dim, 29);
-    EXPECT_EQ(lc.teacher.Get("joint_pos_history").dim, 29);
+    EXPECT_EQ(lc.teacher.Describe(), lg.teacher.Describe());
+    EXPECT_EQ(lc.teacher.dim(), 1 + 6 * 71 - 3 + 64 + 29);
     EXPECT_LT(lc.critic.dim(), lp.critic.dim() / 2);
+    const auto& ce = cpu.env_config();
+    const auto& ge = g1.env_config();
+    EXPECT_EQ(ce.action().DebugString(), ge.action().DebugString());
+    EXPECT_EQ(ce.termination().DebugString(), ge.termination().DebugString());
+    EXPECT_DOUBLE_EQ(ce.reward().action_rate_regularizer().weight(), ge.reward().action_rate_regularizer().weight());
+    EXPECT_EQ(cpu.ppo().clip_value_loss(), g1.ppo().clip_value_loss());
+    EXPECT_EQ(cpu.torch_threads(), g1.torch_threads());
+    const auto& nl = cpu.network().init_noise_std();
+    const auto& ng = g1.network().init_noise_std();
+    EXPECT_EQ(std::vector<double>(nl.begin(), nl.end()), std::vector<double>(ng.begin(), ng.end()));
+    EXPECT_EQ(ce.action().offset(), config::ActionConfig::RAW_REFERENCE);
     EXPECT_EQ(paper.env_config().action().offset(), config::ActionConfig::DEFAULT_POSE);
     EXPECT_EQ(paper.env_config().termination().root_xy_error_m(), 0.0);
     EXPECT_DOUBLE_EQ(paper.env_config().reward().action_rate_regularizer().weight(), 0.02);
-    EXPECT_EQ(cpu.env_config().action().offset(), config::ActionConfig::RAW_REFERENCE);
-    EXPECT_EQ(cpu.env_config().termination().root_xy_error_m(), 0.5);
-    EXPECT_DOUBLE_EQ(cpu.env_config().reward().action_rate_regularizer().weight(), 0.3);
-    EXPECT_EQ(cpu.torch_threads(), 1);
   }
   EXPECT_FALSE(LoadTrainConfig(SourcePath("configs/train/l7_teacher.textproto")).ppo().clip_value_loss());
+  EXPECT_FALSE(LoadTrainConfig(SourcePath("configs/train/l7_student.textproto")).ppo().clip_value_loss());
   EXPECT_TRUE(LoadTrainConfig(SourcePath("configs/train/l7_teacher_paper.textproto")).ppo().clip_value_loss());
 }
 
