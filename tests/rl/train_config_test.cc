@@ -200,10 +200,15 @@ TEST(TrainConfig, TheL7CpuConfigsTakeG1sRecipeAndLeaveTheStudentLayoutAlone) {
     EXPECT_EQ(paper.env_config().action().offset(), config::ActionConfig::DEFAULT_POSE);
     EXPECT_EQ(paper.env_config().termination().root_xy_error_m(), 0.0);
     EXPECT_DOUBLE_EQ(paper.env_config().reward().action_rate_regularizer().weight(), 0.02);
+    // The value clip: off in the CPU teacher and student (the adapter runs no
+    // PPO), on in the paper's teacher.
+    if (std::string(phase) != "adapter") {
+      EXPECT_FALSE(cpu.ppo().clip_value_loss());
+    }
+    if (std::string(phase) == "teacher") {
+      EXPECT_TRUE(paper.ppo().clip_value_loss());
+    }
   }
-  EXPECT_FALSE(LoadTrainConfig(SourcePath("configs/train/l7_teacher.textproto")).ppo().clip_value_loss());
-  EXPECT_FALSE(LoadTrainConfig(SourcePath("configs/train/l7_student.textproto")).ppo().clip_value_loss());
-  EXPECT_TRUE(LoadTrainConfig(SourcePath("configs/train/l7_teacher_paper.textproto")).ppo().clip_value_loss());
 }
 
 // The action-rate regularizer: the paper's 0.02 in every G1 paper config,
