@@ -14,6 +14,7 @@
 #include "heft/chaos/labeler_chaos.h"
 #include "heft/cluster/stop_signal.h"
 #include "heft/common/error.h"
+#include "heft/common/mount_namespace.h"
 #include "heft/common/paths.h"
 #include "heft/transport/dds_bus.h"
 
@@ -41,6 +42,17 @@ int ChaosCommand(const ChaosOptions& o) {
   if (o.domain < 0 || highest > 101) {
     ThrowError("heft chaos {}: --domain {}: the soak uses DDS domains {} to {}; expected them in [0, 101]", o.what,
                o.domain, o.domain, highest);
+  }
+  // Full-disk faults mount a tmpfs: only in a mount namespace of our own
+  // (re-executed into one here, before any thread starts).
+  bool disk_full = cluster && o.disk_full;
+  if (disk_full && !InOwnMountNamespace()) {
+    std::string why;
+    if (o.argv != nullptr) ReexecInOwnMountNamespace(o.argc, o.argv, &why);
+    if (why.empty()) why = "not in a mount namespace of its own";
+    std::fprintf(stderr, "heft chaos: the full-disk faults are left out: %s (--no-disk-full says so quietly)\n",
+                 why.c_str());
+    disk_full = false;
   }
   const std::string dir = !o.dir.empty() ? o.dir
                                          : fmt::format("{}/runs/chaos/{}-{}-{}", SourceDir(), o.what, o.seed,
@@ -89,6 +101,7 @@ int ChaosCommand(const ChaosOptions& o) {
     co.domain = o.domain + (labeler ? 10 : 0);
     co.dir = labeler ? dir + "/cluster" : dir;
     co.iterations = o.iterations;
+    co.disk_full = disk_full;
     co.stop = &signal_stop;
     try {
       cr = chaos::RunClusterChaos(co);

@@ -14,6 +14,12 @@ struct ChaosOptions {
   int workers = 2;
   int domain = 90;  // the labeler's; the cluster's (all: + 10) and its data domain + 1
   int iterations = 0;  // the cluster learner's budget in 64-frame updates (0: 300 per minute)
+  // The cluster soak's full-disk faults (ClusterChaosOptions::disk_full): the
+  // command re-executes itself in a mount namespace of its own (argc/argv,
+  // as root) and leaves them out, saying why, where it cannot.
+  bool disk_full = true;
+  int argc = 0;
+  char** argv = nullptr;
 };
 int ChaosCommand(const ChaosOptions& options);
 

@@ -414,6 +414,9 @@ int main(int argc, char** argv) {
   chaos_cmd->add_option("--iterations", chaos.iterations,
                         "Cluster: the learner's budget in 64-frame updates (0: 300 per minute of faults)")
       ->capture_default_str();
+  bool no_disk_full = false;
+  chaos_cmd->add_flag("--no-disk-full", no_disk_full,
+                      "Cluster: no full-disk faults (they need a mount namespace of the soak's own, as root)");
 
   CLI11_PARSE(app, argc, argv);
   view.open_browser = !no_open;
@@ -437,7 +440,12 @@ int main(int argc, char** argv) {
     if (bench_reconstruct_cmd->parsed()) return heft::cli::BenchReconstruct(bench_reconstruct);
     if (bench_cluster_cmd->parsed()) return heft::cli::BenchCluster(bench_cluster);
     if (bench_labeler_cmd->parsed()) return heft::cli::BenchLabeler(bench_labeler);
-    if (chaos_cmd->parsed()) return heft::cli::ChaosCommand(chaos);
+    if (chaos_cmd->parsed()) {
+      chaos.disk_full = !no_disk_full;
+      chaos.argc = argc;
+      chaos.argv = argv;
+      return heft::cli::ChaosCommand(chaos);
+    }
     if (bench_dds_peer_cmd->parsed()) return heft::cli::BenchDdsPeer(bench_dds_peer);
     if (cluster_up_cmd->parsed()) return heft::cli::ClusterUp(cluster_up);
     if (cluster_status_cmd->parsed()) return heft::cli::ClusterStatus(cluster_status);

@@ -1,7 +1,14 @@
 #include "heft/chaos/cluster_chaos.h"
 
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 
 #include <algorithm>
 #include <atomic>
@@ -21,6 +28,8 @@
 #include "heft/cluster/param_client.h"
 #include "heft/cluster/service_bus.h"
 #include "heft/common/error.h"
+#include "heft/common/logging.h"
+#include "heft/common/mount_namespace.h"
 #include "heft/common/paths.h"
 #include "heft/common/text_proto.h"
 #include "heft/rl/checkpoint.h"
@@ -186,6 +195,34 @@ struct Leftovers {
   double restarted_wall_s = 0;  // when the last restart came (the param_server that must clean up started after)
 };
 
+// The param store's full disk (kDiskFull) while it lasts.
+struct DiskFull {
+  int fault = -1;        // -1: the disk is not full
+  double until_s = 0;    // soak time it may end (hold_s after the fill)
+  double give_up_s = 0;  // soak time it ends even if the learner produced nothing meanwhile
+  double fill_wall_s = 0;
+  // The newest version in the store's listing right after the fill (its
+  // .ckpt or .tmp: a write that had finished may still be renamed). No
+  // newer one can be stored while the disk is full.
+  int64_t newest_at_fill = 0;
+  // The learner's version in its first beat sent after the fill (-1: none
+  // yet); a higher one was produced, and uploaded, on the full disk.
+  int64_t learner_after_fill = -1;
+};
+// Temp files seen on the full store, which must be gone once the
+// param_server stored a version newer than `stored` after the disk emptied.
+struct FullDiskLeftovers {
+  int fault = 0;
+  int64_t stored = 0;
+  std::vector<std::pair<fs::path, uint64_t>> files;  // path, inode
+};
+
+// The store's tmpfs: large against the soak's checkpoints (about 2.6 MB
+// each, 4 kept), so only the filler fills it.
+constexpr uint64_t kStoreTmpfsBytes = 64ull << 20;
+constexpr const char* kFillerName = "chaos_disk_filler";  // not a version's name: the store ignores it
+constexpr double kMaxDiskFullS = 60;
+
 class ClusterSoak {
  public:
   explicit ClusterSoak(const ClusterChaosOptions& o) : o_(o) {}
@@ -248,6 +285,14 @@ class ClusterSoak {
       if (paused_until_[t] >= 0) Process(t).Signal(SIGCONT);
     }
     cluster_->StopAll(10.0);
+    if (store_mounted_) {
+      // The versions go with the tmpfs (the logs stay in run/logs).
+      try {
+        Unmount(store_);
+      } catch (const Error& e) {
+        GetLogger("chaos")->warn("{}", e.what());
+      }
+    }
     std::ofstream(o_.dir + "/broken.txt") << [&] {
       std::string all;
       for (const auto& b : report_.broken) all += b + "\n";
@@ -269,6 +314,14 @@ class ClusterSoak {
     if (fs::exists(run_dir_)) ThrowError("heft chaos cluster: {} exists: give a fresh --dir", run_dir_);
     report_.budget = o_.iterations > 0 ? o_.iterations : std::max(100, static_cast<int>(300 * o_.minutes));
     max_frames_ = int64_t{kFramesPerUpdate} * report_.budget;
+    store_ = run_dir_ + "/params";
+    if (o_.disk_full) {
+      // Before anything writes there: the param_server's store on a tmpfs of
+      // its own, which kDiskFull fills (a mount namespace of this process's
+      // own keeps the mount from outliving it).
+      MountTmpfs(store_, kStoreTmpfsBytes);
+      store_mounted_ = true;
+    }
     config_path_ = fs::absolute(o_.dir + "/cluster.textproto").string();
     WriteFileAtomically(config_path_, TextProtoString(SoakClusterConfig(run_dir_, report_.budget, o_.domain,
                                                                         o_.workers)));
@@ -305,7 +358,8 @@ class ClusterSoak {
     so.first_s = 20;  // the learner's first updates
     so.mean_interval_s = o_.mean_fault_interval_s;
     so.num_targets = static_cast<int>(names_.size());
-    so.kinds = ClusterFaultKinds();
+    so.kinds = ClusterFaultKinds(o_.disk_full);
+    report_.kinds = so.kinds;
     schedule_ = DrawFaultSchedule(o_.seed, so);
   }
 
@@ -404,12 +458,20 @@ class ClusterSoak {
         pending_.push_back(RecoveryOf(i, kLearner));
         break;
       case FaultKind::kCorruptRestart:
-        // A write comes only from a learner that uploads.
-        if (Busy(kParamServer) || !Ready(kLearner) || !CorruptRestart(i)) {
+        // A write comes only from a learner that uploads (and has room).
+        if (Busy(kParamServer) || disk_full_.fault >= 0 || !Ready(kLearner) || !CorruptRestart(i)) {
           ++Tally(i).skipped;
           return;
         }
         pending_.push_back(RecoveryOf(i, kParamServer));
+        break;
+      case FaultKind::kDiskFull:
+        // Uploads come only from a learner that runs; the recovery (a newer
+        // version stored) is awaited when the disk empties (EndDiskFull).
+        if (!store_mounted_ || disk_full_.fault >= 0 || !Ready(kLearner) || !FillStore(i)) {
+          ++Tally(i).skipped;
+          return;
+        }
         break;
       case FaultKind::kDuplicateRequest:
         // A worker's chunk sent again: the learner must reject the copy.
@@ -487,6 +549,106 @@ class ClusterSoak {
     return true;
   }
 
+  // Fills the store's tmpfs with a file of zeros to its last byte (topped
+  // up on each pass while the fault holds: a failed write's temp file,
+  // removed, frees what it took). True if the disk is full.
+  bool TopUpFiller() {
+    const std::string filler = store_ + "/" + kFillerName;
+    const int fd = ::open(filler.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd < 0) ThrowError("{}: cannot open the disk filler: {}", filler, std::strerror(errno));
+    static const std::string zeros(1 << 20, '\0');
+    int error = 0;
+    while (true) {
+      const ssize_t n = ::write(fd, zeros.data(), zeros.size());
+      if (n < 0) {
+        error = errno;
+        break;
+      }
+      if (n == 0) break;
+    }
+    ::close(fd);
+    if (error != 0 && error != ENOSPC) ThrowError("{}: filling the disk: {}", filler, std::strerror(error));
+    struct statvfs st {};
+    return ::statvfs(store_.c_str(), &st) == 0 && st.f_bavail * st.f_bsize < 64 * 1024;
+  }
+
+  // The newest version named in the store (v*.ckpt, or with .tmp too).
+  int64_t NewestInStore(bool with_temp) {
+    int64_t newest = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(store_, ec)) {
+      std::string name = e.path().filename().string();
+      const bool temp = name.size() > 4 && name.compare(name.size() - 4, 4, ".tmp") == 0;
+      if (temp && !with_temp) continue;
+      if (temp) name.resize(name.size() - 4);
+      long long v = 0;
+      char tail = 0;
+      if (name.size() == 16 && std::sscanf(name.c_str(), "v%10lld.ckp%c", &v, &tail) == 2 && tail == 't') {
+        newest = std::max<int64_t>(newest, v);
+      }
+    }
+    return newest;
+  }
+
+  bool FillStore(int fault) {
+    if (!TopUpFiller()) {
+      std::error_code ec;
+      fs::remove(store_ + "/" + kFillerName, ec);
+      return false;
+    }
+    const double now = Since(start_);
+    disk_full_.fault = fault;
+    disk_full_.until_s = now + schedule_[fault].hold_s;
+    disk_full_.give_up_s = now + kMaxDiskFullS;
+    disk_full_.fill_wall_s = WallNow();
+    disk_full_.newest_at_fill = NewestInStore(true);
+    return true;
+  }
+
+  // Each pass while the disk is full: no version newer than the store's
+  // listing at the fill may appear in it (the fault took: params/ is on the
+  // tmpfs). It ends after hold_s once the learner produced a version after
+  // the fill (its upload met the full disk), or after kMaxDiskFullS
+  // whatever came; then the filler goes, the temp files seen on the full
+  // disk must be gone once a newer version is stored, and the param_server
+  // must store one (the recovery).
+  void HoldDiskFull(double now, bool all) {
+    if (disk_full_.fault < 0) return;
+    const int fault = disk_full_.fault;
+    const int64_t written = NewestInStore(false);
+    if (written > disk_full_.newest_at_fill && !disk_full_reported_) {
+      Broken(fmt::format("version {} was stored on a full disk (the store's newest at the fill: {})", written,
+                         disk_full_.newest_at_fill),
+             fault);
+      disk_full_reported_ = true;
+    }
+    const Heartbeat learner = beats_->Get("learner");
+    if (disk_full_.learner_after_fill < 0 && learner.wall_time() > disk_full_.fill_wall_s) {
+      disk_full_.learner_after_fill = learner.version();
+    }
+    const bool produced = disk_full_.learner_after_fill >= 0 && learner.version() > disk_full_.learner_after_fill;
+    if (!all && now < disk_full_.give_up_s && !(now >= disk_full_.until_s && produced)) {
+      TopUpFiller();
+      return;
+    }
+    FullDiskLeftovers left;
+    left.fault = fault;
+    left.stored = beats_->Get("param_server").version();
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(store_, ec)) {
+      struct stat st {};
+      if (e.path().extension() == ".tmp" && ::stat(e.path().c_str(), &st) == 0) {
+        left.files.emplace_back(e.path(), static_cast<uint64_t>(st.st_ino));
+      }
+    }
+    full_disk_leftovers_.push_back(left);
+    fs::remove(store_ + "/" + kFillerName, ec);
+    if (ec) ThrowError("{}/{}: cannot remove the disk filler: {}", store_, kFillerName, ec.message());
+    disk_full_ = DiskFull();
+    disk_full_reported_ = false;
+    pending_.push_back(RecoveryOf(fault, kParamServer));
+  }
+
   // Junk on the trajectory topic and every parameter topic, from DDS
   // participants of their own (the writers exist from the start, so they are
   // matched when used), and lies: a chunk of another observation layout, an
@@ -545,6 +707,7 @@ class ClusterSoak {
   // what is down; a service that exited by itself (but the learner at its
   // budget) is reported once and restarted after a second.
   void Release(double now, bool all) {
+    HoldDiskFull(now, all);
     for (int t = 0; t < static_cast<int>(names_.size()); ++t) {
       if (paused_until_[t] >= 0 && (all || now >= paused_until_[t])) {
         Process(t).Signal(SIGCONT);
@@ -608,12 +771,27 @@ class ClusterSoak {
       }
       leftovers_.erase(leftovers_.begin() + static_cast<long>(l));
     }
+    for (size_t l = 0; l < full_disk_leftovers_.size();) {
+      if (!final_check_ && server.version() <= full_disk_leftovers_[l].stored) {
+        ++l;
+        continue;
+      }
+      for (const auto& [path, inode] : full_disk_leftovers_[l].files) {
+        struct stat st {};
+        if (::stat(path.c_str(), &st) == 0 && static_cast<uint64_t>(st.st_ino) == inode) {
+          Broken(fmt::format("{}, a write that met the full disk, was left behind", path.string()),
+                 full_disk_leftovers_[l].fault);
+        }
+      }
+      full_disk_leftovers_.erase(full_disk_leftovers_.begin() + static_cast<long>(l));
+    }
     const Heartbeat learner = beats_->Get("learner");
     for (size_t r = 0; r < rejections_.size();) {
       const Rejection& x = rejections_[r];
       if (learner.incarnation() != x.incarnation) {  // that learner is gone: its count with it
         rejections_.erase(rejections_.begin() + static_cast<long>(r));
       } else if (learner.chunks_rejected() >= x.rejected) {
+        ++report_.rejections_seen;
         rejections_.erase(rejections_.begin() + static_cast<long>(r));
       } else if (Since(start_) > x.by_s) {
         Broken(fmt::format("the learner counted {} rejected chunks, {} expected after the intruder's", 
@@ -725,6 +903,11 @@ class ClusterSoak {
   std::vector<ScheduledFault> schedule_;
   std::vector<Pending> pending_;
   std::vector<Leftovers> leftovers_;
+  std::string store_;          // the param_server's store (run/params)
+  bool store_mounted_ = false;  // on a tmpfs of its own (options.disk_full)
+  DiskFull disk_full_;
+  bool disk_full_reported_ = false;
+  std::vector<FullDiskLeftovers> full_disk_leftovers_;
   int64_t corrupt_seen_ = 0;
   bool learner_done_ = false;
   bool final_check_ = false;
@@ -738,20 +921,23 @@ class ClusterSoak {
 
 }  // namespace
 
-std::vector<FaultKind> ClusterFaultKinds() {
-  return {FaultKind::kKill, FaultKind::kPause, FaultKind::kDuplicateRequest, FaultKind::kIntruder,
-          FaultKind::kCorruptRestart};
+std::vector<FaultKind> ClusterFaultKinds(bool disk_full) {
+  std::vector<FaultKind> kinds = {FaultKind::kKill, FaultKind::kPause, FaultKind::kDuplicateRequest,
+                                  FaultKind::kIntruder, FaultKind::kCorruptRestart};
+  if (disk_full) kinds.push_back(FaultKind::kDiskFull);
+  return kinds;
 }
 
 ClusterChaosReport RunClusterChaos(const ClusterChaosOptions& options) { return ClusterSoak(options).Run(); }
 
 std::string FormatClusterChaosReport(const ClusterChaosReport& r) {
-  std::string out = FormatFaultTable(ClusterFaultKinds(), r.faults);
+  std::string out = FormatFaultTable(r.kinds, r.faults);
   out += fmt::format(
       "learner: {} of {} iterations; param_server at version {}; {} versions fetched and verified; chunks {} "
-      "received = {} accepted + {} dropped for lag + {} rejected; {} intruder messages\n",
+      "received = {} accepted + {} dropped for lag + {} rejected (its last incarnation); {} intruder messages, {} "
+      "intrusions and replays seen rejected\n",
       r.iterations, r.budget, r.last_version, r.versions_verified, r.chunks_received, r.chunks_accepted,
-      r.chunks_dropped_lag, r.chunks_rejected, r.intruder_messages);
+      r.chunks_dropped_lag, r.chunks_rejected, r.intruder_messages, r.rejections_seen);
   out += FormatBrokenInvariants(r.broken);
   return out;
 }

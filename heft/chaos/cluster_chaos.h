@@ -9,6 +9,10 @@
 //   manifest version), also after it was killed in the middle of a write,
 //   and the half-written files such a kill leaves are gone after its
 //   restart;
+// - with options.disk_full, the param_server's store is on a tmpfs that the
+//   soak fills now and then: no version is stored while it is full, the
+//   server keeps serving what it has, a write that met the full disk leaves
+//   no temp file, and a newer version is stored once it empties;
 // - every chunk the learner received is accounted for (received = accepted +
 //   dropped for lag + rejected) in each of its heartbeats and in its result
 //   (the learner's own bookkeeping), and the intruder's chunks are counted
@@ -40,12 +44,17 @@ struct ClusterChaosOptions {
   int iterations = 0;
   double mean_fault_interval_s = 8;
   double settle_timeout_s = 900;  // after the faults, for the learner to finish its budget
+  // kDiskFull faults: the param_server's store on a 64 MiB tmpfs of the
+  // soak's own, filled to its last byte for a while. Needs a mount
+  // namespace of this process's own (heft/common/mount_namespace.h: run
+  // under `unshare -m --propagation private`, as root); Run throws without one.
+  bool disk_full = false;
   // Polled each pass: set, the soak stops (reported as broken). May be null.
   const std::atomic<bool>* stop = nullptr;
 };
 
-// The cluster soak's fault kinds.
-std::vector<FaultKind> ClusterFaultKinds();
+// The cluster soak's fault kinds (with kDiskFull or without).
+std::vector<FaultKind> ClusterFaultKinds(bool disk_full);
 
 struct ClusterChaosReport {
   // Recovered, after the fault ended: a worker's fault, the learner took a
@@ -53,6 +62,7 @@ struct ClusterChaosReport {
   // newer version; the param_server's, it stored a newer one. Overtaken:
   // the learner finished (or a kill came) first.
   FaultTally faults[kNumFaultKinds] = {};
+  std::vector<FaultKind> kinds;   // the kinds the schedule drew from
   int budget = 0;                 // PPO iterations
   int64_t iterations = 0;         // the learner's result
   int64_t frames = 0;             // the learner's result; the budget is budget x 64 frames
@@ -60,6 +70,9 @@ struct ClusterChaosReport {
   int64_t chunks_received = 0, chunks_accepted = 0, chunks_dropped_lag = 0, chunks_rejected = 0;
   int versions_verified = 0;      // fetched from the param_server and verified
   int intruder_messages = 0;      // malformed chunks and requests sent
+  // Intrusions and replays whose chunks the learner that got them counted
+  // as rejected (the chunk counts above are the last learner's only).
+  int rejections_seen = 0;
   std::vector<std::string> broken;  // one line per broken invariant
   bool ok() const { return broken.empty(); }
 };

@@ -10,7 +10,7 @@
 
 namespace heft::chaos {
 
-static_assert(static_cast<int>(FaultKind::kCorruptRestart) + 1 == kNumFaultKinds, "kNumFaultKinds: the enum's size");
+static_assert(static_cast<int>(FaultKind::kDiskFull) + 1 == kNumFaultKinds, "kNumFaultKinds: the enum's size");
 
 bool FaultHasTarget(FaultKind kind) {
   return kind == FaultKind::kKill || kind == FaultKind::kPause;
@@ -28,6 +28,8 @@ const char* FaultKindName(FaultKind kind) {
       return "intruder";
     case FaultKind::kCorruptRestart:
       return "corrupt_restart";
+    case FaultKind::kDiskFull:
+      return "disk_full";
   }
   return "?";
 }
@@ -87,6 +89,8 @@ std::string DescribeFault(const ScheduledFault& f, const std::vector<std::string
       return fmt::format("an intruder's malformed messages at {:.1f} s", f.at_s);
     case FaultKind::kCorruptRestart:
       return fmt::format("a kill in the middle of a write, a half-written file left, a restart at {:.1f} s", f.at_s);
+    case FaultKind::kDiskFull:
+      return fmt::format("a full disk under the store (at least {:.1f} s) at {:.1f} s", f.hold_s, f.at_s);
   }
   return "?";
 }

@@ -15,15 +15,16 @@ enum class FaultKind {
   kDuplicateRequest,  // a request sent again with the key of an earlier one
   kIntruder,          // malformed and lying messages from a process of no role
   kCorruptRestart,    // a kill in the middle of a file write, a half-written file left, a restart
+  kDiskFull,          // the service's store on a full disk (a small tmpfs filled) for at least hold_s
 };
-constexpr int kNumFaultKinds = 5;
+constexpr int kNumFaultKinds = 6;
 const char* FaultKindName(FaultKind kind);
 
 struct ScheduledFault {
   double at_s = 0;  // since the soak started
   FaultKind kind = FaultKind::kKill;
   int target = 0;      // index into the soak's services (kKill, kPause)
-  double hold_s = 0;   // down time (kKill) or pause (kPause)
+  double hold_s = 0;   // down time (kKill), pause (kPause) or least time full (kDiskFull)
 };
 
 struct FaultScheduleOptions {

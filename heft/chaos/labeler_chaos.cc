@@ -277,6 +277,10 @@ class LabelerSoak {
         s.fault = i;
         break;
       }
+      case FaultKind::kDiskFull:
+        // Not a labeler fault (LabelerFaultKinds): the cluster's param store.
+        ++Tally(i).skipped;
+        return;
     }
     ++Tally(i).injected;
     last_fault_ = i;

@@ -334,16 +334,19 @@ void WriteFileAtomically(const std::string& path, std::string_view bytes) {
   while (written < bytes.size()) {
     const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
     if (n <= 0) {
+      const int error = n < 0 ? errno : ENOSPC;  // a write of 0 bytes: no room
       ::close(fd);
-      fs::remove(tmp);
-      ThrowError("{}: write failed", tmp);
+      std::error_code ignored;
+      fs::remove(tmp, ignored);
+      ThrowError("{}: write failed ({}); {} was not written", tmp, std::strerror(error), path);
     }
     written += static_cast<size_t>(n);
   }
   const bool synced = ::fsync(fd) == 0;
   const bool closed = ::close(fd) == 0;
   if (!synced || !closed) {
-    fs::remove(tmp);
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
     ThrowError("{}: fsync/close failed; {} was not written", tmp, path);
   }
   fs::rename(tmp, path);

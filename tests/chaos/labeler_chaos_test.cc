@@ -16,6 +16,7 @@
 #include "heft/chaos/fault_schedule.h"
 #include "heft/chaos/labeler_chaos.h"
 #include "heft/common/error.h"
+#include "heft/common/mount_namespace.h"
 #include "tests/testing/test_paths.h"
 
 namespace heft::chaos {
@@ -214,11 +215,16 @@ TEST(LabelerChaos, ASoakOfWorkersWithWrongLabelsReportsThemBroken) {
   EXPECT_TRUE(wrong_cap) << "no broken line names a wrong cap";
 }
 
+std::string g_mount_skip_reason;
+
 // The cluster soak on the real trainer: param_server, learner, 2 rollout
-// workers, 2 minutes of kills, pauses, an intruder and param_server kills
-// in the middle of a write.
+// workers, 2 minutes of kills, pauses, an intruder, param_server kills in
+// the middle of a write and its store on a full disk (when this binary has
+// a mount namespace of its own: main).
 TEST(ClusterChaos, TwoMinuteSoakKeepsEveryInvariantAndTheLearnerFinishes) {
   ClusterChaosOptions o;
+  o.disk_full = InOwnMountNamespace();
+  if (!o.disk_full) std::printf("full-disk faults left out: %s\n", g_mount_skip_reason.c_str());
   o.minutes = 2;
   o.seed = 1;
   o.dir = KeptDir("cluster_soak");
@@ -227,12 +233,22 @@ TEST(ClusterChaos, TwoMinuteSoakKeepsEveryInvariantAndTheLearnerFinishes) {
   const ClusterChaosReport r = RunClusterChaos(o);
   std::printf("%s", FormatClusterChaosReport(r).c_str());
   EXPECT_TRUE(r.ok()) << "logs kept in " << o.dir;
-  ExpectEveryKindCameAndWasRecoveredFrom(ClusterFaultKinds(), r.faults);
+  ExpectEveryKindCameAndWasRecoveredFrom(ClusterFaultKinds(o.disk_full), r.faults);
   EXPECT_EQ(r.iterations, r.budget);
   EXPECT_GT(r.versions_verified, 0);
-  EXPECT_GT(r.chunks_rejected, 0) << "the intruder's chunks were not counted";
+  // (A later learner incarnation's result need not hold any: its counts start anew.)
+  EXPECT_GT(r.rejections_seen, 0) << "no intruder's or replayed chunk was seen rejected";
   if (r.ok() && !::testing::Test::HasFailure()) std::filesystem::remove_all(o.dir);
 }
 
 }  // namespace
 }  // namespace heft::chaos
+
+// Re-executes this binary in a mount namespace of its own (as root), where
+// the cluster soak mounts its param store's tmpfs; without one, the soak
+// runs without full-disk faults and says why.
+int main(int argc, char** argv) {
+  heft::ReexecInOwnMountNamespace(argc, argv, &heft::chaos::g_mount_skip_reason);
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}

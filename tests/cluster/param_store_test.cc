@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "heft/common/mount_namespace.h"
 #include "tests/cluster/param_test_util.h"
 #include "tests/testing/test_paths.h"
 
@@ -155,3 +156,57 @@ TEST(ParamStore, RejectsKeepBelowOne) {
 
 }  // namespace
 }  // namespace heft::cluster
+
+namespace heft::cluster {
+namespace {
+
+std::string g_mount_skip_reason;
+
+// The param_server's store on a full disk (a 1 MiB tmpfs of this test's own
+// mount namespace, filled by another file): the write is refused with the
+// file and errno named, no temp file is left, the stored version is still
+// served (by this store and one opened on the full disk), and once there is
+// room the next version is stored.
+TEST(ParamStore, OnAFullDiskRefusesTheWriteNamingItKeepsWhatItHasAndStoresAgainWithRoom) {
+  if (!InOwnMountNamespace()) GTEST_SKIP() << "no tmpfs of our own: " << g_mount_skip_reason;
+  testing::TempDir tmp;
+  const std::string dir = tmp.File("params");
+  MountTmpfs(dir, 1 << 20);
+  struct Unmounted {
+    std::string dir;
+    ~Unmounted() { Unmount(dir); }
+  } unmounted{dir};
+  const std::string blob = MakeCheckpointBlob(10, 20000, 1);  // about 80 kB
+  ParamStore store(dir, 3);
+  store.Put(1, blob);
+  {
+    // Everything left, to the last page.
+    std::ofstream filler(dir + "/filler", std::ios::binary);
+    const std::string zeros(4096, '\0');
+    while (filler.write(zeros.data(), zeros.size())) {
+    }
+  }
+  const std::string msg = ErrorOf([&] { store.Put(2, blob); });
+  EXPECT_NE(msg.find(dir + "/v0000000002.ckpt.tmp: write failed (No space left on device)"), std::string::npos) << msg;
+  EXPECT_FALSE(fs::exists(dir + "/v0000000002.ckpt.tmp"));
+  EXPECT_FALSE(fs::exists(dir + "/v0000000002.ckpt"));
+  EXPECT_EQ(store.Latest(), 1);
+  EXPECT_EQ(store.Get(1), blob);
+  EXPECT_EQ(ParamStore(dir, 3).Versions(), Versions{1}) << "a store opened on the full disk";
+  fs::remove(dir + "/filler");
+  store.Put(3, blob);
+  EXPECT_EQ(store.Versions(), (Versions{1, 3}));
+  EXPECT_EQ(store.Get(3), blob);
+}
+
+}  // namespace
+}  // namespace heft::cluster
+
+// Re-executes this binary in a mount namespace of its own (as root), for
+// the full-disk test's tmpfs; without one, that test is skipped with the
+// reason.
+int main(int argc, char** argv) {
+  heft::ReexecInOwnMountNamespace(argc, argv, &heft::cluster::g_mount_skip_reason);
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}

@@ -1,0 +1,81 @@
+#include "heft/common/mount_namespace.h"
+
+#include <sys/mount.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <vector>
+
+#include "heft/common/error.h"
+
+namespace heft {
+
+namespace {
+
+// The mount namespace a re-execution started from ("mnt:[N]").
+constexpr const char* kStartedFromEnv = "HEFT_REEXECUTED_FROM_MOUNT_NAMESPACE";
+
+std::string ThisMountNamespace() {
+  std::error_code ec;
+  const auto link = std::filesystem::read_symlink("/proc/self/ns/mnt", ec);
+  return ec ? std::string() : link.string();
+}
+
+}  // namespace
+
+bool InOwnMountNamespace() {
+  const char* from = std::getenv(kStartedFromEnv);
+  const std::string self = ThisMountNamespace();
+  return from != nullptr && *from != '\0' && !self.empty() && self != from;
+}
+
+void ReexecInOwnMountNamespace(int argc, char** argv, std::string* why) {
+  why->clear();
+  if (InOwnMountNamespace()) return;
+  if (std::getenv(kStartedFromEnv) != nullptr) {
+    *why = "re-executed under unshare -m, yet in the mount namespace it started from";
+    return;
+  }
+  const std::string self_ns = ThisMountNamespace();
+  if (self_ns.empty()) {
+    *why = "cannot read /proc/self/ns/mnt";
+    return;
+  }
+  if (std::system("unshare -m --propagation private true > /dev/null 2>&1") != 0) {
+    *why = "cannot create a mount namespace (unshare -m needs root)";
+    return;
+  }
+  setenv(kStartedFromEnv, self_ns.c_str(), 1);
+  std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
+  std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-m"),
+                             const_cast<char*>("--propagation"), const_cast<char*>("private"), self.data()};
+  for (int i = 1; i < argc; ++i) args.push_back(argv[i]);
+  args.push_back(nullptr);
+  execvp("unshare", args.data());
+  unsetenv(kStartedFromEnv);
+  *why = std::string("exec unshare failed: ") + std::strerror(errno);
+}
+
+void MountTmpfs(const std::string& path, uint64_t size_bytes) {
+  if (!InOwnMountNamespace()) {
+    ThrowError("{}: a tmpfs is mounted only in a mount namespace made for this process (ReexecInOwnMountNamespace: "
+               "unshare -m, as root), so that it cannot outlive the process or show outside it",
+               path);
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(path, ec);
+  if (ec) ThrowError("{}: cannot create the mount point: {}", path, ec.message());
+  const std::string options = "size=" + std::to_string(size_bytes) + ",mode=0755";
+  if (::mount("tmpfs", path.c_str(), "tmpfs", MS_NOSUID | MS_NODEV, options.c_str()) != 0) {
+    ThrowError("{}: cannot mount a tmpfs ({}): {}", path, options, std::strerror(errno));
+  }
+}
+
+void Unmount(const std::string& path) {
+  if (::umount2(path.c_str(), MNT_DETACH) != 0) ThrowError("{}: cannot unmount: {}", path, std::strerror(errno));
+}
+
+}  // namespace heft
