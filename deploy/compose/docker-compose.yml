@@ -118,7 +118,11 @@ services:
     volumes: *labeler-volumes
     deploy:
       replicas: ${HEFT_LABELER_WORKERS:-1}
-    command: ["labeler", "worker"]
+    # Exits 75 after 60 s without a coordinator (Cyclone resolves its name
+    # once; a recreated coordinator may have another address): the restart
+    # policy starts a worker that resolves it anew. Rollout workers do the
+    # same (worker.hub_lost_exit_s in the cluster configs).
+    command: ["labeler", "worker", "--hub-lost-exit-s", "60"]
     restart: unless-stopped
 
 networks:

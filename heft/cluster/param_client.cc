@@ -209,4 +209,6 @@ bool ParamClient::Upload(int64_t version, std::string_view blob, int chunk_bytes
   return true;
 }
 
+int ParamClient::matched_servers() const { return announce_reader_->matched_writers(); }
+
 }  // namespace heft::cluster

@@ -53,6 +53,8 @@ class ParamClient {
   // Complete replies whose bytes failed their CRC-32 or the checkpoint
   // check (Fetch asked again): a server that served a corrupt checkpoint.
   int64_t corrupt_replies() const { return corrupt_replies_; }
+  // param_server announcement writers currently matched (0: none discovered).
+  int matched_servers() const;
   // How long Fetch waits for a reply chunk before asking again (default 1 s).
   void set_request_retry_s(double seconds) { request_retry_s_ = seconds; }
 

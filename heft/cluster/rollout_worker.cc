@@ -222,8 +222,16 @@ struct RolloutWorker::Impl {
     return false;
   }
 
+  // Throws HubLost once the learner's chunk reader or the param_server's
+  // announcements have been unmatched for worker.hub_lost_exit_s.
+  void CheckHubs(Clock::time_point now) {
+    hubs.Check("learner", chunk_writer->matched_readers(), now);
+    hubs.Check("param_server", params.matched_servers(), now);
+  }
+
   void MaybeHeartbeat(bool force = false) {
     const auto now = Clock::now();
+    CheckHubs(now);
     if (!force && Seconds(last_beat, now) < config.cluster.worker().heartbeat_period_s()) return;
     const double dt = Seconds(last_beat, now);
     Heartbeat h = identity.NewHeartbeat(state);
@@ -270,6 +278,7 @@ struct RolloutWorker::Impl {
   std::string state = "starting";
   Clock::time_point last_beat = Clock::now();
   int64_t beat_frames = 0;
+  HubWatch hubs{identity.id(), config.cluster.worker().hub_lost_exit_s(), "worker.hub_lost_exit_s"};
 };
 
 RolloutWorker::RolloutWorker(transport::Bus& bus, transport::Bus& data_bus, const LoadedClusterConfig& config,

@@ -4,7 +4,10 @@
 // and streams TrajectoryChunks to the learner; it swaps in new parameters
 // between chunks and heartbeats. It outlives the learner and the
 // param_server: without a learner it holds its chunk (no silent loss) and
-// waits; without a param_server it keeps the parameters it has.
+// waits; without a param_server it keeps the parameters it has. With
+// worker.hub_lost_exit_s, a hub unmatched that long ends Run with HubLost
+// (hub_watch.h: its service exits for a restart that resolves the hubs'
+// names anew).
 #pragma once
 
 #include <atomic>
@@ -12,6 +15,7 @@
 #include <string>
 
 #include "heft/cluster/cluster_config.h"
+#include "heft/cluster/hub_watch.h"
 #include "heft/cluster/service_identity.h"
 #include "heft/motion/motion_set.h"
 #include "heft/transport/bus.h"

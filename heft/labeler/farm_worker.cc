@@ -397,6 +397,7 @@ struct FarmWorker::Impl {
 
   void Beat(const std::string& state) {
     const auto now = Clock::now();
+    hubs.Check("labeler coordinator", requests->matched_readers(), now);
     if (std::chrono::duration<double>(now - last_beat).count() < options.heartbeat_period_s) return;
     last_beat = now;
     auto h = identity.NewHeartbeat(state);
@@ -428,6 +429,7 @@ struct FarmWorker::Impl {
   JobExpert job_expert;
   FarmWorkerCounters counters;
   Clock::time_point last_beat;
+  cluster::HubWatch hubs{identity.id(), options.hub_lost_exit_s, "--hub-lost-exit-s"};
   int consecutive_errors = 0;       // tasks in a row that ended in an error
   Clock::time_point backoff_until;  // no lease requests before this
 };

@@ -13,6 +13,7 @@
 #include <memory>
 #include <string>
 
+#include "heft/cluster/hub_watch.h"
 #include "heft/cluster/service_identity.h"
 #include "heft/env.pb.h"
 #include "heft/labeler.pb.h"
@@ -38,6 +39,10 @@ struct FarmWorkerOptions {
   // more (a local fault, a missing mount, must not fail task after task).
   double error_backoff_s = 1.0;
   double max_error_backoff_s = 30.0;
+  // Run ends with cluster::HubLost once no coordinator has been matched for
+  // this long (0: never), so that a restart resolves its name again
+  // (heft/cluster/hub_watch.h).
+  double hub_lost_exit_s = 0;
 };
 
 struct FarmWorkerCounters {

@@ -12,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "heft/cluster/hub_watch.h"
 #include "heft/cluster/service_identity.h"
 #include "heft/cluster/stop_signal.h"
 #include "heft/common/error.h"
@@ -57,6 +58,12 @@ int main(int argc, char** argv) {
   worker->add_option("--tasks-per-lease", tasks_per_lease, "Windows asked for per lease request (1-16)")
       ->capture_default_str()
       ->check(CLI::Range(1, 16));
+  double hub_lost_exit_s = 0;
+  worker->add_option("--hub-lost-exit-s", hub_lost_exit_s,
+                     "Exit 75 once no coordinator has been matched this long (0: never), so that a restart "
+                     "resolves its name again")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   std::string motions, expert, robot = "g1", grid = "30:0:5", method = "linear";
   double window = 5, ramp = 1;
   std::string submit_key;
@@ -108,6 +115,7 @@ int main(int argc, char** argv) {
       labeler::FarmWorkerOptions o;
       o.num_threads = threads;
       o.tasks_per_lease = tasks_per_lease;
+      o.hub_lost_exit_s = hub_lost_exit_s;
       labeler::FarmWorker w(*bus, worker_id.empty() ? cluster::DefaultServiceId("labeler") : worker_id, o);
       w.Run(stop);
       return 0;
@@ -165,6 +173,9 @@ int main(int argc, char** argv) {
     std::printf("%s: motion %s, %zu sampled loads at progress %.2f\n", out.c_str(), motion_name.c_str(), samples,
                 plot_options.progress);
     return 0;
+  } catch (const cluster::HubLost& e) {
+    std::fprintf(stderr, "labeler: %s\n", e.what());
+    return cluster::kHubLostExitCode;
   } catch (const Error& e) {
     std::fprintf(stderr, "labeler: %s\n", e.what());
     return 2;

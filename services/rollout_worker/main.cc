@@ -1,5 +1,7 @@
 // rollout_worker: a stateless rollout worker (heft/cluster/rollout_worker.h).
 //   rollout_worker --config CLUSTER.textproto --index K [--id ID]
+// Exits 0 on SIGINT/SIGTERM, 75 when a hub stayed unmatched for
+// worker.hub_lost_exit_s (heft/cluster/hub_watch.h), 2 on a bad config.
 #include <unistd.h>
 
 #include <algorithm>
@@ -64,6 +66,10 @@ int main(int argc, char** argv) {
     heft::cluster::RolloutWorker worker(*bus, *data_bus, config, id, index);
     worker.Run(stop);
     return 0;
+  } catch (const heft::cluster::HubLost& e) {
+    // Try again: compose's restart policy starts a new worker.
+    std::fprintf(stderr, "rollout_worker: %s\n", e.what());
+    return heft::cluster::kHubLostExitCode;
   } catch (const heft::Error& e) {
     std::fprintf(stderr, "rollout_worker: %s\n", e.what());
     return 2;

@@ -13,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "heft/cluster/cluster_status.h"
+#include "heft/cluster/hub_watch.h"
 #include "heft/cluster/learner_service.h"
 #include "heft/cluster/param_client.h"
 #include "heft/cluster/param_server.h"
@@ -60,6 +61,32 @@ TrajectoryChunk ZeroChunk(const ChunkSchema& s, int64_t version, uint64_t sequen
   c.set_sequence(sequence);
   c.set_policy_version(version);
   return c;
+}
+
+
+// HubWatch on a synthetic clock: each hub's time without a match counts
+// from its last match (or the watch's start); a match resets it; 0 is off.
+TEST(HubWatch, ThrowsOnceAHubStaysUnmatchedForTheLimitAndNamesIt) {
+  using Clock = cluster::HubWatch::Clock;
+  const auto t0 = Clock::now();
+  auto at = [&](double s) { return t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s)); };
+  cluster::HubWatch watch("worker-7", 10.0, "worker.hub_lost_exit_s");
+  watch.Check("learner", 0, at(5));
+  watch.Check("learner", 1, at(8));   // matched: counts from 8 s
+  watch.Check("learner", 0, at(17));  // 9 s without
+  watch.Check("param_server", 1, at(17));
+  try {
+    watch.Check("learner", 0, at(18.5));
+    ADD_FAILURE() << "no HubLost after 10.5 s without a learner";
+  } catch (const cluster::HubLost& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("worker-7: no learner matched for 10 s (worker.hub_lost_exit_s)"), std::string::npos) << msg;
+  }
+  // A hub never matched counts from the start.
+  cluster::HubWatch fresh("w", 3.0, "opt");
+  EXPECT_THROW(fresh.Check("coordinator", 0, Clock::now() + std::chrono::seconds(4)), cluster::HubLost);
+  cluster::HubWatch off("w", 0.0, "opt");
+  EXPECT_NO_THROW(off.Check("coordinator", 0, Clock::now() + std::chrono::hours(1)));
 }
 
 TEST(TrajectoryChunk, AWellFormedChunkValidates) {

@@ -326,6 +326,27 @@ TEST_F(Farm, SurvivesAKilledWorkerACoordinatorRestartAndARacedLease) {
   }
 }
 
+// A worker with --hub-lost-exit-s keeps serving while its coordinator is
+// matched, and exits 75 (naming the coordinator and the option) once it
+// has been gone that long, so that a restart resolves the coordinator's
+// name again (heft/cluster/hub_watch.h).
+TEST_F(Farm, AWorkerWhoseCoordinatorStaysAwayExitsForARestart) {
+  domain_ = 86;
+  auto coordinator = Coordinator(2.0);
+  auto worker = Start({"worker", "--id", "w", "--hub-lost-exit-s", "3"}, "w.log");
+  // Well past 3 s with the coordinator matched: the worker stays.
+  std::this_thread::sleep_for(std::chrono::seconds(8));
+  ASSERT_TRUE(worker.running()) << Log("w.log");
+  coordinator.Signal(SIGKILL);
+  ASSERT_TRUE(coordinator.Wait(10));
+  // Cyclone's lease (10 s) ends the match, then 3 s more.
+  ASSERT_TRUE(worker.Wait(90)) << "the worker outlived its coordinator; " << Log("w.log");
+  EXPECT_EQ(worker.exit_code(), 75) << worker.Describe();
+  EXPECT_NE(Log("w.log").find("w: no labeler coordinator matched for 3 s (--hub-lost-exit-s): exiting"),
+            std::string::npos)
+      << Log("w.log");
+}
+
 TEST_F(Farm, CancellingARunningJobRevokesItsLeasesAtOnceAndKeepsItsResults) {
   domain_ = 80;
   MakeLibrary(6);
