@@ -135,7 +135,11 @@ int ChaosCommand(const ChaosOptions& o) {
   std::printf("what=%s faults=%d recovered=%d worst_recovery_s=%.1f broken=%zu", o.what.c_str(), injected, recovered,
               worst, broken);
   if (labeler) std::printf(" labeler_jobs=%d labeler_windows=%d", lr.jobs, lr.windows);
-  if (cluster) std::printf(" learner_iterations=%lld/%d", static_cast<long long>(cr.iterations), cr.budget);
+  if (cluster) {
+    std::printf(" learner_iterations=%lld/%d disk_full=%d disk_full_refusals=%lld",
+                static_cast<long long>(cr.iterations), cr.budget, disk_full ? 1 : 0,
+                static_cast<long long>(cr.disk_full_refusals));
+  }
   std::printf("\n");
   return broken == 0 ? 0 : 1;
 }

@@ -30,6 +30,10 @@ int main(int argc, char** argv) {
   demo_cmd->add_option("--adapter-minutes", train_demo.adapter_minutes, "Adapter minutes")->capture_default_str();
   demo_cmd->add_option("--student-minutes", train_demo.student_minutes, "Student minutes")->capture_default_str();
   demo_cmd->add_option("--clips", train_demo.clips, "Procedural clips in the demo library")->capture_default_str();
+  demo_cmd->add_option("--payload-cap-kg", train_demo.payload_cap_kg,
+                       "Cap of the two-hand training loads (kg; the clips carry no WPC labels)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 200.0));
   demo_cmd->add_option("--run-dir", train_demo.run_dir, "Output directory (default runs/demo_<robot>)");
   heft::cli::SimDemoOptions demo;
   auto* sim_demo_cmd = demo_cmd->add_subcommand("sim", "Simulation only: G1 and L7 track built-in clips");

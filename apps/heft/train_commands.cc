@@ -270,6 +270,7 @@ int TrainDemo(const DemoOptions& o) {
     c.set_motions(lib_dir);
     c.set_max_minutes(minutes);
     c.set_resume(true);
+    c.mutable_env_config()->mutable_payload()->set_global_cap_kg(o.payload_cap_kg);
     FinishTrainConfig(&c, "demo");
     return c;
   };
@@ -293,8 +294,9 @@ int TrainDemo(const DemoOptions& o) {
   const std::string recording = run + "/eval_student";
   WriteRecording(recording, {robot->name(), fs::absolute(lib_dir).lexically_normal().string(), "all"},
                  student_rollouts);
-  std::printf("\nHEFT demo (%s, %zu clips, no payload; MPJPE root-relative, world-frame in brackets):\n",
-              robot->name().c_str(), motions->size());
+  std::printf("\nHEFT demo (%s, %zu clips, trained under loads up to %g kg, evaluated without one; MPJPE "
+              "root-relative, world-frame in brackets):\n",
+              robot->name().c_str(), motions->size(), o.payload_cap_kg);
   std::printf("  teacher: %.2fM frames, success %.1f%% (%d/%d), MPJPE %.3f m [%.3f m], e_XY %.2f m\n",
               tr.frames / 1e6, 100.0 * te.success, te.successes, te.rollouts, te.mpjpe_local_m, te.mpjpe_m,
               te.final_xy_error_m);

@@ -44,6 +44,14 @@ struct DemoOptions {
   double student_minutes = 3;
   std::string run_dir;  // default runs/demo_<robot>
   int clips = 24;
+  // The training loads' cap (kg), every phase. The demo's clips have no WPC
+  // labels, so each window samples under this global cap (the paper's
+  // default, 30 kg, is its "w/o expert" ablation, on a 33 kg G1). A/B at
+  // 3M frames, seeds 1 and 2 (docs/training.md): with 10 kg the teacher
+  // completed 21/26 and 19/26 of the demo's clips against 18/26 and 7/26
+  // with 30 kg, and 16/26 and 13/26 held-out clips against 9/26 and 2/26.
+  // The demo evaluates without a load; `heft bench learn` trains to 10 kg too.
+  double payload_cap_kg = 10;
 };
 int TrainDemo(const DemoOptions& options);
 

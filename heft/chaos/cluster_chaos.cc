@@ -199,15 +199,13 @@ struct Leftovers {
 struct DiskFull {
   int fault = -1;        // -1: the disk is not full
   double until_s = 0;    // soak time it may end (hold_s after the fill)
-  double give_up_s = 0;  // soak time it ends even if the learner produced nothing meanwhile
-  double fill_wall_s = 0;
+  double give_up_s = 0;  // soak time it ends even if no upload met the full disk
   // The newest version in the store's listing right after the fill (its
   // .ckpt or .tmp: a write that had finished may still be renamed). No
   // newer one can be stored while the disk is full.
   int64_t newest_at_fill = 0;
-  // The learner's version in its first beat sent after the fill (-1: none
-  // yet); a higher one was produced, and uploaded, on the full disk.
-  int64_t learner_after_fill = -1;
+  // The param_server's refusals for lack of space (its log) at the fill.
+  int64_t refusals_at_fill = 0;
 };
 // Temp files seen on the full store, which must be gone once the
 // param_server stored a version newer than `stored` after the disk emptied.
@@ -222,6 +220,33 @@ struct FullDiskLeftovers {
 constexpr uint64_t kStoreTmpfsBytes = 64ull << 20;
 constexpr const char* kFillerName = "chaos_disk_filler";  // not a version's name: the store ignores it
 constexpr double kMaxDiskFullS = 60;
+// What the param_server logs when a write meets the full disk (its upload
+// refused: ParamServer::RejectUpload with WriteFileAtomically's errno).
+constexpr const char* kNoSpace = "No space left on device";
+
+// Unmounts the store's tmpfs when the soak ends, on every path.
+class StoreMount {
+ public:
+  StoreMount() = default;
+  StoreMount(const StoreMount&) = delete;
+  StoreMount& operator=(const StoreMount&) = delete;
+  void Mount(const std::string& path) {
+    MountTmpfs(path, kStoreTmpfsBytes);
+    path_ = path;
+  }
+  bool mounted() const { return !path_.empty(); }
+  ~StoreMount() {
+    if (path_.empty()) return;
+    try {
+      Unmount(path_);  // the versions go with it (the logs stay in run/logs)
+    } catch (const Error& e) {
+      GetLogger("chaos")->warn("{}", e.what());
+    }
+  }
+
+ private:
+  std::string path_;
+};
 
 class ClusterSoak {
  public:
@@ -277,6 +302,7 @@ class ClusterSoak {
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
       }
+      HoldDiskFull(Since(start_), true);  // a soak that stopped early empties it too
       FinalChecks();
     } catch (const Error& e) {
       Broken(fmt::format("the soak stopped on an error: {}", e.what()), last_fault_);
@@ -285,14 +311,6 @@ class ClusterSoak {
       if (paused_until_[t] >= 0) Process(t).Signal(SIGCONT);
     }
     cluster_->StopAll(10.0);
-    if (store_mounted_) {
-      // The versions go with the tmpfs (the logs stay in run/logs).
-      try {
-        Unmount(store_);
-      } catch (const Error& e) {
-        GetLogger("chaos")->warn("{}", e.what());
-      }
-    }
     std::ofstream(o_.dir + "/broken.txt") << [&] {
       std::string all;
       for (const auto& b : report_.broken) all += b + "\n";
@@ -319,8 +337,7 @@ class ClusterSoak {
       // Before anything writes there: the param_server's store on a tmpfs of
       // its own, which kDiskFull fills (a mount namespace of this process's
       // own keeps the mount from outliving it).
-      MountTmpfs(store_, kStoreTmpfsBytes);
-      store_mounted_ = true;
+      store_mount_.Mount(store_);
     }
     config_path_ = fs::absolute(o_.dir + "/cluster.textproto").string();
     WriteFileAtomically(config_path_, TextProtoString(SoakClusterConfig(run_dir_, report_.budget, o_.domain,
@@ -467,8 +484,8 @@ class ClusterSoak {
         break;
       case FaultKind::kDiskFull:
         // Uploads come only from a learner that runs; the recovery (a newer
-        // version stored) is awaited when the disk empties (EndDiskFull).
-        if (!store_mounted_ || disk_full_.fault >= 0 || !Ready(kLearner) || !FillStore(i)) {
+        // version stored) is awaited when the disk empties (HoldDiskFull).
+        if (!store_mount_.mounted() || disk_full_.fault >= 0 || !Ready(kLearner) || !FillStore(i)) {
           ++Tally(i).skipped;
           return;
         }
@@ -600,18 +617,40 @@ class ClusterSoak {
     disk_full_.fault = fault;
     disk_full_.until_s = now + schedule_[fault].hold_s;
     disk_full_.give_up_s = now + kMaxDiskFullS;
-    disk_full_.fill_wall_s = WallNow();
     disk_full_.newest_at_fill = NewestInStore(true);
+    disk_full_.refusals_at_fill = Refusals();
     return true;
+  }
+
+  // The param_server's refusals for lack of space so far: the count of
+  // kNoSpace in its log (one file across its restarts), read on from
+  // where the last call stopped.
+  int64_t Refusals() {
+    std::ifstream in(Process(kParamServer).log_path(), std::ios::binary);
+    if (!in) return refusals_;
+    in.seekg(0, std::ios::end);
+    const std::streamoff end = in.tellg();
+    if (end < log_offset_) log_offset_ = 0;  // a new file
+    // Back by the needle's length less one: a match cut by the last read.
+    const std::streamoff from = std::max<std::streamoff>(0, log_offset_ - (std::strlen(kNoSpace) - 1));
+    in.seekg(from);
+    std::string text(static_cast<size_t>(end - from), '\0');
+    in.read(text.data(), static_cast<std::streamsize>(text.size()));
+    const size_t skip = static_cast<size_t>(log_offset_ - from);  // already counted up to here
+    for (size_t at = text.find(kNoSpace); at != std::string::npos; at = text.find(kNoSpace, at + 1)) {
+      if (at + std::strlen(kNoSpace) > skip) ++refusals_;
+    }
+    log_offset_ = end;
+    return refusals_;
   }
 
   // Each pass while the disk is full: no version newer than the store's
   // listing at the fill may appear in it (the fault took: params/ is on the
-  // tmpfs). It ends after hold_s once the learner produced a version after
-  // the fill (its upload met the full disk), or after kMaxDiskFullS
-  // whatever came; then the filler goes, the temp files seen on the full
-  // disk must be gone once a newer version is stored, and the param_server
-  // must store one (the recovery).
+  // tmpfs). It ends after hold_s once the param_server has refused an
+  // upload for lack of space (its log), or after kMaxDiskFullS whatever
+  // came (then it counts no refusal); then the filler goes, the temp files
+  // seen on the full disk must be gone once a newer version is stored, and
+  // the param_server must store one (the recovery).
   void HoldDiskFull(double now, bool all) {
     if (disk_full_.fault < 0) return;
     const int fault = disk_full_.fault;
@@ -622,18 +661,17 @@ class ClusterSoak {
              fault);
       disk_full_reported_ = true;
     }
-    const Heartbeat learner = beats_->Get("learner");
-    if (disk_full_.learner_after_fill < 0 && learner.wall_time() > disk_full_.fill_wall_s) {
-      disk_full_.learner_after_fill = learner.version();
-    }
-    const bool produced = disk_full_.learner_after_fill >= 0 && learner.version() > disk_full_.learner_after_fill;
-    if (!all && now < disk_full_.give_up_s && !(now >= disk_full_.until_s && produced)) {
+    const bool refused = Refusals() > disk_full_.refusals_at_fill;
+    if (!all && now < disk_full_.give_up_s && !(now >= disk_full_.until_s && refused)) {
       TopUpFiller();
       return;
     }
+    report_.disk_full_refusals += refusals_ - disk_full_.refusals_at_fill;
+    // What is stored now: the listing, which a lagging heartbeat may not show yet.
+    const int64_t stored = std::max(beats_->Get("param_server").version(), NewestInStore(false));
     FullDiskLeftovers left;
     left.fault = fault;
-    left.stored = beats_->Get("param_server").version();
+    left.stored = stored;
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(store_, ec)) {
       struct stat st {};
@@ -646,7 +684,9 @@ class ClusterSoak {
     if (ec) ThrowError("{}/{}: cannot remove the disk filler: {}", store_, kFillerName, ec.message());
     disk_full_ = DiskFull();
     disk_full_reported_ = false;
-    pending_.push_back(RecoveryOf(fault, kParamServer));
+    Pending p = RecoveryOf(fault, kParamServer);
+    p.mark = std::max(p.mark, stored);
+    pending_.push_back(p);
   }
 
   // Junk on the trajectory topic and every parameter topic, from DDS
@@ -903,9 +943,11 @@ class ClusterSoak {
   std::vector<ScheduledFault> schedule_;
   std::vector<Pending> pending_;
   std::vector<Leftovers> leftovers_;
-  std::string store_;          // the param_server's store (run/params)
-  bool store_mounted_ = false;  // on a tmpfs of its own (options.disk_full)
+  std::string store_;       // the param_server's store (run/params)
+  StoreMount store_mount_;  // its tmpfs (options.disk_full)
   DiskFull disk_full_;
+  int64_t refusals_ = 0;           // Refusals()
+  std::streamoff log_offset_ = 0;  // of the param_server's log, read so far
   bool disk_full_reported_ = false;
   std::vector<FullDiskLeftovers> full_disk_leftovers_;
   int64_t corrupt_seen_ = 0;
@@ -935,9 +977,12 @@ std::string FormatClusterChaosReport(const ClusterChaosReport& r) {
   out += fmt::format(
       "learner: {} of {} iterations; param_server at version {}; {} versions fetched and verified; chunks {} "
       "received = {} accepted + {} dropped for lag + {} rejected (its last incarnation); {} intruder messages, {} "
-      "intrusions and replays seen rejected\n",
+      "intrusions and replays seen rejected; {}\n",
       r.iterations, r.budget, r.last_version, r.versions_verified, r.chunks_received, r.chunks_accepted,
-      r.chunks_dropped_lag, r.chunks_rejected, r.intruder_messages, r.rejections_seen);
+      r.chunks_dropped_lag, r.chunks_rejected, r.intruder_messages, r.rejections_seen,
+      std::find(r.kinds.begin(), r.kinds.end(), FaultKind::kDiskFull) == r.kinds.end()
+          ? std::string("no full-disk faults")
+          : fmt::format("{} uploads refused on the full disk", r.disk_full_refusals));
   out += FormatBrokenInvariants(r.broken);
   return out;
 }

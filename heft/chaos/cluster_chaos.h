@@ -73,6 +73,9 @@ struct ClusterChaosReport {
   // Intrusions and replays whose chunks the learner that got them counted
   // as rejected (the chunk counts above are the last learner's only).
   int rejections_seen = 0;
+  // Uploads the param_server refused for lack of space while the soak held
+  // its disk full (its log's "No space left on device").
+  int64_t disk_full_refusals = 0;
   std::vector<std::string> broken;  // one line per broken invariant
   bool ok() const { return broken.empty(); }
 };

@@ -30,6 +30,8 @@ LoadedClusterConfig FinishClusterConfig(const ClusterConfig& cluster, const conf
   fail_if(cl.worker().torch_threads() < 1, "worker.torch_threads", cl.worker().torch_threads(), ">= 1");
   fail_if(cl.worker().chunks_per_version() < 0, "worker.chunks_per_version", cl.worker().chunks_per_version(), ">= 0");
   fail_if(cl.worker().pipeline_depth() < 1, "worker.pipeline_depth", cl.worker().pipeline_depth(), ">= 1");
+  fail_if(!(cl.worker().hub_lost_exit_s() >= 0), "worker.hub_lost_exit_s", cl.worker().hub_lost_exit_s(),
+          ">= 0 (0: never exit)");
   fail_if(cl.learner().receive_queue_chunks() < 0, "learner.receive_queue_chunks", cl.learner().receive_queue_chunks(),
           ">= 0");
   fail_if(cl.learner().checkpoint_every() < 0, "learner.checkpoint_every", cl.learner().checkpoint_every(), ">= 0");

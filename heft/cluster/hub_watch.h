@@ -33,20 +33,23 @@ class HubWatch {
   // limit_s <= 0: Check never throws. `option` names the setting in the
   // message ("worker.hub_lost_exit_s").
   HubWatch(std::string who, double limit_s, std::string option)
-      : who_(std::move(who)), limit_s_(limit_s), option_(std::move(option)), start_(Clock::now()) {}
+      : who_(std::move(who)), limit_s_(limit_s), option_(std::move(option)) {}
 
-  // Throws HubLost once `hub` has had no match (`matched` 0) for limit_s,
-  // counted from its last match or, before any, from the watch's start (a
-  // hub whose name did not resolve at start is never found either).
+  // Throws HubLost once every Check of `hub` for limit_s has seen it
+  // unmatched (`matched` 0): the time counts from the first such Check
+  // after a match (or of all, for a hub never matched: a name that did not
+  // resolve at start is never found either) and restarts at a match.
   void Check(const std::string& hub, int matched, Clock::time_point now = Clock::now()) {
     if (limit_s_ <= 0) return;
-    auto it = seen_.try_emplace(hub, start_).first;
-    if (matched > 0) it->second = now;
-    const double lost = std::chrono::duration<double>(now - it->second).count();
-    if (lost >= limit_s_) {
-      throw HubLost(fmt::format("{}: no {} matched for {:.0f} s ({}): exiting, so that a restart resolves the hubs' "
+    if (matched > 0) {
+      unmatched_since_.erase(hub);
+      return;
+    }
+    const Clock::time_point since = unmatched_since_.try_emplace(hub, now).first->second;
+    if (std::chrono::duration<double>(now - since).count() >= limit_s_) {
+      throw HubLost(fmt::format("{}: no {} matched for {:g} s ({}): exiting, so that a restart resolves the hubs' "
                                 "names again (a hub may have come back at another address)",
-                                who_, hub, lost, option_));
+                                who_, hub, limit_s_, option_));
     }
   }
 
@@ -54,8 +57,7 @@ class HubWatch {
   std::string who_;
   double limit_s_;
   std::string option_;
-  Clock::time_point start_;
-  std::map<std::string, Clock::time_point> seen_;
+  std::map<std::string, Clock::time_point> unmatched_since_;
 };
 
 }  // namespace heft::cluster

@@ -58,7 +58,9 @@ struct RolloutWorker::Impl {
     transport::Sample s;
     while (status_reader->Take(&s, 0.0)) {
       Heartbeat h;
-      if (!h.ParseFromString(s.payload) || h.role() != Heartbeat::ROLLOUT_WORKER || h.id() == identity.id()) continue;
+      if (!h.ParseFromString(s.payload)) continue;
+      if (h.role() == Heartbeat::LEARNER) learner_done = h.state() == "done";
+      if (h.role() != Heartbeat::ROLLOUT_WORKER || h.id() == identity.id()) continue;
       peers[h.id()] = {h.wall_time(), h.state() == "stopped"};
     }
     const double now = WallTime();
@@ -223,9 +225,12 @@ struct RolloutWorker::Impl {
   }
 
   // Throws HubLost once the learner's chunk reader or the param_server's
-  // announcements have been unmatched for worker.hub_lost_exit_s.
+  // announcements have been unmatched for worker.hub_lost_exit_s. A learner
+  // whose last beat said its budget is done is not lost: it stays down.
   void CheckHubs(Clock::time_point now) {
-    hubs.Check("learner", chunk_writer->matched_readers(), now);
+    if (config.cluster.worker().hub_lost_exit_s() <= 0) return;
+    LiveWorkers();  // reads the status topic: the learner's state too
+    hubs.Check("learner", learner_done ? 1 : chunk_writer->matched_readers(), now);
     hubs.Check("param_server", params.matched_servers(), now);
   }
 
@@ -279,6 +284,7 @@ struct RolloutWorker::Impl {
   Clock::time_point last_beat = Clock::now();
   int64_t beat_frames = 0;
   HubWatch hubs{identity.id(), config.cluster.worker().hub_lost_exit_s(), "worker.hub_lost_exit_s"};
+  bool learner_done = false;  // the learner's last beat: "done" (its budget)
 };
 
 RolloutWorker::RolloutWorker(transport::Bus& bus, transport::Bus& data_bus, const LoadedClusterConfig& config,

@@ -15,8 +15,12 @@ namespace heft {
 
 namespace {
 
-// The mount namespace a re-execution started from ("mnt:[N]").
+// The re-executed process and the mount namespace it started from
+// ("PID mnt:[N]"; unshare execs in place, so the pid stays). Children
+// inherit the variable but not the pid: for them it does not hold.
 constexpr const char* kStartedFromEnv = "HEFT_REEXECUTED_FROM_MOUNT_NAMESPACE";
+
+std::string Marker(const std::string& ns) { return std::to_string(::getpid()) + " " + ns; }
 
 std::string ThisMountNamespace() {
   std::error_code ec;
@@ -27,15 +31,20 @@ std::string ThisMountNamespace() {
 }  // namespace
 
 bool InOwnMountNamespace() {
-  const char* from = std::getenv(kStartedFromEnv);
+  const char* marker = std::getenv(kStartedFromEnv);
   const std::string self = ThisMountNamespace();
-  return from != nullptr && *from != '\0' && !self.empty() && self != from;
+  if (marker == nullptr || self.empty()) return false;
+  const std::string m = marker;
+  const size_t space = m.find(' ');
+  return space != std::string::npos && m.substr(0, space) == std::to_string(::getpid()) &&
+         m.substr(space + 1) != self;
 }
 
 void ReexecInOwnMountNamespace(int argc, char** argv, std::string* why) {
   why->clear();
   if (InOwnMountNamespace()) return;
-  if (std::getenv(kStartedFromEnv) != nullptr) {
+  if (const char* marker = std::getenv(kStartedFromEnv);
+      marker != nullptr && std::string(marker).rfind(std::to_string(::getpid()) + " ", 0) == 0) {
     *why = "re-executed under unshare -m, yet in the mount namespace it started from";
     return;
   }
@@ -48,7 +57,7 @@ void ReexecInOwnMountNamespace(int argc, char** argv, std::string* why) {
     *why = "cannot create a mount namespace (unshare -m needs root)";
     return;
   }
-  setenv(kStartedFromEnv, self_ns.c_str(), 1);
+  setenv(kStartedFromEnv, Marker(self_ns).c_str(), 1);
   std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
   std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-m"),
                              const_cast<char*>("--propagation"), const_cast<char*>("private"), self.data()};

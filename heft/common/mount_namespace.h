@@ -11,9 +11,9 @@
 namespace heft {
 
 // Whether this process runs in a mount namespace made for it by
-// ReexecInOwnMountNamespace (this process or an ancestor): the namespace
-// that re-execution started from is recorded in the environment, and ours
-// is another.
+// ReexecInOwnMountNamespace: the environment records this process's pid
+// and the namespace it was re-executed from, and ours is another. (Its
+// children inherit the record, not the pid: for them it is false.)
 bool InOwnMountNamespace();
 
 // Unless InOwnMountNamespace(): records this mount namespace in the

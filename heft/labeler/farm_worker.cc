@@ -346,6 +346,8 @@ struct FarmWorker::Impl {
         std::lock_guard<std::mutex> lock(mu);
         pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
         continue;
+      } catch (const cluster::HubLost&) {
+        throw;  // the worker's end (a restart), not the task's error
       } catch (const std::exception& e) {
         // heft::Error or anything else: report it, keep serving.
         r.set_error(e.what());

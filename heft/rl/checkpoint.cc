@@ -342,12 +342,16 @@ void WriteFileAtomically(const std::string& path, std::string_view bytes) {
     }
     written += static_cast<size_t>(n);
   }
+  // (On file systems with delayed allocation a full disk shows here.)
   const bool synced = ::fsync(fd) == 0;
+  const int sync_error = synced ? 0 : errno;
   const bool closed = ::close(fd) == 0;
+  const int close_error = closed ? 0 : errno;
   if (!synced || !closed) {
     std::error_code ignored;
     fs::remove(tmp, ignored);
-    ThrowError("{}: fsync/close failed; {} was not written", tmp, path);
+    ThrowError("{}: {} failed ({}); {} was not written", tmp, synced ? "close" : "fsync",
+               std::strerror(synced ? close_error : sync_error), path);
   }
   fs::rename(tmp, path);
   // Make the rename itself durable.

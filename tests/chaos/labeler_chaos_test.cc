@@ -238,6 +238,9 @@ TEST(ClusterChaos, TwoMinuteSoakKeepsEveryInvariantAndTheLearnerFinishes) {
   EXPECT_GT(r.versions_verified, 0);
   // (A later learner incarnation's result need not hold any: its counts start anew.)
   EXPECT_GT(r.rejections_seen, 0) << "no intruder's or replayed chunk was seen rejected";
+  if (o.disk_full) {
+    EXPECT_GT(r.disk_full_refusals, 0) << "no upload met the full disk";
+  }
   if (r.ok() && !::testing::Test::HasFailure()) std::filesystem::remove_all(o.dir);
 }
 

@@ -71,22 +71,50 @@ TEST(HubWatch, ThrowsOnceAHubStaysUnmatchedForTheLimitAndNamesIt) {
   const auto t0 = Clock::now();
   auto at = [&](double s) { return t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s)); };
   cluster::HubWatch watch("worker-7", 10.0, "worker.hub_lost_exit_s");
-  watch.Check("learner", 0, at(5));
-  watch.Check("learner", 1, at(8));   // matched: counts from 8 s
-  watch.Check("learner", 0, at(17));  // 9 s without
-  watch.Check("param_server", 1, at(17));
+  watch.Check("learner", 0, at(5));   // unmatched since 5 s
+  watch.Check("learner", 1, at(8));   // matched: the count starts again
+  watch.Check("learner", 0, at(9));   // unmatched since 9 s
+  watch.Check("learner", 0, at(18));  // 9 s
+  watch.Check("param_server", 1, at(18));
   try {
-    watch.Check("learner", 0, at(18.5));
-    ADD_FAILURE() << "no HubLost after 10.5 s without a learner";
+    watch.Check("learner", 0, at(19.2));
+    ADD_FAILURE() << "no HubLost after 10.2 s without a learner";
   } catch (const cluster::HubLost& e) {
     const std::string msg = e.what();
-    EXPECT_NE(msg.find("worker-7: no learner matched for 10 s (worker.hub_lost_exit_s)"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("worker-7: no learner matched for 10 s (worker.hub_lost_exit_s): exiting"), std::string::npos)
+        << msg;
   }
-  // A hub never matched counts from the start.
+  // Sparse checks: one unmatched check after a long matched gap starts the
+  // count; it does not end it.
+  cluster::HubWatch sparse("w", 3.0, "opt");
+  sparse.Check("coordinator", 1, at(0));
+  EXPECT_NO_THROW(sparse.Check("coordinator", 0, at(30)));
+  EXPECT_NO_THROW(sparse.Check("coordinator", 0, at(32)));
+  EXPECT_THROW(sparse.Check("coordinator", 0, at(33.5)), cluster::HubLost);
+  // A hub never matched counts from its first check.
   cluster::HubWatch fresh("w", 3.0, "opt");
-  EXPECT_THROW(fresh.Check("coordinator", 0, Clock::now() + std::chrono::seconds(4)), cluster::HubLost);
+  EXPECT_NO_THROW(fresh.Check("coordinator", 0, at(100)));
+  EXPECT_THROW(fresh.Check("coordinator", 0, at(104)), cluster::HubLost);
   cluster::HubWatch off("w", 0.0, "opt");
-  EXPECT_NO_THROW(off.Check("coordinator", 0, Clock::now() + std::chrono::hours(1)));
+  EXPECT_NO_THROW(off.Check("coordinator", 0, at(0)));
+  EXPECT_NO_THROW(off.Check("coordinator", 0, at(3600)));
+}
+
+TEST(HubWatch, ANegativeOrNanLimitInTheClusterConfigIsAnErrorNamingTheField) {
+  for (const double bad : {-1.0, std::nan("")}) {
+    auto proto = testing::TinyClusterProto("/tmp/heft_hub_watch_config", 1, 0);
+    proto.mutable_worker()->set_hub_lost_exit_s(bad);
+    config::TrainConfig train = LoadTrainConfig(proto.train());
+    FinishTrainConfig(&train, "tiny");
+    try {
+      FinishClusterConfig(proto, train, "c.textproto");
+      ADD_FAILURE() << "accepted worker.hub_lost_exit_s " << bad;
+    } catch (const Error& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find("c.textproto: field worker.hub_lost_exit_s: value "), std::string::npos) << msg;
+      EXPECT_NE(msg.find("expected >= 0 (0: never exit)"), std::string::npos) << msg;
+    }
+  }
 }
 
 TEST(TrajectoryChunk, AWellFormedChunkValidates) {

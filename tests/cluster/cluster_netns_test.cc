@@ -175,7 +175,9 @@ TEST(ClusterMultiHost, AWorkerFindsTheHubsAgainAfterTheyComeBackAtAnotherAddress
   auto proto = cluster::SmallClusterConfig(dir.File("run"), /*domain=*/78, /*num_workers=*/1,
                                            {"max_iterations=0", "max_minutes=0",
                                             "max_frames=" + std::to_string(kFramesPerUpdate * 30)});
-  proto.mutable_worker()->set_hub_lost_exit_s(3);
+  // Longer than the hubs' start on a loaded machine (the count starts at the
+  // worker's first check in Run), short enough for a quick test.
+  proto.mutable_worker()->set_hub_lost_exit_s(10);
   const std::string config = dir.File("cluster.textproto");
   WriteFileAtomically(config, TextProtoString(proto));
   auto dds_file = [&](const std::string& name, const std::string& iface) {
@@ -233,8 +235,12 @@ TEST(ClusterMultiHost, AWorkerFindsTheHubsAgainAfterTheyComeBackAtAnotherAddress
     int64_t newest = 0;
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(dir.File("run/params"), ec)) {
+      const std::string name = e.path().filename().string();  // v0000000012.ckpt, not its .tmp
       long long v = 0;
-      if (std::sscanf(e.path().filename().c_str(), "v%10lld.ckpt", &v) == 1) newest = std::max<int64_t>(newest, v);
+      char t = 0;
+      if (name.size() == 16 && std::sscanf(name.c_str(), "v%10lld.ckp%c", &v, &t) == 2 && t == 't') {
+        newest = std::max<int64_t>(newest, v);
+      }
     }
     return newest;
   };
@@ -257,7 +263,8 @@ TEST(ClusterMultiHost, AWorkerFindsTheHubsAgainAfterTheyComeBackAtAnotherAddress
             0);
   hub_name.Point("10.77.0.9");
   hubs = start_hubs("-2");
-  // The worker loses them and exits 75; restarted, it finds them, and the
+  // The worker loses them (Cyclone's 10 s lease, then 10 s) and exits 75;
+  // restarted, it finds them, and the
   // learner finishes its budget on its chunks.
   for (int k = 0; k < 3000 && hubs.second.running(); ++k) {
     supervise();

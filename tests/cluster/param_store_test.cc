@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "heft/common/error.h"
 #include "heft/common/mount_namespace.h"
 #include "tests/cluster/param_test_util.h"
 #include "tests/testing/test_paths.h"
@@ -174,7 +175,13 @@ TEST(ParamStore, OnAFullDiskRefusesTheWriteNamingItKeepsWhatItHasAndStoresAgainW
   MountTmpfs(dir, 1 << 20);
   struct Unmounted {
     std::string dir;
-    ~Unmounted() { Unmount(dir); }
+    ~Unmounted() {
+      try {
+        Unmount(dir);
+      } catch (const Error& e) {
+        ADD_FAILURE() << e.what();
+      }
+    }
   } unmounted{dir};
   const std::string blob = MakeCheckpointBlob(10, 20000, 1);  // about 80 kB
   ParamStore store(dir, 3);
