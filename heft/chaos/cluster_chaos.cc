@@ -630,9 +630,11 @@ class ClusterSoak {
     if (!in) return refusals_;
     in.seekg(0, std::ios::end);
     const std::streamoff end = in.tellg();
+    if (end < 0) return refusals_;
     if (end < log_offset_) log_offset_ = 0;  // a new file
     // Back by the needle's length less one: a match cut by the last read.
-    const std::streamoff from = std::max<std::streamoff>(0, log_offset_ - (std::strlen(kNoSpace) - 1));
+    const auto needle = static_cast<std::streamoff>(std::strlen(kNoSpace));
+    const std::streamoff from = std::max<std::streamoff>(0, log_offset_ - (needle - 1));
     in.seekg(from);
     std::string text(static_cast<size_t>(end - from), '\0');
     in.read(text.data(), static_cast<std::streamsize>(text.size()));

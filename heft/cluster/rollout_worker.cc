@@ -111,6 +111,9 @@ struct RolloutWorker::Impl {
     const auto ann = params.Latest(wait_s);
     if (!ann || ann->version() <= counters.version) return counters.version > 0;
     if (ann->version() == rejected_version) return counters.version > 0;
+    // A newer version than ours: some learner trains again (after a "done"
+    // that CheckHubs would otherwise keep honouring).
+    if (counters.version > 0) learner_done = false;
     state = counters.version > 0 ? "training" : "fetching parameters";
     const auto fetch_start = Clock::now();
     const auto blob = params.Fetch(ann->version(), 10.0);
@@ -226,7 +229,9 @@ struct RolloutWorker::Impl {
 
   // Throws HubLost once the learner's chunk reader or the param_server's
   // announcements have been unmatched for worker.hub_lost_exit_s. A learner
-  // whose last beat said its budget is done is not lost: it stays down.
+  // whose last beat this worker heard said its budget is done is not lost:
+  // it stays down (until a newer version shows that a learner trains again).
+  // A worker started after that beat never hears it, and restarts.
   void CheckHubs(Clock::time_point now) {
     if (config.cluster.worker().hub_lost_exit_s() <= 0) return;
     LiveWorkers();  // reads the status topic: the learner's state too

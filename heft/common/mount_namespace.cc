@@ -22,6 +22,10 @@ constexpr const char* kStartedFromEnv = "HEFT_REEXECUTED_FROM_MOUNT_NAMESPACE";
 
 std::string Marker(const std::string& ns) { return std::to_string(::getpid()) + " " + ns; }
 
+// util-linux's, which unshares and execs in place (a wrapper that forked
+// would change the pid the record names).
+const char* UnshareBinary() { return ::access("/usr/bin/unshare", X_OK) == 0 ? "/usr/bin/unshare" : "unshare"; }
+
 std::string ThisMountNamespace() {
   std::error_code ec;
   const auto link = std::filesystem::read_symlink("/proc/self/ns/mnt", ec);
@@ -53,17 +57,17 @@ void ReexecInOwnMountNamespace(int argc, char** argv, std::string* why) {
     *why = "cannot read /proc/self/ns/mnt";
     return;
   }
-  if (std::system("unshare -m --propagation private true > /dev/null 2>&1") != 0) {
+  if (std::system((std::string(UnshareBinary()) + " -m --propagation private true > /dev/null 2>&1").c_str()) != 0) {
     *why = "cannot create a mount namespace (unshare -m needs root)";
     return;
   }
   setenv(kStartedFromEnv, Marker(self_ns).c_str(), 1);
   std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
-  std::vector<char*> args = {const_cast<char*>("unshare"), const_cast<char*>("-m"),
+  std::vector<char*> args = {const_cast<char*>(UnshareBinary()), const_cast<char*>("-m"),
                              const_cast<char*>("--propagation"), const_cast<char*>("private"), self.data()};
   for (int i = 1; i < argc; ++i) args.push_back(argv[i]);
   args.push_back(nullptr);
-  execvp("unshare", args.data());
+  execvp(args[0], args.data());
   unsetenv(kStartedFromEnv);
   *why = std::string("exec unshare failed: ") + std::strerror(errno);
 }

@@ -254,6 +254,9 @@ struct FarmWorker::Impl {
   }
 
   bool Step() {
+    // Between grants only (no lease or renewer thread is live here): a
+    // coordinator unmatched for --hub-lost-exit-s ends Run with HubLost.
+    hubs.Check("labeler coordinator", requests->matched_readers());
     Beat(consecutive_errors > 0 ? "backing off" : "idle");
     if (const auto now = Clock::now(); now < backoff_until) {
       // After errors: wait (in slices, so Run sees its stop flag) before
@@ -346,8 +349,6 @@ struct FarmWorker::Impl {
         std::lock_guard<std::mutex> lock(mu);
         pending.erase(std::remove(pending.begin(), pending.end(), lease.lease_id()), pending.end());
         continue;
-      } catch (const cluster::HubLost&) {
-        throw;  // the worker's end (a restart), not the task's error
       } catch (const std::exception& e) {
         // heft::Error or anything else: report it, keep serving.
         r.set_error(e.what());
@@ -399,7 +400,6 @@ struct FarmWorker::Impl {
 
   void Beat(const std::string& state) {
     const auto now = Clock::now();
-    hubs.Check("labeler coordinator", requests->matched_readers(), now);
     if (std::chrono::duration<double>(now - last_beat).count() < options.heartbeat_period_s) return;
     last_beat = now;
     auto h = identity.NewHeartbeat(state);

@@ -65,7 +65,7 @@ TrajectoryChunk ZeroChunk(const ChunkSchema& s, int64_t version, uint64_t sequen
 
 
 // HubWatch on a synthetic clock: each hub's time without a match counts
-// from its last match (or the watch's start); a match resets it; 0 is off.
+// from the first check that finds it unmatched; a match resets it; 0 is off.
 TEST(HubWatch, ThrowsOnceAHubStaysUnmatchedForTheLimitAndNamesIt) {
   using Clock = cluster::HubWatch::Clock;
   const auto t0 = Clock::now();
