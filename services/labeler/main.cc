@@ -9,6 +9,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
@@ -63,7 +64,15 @@ int main(int argc, char** argv) {
                      "Exit 75 once no coordinator has been matched this long (0: never), so that a restart "
                      "resolves its name again")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check([](const std::string& v) {
+        try {
+          size_t used = 0;
+          const double s = std::stod(v, &used);
+          if (used == v.size() && s >= 0) return std::string();
+        } catch (const std::exception&) {
+        }
+        return "value '" + v + "': expected seconds >= 0 (0: never exit)";
+      });
   std::string motions, expert, robot = "g1", grid = "30:0:5", method = "linear";
   double window = 5, ramp = 1;
   std::string submit_key;
