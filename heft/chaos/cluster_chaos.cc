@@ -193,6 +193,9 @@ struct Leftovers {
   int fault = 0;
   std::vector<std::pair<fs::path, uint64_t>> files;  // path, inode
   double restarted_wall_s = 0;  // when the last restart came (the param_server that must clean up started after)
+  // The param_servers that ran before that restart (the one killed in its
+  // write started less than a second earlier): their beats prove nothing.
+  std::vector<int> stale_pids;
 };
 
 // The param store's full disk (kDiskFull) while it lasts.
@@ -520,10 +523,12 @@ class ClusterSoak {
       return out;
     };
     const int64_t latest = beats_->Get("param_server").version();
+    std::vector<int> stale_pids = {static_cast<int>(Process(kParamServer).pid())};
     Process(kParamServer).Signal(SIGKILL);
     Process(kParamServer).Wait(10.0);
     const std::set<fs::path> before = temp_files();  // an ordinary write's, cut by this kill
     Restart(kParamServer, {"HEFT_FAULT_PARAM_WRITE_PAUSE_S=30"});
+    stale_pids.push_back(static_cast<int>(Process(kParamServer).pid()));
     std::vector<fs::path> interrupted;
     for (int k = 0; k < 600 && interrupted.empty(); ++k) {
       for (const auto& path : temp_files()) {
@@ -561,6 +566,7 @@ class ClusterSoak {
       if (::stat(path.c_str(), &st) == 0) left.files.emplace_back(path, static_cast<uint64_t>(st.st_ino));
     }
     left.restarted_wall_s = WallNow();
+    left.stale_pids = stale_pids;
     leftovers_.push_back(left);
     Restart(kParamServer);
     return true;
@@ -800,7 +806,12 @@ class ClusterSoak {
     for (size_t l = 0; l < leftovers_.size();) {
       // A beat of a param_server started after the last restart (not of the
       // one killed in its write, which loaded the store too).
-      const bool loaded = server.version() > 0 && server.wall_time() - server.uptime_s() >= leftovers_[l].restarted_wall_s - 0.5;
+      // (By pid too: the server killed in its write may have started within
+      // the 0.5 s slack, and its beat can be the latest one here.)
+      const auto& stale = leftovers_[l].stale_pids;
+      const bool loaded = server.version() > 0 &&
+                          server.wall_time() - server.uptime_s() >= leftovers_[l].restarted_wall_s - 0.5 &&
+                          std::find(stale.begin(), stale.end(), server.pid()) == stale.end();
       if (!final_check_ && !loaded) {
         ++l;
         continue;
