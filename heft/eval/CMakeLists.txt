@@ -5,5 +5,4 @@
 heft_module(NAME eval
   SOURCES metrics.cc rollout.cc sweep.cc report.cc recording.cc policy.cc csv.cc precision_check.cc validation.cc
           peer_policy.cc
-  PUBLIC_DEPS heft::sim heft::motion heft::rl_deploy heft::rl heft::common heft::proto
-  PRIVATE_DEPS yaml-cpp)
+  PUBLIC_DEPS heft::sim heft::peer_observation heft::motion heft::rl_deploy heft::rl heft::common heft::proto)

@@ -16,4 +16,4 @@ heft_module(NAME teleop_sim
 heft_module(NAME teleop
   SOURCES gateway.cc gateway_service.cc
   PUBLIC_DEPS heft::vr_trackers heft::transport_lcm heft::sim heft::motion heft::robot heft::proto
-  PRIVATE_DEPS heft::rl_deploy lcm::lcm)
+  PRIVATE_DEPS heft::peer_observation heft::rl_deploy lcm::lcm)

@@ -14,8 +14,10 @@
 #include "heft/common/text_proto.h"
 #include "heft/robot/pd_controller.h"
 #include "heft/rl/deployable_policy.h"
+#include "heft/rl/onnx_policy.h"
 #include "heft/sim/action_map.h"
 #include "heft/sim/env_config.h"
+#include "heft/sim/peer_observation.h"
 #include "heft/teleop/vr_trackers.h"
 
 namespace heft {
@@ -87,6 +89,41 @@ class DeployableTeleopPolicy final : public TeleopPolicy {
   std::string path_;
 };
 
+// A peer's ONNX tracking policy (heft/sim/peer_observation.h): the graph
+// and its deployment.
+class PeerTeleopPolicy final : public TeleopPolicy {
+ public:
+  PeerTeleopPolicy(DeployablePolicy policy, PeerDeployment deployment, std::string path)
+      : policy_(std::move(policy)), d_(std::move(deployment)), path_(std::move(path)) {}
+  int observation_dim() const override { return policy_.observation_dim(); }
+  void Act(const float* obs, float* action) override { policy_.Act(obs, action); }
+  void Prefetch() override { policy_.Prefetch(); }
+  const PeerDeployment* peer() const override { return &d_; }
+  std::string Describe() const override {
+    return fmt::format("{} (a peer's ONNX policy, {} inputs at {:.0f} Hz, deployment from {}, {} kernel)", path_,
+                       policy_.observation_dim(), 1.0 / d_.control_dt, d_.source, GemvKernelName(policy_.kernel()));
+  }
+
+ private:
+  DeployablePolicy policy_;
+  PeerDeployment d_;
+  std::string path_;
+};
+
+std::unique_ptr<TeleopPolicy> LoadPeerTeleopPolicy(const std::string& path, const std::string& peer_deploy,
+                                                   const RobotModel& robot) {
+  const OnnxMlpPolicy onnx = ReadOnnxPolicy(path);
+  if (onnx.latent_dim() > 0) ThrowError("{}: a graph with an adapter is heft's layout, not a peer's", path);
+  PeerGraph graph;
+  graph.path = path;
+  graph.observation_dim = onnx.observation_dim();
+  graph.action_dim = onnx.action_dim();
+  graph.metadata = onnx.metadata;
+  PeerDeployment d = LoadPeerDeployment(peer_deploy, graph, robot);
+  return std::make_unique<PeerTeleopPolicy>(DeployablePolicy::FromOnnx(onnx, path, SelectGemvKernel()), std::move(d),
+                                            path);
+}
+
 }  // namespace
 
 const char* TeleopModeName(TeleopMode mode) {
@@ -104,11 +141,17 @@ const char* TeleopModeName(TeleopMode mode) {
 }
 
 std::unique_ptr<TeleopPolicy> LoadTeleopPolicy(const std::string& policy, const RobotModel& robot,
-                                               const ObsLayout& layout) {
+                                               const ObsLayout& layout, const std::string& peer_deploy) {
+  const bool peer = IsOnnxPath(policy) && !IsHeftOnnxExport(policy);
+  if (!peer_deploy.empty() && !peer) {
+    ThrowError("{}: peer_deploy '{}' is for a peer's ONNX policy; {} is {}", policy, peer_deploy, policy,
+               IsOnnxPath(policy) ? "heft's ONNX export (it carries its own manifest)" : "not an ONNX file");
+  }
   if (policy == "builtin:reference") {
     auto p = std::make_unique<ReferenceFollower>(robot, layout);
     return p;
   }
+  if (peer) return LoadPeerTeleopPolicy(policy, peer_deploy, robot);
   DeployablePolicy d = DeployablePolicy::Load(policy);
   if (!d.manifest().robot().empty() && d.manifest().robot() != robot.name()) {
     ThrowError("{}: a policy for robot '{}', the gateway drives '{}'", policy, d.manifest().robot(), robot.name());
@@ -159,6 +202,7 @@ config::TeleopConfig LoadTeleopConfig(const std::string& path) {
     c.set_policy(ResolveRelativeTo(path, c.policy()));
   }
   if (!c.env_config().empty()) c.set_env_config(ResolveRelativeTo(path, c.env_config()));
+  if (!c.peer_deploy().empty()) c.set_peer_deploy(ResolveRelativeTo(path, c.peer_deploy()));
   return c;
 }
 
@@ -232,7 +276,14 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
     : config_(config), robot_(std::move(robot)), env_(env_config), policy_(std::move(policy)),
       nq_(robot_->num_joints()) {
   tick_s_ = 1.0 / config_.tick_hz();
-  if (std::abs(tick_s_ - env_.control_dt()) > 1e-9) {
+  const PeerDeployment* peer = policy_->peer();
+  if (peer != nullptr) {
+    if (std::abs(tick_s_ - peer->control_dt) > 1e-9) {
+      ThrowError("teleop config: field tick_hz: {} Hz differs from the peer policy's control rate {} Hz (step_dt {} "
+                 "in {})",
+                 config_.tick_hz(), 1.0 / peer->control_dt, peer->control_dt, peer->source);
+    }
+  } else if (std::abs(tick_s_ - env_.control_dt()) > 1e-9) {
     ThrowError("teleop config: field tick_hz: {} Hz differs from the student's control rate {} Hz (env control_dt {})",
                config_.tick_hz(), 1.0 / env_.control_dt(), env_.control_dt());
   }
@@ -240,7 +291,17 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
   layout_ = layouts.student;
   offsets_ = ActorOffsets::From(layout_);
   const auto& obs = env_.observation();
-  if (policy_->observation_dim() != layout_.dim()) {
+  if (peer != nullptr) {
+    peer_obs_ = std::make_unique<PeerObservation>(robot_, *peer);
+    // robot_state_t carries the IMU and the joints; nothing estimates the
+    // base's position or linear velocity on the robot PC.
+    if (const std::string needs = peer_obs_->TermsNeedingBaseEstimate(); !needs.empty()) {
+      ThrowError("teleop: policy {}: observation terms {} read the base's world position or linear velocity, which "
+                 "the gateway does not estimate (the robot state carries the IMU and the joints)",
+                 policy_->Describe(), needs);
+    }
+    ref_joint_vel_.assign(nq_, 0.0);
+  } else if (policy_->observation_dim() != layout_.dim()) {
     ThrowError("teleop: policy {} takes {} inputs, the student layout has {}", policy_->Describe(),
                policy_->observation_dim(), layout_.dim());
   }
@@ -256,9 +317,11 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
     follower->SetStepZeroIndex(index);
     follower->SetActionConfig(env_.action());
   }
-  const int max_future = MaxStep(obs.student_reference_steps());
+  // A peer's policy sees the current frame (and the one before, for the
+  // joint velocities): no future steps, no latency.
+  const int max_future = peer != nullptr ? 0 : MaxStep(obs.student_reference_steps());
   future_ = config_.max_future_steps() < 0 ? max_future : std::min(config_.max_future_steps(), max_future);
-  const int past = -MinStep(obs.student_reference_steps());
+  const int past = peer != nullptr ? 1 : -MinStep(obs.student_reference_steps());
   window_ = std::make_unique<RefWindow>(future_ + past + 1, future_, nq_);
 
   history_.Init(MaxStep(obs.proprio_history_steps()), nq_);
@@ -297,9 +360,11 @@ TeleopGateway::TeleopGateway(const config::TeleopConfig& config, std::shared_ptr
 TeleopGateway::~TeleopGateway() = default;
 
 std::string TeleopGateway::Describe() const {
-  return fmt::format("teleop gateway: {} at {:.0f} Hz; policy {}; student layout {} inputs; future steps up to {} "
+  return fmt::format("teleop gateway: {} at {:.0f} Hz; policy {}; {} {} inputs; future steps up to {} "
                      "(+{:.0f} ms reference latency); history {} steps; stale VR {} ms (hold {} s), stale state {} ms",
-                     robot_->name(), config_.tick_hz(), policy_->Describe(), layout_.dim(), future_,
+                     robot_->name(), config_.tick_hz(), policy_->Describe(),
+                     peer_obs_ ? "peer observation" : "student layout", peer_obs_ ? peer_obs_->dim() : layout_.dim(),
+                     future_,
                      future_ * tick_s_ * 1000.0, history_.length() - 1, config_.stale_vr_ms(),
                      config_.stale_vr_hold_s(), config_.stale_state_ms());
 }
@@ -577,8 +642,13 @@ void TeleopGateway::RunPolicy() {
       GetLogger(kLogger)->info("heading aligned at engage: robot yaw - reference yaw = {:.1f} deg",
                                heading_offset_ * 180.0 / M_PI);
     }
+    if (peer_obs_) peer_obs_->Reset();
   } else {
     history_.Push(gyro, grav, q_meas_.data(), dq_meas_.data());
+  }
+  if (peer_obs_) {
+    RunPeerPolicy();
+    return;
   }
   if (offsets_.boot >= 0) obs_[offsets_.boot] = counters_.policy_ticks < boot_steps_ ? 1.0f : 0.0f;
   // The robot's orientation in the reference's frame (heading aligned).
@@ -596,6 +666,36 @@ void TeleopGateway::RunPolicy() {
     applied_action_[j] = a;
     q_des_[j] = JointTargetForAction(env_.action(), *robot_, j, a, q_ref_raw);
   }
+  actions_.Push(applied_action_.data());
+  ++counters_.policy_ticks;
+}
+
+void TeleopGateway::RunPeerPolicy() {
+  // The peer's observation from the measured IMU, gyro and joints, the
+  // robot's orientation in the reference's frame (heading aligned at
+  // engage, as for the student), and the reference's current frame with its
+  // joint velocities over the last tick (a held frame: zero).
+  const Quat aligned = YawQuat(-heading_offset_) * ImuQuat(state_);
+  const double root_quat[4] = {aligned.w(), aligned.x(), aligned.y(), aligned.z()};
+  const double gyro[3] = {state_.imu_gyro[0], state_.imu_gyro[1], state_.imu_gyro[2]};
+  PeerState s;
+  s.root_quat = root_quat;
+  s.root_ang_vel = gyro;
+  s.joint_pos = q_meas_.data();
+  s.joint_vel = dq_meas_.data();
+  const RefFrame& now = window_->Frame(0);
+  const RefFrame& before = window_->Frame(-1);
+  for (int j = 0; j < nq_; ++j) ref_joint_vel_[j] = (now.joint_pos[j] - before.joint_pos[j]) / tick_s_;
+  FrameView ref = window_->At(0);
+  ref.joint_vel = ref_joint_vel_.data();
+  policy_->Act(peer_obs_->Build(s, ref), action_.data());
+  const PeerDeployment& d = peer_obs_->deployment();
+  for (int j = 0; j < nq_; ++j) {
+    if (!std::isfinite(action_[j])) action_[j] = 0.0f;
+    applied_action_[j] = action_[j];
+    q_des_[j] = d.JointTarget(j, action_[j]);
+  }
+  peer_obs_->SetLastAction(action_.data());
   actions_.Push(applied_action_.data());
   ++counters_.policy_ticks;
 }
@@ -625,8 +725,13 @@ bool TeleopGateway::FillCommand(int64_t now_us, int64_t wall_us, heft_lcm::robot
       case TeleopMode::kPolicy: {
         const bool stiff = policy_->uses_standby_gains();
         target = q_des_[j];
-        kp = robot_->kp()[j] * (stiff ? spec.standby_kp_scale() : 1.0);
-        kd = robot_->kd()[j] * (stiff ? spec.standby_kd_scale() : 1.0);
+        if (peer_obs_) {
+          kp = peer_obs_->deployment().stiffness[j];
+          kd = peer_obs_->deployment().damping[j];
+        } else {
+          kp = robot_->kp()[j] * (stiff ? spec.standby_kp_scale() : 1.0);
+          kd = robot_->kd()[j] * (stiff ? spec.standby_kd_scale() : 1.0);
+        }
         break;
       }
     }

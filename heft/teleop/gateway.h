@@ -64,6 +64,9 @@
 
 namespace heft {
 
+struct PeerDeployment;
+class PeerObservation;
+
 enum class TeleopMode : int8_t { kPassive = 0, kStandby = 1, kPolicy = 2, kDamping = 3 };
 const char* TeleopModeName(TeleopMode mode);
 
@@ -84,15 +87,24 @@ class TeleopPolicy {
   // The env config the policy was trained in (its manifest's), if known:
   // the gateway then checks it runs under the same action mapping.
   virtual const config::EnvConfig* trained_env() const { return nullptr; }
+  // A peer's policy (heft/sim/peer_observation.h): the gateway builds its
+  // observation from the measured state and the reference's current frame,
+  // not the student's, and runs its gains and action mapping (q* = offset +
+  // scale * a) at its control rate. Null for heft's own policies.
+  virtual const PeerDeployment* peer() const { return nullptr; }
 };
 
 // "builtin:reference" (the scripted reference follower: actions that put
 // q_target on the reference's current joints, read from the observation's
-// target_joint_pos block at step 0), or a deployable export (student +
-// adapter). Throws heft::Error naming the file on a bad export, or one whose
-// observation size or robot differs from `layout`'s.
+// target_joint_pos block at step 0), a deployable export (student +
+// adapter; heft's .policy or ONNX export), or a peer's ONNX policy with its
+// deployment from `peer_deploy` (a deploy.yaml) or, when that is empty, its
+// metadata. Throws heft::Error naming the file on a bad export, one whose
+// observation size or robot differs from `layout`'s, a peer deployment that
+// does not fit the robot (heft/sim/peer_observation.h's errors), or a
+// `peer_deploy` given for anything but a peer's ONNX.
 std::unique_ptr<TeleopPolicy> LoadTeleopPolicy(const std::string& policy, const RobotModel& robot,
-                                               const ObsLayout& student_layout);
+                                               const ObsLayout& student_layout, const std::string& peer_deploy = "");
 
 struct TeleopTransition {
   int64_t time_us = 0;
@@ -177,6 +189,7 @@ class TeleopGateway {
   // False (counted, nothing to send) if the sealed command fails CommandSendable.
   bool FillCommand(int64_t now_us, int64_t wall_us, heft_lcm::robot_command_t* command);
   void RunPolicy();
+  void RunPeerPolicy();
   std::string GuardViolation() const;
 
   config::TeleopConfig config_;
@@ -216,6 +229,10 @@ class TeleopGateway {
   bool history_fill_pending_ = false;
   double heading_offset_ = 0.0;  // robot IMU yaw minus the reference's, at engage
   std::vector<float> obs_, action_;
+  // A peer's policy: its observation writer and the reference's joint
+  // velocities (finite differences over one tick).
+  std::unique_ptr<PeerObservation> peer_obs_;
+  std::vector<double> ref_joint_vel_;
   std::vector<double> applied_action_, q_meas_, dq_meas_;
 
   // Command state.

@@ -5,8 +5,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <string>
@@ -631,6 +633,202 @@ TEST(TeleopPolicyFile, AnOnnxExportOfTheShippedStudentDrivesG1AndIsRefusedForL7)
                       l7->num_keypoints());
   const std::string err = testing::ErrorOf([&] { LoadTeleopPolicy(onnx, *l7, l7_layouts.student); });
   EXPECT_NE(err.find("a policy for robot 'g1', the gateway drives 'l7'"), std::string::npos) << err;
+}
+
+}  // namespace
+}  // namespace heft
+
+namespace heft {
+namespace {
+
+// What the gateway hands a policy, recorded on the way through.
+class RecordingPolicy final : public TeleopPolicy {
+ public:
+  explicit RecordingPolicy(std::unique_ptr<TeleopPolicy> inner) : inner_(std::move(inner)) {}
+  int observation_dim() const override { return inner_->observation_dim(); }
+  void Act(const float* obs, float* action) override {
+    inner_->Act(obs, action);
+    obs_.emplace_back(obs, obs + observation_dim());
+    actions_.emplace_back(action, action + 29);
+  }
+  std::string Describe() const override { return inner_->Describe(); }
+  const PeerDeployment* peer() const override { return inner_->peer(); }
+  std::vector<std::vector<float>> obs_, actions_;
+
+ private:
+  std::unique_ptr<TeleopPolicy> inner_;
+};
+
+// A peer's ONNX policy on the gateway (tests/rl/onnx_reference.py's probe:
+// its actions are its inputs 0..28): BeyondMimic's observation (command,
+// anchor orientation, base angular velocity, joint_pos_rel, joint_vel_rel,
+// last_action) from the measured state and the retargeted VR reference, the
+// peer's gains (kp 99.1, kd 6.3) and action mapping (q* = a) in POLICY, the
+// RobotSpec's standby gains before it; from the ONNX metadata and from the
+// deploy.yaml alike.
+TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) {
+  testing::TempDir dir;
+  const std::string script = SourcePath("tests/rl/onnx_reference.py");
+  ASSERT_EQ(std::system(("/usr/bin/python3 " + script + " make-probe " + dir.path()).c_str()), 0)
+      << "needs Debian's python3-onnx and python3-numpy (scripts/setup)";
+  auto g1 = RobotModel::Load(testing::RobotSpec("g1"));
+  const int nj = g1->num_joints();
+  const auto env = LoadEnvConfig(SourcePath("configs/env/g1_tracking_cpu.textproto"));
+  const auto layouts = BuildObsLayouts(env, nj, g1->num_keypoints());
+  auto specs = SlowWalkSpecs(1, 5);
+  specs[0].duration_s = 6.0;
+  const Clip clip = GenerateMotion(*g1, specs[0]);
+  const VrTrackerMap trackers = MakeVrTrackerMap(*g1, clip);
+  for (const std::string& deploy : {std::string(), dir.File("deploy.yaml")}) {
+    SCOPED_TRACE(deploy.empty() ? "ONNX metadata" : deploy);
+    config::TeleopConfig config;
+    config.set_robot("g1");
+    // The probe is no controller: let its targets and the velocities of a
+    // robot that jumps to them through.
+    config.set_max_joint_step_rad(10.0);
+    config.set_max_joint_vel_rps(1000.0);
+    auto recording = std::make_unique<RecordingPolicy>(
+        LoadTeleopPolicy(dir.File("probe.onnx"), *g1, layouts.student, deploy));
+    RecordingPolicy* rec = recording.get();
+    ASSERT_NE(rec->peer(), nullptr);
+    TeleopGateway gw(config, g1, env, std::move(recording));
+    EXPECT_NE(gw.Describe().find("peer observation 154 inputs"), std::string::npos) << gw.Describe();
+    EXPECT_EQ(gw.reference_delay_ticks(), 0) << "a peer sees the current frame: no future steps";
+
+    int64_t now = kStart, tick = 0, vr_seq = 0, request_seq = 0;
+    std::vector<float> q(g1->init_pos().begin(), g1->init_pos().end()), dq(nj, 0.0f);
+    const float gyro[3] = {0.05f, -0.1f, 0.2f};
+    heft_lcm::robot_command_t cmd;
+    auto step = [&] {
+      now += kTickUs;
+      heft_lcm::robot_state_t s{};
+      s.tick = ++tick;
+      s.timestamp_us = now;
+      s.num_joints = nj;
+      s.q = q;
+      s.dq = dq;
+      s.tau_est.assign(nj, 0.0f);
+      s.imu_quat[0] = 1;
+      for (int c = 0; c < 3; ++c) s.imu_gyro[c] = gyro[c];
+      s.imu_acc[2] = 9.81f;
+      gw.OnRobotState(s, now - 1000);
+      gw.OnVrFrame(ClipVrFrame(clip, trackers, static_cast<int>(vr_seq), vr_seq, now), now - 2000);
+      ++vr_seq;
+      return gw.Tick(now, &cmd);
+    };
+    auto request = [&](int8_t mode) {
+      heft_lcm::mode_request_t r{};
+      r.timestamp_us = now;
+      r.seq = ++request_seq;
+      r.mode = mode;
+      r.source = "test";
+      gw.OnModeRequest(r, now);
+    };
+    ASSERT_TRUE(step());
+    request(heft_lcm::mode_request_t::STANDBY);
+    ASSERT_EQ(gw.mode(), TeleopMode::kStandby);
+    ASSERT_TRUE(step());
+    EXPECT_NEAR(cmd.kp[0], g1->kp()[0] * g1->spec().standby_kp_scale(), 1e-3) << "standby keeps heft's gains";
+    for (int i = 0; i < 110; ++i) step();
+    request(heft_lcm::mode_request_t::POLICY);
+    ASSERT_EQ(gw.mode(), TeleopMode::kPolicy) << gw.counters().last_rejection;
+    const int kTicks = 40;
+    int checked_targets = 0;
+    for (int t = 0; t < kTicks; ++t) {
+      // The robot follows its commands perfectly, with a velocity to read.
+      ASSERT_TRUE(step());
+      ASSERT_EQ(static_cast<int>(rec->obs_.size()), t + 1);
+      const std::vector<float>& o = rec->obs_.back();
+      const std::vector<float>& a = rec->actions_.back();
+      for (int j = 0; j < nj; ++j) {
+        EXPECT_NEAR(cmd.kp[j], 99.1f, 1e-4);
+        EXPECT_NEAR(cmd.kd[j], 6.3f, 1e-4);
+        ASSERT_NEAR(a[j], o[j], 2e-5) << "the probe's actions are the command's joint positions";
+        // joint_pos_rel (default 0) and joint_vel_rel: the measured state.
+        ASSERT_NEAR(o[67 + j], q[j], 1e-6) << "tick " << t << " joint " << j;
+        ASSERT_NEAR(o[96 + j], dq[j], 1e-6) << "tick " << t << " joint " << j;
+        // last_action: the previous tick's raw output, zero at engage.
+        ASSERT_NEAR(o[125 + j], t == 0 ? 0.0f : rec->actions_[t - 1][j], 1e-6) << "tick " << t << " joint " << j;
+        // The command's velocity half: the reference's over the last tick.
+        if (t > 0) {
+          ASSERT_NEAR(o[29 + j], (o[j] - rec->obs_[t - 1][j]) / 0.02f, 2e-3) << "tick " << t << " joint " << j;
+        }
+        // q* = offset (0) + scale (1) * a, where no command limit moved it.
+        const double reach = g1->torque_limit()[j] / 99.1;
+        const double lo = std::max<double>(q[j] - reach, g1->joint_lower()[j] + config.joint_limit_margin_rad());
+        const double hi = std::min<double>(q[j] + reach, g1->joint_upper()[j] - config.joint_limit_margin_rad());
+        if (a[j] > lo && a[j] < hi) {
+          EXPECT_NEAR(cmd.q_des[j], a[j], 1e-5) << "tick " << t << " joint " << j;
+          ++checked_targets;
+        }
+      }
+      for (int c = 0; c < 3; ++c) ASSERT_NEAR(o[64 + c], gyro[c], 1e-6);
+      // The anchor orientation: a rotation's first two columns (unit, orthogonal).
+      const float* r = o.data() + 58;
+      EXPECT_NEAR(r[0] * r[0] + r[2] * r[2] + r[4] * r[4], 1.0f, 1e-4);
+      EXPECT_NEAR(r[0] * r[1] + r[2] * r[3] + r[4] * r[5], 0.0f, 1e-4);
+      for (int j = 0; j < nj; ++j) {
+        dq[j] = (cmd.q_des[j] - q[j]) / 0.02f;
+        q[j] = cmd.q_des[j];
+      }
+    }
+    EXPECT_GT(checked_targets, kTicks * nj * 3 / 4);
+    // Heading aligned at engage; the robot stands where the reference walks
+    // from, so its torso's orientation is near the reference's: R00, R11 ~ 1.
+    EXPECT_GT(rec->obs_[0][58], 0.9f);
+    EXPECT_GT(rec->obs_[0][61], 0.9f);
+    EXPECT_EQ(gw.counters().policy_ticks, kTicks);
+  }
+}
+
+// A peer deployment the gateway cannot serve is refused at load, naming
+// why: a deploy.yaml for heft's own policy, terms that read the base's
+// position (nothing estimates it on the robot), a control rate other than
+// the tick's.
+TEST(TeleopPeerPolicy, DeploymentsTheGatewayCannotServeAreRefusedByName) {
+  testing::TempDir dir;
+  const std::string script = SourcePath("tests/rl/onnx_reference.py");
+  ASSERT_EQ(std::system(("/usr/bin/python3 " + script + " make-probe " + dir.path()).c_str()), 0);
+  auto g1 = RobotModel::Load(testing::RobotSpec("g1"));
+  const auto env = LoadEnvConfig(SourcePath("configs/env/g1_tracking_cpu.textproto"));
+  const auto layouts = BuildObsLayouts(env, g1->num_joints(), g1->num_keypoints());
+  const std::string student = SourcePath("models/g1/policies/student.policy");
+  std::string err = testing::ErrorOf([&] { LoadTeleopPolicy(student, *g1, layouts.student, dir.File("deploy.yaml")); });
+  EXPECT_NE(err.find("is for a peer's ONNX policy"), std::string::npos) << err;
+  EXPECT_NE(err.find("not an ONNX file"), std::string::npos) << err;
+
+  std::string yaml;
+  {
+    std::ifstream in(dir.File("deploy.yaml"));
+    yaml.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir.File(name)) << text;
+    return dir.File(name);
+  };
+  config::TeleopConfig config;
+  config.set_robot("g1");
+  // motion_anchor_pos_b in place of base_ang_vel (3 inputs each).
+  std::string pos = yaml;
+  pos.replace(pos.find("base_ang_vel: {clip: null, scale: [1.0, 1.0, 1.0], history_length: 1}"),
+              std::string("base_ang_vel: {clip: null, scale: [1.0, 1.0, 1.0], history_length: 1}").size(),
+              "motion_anchor_pos_b: {history_length: 1}");
+  const std::string pos_yaml = write("deploy_pos.yaml", pos);
+  err = testing::ErrorOf([&] {
+    TeleopGateway gw(config, g1, env, LoadTeleopPolicy(dir.File("probe.onnx"), *g1, layouts.student, pos_yaml));
+  });
+  EXPECT_NE(err.find("observation terms motion_anchor_pos_b read the base's world position"), std::string::npos)
+      << err;
+  // A 100 Hz policy on the 50 Hz gateway.
+  std::string fast = yaml;
+  fast.replace(fast.find("step_dt: 0.02"), std::string("step_dt: 0.02").size(), "step_dt: 0.01");
+  const std::string fast_yaml = write("deploy_fast.yaml", fast);
+  err = testing::ErrorOf([&] {
+    TeleopGateway gw(config, g1, env, LoadTeleopPolicy(dir.File("probe.onnx"), *g1, layouts.student, fast_yaml));
+  });
+  EXPECT_NE(err.find("differs from the peer policy's control rate 100 Hz (step_dt 0.01 in " + fast_yaml),
+            std::string::npos)
+      << err;
 }
 
 }  // namespace
