@@ -56,10 +56,6 @@ int EvalCommand(const EvalOptions& o) {
     // tracking env (the paper's terminations).
     if (!IsOnnxPath(o.policy)) ThrowError("--deploy {}: a deploy.yaml goes with a peer's .onnx policy, not {}", o.deploy, o.policy);
     if (!o.mask_privileged.empty()) ThrowError("--mask-privileged: a peer's policy sees no privileged inputs");
-    if (!o.model.empty()) {
-      ThrowError("--model with a peer's policy: not supported (its observation reads the state by heft's model's "
-                 "addresses)");
-    }
     if (o.noise) {
       ThrowError("--noise: heft's observation noise is not applied to a peer's observation (heft builds it from the "
                  "simulator's state)");

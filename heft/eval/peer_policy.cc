@@ -13,19 +13,23 @@ namespace {
 
 class PeerEvalPolicy : public EvalPolicy {
  public:
-  PeerEvalPolicy(DeployablePolicy policy, PeerDeployment deployment, std::shared_ptr<const RobotModel> robot)
-      : policy_(std::move(policy)), d_(std::move(deployment)), robot_(std::move(robot)) {
+  PeerEvalPolicy(DeployablePolicy policy, PeerDeployment deployment)
+      : policy_(std::move(policy)), d_(std::move(deployment)) {
     kind_ = "peer";
   }
 
   void Act(const VectorEnv& env, float* actions) override {
     const int n = env.num_envs(), nj = env.num_joints();
     HEFT_CHECK(nj == policy_.action_dim());
-    if (static_cast<int>(envs_.size()) != n) {
+    // The model the env runs (heft's, or another MJCF of the robot under
+    // heft eval --model): its state addresses and its kinematics.
+    const std::shared_ptr<const RobotModel>& env_robot = env.shared().robot;
+    if (static_cast<int>(envs_.size()) != n || env_robot.get() != envs_robot_) {
       envs_.clear();
-      for (int i = 0; i < n; ++i) envs_.push_back(std::make_unique<PerEnv>(robot_, d_));
+      for (int i = 0; i < n; ++i) envs_.push_back(std::make_unique<PerEnv>(env_robot, d_));
+      envs_robot_ = env_robot.get();
     }
-    const RobotModel& robot = *robot_;
+    const RobotModel& robot = *env_robot;
     for (int i = 0; i < n; ++i) {
       PerEnv& e = *envs_[i];
       const TrackingEnv& te = env.env(i);
@@ -64,7 +68,7 @@ class PeerEvalPolicy : public EvalPolicy {
 
   DeployablePolicy policy_;
   PeerDeployment d_;
-  std::shared_ptr<const RobotModel> robot_;
+  const RobotModel* envs_robot_ = nullptr;  // the model envs_ were made for
   std::vector<std::unique_ptr<PerEnv>> envs_;
 };
 
@@ -101,8 +105,8 @@ PeerEval LoadPeerEval(const std::string& onnx_path, const std::string& deploy_ya
   env->mutable_action()->set_offset(config::ActionConfig::DEFAULT_POSE);
   env->mutable_action()->set_scale_multiplier(1.0);
   env->set_control_dt(d.control_dt);
-  auto policy = std::make_unique<PeerEvalPolicy>(DeployablePolicy::FromOnnx(onnx, onnx_path, SelectGemvKernel()),
-                                                 std::move(d), out.robot);
+  auto policy =
+      std::make_unique<PeerEvalPolicy>(DeployablePolicy::FromOnnx(onnx, onnx_path, SelectGemvKernel()), std::move(d));
   policy->SetManifest(m);
   out.policy = std::move(policy);
   return out;

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 #include <gtest/gtest.h>
 
@@ -12,6 +13,7 @@
 #include "heft/eval/peer_policy.h"
 #include "heft/eval/policy.h"
 #include "heft/eval/precision_check.h"
+#include "heft/eval/sweep.h"
 #include "heft/onnx.pb.h"
 #include "heft/rl/deployable_policy.h"
 #include "heft/rl/onnx_policy.h"
@@ -189,6 +191,49 @@ TEST(PeerPolicy, TheObservationHoldsTheReferenceAndTheAnchorOrientationWhereBeyo
   WriteOnnxPolicy(dir.File("student.onnx"), OnnxPolicyFromCheckpoint(ReadCheckpoint(student), student));
   err = testing::ErrorOf([&] { LoadPeerEval(dir.File("student.onnx"), "", *g1, env_config); });
   EXPECT_NE(err.find("run it without --deploy"), std::string::npos) << err;
+}
+
+// heft eval --model with a peer's policy: the observation reads the state
+// of the model the env runs. A byte-identical copy of heft's g1.xml gives
+// the same rollouts; a copy with another knee armature gives others, so the
+// second run did run on the other model.
+TEST(PeerPolicy, RunsOnAnotherMjcfOfTheRobotAndACopyGivesTheSameRollouts) {
+  testing::TempDir dir;
+  const std::string script = SourcePath("tests/rl/onnx_reference.py");
+  ASSERT_EQ(std::system(("/usr/bin/python3 " + script + " make-probe " + dir.path()).c_str()), 0);
+  auto g1 = LoadRobot("g1");
+  config::EnvConfig env_config = LoadEnvConfig(SourcePath("configs/env/g1_tracking.textproto"));
+  PeerEval peer = LoadPeerEval(dir.File("probe_hist.onnx"), dir.File("deploy_hist.yaml"), *g1, env_config);
+  std::ifstream in(g1->mjcf_path());
+  const std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string heavier = xml;
+  const std::string knee = "<joint name=\"left_knee_joint\"";
+  ASSERT_NE(heavier.find(knee), std::string::npos);
+  heavier.insert(heavier.find(knee) + knee.size(), " armature=\"0.5\"");
+  // heft's g1.xml has no asset files, so copies load from anywhere.
+  const std::string copy_path = dir.File("g1_copy.xml"), heavier_path = dir.File("g1_heavier_knee.xml");
+  std::ofstream(copy_path) << xml;
+  std::ofstream(heavier_path) << heavier;
+  auto copy = RobotModel::OnOtherMjcf(*peer.robot, copy_path);
+  auto other = RobotModel::OnOtherMjcf(*peer.robot, heavier_path);
+  EXPECT_EQ(copy->kp()[0], 99.1) << "the other model keeps the peer's gains";
+  auto motions = PrecisionCheckClips(*g1, 2);
+  RolloutOptions ro;
+  ro.num_threads = 1;
+  auto run = [&](std::shared_ptr<const RobotModel> robot) {
+    return RunPayloadSweep(peer.policy->env_config(), robot, motions,
+                           [&](const VectorEnv& env, float* a) { peer.policy->Act(env, a); }, {0.0}, ro, "probe",
+                           "clips", /*keep_rollouts=*/false)
+        .rows.at(0)
+        .metrics;
+  };
+  const EvalMetrics base = run(peer.robot), same = run(copy), changed = run(other);
+  EXPECT_GT(base.frames, 0);
+  EXPECT_EQ(same.frames, base.frames);
+  EXPECT_EQ(same.mpjpe_m, base.mpjpe_m);
+  EXPECT_EQ(same.final_xy_error_m, base.final_xy_error_m);
+  EXPECT_TRUE(changed.mpjpe_m != base.mpjpe_m || changed.frames != base.frames)
+      << "a knee armature of 0.5 left every figure as it was: the second run did not use the other model";
 }
 
 }  // namespace
