@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 
 #include "apps/heft/commands.h"
 #include "heft/common/error.h"
@@ -51,6 +52,7 @@ int EvalCommand(const EvalOptions& o) {
                "directories)", o.split_name);
   }
   std::unique_ptr<EvalPolicy> policy;
+  std::optional<PeerDeployment> peer_deployment;
   if (!o.deploy.empty() || (IsOnnxPath(o.policy) && !IsHeftOnnxExport(o.policy))) {
     // A peer's policy: its observation, gains and action mapping, in heft's
     // tracking env (the paper's terminations).
@@ -64,6 +66,7 @@ int EvalCommand(const EvalOptions& o) {
                                  LoadEnvConfig(SourcePath("configs/env/" + o.robot + "_tracking.textproto")));
     robot = peer.robot;
     policy = std::move(peer.policy);
+    peer_deployment = std::move(peer.deployment);
   } else {
     policy = LoadEvalPolicy(o.policy, *robot, o.threads, o.mask_privileged);
   }
@@ -108,6 +111,8 @@ int EvalCommand(const EvalOptions& o) {
   std::string other_label;
   if (!o.model.empty()) {
     other = RobotModel::OnOtherMjcf(*robot, o.model);
+    // A peer's anchor body must be in the other model too.
+    if (peer_deployment) PeerObservation check(other, *peer_deployment);
     other_label = label + "@" + fs::path(o.model).stem().string();
   }
   SweepResult r = RunPayloadSweep(

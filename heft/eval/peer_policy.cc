@@ -105,6 +105,7 @@ PeerEval LoadPeerEval(const std::string& onnx_path, const std::string& deploy_ya
   env->mutable_action()->set_offset(config::ActionConfig::DEFAULT_POSE);
   env->mutable_action()->set_scale_multiplier(1.0);
   env->set_control_dt(d.control_dt);
+  out.deployment = d;
   auto policy =
       std::make_unique<PeerEvalPolicy>(DeployablePolicy::FromOnnx(onnx, onnx_path, SelectGemvKernel()), std::move(d));
   policy->SetManifest(m);

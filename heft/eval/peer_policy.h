@@ -22,6 +22,7 @@ PeerGraph PeerGraphOf(const OnnxMlpPolicy& onnx, const std::string& onnx_path);
 struct PeerEval {
   std::unique_ptr<EvalPolicy> policy;        // kind "peer"
   std::shared_ptr<const RobotModel> robot;   // PeerRobot: the env must use it
+  PeerDeployment deployment;
 };
 
 // `heft eval --policy PEER.onnx [--deploy deploy.yaml]`: the policy and the

@@ -231,6 +231,7 @@ struct TeleopGateway::RefFrame {
   double root_quat[4] = {1, 0, 0, 0};
   std::vector<double> joint_pos;
   int64_t seq = -1;
+  int64_t time_us = 0;  // the VR frame's own stamp (a held frame keeps it)
 };
 
 // The reference window: one frame per tick, the newest last. "Now" for the
@@ -596,6 +597,7 @@ void TeleopGateway::PushReference() {
   std::copy(retargeter_->root_quat(), retargeter_->root_quat() + 4, f.root_quat);
   std::copy(retargeter_->joint_pos(), retargeter_->joint_pos() + nq_, f.joint_pos.begin());
   f.seq = vr_.seq;
+  f.time_us = vr_.timestamp_us;
   vr_pending_ = false;
 }
 
@@ -674,7 +676,11 @@ void TeleopGateway::RunPeerPolicy() {
   // The peer's observation from the measured IMU, gyro and joints, the
   // robot's orientation in the reference's frame (heading aligned at
   // engage, as for the student), and the reference's current frame with its
-  // joint velocities over the last tick (a held frame: zero).
+  // joint velocities: a backward difference to the previous tick's frame
+  // over the time between their VR stamps (a rig at another rate than the
+  // tick, or a frame held across a dropout, is divided by the time that
+  // really passed; the same frame held again: zero). heft eval reads the
+  // clip's central differences instead; a live stream has no next frame.
   const Quat aligned = YawQuat(-heading_offset_) * ImuQuat(state_);
   const double root_quat[4] = {aligned.w(), aligned.x(), aligned.y(), aligned.z()};
   const double gyro[3] = {state_.imu_gyro[0], state_.imu_gyro[1], state_.imu_gyro[2]};
@@ -685,7 +691,10 @@ void TeleopGateway::RunPeerPolicy() {
   s.joint_vel = dq_meas_.data();
   const RefFrame& now = window_->Frame(0);
   const RefFrame& before = window_->Frame(-1);
-  for (int j = 0; j < nq_; ++j) ref_joint_vel_[j] = (now.joint_pos[j] - before.joint_pos[j]) / tick_s_;
+  const double dt = (now.time_us - before.time_us) * 1e-6;
+  for (int j = 0; j < nq_; ++j) {
+    ref_joint_vel_[j] = now.seq != before.seq && dt > 0 ? (now.joint_pos[j] - before.joint_pos[j]) / dt : 0.0;
+  }
   FrameView ref = window_->At(0);
   ref.joint_vel = ref_joint_vel_.data();
   policy_->Act(peer_obs_->Build(s, ref), action_.data());

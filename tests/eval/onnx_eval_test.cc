@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <regex>
 
 #include <gtest/gtest.h>
 
@@ -194,9 +195,12 @@ TEST(PeerPolicy, TheObservationHoldsTheReferenceAndTheAnchorOrientationWhereBeyo
 }
 
 // heft eval --model with a peer's policy: the observation reads the state
-// of the model the env runs. A byte-identical copy of heft's g1.xml gives
-// the same rollouts; a copy with another knee armature gives others, so the
-// second run did run on the other model.
+// and kinematics of the model the env runs. A byte-identical copy of heft's
+// g1.xml gives the same rollouts, and so does a copy with an inert body
+// (a slide joint, no contacts) ahead of the robot, which shifts every qpos
+// and qvel address by one: read through heft's model's addresses, the
+// observation would be off by a joint. A copy with another knee armature
+// gives other rollouts, so the second run did run on the other model.
 TEST(PeerPolicy, RunsOnAnotherMjcfOfTheRobotAndACopyGivesTheSameRollouts) {
   testing::TempDir dir;
   const std::string script = SourcePath("tests/rl/onnx_reference.py");
@@ -206,17 +210,27 @@ TEST(PeerPolicy, RunsOnAnotherMjcfOfTheRobotAndACopyGivesTheSameRollouts) {
   PeerEval peer = LoadPeerEval(dir.File("probe_hist.onnx"), dir.File("deploy_hist.yaml"), *g1, env_config);
   std::ifstream in(g1->mjcf_path());
   const std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  std::string heavier = xml;
+  std::string heavier = xml, shifted = xml;
   const std::string knee = "<joint name=\"left_knee_joint\"";
   ASSERT_NE(heavier.find(knee), std::string::npos);
   heavier.insert(heavier.find(knee) + knee.size(), " armature=\"0.5\"");
+  const std::string pelvis = "<body name=\"pelvis\"";
+  ASSERT_NE(shifted.find(pelvis), std::string::npos);
+  shifted.insert(shifted.find(pelvis),
+                 "<body name=\"inert_marker\" pos=\"3 3 0.5\"><joint name=\"inert_slide\" type=\"slide\" "
+                 "axis=\"1 0 0\"/><inertial pos=\"0 0 0\" mass=\"0.1\" diaginertia=\"1e-4 1e-4 1e-4\"/><geom "
+                 "type=\"sphere\" size=\"0.05\" contype=\"0\" conaffinity=\"0\"/></body>\n    ");
   // heft's g1.xml has no asset files, so copies load from anywhere.
-  const std::string copy_path = dir.File("g1_copy.xml"), heavier_path = dir.File("g1_heavier_knee.xml");
-  std::ofstream(copy_path) << xml;
-  std::ofstream(heavier_path) << heavier;
-  auto copy = RobotModel::OnOtherMjcf(*peer.robot, copy_path);
-  auto other = RobotModel::OnOtherMjcf(*peer.robot, heavier_path);
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir.File(name)) << text;
+    return dir.File(name);
+  };
+  auto copy = RobotModel::OnOtherMjcf(*peer.robot, write("g1_copy.xml", xml));
+  auto moved = RobotModel::OnOtherMjcf(*peer.robot, write("g1_shifted.xml", shifted));
+  auto other = RobotModel::OnOtherMjcf(*peer.robot, write("g1_heavier_knee.xml", heavier));
   EXPECT_EQ(copy->kp()[0], 99.1) << "the other model keeps the peer's gains";
+  ASSERT_EQ(moved->root_qpos_adr(), g1->root_qpos_adr() + 1);
+  ASSERT_EQ(moved->joint_dof_adr()[0], g1->joint_dof_adr()[0] + 1);
   auto motions = PrecisionCheckClips(*g1, 2);
   RolloutOptions ro;
   ro.num_threads = 1;
@@ -227,13 +241,27 @@ TEST(PeerPolicy, RunsOnAnotherMjcfOfTheRobotAndACopyGivesTheSameRollouts) {
         .rows.at(0)
         .metrics;
   };
-  const EvalMetrics base = run(peer.robot), same = run(copy), changed = run(other);
+  const EvalMetrics base = run(peer.robot), same = run(copy), shifted_run = run(moved), changed = run(other);
+  std::printf("[ peer --model ] frames / MPJPE / e_XY: heft %lld / %.6f / %.6f, copy %lld / %.6f, shifted %lld / "
+              "%.6f / %.6f, heavier knee %lld / %.6f\n",
+              base.frames, base.mpjpe_m, base.final_xy_error_m, same.frames, same.mpjpe_m, shifted_run.frames,
+              shifted_run.mpjpe_m, shifted_run.final_xy_error_m, changed.frames, changed.mpjpe_m);
   EXPECT_GT(base.frames, 0);
   EXPECT_EQ(same.frames, base.frames);
   EXPECT_EQ(same.mpjpe_m, base.mpjpe_m);
   EXPECT_EQ(same.final_xy_error_m, base.final_xy_error_m);
+  EXPECT_EQ(shifted_run.frames, base.frames);
+  EXPECT_NEAR(shifted_run.mpjpe_m, base.mpjpe_m, 1e-6);
+  EXPECT_NEAR(shifted_run.final_xy_error_m, base.final_xy_error_m, 1e-6);
   EXPECT_TRUE(changed.mpjpe_m != base.mpjpe_m || changed.frames != base.frames)
       << "a knee armature of 0.5 left every figure as it was: the second run did not use the other model";
+  // A model without the peer's anchor body is refused by name.
+  std::string no_torso = std::regex_replace(xml, std::regex("\"torso_link\""), "\"chest_link\"");
+  auto chestless = RobotModel::OnOtherMjcf(*peer.robot, write("g1_chest.xml", no_torso));
+  const std::string err = testing::ErrorOf([&] { PeerObservation check(chestless, peer.deployment); });
+  EXPECT_NE(err.find("anchor body 'torso_link' is not a body of g1's model " + dir.File("g1_chest.xml")),
+            std::string::npos)
+      << err;
 }
 
 }  // namespace

@@ -663,9 +663,12 @@ class RecordingPolicy final : public TeleopPolicy {
 // its actions are its inputs 0..28): BeyondMimic's observation (command,
 // anchor orientation, base angular velocity, joint_pos_rel, joint_vel_rel,
 // last_action) from the measured state and the retargeted VR reference, the
-// peer's gains (kp 99.1, kd 6.3) and action mapping (q* = a) in POLICY, the
-// RobotSpec's standby gains before it; from the ONNX metadata and from the
-// deploy.yaml alike.
+// peer's gains (kp 99.1, kd 6.3) and action mapping (q* = offset + scale *
+// a) in POLICY, the RobotSpec's standby gains before it; from the ONNX
+// metadata, the deploy.yaml, and a deploy.yaml with another offset and
+// scale. The robot's IMU faces 1.2 rad away from the VR world (the heading
+// is aligned at engage), and every 7th VR frame is dropped (the reference
+// is held, and its joint velocities go by the VR stamps).
 TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) {
   testing::TempDir dir;
   const std::string script = SourcePath("tests/rl/onnx_reference.py");
@@ -679,8 +682,31 @@ TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) 
   specs[0].duration_s = 6.0;
   const Clip clip = GenerateMotion(*g1, specs[0]);
   const VrTrackerMap trackers = MakeVrTrackerMap(*g1, clip);
-  for (const std::string& deploy : {std::string(), dir.File("deploy.yaml")}) {
-    SCOPED_TRACE(deploy.empty() ? "ONNX metadata" : deploy);
+  // The probe's deploy.yaml with a default pose (and action offset) of
+  // 0.1 rad and an action scale of 0.5.
+  std::string scaled;
+  {
+    std::ifstream in(dir.File("deploy.yaml"));
+    scaled.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    std::string zeros, tenths;
+    for (int j = 0; j < nj; ++j) {
+      zeros += j ? ", 0.0" : "0.0";
+      tenths += j ? ", 0.1" : "0.1";
+    }
+    for (size_t at; (at = scaled.find("[" + zeros + "]")) != std::string::npos;) {
+      scaled.replace(at, zeros.size() + 2, "[" + tenths + "]");
+    }
+    ASSERT_NE(scaled.find("    scale: 1.0"), std::string::npos);
+    scaled.replace(scaled.find("    scale: 1.0"), 14, "    scale: 0.5");
+    std::ofstream(dir.File("deploy_scaled.yaml")) << scaled;
+  }
+  struct Case {
+    std::string deploy;
+    double offset, scale;
+  };
+  for (const Case& tc : {Case{"", 0.0, 1.0}, Case{dir.File("deploy.yaml"), 0.0, 1.0},
+                        Case{dir.File("deploy_scaled.yaml"), 0.1, 0.5}}) {
+    SCOPED_TRACE(tc.deploy.empty() ? "ONNX metadata" : tc.deploy);
     config::TeleopConfig config;
     config.set_robot("g1");
     // The probe is no controller: let its targets and the velocities of a
@@ -688,7 +714,7 @@ TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) 
     config.set_max_joint_step_rad(10.0);
     config.set_max_joint_vel_rps(1000.0);
     auto recording = std::make_unique<RecordingPolicy>(
-        LoadTeleopPolicy(dir.File("probe.onnx"), *g1, layouts.student, deploy));
+        LoadTeleopPolicy(dir.File("probe.onnx"), *g1, layouts.student, tc.deploy));
     RecordingPolicy* rec = recording.get();
     ASSERT_NE(rec->peer(), nullptr);
     TeleopGateway gw(config, g1, env, std::move(recording));
@@ -696,8 +722,11 @@ TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) 
     EXPECT_EQ(gw.reference_delay_ticks(), 0) << "a peer sees the current frame: no future steps";
 
     int64_t now = kStart, tick = 0, vr_seq = 0, request_seq = 0;
+    int64_t stamp = 0, previous_stamp = 0;  // of the newest VR frame sent, and of the one before
+    bool fed = false;
     std::vector<float> q(g1->init_pos().begin(), g1->init_pos().end()), dq(nj, 0.0f);
     const float gyro[3] = {0.05f, -0.1f, 0.2f};
+    const Quat imu = YawQuat(1.2);
     heft_lcm::robot_command_t cmd;
     auto step = [&] {
       now += kTickUs;
@@ -708,12 +737,18 @@ TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) 
       s.q = q;
       s.dq = dq;
       s.tau_est.assign(nj, 0.0f);
-      s.imu_quat[0] = 1;
+      s.imu_quat[0] = static_cast<float>(imu.w());
+      s.imu_quat[3] = static_cast<float>(imu.z());
       for (int c = 0; c < 3; ++c) s.imu_gyro[c] = gyro[c];
       s.imu_acc[2] = 9.81f;
       gw.OnRobotState(s, now - 1000);
-      gw.OnVrFrame(ClipVrFrame(clip, trackers, static_cast<int>(vr_seq), vr_seq, now), now - 2000);
-      ++vr_seq;
+      fed = tick % 7 != 3;
+      if (fed) {
+        gw.OnVrFrame(ClipVrFrame(clip, trackers, static_cast<int>(vr_seq), vr_seq, now), now - 2000);
+        ++vr_seq;
+        previous_stamp = stamp;
+        stamp = now;
+      }
       return gw.Tick(now, &cmd);
     };
     auto request = [&](int8_t mode) {
@@ -733,48 +768,55 @@ TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) 
     request(heft_lcm::mode_request_t::POLICY);
     ASSERT_EQ(gw.mode(), TeleopMode::kPolicy) << gw.counters().last_rejection;
     const int kTicks = 40;
-    int checked_targets = 0;
+    int checked_targets = 0, held = 0;
     for (int t = 0; t < kTicks; ++t) {
-      // The robot follows its commands perfectly, with a velocity to read.
       ASSERT_TRUE(step());
       ASSERT_EQ(static_cast<int>(rec->obs_.size()), t + 1);
       const std::vector<float>& o = rec->obs_.back();
       const std::vector<float>& a = rec->actions_.back();
+      held += fed ? 0 : 1;
       for (int j = 0; j < nj; ++j) {
         EXPECT_NEAR(cmd.kp[j], 99.1f, 1e-4);
         EXPECT_NEAR(cmd.kd[j], 6.3f, 1e-4);
         ASSERT_NEAR(a[j], o[j], 2e-5) << "the probe's actions are the command's joint positions";
-        // joint_pos_rel (default 0) and joint_vel_rel: the measured state.
-        ASSERT_NEAR(o[67 + j], q[j], 1e-6) << "tick " << t << " joint " << j;
+        // joint_pos_rel (around the default pose) and joint_vel_rel: the
+        // measured state.
+        ASSERT_NEAR(o[67 + j], q[j] - tc.offset, 1e-6) << "tick " << t << " joint " << j;
         ASSERT_NEAR(o[96 + j], dq[j], 1e-6) << "tick " << t << " joint " << j;
         // last_action: the previous tick's raw output, zero at engage.
         ASSERT_NEAR(o[125 + j], t == 0 ? 0.0f : rec->actions_[t - 1][j], 1e-6) << "tick " << t << " joint " << j;
-        // The command's velocity half: the reference's over the last tick.
+        // The command's velocity half: the reference's change over the
+        // time between the VR stamps; zero while a frame is held.
         if (t > 0) {
-          ASSERT_NEAR(o[29 + j], (o[j] - rec->obs_[t - 1][j]) / 0.02f, 2e-3) << "tick " << t << " joint " << j;
+          const float expected = fed ? (o[j] - rec->obs_[t - 1][j]) / ((stamp - previous_stamp) * 1e-6f) : 0.0f;
+          ASSERT_NEAR(o[29 + j], expected, 2e-3) << "tick " << t << " joint " << j << (fed ? "" : " (held)");
         }
-        // q* = offset (0) + scale (1) * a, where no command limit moved it.
+        // q* = offset + scale * a, where no command limit moved it.
+        const double target = tc.offset + tc.scale * a[j];
         const double reach = g1->torque_limit()[j] / 99.1;
         const double lo = std::max<double>(q[j] - reach, g1->joint_lower()[j] + config.joint_limit_margin_rad());
         const double hi = std::min<double>(q[j] + reach, g1->joint_upper()[j] - config.joint_limit_margin_rad());
-        if (a[j] > lo && a[j] < hi) {
-          EXPECT_NEAR(cmd.q_des[j], a[j], 1e-5) << "tick " << t << " joint " << j;
+        if (target > lo && target < hi) {
+          EXPECT_NEAR(cmd.q_des[j], target, 1e-5) << "tick " << t << " joint " << j;
           ++checked_targets;
         }
       }
-      for (int c = 0; c < 3; ++c) ASSERT_NEAR(o[64 + c], gyro[c], 1e-6);
+      for (int k = 0; k < 3; ++k) ASSERT_NEAR(o[64 + k], gyro[k], 1e-6);
       // The anchor orientation: a rotation's first two columns (unit, orthogonal).
       const float* r = o.data() + 58;
       EXPECT_NEAR(r[0] * r[0] + r[2] * r[2] + r[4] * r[4], 1.0f, 1e-4);
       EXPECT_NEAR(r[0] * r[1] + r[2] * r[3] + r[4] * r[5], 0.0f, 1e-4);
+      // The robot follows its commands perfectly, with a velocity to read.
       for (int j = 0; j < nj; ++j) {
         dq[j] = (cmd.q_des[j] - q[j]) / 0.02f;
         q[j] = cmd.q_des[j];
       }
     }
+    EXPECT_GT(held, 3);
     EXPECT_GT(checked_targets, kTicks * nj * 3 / 4);
-    // Heading aligned at engage; the robot stands where the reference walks
-    // from, so its torso's orientation is near the reference's: R00, R11 ~ 1.
+    // The heading is aligned at engage, and the robot stands where the
+    // reference walks from, so its torso faces the reference's: R00 and R11
+    // near 1 (without the alignment, cos 1.2 = 0.36).
     EXPECT_GT(rec->obs_[0][58], 0.9f);
     EXPECT_GT(rec->obs_[0][61], 0.9f);
     EXPECT_EQ(gw.counters().policy_ticks, kTicks);
