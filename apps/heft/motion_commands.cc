@@ -53,7 +53,11 @@ Clip RetargetBvh(const std::string& file, const RobotModel& robot, const std::st
   config::RetargetConfig rc;
   if (config_path.empty()) {
     std::string chosen;
-    rc = PickRetargetConfig(human, robot.name(), SourcePath("configs/retarget"), &chosen);
+    try {
+      rc = PickRetargetConfig(human, robot.name(), SourcePath("configs/retarget"), &chosen, &robot);
+    } catch (const Error& e) {
+      ThrowError("{}: {}", file, e.what());
+    }
     std::printf("%s: skeleton '%s' (%d joints): retarget map %s\n", file.c_str(), rc.source_skeleton().c_str(),
                 human.num_joints(), chosen.c_str());
   } else {

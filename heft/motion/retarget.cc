@@ -671,8 +671,44 @@ config::RetargetConfig LoadRetargetConfig(const std::string& path) {
   return config;
 }
 
+namespace {
+
+// Where `map`'s pairs put the skeleton's hierarchy against the robot's: ""
+// if they agree, else the first pair of pairs that does not.
+std::string HierarchyMismatch(const HumanMotion& human, const config::RetargetConfig& map, const RobotModel& robot) {
+  const mjModel* m = robot.model();
+  auto human_above = [&](int a, int b) {  // a is b or one of its ancestors
+    for (int j = b; j >= 0; j = human.parents[j]) {
+      if (j == a) return true;
+    }
+    return false;
+  };
+  auto robot_above = [&](int a, int b) {  // a is a proper ancestor of b
+    for (int body = m->body_parentid[b]; body > 0; body = m->body_parentid[body]) {
+      if (body == a) return true;
+    }
+    return false;
+  };
+  for (const auto& upper : map.pairs()) {
+    const int ba = mj_name2id(m, mjOBJ_BODY, upper.robot_body().c_str());
+    const int ja = human.JointIndex(upper.source());
+    if (ba < 0 || ja < 0) continue;  // Retarget() names a missing body
+    for (const auto& lower : map.pairs()) {
+      const int bb = mj_name2id(m, mjOBJ_BODY, lower.robot_body().c_str());
+      const int jb = human.JointIndex(lower.source());
+      if (bb < 0 || jb < 0 || !robot_above(ba, bb) || human_above(ja, jb)) continue;
+      return fmt::format("{} is above {} on the robot, but {} is not above {} in the skeleton", upper.robot_body(),
+                         lower.robot_body(), upper.source(), lower.source());
+    }
+  }
+  return "";
+}
+
+}  // namespace
+
 config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::string& robot_name,
-                                          const std::string& maps_dir, std::string* chosen) {
+                                          const std::string& maps_dir, std::string* chosen,
+                                          const RobotModel* robot) {
   namespace fs = std::filesystem;
   const std::string suffix = "_to_" + robot_name + ".textproto";
   if (!fs::is_directory(maps_dir)) ThrowError("{}: no retarget map directory", maps_dir);
@@ -701,7 +737,13 @@ config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::s
     for (const auto& pair : rc.pairs()) need(pair.source());
     for (const auto& joint : rc.skeleton_joints()) need(joint);
     if (missing.empty()) {
-      fits.emplace_back(path, rc);
+      const std::string mismatch = robot != nullptr ? HierarchyMismatch(human, rc, *robot) : "";
+      if (mismatch.empty()) {
+        fits.emplace_back(path, rc);
+      } else {
+        known += fmt::format("\n  {} (skeleton '{}'): has every joint it maps, in another tree: {}",
+                             fs::path(path).filename().string(), rc.source_skeleton(), mismatch);
+      }
       continue;
     }
     std::string lacks;

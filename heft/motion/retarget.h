@@ -58,9 +58,14 @@ config::RetargetConfig LoadRetargetConfig(const std::string& path);
 // none fits (listing the skeleton's joints, each known map's skeleton with
 // the joints it lacks, and where the map format is documented,
 // docs/motion_library.md), when more than one fits (listing them), or when
-// a map's robot field is not `robot_name`.
+// a map's robot field is not `robot_name`. With `robot`, a map fits only if
+// the skeleton's hierarchy agrees with the robot's under it too: wherever
+// one mapped robot body is an ancestor of another, the first's source
+// joint is an ancestor of (or is) the second's (a skeleton with the right
+// names in another tree, e.g. a knee named as a foot, does not fit).
 config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::string& robot_name,
-                                          const std::string& maps_dir, std::string* chosen);
+                                          const std::string& maps_dir, std::string* chosen,
+                                          const RobotModel* robot = nullptr);
 
 // Retargets `human` onto `robot`; the clip has the human motion's fps and
 // frame count, keypoints and velocities from ComputeClipKinematics and the

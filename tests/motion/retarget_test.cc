@@ -316,8 +316,8 @@ TEST(RetargetMaps, TheMapIsPickedFromTheSkeletonAndBothCmuNamingsRetargetAlike) 
     HumanMotion original = BvhToHumanMotion(LoadBvhFile(SourcePath("data/mocap/cmu/131_01.bvh")), {});
     HumanMotion renamed = BvhToHumanMotion(ParseBvh(RenamedCmuBvh(kCmuHipsNaming), "renamed.bvh"), {});
     std::string chosen_original, chosen_renamed;
-    const auto rc_original = PickRetargetConfig(original, robot_name, maps, &chosen_original);
-    const auto rc_renamed = PickRetargetConfig(renamed, robot_name, maps, &chosen_renamed);
+    const auto rc_original = PickRetargetConfig(original, robot_name, maps, &chosen_original, robot.get());
+    const auto rc_renamed = PickRetargetConfig(renamed, robot_name, maps, &chosen_renamed, robot.get());
     EXPECT_EQ(std::filesystem::path(chosen_original).filename().string(), std::string("cmu_to_") + robot_name + ".textproto");
     EXPECT_EQ(std::filesystem::path(chosen_renamed).filename().string(),
               std::string("cmu_hips_to_") + robot_name + ".textproto");
@@ -410,7 +410,7 @@ TEST(RetargetMaps, ALafan1StyleBvhPicksItsMapAndRetargetsAsWellAsTheCmuOriginal)
   for (const char* robot_name : {"g1", "l7"}) {
     auto robot = RobotModel::Load(testing::RobotSpec(robot_name));
     std::string chosen;
-    config::RetargetConfig rc = PickRetargetConfig(human, robot_name, maps, &chosen);
+    config::RetargetConfig rc = PickRetargetConfig(human, robot_name, maps, &chosen, robot.get());
     EXPECT_EQ(std::filesystem::path(chosen).filename().string(), std::string("lafan1_to_") + robot_name + ".textproto");
     RetargetQuality q;
     const Clip clip = Retarget(*robot, human, rc, &q);
@@ -484,9 +484,9 @@ TEST(RetargetMaps, AStyle100BvhPicksItsMapAndRetargetsAsWellAsTheCmuOriginal) {
   for (const char* robot_name : {"g1", "l7"}) {
     auto robot = RobotModel::Load(testing::RobotSpec(robot_name));
     std::string chosen;
-    const config::RetargetConfig rc = PickRetargetConfig(human, robot_name, maps, &chosen);
+    const config::RetargetConfig rc = PickRetargetConfig(human, robot_name, maps, &chosen, robot.get());
     EXPECT_EQ(std::filesystem::path(chosen).filename().string(), std::string("100style_to_") + robot_name + ".textproto");
-    PickRetargetConfig(cmu, robot_name, maps, &chosen);
+    PickRetargetConfig(cmu, robot_name, maps, &chosen, robot.get());
     EXPECT_EQ(std::filesystem::path(chosen).filename().string(), std::string("cmu_to_") + robot_name + ".textproto");
     RetargetQuality q;
     const Clip clip = Retarget(*robot, human, rc, &q);
@@ -543,6 +543,29 @@ TEST(RetargetMaps, AnUnknownSkeletonIsRefusedListingItsJointsAndTheKnownMaps) {
     EXPECT_NE(what.find("cmu_hips_to_g1.textproto (skeleton 'cmu_hips')"), std::string::npos) << what;
     EXPECT_NE(what.find("docs/motion_library.md"), std::string::npos) << what;
   }
+}
+
+// The skeleton's tree counts, not only its names: the CMU clip with its
+// left knee and ankle names swapped has every joint the CMU map names, but
+// a "knee" below the "ankle", so with the robot given no map fits, and the
+// error says where the trees disagree.
+TEST(RetargetMaps, ASkeletonWithTheRightNamesInAnotherTreeIsRefused) {
+  HumanMotion swapped = BvhToHumanMotion(
+      ParseBvh(RenamedCmuBvh({{"LeftKnee", "LeftAnkle"}, {"LeftAnkle", "LeftKnee"}}), "swapped.bvh"), {});
+  swapped.name = "swapped";
+  auto g1 = RobotModel::Load(testing::RobotSpec("g1"));
+  std::string chosen;
+  // By names alone it fits.
+  PickRetargetConfig(swapped, "g1", SourcePath("configs/retarget"), &chosen);
+  EXPECT_EQ(std::filesystem::path(chosen).filename().string(), "cmu_to_g1.textproto");
+  const std::string what =
+      testing::ErrorOf([&] { PickRetargetConfig(swapped, "g1", SourcePath("configs/retarget"), &chosen, g1.get()); });
+  EXPECT_NE(what.find("motion 'swapped': no retarget map"), std::string::npos) << what;
+  EXPECT_NE(what.find("cmu_to_g1.textproto (skeleton 'cmu'): has every joint it maps, in another tree: "
+                      "left_knee_link is above left_ankle_roll_link on the robot, but LeftKnee is not above LeftAnkle "
+                      "in the skeleton"),
+            std::string::npos)
+      << what;
 }
 
 TEST(RetargetMaps, TwoMapsThatFitAreRefusedAndAMapForAnotherRobotIsNamed) {
