@@ -1,8 +1,9 @@
 // heft robot import on a small MJCF written the MuJoCo 3.x way (a fixture
 // made for this test: actuatorfrcrange on a default class and on a joint,
 // actuatorfrclimited, a jointactuatorfrc sensor, limits without
-// autolimits, implicitfast, an option attribute 2.2.2 lacks, an OBJ mesh
+// autolimits, implicitfast, an option attribute 2.2.2 lacks, OBJ and STL meshes
 // in a mesh directory, no floor).
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -30,6 +31,7 @@ constexpr const char* kMjcf3x = R"(<mujoco model="biped3x">
   </default>
   <asset>
     <mesh name="foot" file="foot.obj"/>
+    <mesh name="foot_stl" file="foot.stl"/>
   </asset>
   <worldbody>
     <body name="pelvis" pos="0 0 0.8">
@@ -53,7 +55,7 @@ constexpr const char* kMjcf3x = R"(<mujoco model="biped3x">
         <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="1"/>
         <body name="right_foot" pos="0 0 -0.3">
           <joint name="right_knee" axis="0 1 0" range="0 2" actuatorfrcrange="-60 60"/>
-          <geom type="mesh" mesh="foot" mass="0.5"/>
+          <geom type="mesh" mesh="foot_stl" mass="0.5"/>
         </body>
       </body>
     </body>
@@ -76,9 +78,29 @@ constexpr const char* kMjcf3x = R"(<mujoco model="biped3x">
 
 constexpr const char* kFootObj = "v 0 0 0\nv 0.1 0 0\nv 0 0.05 0\nv 0 0 -0.04\nf 1 2 3\nf 1 4 2\nf 1 3 4\nf 2 4 3\n";
 
+// The same tetrahedron as a binary STL (80-byte header, a triangle count,
+// then per triangle a normal, three vertices and a 2-byte attribute).
+void WriteFootStl(const std::string& path) {
+  const float v[4][3] = {{0, 0, 0}, {0.1f, 0, 0}, {0, 0.05f, 0}, {0, 0, -0.04f}};
+  const int faces[4][3] = {{0, 1, 2}, {0, 3, 1}, {0, 2, 3}, {1, 3, 2}};
+  std::ofstream out(path, std::ios::binary);
+  const std::string header(80, ' ');
+  out.write(header.data(), 80);
+  const uint32_t count = 4;
+  out.write(reinterpret_cast<const char*>(&count), 4);
+  for (const auto& f : faces) {
+    const float normal[3] = {0, 0, 0};  // readers recompute it
+    out.write(reinterpret_cast<const char*>(normal), sizeof normal);
+    for (int k : f) out.write(reinterpret_cast<const char*>(v[k]), sizeof v[k]);
+    const uint16_t attribute = 0;
+    out.write(reinterpret_cast<const char*>(&attribute), 2);
+  }
+}
+
 std::string WriteFixture(const testing::TempDir& dir, const std::string& mjcf) {
   fs::create_directories(dir.File("src/meshes"));
   std::ofstream(dir.File("src/meshes/foot.obj")) << kFootObj;
+  WriteFootStl(dir.File("src/meshes/foot.stl"));
   const std::string path = dir.File("src/biped3x.xml");
   std::ofstream(path) << mjcf;
   return path;
@@ -114,7 +136,7 @@ TEST(MjcfImport, AMuJoCo3ModelBecomesOne222LoadsAndASpecToFillIn) {
   mjModel* m = CompileMjcfOrThrow(report.mjcf_out);
   EXPECT_EQ(m->nu, 4);
   EXPECT_EQ(m->opt.integrator, mjINT_EULER);
-  EXPECT_EQ(m->nmesh, 1);
+  EXPECT_EQ(m->nmesh, 2) << "the OBJ and the STL mesh";
   EXPECT_GE(mj_name2id(m, mjOBJ_GEOM, "floor"), 0);
   EXPECT_EQ(m->nsensor, 0);
   const int hip = mj_name2id(m, mjOBJ_ACTUATOR, "left_hip"), knee = mj_name2id(m, mjOBJ_ACTUATOR, "left_knee");

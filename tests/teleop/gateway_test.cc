@@ -826,7 +826,7 @@ TEST(TeleopPeerPolicy, APeerOnnxRunsWithItsOwnObservationGainsAndActionMapping) 
 // A peer deployment the gateway cannot serve is refused at load, naming
 // why: a deploy.yaml for heft's own policy, terms that read the base's
 // position (nothing estimates it on the robot), a control rate other than
-// the tick's.
+// the tick's, a policy for another robot.
 TEST(TeleopPeerPolicy, DeploymentsTheGatewayCannotServeAreRefusedByName) {
   testing::TempDir dir;
   const std::string script = SourcePath("tests/rl/onnx_reference.py");
@@ -869,6 +869,14 @@ TEST(TeleopPeerPolicy, DeploymentsTheGatewayCannotServeAreRefusedByName) {
     TeleopGateway gw(config, g1, env, LoadTeleopPolicy(dir.File("probe.onnx"), *g1, layouts.student, fast_yaml));
   });
   EXPECT_NE(err.find("differs from the peer policy's control rate 100 Hz (step_dt 0.01 in " + fast_yaml),
+            std::string::npos)
+      << err;
+  // A G1 peer policy on the L7 gateway: its joints are not L7's.
+  auto l7 = RobotModel::Load(testing::RobotSpec("l7"));
+  const auto l7_layouts = BuildObsLayouts(LoadEnvConfig(SourcePath("configs/env/l7_tracking.textproto")),
+                                          l7->num_joints(), l7->num_keypoints());
+  err = testing::ErrorOf([&] { LoadTeleopPolicy(dir.File("probe.onnx"), *l7, l7_layouts.student); });
+  EXPECT_NE(err.find("probe.onnx: metadata_props 'joint_names': the joint order differs from l7's RobotSpec"),
             std::string::npos)
       << err;
 }
