@@ -14,8 +14,14 @@ if(HEFT_DEPLOY_MARCH)
     COMPILE_DEFINITIONS "HEFT_DEPLOY_MARCH_NAME=\"${HEFT_DEPLOY_MARCH}\"")
 endif()
 
+# Whether a checkpoint fits a robot and env (CheckCheckpointMatches):
+# torch-free, for the WPC expert and the other checkpoint readers.
+heft_module(NAME checkpoint_match
+  SOURCES checkpoint_match.cc
+  PUBLIC_DEPS heft::sim heft::robot heft::common heft::proto)
+
 # Training: torch stays private to heft_rl (its public headers are torch-free).
 heft_module(NAME rl
   SOURCES blas_threads.cc gae.cc tensorboard_writer.cc rma_learner.cc rollout_buffer.cc trainer.cc learner_benchmark.cc
-  PUBLIC_DEPS heft::rl_deploy heft::sim heft::common heft::proto
+  PUBLIC_DEPS heft::rl_deploy heft::checkpoint_match heft::sim heft::common heft::proto
   PRIVATE_DEPS ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})

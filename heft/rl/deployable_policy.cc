@@ -121,6 +121,56 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
   return p;
 }
 
+DeployablePolicy DeployablePolicy::TeacherFromCheckpoint(const Checkpoint& c, const std::string& source,
+                                                         const std::vector<int>& encoder_hidden_inputs,
+                                                         GemvKernel kernel) {
+  DeployablePolicy p;
+  p.manifest_ = c.manifest;
+  p.kernel_ = kernel;
+  p.actor_ = LoadMlp(c, "teacher_actor.", source, kernel);
+  const bool has_encoder = c.tensors.count("encoder.0.weight") > 0;
+  if (has_encoder) p.adapter_ = LoadMlp(c, "encoder.", source, kernel);
+  const int latent = has_encoder ? p.adapter_.back().out : 0;
+  const int teacher_dim = p.actor_.front().in - latent;
+  const int privileged_dim = has_encoder ? p.adapter_.front().in : 0;
+  if (teacher_dim <= 0) {
+    ThrowError("{}: tensor 'teacher_actor.0.weight' takes {} inputs, no more than the encoder's latent {}", source,
+               p.actor_.front().in, latent);
+  }
+  // The training normalizer of each group: (x - mu) / (sqrt(var) + 0.01).
+  auto normalizer = [&](const std::string& name, int dim) {
+    for (const char* field : {".mean", ".var"}) {
+      const std::string t = name + field;
+      if (c.tensors.count(t) && c.tensors.at(t).encoding != config::FLOAT32) {
+        ThrowError("{}: tensor '{}' is stored as {}; the normalizer stays FLOAT32", source, t,
+                   config::TensorEncoding_Name(c.tensors.at(t).encoding));
+      }
+    }
+    const auto& mean = c.Get(name + ".mean", source, {dim}).data;
+    const auto& var = c.Get(name + ".var", source, {dim}).data;
+    p.mean_.insert(p.mean_.end(), mean.begin(), mean.end());
+    for (int i = 0; i < dim; ++i) p.inv_std_.push_back(1.0f / (std::sqrt(var[i]) + 0.01f));
+  };
+  normalizer("teacher_norm", teacher_dim);
+  if (has_encoder) normalizer("privileged_norm", privileged_dim);
+  p.actor_obs_dim_ = teacher_dim;
+  p.adapter_offset_ = teacher_dim;
+  if (!encoder_hidden_inputs.empty()) {
+    if (!has_encoder) ThrowError("{}: encoder inputs to hide, but the checkpoint has no encoder", source);
+    p.adapter_mask_.assign(privileged_dim, 1.0f);
+    for (int i : encoder_hidden_inputs) {
+      if (i < 0 || i >= privileged_dim) {
+        ThrowError("{}: hidden encoder input {} is outside the privileged observation ({} inputs)", source, i,
+                   privileged_dim);
+      }
+      p.adapter_mask_[i] = 0.0f;
+    }
+  }
+  p.clip_ = c.manifest.config().network().observation_clip();
+  p.Finish(source);
+  return p;
+}
+
 DeployablePolicy DeployablePolicy::FromOnnx(const OnnxMlpPolicy& o, const std::string& source, GemvKernel kernel) {
   DeployablePolicy p;
   p.manifest_ = o.manifest;
@@ -157,13 +207,17 @@ DeployablePolicy DeployablePolicy::FromOnnx(const OnnxMlpPolicy& o, const std::s
 
 void DeployablePolicy::Finish(const std::string& source) {
   obs_dim_ = static_cast<int>(mean_.size());
+  // A student (or an ONNX policy): the actor and the adapter both read the
+  // whole normalized observation.
+  if (actor_obs_dim_ == 0) actor_obs_dim_ = obs_dim_;
   latent_dim_ = adapter_.empty() ? 0 : adapter_.back().out;
-  if (!adapter_.empty() && adapter_.front().in != obs_dim_) {
-    ThrowError("{}: the adapter takes {} inputs; the normalizer has {}", source, adapter_.front().in, obs_dim_);
+  if (!adapter_.empty() && adapter_.front().in != obs_dim_ - adapter_offset_) {
+    ThrowError("{}: the adapter takes {} inputs; the normalizer has {}", source, adapter_.front().in,
+               obs_dim_ - adapter_offset_);
   }
-  if (actor_.front().in != obs_dim_ + latent_dim_) {
-    ThrowError("{}: student actor takes {} inputs; observation {} + latent {} expected", source, actor_.front().in,
-               obs_dim_, latent_dim_);
+  if (actor_.front().in != actor_obs_dim_ + latent_dim_) {
+    ThrowError("{}: the actor takes {} inputs; observation {} + latent {} expected", source, actor_.front().in,
+               actor_obs_dim_, latent_dim_);
   }
   action_dim_ = actor_.back().out;
   // Every input buffer is padded to the kernels' column stride with zeros
@@ -173,7 +227,12 @@ void DeployablePolicy::Finish(const std::string& source) {
     for (const auto& l : *mlp) widest = std::max(widest, GemvStride(std::max(l.in, l.out)));
   }
   normalized_.assign(GemvStride(obs_dim_), 0.0f);
-  actor_in_.assign(GemvStride(obs_dim_ + latent_dim_), 0.0f);
+  actor_in_.assign(GemvStride(actor_obs_dim_ + latent_dim_), 0.0f);
+  // The adapter's input in a buffer of its own when it is not the whole
+  // normalized observation (padded, the pads zero, like the others).
+  if (!adapter_.empty() && (adapter_offset_ > 0 || !adapter_mask_.empty())) {
+    adapter_in_.assign(GemvStride(obs_dim_ - adapter_offset_), 0.0f);
+  }
   scratch_a_.assign(widest, 0.0f);
   scratch_b_.assign(widest, 0.0f);
 }
@@ -219,8 +278,18 @@ void DeployablePolicy::Act(const float* observation, float* action) {
   for (int i = 0; i < obs_dim_; ++i) {
     normalized_[i] = std::clamp((observation[i] - mean_[i]) * inv_std_[i], -c, c);
   }
-  std::copy(normalized_.begin(), normalized_.begin() + obs_dim_, actor_in_.begin());
-  if (latent_dim_ > 0) RunMlp(adapter_, normalized_.data(), actor_in_.data() + obs_dim_);
+  std::copy(normalized_.begin(), normalized_.begin() + actor_obs_dim_, actor_in_.begin());
+  if (latent_dim_ > 0) {
+    const float* adapter_in = normalized_.data();
+    if (!adapter_in_.empty()) {
+      const int n = obs_dim_ - adapter_offset_;
+      for (int i = 0; i < n; ++i) {
+        adapter_in_[i] = normalized_[adapter_offset_ + i] * (adapter_mask_.empty() ? 1.0f : adapter_mask_[i]);
+      }
+      adapter_in = adapter_in_.data();
+    }
+    RunMlp(adapter_, adapter_in, actor_in_.data() + actor_obs_dim_);
+  }
   RunMlp(actor_, actor_in_.data(), action);
 }
 

@@ -34,6 +34,17 @@ class DeployablePolicy {
   // Any ONNX MLP policy (float32 weights), a peer's included; its manifest
   // is the file's heft_manifest, or empty.
   static DeployablePolicy FromOnnx(const OnnxMlpPolicy& policy, const std::string& source, GemvKernel kernel);
+  // A training checkpoint's teacher (any phase carries it), torch-free: the
+  // observation is the teacher's and the privileged one side by side,
+  // [t, p], each with its own normalizer; action = pi_T([t_n, E_p(p_n * m)])
+  // with m zero on `encoder_hidden_inputs` (privileged columns, the
+  // observation.encoder_hidden_blocks of the env it trained in) and one
+  // elsewhere, as RmaLearner's teacher mean computes it (within 1e-5). A
+  // teacher without an encoder takes [t] alone. Throws heft::Error naming
+  // `source` and the tensor on anything missing or inconsistent, and a
+  // hidden column outside the privileged observation.
+  static DeployablePolicy TeacherFromCheckpoint(const Checkpoint& checkpoint, const std::string& source,
+                                                const std::vector<int>& encoder_hidden_inputs, GemvKernel kernel);
 
   int observation_dim() const { return obs_dim_; }
   int action_dim() const { return action_dim_; }
@@ -47,7 +58,7 @@ class DeployablePolicy {
 
   // action = pi_S([o_n, E_a(o_n)]), o_n = clip((o - mu) / (sqrt(var) + 0.01))
   // (an ONNX policy: its own normalizer and clip, pi_S(o_n) without an
-  // adapter).
+  // adapter; a teacher: see TeacherFromCheckpoint).
   // Allocation-free; not thread-safe (scratch buffers).
   void Act(const float* observation, float* action);
   // Reads every cache line of the weights, so that an Act soon after finds
@@ -71,6 +82,11 @@ class DeployablePolicy {
   config::CheckpointManifest manifest_;
   GemvKernel kernel_ = GemvKernel::kBaseline;
   int obs_dim_ = 0, action_dim_ = 0, latent_dim_ = 0;
+  // The actor reads the first actor_obs_dim_ normalized inputs and the
+  // latent; the adapter (a teacher's encoder) the ones from adapter_offset_
+  // on, times adapter_mask_ (empty: all ones). A student: obs_dim_, 0.
+  int actor_obs_dim_ = 0, adapter_offset_ = 0;
+  std::vector<float> adapter_mask_, adapter_in_;
   double clip_ = 10.0;
   std::vector<float> mean_, inv_std_;
   std::vector<Layer> adapter_, actor_;

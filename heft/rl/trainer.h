@@ -10,6 +10,7 @@
 
 #include "heft/motion/motion_set.h"
 #include "heft/rl/checkpoint.h"
+#include "heft/rl/checkpoint_match.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/tensorboard_writer.h"
 #include "heft/sim/observation_layout.h"
@@ -127,13 +128,6 @@ void LogIterationScalars(TensorBoardWriter& tb, int64_t frames, const RolloutSta
 Checkpoint MakeTrainingCheckpoint(const RobotModel& robot, const config::TrainConfig& config, const EnvObsLayouts& layouts,
                                   const RmaLearner& learner, config::TrainConfig::Phase phase, int64_t iteration,
                                   int64_t frames, double progress);
-
-// Throws naming `source` if the manifest's robot, layouts or joint count
-// differ from the env's.
-// With `env` (the config it is about to run in), also the action mapping.
-void CheckCheckpointMatches(const config::CheckpointManifest& manifest, const RobotModel& robot,
-                            const EnvObsLayouts& layouts, const std::string& source,
-                            const config::EnvConfig* env = nullptr);
 
 // TEACHER <- ADAPTER <- STUDENT.
 config::TrainConfig::Phase PreviousPhase(config::TrainConfig::Phase phase);

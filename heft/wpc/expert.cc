@@ -1,53 +1,49 @@
 #include "heft/wpc/expert.h"
 
 #include <algorithm>
+#include <vector>
 
 #include "heft/common/error.h"
 #include "heft/rl/checkpoint.h"
-#include "heft/rl/rma_learner.h"
-#include "heft/rl/trainer.h"
+#include "heft/rl/checkpoint_match.h"
+#include "heft/rl/deployable_policy.h"
 #include "heft/sim/action_map.h"
 #include "heft/sim/observation_layout.h"
 
 namespace heft {
 namespace {
 
-// The teacher of a checkpoint. RmaLearner is sized for a batch, so the
-// learner is built on the first Act() and rebuilt if the batch changes. It
-// keeps the default masked Act (every row): a matrix product's rounding
-// depends on its batch (BLAS picks its kernel by shape), so acting on the
-// live rows alone would make a row's actions, and near a cap its survival,
-// depend on how many candidates run beside it, that is on the thread count
-// and search plan.
+// The teacher of a checkpoint, torch-free (DeployablePolicy::
+// TeacherFromCheckpoint): each row's actions come from its own
+// matrix-vector products, so they never depend on the other rows or on how
+// many are live, and the masked Act computes the live rows alone.
 class CheckpointExpert : public ExpertPolicy {
  public:
-  // Builds a one-env learner at once, so missing tensors or wrong shapes
-  // fail at load time, not at the first rollout.
-  CheckpointExpert(Checkpoint checkpoint, std::string source, const LearnerDims& dims)
-      : checkpoint_(std::move(checkpoint)), source_(std::move(source)), dims_(dims) {
-    Build(1);
-  }
+  CheckpointExpert(DeployablePolicy teacher, int teacher_dim, int privileged_dim)
+      : teacher_(std::move(teacher)), teacher_dim_(teacher_dim), privileged_dim_(privileged_dim),
+        row_(teacher_dim + privileged_dim) {}
 
-  void Act(const VectorEnv& env, float* actions) override {
-    HEFT_CHECK(env.num_joints() == dims_.actions && env.layouts().teacher.dim() == dims_.teacher_obs);
-    if (num_envs_ != env.num_envs()) Build(env.num_envs());
-    learner_->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
-                               /*student=*/false, actions);
+  void Act(const VectorEnv& env, float* actions) override { Act(env, actions, nullptr); }
+  void Act(const VectorEnv& env, float* actions, const uint8_t* active) override {
+    HEFT_CHECK(env.num_joints() == teacher_.action_dim() && env.layouts().teacher.dim() == teacher_dim_ &&
+               env.layouts().privileged.dim() == privileged_dim_);
+    const float* teacher = env.teacher_obs();
+    const float* privileged = env.privileged_obs();
+    for (int i = 0; i < env.num_envs(); ++i) {
+      if (active != nullptr && !active[i]) continue;
+      std::copy_n(teacher + static_cast<size_t>(i) * teacher_dim_, teacher_dim_, row_.begin());
+      if (privileged_dim_ > 0) {
+        std::copy_n(privileged + static_cast<size_t>(i) * privileged_dim_, privileged_dim_,
+                    row_.begin() + teacher_dim_);
+      }
+      teacher_.Act(row_.data(), actions + static_cast<size_t>(i) * env.num_joints());
+    }
   }
 
  private:
-  void Build(int num_envs) {
-    const auto& tc = checkpoint_.manifest.config();
-    learner_ = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims_, num_envs, tc.seed(), /*torch_threads=*/1);
-    learner_->ImportTensors(checkpoint_.tensors, source_);
-    num_envs_ = num_envs;
-  }
-
-  Checkpoint checkpoint_;
-  std::string source_;
-  LearnerDims dims_;
-  std::unique_ptr<RmaLearner> learner_;
-  int num_envs_ = 0;
+  DeployablePolicy teacher_;
+  int teacher_dim_, privileged_dim_;
+  std::vector<float> row_;
 };
 
 }  // namespace
@@ -107,7 +103,15 @@ LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& ro
   e.manifest = c.manifest;
   const EnvObsLayouts layouts = BuildObsLayouts(e.env_config, robot.num_joints(), robot.num_keypoints());
   CheckCheckpointMatches(c.manifest, robot, layouts, checkpoint_path);
-  e.policy = std::make_shared<CheckpointExpert>(std::move(c), checkpoint_path, LearnerDimsFor(layouts, robot.num_joints()));
+  DeployablePolicy teacher =
+      DeployablePolicy::TeacherFromCheckpoint(c, checkpoint_path, EncoderHiddenColumns(layouts), SelectGemvKernel());
+  // A teacher trained without privileged inputs has no encoder.
+  const int privileged_dim = c.tensors.count("encoder.0.weight") ? layouts.privileged.dim() : 0;
+  if (teacher.observation_dim() != layouts.teacher.dim() + privileged_dim) {
+    ThrowError("{}: the teacher takes {} normalized inputs, the env's teacher and privileged layouts give {} + {}",
+               checkpoint_path, teacher.observation_dim(), layouts.teacher.dim(), privileged_dim);
+  }
+  e.policy = std::make_shared<CheckpointExpert>(std::move(teacher), layouts.teacher.dim(), privileged_dim);
   return e;
 }
 

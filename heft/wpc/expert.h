@@ -1,7 +1,7 @@
 // The WPC expert: a deterministic policy that labels payload feasibility
 // (Appendix "Windowed Payload Curriculum Details": the expert tracks the
 // clean stream with observation noise and domain randomization disabled).
-// The torch-backed expert lives in expert.cc; this header stays torch-free.
+// Every expert here is torch-free (the labeler links no libtorch).
 #pragma once
 
 #include <memory>
@@ -27,8 +27,8 @@ class ExpertPolicy {
   // The actions of the rows with active[i] != 0 (the labeler's live
   // rollouts; a linear search runs one candidate of the grid's seven at a
   // time), bit-identical to Act's; other rows may be left as they are or
-  // computed. The default computes every row (Act); the torch-free experts
-  // skip the inactive ones.
+  // computed. The default computes every row (Act); the experts here skip
+  // the inactive ones.
   virtual void Act(const VectorEnv& env, float* actions, const uint8_t* active) { Act(env, actions); }
 };
 
@@ -61,9 +61,10 @@ struct LoadedExpert {
 };
 
 // Reads a training checkpoint (any phase; all phases carry the teacher)
-// and wraps its teacher as an expert: RmaLearner::ActDeterministic with
-// student = false, on one torch thread (torch's thread count is process
-// wide), so labels never depend on the machine's core count. Throws heft::Error naming `checkpoint_path` on a
+// and wraps its teacher's mean action as an expert, without libtorch
+// (DeployablePolicy::TeacherFromCheckpoint; RmaLearner's teacher mean within
+// 1e-5): one row at a time, so labels never depend on the machine's core
+// count or on how many candidates run side by side. Throws heft::Error naming `checkpoint_path` on a
 // missing or corrupt file, a checkpoint for another robot than `robot`, or
 // observation layouts or joint counts that differ from the robot's.
 LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& robot);

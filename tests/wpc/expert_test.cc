@@ -14,12 +14,17 @@ namespace {
 
 using testing::ErrorOf;
 
-// A freshly initialized teacher (small networks) saved as a checkpoint for
-// the G1 test env. Returns the learner that made it, sized for `num_envs`.
-std::unique_ptr<RmaLearner> WriteTeacherCheckpoint(const std::string& path, int num_envs) {
+// A teacher (small networks) saved as a checkpoint for the G1 test env,
+// with `hidden` privileged blocks hidden from its encoder. Its normalizers
+// are moved off the fresh (0, 1) and its action head scaled up, so that
+// the normalization, the encoder and the actor all shape the actions.
+// Returns a learner sized for `num_envs` that holds the same tensors.
+std::unique_ptr<RmaLearner> WriteTeacherCheckpoint(const std::string& path, int num_envs,
+                                                   const std::vector<std::string>& hidden = {}) {
   auto robot = testing::LoadRobot("g1");
   config::TrainConfig tc;
   *tc.mutable_env_config() = testing::TestExpertEnvConfig();
+  for (const auto& block : hidden) tc.mutable_env_config()->mutable_observation()->add_encoder_hidden_blocks(block);
   auto* net = tc.mutable_network();
   net->add_actor_hidden(32);
   net->add_critic_hidden(32);
@@ -27,38 +32,79 @@ std::unique_ptr<RmaLearner> WriteTeacherCheckpoint(const std::string& path, int 
   net->set_latent_dim(8);
   net->add_adapter_hidden(16);
   const EnvObsLayouts layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
-  auto learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), LearnerDimsFor(layouts, robot->num_joints()),
-                                              num_envs, 7, 1);
-  WriteCheckpoint(path, MakeTrainingCheckpoint(*robot, tc, layouts, *learner, config::TrainConfig::TEACHER, 3, 0, 0));
+  const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
+  RmaLearner fresh(tc.network(), tc.ppo(), dims, num_envs, 7, 1);
+  Checkpoint c = MakeTrainingCheckpoint(*robot, tc, layouts, fresh, config::TrainConfig::TEACHER, 3, 0, 0);
+  for (const char* norm : {"teacher_norm", "privileged_norm"}) {
+    auto& mean = c.tensors.at(std::string(norm) + ".mean").data;
+    auto& var = c.tensors.at(std::string(norm) + ".var").data;
+    for (size_t i = 0; i < mean.size(); ++i) {
+      mean[i] = 0.05f * static_cast<float>(i % 7) - 0.1f;
+      var[i] = 0.5f + 0.25f * static_cast<float>(i % 5);
+    }
+  }
+  // The action head (the last Linear) initialized at 0.01 gain: scale it to O(1) actions.
+  int last = 0;
+  while (c.tensors.count("teacher_actor." + std::to_string(last + 2) + ".weight")) last += 2;
+  for (float& w : c.tensors.at("teacher_actor." + std::to_string(last) + ".weight").data) w *= 100.0f;
+  WriteCheckpoint(path, c);
+  auto learner = std::make_unique<RmaLearner>(tc.network(), tc.ppo(), dims, num_envs, 7, 1);
+  learner->ImportTensors(c.tensors, path);
   return learner;
 }
 
+// The torch-free expert gives the torch teacher's mean actions within
+// 1e-5, with the encoder seeing every privileged input and with the root
+// position error hidden from it (observation.encoder_hidden_blocks).
 TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
-  testing::TempDir dir;
-  const std::string path = dir.File("teacher.ckpt");
-  auto learner = WriteTeacherCheckpoint(path, 3);
-  auto robot = testing::LoadRobot("g1");
-  const LoadedExpert expert = LoadExpert(path, *robot);
-  EXPECT_EQ(expert.manifest.robot(), "g1");
-  EXPECT_EQ(expert.env_config.pd().gain_set(), config::PdConfig::STANDBY);
+  for (const std::vector<std::string>& hidden : {std::vector<std::string>{}, std::vector<std::string>{"root_pos_error"}}) {
+    SCOPED_TRACE(hidden.empty() ? "nothing hidden" : hidden[0] + " hidden");
+    testing::TempDir dir;
+    const std::string path = dir.File("teacher.ckpt");
+    auto learner = WriteTeacherCheckpoint(path, 3, hidden);
+    auto robot = testing::LoadRobot("g1");
+    const LoadedExpert expert = LoadExpert(path, *robot);
+    EXPECT_EQ(expert.manifest.robot(), "g1");
+    EXPECT_EQ(expert.env_config.pd().gain_set(), config::PdConfig::STANDBY);
 
-  auto c = testing::TestExpertEnvConfig();
-  c.set_num_envs(3);
+    auto c = expert.env_config;
+    c.set_num_envs(3);
+    VectorEnv env(c, robot, testing::StandAndSway(*robot));
+    env.Reset();
+    for (int step = 0; step < 20; ++step) env.Step(std::vector<float>(3 * robot->num_joints(), 0.1f).data());
+    std::vector<float> got(3 * robot->num_joints()), want(got.size());
+    expert.policy->Act(env, got.data());
+    learner->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
+                              /*student=*/false, want.data());
+    float largest = 0, sum = 0;
+    for (size_t i = 0; i < got.size(); ++i) {
+      largest = std::max(largest, std::abs(got[i] - want[i]));
+      sum += std::abs(want[i]);
+    }
+    EXPECT_LT(largest, 1e-5f);
+    EXPECT_GT(sum / got.size(), 0.05f) << "actions this small test little";
+    std::printf("[ expert ] %s: largest |torch-free - torch| %.2e over %zu actions (mean |a| %.3f)\n",
+                hidden.empty() ? "nothing hidden" : "root_pos_error hidden", largest, got.size(), sum / got.size());
+  }
+  // Hiding the block changes the actions (the mask is applied).
+  testing::TempDir dir;
+  WriteTeacherCheckpoint(dir.File("all.ckpt"), 1);
+  WriteTeacherCheckpoint(dir.File("hidden.ckpt"), 1, {"root_pos_error"});
+  auto robot = testing::LoadRobot("g1");
+  const LoadedExpert all = LoadExpert(dir.File("all.ckpt"), *robot), hidden = LoadExpert(dir.File("hidden.ckpt"), *robot);
+  auto c = all.env_config;
+  c.set_num_envs(1);
   VectorEnv env(c, robot, testing::StandAndSway(*robot));
   env.Reset();
-  std::vector<float> got(3 * robot->num_joints()), want(got.size());
-  expert.policy->Act(env, got.data());
-  learner->ActDeterministic(ObsBatch{env.teacher_obs(), env.student_obs(), env.privileged_obs(), env.critic_obs()},
-                            /*student=*/false, want.data());
-  EXPECT_EQ(got, want);
-  float sum = 0;
-  for (float a : got) sum += std::abs(a);
-  EXPECT_GT(sum, 0.0f);
+  for (int step = 0; step < 20; ++step) env.Step(std::vector<float>(robot->num_joints(), 0.1f).data());
+  std::vector<float> a(robot->num_joints()), b(robot->num_joints());
+  all.policy->Act(env, a.data());
+  hidden.policy->Act(env, b.data());
+  EXPECT_NE(a, b);
 }
 
 // The labeler asks for its live rollouts' rows: each is bit-identical to
-// the full batch's row; the torch-free experts leave the others as they
-// were (the checkpoint expert computes them: see expert.cc).
+// the full batch's row, and the others are left as they were.
 TEST(LoadExpert, ActsOnTheActiveRowsExactlyAsOnAll) {
   testing::TempDir dir;
   const std::string path = dir.File("teacher.ckpt");
@@ -86,13 +132,11 @@ TEST(LoadExpert, ActsOnTheActiveRowsExactlyAsOnAll) {
     const uint8_t middle[3] = {0, 1, 0};
     expert->Act(env, one.data(), middle);
     for (int j = 0; j < nq; ++j) EXPECT_EQ(one[nq + j], all[nq + j]) << j;
-    if (expert.get() != checkpoint.get()) {
-      for (int j = 0; j < nq; ++j) EXPECT_EQ(some[nq + j], 7.0f) << "an inactive row was written";
-      const std::vector<float> before = some;
-      const uint8_t none[3] = {0, 0, 0};
-      expert->Act(env, some.data(), none);
-      EXPECT_EQ(some, before);
-    }
+    for (int j = 0; j < nq; ++j) EXPECT_EQ(some[nq + j], 7.0f) << "an inactive row was written";
+    const std::vector<float> before = some;
+    const uint8_t none[3] = {0, 0, 0};
+    expert->Act(env, some.data(), none);
+    EXPECT_EQ(some, before);
   }
 }
 
