@@ -76,6 +76,22 @@ std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint&
   return layers;
 }
 
+void DeployablePolicy::AppendNormalizer(const Checkpoint& c, const std::string& name, int dim,
+                                        const std::string& source) {
+  for (const char* field : {".mean", ".var"}) {
+    const std::string t = name + field;
+    if (c.tensors.count(t) && c.tensors.at(t).encoding != config::FLOAT32) {
+      ThrowError("{}: tensor '{}' is stored as {}; the normalizer stays FLOAT32", source, t,
+                 config::TensorEncoding_Name(c.tensors.at(t).encoding));
+    }
+  }
+  const auto& mean = c.Get(name + ".mean", source, {dim}).data;
+  const auto& var = c.Get(name + ".var", source, {dim}).data;
+  mean_.insert(mean_.end(), mean.begin(), mean.end());
+  // The training normalizer: (x - mu) / (sqrt(var) + 0.01).
+  for (int i = 0; i < dim; ++i) inv_std_.push_back(1.0f / (std::sqrt(var[i]) + 0.01f));
+}
+
 DeployablePolicy DeployablePolicy::Load(const std::string& path) { return Load(path, SelectGemvKernel()); }
 
 DeployablePolicy DeployablePolicy::Load(const std::string& path, GemvKernel kernel) {
@@ -104,18 +120,7 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
   const bool has_adapter = c.tensors.count("adapter.0.weight") > 0;
   if (has_adapter) p.adapter_ = LoadMlp(c, "adapter.", source, kernel);
   const int obs_dim = has_adapter ? p.adapter_.front().in : p.actor_.front().in;
-  for (const char* name : {"student_norm.mean", "student_norm.var"}) {
-    if (c.tensors.count(name) && c.tensors.at(name).encoding != config::FLOAT32) {
-      ThrowError("{}: tensor '{}' is stored as {}; the normalizer stays FLOAT32", source, name,
-                 config::TensorEncoding_Name(c.tensors.at(name).encoding));
-    }
-  }
-  const auto& mean = c.Get("student_norm.mean", source, {obs_dim}).data;
-  const auto& var = c.Get("student_norm.var", source, {obs_dim}).data;
-  p.mean_ = mean;
-  p.inv_std_.resize(obs_dim);
-  // The training normalizer: (x - mu) / (sqrt(var) + 0.01).
-  for (int i = 0; i < obs_dim; ++i) p.inv_std_[i] = 1.0f / (std::sqrt(var[i]) + 0.01f);
+  p.AppendNormalizer(c, "student_norm", obs_dim, source);
   p.clip_ = c.manifest.config().network().observation_clip();
   p.Finish(source);
   return p;
@@ -137,22 +142,8 @@ DeployablePolicy DeployablePolicy::TeacherFromCheckpoint(const Checkpoint& c, co
     ThrowError("{}: tensor 'teacher_actor.0.weight' takes {} inputs, no more than the encoder's latent {}", source,
                p.actor_.front().in, latent);
   }
-  // The training normalizer of each group: (x - mu) / (sqrt(var) + 0.01).
-  auto normalizer = [&](const std::string& name, int dim) {
-    for (const char* field : {".mean", ".var"}) {
-      const std::string t = name + field;
-      if (c.tensors.count(t) && c.tensors.at(t).encoding != config::FLOAT32) {
-        ThrowError("{}: tensor '{}' is stored as {}; the normalizer stays FLOAT32", source, t,
-                   config::TensorEncoding_Name(c.tensors.at(t).encoding));
-      }
-    }
-    const auto& mean = c.Get(name + ".mean", source, {dim}).data;
-    const auto& var = c.Get(name + ".var", source, {dim}).data;
-    p.mean_.insert(p.mean_.end(), mean.begin(), mean.end());
-    for (int i = 0; i < dim; ++i) p.inv_std_.push_back(1.0f / (std::sqrt(var[i]) + 0.01f));
-  };
-  normalizer("teacher_norm", teacher_dim);
-  if (has_encoder) normalizer("privileged_norm", privileged_dim);
+  p.AppendNormalizer(c, "teacher_norm", teacher_dim, source);
+  if (has_encoder) p.AppendNormalizer(c, "privileged_norm", privileged_dim, source);
   p.actor_obs_dim_ = teacher_dim;
   p.adapter_offset_ = teacher_dim;
   if (!encoder_hidden_inputs.empty()) {

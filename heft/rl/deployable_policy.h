@@ -75,6 +75,9 @@ class DeployablePolicy {
   static std::vector<Layer> LoadMlp(const Checkpoint& c, const std::string& prefix, const std::string& source,
                                     GemvKernel kernel);
   void RunMlp(const std::vector<Layer>& mlp, const float* in, float* out);
+  // Appends checkpoint normalizer `name` (its .mean and .var, `dim` each)
+  // to mean_ and inv_std_.
+  void AppendNormalizer(const Checkpoint& c, const std::string& name, int dim, const std::string& source);
   // Sizes, the actor's input check and the scratch buffers, once the
   // layers and the normalizer are in place.
   void Finish(const std::string& source);
