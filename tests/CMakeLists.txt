@@ -37,7 +37,7 @@ heft_test(NAME transport_tests SOURCES transport/bus_test.cc transport/dds_bus_t
 # The labeler coordinator's job store; the tests also open the database
 # directly to plant foreign, newer-schema and corrupt files.
 heft_test(NAME labeler_store_tests SOURCES labeler/job_store_test.cc DEPS heft::labeler_store SQLite::SQLite3)
-# WPC: load grids, window split, Algorithm 1 with torch-free experts, the
+# WPC: load grids, window split, Algorithm 1 with built-in experts, the
 # checkpoint expert, caps files, cap trace plots.
 heft_test(NAME wpc_tests SOURCES wpc/window_search_test.cc wpc/caps_file_test.cc wpc/expert_test.cc
   wpc/trace_plot_test.cc DEPS heft::wpc heft::rl)

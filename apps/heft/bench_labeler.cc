@@ -207,7 +207,7 @@ int BenchLabeler(const BenchLabelerOptions& o) {
   const config::EnvConfig expert_env = labeler::BuiltinExpertEnvConfig("g1");
   auto motions = MotionLibrary::Open(lib)->LoadSet();
   auto expert = std::make_shared<ReferencePoseExpert>();
-  std::printf("bench labeler: %d procedural G1 clips, grid 30:0:5, expert: reference-pose PD on standby gains (torch-free), %d workers\n",
+  std::printf("bench labeler: %d procedural G1 clips, grid 30:0:5, expert: reference-pose PD on standby gains (built in), %d workers\n",
               o.clips, o.workers);
   std::printf("machine: %u cores (check it is otherwise idle)\n", std::thread::hardware_concurrency());
 

@@ -64,7 +64,7 @@ struct FarmWorkerCounters {
 };
 
 // "builtin:hold" (zero actions) and "builtin:reference" (PD to the clean
-// reference): torch-free deterministic experts for tests, smoke runs and
+// reference): built-in deterministic experts for tests, smoke runs and
 // benchmarks. nullptr for any other name (a checkpoint path).
 std::shared_ptr<ExpertPolicy> BuiltinExpert(const std::string& name);
 // Their env: configs/env/<robot>_tracking.textproto with the standby PD

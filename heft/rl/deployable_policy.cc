@@ -129,6 +129,11 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
 DeployablePolicy DeployablePolicy::TeacherFromCheckpoint(const Checkpoint& c, const std::string& source,
                                                          const std::vector<int>& encoder_hidden_inputs,
                                                          GemvKernel kernel) {
+  if (!c.tensors.count("teacher_actor.0.weight")) {
+    ThrowError("{}: no 'teacher_actor.0.weight' tensor: a training checkpoint is needed (any phase carries the "
+               "teacher); a deployable export (heft export) carries only the student",
+               source);
+  }
   DeployablePolicy p;
   p.manifest_ = c.manifest;
   p.kernel_ = kernel;
@@ -146,8 +151,9 @@ DeployablePolicy DeployablePolicy::TeacherFromCheckpoint(const Checkpoint& c, co
   if (has_encoder) p.AppendNormalizer(c, "privileged_norm", privileged_dim, source);
   p.actor_obs_dim_ = teacher_dim;
   p.adapter_offset_ = teacher_dim;
-  if (!encoder_hidden_inputs.empty()) {
-    if (!has_encoder) ThrowError("{}: encoder inputs to hide, but the checkpoint has no encoder", source);
+  // Without an encoder nothing reads the privileged inputs, and the mask
+  // has nothing to hide (as in RmaLearner).
+  if (has_encoder && !encoder_hidden_inputs.empty()) {
     p.adapter_mask_.assign(privileged_dim, 1.0f);
     for (int i : encoder_hidden_inputs) {
       if (i < 0 || i >= privileged_dim) {

@@ -1,7 +1,9 @@
 // The deployable controller: student actor + adapter (+ the student's
 // observation normalizer), exported from a training checkpoint and run at
 // batch 1 with matrix-vector products whose kernel is picked at run time
-// (heft/rl/gemv.h). No libtorch: this is what the robot PC loads. With
+// (heft/rl/gemv.h). No libtorch: this is what the robot PC loads. The same
+// runtime computes a training checkpoint's teacher mean for the WPC expert
+// (TeacherFromCheckpoint), so the labeler links no libtorch either. With
 // float32 weights its output matches the training-time forward pass within
 // 1e-5; with float16 or int8 weights (heft export --precision) it computes
 // the rounded weights' products in float32 (to float32 rounding, in the
@@ -40,9 +42,10 @@ class DeployablePolicy {
   // with m zero on `encoder_hidden_inputs` (privileged columns, the
   // observation.encoder_hidden_blocks of the env it trained in) and one
   // elsewhere, as RmaLearner's teacher mean computes it (within 1e-5). A
-  // teacher without an encoder takes [t] alone. Throws heft::Error naming
-  // `source` and the tensor on anything missing or inconsistent, and a
-  // hidden column outside the privileged observation.
+  // teacher without an encoder (latent_dim 0) takes [t] alone and ignores
+  // the mask. Throws heft::Error naming `source` and the tensor on anything
+  // missing or inconsistent (a deployable export: no teacher), and a hidden
+  // column outside the privileged observation.
   static DeployablePolicy TeacherFromCheckpoint(const Checkpoint& checkpoint, const std::string& source,
                                                 const std::vector<int>& encoder_hidden_inputs, GemvKernel kernel);
 

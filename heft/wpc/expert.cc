@@ -17,11 +17,13 @@ namespace {
 // TeacherFromCheckpoint): each row's actions come from its own
 // matrix-vector products, so they never depend on the other rows or on how
 // many are live, and the masked Act computes the live rows alone.
+// `encoder_inputs`: the privileged columns the teacher reads (all of them,
+// or none for a teacher without an encoder, latent_dim 0).
 class CheckpointExpert : public ExpertPolicy {
  public:
-  CheckpointExpert(DeployablePolicy teacher, int teacher_dim, int privileged_dim)
+  CheckpointExpert(DeployablePolicy teacher, int teacher_dim, int privileged_dim, int encoder_inputs)
       : teacher_(std::move(teacher)), teacher_dim_(teacher_dim), privileged_dim_(privileged_dim),
-        row_(teacher_dim + privileged_dim) {}
+        encoder_inputs_(encoder_inputs), row_(teacher_dim + encoder_inputs) {}
 
   void Act(const VectorEnv& env, float* actions) override { Act(env, actions, nullptr); }
   void Act(const VectorEnv& env, float* actions, const uint8_t* active) override {
@@ -32,8 +34,8 @@ class CheckpointExpert : public ExpertPolicy {
     for (int i = 0; i < env.num_envs(); ++i) {
       if (active != nullptr && !active[i]) continue;
       std::copy_n(teacher + static_cast<size_t>(i) * teacher_dim_, teacher_dim_, row_.begin());
-      if (privileged_dim_ > 0) {
-        std::copy_n(privileged + static_cast<size_t>(i) * privileged_dim_, privileged_dim_,
+      if (encoder_inputs_ > 0) {
+        std::copy_n(privileged + static_cast<size_t>(i) * privileged_dim_, encoder_inputs_,
                     row_.begin() + teacher_dim_);
       }
       teacher_.Act(row_.data(), actions + static_cast<size_t>(i) * env.num_joints());
@@ -42,7 +44,7 @@ class CheckpointExpert : public ExpertPolicy {
 
  private:
   DeployablePolicy teacher_;
-  int teacher_dim_, privileged_dim_;
+  int teacher_dim_, privileged_dim_, encoder_inputs_;
   std::vector<float> row_;
 };
 
@@ -103,15 +105,18 @@ LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& ro
   e.manifest = c.manifest;
   const EnvObsLayouts layouts = BuildObsLayouts(e.env_config, robot.num_joints(), robot.num_keypoints());
   CheckCheckpointMatches(c.manifest, robot, layouts, checkpoint_path);
-  DeployablePolicy teacher =
-      DeployablePolicy::TeacherFromCheckpoint(c, checkpoint_path, EncoderHiddenColumns(layouts), SelectGemvKernel());
-  // A teacher trained without privileged inputs has no encoder.
-  const int privileged_dim = c.tensors.count("encoder.0.weight") ? layouts.privileged.dim() : 0;
-  if (teacher.observation_dim() != layouts.teacher.dim() + privileged_dim) {
+  // The baseline kernel on every machine: a label near a cap can turn on
+  // the last bit of an action, and the vector kernels round differently.
+  DeployablePolicy teacher = DeployablePolicy::TeacherFromCheckpoint(c, checkpoint_path, EncoderHiddenColumns(layouts),
+                                                                     GemvKernel::kBaseline);
+  // A teacher without an encoder (latent_dim 0) reads no privileged inputs.
+  const int encoder_inputs = c.tensors.count("encoder.0.weight") ? layouts.privileged.dim() : 0;
+  if (teacher.observation_dim() != layouts.teacher.dim() + encoder_inputs) {
     ThrowError("{}: the teacher takes {} normalized inputs, the env's teacher and privileged layouts give {} + {}",
-               checkpoint_path, teacher.observation_dim(), layouts.teacher.dim(), privileged_dim);
+               checkpoint_path, teacher.observation_dim(), layouts.teacher.dim(), encoder_inputs);
   }
-  e.policy = std::make_shared<CheckpointExpert>(std::move(teacher), layouts.teacher.dim(), privileged_dim);
+  e.policy = std::make_shared<CheckpointExpert>(std::move(teacher), layouts.teacher.dim(), layouts.privileged.dim(),
+                                                encoder_inputs);
   return e;
 }
 

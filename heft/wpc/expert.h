@@ -34,8 +34,7 @@ class ExpertPolicy {
 
 // All-zero actions: the PD target is the action offset (the default pose
 // under the paper's mapping; the raw reference's joints under
-// action.offset RAW_REFERENCE). A torch-free expert for tests and farm
-// smoke runs.
+// action.offset RAW_REFERENCE). For tests and farm smoke runs.
 class HoldPoseExpert : public ExpertPolicy {
  public:
   void Act(const VectorEnv& env, float* actions) override;
@@ -43,7 +42,7 @@ class HoldPoseExpert : public ExpertPolicy {
 };
 
 // Tracks the clean reference joint by joint: the PD target of each env is
-// its clean stream's joint positions at the next frame. Torch-free; the
+// its clean stream's joint positions at the next frame. The
 // windows of a clip then differ in what they ask of the robot (tests, farm
 // smoke runs).
 class ReferencePoseExpert : public ExpertPolicy {
@@ -63,8 +62,10 @@ struct LoadedExpert {
 // Reads a training checkpoint (any phase; all phases carry the teacher)
 // and wraps its teacher's mean action as an expert, without libtorch
 // (DeployablePolicy::TeacherFromCheckpoint; RmaLearner's teacher mean within
-// 1e-5): one row at a time, so labels never depend on the machine's core
-// count or on how many candidates run side by side. Throws heft::Error naming `checkpoint_path` on a
+// 1e-5): one row at a time on the baseline kernel, so labels never depend
+// on the machine's core count, its vector units or how many candidates run
+// side by side (a build with -DHEFT_DEPLOY_MARCH compiles that kernel for
+// its CPU too, so a farm of mixed machines needs the portable build). Throws heft::Error naming `checkpoint_path` on a
 // missing or corrupt file, a checkpoint for another robot than `robot`, or
 // observation layouts or joint counts that differ from the robot's.
 LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& robot);

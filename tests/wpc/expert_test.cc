@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "heft/common/error.h"
+#include "heft/common/paths.h"
 #include "heft/rl/checkpoint.h"
 #include "heft/rl/rma_learner.h"
 #include "heft/rl/trainer.h"
@@ -19,29 +20,40 @@ using testing::ErrorOf;
 // are moved off the fresh (0, 1) and its action head scaled up, so that
 // the normalization, the encoder and the actor all shape the actions.
 // Returns a learner sized for `num_envs` that holds the same tensors.
+struct TeacherOptions {
+  std::vector<std::string> hidden;  // encoder_hidden_blocks
+  int latent_dim = 8;               // 0: no encoder
+  config::TrainConfig::Phase phase = config::TrainConfig::TEACHER;
+  double observation_clip = 0;      // 0: the default
+};
+
 std::unique_ptr<RmaLearner> WriteTeacherCheckpoint(const std::string& path, int num_envs,
-                                                   const std::vector<std::string>& hidden = {}) {
+                                                   const TeacherOptions& o = {}) {
   auto robot = testing::LoadRobot("g1");
   config::TrainConfig tc;
   *tc.mutable_env_config() = testing::TestExpertEnvConfig();
-  for (const auto& block : hidden) tc.mutable_env_config()->mutable_observation()->add_encoder_hidden_blocks(block);
+  for (const auto& block : o.hidden) tc.mutable_env_config()->mutable_observation()->add_encoder_hidden_blocks(block);
   auto* net = tc.mutable_network();
   net->add_actor_hidden(32);
   net->add_critic_hidden(32);
   net->add_encoder_hidden(16);
-  net->set_latent_dim(8);
+  net->set_latent_dim(o.latent_dim);
   net->add_adapter_hidden(16);
+  if (o.observation_clip > 0) net->set_observation_clip(o.observation_clip);
   const EnvObsLayouts layouts = BuildObsLayouts(tc.env_config(), robot->num_joints(), robot->num_keypoints());
   const LearnerDims dims = LearnerDimsFor(layouts, robot->num_joints());
   RmaLearner fresh(tc.network(), tc.ppo(), dims, num_envs, 7, 1);
-  Checkpoint c = MakeTrainingCheckpoint(*robot, tc, layouts, fresh, config::TrainConfig::TEACHER, 3, 0, 0);
+  Checkpoint c = MakeTrainingCheckpoint(*robot, tc, layouts, fresh, o.phase, 3, 0, 0);
+  // Each normalizer its own pattern, so swapped statistics show.
+  int salt = 0;
   for (const char* norm : {"teacher_norm", "privileged_norm"}) {
     auto& mean = c.tensors.at(std::string(norm) + ".mean").data;
     auto& var = c.tensors.at(std::string(norm) + ".var").data;
     for (size_t i = 0; i < mean.size(); ++i) {
-      mean[i] = 0.05f * static_cast<float>(i % 7) - 0.1f;
-      var[i] = 0.5f + 0.25f * static_cast<float>(i % 5);
+      mean[i] = 0.05f * static_cast<float>((i + 3 * salt) % (7 + salt)) - 0.1f;
+      var[i] = 0.5f + 0.25f * static_cast<float>((i + salt) % (5 + 2 * salt));
     }
+    ++salt;
   }
   // The action head (the last Linear) initialized at 0.01 gain: scale it to O(1) actions.
   int last = 0;
@@ -54,14 +66,29 @@ std::unique_ptr<RmaLearner> WriteTeacherCheckpoint(const std::string& path, int 
 }
 
 // The torch-free expert gives the torch teacher's mean actions within
-// 1e-5, with the encoder seeing every privileged input and with the root
-// position error hidden from it (observation.encoder_hidden_blocks).
+// 1e-5: with the encoder seeing every privileged input, with the root
+// position error hidden from it (observation.encoder_hidden_blocks), with a
+// small observation clip (so the clip binds), without an encoder
+// (latent_dim 0), and from a student-phase checkpoint (which carries the
+// teacher too).
 TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
-  for (const std::vector<std::string>& hidden : {std::vector<std::string>{}, std::vector<std::string>{"root_pos_error"}}) {
-    SCOPED_TRACE(hidden.empty() ? "nothing hidden" : hidden[0] + " hidden");
+  struct Case {
+    const char* name;
+    TeacherOptions options;
+  };
+  TeacherOptions hidden, clipped, no_encoder, student;
+  hidden.hidden = {"root_pos_error"};
+  clipped.observation_clip = 0.5;
+  no_encoder.latent_dim = 0;
+  no_encoder.hidden = {"root_pos_error"};  // nothing reads it
+  student.phase = config::TrainConfig::STUDENT;
+  for (const Case& tc : {Case{"nothing hidden", {}}, Case{"root_pos_error hidden", hidden},
+                         Case{"observation clip 0.5", clipped}, Case{"no encoder", no_encoder},
+                         Case{"student-phase checkpoint", student}}) {
+    SCOPED_TRACE(tc.name);
     testing::TempDir dir;
     const std::string path = dir.File("teacher.ckpt");
-    auto learner = WriteTeacherCheckpoint(path, 3, hidden);
+    auto learner = WriteTeacherCheckpoint(path, 3, tc.options);
     auto robot = testing::LoadRobot("g1");
     const LoadedExpert expert = LoadExpert(path, *robot);
     EXPECT_EQ(expert.manifest.robot(), "g1");
@@ -83,15 +110,23 @@ TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
     }
     EXPECT_LT(largest, 1e-5f);
     EXPECT_GT(sum / got.size(), 0.05f) << "actions this small test little";
-    std::printf("[ expert ] %s: largest |torch-free - torch| %.2e over %zu actions (mean |a| %.3f)\n",
-                hidden.empty() ? "nothing hidden" : "root_pos_error hidden", largest, got.size(), sum / got.size());
+    std::printf("[ expert ] %s: largest |torch-free - torch| %.2e over %zu actions (mean |a| %.3f)\n", tc.name,
+                largest, got.size(), sum / got.size());
   }
-  // Hiding the block changes the actions (the mask is applied).
+}
+
+// The mask matters in that test: the same weights with the root position
+// error hidden act otherwise, by more than 10x the 1e-5 the comparison
+// with torch allows, so an unapplied mask would fail it.
+TEST(LoadExpert, HidingAnEncoderBlockChangesTheActions) {
   testing::TempDir dir;
+  TeacherOptions hidden;
+  hidden.hidden = {"root_pos_error"};
   WriteTeacherCheckpoint(dir.File("all.ckpt"), 1);
-  WriteTeacherCheckpoint(dir.File("hidden.ckpt"), 1, {"root_pos_error"});
+  WriteTeacherCheckpoint(dir.File("hidden.ckpt"), 1, hidden);
   auto robot = testing::LoadRobot("g1");
-  const LoadedExpert all = LoadExpert(dir.File("all.ckpt"), *robot), hidden = LoadExpert(dir.File("hidden.ckpt"), *robot);
+  const LoadedExpert all = LoadExpert(dir.File("all.ckpt"), *robot);
+  const LoadedExpert masked = LoadExpert(dir.File("hidden.ckpt"), *robot);
   auto c = all.env_config;
   c.set_num_envs(1);
   VectorEnv env(c, robot, testing::StandAndSway(*robot));
@@ -99,8 +134,20 @@ TEST(LoadExpert, ActsWithTheCheckpointTeachersMeanActions) {
   for (int step = 0; step < 20; ++step) env.Step(std::vector<float>(robot->num_joints(), 0.1f).data());
   std::vector<float> a(robot->num_joints()), b(robot->num_joints());
   all.policy->Act(env, a.data());
-  hidden.policy->Act(env, b.data());
-  EXPECT_NE(a, b);
+  masked.policy->Act(env, b.data());
+  float largest = 0;
+  for (size_t i = 0; i < a.size(); ++i) largest = std::max(largest, std::abs(a[i] - b[i]));
+  std::printf("[ expert ] hiding root_pos_error moves the actions by up to %.2e\n", largest);
+  EXPECT_GT(largest, 1e-4f);
+}
+
+// A deployable export carries no teacher: refused, saying what is needed.
+TEST(LoadExpert, RefusesADeployableExportNamingWhatItLacks) {
+  const std::string student = SourcePath("models/g1/policies/student.policy");
+  const std::string err = ErrorOf([&] { LoadExpert(student, *testing::LoadRobot("g1")); });
+  EXPECT_NE(err.find("student.policy: no 'teacher_actor.0.weight' tensor: a training checkpoint is needed"),
+            std::string::npos)
+      << err;
 }
 
 // The labeler asks for its live rollouts' rows: each is bit-identical to

@@ -1,4 +1,4 @@
-// Shared fixtures for the WPC tests: the G1 robot, torch-free experts and
+// Shared fixtures for the WPC tests: the G1 robot, built-in experts and
 // small clips whose windows differ in the load the expert survives.
 #pragma once
 
@@ -16,7 +16,7 @@
 
 namespace heft::testing {
 
-// The shipped G1 env as the torch-free experts' training env, with STANDBY
+// The shipped G1 env as the built-in experts' training env, with STANDBY
 // gains: HEFT's policy gains cannot hold a free-standing robot without a
 // trained policy, so these experts would fail every window at every load.
 inline config::EnvConfig TestExpertEnvConfig() {
