@@ -12,7 +12,7 @@ struct MotionImportOptions {
   std::string robot = "g1";
   std::string out;
   bool overwrite = false;
-  std::string retarget_config;  // default configs/retarget/cmu_to_<robot>.textproto
+  std::string retarget_config;  // "": the configs/retarget map that fits the skeleton (printed)
   double unit_scale = 0.0;      // BVH metres per unit; 0 = from the skeleton
   std::string csv_config;
   double csv_fps = 0.0;

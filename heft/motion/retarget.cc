@@ -689,6 +689,7 @@ std::string HierarchyMismatch(const HumanMotion& human, const config::RetargetCo
     }
     return false;
   };
+  HEFT_CHECK(static_cast<int>(human.parents.size()) == human.num_joints());
   for (const auto& upper : map.pairs()) {
     const int ba = mj_name2id(m, mjOBJ_BODY, upper.robot_body().c_str());
     const int ja = human.JointIndex(upper.source());
@@ -696,9 +697,17 @@ std::string HierarchyMismatch(const HumanMotion& human, const config::RetargetCo
     for (const auto& lower : map.pairs()) {
       const int bb = mj_name2id(m, mjOBJ_BODY, lower.robot_body().c_str());
       const int jb = human.JointIndex(lower.source());
-      if (bb < 0 || jb < 0 || !robot_above(ba, bb) || human_above(ja, jb)) continue;
-      return fmt::format("{} is above {} on the robot, but {} is not above {} in the skeleton", upper.robot_body(),
-                         lower.robot_body(), upper.source(), lower.source());
+      if (bb < 0 || jb < 0 || ba == bb || ja == jb) continue;
+      // Both ways: a robot ancestor needs a skeleton ancestor, and a
+      // skeleton ancestor a robot one (an arm hung under an ankle).
+      if (robot_above(ba, bb) && !human_above(ja, jb)) {
+        return fmt::format("{} is above {} on the robot, but {} is not above {} in the skeleton", upper.robot_body(),
+                           lower.robot_body(), upper.source(), lower.source());
+      }
+      if (human_above(ja, jb) && !robot_above(ba, bb)) {
+        return fmt::format("{} is above {} in the skeleton, but {} is not above {} on the robot", upper.source(),
+                           lower.source(), upper.robot_body(), lower.robot_body());
+      }
     }
   }
   return "";

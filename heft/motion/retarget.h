@@ -59,10 +59,11 @@ config::RetargetConfig LoadRetargetConfig(const std::string& path);
 // the joints it lacks, and where the map format is documented,
 // docs/motion_library.md), when more than one fits (listing them), or when
 // a map's robot field is not `robot_name`. With `robot`, a map fits only if
-// the skeleton's hierarchy agrees with the robot's under it too: wherever
-// one mapped robot body is an ancestor of another, the first's source
-// joint is an ancestor of (or is) the second's (a skeleton with the right
-// names in another tree, e.g. a knee named as a foot, does not fit).
+// the skeleton's hierarchy agrees with the robot's under it too: for any
+// two pairs on different joints and bodies, one robot body is an ancestor
+// of the other exactly when its source joint is an ancestor of the other's
+// (a skeleton with the right names in another tree, e.g. a knee named as
+// an ankle or an arm hung under a foot, does not fit).
 config::RetargetConfig PickRetargetConfig(const HumanMotion& human, const std::string& robot_name,
                                           const std::string& maps_dir, std::string* chosen,
                                           const RobotModel* robot = nullptr);

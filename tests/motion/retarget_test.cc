@@ -11,6 +11,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <memory>
 #include <map>
 #include <string>
@@ -564,6 +565,44 @@ TEST(RetargetMaps, ASkeletonWithTheRightNamesInAnotherTreeIsRefused) {
   EXPECT_NE(what.find("cmu_to_g1.textproto (skeleton 'cmu'): has every joint it maps, in another tree: "
                       "left_knee_link is above left_ankle_roll_link on the robot, but LeftKnee is not above LeftAnkle "
                       "in the skeleton"),
+            std::string::npos)
+      << what;
+}
+
+// The other way round: the CMU clip with its left arm (collar down) hung
+// under the left ankle keeps every name and every robot ancestor's joint
+// above its descendants' on L7 (its map has no torso pair), but now the
+// left hip is above the shoulder in the skeleton, which on the robot it is
+// not.
+TEST(RetargetMaps, AnArmHungUnderAFootIsRefused) {
+  std::ifstream in(SourcePath("data/mocap/cmu/131_01.bvh"));
+  std::string bvh((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // Cut the LeftCollar subtree out of its place and paste it into LeftAnkle.
+  auto subtree_end = [&](size_t open) {  // the index after the '}' closing the block opened at `open`
+    int depth = 0;
+    for (size_t i = open; i < bvh.size(); ++i) {
+      if (bvh[i] == '{') ++depth;
+      if (bvh[i] == '}' && --depth == 0) return i + 1;
+    }
+    return std::string::npos;
+  };
+  const size_t collar = bvh.find("JOINT LeftCollar");
+  ASSERT_NE(collar, std::string::npos);
+  const size_t collar_start = bvh.rfind('\n', collar) + 1;
+  const size_t collar_end = subtree_end(bvh.find('{', collar));
+  const std::string arm = bvh.substr(collar_start, collar_end - collar_start);
+  bvh.erase(collar_start, collar_end - collar_start);
+  const size_t ankle = bvh.find("JOINT LeftAnkle");
+  const size_t ankle_open = bvh.find('{', ankle);
+  bvh.insert(ankle_open + 1, "\n" + arm);
+  HumanMotion hung = BvhToHumanMotion(ParseBvh(bvh, "hung.bvh"), {});
+  hung.name = "hung";
+  ASSERT_GE(hung.JointIndex("LeftWrist"), 0);
+  auto l7 = RobotModel::Load(testing::RobotSpec("l7"));
+  const std::string what =
+      testing::ErrorOf([&] { PickRetargetConfig(hung, "l7", SourcePath("configs/retarget"), nullptr, l7.get()); });
+  EXPECT_NE(what.find("cmu_to_l7.textproto (skeleton 'cmu'): has every joint it maps, in another tree: LeftHip is "
+                      "above LeftShoulder in the skeleton, but"),
             std::string::npos)
       << what;
 }

@@ -137,6 +137,14 @@ TEST(MjcfImport, AMuJoCo3ModelBecomesOne222LoadsAndASpecToFillIn) {
   EXPECT_EQ(m->nu, 4);
   EXPECT_EQ(m->opt.integrator, mjINT_EULER);
   EXPECT_EQ(m->nmesh, 2) << "the OBJ and the STL mesh";
+  // The STL's tetrahedron is the OBJ's: 4 faces, the same inertia under
+  // the same mass.
+  const int stl = mj_name2id(m, mjOBJ_MESH, "foot_stl"), obj = mj_name2id(m, mjOBJ_MESH, "foot");
+  ASSERT_GE(stl, 0);
+  EXPECT_EQ(m->mesh_facenum[stl], 4);
+  EXPECT_EQ(m->mesh_facenum[obj], 4);
+  const int lf = mj_name2id(m, mjOBJ_BODY, "left_foot"), rf = mj_name2id(m, mjOBJ_BODY, "right_foot");
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(m->body_inertia[3 * rf + k], m->body_inertia[3 * lf + k], 1e-9) << k;
   EXPECT_GE(mj_name2id(m, mjOBJ_GEOM, "floor"), 0);
   EXPECT_EQ(m->nsensor, 0);
   const int hip = mj_name2id(m, mjOBJ_ACTUATOR, "left_hip"), knee = mj_name2id(m, mjOBJ_ACTUATOR, "left_knee");
