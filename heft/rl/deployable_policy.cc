@@ -76,6 +76,16 @@ std::vector<DeployablePolicy::Layer> DeployablePolicy::LoadMlp(const Checkpoint&
   return layers;
 }
 
+DeployablePolicy DeployablePolicy::WithNetworks(const Checkpoint& c, const std::string& source, GemvKernel kernel,
+                                                const std::string& actor, const std::string& adapter) {
+  DeployablePolicy p;
+  p.manifest_ = c.manifest;
+  p.kernel_ = kernel;
+  p.actor_ = LoadMlp(c, actor, source, kernel);
+  if (c.tensors.count(adapter + "0.weight")) p.adapter_ = LoadMlp(c, adapter, source, kernel);
+  return p;
+}
+
 void DeployablePolicy::AppendNormalizer(const Checkpoint& c, const std::string& name, int dim,
                                         const std::string& source) {
   for (const char* field : {".mean", ".var"}) {
@@ -113,12 +123,8 @@ DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std
 }
 
 DeployablePolicy DeployablePolicy::FromCheckpoint(const Checkpoint& c, const std::string& source, GemvKernel kernel) {
-  DeployablePolicy p;
-  p.manifest_ = c.manifest;
-  p.kernel_ = kernel;
-  p.actor_ = LoadMlp(c, "student_actor.", source, kernel);
-  const bool has_adapter = c.tensors.count("adapter.0.weight") > 0;
-  if (has_adapter) p.adapter_ = LoadMlp(c, "adapter.", source, kernel);
+  DeployablePolicy p = WithNetworks(c, source, kernel, "student_actor.", "adapter.");
+  const bool has_adapter = !p.adapter_.empty();
   const int obs_dim = has_adapter ? p.adapter_.front().in : p.actor_.front().in;
   p.AppendNormalizer(c, "student_norm", obs_dim, source);
   p.clip_ = c.manifest.config().network().observation_clip();
@@ -134,12 +140,8 @@ DeployablePolicy DeployablePolicy::TeacherFromCheckpoint(const Checkpoint& c, co
                "teacher); a deployable export (heft export) carries only the student",
                source);
   }
-  DeployablePolicy p;
-  p.manifest_ = c.manifest;
-  p.kernel_ = kernel;
-  p.actor_ = LoadMlp(c, "teacher_actor.", source, kernel);
-  const bool has_encoder = c.tensors.count("encoder.0.weight") > 0;
-  if (has_encoder) p.adapter_ = LoadMlp(c, "encoder.", source, kernel);
+  DeployablePolicy p = WithNetworks(c, source, kernel, "teacher_actor.", "encoder.");
+  const bool has_encoder = !p.adapter_.empty();
   const int latent = has_encoder ? p.adapter_.back().out : 0;
   const int teacher_dim = p.actor_.front().in - latent;
   const int privileged_dim = has_encoder ? p.adapter_.front().in : 0;

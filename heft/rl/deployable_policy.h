@@ -78,6 +78,10 @@ class DeployablePolicy {
   static std::vector<Layer> LoadMlp(const Checkpoint& c, const std::string& prefix, const std::string& source,
                                     GemvKernel kernel);
   void RunMlp(const std::vector<Layer>& mlp, const float* in, float* out);
+  // The checkpoint's manifest, `kernel`, and its networks with prefixes
+  // `actor` and (if the checkpoint has it) `adapter`.
+  static DeployablePolicy WithNetworks(const Checkpoint& c, const std::string& source, GemvKernel kernel,
+                                       const std::string& actor, const std::string& adapter);
   // Appends checkpoint normalizer `name` (its .mean and .var, `dim` each)
   // to mean_ and inv_std_.
   void AppendNormalizer(const Checkpoint& c, const std::string& name, int dim, const std::string& source);
