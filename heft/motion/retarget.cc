@@ -677,34 +677,36 @@ namespace {
 // if they agree, else the first pair of pairs that does not.
 std::string HierarchyMismatch(const HumanMotion& human, const config::RetargetConfig& map, const RobotModel& robot) {
   const mjModel* m = robot.model();
+  HEFT_CHECK(static_cast<int>(human.parents.size()) == human.num_joints());
   auto human_above = [&](int a, int b) {  // a is b or one of its ancestors
     for (int j = b; j >= 0; j = human.parents[j]) {
       if (j == a) return true;
     }
     return false;
   };
-  auto robot_above = [&](int a, int b) {  // a is a proper ancestor of b
-    for (int body = m->body_parentid[b]; body > 0; body = m->body_parentid[body]) {
-      if (body == a) return true;
-    }
-    return false;
+  // Each pair's robot body and source joint, once (-1: missing; Retarget()
+  // names a missing body).
+  struct Ids {
+    int body, joint;
   };
-  HEFT_CHECK(static_cast<int>(human.parents.size()) == human.num_joints());
-  for (const auto& upper : map.pairs()) {
-    const int ba = mj_name2id(m, mjOBJ_BODY, upper.robot_body().c_str());
-    const int ja = human.JointIndex(upper.source());
-    if (ba < 0 || ja < 0) continue;  // Retarget() names a missing body
-    for (const auto& lower : map.pairs()) {
-      const int bb = mj_name2id(m, mjOBJ_BODY, lower.robot_body().c_str());
-      const int jb = human.JointIndex(lower.source());
-      if (bb < 0 || jb < 0 || ba == bb || ja == jb) continue;
+  std::vector<Ids> ids;
+  for (const auto& pair : map.pairs()) {
+    ids.push_back({mj_name2id(m, mjOBJ_BODY, pair.robot_body().c_str()), human.JointIndex(pair.source())});
+  }
+  for (int i = 0; i < map.pairs_size(); ++i) {
+    for (int k = 0; k < map.pairs_size(); ++k) {
+      const Ids a = ids[i], b = ids[k];
+      if (a.body < 0 || a.joint < 0 || b.body < 0 || b.joint < 0 || a.body == b.body || a.joint == b.joint) continue;
       // Both ways: a robot ancestor needs a skeleton ancestor, and a
       // skeleton ancestor a robot one (an arm hung under an ankle).
-      if (robot_above(ba, bb) && !human_above(ja, jb)) {
+      const bool robot_above = IsAncestorOrSelf(m, a.body, b.body), skeleton_above = human_above(a.joint, b.joint);
+      const auto& upper = map.pairs(i);
+      const auto& lower = map.pairs(k);
+      if (robot_above && !skeleton_above) {
         return fmt::format("{} is above {} on the robot, but {} is not above {} in the skeleton", upper.robot_body(),
                            lower.robot_body(), upper.source(), lower.source());
       }
-      if (human_above(ja, jb) && !robot_above(ba, bb)) {
+      if (skeleton_above && !robot_above) {
         return fmt::format("{} is above {} in the skeleton, but {} is not above {} on the robot", upper.source(),
                            lower.source(), upper.robot_body(), lower.robot_body());
       }
