@@ -60,14 +60,30 @@ std::string KnownTermNames() {
   return s;
 }
 
-PeerObservationTerm MakeTerm(const std::string& name, int joints, const std::string& where) {
+// Term `name`'s kind and width; an unknown one is an error at `where`.
+const TermInfo& TermInfoOf(const std::string& name, const std::string& where) {
   const auto it = KnownTerms().find(name);
   if (it == KnownTerms().end()) {
     ThrowError("{}: observation term '{}' is not supported (heft builds {})", where, name, KnownTermNames());
   }
+  return it->second;
+}
+
+// The anchor body's id in `robot`'s model; one it lacks is an error.
+int AnchorBodyId(const RobotModel& robot, const PeerDeployment& d) {
+  const int id = mj_name2id(robot.model(), mjOBJ_BODY, d.anchor_body.c_str());
+  if (id < 0) {
+    ThrowError("{}: anchor body '{}' is not a body of {}'s model {}", d.source, d.anchor_body, robot.name(),
+               robot.mjcf_path());
+  }
+  return id;
+}
+
+PeerObservationTerm MakeTerm(const std::string& name, int joints, const std::string& where) {
+  const TermInfo& info = TermInfoOf(name, where);
   PeerObservationTerm t;
   t.name = name;
-  t.frame_dim = it->second.dim_per_joint * joints + it->second.fixed;
+  t.frame_dim = info.dim_per_joint * joints + info.fixed;
   t.scale.assign(t.frame_dim, 1.0f);
   return t;
 }
@@ -297,10 +313,7 @@ PeerDeployment LoadPeerDeployment(const std::string& deploy_yaml, const PeerGrap
     ThrowError("{}: the graph outputs {} actions; {} has {} joints", onnx_path, graph.action_dim, robot.name(),
                robot.num_joints());
   }
-  if (mj_name2id(robot.model(), mjOBJ_BODY, d.anchor_body.c_str()) < 0) {
-    ThrowError("{}: anchor body '{}' is not a body of {}'s model {}", d.source, d.anchor_body, robot.name(),
-               robot.mjcf_path());
-  }
+  AnchorBodyId(robot, d);
   if (!(d.control_dt > 0)) ThrowError("{}: field step_dt: {}: expected a positive time step", d.source, d.control_dt);
   for (size_t j = 0; j < d.stiffness.size(); ++j) {
     if (!(d.stiffness[j] >= 0) || !(d.damping[j] >= 0)) {
@@ -351,19 +364,10 @@ class PeerObservation::Kinematics {
 
 PeerObservation::PeerObservation(std::shared_ptr<const RobotModel> robot, PeerDeployment deployment)
     : robot_(std::move(robot)), d_(std::move(deployment)) {
-  const int anchor = mj_name2id(robot_->model(), mjOBJ_BODY, d_.anchor_body.c_str());
-  if (anchor < 0) {
-    ThrowError("{}: anchor body '{}' is not a body of {}'s model {}", d_.source, d_.anchor_body, robot_->name(),
-               robot_->mjcf_path());
-  }
-  kinematics_ = std::make_unique<Kinematics>(*robot_, anchor);
+  kinematics_ = std::make_unique<Kinematics>(*robot_, AnchorBodyId(*robot_, d_));
   int width = 0;
   for (const auto& t : d_.terms) {
-    const auto it = KnownTerms().find(t.name);
-    if (it == KnownTerms().end()) {
-      ThrowError("{}: observation term '{}' is not supported (heft builds {})", d_.source, t.name, KnownTermNames());
-    }
-    kinds_.push_back(static_cast<int>(it->second.kind));
+    kinds_.push_back(static_cast<int>(TermInfoOf(t.name, d_.source).kind));
     width += t.frame_dim;
     history_.emplace_back(static_cast<size_t>(t.history) * t.frame_dim, 0.0f);
   }
