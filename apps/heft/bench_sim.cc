@@ -4,11 +4,18 @@
 // Both hold the robot's init pose with the standby PD gains on the standing
 // clip, so they simulate the same standing contact state: randomization and
 // pushes (which change the physics) are off in the env; observation noise,
-// payload sampling, rewards, terminations and resets stay on. Both dispatch
-// once per control step (a batched env must: the policy runs between
-// steps). The ratio is the cost of observations, rewards and bookkeeping.
-// The loops alternate in rounds and report their median round, so a slow
-// patch of machine time hits neither systematically.
+// payload sampling, rewards and the termination checks stay on. Each env
+// starts at the clip's first frame, and the clip outlasts the run, so no
+// env resets inside it: a reset puts the robot back at the reference pose,
+// and the settling after it is physics the bare loop does not do (on L7,
+// Newton takes 3-4 iterations per step there against 1 at rest). The
+// `ratio` is then the cost of observations, rewards and bookkeeping alone.
+// A second env row, informational, starts each env at a uniform frame of a
+// 10 s clip, as training does, so that episodes end and reset inside the
+// run: its ratio is that bookkeeping plus the resets and their settling.
+// Both dispatch once per control step (a batched env must: the policy runs
+// between steps). The loops alternate in rounds and report their median
+// round, so a slow patch of machine time hits neither systematically.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -99,19 +106,43 @@ class BareLoop {
   std::vector<mjData*> datas_;
 };
 
-std::shared_ptr<MotionSet> StandingOnly(const RobotModel& robot) {
+std::shared_ptr<MotionSet> StandingOnly(const RobotModel& robot, double seconds) {
   auto motions = std::make_shared<MotionSet>();
-  motions->Add(std::make_shared<Clip>(MakeStandingClip(robot, 10.0)));
+  motions->Add(std::make_shared<Clip>(MakeStandingClip(robot, seconds)));
   return motions;
+}
+
+// How the env's episodes start.
+enum class Episodes {
+  // Every env at the clip's first frame, on a clip of `clip_seconds` that
+  // the run does not reach the end of, and no episode limit before it: no
+  // reset inside the run.
+  kOneLong,
+  // Every env at a uniform frame of a 10 s clip, as training samples them:
+  // episodes time out and reset inside the run.
+  kTrainingResets,
+};
+
+config::EnvConfig LoopConfig(config::EnvConfig config, int threads, int envs_per_thread, Episodes episodes,
+                             double clip_seconds) {
+  config.set_num_threads(threads);
+  config.set_num_envs(threads * envs_per_thread);
+  // The episode limit must not end the long clip's episodes either.
+  if (episodes == Episodes::kOneLong) config.mutable_termination()->set_max_episode_s(clip_seconds);
+  return config;
 }
 
 // The batched env with the same hold: a = (q_init - default) / scale.
 class EnvLoop {
  public:
-  EnvLoop(std::shared_ptr<const RobotModel> robot, config::EnvConfig config, int threads, int envs_per_thread)
-      : env_((config.set_num_threads(threads), config.set_num_envs(threads * envs_per_thread), config), robot,
-             StandingOnly(*robot)) {
+  EnvLoop(std::shared_ptr<const RobotModel> robot, const config::EnvConfig& config, int threads,
+          int envs_per_thread, Episodes episodes, double clip_seconds)
+      : env_(LoopConfig(config, threads, envs_per_thread, episodes, clip_seconds), robot,
+             StandingOnly(*robot, episodes == Episodes::kOneLong ? clip_seconds : 10.0)) {
     env_.Reset();
+    if (episodes == Episodes::kOneLong) {
+      for (int i = 0; i < env_.num_envs(); ++i) env_.ResetEnv(i, 0, 0);
+    }
     const int nq = robot->num_joints();
     actions_.resize(static_cast<size_t>(env_.num_envs()) * nq);
     for (int i = 0; i < env_.num_envs(); ++i) {
@@ -125,12 +156,18 @@ class EnvLoop {
     return Rate(seconds, 25LL * env_.num_envs(), [&] { Run(25); });
   }
   void Run(int steps) {
-    for (int t = 0; t < steps; ++t) env_.Step(actions_.data());
+    for (int t = 0; t < steps; ++t) {
+      env_.Step(actions_.data());
+      for (int i = 0; i < env_.num_envs(); ++i) resets_ += env_.terminated()[i] || env_.truncated()[i];
+    }
   }
+  // Episodes that ended (and were reset) since construction.
+  long long resets() const { return resets_; }
 
  private:
   VectorEnv env_;
   std::vector<float> actions_;
+  long long resets_ = 0;
 };
 
 }  // namespace
@@ -151,30 +188,49 @@ int BenchSim(const BenchSimOptions& options) {
               robot->name().c_str(), SubstepsPerControlStep(config), config.physics_dt(), options.envs_per_thread,
               layouts.student.dim(), layouts.teacher.dim(), layouts.privileged.dim(), layouts.critic.dim(), rounds,
               options.seconds / rounds);
+  // The long clip's length: more simulated time than any env steps in the
+  // run, at up to 20,000 control steps per second per thread (about 4x the
+  // fastest bare rate measured) shared by the thread's envs.
+  const double steps_per_env_s = 20000.0 / options.envs_per_thread;
+  const double clip_seconds = 60.0 + steps_per_env_s * config.control_dt() * (2.0 * options.seconds + 1.0);
   std::ostringstream kv;
   kv << "robot=" << robot->name();
   double ratio_min = 1e9;
+  long long long_clip_resets = 0;
   for (int threads : {1, 2}) {
     BareLoop bare(*robot, config, threads, options.envs_per_thread);
-    EnvLoop env(robot, config, threads, options.envs_per_thread);
+    EnvLoop env(robot, config, threads, options.envs_per_thread, Episodes::kOneLong, clip_seconds);
+    EnvLoop training(robot, config, threads, options.envs_per_thread, Episodes::kTrainingResets, clip_seconds);
     bare.Run(20);
     env.Run(20);
-    std::vector<double> bare_rates, env_rates;
+    training.Run(20);
+    std::vector<double> bare_rates, env_rates, training_rates;
     for (int r = 0; r < rounds; ++r) {
       bare_rates.push_back(bare.Measure(options.seconds / rounds));
       env_rates.push_back(env.Measure(options.seconds / rounds));
+      training_rates.push_back(training.Measure(options.seconds / rounds));
     }
-    std::sort(bare_rates.begin(), bare_rates.end());
-    std::sort(env_rates.begin(), env_rates.end());
+    for (auto* v : {&bare_rates, &env_rates, &training_rates}) std::sort(v->begin(), v->end());
     const double best_bare = bare_rates[rounds / 2], best_env = env_rates[rounds / 2];
-    const double ratio = best_env / best_bare;
+    const double best_training = training_rates[rounds / 2];
+    const double ratio = best_env / best_bare, ratio_training = best_training / best_bare;
     ratio_min = std::min(ratio_min, ratio);
-    std::printf("threads=%d  bare mj_step x%d: %8.0f control steps/s   vector env: %8.0f control steps/s   ratio %.3f\n",
-                threads, SubstepsPerControlStep(config), best_bare, best_env, ratio);
+    long_clip_resets += env.resets();
+    std::printf("threads=%d  bare mj_step x%d: %8.0f control steps/s   vector env: %8.0f control steps/s   ratio %.3f"
+                "   (with training's resets: %8.0f, ratio %.3f; %lld episodes reset)\n",
+                threads, SubstepsPerControlStep(config), best_bare, best_env, ratio, best_training, ratio_training,
+                training.resets());
     kv << " bare_" << threads << "t=" << static_cast<long long>(best_bare) << " env_" << threads
-       << "t=" << static_cast<long long>(best_env) << " ratio_" << threads << "t=" << ratio;
+       << "t=" << static_cast<long long>(best_env) << " ratio_" << threads << "t=" << ratio << " resets_ratio_"
+       << threads << "t=" << ratio_training;
   }
-  kv << " ratio=" << ratio_min;
+  // Nonzero only if an env fell or outran the long clip: the ratio then
+  // holds some settling after a reset.
+  if (long_clip_resets > 0) {
+    std::printf("note: %lld episodes of the long-clip env ended inside the run: its ratio holds their resets\n",
+                long_clip_resets);
+  }
+  kv << " ratio=" << ratio_min << " long_clip_resets=" << long_clip_resets;
   std::printf("%s\n", kv.str().c_str());
   return 0;
 }
