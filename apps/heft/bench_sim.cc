@@ -106,29 +106,39 @@ class BareLoop {
   std::vector<mjData*> datas_;
 };
 
-std::shared_ptr<MotionSet> StandingOnly(const RobotModel& robot, double seconds) {
+std::shared_ptr<const MotionSet> StandingOnly(const RobotModel& robot, double seconds) {
   auto motions = std::make_shared<MotionSet>();
   motions->Add(std::make_shared<Clip>(MakeStandingClip(robot, seconds)));
   return motions;
 }
 
+// The standing clip of the row with training's resets (s).
+constexpr double kResetClipSeconds = 10.0;
+// Control steps each loop runs before it is timed: longer than the L7's
+// settling after a reset (about 60 steps), which both loops start with.
+constexpr int kWarmupSteps = 100;
+
 // How the env's episodes start.
 enum class Episodes {
-  // Every env at the clip's first frame, on a clip of `clip_seconds` that
-  // the run does not reach the end of, and no episode limit before it: no
-  // reset inside the run.
-  kOneLong,
-  // Every env at a uniform frame of a 10 s clip, as training samples them:
-  // episodes time out and reset inside the run.
+  // Every env at the first frame of a standing clip the run does not reach
+  // the end of, with the episode limit at the clip's length: no reset
+  // inside the run.
+  kNoResets,
+  // Every env at a uniform frame of a kResetClipSeconds clip, as training
+  // samples them: episodes time out and reset inside the run.
   kTrainingResets,
 };
 
-config::EnvConfig LoopConfig(config::EnvConfig config, int threads, int envs_per_thread, Episodes episodes,
-                             double clip_seconds) {
+config::EnvConfig BenchEnvConfig(config::EnvConfig config, int threads, int envs_per_thread, Episodes episodes,
+                                 const MotionSet& motions) {
   config.set_num_threads(threads);
   config.set_num_envs(threads * envs_per_thread);
-  // The episode limit must not end the long clip's episodes either.
-  if (episodes == Episodes::kOneLong) config.mutable_termination()->set_max_episode_s(clip_seconds);
+  // The episode limit must not end the long clip's episodes either (it
+  // replaces a --set termination.max_episode_s for this row).
+  if (episodes == Episodes::kNoResets) {
+    const Clip& clip = *motions[0].clean;
+    config.mutable_termination()->set_max_episode_s(clip.num_frames / clip.fps);
+  }
   return config;
 }
 
@@ -136,12 +146,12 @@ config::EnvConfig LoopConfig(config::EnvConfig config, int threads, int envs_per
 class EnvLoop {
  public:
   EnvLoop(std::shared_ptr<const RobotModel> robot, const config::EnvConfig& config, int threads,
-          int envs_per_thread, Episodes episodes, double clip_seconds)
-      : env_(LoopConfig(config, threads, envs_per_thread, episodes, clip_seconds), robot,
-             StandingOnly(*robot, episodes == Episodes::kOneLong ? clip_seconds : 10.0)) {
-    env_.Reset();
-    if (episodes == Episodes::kOneLong) {
+          int envs_per_thread, Episodes episodes, std::shared_ptr<const MotionSet> motions)
+      : env_(BenchEnvConfig(config, threads, envs_per_thread, episodes, *motions), robot, motions) {
+    if (episodes == Episodes::kNoResets) {
       for (int i = 0; i < env_.num_envs(); ++i) env_.ResetEnv(i, 0, 0);
+    } else {
+      env_.Reset();
     }
     const int nq = robot->num_joints();
     actions_.resize(static_cast<size_t>(env_.num_envs()) * nq);
@@ -161,7 +171,8 @@ class EnvLoop {
       for (int i = 0; i < env_.num_envs(); ++i) resets_ += env_.terminated()[i] || env_.truncated()[i];
     }
   }
-  // Episodes that ended (and were reset) since construction.
+  // Episodes that ended (and were reset) since construction, warm-up
+  // included.
   long long resets() const { return resets_; }
 
  private:
@@ -174,7 +185,9 @@ class EnvLoop {
 
 int BenchSim(const BenchSimOptions& options) {
   if (options.envs_per_thread < 1) ThrowError("--envs-per-thread {}: expected >= 1", options.envs_per_thread);
-  if (!(options.seconds > 0)) ThrowError("--seconds {}: expected > 0", options.seconds);
+  if (!(options.seconds > 0) || options.seconds > 600) {
+    ThrowError("--seconds {}: expected (0, 600]", options.seconds);
+  }
   auto robot = RobotModel::Load(RobotSpecPath(options.robot));
   config::EnvConfig config = EnvConfigFor(options.robot, *robot);
   config.mutable_pd()->set_gain_set(config::PdConfig::STANDBY);
@@ -188,41 +201,48 @@ int BenchSim(const BenchSimOptions& options) {
               robot->name().c_str(), SubstepsPerControlStep(config), config.physics_dt(), options.envs_per_thread,
               layouts.student.dim(), layouts.teacher.dim(), layouts.privileged.dim(), layouts.critic.dim(), rounds,
               options.seconds / rounds);
-  // The long clip's length: more simulated time than any env steps in the
-  // run, at up to 20,000 control steps per second per thread (about 4x the
-  // fastest bare rate measured) shared by the thread's envs.
-  const double steps_per_env_s = 20000.0 / options.envs_per_thread;
-  const double clip_seconds = 60.0 + steps_per_env_s * config.control_dt() * (2.0 * options.seconds + 1.0);
+  // The long clip: more simulated time than any env steps in the run. A
+  // thread steps at most 20,000 control steps per wall-clock second (about
+  // 4x the fastest bare rate measured), shared by its envs; twice the timed
+  // seconds for margin, and 60 s more for the warm-up and each round's
+  // last block. Built once, shared by both thread counts. Capped at one
+  // hour of frames (--envs-per-thread 1 with a long --seconds would ask
+  // for more: long_clip_resets then says whether it ran out).
+  const double max_steps_per_env_per_wall_s = 20000.0 / options.envs_per_thread;
+  const double clip_seconds =
+      std::min(3600.0, 60.0 + max_steps_per_env_per_wall_s * config.control_dt() * 2.0 * options.seconds);
+  const auto long_clip = StandingOnly(*robot, clip_seconds);
+  const auto reset_clip = StandingOnly(*robot, kResetClipSeconds);
   std::ostringstream kv;
   kv << "robot=" << robot->name();
   double ratio_min = 1e9;
   long long long_clip_resets = 0;
   for (int threads : {1, 2}) {
     BareLoop bare(*robot, config, threads, options.envs_per_thread);
-    EnvLoop env(robot, config, threads, options.envs_per_thread, Episodes::kOneLong, clip_seconds);
-    EnvLoop training(robot, config, threads, options.envs_per_thread, Episodes::kTrainingResets, clip_seconds);
-    bare.Run(20);
-    env.Run(20);
-    training.Run(20);
-    std::vector<double> bare_rates, env_rates, training_rates;
+    EnvLoop env(robot, config, threads, options.envs_per_thread, Episodes::kNoResets, long_clip);
+    EnvLoop with_resets(robot, config, threads, options.envs_per_thread, Episodes::kTrainingResets, reset_clip);
+    bare.Run(kWarmupSteps);
+    env.Run(kWarmupSteps);
+    with_resets.Run(kWarmupSteps);
+    std::vector<double> bare_rates, env_rates, with_resets_rates;
     for (int r = 0; r < rounds; ++r) {
       bare_rates.push_back(bare.Measure(options.seconds / rounds));
       env_rates.push_back(env.Measure(options.seconds / rounds));
-      training_rates.push_back(training.Measure(options.seconds / rounds));
+      with_resets_rates.push_back(with_resets.Measure(options.seconds / rounds));
     }
-    for (auto* v : {&bare_rates, &env_rates, &training_rates}) std::sort(v->begin(), v->end());
-    const double best_bare = bare_rates[rounds / 2], best_env = env_rates[rounds / 2];
-    const double best_training = training_rates[rounds / 2];
-    const double ratio = best_env / best_bare, ratio_training = best_training / best_bare;
+    for (auto* v : {&bare_rates, &env_rates, &with_resets_rates}) std::sort(v->begin(), v->end());
+    const double median_bare = bare_rates[rounds / 2], median_env = env_rates[rounds / 2];
+    const double median_with_resets = with_resets_rates[rounds / 2];
+    const double ratio = median_env / median_bare, ratio_with_resets = median_with_resets / median_bare;
     ratio_min = std::min(ratio_min, ratio);
     long_clip_resets += env.resets();
     std::printf("threads=%d  bare mj_step x%d: %8.0f control steps/s   vector env: %8.0f control steps/s   ratio %.3f"
                 "   (with training's resets: %8.0f, ratio %.3f; %lld episodes reset)\n",
-                threads, SubstepsPerControlStep(config), best_bare, best_env, ratio, best_training, ratio_training,
-                training.resets());
-    kv << " bare_" << threads << "t=" << static_cast<long long>(best_bare) << " env_" << threads
-       << "t=" << static_cast<long long>(best_env) << " ratio_" << threads << "t=" << ratio << " resets_ratio_"
-       << threads << "t=" << ratio_training;
+                threads, SubstepsPerControlStep(config), median_bare, median_env, ratio, median_with_resets,
+                ratio_with_resets, with_resets.resets());
+    kv << " bare_" << threads << "t=" << static_cast<long long>(median_bare) << " env_" << threads
+       << "t=" << static_cast<long long>(median_env) << " ratio_" << threads << "t=" << ratio
+       << " ratio_with_resets_" << threads << "t=" << ratio_with_resets;
   }
   // Nonzero only if an env fell or outran the long clip: the ratio then
   // holds some settling after a reset.
