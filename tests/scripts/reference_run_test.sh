@@ -111,5 +111,17 @@ for want in "files { path: \"student.policy\" size: $size crc64: $crc" "files { 
   grep -qF "$want" "$T/ship/manifest.textproto" || { echo "FAIL manifest lacks: $want"; cat "$T/ship/manifest.textproto"; failures=$((failures + 1)); }
 done
 
+# 8. A student is shipped there now: the next ship compares the two on the
+# validation clips first (this run has none: the stage names what is
+# missing and ships nothing); --ship-anyway replaces it without comparing.
+rm "$S/stages/ship.done"
+echo "newer student bytes" >"$S/student.policy"
+out=$(HEFT_REFERENCE_SHIP_DIR="$T/ship" "$RUN" --dir "$S" 2>&1); rc=$?
+check "ship over a shipped student needs the validation clips" 1 "stage ship: input $S/data/validation is missing" $rc "$out"
+grep -qx "student bytes" "$T/ship/student.policy" || { echo "FAIL a refused ship replaced the shipped student"; failures=$((failures + 1)); }
+out=$(HEFT_REFERENCE_SHIP_DIR="$T/ship" "$RUN" --dir "$S" --ship-anyway 2>&1); rc=$?
+check "--ship-anyway" 0 "--ship-anyway: $T/ship/student.policy is replaced without a comparison" $rc "$out"
+grep -qx "newer student bytes" "$T/ship/student.policy" || { echo "FAIL --ship-anyway did not ship the new student"; failures=$((failures + 1)); }
+
 [ $failures -eq 0 ] && echo "reference_run_test: all passed" || echo "reference_run_test: $failures failed"
 exit $((failures > 0))
