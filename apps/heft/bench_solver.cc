@@ -5,7 +5,8 @@
 // clip's joints at every control step, the env's implicit damping), on a
 // standing, a walking and a squatting clip, each with no load and with
 // --payload-kg split between the wrists (straight down, as the env applies
-// it). The solvers: the model file's (L7: PGS, 50 iterations), Newton at
+// it). The solvers: PGS with 50 iterations (the L7 model file's solver
+// before it moved to Newton, and the paper configs' still), Newton at
 // MuJoCo's default tolerance (1e-8, 100 iterations), and the reference:
 // Newton at tolerance 1e-10, 100 iterations.
 //

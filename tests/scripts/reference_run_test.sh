@@ -2,7 +2,7 @@
 # scripts/reference-run's refusals and bookkeeping, training nothing but one
 # iteration (for a real checkpoint): a second run on a held lock, a bad
 # --until, a stage whose input is missing or corrupt, --status, --save-wip
-# (checkpoints slimmed) and a corrupt restore, and the ship stage. Usage: reference_run_test.sh (from any directory; needs
+# (checkpoints slimmed) and a corrupt restore, and the ship stage (its manifest, and the comparison with a shipped student, --ship-anyway). Usage: reference_run_test.sh (from any directory; needs
 # build/bin/heft and build/bin/labeler).
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
@@ -111,13 +111,16 @@ for want in "files { path: \"student.policy\" size: $size crc64: $crc" "files { 
   grep -qF "$want" "$T/ship/manifest.textproto" || { echo "FAIL manifest lacks: $want"; cat "$T/ship/manifest.textproto"; failures=$((failures + 1)); }
 done
 
-# 8. A student is shipped there now: the next ship compares the two on the
-# validation clips first (this run has none: the stage names what is
-# missing and ships nothing); --ship-anyway replaces it without comparing.
+# 8. A student is shipped there now: the next ship first evaluates both on
+# the validation clips (made here, as the run would); the shipped "student"
+# is no policy, so its eval fails, the stage says so and ships nothing, and
+# it is not marked done. --ship-anyway replaces it without comparing.
 rm "$S/stages/ship.done"
 echo "newer student bytes" >"$S/student.policy"
 out=$(HEFT_REFERENCE_SHIP_DIR="$T/ship" "$RUN" --dir "$S" 2>&1); rc=$?
-check "ship over a shipped student needs the validation clips" 1 "stage ship: input $S/data/validation is missing" $rc "$out"
+check "ship over a shipped student compares them first" 1 "stage ship: heft eval of $T/ship/student.policy on the validation clips failed" $rc "$out"
+[ -f "$S/data/validation/recipe" ] || { echo "FAIL the gate did not make the validation clips"; failures=$((failures + 1)); }
+[ -f "$S/stages/ship.done" ] && { echo "FAIL a refused ship was marked done"; failures=$((failures + 1)); }
 grep -qx "student bytes" "$T/ship/student.policy" || { echo "FAIL a refused ship replaced the shipped student"; failures=$((failures + 1)); }
 out=$(HEFT_REFERENCE_SHIP_DIR="$T/ship" "$RUN" --dir "$S" --ship-anyway 2>&1); rc=$?
 check "--ship-anyway" 0 "--ship-anyway: $T/ship/student.policy is replaced without a comparison" $rc "$out"
