@@ -136,8 +136,7 @@ config::EnvConfig BenchEnvConfig(config::EnvConfig config, int threads, int envs
   // The episode limit must not end the long clip's episodes either (it
   // replaces a --set termination.max_episode_s for this row).
   if (episodes == Episodes::kNoResets) {
-    const Clip& clip = *motions[0].clean;
-    config.mutable_termination()->set_max_episode_s(clip.num_frames / clip.fps);
+    config.mutable_termination()->set_max_episode_s(motions[0].clean->duration_s());
   }
   return config;
 }

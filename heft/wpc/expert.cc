@@ -110,7 +110,7 @@ LoadedExpert LoadExpert(const std::string& checkpoint_path, const RobotModel& ro
   DeployablePolicy teacher = DeployablePolicy::TeacherFromCheckpoint(c, checkpoint_path, EncoderHiddenColumns(layouts),
                                                                      GemvKernel::kBaseline);
   // A teacher without an encoder (latent_dim 0) reads no privileged inputs.
-  const int encoder_inputs = c.tensors.count("encoder.0.weight") ? layouts.privileged.dim() : 0;
+  const int encoder_inputs = teacher.latent_dim() > 0 ? layouts.privileged.dim() : 0;
   if (teacher.observation_dim() != layouts.teacher.dim() + encoder_inputs) {
     ThrowError("{}: the teacher takes {} normalized inputs, the env's teacher and privileged layouts give {} + {}",
                checkpoint_path, teacher.observation_dim(), layouts.teacher.dim(), encoder_inputs);
