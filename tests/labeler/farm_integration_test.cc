@@ -288,12 +288,21 @@ TEST_F(Farm, SurvivesAKilledWorkerACoordinatorRestartAndARacedLease) {
   // too: one result is kept, the duplicate counted. (b plays a worker cut
   // off from the coordinator's messages, which never hears that its lease
   // was revoked: a worker that hears it stops and sends nothing.)
+  // a's lease is swept first (it counts in `leased` until then), so that
+  // below `leased` counts b's alone.
+  ASSERT_TRUE(WaitFor([&] { return Job(job).leased == 0; }, 30)) << "a's lease was never swept";
   auto b = Start({"worker", "--id", "b"}, "b.log", {"HEFT_FAULT_IGNORE_REVOCATIONS=1"});
+  ASSERT_TRUE(WaitFor([&] { return Job(job).done > done_at_kill; }, 60));
+  // Paused while it holds a lease: checked with b stopped and its last
+  // message given time to land, so it cannot report in between (a check
+  // before the pause could see a lease b finishes before the signal).
   ASSERT_TRUE(WaitFor([&] {
-    const auto j = Job(job);
-    return j.leased > 0 && j.done > done_at_kill;
-  }, 60));
-  b.Signal(SIGSTOP);
+    b.Signal(SIGSTOP);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    if (Job(job).leased > 0) return true;
+    b.Signal(SIGCONT);
+    return false;
+  }, 60)) << "b was never paused holding a lease";
   std::this_thread::sleep_for(std::chrono::milliseconds(2500));  // b's lease expires
   auto c = Start({"worker", "--id", "c"}, "c.log");
   ASSERT_TRUE(WaitFor([&] { return Job(job).done > done_at_kill + 2; }, 60));
